@@ -1,0 +1,65 @@
+# Two commands do all the set-up on a fresh machine (Python 3.11 + the package registries):
+#   make demo   create/reuse .venv, install pinned wheels, build the messages, run the main job
+#   make test   the same set-up, then lint, types and the whole test suite
+# Each step leaves a stamp in .venv, so a second run skips what is already done.
+
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip --disable-pip-version-check
+OUT    ?= out
+
+DEPS_STAMP := $(VENV)/.stamp-deps
+MSGS_STAMP := $(VENV)/.stamp-msgs
+PKG_STAMP  := $(VENV)/.stamp-pkg
+MSG_SRCS   := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/setup.py
+
+.PHONY: setup demo test lint typecheck unit bench clean distclean lock
+
+setup: $(PKG_STAMP)
+
+$(PY):
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found (Python 3.11 is required: pybullet has no wheels for 3.12+)"; exit 2; }
+	$(PYTHON) -m venv $(VENV)
+
+$(DEPS_STAMP): requirements.lock | $(PY)
+	$(PIP) install -q -r requirements.lock
+	@touch $@
+
+$(MSGS_STAMP): $(DEPS_STAMP) $(MSG_SRCS)
+	rm -rf msg_defs/build
+	$(PIP) install -q --no-build-isolation --no-deps --force-reinstall ./msg_defs
+	@touch $@
+
+$(PKG_STAMP): $(MSGS_STAMP) setup.py setup.cfg package.xml
+	$(PIP) install -q --no-build-isolation --no-deps -e .
+	@touch $@
+
+demo: $(PKG_STAMP)
+	$(VENV)/bin/ladle-twin demo --out $(OUT)
+
+lint: $(PKG_STAMP)
+	$(VENV)/bin/ruff check ladle_twin_ros test bench tools
+	$(VENV)/bin/mypy
+
+test: lint
+	$(VENV)/bin/python -m pytest
+
+unit: $(PKG_STAMP)
+	$(VENV)/bin/python -m pytest test/core
+
+bench: $(PKG_STAMP)
+	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done
+
+# Re-pin every dependency from requirements.in into requirements.lock.
+lock:
+	rm -rf .venv-lock && $(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/pip install -q -r requirements.in
+	.venv-lock/bin/python tools/freeze_lock.py > requirements.lock
+	rm -rf .venv-lock
+
+clean:
+	rm -rf msg_defs/build build *.egg-info $(OUT) .pytest_cache .mypy_cache .ruff_cache
+
+distclean: clean
+	rm -rf $(VENV)

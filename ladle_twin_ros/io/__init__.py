@@ -1,0 +1,1 @@
+"""Bag reading and writing, and bridges to plant systems."""

@@ -1,0 +1,16 @@
+"""Shared fixtures: a private ROS domain per test run so parallel runs do not cross-talk."""
+
+from __future__ import annotations
+
+import os
+import random
+
+import pytest
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _ros_domain() -> None:
+    # Domain ids 0..101 are valid with Fast DDS default ports; keep clear of 0 (the default).
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(20, 99)))
+    os.environ.setdefault("ROS_LOCALHOST_ONLY", "0")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

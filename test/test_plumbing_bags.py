@@ -58,7 +58,7 @@ def test_bag_round_trip(tmp_path: Path, storage: str) -> None:
 
 
 def test_rosbags_cdr_equals_rclpy_cdr() -> None:
-    from ladle_twin_msgs.msg import PourState  # noqa: PLC0415
+    from ladle_twin_msgs.msg import PourState
 
     msg = PourState()
     msg.header.frame_id = "ladle"

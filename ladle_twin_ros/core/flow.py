@@ -1,0 +1,164 @@
+"""Pouring flow over the lip (Eq. 11-15), with the volume limit.
+
+State is the liquid volume V held in the ladle. At tilt theta the ladle holds
+V_lad(theta) below the lip plane; the rest, V_r = V - V_lad, stands above it.
+Integrating dV/dt = -q is Eq. 12 (dV_r = -q dt - dV_lad) with V_r = V - V_lad
+substituted, which gives the paper's "volume limit" for free: back-tilting
+raises V_lad, so V_r goes to zero and stays there (no negative V_r, no liquid
+created), and poured + held = initial holds exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ladle_twin_ros.core.ladle_geometry import LadleTables
+from ladle_twin_ros.core.validation import (
+    finite,
+    flow_coefficient,
+    in_range,
+    non_negative,
+    positive,
+)
+
+
+def lip_chord(head: float, lip_radius: float) -> float:
+    """Eq. 14: L_chord = 2 sqrt(h (2 R_lip - h)).
+
+    Beyond h = R_lip the formula would shrink again; the stream then spans the
+    whole lip, so the chord is held at its maximum 2 R_lip.
+    """
+    h = min(non_negative("head", head), lip_radius)
+    return 2.0 * math.sqrt(h * (2.0 * lip_radius - h))
+
+
+def flow_rate(
+    volume_above_lip: float, surface_area: float, c: float, lip_radius: float, gravity: float
+) -> tuple[float, float, float]:
+    """Eq. 11, 14, 15: (q in m^3/s, head h in m, chord in m).
+
+    h = V_r / A_surf (Eq. 11) and q = (2/3) c L_chord sqrt(2 g) h^(3/2), which is
+    Eq. 15 written with h. ``c`` may be 0 here (no flow); the pour models require
+    c in (0, 1]. With no surface (the ladle tilted past its last liquid) and
+    liquid above the lip, the head is unbounded: q is returned as infinity and
+    the integrator pours what stands above the lip within the step.
+    """
+    v_r = non_negative("volume_above_lip", volume_above_lip)
+    area = non_negative("surface_area", surface_area)
+    in_range("c", c, 0.0, 1.0)
+    non_negative("gravity", gravity)
+    positive("lip_radius", lip_radius)
+    if v_r == 0.0:
+        return 0.0, 0.0, 0.0
+    if area <= _NO_SURFACE:
+        return (math.inf if c > 0.0 else 0.0), math.inf, 2.0 * lip_radius
+    head = v_r / area
+    return _q(v_r, area, c, lip_radius, math.sqrt(2.0 * gravity)), head, lip_chord(head, lip_radius)
+
+
+_NO_SURFACE = 1e-12
+
+
+def _q(v_r: float, area: float, c: float, lip_radius: float, sqrt_2g: float) -> float:
+    """Unchecked Eq. 11, 14, 15 for the integrators' inner loops."""
+    if v_r <= 0.0:
+        return 0.0
+    if area <= _NO_SURFACE:
+        return math.inf
+    head = v_r / area
+    h = head if head < lip_radius else lip_radius
+    return (4.0 / 3.0) * c * math.sqrt(h * (2.0 * lip_radius - h)) * sqrt_2g * head * math.sqrt(head)
+
+
+@dataclass(frozen=True)
+class FlowState:
+    time: float  # s
+    tilt: float  # rad
+    volume: float  # liquid held, m^3
+    poured_volume: float  # m^3
+    volume_above_lip: float  # V_r, m^3
+    head: float  # h, m
+    chord: float  # m
+    flow_rate: float  # q, m^3/s (mean over the last step)
+
+
+class FlowModel:
+    """Integrates Eq. 12 with the midpoint rule, tilt given at each step's ends."""
+
+    def __init__(
+        self,
+        tables: LadleTables,
+        c: float,
+        initial_volume: float,
+        lip_radius: float,
+        gravity: float,
+        start_tilt: float = 0.0,
+        start_time: float = 0.0,
+    ) -> None:
+        self.tables = tables
+        self.c = flow_coefficient("c", c)
+        self.lip_radius = positive("lip_radius", lip_radius)
+        self.gravity = positive("gravity", gravity)
+        self.initial_volume = non_negative("initial_volume", initial_volume)
+        full = float(tables.capacity.max())
+        if self.initial_volume > full * (1 + 1e-9):
+            raise ValueError(
+                f"initial_volume={initial_volume:.3f} m^3 exceeds the ladle's capacity {full:.3f} m^3"
+            )
+        self._volume = self.initial_volume
+        self._poured = 0.0
+        self.state = self._describe(finite("start_time", start_time), start_tilt, 0.0)
+
+    def _describe(self, time: float, tilt: float, mean_q: float) -> FlowState:
+        cap, area = self.tables.lookup(tilt)
+        v_r = max(self._volume - cap, 0.0)
+        _, head, chord = flow_rate(v_r, area, self.c, self.lip_radius, self.gravity)
+        return FlowState(time, tilt, self._volume, self._poured, v_r, head, chord, mean_q)
+
+    def step(self, time: float, tilt: float) -> FlowState:
+        """Advance from the last state to ``time`` with the tilt going linearly to ``tilt``."""
+        time = finite("time", time)
+        tilt = finite("tilt", tilt)
+        prev = self.state
+        dt = time - prev.time
+        if dt < 0.0:
+            raise ValueError(f"time went backwards: {time} < {prev.time}")
+        if dt == 0.0:
+            self.state = self._describe(time, tilt, prev.flow_rate)
+            return self.state
+        lookup = self.tables.lookup
+        poured = pour_step(
+            self._volume, dt, lookup(prev.tilt), lookup(0.5 * (prev.tilt + tilt)), lookup(tilt)[0],
+            self.c, self.lip_radius, math.sqrt(2.0 * self.gravity),
+        )
+        self._volume -= poured
+        self._poured += poured
+        self.state = self._describe(time, tilt, poured / dt)
+        return self.state
+
+
+def pour_step(
+    volume: float,
+    dt: float,
+    start: tuple[float, float],
+    mid: tuple[float, float],
+    capacity_end: float,
+    c: float,
+    lip_radius: float,
+    sqrt_2g: float,
+) -> float:
+    """Volume poured in one midpoint step of dV/dt = -q (Eq. 12).
+
+    ``start`` and ``mid`` are (V_lad, A_surf) at the step's start and middle
+    tilt. The result never exceeds the liquid above the lip at the step's end,
+    so the integrator cannot pour liquid that sits below the lip.
+    """
+    q1 = _q(volume - start[0], start[1], c, lip_radius, sqrt_2g)
+    v_mid = volume - q1 * 0.5 * dt if q1 * 0.5 * dt < volume else 0.0
+    q2 = _q(v_mid - mid[0], mid[1], c, lip_radius, sqrt_2g)
+    above_end = volume - capacity_end
+    if above_end <= 0.0:
+        return 0.0
+    poured = q2 * dt
+    return poured if poured < above_end else above_end

@@ -1,0 +1,93 @@
+"""Revolute joint friction: Brown-McPhee torque (Eq. 1) with Coulomb and Stribeck
+terms from the joint geometry and normal force (Eq. 2-4)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ladle_twin_ros.core.plant import JointSpec
+from ladle_twin_ros.core.validation import finite, non_negative, positive
+
+
+def brown_mcphee_torque(
+    velocity: float, coulomb: float, stribeck: float, velocity_tolerance: float
+) -> float:
+    """Eq. 1: F_T = F_C tanh(4 v/v_d) + (F_S - F_C) (v/v_d) / ((v/v_d)^2/4 + 3/4)^2.
+
+    Odd in ``velocity`` and continuous through zero; ``|F_T|`` peaks at F_S near
+    v = v_d and tends to F_C for |v| >> v_d. The sign is that of ``velocity``: the
+    caller applies ``-F_T`` to oppose the motion.
+    """
+    x = velocity / velocity_tolerance
+    return coulomb * math.tanh(4.0 * x) + (stribeck - coulomb) * x / (0.25 * x * x + 0.75) ** 2
+
+
+def combined_modulus(e1: float, e2: float, nu1: float, nu2: float) -> float:
+    """Eq. 4: effective modulus of two joint materials, E = 1.82 E1 E2 / ((1-nu2^2) E1 + (1-nu1^2) E2)."""
+    positive("e1", e1)
+    positive("e2", e2)
+    for name, nu in (("nu1", nu1), ("nu2", nu2)):
+        if not 0.0 <= finite(name, nu) < 0.5:
+            raise ValueError(f"{name} (Poisson's ratio) must be in [0, 0.5), got {nu!r}")
+    return 1.82 * e1 * e2 / ((1.0 - nu2 * nu2) * e1 + (1.0 - nu1 * nu1) * e2)
+
+
+def contact_angle(normal_force: float, mu: float, joint: JointSpec) -> float:
+    """Eq. 3: half contact angle alpha (rad) of the pin in its bore.
+
+    alpha = asin( sqrt( 2.31 F / (E b sqrt(1+mu^2)) * (R'/R) / (R' - R) ) ),
+    saturating at pi/2 when the load would wrap the pin beyond half its
+    circumference (the formula's argument exceeds 1).
+    """
+    non_negative("normal_force", normal_force)
+    non_negative("mu", mu)
+    r_out, r_in = joint.outer_radius, joint.inner_radius
+    s2 = (
+        2.31 * normal_force / (joint.modulus * joint.length * math.sqrt(1.0 + mu * mu))
+        * (r_out / r_in) / (r_out - r_in)
+    )
+    return math.asin(min(1.0, math.sqrt(s2)))
+
+
+def contact_factor(alpha: float) -> float:
+    """C_alpha of Eq. 2: 1 + 0.0477 k^2 + 0.5744 k^4 - 1.051 k^6 + 0.6982 k^8, k = sin(alpha)."""
+    k2 = math.sin(finite("alpha", alpha)) ** 2
+    return 1.0 + k2 * (0.0477 + k2 * (0.5744 + k2 * (-1.051 + k2 * 0.6982)))
+
+
+def friction_term(normal_force: float, mu: float, joint: JointSpec) -> tuple[float, float]:
+    """Eq. 2 with Eq. 3: (torque F R C_alpha mu / sqrt(1 + mu^2) in N m, alpha in rad)."""
+    alpha = contact_angle(normal_force, mu, joint)
+    torque = normal_force * joint.inner_radius * contact_factor(alpha) * mu / math.sqrt(1.0 + mu * mu)
+    return torque, alpha
+
+
+@dataclass(frozen=True)
+class FrictionTerms:
+    """Load-dependent terms of one joint, as the crane model consumes them."""
+
+    normal_force: float  # N
+    coulomb: float  # F_C, N m (dynamic mu)
+    stribeck: float  # F_S, N m (static mu)
+    contact_angle_static: float  # rad
+    contact_angle_dynamic: float  # rad
+    velocity_tolerance: float  # v_d, rad/s
+
+    def torque(self, velocity: float) -> float:
+        """Eq. 1 at ``velocity`` with these terms (same sign as the velocity)."""
+        return brown_mcphee_torque(velocity, self.coulomb, self.stribeck, self.velocity_tolerance)
+
+
+def joint_friction_terms(normal_force: float, joint: JointSpec) -> FrictionTerms:
+    """Coulomb (dynamic mu) and Stribeck (static mu) terms of ``joint`` under ``normal_force``."""
+    coulomb, alpha_dyn = friction_term(normal_force, joint.dynamic_mu, joint)
+    stribeck, alpha_stat = friction_term(normal_force, joint.static_mu, joint)
+    return FrictionTerms(
+        normal_force=normal_force,
+        coulomb=coulomb,
+        stribeck=stribeck,
+        contact_angle_static=alpha_stat,
+        contact_angle_dynamic=alpha_dyn,
+        velocity_tolerance=joint.velocity_tolerance,
+    )

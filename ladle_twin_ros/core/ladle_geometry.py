@@ -1,0 +1,233 @@
+"""Ladle interior geometry: V_lad(theta), A_surf(theta), and the liquid's free surface
+and centre of mass for a given volume (inputs of Eq. 6 and Eq. 11-15).
+
+The interior is a frustum of a cone in the ladle frame (origin at the centre of
+the inner bottom, z up the axis, x towards the pouring lip, y along the trunnion
+axis). Tilting by theta about the trunnion axis lowers the lip: a body point
+(x, z) sits at world height Z = -sin(theta) x + cos(theta) (z - h_trun) relative
+to the trunnion. The liquid fills ``u = cos(theta) z - sin(theta) x < s``.
+
+Integrals are semi-analytic: each horizontal slice of the frustum (a disc of
+radius r(z)) is cut by the free surface along a chord, and the cut-off circular
+segment has closed-form area and first moment; the remaining 1-D integral over z
+is split at the kinks (where the chord leaves the disc) and done by
+Gauss-Legendre quadrature, so results are accurate to ~1e-7 relative.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ladle_twin_ros.core.plant import LadleSpec
+from ladle_twin_ros.core.validation import finite, in_range, non_negative, positive
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(64)
+_SIN_EPS = 1e-12
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LiquidRegion:
+    """Liquid below the plane u = level, in the ladle frame."""
+
+    level: float  # s, m
+    volume: float  # m^3
+    com_x: float  # x_l, m (towards the lip)
+    com_z: float  # y_l of the paper, m above the inner bottom
+    surface_area: float  # free-surface area, m^2
+
+
+@dataclass(frozen=True)
+class LadleTables:
+    """V_lad and A_surf sampled on a uniform tilt grid, linearly interpolated."""
+
+    theta_min: float  # rad
+    step: float  # rad
+    capacity: FloatArray  # V_lad, m^3
+    surface_area: FloatArray  # A_surf, m^2
+
+    @property
+    def theta(self) -> FloatArray:
+        return self.theta_min + self.step * np.arange(self.capacity.size, dtype=np.float64)
+
+    @property
+    def theta_max(self) -> float:
+        return self.theta_min + self.step * (self.capacity.size - 1)
+
+    def lookup(self, theta: float) -> tuple[float, float]:
+        """(V_lad, A_surf) at ``theta`` (rad), which must lie within the table."""
+        pos = (theta - self.theta_min) / self.step
+        last = self.capacity.size - 1
+        if not 0.0 <= pos <= last:
+            raise ValueError(
+                f"theta={math.degrees(theta):.3f} deg is outside the ladle tables "
+                f"[{math.degrees(self.theta_min):.1f}, {math.degrees(self.theta_max):.1f}] deg"
+            )
+        i = min(int(pos), last - 1)
+        f = pos - i
+        cap, area = self.capacity, self.surface_area
+        return (
+            float(cap[i] + f * (cap[i + 1] - cap[i])),
+            float(area[i] + f * (area[i + 1] - area[i])),
+        )
+
+    def lookup_many(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Vectorised :meth:`lookup` (no range check: callers validate theta first)."""
+        grid = self.theta
+        return np.interp(theta, grid, self.capacity), np.interp(theta, grid, self.surface_area)
+
+
+class LadleGeometry:
+    """Frustum interior of the ladle with its pouring lip on the rim at +x."""
+
+    def __init__(self, spec: LadleSpec) -> None:
+        self.spec = spec
+        self.r_bottom = spec.bottom_radius
+        self.r_top = spec.top_radius
+        self.depth = spec.depth
+        self.taper = (spec.top_radius - spec.bottom_radius) / spec.depth
+
+    @cached_property
+    def full_volume(self) -> float:
+        """pi H / 3 (r_b^2 + r_b r_t + r_t^2)."""
+        rb, rt = self.r_bottom, self.r_top
+        return math.pi * self.depth / 3.0 * (rb * rb + rb * rt + rt * rt)
+
+    def lip_level(self, theta: float) -> float:
+        """Level s of the plane through the lip point (r_top, 0, depth)."""
+        return math.cos(theta) * self.depth - math.sin(theta) * self.r_top
+
+    def level_range(self, theta: float) -> tuple[float, float]:
+        """Lowest and highest level u over the interior (both extremes lie on the rims)."""
+        c, s = math.cos(theta), abs(math.sin(theta))
+        ends = [c * 0.0 - s * self.r_bottom, c * self.depth - s * self.r_top,
+                c * 0.0 + s * self.r_bottom, c * self.depth + s * self.r_top]
+        return min(ends), max(ends)
+
+    def region(self, theta: float, level: float) -> LiquidRegion:
+        """Volume, centre of mass and free-surface area of the liquid below ``level``."""
+        theta = finite("theta", theta)
+        level = finite("level", level)
+        c, s = math.cos(theta), math.sin(theta)
+        if abs(s) < _SIN_EPS:
+            return self._upright_region(c, level)
+        sign = 1.0 if s > 0 else -1.0
+        s = abs(s)
+        rb, k, depth = self.r_bottom, self.taper, self.depth
+        cuts = [0.0, depth]
+        # Where the chord x = a(z) = (c z - level) / s touches the rim x = +-r(z).
+        for denom, num in ((c - k * s, level + s * rb), (c + k * s, level - s * rb)):
+            if abs(denom) > 1e-15:
+                z_cut = num / denom
+                if 0.0 < z_cut < depth:
+                    cuts.append(z_cut)
+        cuts.sort()
+        volume = mom_x = mom_z = chord_int = 0.0
+        for z0, z1 in itertools.pairwise(cuts):
+            if z1 - z0 < 1e-15:
+                continue
+            half = 0.5 * (z1 - z0)
+            z = z0 + half * (_GL_NODES + 1.0)
+            w = half * _GL_WEIGHTS
+            r = rb + k * z
+            a = (c * z - level) / s
+            inside = np.abs(a) < r
+            ac = np.clip(a, -r, r)
+            root = np.sqrt(np.maximum(r * r - ac * ac, 0.0))
+            seg = np.where(a <= -r, math.pi * r * r,
+                           np.where(inside, r * r * np.arccos(ac / r) - ac * root, 0.0))
+            volume += float(w @ seg)
+            mom_z += float(w @ (seg * z))
+            mom_x += float(w @ np.where(inside, (2.0 / 3.0) * root**3, 0.0))
+            chord_int += float(w @ np.where(inside, 2.0 * root, 0.0))
+        if volume <= 0.0:
+            return LiquidRegion(level, 0.0, 0.0, 0.0, chord_int / s)
+        return LiquidRegion(level, volume, sign * mom_x / volume, mom_z / volume, chord_int / s)
+
+    def _upright_region(self, c: float, level: float) -> LiquidRegion:
+        # Plane perpendicular to the axis (theta = 0 within the model's tilt range, c > 0):
+        # the liquid fills the frustum up to height z_raw, the free surface a disc.
+        z_raw = level / c
+        zl = min(max(z_raw, 0.0), self.depth)
+        rb, k = self.r_bottom, self.taper
+        # V(z) = pi (rb^2 z + rb k z^2 + k^2 z^3 / 3) and its first moment about z = 0.
+        volume = math.pi * (rb * rb * zl + rb * k * zl**2 + k * k * zl**3 / 3.0)
+        moment = math.pi * (rb * rb * zl**2 / 2.0 + 2.0 * rb * k * zl**3 / 3.0 + k * k * zl**4 / 4.0)
+        area = math.pi * (rb + k * zl) ** 2 if 0.0 < z_raw <= self.depth * (1 + 1e-12) else 0.0
+        com_z = moment / volume if volume > 0 else 0.0
+        return LiquidRegion(level, volume, 0.0, com_z, area)
+
+    def capacity_below_lip(self, theta: float) -> float:
+        """V_lad(theta): liquid volume the ladle holds before it pours over the lip."""
+        return self.region(theta, self.lip_level(theta)).volume
+
+    def lip_surface_area(self, theta: float) -> float:
+        """A_surf(theta): area of the liquid surface in the horizontal plane through the lip."""
+        return self.region(theta, self.lip_level(theta)).surface_area
+
+    def liquid(self, theta: float, volume: float) -> LiquidRegion:
+        """Free surface and centre of mass of ``volume`` of liquid at tilt ``theta``.
+
+        Volumes above the capacity below the lip are treated as filling the
+        ladle above the lip (the stream over the lip is not part of the ladle's
+        liquid); callers pass the liquid actually held.
+        """
+        volume = non_negative("volume", volume)
+        if volume > self.full_volume * (1.0 + 1e-9):
+            raise ValueError(
+                f"volume={volume:.4f} m^3 exceeds the ladle's interior {self.full_volume:.4f} m^3"
+            )
+        lo, hi = self.level_range(finite("theta", theta))
+        if volume == 0.0:
+            return LiquidRegion(lo, 0.0, 0.0, 0.0, 0.0)
+        if abs(math.sin(theta)) < _SIN_EPS:
+            return self._upright_region(math.cos(theta), self._upright_level(volume) * math.cos(theta))
+        # Safeguarded Newton on V(level) - volume; dV/dlevel = surface area.
+        level = 0.5 * (lo + hi)
+        for _ in range(100):
+            reg = self.region(theta, level)
+            err = reg.volume - volume
+            if abs(err) <= 1e-10 * self.full_volume:
+                return reg
+            if err > 0:
+                hi = level
+            else:
+                lo = level
+            step = err / reg.surface_area if reg.surface_area > 0 else math.inf
+            candidate = level - step
+            level = candidate if lo < candidate < hi else 0.5 * (lo + hi)
+        raise RuntimeError(f"free-surface level did not converge (theta={theta}, volume={volume})")
+
+    def _upright_level(self, volume: float) -> float:
+        lo, hi = 0.0, self.depth
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if self._upright_region(1.0, mid).volume < volume:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
+    def tables(self, theta_min: float, theta_max: float, step: float) -> LadleTables:
+        """V_lad and A_surf on a uniform grid from ``theta_min`` to ``theta_max`` (rad)."""
+        positive("step", step)
+        if not theta_min < theta_max:
+            raise ValueError(f"theta_min ({theta_min}) must be < theta_max ({theta_max})")
+        in_range("theta_min", theta_min, -math.pi / 2, math.pi)
+        in_range("theta_max", theta_max, -math.pi / 2, math.pi)
+        n = math.ceil((theta_max - theta_min) / step - 1e-9) + 1
+        grid = theta_min + step * np.arange(n)
+        capacity = np.empty(n)
+        area = np.empty(n)
+        for i, th in enumerate(grid):
+            reg = self.region(float(th), self.lip_level(float(th)))
+            capacity[i] = reg.volume
+            area[i] = reg.surface_area
+        return LadleTables(theta_min, step, capacity, area)

@@ -1,0 +1,132 @@
+"""Angle-driven pour: a measured tilt trajectory theta(t) and c -> HM mass and flow curves.
+
+This is how the paper validated the twin (Sect. 4.3): ladle angles read from
+video every 2 s, interpolated, drive the flow model (Eq. 11-15), and the HM
+mass curve is compared with the load cells.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ladle_twin_ros.core.flow import pour_step
+from ladle_twin_ros.core.ladle_geometry import LadleTables
+from ladle_twin_ros.core.validation import flow_coefficient, non_negative, positive
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class AngleSamples:
+    """Tilt samples that passed the checks, and how many were dropped per reason."""
+
+    time: FloatArray  # s, strictly increasing
+    tilt: FloatArray  # rad
+    rejected: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
+
+
+def clean_angle_samples(
+    times: FloatArray | list[float],
+    tilts: FloatArray | list[float],
+    tilt_min: float,
+    tilt_max: float,
+) -> AngleSamples:
+    """Drop bad samples and count them: non-finite time or tilt, time not after the
+    last kept sample (backwards or repeated), tilt outside [tilt_min, tilt_max].
+
+    Raises ValueError when the inputs differ in length or fewer than 2 samples remain.
+    """
+    t = np.asarray(times, dtype=float)
+    th = np.asarray(tilts, dtype=float)
+    if t.shape != th.shape or t.ndim != 1:
+        raise ValueError(f"times and tilts must be 1-D of equal length, got {t.shape} and {th.shape}")
+    rejected: Counter[str] = Counter()
+    keep_t: list[float] = []
+    keep_th: list[float] = []
+    for ti, thi in zip(t.tolist(), th.tolist(), strict=True):
+        if not math.isfinite(ti):
+            rejected["non_finite_time"] += 1
+        elif not math.isfinite(thi):
+            rejected["non_finite_tilt"] += 1
+        elif keep_t and ti <= keep_t[-1]:
+            rejected["time_not_increasing"] += 1
+        elif not tilt_min <= thi <= tilt_max:
+            rejected["tilt_out_of_range"] += 1
+        else:
+            keep_t.append(ti)
+            keep_th.append(thi)
+    if len(keep_t) < 2:
+        raise ValueError(
+            f"tilts: fewer than 2 usable samples ({len(keep_t)} of {t.size}; rejected {dict(rejected)})"
+        )
+    return AngleSamples(np.array(keep_t), np.array(keep_th), dict(rejected))
+
+
+@dataclass(frozen=True)
+class PourCurve:
+    time: FloatArray  # s
+    tilt: FloatArray  # rad
+    hm_mass: FloatArray  # kg held in the ladle
+    poured_mass: FloatArray  # kg
+    mass_flow_rate: FloatArray  # kg/s, mean over each step (0 at the first sample)
+    c: float
+    rejected: dict[str, int]
+
+
+def simulate_angle_pour(
+    tables: LadleTables,
+    samples: AngleSamples,
+    c: float,
+    initial_hm_mass: float,
+    density: float,
+    lip_radius: float,
+    gravity: float,
+    dt: float = 0.01,
+) -> PourCurve:
+    """Integrate Eq. 12 along the interpolated tilt at step ``dt`` (midpoint rule).
+
+    The grid runs from the first to the last sample; tilt between samples is
+    linear, as the paper interpolated its 2 s video angles.
+    """
+    c = flow_coefficient("c", c)
+    positive("dt", dt)
+    positive("density", density)
+    m0 = non_negative("initial_hm_mass", initial_hm_mass)
+    v0 = m0 / density
+    if v0 > float(tables.capacity.max()) * (1 + 1e-9):
+        raise ValueError(f"initial_hm_mass={m0:.0f} kg does not fit in the ladle")
+    t0, t1 = float(samples.time[0]), float(samples.time[-1])
+    n = max(1, math.ceil((t1 - t0) / dt - 1e-9))
+    grid = np.minimum(t0 + dt * np.arange(n + 1), t1)
+    tilt = np.interp(grid, samples.time, samples.tilt)
+    if tilt.min() < tables.theta_min or tilt.max() > tables.theta_max:
+        raise ValueError("tilts: samples outside the ladle tables' range")
+
+    mid_tilt = 0.5 * (tilt[:-1] + tilt[1:])
+    cap, area = tables.lookup_many(tilt)
+    cap_mid, area_mid = tables.lookup_many(mid_tilt)
+    steps = np.diff(grid)
+    sqrt_2g = math.sqrt(2.0 * gravity)
+    volume = np.empty(n + 1)
+    volume[0] = v = v0
+    cap_l, area_l = cap.tolist(), area.tolist()
+    cap_mid_l, area_mid_l, steps_l = cap_mid.tolist(), area_mid.tolist(), steps.tolist()
+    for k in range(n):
+        v -= pour_step(v, steps_l[k], (cap_l[k], area_l[k]), (cap_mid_l[k], area_mid_l[k]),
+                       cap_l[k + 1], c, lip_radius, sqrt_2g)
+        volume[k + 1] = v
+    hm = volume * density
+    poured = m0 - hm
+    rate = np.zeros(n + 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate[1:] = np.where(steps > 0, -np.diff(hm) / steps, 0.0)
+    return PourCurve(grid, tilt, hm, poured, rate, c, dict(samples.rejected))

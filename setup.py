@@ -1,10 +1,20 @@
 """ament_python package ladle_twin_ros (colcon build, or pip install -e . in the venv)."""
 
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = "ladle_twin_ros"
+
+
+def _tree_data_files(folder):
+    """data_files entries keeping the sub-folders (each sample bag is a folder)."""
+    entries = []
+    for root, _dirs, files in os.walk(folder):
+        if files:
+            entries.append((f"share/{PACKAGE}/{root}", [os.path.join(root, f) for f in sorted(files)]))
+    return sorted(entries)
 
 setup(
     name=PACKAGE,
@@ -17,7 +27,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.json")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
-        (f"share/{PACKAGE}/bags", glob("bags/**/*", recursive=True)),
+        *_tree_data_files("bags"),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

@@ -154,11 +154,13 @@ def pour_step(
     tilt. The result never exceeds the liquid above the lip at the step's end,
     so the integrator cannot pour liquid that sits below the lip.
     """
-    q1 = _q(volume - start[0], start[1], c, lip_radius, sqrt_2g)
-    v_mid = volume - q1 * 0.5 * dt if q1 * 0.5 * dt < volume else 0.0
-    q2 = _q(v_mid - mid[0], mid[1], c, lip_radius, sqrt_2g)
     above_end = volume - capacity_end
     if above_end <= 0.0:
         return 0.0
+    above_start = volume - start[0]
+    half = _q(above_start, start[1], c, lip_radius, sqrt_2g) * 0.5 * dt
+    if above_start > 0.0 and not half < above_start:  # q = inf too: no surface left, all goes
+        return above_end
+    q2 = _q(volume - half - mid[0], mid[1], c, lip_radius, sqrt_2g)
     poured = q2 * dt
     return poured if poured < above_end else above_end

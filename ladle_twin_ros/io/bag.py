@@ -7,6 +7,7 @@ bags open in any ROS 2 tool.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cache
@@ -60,6 +61,17 @@ def _new_store(extra: dict[str, Any] | None = None) -> Typestore:
 def typestore() -> Typestore:
     """Jazzy's typestore with every ladle_twin_msgs message registered."""
     return _new_store()
+
+
+def ros_header(time_s: float, frame_id: str) -> Any:
+    """A rosbags std_msgs/Header stamped at ``time_s`` (s)."""
+    store = typestore()
+    sec = math.floor(time_s)
+    nanosec = round((time_s - sec) * 1e9)
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    stamp = store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+    return store.types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,46 @@
+"""Fit the flow resistance coefficient c per charge and over a set of charges (Tables 3-4)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from ladle_twin_ros.core.comparison import ChargeError
+
+PAPER_SWEEP = tuple(round(1.0 - 0.1 * k, 1) for k in range(9))  # 1.0 ... 0.2
+
+
+@dataclass(frozen=True)
+class ChargeCalibration:
+    sweep: tuple[ChargeError, ...]  # one per c of the sweep
+    best_sweep: ChargeError  # Table 3: the sweep's best c
+    optimum: ChargeError  # continuous optimum of the mean error over the pour
+
+
+def calibrate_charge(
+    evaluate: Callable[[float], ChargeError],
+    sweep: Sequence[float] = PAPER_SWEEP,
+    bounds: tuple[float, float] = (0.05, 1.0),
+) -> ChargeCalibration:
+    """Run the sweep, then a bounded scalar optimiser around the whole range.
+
+    The error is not smooth in c (samples, the 2 % start rule), so the optimiser
+    is Brent's bounded method started over the full bounds and its result is
+    kept only if it beats the sweep's best.
+    """
+    results = tuple(evaluate(c) for c in sweep)
+    best = min(results, key=lambda r: r.error_percent)
+    res = minimize_scalar(lambda c: evaluate(float(c)).error_percent, bounds=bounds,
+                          method="bounded", options={"xatol": 1e-3})
+    opt = evaluate(float(res.x))
+    return ChargeCalibration(results, best, opt if opt.error_percent <= best.error_percent else best)
+
+
+def mean_c(calibrations: Sequence[ChargeCalibration]) -> float:
+    """Table 3's average: the mean of the per-charge best sweep values."""
+    if not calibrations:
+        raise ValueError("calibrations: need at least one charge")
+    return float(np.mean([cal.best_sweep.c for cal in calibrations]))

@@ -1,0 +1,121 @@
+"""Twin vs load cells: the HM mass error of the paper's Sect. 4.3 and Tables 3-4.
+
+HM measured = main + aux load cells - (empty ladle + main hooks + aux hook).
+The error of a sample is |measured - simulated| / measured * 100 on gross masses,
+with the empty ladle included in both (as the paper's Table 3 states). Means run
+from pour start (the measured HM first falls by ``start_drop`` of the charge) to
+the end of the record; the "first 75 %" mean stops once 25 % of the charge remains.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.validation import finite, non_negative, positive
+
+FloatArray = NDArray[np.float64]
+
+
+def measured_hm_mass(main_hoist_kg: float, aux_hoist_kg: float, plant: Plant) -> float:
+    """Hot metal in the ladle from the two hoists' load cells (gross kg each)."""
+    finite("main_hoist_kg", main_hoist_kg)
+    finite("aux_hoist_kg", aux_hoist_kg)
+    tare = plant.ladle.empty_mass + plant.crane.main_hook_mass + plant.crane.aux_hook_mass
+    return main_hoist_kg + aux_hoist_kg - tare
+
+
+def error_percent(measured_hm: float, simulated_hm: float, empty_ladle_mass: float) -> float:
+    """|measured - simulated| / measured * 100, both gross (HM + empty ladle)."""
+    gross = finite("measured_hm", measured_hm) + positive("empty_ladle_mass", empty_ladle_mass)
+    if gross <= 0.0:
+        raise ValueError(f"measured gross mass must be > 0, got {gross}")
+    return abs(measured_hm - finite("simulated_hm", simulated_hm)) / gross * 100.0
+
+
+@dataclass(frozen=True)
+class ComparisonSample:
+    measured_hm: float
+    simulated_hm: float
+    error_percent: float
+    mean_error_percent: float  # nan before pour start
+    mean_error_percent_first75: float  # nan before pour start
+    sample_count: int
+    pouring_started: bool
+    in_first75: bool
+
+
+class WeightComparator:
+    """Streaming comparator: one measured and one simulated HM mass per update."""
+
+    def __init__(self, initial_hm_mass: float, empty_ladle_mass: float, start_drop: float = 0.02) -> None:
+        self.initial = positive("initial_hm_mass", initial_hm_mass)
+        self.empty = positive("empty_ladle_mass", empty_ladle_mass)
+        if not 0.0 < start_drop < 0.5:
+            raise ValueError(f"start_drop must be in (0, 0.5), got {start_drop!r}")
+        self.start_drop = start_drop
+        self._sum = self._sum75 = 0.0
+        self._n = self._n75 = 0
+        self.started = False
+        self.first75_done = False
+
+    def update(self, measured_hm: float, simulated_hm: float) -> ComparisonSample:
+        err = error_percent(measured_hm, non_negative("simulated_hm", simulated_hm), self.empty)
+        if not self.started and measured_hm < self.initial * (1.0 - self.start_drop):
+            self.started = True
+        if self.started:
+            self._sum += err
+            self._n += 1
+            if not self.first75_done and measured_hm <= 0.25 * self.initial:
+                self.first75_done = True
+            if not self.first75_done:
+                self._sum75 += err
+                self._n75 += 1
+        return ComparisonSample(
+            measured_hm=measured_hm,
+            simulated_hm=simulated_hm,
+            error_percent=err,
+            mean_error_percent=self._sum / self._n if self._n else math.nan,
+            mean_error_percent_first75=self._sum75 / self._n75 if self._n75 else math.nan,
+            sample_count=self._n,
+            pouring_started=self.started,
+            in_first75=self.started and not self.first75_done,
+        )
+
+
+@dataclass(frozen=True)
+class ChargeError:
+    """Table 3 style result of one charge at one c."""
+
+    c: float
+    error_percent: float  # mean over the pour
+    error_percent_first75: float
+    samples: int
+
+
+def compare_curves(
+    measured_time: FloatArray,
+    measured_hm: FloatArray,
+    sim_time: FloatArray,
+    sim_hm: FloatArray,
+    initial_hm_mass: float,
+    empty_ladle_mass: float,
+    c: float,
+) -> ChargeError:
+    """Batch form of :class:`WeightComparator`: the simulated curve sampled at the measurements."""
+    inside = (measured_time >= sim_time[0]) & (measured_time <= sim_time[-1])
+    if not np.any(inside):
+        raise ValueError("measured and simulated curves do not overlap in time")
+    comp = WeightComparator(initial_hm_mass, empty_ladle_mass)
+    simulated = np.interp(measured_time[inside], sim_time, sim_hm)
+    last = None
+    for meas, sim in zip(measured_hm[inside].tolist(), simulated.tolist(), strict=True):
+        last = comp.update(meas, sim)
+    assert last is not None
+    if not last.pouring_started:
+        raise ValueError("the measured HM mass never falls: no pour in this record")
+    return ChargeError(c, last.mean_error_percent, last.mean_error_percent_first75, last.sample_count)

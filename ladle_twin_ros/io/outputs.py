@@ -1,0 +1,53 @@
+"""Write the twin's outputs (twin/pour, twin/weight_comparison) of an offline replay to a bag."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ladle_twin_ros.core.comparison import WeightComparator
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
+from ladle_twin_ros.io.charge import ChargeRecord
+from ladle_twin_ros.pipeline import OfflineResult, measured_hm
+
+OUTPUT_PERIOD_S = 0.1
+
+
+def write_offline_outputs(path: Path, record: ChargeRecord, result: OfflineResult, plant: Plant) -> None:
+    """twin/pour at 10 Hz and twin/weight_comparison at every load cell sample."""
+    store = typestore()
+    pour_t = store.types[msgtype("PourState")]
+    comp_t = store.types[msgtype("WeightComparison")]
+    curve = result.curve
+    stride = max(1, round(OUTPUT_PERIOD_S / max(float(curve.time[1] - curve.time[0]), 1e-9)))
+    events: list[tuple[float, str, str, Any]] = []
+    for k in range(0, curve.time.size, stride):
+        t = float(curve.time[k])
+        events.append((t, "twin/pour", msgtype("PourState"), pour_t(
+            header=ros_header(t, "ladle"), tilt_angle=float(curve.tilt[k]),
+            volume_above_lip=math.nan, head=math.nan, lip_chord=math.nan,
+            flow_rate=float(curve.mass_flow_rate[k]) / plant.hm_density,
+            mass_flow_rate=float(curve.mass_flow_rate[k]), poured_mass=float(curve.poured_mass[k]),
+            remaining_mass=float(curve.hm_mass[k]), initial_mass=result.initial_hm_mass,
+            flow_resistance_coefficient=curve.c, pouring=bool(curve.mass_flow_rate[k] > 0))))
+    comp = WeightComparator(result.initial_hm_mass, plant.ladle.empty_mass)
+    meas = measured_hm(record, plant)
+    inside = (record.cells_time >= curve.time[0]) & (record.cells_time <= curve.time[-1])
+    sim = np.interp(record.cells_time, curve.time, curve.hm_mass)
+    for t, m, s in zip(record.cells_time[inside].tolist(), meas[inside].tolist(), sim[inside].tolist(),
+                       strict=True):
+        sample = comp.update(m, s)
+        events.append((t, "twin/weight_comparison", msgtype("WeightComparison"), comp_t(
+            header=ros_header(t, "crane"), measured_hm_mass=m, simulated_hm_mass=s,
+            measured_gross_mass=m + plant.ladle.empty_mass, simulated_gross_mass=s + plant.ladle.empty_mass,
+            error_percent=sample.error_percent, mean_error_percent=sample.mean_error_percent,
+            mean_error_percent_first75=sample.mean_error_percent_first75,
+            sample_count=sample.sample_count, pouring_started=sample.pouring_started)))
+    events.sort(key=lambda e: (e[0], e[1]))
+    with BagWriter(path) as writer:
+        for t, topic, typ, msg in events:
+            writer.write(topic, typ, round(t * 1e9), msg)

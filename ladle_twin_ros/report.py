@@ -1,0 +1,69 @@
+"""Validation report like the paper's Fig. 14 and Tables 3-4: PNG plots and a markdown table."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ladle_twin_ros.core.calibration import ChargeCalibration
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.io.charge import ChargeRecord
+from ladle_twin_ros.pipeline import measured_hm, replay_angle
+
+FIG14_C = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2)
+
+
+@dataclass(frozen=True)
+class ChargeReport:
+    name: str
+    calibration: ChargeCalibration
+    error_at_mean_c: float
+    error_first75_at_mean_c: float
+
+
+def plot_charge(name: str, record: ChargeRecord, plant: Plant, out: Path,
+                c_values: tuple[float, ...] = FIG14_C) -> Path:
+    """Measured HM mass (solid) vs simulated for several c (dotted), as in Fig. 14."""
+    import matplotlib  # noqa: PLC0415 - heavy, only for reports
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=110)
+    ax.plot(record.cells_time, measured_hm(record, plant) / 1e3, "k-", lw=1.2, label="measured (load cells)")
+    for c in c_values:
+        res = replay_angle(record, plant, c)
+        ax.plot(res.curve.time[::50], res.curve.hm_mass[::50] / 1e3, ":", lw=1.5,
+                label=f"c = {c:.1f} ({res.error.error_percent:.2f} %)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("HM in ladle (t)")
+    ax.set_title(f"{name}: measured vs simulated HM mass")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / f"{name}_fig14.png"
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def markdown_table(reports: list[ChargeReport], mean_c: float) -> str:
+    lines = [
+        "| charge | best c (sweep) | error % | continuous optimum c | error % | first-75 % error % "
+        f"| error % at mean c = {mean_c:.2f} | first-75 % at mean c |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in reports:
+        cal = r.calibration
+        lines.append(
+            f"| {r.name} | {cal.best_sweep.c:.1f} | {cal.best_sweep.error_percent:.2f} | "
+            f"{cal.optimum.c:.3f} | {cal.optimum.error_percent:.2f} | "
+            f"{cal.best_sweep.error_percent_first75:.2f} | {r.error_at_mean_c:.2f} | "
+            f"{r.error_first75_at_mean_c:.2f} |"
+        )
+    best = np.mean([r.calibration.best_sweep.error_percent for r in reports])
+    at_mean = np.mean([r.error_at_mean_c for r in reports])
+    lines.append(f"| average | {mean_c:.2f} | {best:.2f} | | | | {at_mean:.2f} | |")
+    return "\n".join(lines) + "\n"

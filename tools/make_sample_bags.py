@@ -1,0 +1,24 @@
+"""Regenerate the shipped sample bags: python tools/make_sample_bags.py [OUT_DIR].
+
+Deterministic (seeded) synthetic charges of the reference plant; see
+ladle_twin_ros/synthetic.py for what goes into them.
+"""
+
+import shutil
+import sys
+from pathlib import Path
+
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.synthetic import SAMPLE_CHARGES, write_charge
+
+
+def main() -> None:
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "bags"
+    plant = load_plant()
+    for spec in SAMPLE_CHARGES:
+        shutil.rmtree(out / spec.name, ignore_errors=True)
+        print(write_charge(spec, plant, out))
+
+
+if __name__ == "__main__":
+    main()

@@ -172,7 +172,7 @@ class LadleGeometry:
         """A_surf(theta): area of the liquid surface in the horizontal plane through the lip."""
         return self.region(theta, self.lip_level(theta)).surface_area
 
-    def liquid(self, theta: float, volume: float) -> LiquidRegion:
+    def liquid(self, theta: float, volume: float, level_guess: float | None = None) -> LiquidRegion:
         """Free surface and centre of mass of ``volume`` of liquid at tilt ``theta``.
 
         Volumes above the capacity below the lip are treated as filling the
@@ -190,7 +190,7 @@ class LadleGeometry:
         if abs(math.sin(theta)) < _SIN_EPS:
             return self._upright_region(math.cos(theta), self._upright_level(volume) * math.cos(theta))
         # Safeguarded Newton on V(level) - volume; dV/dlevel = surface area.
-        level = 0.5 * (lo + hi)
+        level = level_guess if level_guess is not None and lo < level_guess < hi else 0.5 * (lo + hi)
         for _ in range(100):
             reg = self.region(theta, level)
             err = reg.volume - volume

@@ -1,0 +1,136 @@
+"""PyBullet crane model (real PyBullet, DIRECT mode, 1 ms steps)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
+from ladle_twin_ros.core.crane_urdf import AUX_HOIST, AUX_TROLLEY, MAIN_HOIST, crane_urdf
+from ladle_twin_ros.core.kinematics import commands_from_tilt
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.resources import share_dir
+
+
+def _drive(model: CraneModel, plant: Plant, t: np.ndarray, tilt: np.ndarray,
+           hm: np.ndarray | None = None) -> tuple[list[float], list[float]]:
+    """Play the tilt's held commands; return the model's tilt and loop error after each interval."""
+    cmd = commands_from_tilt(t, tilt, plant)
+    tilts, errors = [], []
+    for k in range(t.size - 1):
+        model.set_command(DriveCommand(cmd.main_hoist_rpm[k], cmd.aux_hoist_rpm[k],
+                                       cmd.main_trolley_speed[k], cmd.aux_trolley_speed[k]))
+        if hm is not None:
+            model.set_hm_mass(float(hm[k]))
+        model.update_friction_from_loads()
+        model.run_for(float(t[k + 1] - t[k]))
+        s = model.state()
+        tilts.append(s.tilt)
+        errors.append(s.loop_error)
+    return tilts, errors
+
+
+def _geometric_tilt(model: CraneModel, plant: Plant) -> float:
+    """Closed-chain tilt with vertical hooks from the rope lengths: acos(-dZ / L) - beta."""
+    s = model.state()
+    q = dict(zip(s.joint_names, s.position, strict=True))
+    crane, lad = plant.crane, plant.ladle
+    z_trunnion = crane.boom_height - q[MAIN_HOIST] - crane.main_hook_length
+    z_pin = crane.boom_height - q[AUX_HOIST] - crane.aux_hook_length
+    return math.acos(-(z_pin - z_trunnion) / lad.aux_pin_distance) - lad.aux_pin_angle
+
+
+def test_shipped_urdf_is_generated(plant: Plant) -> None:
+    assert (share_dir() / "urdf" / "ladle_crane.urdf").read_text() == crane_urdf(plant)
+
+
+def test_tilt_follows_command_and_settles_at_geometry(plant: Plant) -> None:
+    t = np.arange(0.0, 62.0, 0.5)
+    tilt = np.radians(np.interp(t, [0, 5, 55], [0, 0, 35]))
+    with CraneModel(plant) as model:
+        got, errors = _drive(model, plant, t, tilt)
+        rms = math.degrees(math.sqrt(np.mean((np.array(got) - tilt[1:]) ** 2)))
+        assert rms < 1.0
+        model.set_command(DriveCommand())  # hoists stopped
+        model.run_for(3.0)
+        assert abs(math.degrees(model.tilt() - _geometric_tilt(model, plant))) < 0.2
+        assert max(errors) < 1e-3
+
+
+def test_loop_closes_through_full_tilt_while_emptying(plant: Plant) -> None:
+    t = np.arange(0.0, 61.0, 0.5)
+    tilt = np.radians(np.interp(t, [0, 60], [0, 100]))
+    hm = np.interp(t, [0, 60], [plant.hm_mass, 0.0])
+    with CraneModel(plant) as model:
+        got, errors = _drive(model, plant, t, tilt, hm)
+    assert max(errors) < 1e-3
+    assert math.degrees(got[-1]) == pytest.approx(100.0, abs=1.0)
+
+
+def _swing_rms(plant: Plant, friction: bool) -> float:
+    with CraneModel(plant, friction=friction) as model:
+        kick = DriveCommand(main_trolley_speed=0.5, aux_trolley_speed=0.5)
+        model.set_command(kick)
+        model.run_for(1.0)
+        model.set_command(DriveCommand())
+        model.run_for(5.0)
+        hook = model.joint_names.index(plant.joints[0].name)
+        swing = []
+        for _ in range(100):
+            model.run_for(0.1)
+            swing.append(model.state().position[hook])
+    return float(np.sqrt(np.mean(np.square(np.array(swing) - np.mean(swing)))))
+
+
+def test_friction_damps_the_hook_swing(plant: Plant) -> None:
+    free, damped = _swing_rms(plant, friction=False), _swing_rms(plant, friction=True)
+    assert free > 1e-3  # the kick makes the hooks swing (rad)
+    assert damped < 0.2 * free
+
+
+def test_stiction_holds_the_ladle(plant: Plant) -> None:
+    t = np.arange(0.0, 31.0, 0.5)
+    tilt = np.radians(np.interp(t, [0, 30], [0, 40]))
+    with CraneModel(plant, hm_mass=150000.0) as model:
+        _drive(model, plant, t, tilt)
+        model.set_command(DriveCommand())
+        model.run_for(2.0)
+        start = model.tilt()
+        model.run_for(10.0)
+        assert abs(math.degrees(model.tilt() - start)) < 0.01
+        # no chatter: the friction torques do not flip between +-F_S from step to step
+        efforts = []
+        for _ in range(200):
+            model.step()
+            efforts.append(model.state().effort[4:])
+        jumps = np.abs(np.diff(np.array(efforts), axis=0)).max(axis=0)
+        stribeck = np.array([t.stribeck for t in model.state().friction_terms])
+        assert np.all(jumps < 0.05 * stribeck), (jumps, stribeck)
+
+
+def test_bad_commands(plant: Plant) -> None:
+    with CraneModel(plant) as model:
+        good = DriveCommand(aux_hoist_rpm=5.0, aux_trolley_speed=0.01)
+        assert model.set_command(good).accepted
+        result = model.set_command(DriveCommand(aux_hoist_rpm=math.nan))
+        assert not result.accepted and "non-finite" in result.reason
+        assert model.command == good
+        result = model.set_command(DriveCommand(aux_hoist_rpm=1e6, main_trolley_speed=-9.0))
+        assert result.accepted and set(result.clamped) == {"aux_hoist_rpm", "main_trolley_speed"}
+        assert model.command.aux_hoist_rpm == plant.crane.max_hoist_rpm
+        assert model.command.main_trolley_speed == -plant.crane.max_trolley_speed
+        with pytest.raises(ValueError, match="hm_mass"):
+            model.set_hm_mass(-1.0)
+        with pytest.raises(ValueError, match="terms"):
+            model.set_friction_terms([])
+    with pytest.raises(ValueError, match="time_step"):
+        CraneModel(plant, time_step=0.01)
+
+
+def test_joint_names_are_the_contract(plant: Plant) -> None:
+    with CraneModel(plant) as model:
+        names = model.joint_names
+    assert names[:4] == ("main_trolley", "main_hoist", AUX_TROLLEY, AUX_HOIST)
+    assert names[4:] == tuple(j.name for j in plant.joints)

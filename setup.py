@@ -38,6 +38,10 @@ setup(
     entry_points={
         "console_scripts": [
             "ladle-twin = ladle_twin_ros.cli:main",
+            "crane_model_node = ladle_twin_ros.nodes.crane_model_node:main",
+            "friction_node = ladle_twin_ros.nodes.friction_node:main",
+            "flow_node = ladle_twin_ros.nodes.flow_node:main",
+            "comparator_node = ladle_twin_ros.nodes.comparator_node:main",
         ],
     },
 )

@@ -37,17 +37,16 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from ladle_twin_ros.pipeline import replay_angle  # noqa: PLC0415
 
     if not args.offline:
-        print("error: only --offline replay exists so far; the live DDS graph "
-              "(crane model, friction, flow, comparator nodes) is not built yet", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if args.mode != "angle":
-        print("error: --offline supports --mode angle only so far (hoist mode needs the crane model)",
-              file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _replay_live(args)
     plant = _plant(args)
     c = plant.flow_resistance_coefficient if args.c is None else args.c
     record = read_charge(Path(args.bag))
-    res = replay_angle(record, plant, c, dt=args.dt)
+    if args.mode == "angle":
+        res = replay_angle(record, plant, c, dt=args.dt)
+    else:
+        from ladle_twin_ros.pipeline import replay_hoist  # noqa: PLC0415
+
+        res = replay_hoist(record, plant, c, dt=args.dt)
     if args.record:
         from ladle_twin_ros.io.outputs import write_offline_outputs  # noqa: PLC0415
 
@@ -58,6 +57,98 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     dropped = {**record.rejected, **res.curve.rejected}
     if dropped:
         print(f"  dropped samples: {dropped}")
+    return 0
+
+
+def _params_file(args: argparse.Namespace) -> Path:
+    from ladle_twin_ros.resources import config_path  # noqa: PLC0415
+
+    return Path(args.params) if args.params else config_path("twin.yaml")
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, dict[str, str]]:
+    overrides: dict[str, dict[str, str]] = {"flow_node": {"mode": args.mode}}
+    if getattr(args, "c", None) is not None:
+        overrides["flow_node"]["flow_resistance_coefficient"] = repr(args.c)
+    if args.plant:
+        for node in ("crane_model_node", "friction_node", "flow_node", "comparator_node"):
+            overrides.setdefault(node, {})["plant_file"] = str(Path(args.plant).resolve())
+    return overrides
+
+
+def _replay_live(args: argparse.Namespace) -> int:
+    import rclpy  # noqa: PLC0415
+    from rclpy.utilities import try_shutdown  # noqa: PLC0415
+
+    from ladle_twin_ros.io.bag import read_messages  # noqa: PLC0415
+    from ladle_twin_ros.launcher import Launcher  # noqa: PLC0415
+    from ladle_twin_ros.replay import replay  # noqa: PLC0415
+
+    bag = Path(args.bag)
+    next(iter(read_messages(bag)), None)  # a bag that is not a bag fails here, before any process starts
+    if args.rate <= 0 or not math.isfinite(args.rate):
+        raise ValueError(f"--rate must be > 0, got {args.rate}")
+    launcher = Launcher(_params_file(args), namespace=args.namespace, use_sim_time=True,
+                        overrides=_overrides(args), log_dir=Path(args.log_dir) if args.log_dir else None)
+    rclpy.init()
+    launcher.start()
+    try:
+        def poll() -> None:
+            for event in launcher.poll():
+                print(f"launcher: {event}", file=sys.stderr)
+
+        def progress(t: float) -> None:
+            print(f"replay: t = {t:.0f} s", flush=True)
+
+        result = replay(bag, fast=args.fast, rate=args.rate, mode=args.mode,
+                        record=Path(args.record) if args.record else None, namespace=args.namespace,
+                        poll=poll, progress=progress)
+    finally:
+        launcher.stop()
+        try_shutdown()
+    print(f"{bag}: replayed {result.sim_time:.1f} s of bag in {result.wall_time:.1f} s through the DDS graph "
+          f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})")
+    print(f"  outputs: {result.outputs}")
+    if result.sync_timeouts:
+        print(f"  warning: the graph fell behind {result.sync_timeouts} times")
+    cmp = result.last_comparison
+    if cmp is None:
+        print("  no weight comparison was produced")
+        return 1
+    print(f"  error % over the pour: {cmp.mean_error_percent:.2f}  first 75 %: "
+          f"{cmp.mean_error_percent_first75:.2f}  ({cmp.sample_count} load cell samples)")
+    restarts = {n.name: n.restarts for n in launcher.nodes.values() if n.restarts}
+    if restarts:
+        print(f"  restarted nodes: {restarts}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import signal  # noqa: PLC0415
+    import time  # noqa: PLC0415
+
+    from ladle_twin_ros.launcher import Launcher  # noqa: PLC0415
+
+    launcher = Launcher(_params_file(args), namespace=args.namespace, use_sim_time=args.use_sim_time,
+                        overrides=_overrides(args), log_dir=Path(args.log_dir) if args.log_dir else None)
+    stopping = False
+
+    def stop(_sig: int, _frame: object) -> None:
+        nonlocal stopping
+        stopping = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    launcher.start()
+    print(f"ladle-twin run: started {', '.join(launcher.nodes)} (Ctrl-C to stop)", flush=True)
+    try:
+        while not stopping:
+            for event in launcher.poll():
+                print(f"launcher: {event}", file=sys.stderr, flush=True)
+            time.sleep(0.2)
+    finally:
+        launcher.stop()
+    print("ladle-twin run: stopped", flush=True)
     return 0
 
 
@@ -129,11 +220,25 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    import shutil  # noqa: PLC0415
+
     plant = _plant(args)
     bags = _sample_bags()
     out = Path(args.out)
-    print("ladle-twin demo: offline angle-driven replay, calibration and report on the sample bags")
-    print("  (the live DDS node graph and the PyBullet crane model are not built yet; see README)")
+    out.mkdir(parents=True, exist_ok=True)
+    first = bags[0]
+    record = out / f"{first.name}_twin"
+    shutil.rmtree(record, ignore_errors=True)
+    print(f"ladle-twin demo 1/2: {first.name} through the live DDS graph (four node processes, "
+          f"lockstep /clock), recording the twin's outputs to {record}", flush=True)
+    live = argparse.Namespace(**{**vars(args), "bag": str(first), "fast": True, "rate": 1.0, "mode": "angle",
+                                 "record": str(record), "c": None, "params": None, "namespace": "",
+                                 "log_dir": None})
+    code = _replay_live(live)
+    if code != 0:
+        return code
+    print("ladle-twin demo 2/2: offline calibration of c and the Fig. 14 / Tables 3-4 report "
+          "on every sample charge", flush=True)
     from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
     from ladle_twin_ros.pipeline import replay_angle  # noqa: PLC0415
 
@@ -156,7 +261,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plant", help="plant YAML (default: the shipped reference_plant.yaml)")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    demo = sub.add_parser("demo", help="replay, calibrate and report on the shipped sample bags")
+    demo = sub.add_parser("demo", help="the main job on the shipped sample bags: DDS replay, "
+                                       "calibration, report")
     demo.add_argument("--out", default="out", help="folder for the report (default: out)")
     demo.set_defaults(func=_cmd_demo)
 
@@ -167,7 +273,18 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
     replay.add_argument("--dt", type=float, default=0.01, help="flow integration step, s")
     replay.add_argument("--record", help="write the twin's outputs to this new bag")
+    pace = replay.add_mutually_exclusive_group()
+    pace.add_argument("--fast", action="store_true", help="as fast as the graph keeps up (lockstep)")
+    pace.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
+    _graph_args(replay)
     replay.set_defaults(func=_cmd_replay)
+
+    run = sub.add_parser("run", help="start the four nodes for live shadowing")
+    run.add_argument("--mode", choices=("hoist", "angle"), default="angle")
+    run.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
+    run.add_argument("--use-sim-time", action="store_true")
+    _graph_args(run)
+    run.set_defaults(func=_cmd_run)
 
     cal = sub.add_parser("calibrate", help="fit c per charge and over the set (Tables 3-4)")
     cal.add_argument("bags", nargs="+")
@@ -179,6 +296,12 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="out")
     rep.set_defaults(func=_cmd_report)
     return parser
+
+
+def _graph_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", help="node parameter YAML (default: the shipped config/twin.yaml)")
+    parser.add_argument("--namespace", default="", help="ROS namespace of the crane, e.g. /crane2")
+    parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
 
 
 def _c_value(text: str) -> float:

@@ -10,7 +10,8 @@ from functools import cache
 import numpy as np
 
 from ladle_twin_ros.core.calibration import ChargeCalibration, calibrate_charge
-from ladle_twin_ros.core.comparison import ChargeError, compare_curves, measured_hm_mass
+from ladle_twin_ros.core.comparison import ChargeError, ChargeWeigher, compare_curves, measured_hm_mass
+from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry, LadleTables
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
@@ -37,10 +38,7 @@ def measured_hm(record: ChargeRecord, plant: Plant) -> np.ndarray:
 
 def initial_hm_from_cells(record: ChargeRecord, plant: Plant) -> float:
     """The charge's HM mass: median of the load cells over the record's first 5 s."""
-    if record.cells_time.size == 0:
-        raise ValueError("the record has no load cell samples to weigh the charge")
-    early = record.cells_time <= record.cells_time[0] + INITIAL_WINDOW_S
-    return float(np.median(measured_hm(record, plant)[early]))
+    return ChargeWeigher(INITIAL_WINDOW_S).weigh(record.cells_time, measured_hm(record, plant))
 
 
 @dataclass(frozen=True)
@@ -59,6 +57,65 @@ def replay_angle(record: ChargeRecord, plant: Plant, c: float, dt: float = 0.01,
     m0 = initial_hm_from_cells(record, plant) if initial_hm_mass is None else initial_hm_mass
     curve = simulate_angle_pour(tables, samples, c, m0, plant.hm_density, plant.ladle.lip_radius,
                                 plant.gravity, dt=dt)
+    error = compare_curves(record.cells_time, measured_hm(record, plant), curve.time, curve.hm_mass,
+                           m0, plant.ladle.empty_mass, c)
+    return OfflineResult(curve, error, m0)
+
+
+JOINT_STATE_PERIOD = 0.02  # s, as crane_model_node publishes
+FRICTION_PERIOD = 0.2  # s, as friction_node publishes
+HM_FEEDBACK_EVERY = 10  # flow steps between HM updates to the crane, as flow_node publishes
+
+
+def replay_hoist(record: ChargeRecord, plant: Plant, c: float, dt: float = 0.01,
+                 initial_hm_mass: float | None = None, time_step: float = 1e-3) -> OfflineResult:
+    """The whole twin in one process: the PyBullet crane driven by the record's hoist and
+    trolley commands, friction terms from its tilt and HM (Eq. 2-10), the flow driven by
+    its tilt (Eq. 11-15), compared with the load cells. Same objects and rates as the graph."""
+    from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand  # noqa: PLC0415 - pybullet
+
+    if record.hoist_time.size < 2:
+        raise ValueError("the record has no hoist commands (crane/hoist_cmd) for hoist mode")
+    m0 = initial_hm_from_cells(record, plant) if initial_hm_mass is None else initial_hm_mass
+    tables = tables_for(plant)
+    crane = plant.crane
+    flow = AngleDrivenFlow(tables, c, m0 / plant.hm_density, plant.ladle.lip_radius, plant.gravity,
+                           crane.min_tilt, crane.max_tilt, dt)
+    times: list[float] = []
+    masses: list[float] = []
+    tilts: list[float] = []
+    t0 = float(record.hoist_time[0])
+    t_end = float(record.hoist_time[-1])
+    with CraneModel(plant, time_step=time_step, hm_mass=m0) as model:
+        k_cmd = 0
+        n_states = 0
+        next_friction = 0.0
+        t = 0.0
+        while t <= t_end - t0 + 1e-9:
+            while k_cmd < record.hoist_time.size and record.hoist_time[k_cmd] - t0 <= t + 1e-9:
+                model.set_command(DriveCommand(*(float(v) for v in record.hoist[k_cmd])))
+                k_cmd += 1
+            tilt = model.tilt()
+            states, reason = flow.add_sample(t0 + t, tilt)
+            if reason:
+                raise ValueError(f"crane model tilt {tilt:.4f} rad at t={t:.2f} s refused by the flow: "
+                                 f"{reason}")
+            for s in states:
+                n_states += 1
+                times.append(s.time)
+                masses.append(s.volume * plant.hm_density)
+                tilts.append(s.tilt)
+                if n_states % HM_FEEDBACK_EVERY == 0:
+                    model.set_hm_mass(s.volume * plant.hm_density)
+            if t >= next_friction - 1e-9:
+                model.update_friction_from_loads()
+                next_friction += FRICTION_PERIOD
+            model.run_for(JOINT_STATE_PERIOD)
+            t += JOINT_STATE_PERIOD
+    time_arr, hm = np.array(times), np.array(masses)
+    rate = np.zeros_like(hm)
+    rate[1:] = -np.diff(hm) / np.maximum(np.diff(time_arr), 1e-12)
+    curve = PourCurve(time_arr, np.array(tilts), hm, m0 - hm, rate, c, {})
     error = compare_curves(record.cells_time, measured_hm(record, plant), curve.time, curve.hm_mass,
                            m0, plant.ladle.empty_mass, c)
     return OfflineResult(curve, error, m0)

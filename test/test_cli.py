@@ -82,8 +82,3 @@ def test_bad_samples_are_counted(tmp_path: Path) -> None:
     assert "crane/ladle_angle:non_finite" in proc.stdout
     assert "crane/load_cells:non_finite" in proc.stdout
     assert "crane/load_cells:time_backwards" in proc.stdout
-
-
-def test_live_replay_not_yet_says_so() -> None:
-    proc = _run("replay", str(bag_path("charge_1")))
-    assert proc.returncode == 2 and "not built yet" in proc.stderr

@@ -119,3 +119,103 @@ def compare_curves(
     if not last.pouring_started:
         raise ValueError("the measured HM mass never falls: no pour in this record")
     return ChargeError(c, last.mean_error_percent, last.mean_error_percent_first75, last.sample_count)
+
+
+class ChargeWeigher:
+    """The charge's HM mass from the load cells: the median over the first ``window`` s."""
+
+    def __init__(self, window: float = 5.0) -> None:
+        self.window = positive("window", window)
+        self._t0: float | None = None
+        self._values: list[float] = []
+        self.result: float | None = None
+
+    def add(self, time: float, measured_hm: float) -> float | None:
+        """Feed a sample; returns the weighed mass once a sample past the window arrives."""
+        if self.result is not None:
+            return self.result
+        if self._t0 is None:
+            self._t0 = time
+        if time <= self._t0 + self.window:
+            self._values.append(measured_hm)
+        elif self._values:
+            self.result = float(np.median(self._values))
+        return self.result
+
+    def weigh(self, times: FloatArray, measured: FloatArray) -> float:
+        """Batch form over a whole record."""
+        if times.size == 0:
+            raise ValueError("no load cell samples to weigh the charge")
+        early = times <= times[0] + self.window
+        return float(np.median(measured[early]))
+
+
+class TrailingComparator:
+    """Compares load cells with a simulated HM curve that arrives later than they do.
+
+    A load cell sample is compared as soon as the twin's output covers its stamp
+    (at once if it already does, otherwise when the twin catches up), with the
+    twin interpolated linearly at that stamp, as :func:`compare_curves` does
+    offline. The result does not depend on which of the two streams arrives
+    first. Samples older than the twin's first output are dropped, as offline.
+    """
+
+    HISTORY = 256  # twin points kept for samples that arrive after the twin covered them
+
+    def __init__(self, empty_ladle_mass: float) -> None:
+        self.empty = positive("empty_ladle_mass", empty_ladle_mass)
+        self._cells: list[tuple[float, float]] = []
+        self._twin: list[tuple[float, float]] = []
+        self.comparator: WeightComparator | None = None
+        self.dropped_before_twin = 0
+
+    def _simulated_at(self, t: float) -> float | None:
+        twin = self._twin
+        if not twin or t > twin[-1][0]:
+            return None
+        for k in range(len(twin) - 1, 0, -1):
+            t0, m0 = twin[k - 1]
+            t1, m1 = twin[k]
+            if t0 <= t <= t1:
+                return m0 if t1 <= t0 else m0 + (t - t0) / (t1 - t0) * (m1 - m0)
+        return twin[0][1] if t == twin[0][0] else math.nan
+
+    def _compare(self, t: float, meas: float) -> ComparisonSample | None:
+        sim = self._simulated_at(t)
+        if sim is None:
+            return None
+        assert self.comparator is not None
+        if math.isnan(sim):  # older than the twin's first output (or its kept history)
+            self.dropped_before_twin += 1
+            return None
+        return self.comparator.update(meas, sim)
+
+    def add_cell(self, time: float, measured_hm: float) -> list[tuple[float, ComparisonSample]]:
+        """Queue a sample; compared at once if the twin already covers it."""
+        if self._twin:
+            sample = self._compare(time, measured_hm)
+            if sample is not None:
+                return [(time, sample)]
+            if time <= self._twin[-1][0]:
+                return []
+        self._cells.append((time, measured_hm))
+        return []
+
+    def add_twin(
+        self, time: float, simulated_hm: float, initial_hm: float
+    ) -> list[tuple[float, ComparisonSample]]:
+        if self.comparator is None:
+            self.comparator = WeightComparator(initial_hm, self.empty)
+        self._twin.append((time, simulated_hm))
+        del self._twin[:-self.HISTORY]
+        out: list[tuple[float, ComparisonSample]] = []
+        keep: list[tuple[float, float]] = []
+        for t, meas in self._cells:
+            if t > time:
+                keep.append((t, meas))
+                continue
+            sample = self._compare(t, meas)
+            if sample is not None:
+                out.append((t, sample))
+        self._cells = keep
+        return out

@@ -340,6 +340,17 @@ class CraneModel:
     def run_for(self, duration: float) -> None:
         self.step(max(0, round(duration / self.dt)))
 
+    @property
+    def state_time(self) -> float:
+        """Model time, s."""
+        return self._time
+
+    def skip_to(self, model_time: float) -> None:
+        """Jump the model clock forward without stepping (after a clock jump)."""
+        steps = max(self._step_count, round(model_time / self.dt))
+        self._step_count = steps
+        self._time = steps * self.dt
+
     # --- outputs ------------------------------------------------------------------------------
     def tilt(self) -> float:
         """The paper's "Angle Actual": ladle rotation on the trunnion plus main hook swing (rad)."""

@@ -164,3 +164,54 @@ def pour_step(
     q2 = _q(volume - half - mid[0], mid[1], c, lip_radius, sqrt_2g)
     poured = q2 * dt
     return poured if poured < above_end else above_end
+
+
+class AngleDrivenFlow:
+    """Streaming form of the angle-driven pour, for a node that gets one tilt sample at a time.
+
+    Each new sample closes the interval from the previous one: the flow is
+    integrated across it on the grid ``t0 + k dt`` with the tilt interpolated
+    linearly, exactly as the offline pipeline does, so its output trails the
+    newest sample by one sampling period (2 s for video angles). Bad samples are
+    refused with the reason (the caller counts them), never used.
+    """
+
+    def __init__(self, tables: LadleTables, c: float, initial_volume: float, lip_radius: float,
+                 gravity: float, tilt_min: float, tilt_max: float, dt: float = 0.01) -> None:
+        self._args = (tables, c, initial_volume, lip_radius, gravity)
+        flow_coefficient("c", c)
+        non_negative("initial_volume", initial_volume)
+        self.dt = positive("dt", dt)
+        self.tilt_min, self.tilt_max = tilt_min, tilt_max
+        self.model: FlowModel | None = None
+        self._t0 = 0.0
+        self._k = 0
+        self._last: tuple[float, float] | None = None
+
+    def add_sample(self, time: float, tilt: float) -> tuple[list[FlowState], str]:
+        """States on the grid up to ``time`` (empty with a reason when the sample is refused)."""
+        if not (math.isfinite(time) and math.isfinite(tilt)):
+            return [], "non_finite"
+        if self._last is not None and time <= self._last[0]:
+            return [], "time_not_increasing"
+        if not self.tilt_min <= tilt <= self.tilt_max:
+            return [], "tilt_out_of_range"
+        if self._last is None:
+            self.model = FlowModel(*self._args, start_tilt=tilt, start_time=time)
+            self._t0, self._k, self._last = time, 0, (time, tilt)
+            return [self.model.state], ""
+        assert self.model is not None
+        t_prev, th_prev = self._last
+        eps = 1e-9 * max(1.0, abs(time))
+        last_k = math.floor((time - self._t0) / self.dt + 1e-9)
+        out: list[FlowState] = []
+        for k in range(self._k + 1, last_k + 1):
+            t_k = self._t0 + k * self.dt
+            if t_k > t_prev + eps:
+                frac = (t_k - t_prev) / (time - t_prev)
+                out.append(self.model.step(t_k, th_prev + frac * (tilt - th_prev)))
+        if self.model.state.time < time - eps:
+            out.append(self.model.step(time, tilt))
+        self._k = max(self._k, last_k)
+        self._last = (time, tilt)
+        return out, ""

@@ -138,11 +138,15 @@ class BagWriter:
         self._writer.open()
 
     def write(self, topic: str, msgtype_name: str, stamp_ns: int, message: Any) -> None:
+        self.write_raw(topic, msgtype_name, stamp_ns, bytes(self._store.serialize_cdr(message, msgtype_name)))
+
+    def write_raw(self, topic: str, msgtype_name: str, stamp_ns: int, data: bytes) -> None:
+        """Write already CDR-serialised bytes (e.g. from an rclpy raw subscription)."""
         conn = self._conns.get(topic)
         if conn is None:
             conn = self._writer.add_connection(topic, msgtype_name, typestore=self._store)
             self._conns[topic] = conn
-        self._writer.write(conn, stamp_ns, self._store.serialize_cdr(message, msgtype_name))
+        self._writer.write(conn, stamp_ns, data)
 
     def close(self) -> None:
         self._writer.close()

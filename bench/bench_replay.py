@@ -1,0 +1,70 @@
+"""Wall time of one sample charge through the DDS graph (--fast), --offline, and the bare crane.
+
+All three in this run, on the same 5-minute sample charge (hoist mode: the crane
+model drives the flow, so the three do comparable work):
+  - ``ladle-twin replay BAG --fast --mode hoist`` (four node processes + player, lockstep /clock)
+  - the --offline pipeline in this process (crane model + friction + flow + comparison)
+  - the crane model alone on the same commands
+plus the offline angle-driven replay. Targets (issue 5): --offline >= 20x real time;
+DDS replay within 2x of --offline.
+
+    python bench/bench_replay.py [BAG]
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.pipeline import replay_angle, replay_hoist
+from ladle_twin_ros.resources import bag_path
+
+
+def main() -> None:
+    bag = Path(sys.argv[1]) if len(sys.argv) > 1 else bag_path("charge_1")
+    plant = load_plant()
+    record = read_charge(bag)
+    duration = float(record.hoist_time[-1] - record.hoist_time[0])
+
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "ladle_twin_ros.cli", "replay", str(bag), "--fast",
+                           "--mode", "hoist"], capture_output=True, text=True, check=False)
+    dds = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise SystemExit(f"DDS replay failed: {proc.stderr}")
+
+    start = time.perf_counter()
+    offline = replay_hoist(record, plant, plant.flow_resistance_coefficient)
+    t_offline = time.perf_counter() - start
+
+    start = time.perf_counter()
+    replay_angle(record, plant, plant.flow_resistance_coefficient)
+    t_angle = time.perf_counter() - start
+
+    start = time.perf_counter()
+    with CraneModel(plant) as model:
+        for k in range(record.hoist_time.size):
+            model.set_command(DriveCommand(*(float(v) for v in record.hoist[k])))
+            if k + 1 < record.hoist_time.size:
+                model.run_for(float(record.hoist_time[k + 1] - record.hoist_time[k]))
+    t_bare = time.perf_counter() - start
+
+    print(f"charge {bag.name}: {duration:.0f} s; offline hoist-mode error {offline.error.error_percent:.2f} %")
+    print(f"DDS graph --fast --mode hoist (incl. start-up): {dds:6.1f} s wall = {duration / dds:6.1f}x real time")
+    print(f"--offline --mode hoist:                         {t_offline:6.1f} s wall = "
+          f"{duration / t_offline:6.1f}x real time")
+    print(f"--offline --mode angle:                         {t_angle:6.2f} s wall = "
+          f"{duration / t_angle:6.0f}x real time")
+    print(f"bare crane model, same commands:                {t_bare:6.1f} s wall = "
+          f"{duration / t_bare:6.1f}x real time")
+    print(f"ratios: DDS / offline hoist = {dds / t_offline:.2f} (target <= 2); "
+          f"offline hoist / bare crane = {t_offline / t_bare:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,108 @@
+"""What every twin node shares: plant loading, bad-sample accounting, /diagnostics, main()."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import try_shutdown
+
+from ladle_twin_ros.core.plant import Plant, load_plant
+
+# Reliable and deep: a fast replay must not drop samples between nodes.
+STREAM_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+# diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+
+def stamp_seconds(stamp: Any) -> float:
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def to_stamp(seconds: float, msg_stamp: Any) -> Any:
+    sec = math.floor(seconds)
+    nanosec = round((seconds - sec) * 1e9)
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    msg_stamp.sec, msg_stamp.nanosec = int(sec), int(nanosec)
+    return msg_stamp
+
+
+class TwinNode(Node):
+    """Base of the twin's nodes: counts and logs bad input once per kind, publishes health."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.declare_parameter("plant_file", "")
+        self.declare_parameter("stale_timeout", 5.0)
+        self.declare_parameter("diagnostics_period", 1.0)
+        plant_file = str(self.get_parameter("plant_file").value)
+        self.plant: Plant = load_plant(Path(plant_file) if plant_file else None)
+        self.rejected: Counter[str] = Counter()
+        self._inputs: dict[str, float | None] = {}
+        self._stale_timeout = float(self.get_parameter("stale_timeout").value)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.create_timer(float(self.get_parameter("diagnostics_period").value), self._publish_diagnostics)
+
+    def expect_input(self, topic: str) -> None:
+        """Watch ``topic`` for staleness (no sample within ``stale_timeout`` of wall time)."""
+        self._inputs[topic] = None
+
+    def got_input(self, topic: str) -> None:
+        self._inputs[topic] = time.monotonic()
+
+    def reject(self, kind: str, detail: str) -> None:
+        """Drop a bad sample: count it, log the first of each kind (then every 100th)."""
+        self.rejected[kind] += 1
+        n = self.rejected[kind]
+        if n == 1 or n % 100 == 0:
+            self.get_logger().warning(f"dropped bad input [{kind}] (#{n}): {detail}")
+
+    def health(self) -> tuple[int, str, dict[str, str]]:
+        """Subclasses add their own level, message and values."""
+        return OK, "running", {}
+
+    def _publish_diagnostics(self) -> None:
+        level, message, values = self.health()
+        now = time.monotonic()
+        stale = [t for t, last in self._inputs.items() if last is None or now - last > self._stale_timeout]
+        if stale:
+            level = ERROR if level == ERROR else STALE
+            message = f"no recent input on {', '.join(stale)}; {message}"
+        if self.rejected and level == OK:
+            level, message = WARN, f"dropped bad samples; {message}"
+        status = DiagnosticStatus(level=bytes([level]), name=f"ladle_twin/{self.get_name()}",
+                                  message=message, hardware_id=self.get_namespace())
+        pairs = {**{f"rejected.{k}": str(v) for k, v in sorted(self.rejected.items())}, **values}
+        status.values = [KeyValue(key=k, value=v) for k, v in pairs.items()]
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self._diag_pub.publish(array)
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Standard main(): init, spin until Ctrl-C / SIGTERM, shut down cleanly."""
+    rclpy.init(args=list(args) if args is not None else sys.argv)
+    node: Node | None = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        try_shutdown()
+    return 0

@@ -1,0 +1,87 @@
+"""comparator_node: load cells vs the twin's HM -> twin/weight_comparison (paper Table 3).
+
+Subscribes ``twin/pour`` and ``crane/load_cells``. A load cell sample is compared
+once the twin's output covers its stamp (the flow may trail the measurements),
+with the twin interpolated at that stamp.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ladle_twin_msgs.msg import LoadCells, PourState, WeightComparison
+
+from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator, measured_hm_mass
+from ladle_twin_ros.nodes.common import STREAM_QOS, TwinNode, run_node, stamp_seconds, to_stamp
+
+
+class ComparatorNode(TwinNode):
+    def __init__(self) -> None:
+        super().__init__("comparator_node")
+        self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
+        self.pub = self.create_publisher(WeightComparison, "twin/weight_comparison", STREAM_QOS)
+        self.create_subscription(PourState, "twin/pour", self.on_pour, STREAM_QOS)
+        self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
+        self.expect_input("crane/load_cells")
+        self.expect_input("twin/pour")
+        self.last_cell = -math.inf
+        self.last_pour = -math.inf
+        self.latest: WeightComparison | None = None
+
+    def on_cells(self, msg: LoadCells) -> None:
+        self.got_input("crane/load_cells")
+        t = stamp_seconds(msg.header.stamp)
+        if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
+            self.reject("non_finite_load_cells", "NaN/inf load cell value")
+            return
+        if t < self.last_cell:
+            self.reject("time_backwards", f"load_cells stamp {t:.3f} < {self.last_cell:.3f}")
+            return
+        self.last_cell = t
+        self._publish(self.trailing.add_cell(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg,
+                                                                 self.plant)))
+
+    def on_pour(self, msg: PourState) -> None:
+        self.got_input("twin/pour")
+        t = stamp_seconds(msg.header.stamp)
+        if t < self.last_pour:
+            self.reject("time_backwards", f"pour stamp {t:.3f} < {self.last_pour:.3f}")
+            return
+        if not (math.isfinite(msg.remaining_mass) and msg.initial_mass > 0):
+            self.reject("bad_pour_state", f"remaining={msg.remaining_mass}, initial={msg.initial_mass}")
+            return
+        self.last_pour = t
+        self._publish(self.trailing.add_twin(t, msg.remaining_mass, msg.initial_mass))
+
+    def _publish(self, samples: list[tuple[float, ComparisonSample]]) -> None:
+        empty = self.plant.ladle.empty_mass
+        for stamp, sample in samples:
+            out = WeightComparison()
+            to_stamp(stamp, out.header.stamp)
+            out.header.frame_id = "crane"
+            out.measured_hm_mass = sample.measured_hm
+            out.simulated_hm_mass = sample.simulated_hm
+            out.measured_gross_mass = sample.measured_hm + empty
+            out.simulated_gross_mass = sample.simulated_hm + empty
+            out.error_percent = sample.error_percent
+            out.mean_error_percent = sample.mean_error_percent
+            out.mean_error_percent_first75 = sample.mean_error_percent_first75
+            out.sample_count = sample.sample_count
+            out.pouring_started = sample.pouring_started
+            self.pub.publish(out)
+            self.latest = out
+
+    def health(self) -> tuple[int, str, dict[str, str]]:
+        level, message, values = super().health()
+        if self.latest is not None:
+            values["error_percent"] = f"{self.latest.error_percent:.3f}"
+            values["mean_error_percent"] = f"{self.latest.mean_error_percent:.3f}"
+        return level, message, values
+
+
+def main() -> int:
+    return run_node(ComparatorNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,141 @@
+"""crane_model_node: steps the PyBullet crane on the hoist commands; publishes twin/joint_states.
+
+Subscribes ``crane/hoist_cmd`` (held between updates), ``twin/friction`` (the
+Coulomb/Stribeck terms for Eq. 1) and ``twin/pour`` (HM left -> ladle mass).
+The model is advanced to each command's stamp before the command is applied,
+and to the node clock on a timer, so under ``use_sim_time`` it runs in lockstep
+with ``/clock``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from ladle_twin_msgs.msg import HoistCommand, JointFriction, PourState
+from sensor_msgs.msg import JointState
+
+from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
+from ladle_twin_ros.core.friction import FrictionTerms
+from ladle_twin_ros.nodes.common import (
+    ERROR,
+    OK,
+    STREAM_QOS,
+    WARN,
+    TwinNode,
+    run_node,
+    stamp_seconds,
+    to_stamp,
+)
+
+MAX_CATCH_UP = 10.0  # s of model time stepped at once before the node reports it is lagging
+
+
+class CraneModelNode(TwinNode):
+    def __init__(self) -> None:
+        super().__init__("crane_model_node")
+        self.declare_parameter("time_step", 0.001)
+        self.declare_parameter("publish_period", 0.02)
+        self.model = CraneModel(self.plant, time_step=float(self.get_parameter("time_step").value))
+        self.publish_period = float(self.get_parameter("publish_period").value)
+        self.pub = self.create_publisher(JointState, "twin/joint_states", STREAM_QOS)
+        self.create_subscription(HoistCommand, "crane/hoist_cmd", self.on_command, STREAM_QOS)
+        self.create_subscription(JointFriction, "twin/friction", self.on_friction, STREAM_QOS)
+        self.create_subscription(PourState, "twin/pour", self.on_pour, STREAM_QOS)
+        self.expect_input("crane/hoist_cmd")
+        self.origin: float | None = None  # clock time of model time 0
+        self.last_cmd_stamp = -math.inf
+        self.next_publish = 0.0
+        self.lag = 0.0
+        self.clamped = 0
+        self.create_timer(self.publish_period, self.on_timer)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def advance_to(self, t: float) -> None:
+        if self.origin is None:
+            self.origin = t
+        target = t - self.origin
+        behind = target - self.model.state_time
+        if behind <= 0.0:
+            return
+        if behind > MAX_CATCH_UP:
+            self.reject("clock_jump", f"clock ran {behind:.1f} s ahead of the model; skipping ahead")
+            self.model.skip_to(target - MAX_CATCH_UP)
+        wall = time.perf_counter()
+        while self.model.state_time < target - 1e-9:
+            chunk = min(target, self.next_publish) - self.model.state_time
+            self.model.run_for(max(chunk, self.model.dt))
+            if self.model.state_time >= self.next_publish - 1e-9:
+                self.publish()
+                self.next_publish += self.publish_period
+        spent = time.perf_counter() - wall
+        self.lag = spent / behind if behind > 0 else 0.0
+
+    def on_command(self, msg: HoistCommand) -> None:
+        self.got_input("crane/hoist_cmd")
+        t = stamp_seconds(msg.header.stamp)
+        if t < self.last_cmd_stamp:
+            self.reject("time_backwards", f"hoist_cmd stamp {t:.3f} < last {self.last_cmd_stamp:.3f}")
+            return
+        command = DriveCommand(msg.main_hoist_rpm, msg.aux_hoist_rpm, msg.main_trolley_speed,
+                               msg.aux_trolley_speed)
+        if not all(math.isfinite(v) for v in (command.main_hoist_rpm, command.aux_hoist_rpm,
+                                              command.main_trolley_speed, command.aux_trolley_speed)):
+            self.reject("non_finite_command", "NaN/inf in hoist_cmd; last good command held")
+            return
+        self.last_cmd_stamp = t
+        self.advance_to(t)
+        result = self.model.set_command(command)
+        if result.clamped:
+            self.clamped += 1
+            self.reject("clamped_command", f"beyond the drive limits: {', '.join(result.clamped)}")
+
+    def on_friction(self, msg: JointFriction) -> None:
+        try:
+            terms = [FrictionTerms(msg.normal_force[i], msg.coulomb_torque[i], msg.stribeck_torque[i],
+                                   msg.contact_angle_static[i], msg.contact_angle_dynamic[i],
+                                   self.plant.joints[i].velocity_tolerance) for i in range(4)]
+            self.model.set_friction_terms(terms)
+        except (IndexError, ValueError) as exc:
+            self.reject("bad_friction_terms", str(exc))
+
+    def on_pour(self, msg: PourState) -> None:
+        try:
+            self.model.set_hm_mass(msg.remaining_mass)
+        except ValueError as exc:
+            self.reject("bad_pour_state", str(exc))
+
+    def on_timer(self) -> None:
+        self.advance_to(self._now())
+
+    def publish(self) -> None:
+        assert self.origin is not None
+        s = self.model.state()
+        msg = JointState()
+        to_stamp(self.origin + s.time, msg.header.stamp)
+        msg.header.frame_id = "bridge"
+        msg.name = list(s.joint_names)
+        msg.position = list(s.position)
+        msg.velocity = list(s.velocity)
+        msg.effort = list(s.effort)
+        self.pub.publish(msg)
+
+    def health(self) -> tuple[int, str, dict[str, str]]:
+        s = self.model.state()
+        values = {"tilt_deg": f"{math.degrees(s.tilt):.3f}", "loop_error_mm": f"{s.loop_error * 1e3:.4f}",
+                  "hm_mass_kg": f"{s.hm_mass:.0f}", "wall_per_model_second": f"{self.lag:.3f}"}
+        if s.loop_error > 1e-3:
+            return ERROR, f"loop closure error {s.loop_error * 1e3:.2f} mm", values
+        if self.lag > 1.0:
+            return WARN, "stepping slower than the clock (lagging)", values
+        return OK, "running", values
+
+
+def main() -> int:
+    return run_node(CraneModelNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,139 @@
+"""flow_node: pouring flow (Eq. 11-15) -> twin/pour.
+
+``mode: angle`` drives the flow with measured tilts (``crane/ladle_angle``, e.g.
+video every 2 s, as the paper validated); ``mode: hoist`` with the crane model's
+tilt (joint 1 + joint 2 of ``twin/joint_states``). The charge is weighed from
+``crane/load_cells`` (median of the first 5 s) unless ``initial_hm_mass`` > 0.
+In angle mode each sample closes the interval from the previous one, so the
+output trails the newest sample by one sampling period (and equals the offline
+pipeline's).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ladle_twin_msgs.msg import LadleAngle, LoadCells, PourState
+from sensor_msgs.msg import JointState
+
+from ladle_twin_ros.core.comparison import ChargeWeigher, measured_hm_mass
+from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowState
+from ladle_twin_ros.nodes.common import STREAM_QOS, WARN, TwinNode, run_node, stamp_seconds, to_stamp
+from ladle_twin_ros.pipeline import tables_for
+
+
+class FlowNode(TwinNode):
+    def __init__(self) -> None:
+        super().__init__("flow_node")
+        self.declare_parameter("mode", "angle")
+        self.declare_parameter("flow_resistance_coefficient", self.plant.flow_resistance_coefficient)
+        self.declare_parameter("initial_hm_mass", -1.0)
+        self.declare_parameter("integration_step", 0.01)
+        self.declare_parameter("publish_every", 10)
+        self.mode = str(self.get_parameter("mode").value)
+        if self.mode not in ("angle", "hoist"):
+            raise ValueError(f"flow_node: mode must be 'angle' or 'hoist', got {self.mode!r}")
+        self.c = float(self.get_parameter("flow_resistance_coefficient").value)
+        self.dt = float(self.get_parameter("integration_step").value)
+        self.publish_every = max(1, int(self.get_parameter("publish_every").value))
+        initial = float(self.get_parameter("initial_hm_mass").value)
+        self.initial: float | None = initial if initial > 0 else None
+        self.weigher = ChargeWeigher()
+        self.flow: AngleDrivenFlow | None = None
+        self.pending: list[tuple[float, float]] = []
+        self.pub = self.create_publisher(PourState, "twin/pour", STREAM_QOS)
+        self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
+        if self.mode == "angle":
+            self.create_subscription(LadleAngle, "crane/ladle_angle", self.on_angle, STREAM_QOS)
+            self.expect_input("crane/ladle_angle")
+        else:
+            self.create_subscription(JointState, "twin/joint_states", self.on_joints, STREAM_QOS)
+            self.expect_input("twin/joint_states")
+        self.joint_names = (self.plant.joints[0].name, self.plant.joints[1].name)
+        self.count = 0
+
+    def on_cells(self, msg: LoadCells) -> None:
+        if self.initial is not None:
+            return
+        if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
+            self.reject("non_finite_load_cells", "NaN/inf load cell value")
+            return
+        weighed = self.weigher.add(stamp_seconds(msg.header.stamp),
+                                   measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
+        if weighed is not None:
+            self.initial = weighed
+            self.get_logger().info(f"charge weighed from the load cells: {weighed / 1e3:.1f} t")
+            self._drain()
+
+    def on_angle(self, msg: LadleAngle) -> None:
+        self.got_input("crane/ladle_angle")
+        self._tilt(stamp_seconds(msg.header.stamp), msg.angle)
+
+    def on_joints(self, msg: JointState) -> None:
+        self.got_input("twin/joint_states")
+        names = list(msg.name)
+        try:
+            j1, j2 = names.index(self.joint_names[0]), names.index(self.joint_names[1])
+            tilt = msg.position[j1] + msg.position[j2]
+        except (ValueError, IndexError):
+            self.reject("missing_joint", f"joint_states lacks {self.joint_names}")
+            return
+        self._tilt(stamp_seconds(msg.header.stamp), tilt)
+
+    def _tilt(self, t: float, tilt: float) -> None:
+        self.pending.append((t, tilt))
+        self._drain()
+
+    def _drain(self) -> None:
+        if self.initial is None:
+            return
+        if self.flow is None:
+            crane, lad = self.plant.crane, self.plant.ladle
+            self.flow = AngleDrivenFlow(tables_for(self.plant), self.c, self.initial / self.plant.hm_density,
+                                        lad.lip_radius, self.plant.gravity, crane.min_tilt, crane.max_tilt,
+                                        self.dt)
+        for t, tilt in self.pending:
+            states, reason = self.flow.add_sample(t, tilt)
+            if reason:
+                self.reject(reason, f"tilt sample t={t:.3f} s, {tilt!r} rad")
+                continue
+            for k, state in enumerate(states):
+                self.count += 1
+                if self.count % self.publish_every == 0 or k == len(states) - 1:
+                    self.publish(state)
+        self.pending.clear()
+
+    def publish(self, s: FlowState) -> None:
+        assert self.initial is not None
+        rho = self.plant.hm_density
+        msg = PourState()
+        to_stamp(s.time, msg.header.stamp)
+        msg.header.frame_id = "ladle"
+        msg.tilt_angle = s.tilt
+        msg.volume_above_lip = s.volume_above_lip
+        msg.head = s.head if math.isfinite(s.head) else 0.0
+        msg.lip_chord = s.chord
+        msg.flow_rate = s.flow_rate
+        msg.mass_flow_rate = s.flow_rate * rho
+        msg.poured_mass = s.poured_volume * rho
+        msg.remaining_mass = s.volume * rho
+        msg.initial_mass = self.initial
+        msg.flow_resistance_coefficient = self.c
+        msg.pouring = s.flow_rate > 0.0
+        self.pub.publish(msg)
+
+    def health(self) -> tuple[int, str, dict[str, str]]:
+        if self.initial is None:
+            return WARN, "waiting to weigh the charge from the load cells", {}
+        level, message, values = super().health()
+        values["initial_hm_mass_kg"] = f"{self.initial:.0f}"
+        values["mode"] = self.mode
+        return level, message, values
+
+
+def main() -> int:
+    return run_node(FlowNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,254 @@
+"""Live replay of a charge bag through the DDS node graph, with /clock and recording.
+
+The player publishes the bag's input topics (decoded with the bag's own
+definitions) and ``/clock``; the four node processes run with ``use_sim_time``.
+``fast`` advances the clock in 0.1 s slices and waits, after each, until the
+graph has caught up (crane joint states, the flow's output for every tilt sample
+sent, the comparator's output for every load cell the twin covers), so nothing
+is dropped however fast the machine is. Otherwise the bag is played at
+``rate`` times real time. The twin's outputs are recorded to a new bag.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from ladle_twin_msgs.msg import (
+    HoistCommand,
+    JointFriction,
+    LadleAngle,
+    LoadCells,
+    PourState,
+    WeightComparison,
+)
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, read_messages
+from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_TOPICS
+from ladle_twin_ros.nodes.common import STREAM_QOS, stamp_seconds, to_stamp
+
+SLICE = 0.1  # s of bag time per fast-mode clock step
+SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
+MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
+WEIGH_WINDOW = 5.0
+OUTPUTS: dict[str, tuple[type, str]] = {
+    "twin/pour": (PourState, "ladle_twin_msgs/msg/PourState"),
+    "twin/weight_comparison": (WeightComparison, "ladle_twin_msgs/msg/WeightComparison"),
+    "twin/joint_states": (JointState, "sensor_msgs/msg/JointState"),
+    "twin/friction": (JointFriction, "ladle_twin_msgs/msg/JointFriction"),
+    "diagnostics": (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray"),
+}
+INPUT_TYPES = {HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle}
+INPUT_FIELDS = {
+    HOIST_TOPIC: ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),
+    CELLS_TOPIC: ("main_hoist_kg", "aux_hoist_kg"),
+    ANGLE_TOPIC: ("angle", "source"),
+}
+
+
+def to_rclpy(item: BagMessage) -> Any:
+    """Copy a bag message (any definition with the contract's fields) into the rclpy type."""
+    msg = INPUT_TYPES[item.topic]()
+    src = item.message
+    for name in INPUT_FIELDS[item.topic]:
+        if not hasattr(src, name):
+            raise BagError(f"{item.topic}: the bag's {item.msgtype} has no field '{name}'")
+        setattr(msg, name, getattr(src, name) if name == "source" else float(getattr(src, name)))
+    header = getattr(src, "header", None)
+    t = item.stamp_ns * 1e-9
+    if header is not None and (header.stamp.sec or header.stamp.nanosec):
+        t = header.stamp.sec + header.stamp.nanosec * 1e-9
+    to_stamp(t, msg.header.stamp)
+    msg.header.frame_id = header.frame_id if header is not None else ""
+    return msg
+
+
+@dataclass
+class ReplayResult:
+    outputs: dict[str, int] = field(default_factory=dict)
+    last_comparison: WeightComparison | None = None
+    sync_timeouts: int = 0
+    wall_time: float = 0.0
+    sim_time: float = 0.0
+
+
+class BagPlayer(Node):
+    def __init__(self, record: Path | None, namespace: str = "") -> None:
+        super().__init__("ladle_twin_player", namespace=namespace or "/")
+        clock_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE)
+        self.clock_pub = self.create_publisher(Clock, "/clock", clock_qos)
+        self.pubs = {topic: self.create_publisher(typ, topic, STREAM_QOS)
+                     for topic, typ in INPUT_TYPES.items()}
+        self.writer = BagWriter(record) if record is not None else None
+        self.latest: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+        self.last_comparison: WeightComparison | None = None
+        for topic, (typ, typename) in OUTPUTS.items():
+            self.create_subscription(typ, topic, self._recorder(topic, typ, typename), STREAM_QOS, raw=True)
+
+    def _recorder(self, topic: str, typ: type, typename: str) -> Any:
+        def callback(raw: bytes) -> None:
+            msg = deserialize_message(raw, typ)
+            t = stamp_seconds(msg.header.stamp)
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+            if topic != "diagnostics":
+                self.latest[topic] = max(self.latest.get(topic, -math.inf), t)
+            if topic == "twin/weight_comparison":
+                self.last_comparison = msg
+            if self.writer is not None:
+                self.writer.write_raw(topic, typename, round(t * 1e9), raw)
+        return callback
+
+    def publish_clock(self, t: float) -> None:
+        msg = Clock()
+        to_stamp(t, msg.clock)
+        self.clock_pub.publish(msg)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
+def _spin_until(node: Node, done: Any, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while not done():
+        if time.monotonic() > end:
+            return False
+        rclpy.spin_once(node, timeout_sec=0.01)
+    return True
+
+
+def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None, namespace: str = "",
+           graph_ready_timeout: float = 90.0, poll: Any = None, progress: Any = None) -> ReplayResult:
+    """Play ``bag`` into a running graph (started by the caller). ``poll`` is called often
+    (the launcher's restart check)."""
+    items = list(read_messages(bag, set(INPUT_TOPICS)))
+    if not items:
+        raise BagError(f"{bag}: none of the input topics {INPUT_TOPICS} in this bag")
+    # Played in the bag's (log time) order, the clock following the log time as ros2 bag play
+    # does; header stamps are passed on untouched, so stamps out of order reach the nodes as such.
+    msgs = [(item.stamp_ns * 1e-9, item.topic, to_rclpy(item)) for item in items]
+    node = BagPlayer(record, namespace)
+    result = ReplayResult()
+    t_first, t_last = msgs[0][0], msgs[-1][0]
+    try:
+        needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 2, ANGLE_TOPIC: 1 if mode == "angle" else 0}
+        node.publish_clock(t_first - SLICE)
+
+        def ready() -> bool:
+            if poll is not None:
+                poll()
+            subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
+            outs = all(node.count_publishers(t) >= 1 for t in ("twin/pour", "twin/weight_comparison",
+                                                               "twin/joint_states"))
+            return subs and outs
+
+        if not _spin_until(node, ready, graph_ready_timeout):
+            raise RuntimeError(f"the node graph did not come up within {graph_ready_timeout:.0f} s")
+        wall0 = time.monotonic()
+        if fast:
+            _play_fast(node, msgs, mode, t_first, result, poll, progress)
+        else:
+            _play_realtime(node, msgs, rate, t_first, poll)
+        # let the last outputs arrive
+        end = t_last + 2 * SLICE
+        node.publish_clock(end)
+        _spin_until(node, lambda: node.latest.get("twin/joint_states", -math.inf) >= t_last - 0.05, 10.0)
+        _spin_until(node, lambda: False, 0.5)
+        result.wall_time = time.monotonic() - wall0
+        result.sim_time = t_last - t_first
+    finally:
+        result.outputs = dict(node.counts)
+        result.last_comparison = node.last_comparison
+        node.close()
+        node.destroy_node()
+    return result
+
+
+def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t_first: float,
+               result: ReplayResult, poll: Any, progress: Any) -> None:
+    k = 0
+    clock = t_first
+    last_angle = -math.inf
+    cells: list[float] = []
+    while k < len(msgs):
+        clock += SLICE
+        while k < len(msgs) and msgs[k][0] <= clock + 1e-9:
+            _, topic, msg = msgs[k]
+            node.pubs[topic].publish(msg)
+            t = stamp_seconds(msg.header.stamp)
+            # What the graph will answer to: samples the nodes drop (non-finite, stamps going
+            # backwards) produce no output to wait for.
+            if topic == ANGLE_TOPIC and math.isfinite(msg.angle) and t > last_angle:
+                last_angle = t
+            elif (topic == CELLS_TOPIC and math.isfinite(msg.main_hoist_kg + msg.aux_hoist_kg)
+                  and (not cells or t >= cells[-1])):
+                cells.append(t)
+            k += 1
+        node.publish_clock(clock)
+        if progress is not None and round((clock - t_first) / SLICE) % 100 == 0:
+            progress(clock - t_first)
+        weighing_over = clock > t_first + WEIGH_WINDOW + SLICE
+        target = last_angle if mode == "angle" else clock - 0.05
+
+        def caught_up(clock: float = clock, weighing_over: bool = weighing_over,
+                      target: float = target) -> bool:
+            if poll is not None:
+                poll()
+            return _caught_up(node.latest, clock, weighing_over, target, cells)
+
+        if result.sync_timeouts < MAX_SYNC_TIMEOUTS and not _spin_until(node, caught_up, SYNC_TIMEOUT):
+            result.sync_timeouts += 1
+            seen = {k: round(v, 3) for k, v in node.latest.items()}
+            node.get_logger().warning(
+                f"graph did not catch up with t={clock:.1f} s within {SYNC_TIMEOUT:.0f} s "
+                f"(latest output stamps {seen}, last tilt sample {last_angle:.2f} s)"
+                + ("; no longer waiting for it" if result.sync_timeouts == MAX_SYNC_TIMEOUTS else ""))
+        else:
+            rclpy.spin_once(node, timeout_sec=0.0)
+
+
+def _caught_up(latest: dict[str, float], clock: float, weighing_over: bool, target: float,
+               cells: list[float]) -> bool:
+    """The graph has answered everything up to ``clock``: the crane's joint states, the flow's
+    output for ``target`` (the last tilt sample, or the clock in hoist mode), and the
+    comparator's output for every load cell sample the flow's output covers."""
+    if latest.get("twin/joint_states", -math.inf) < clock - 0.05:
+        return False
+    if not weighing_over:
+        return True
+    pour = latest.get("twin/pour", -math.inf)
+    if pour < target - 1e-6:
+        return False
+    covered = bisect.bisect_right(cells, pour)
+    return covered == 0 or latest.get("twin/weight_comparison", -math.inf) >= cells[covered - 1] - 1e-6
+
+
+def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: float, t_first: float,
+                   poll: Any) -> None:
+    wall0 = time.monotonic()
+    next_clock = 0.0
+    for t, topic, msg in msgs:
+        due = wall0 + (t - t_first) / rate
+        while time.monotonic() < due:
+            now_sim = t_first + (time.monotonic() - wall0) * rate
+            if now_sim >= next_clock:
+                node.publish_clock(now_sim)
+                next_clock = now_sim + 0.01 * rate
+            rclpy.spin_once(node, timeout_sec=min(0.005, max(0.0, due - time.monotonic())))
+            if poll is not None:
+                poll()
+        node.publish_clock(t)
+        node.pubs[topic].publish(msg)

@@ -1,0 +1,79 @@
+"""Streaming core objects the nodes use agree with the offline pipeline."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ladle_twin_ros.core.comparison import ChargeWeigher, TrailingComparator, compare_curves
+from ladle_twin_ros.core.flow import AngleDrivenFlow
+from ladle_twin_ros.core.ladle_geometry import LadleTables
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.pour import clean_angle_samples, simulate_angle_pour
+
+
+def _flow(tables: LadleTables, plant: Plant) -> AngleDrivenFlow:
+    return AngleDrivenFlow(tables, 0.32, plant.hm_mass / plant.hm_density, plant.ladle.lip_radius,
+                           plant.gravity, plant.crane.min_tilt, plant.crane.max_tilt)
+
+
+def test_angle_driven_flow_equals_offline(tables: LadleTables, plant: Plant) -> None:
+    t = np.arange(0.0, 200.0, 2.0)
+    th = np.radians(np.interp(t, [0, 20, 190], [0, 20, 85]))
+    offline = simulate_angle_pour(tables, clean_angle_samples(t, th, -1.0, 2.0), 0.32, plant.hm_mass,
+                                  plant.hm_density, plant.ladle.lip_radius, plant.gravity)
+    flow = _flow(tables, plant)
+    states = []
+    for ti, thi in zip(t, th, strict=True):
+        out, reason = flow.add_sample(float(ti), float(thi))
+        assert reason == ""
+        states += out
+    times = np.array([s.time for s in states])
+    held = np.array([s.volume for s in states]) * plant.hm_density
+    np.testing.assert_allclose(times, offline.time, atol=1e-9)
+    np.testing.assert_allclose(held, offline.hm_mass, atol=1e-6)
+
+
+def test_angle_driven_flow_refuses_bad_samples(tables: LadleTables, plant: Plant) -> None:
+    flow = _flow(tables, plant)
+    assert flow.add_sample(0.0, 0.0)[1] == ""
+    assert flow.add_sample(2.0, math.nan) == ([], "non_finite")
+    assert flow.add_sample(0.0, 0.1) == ([], "time_not_increasing")
+    assert flow.add_sample(4.0, math.radians(170)) == ([], "tilt_out_of_range")
+    out, reason = flow.add_sample(4.0, 0.1)
+    assert reason == "" and out[-1].time == pytest.approx(4.0)
+
+
+def test_trailing_comparator_is_order_independent() -> None:
+    twin_t = np.arange(0.0, 100.1, 0.1)
+    twin = np.maximum(300e3 - 3e3 * np.maximum(twin_t - 10, 0), 0.0)
+    cells_t = np.arange(0.0, 100.0, 0.1) + 0.05
+    cells = np.interp(cells_t, twin_t, twin) * 1.01
+    expected = compare_curves(cells_t, cells, twin_t, twin, 300e3, 138.6e3, 0.3)
+
+    def run(cells_first: bool) -> float:
+        comp = TrailingComparator(138.6e3)
+        last = None
+        for k in range(twin_t.size):
+            if cells_first and k < cells_t.size:
+                comp.add_cell(float(cells_t[k]), float(cells[k]))
+            for _, sample in comp.add_twin(float(twin_t[k]), float(twin[k]), 300e3):
+                last = sample
+            if not cells_first and k < cells_t.size:
+                for _, sample in comp.add_cell(float(cells_t[k]), float(cells[k])):
+                    last = sample
+        assert last is not None
+        return last.mean_error_percent
+
+    assert run(True) == pytest.approx(expected.error_percent, rel=1e-9)
+    assert run(False) == pytest.approx(expected.error_percent, rel=1e-9)
+
+
+def test_weigher() -> None:
+    w = ChargeWeigher(5.0)
+    for t in np.arange(0.0, 5.01, 0.1):
+        assert w.add(float(t), 1000.0 + (5.0 if t < 1 else 0.0)) is None
+    assert w.add(5.1, 0.0) == 1000.0
+    assert w.add(9.0, 3.0) == 1000.0

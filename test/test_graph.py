@@ -1,0 +1,152 @@
+"""The live DDS graph: real node processes, a real player, a short synthetic charge.
+
+Each replay runs the four nodes as OS processes through `ladle-twin replay
+--fast` (lockstep with /clock) and asserts on the recorded bag.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.bag import BagWriter, read_messages
+from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.pipeline import replay_angle
+from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+
+CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
+TRUE_C = 0.35
+SHORT = ChargeSpec("short_charge", 7, TRUE_C, 331500.0, (0, 5, 20, 90), (0, 0, 20, 88))
+
+
+@pytest.fixture(scope="module")
+def short_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_charge(SHORT, load_plant(), tmp_path_factory.mktemp("bags"))
+
+
+def _replay(bag: Path, out: Path, *extra: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
+    """One replay in a namespace of its own; no node process may outlive it."""
+    ns = f"/t_{uuid.uuid4().hex[:8]}"
+    proc = subprocess.run([*CLI, "replay", str(bag), "--fast", "--record", str(out), "--namespace", ns,
+                           *extra], capture_output=True, text=True, timeout=timeout, check=False)
+    left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False)
+    assert not left.stdout.strip(), f"node processes outlived the replay: {left.stdout}"
+    return proc
+
+
+def _topic(bag: Path, topic: str) -> list:
+    return [m.message for m in read_messages(bag, {topic})]
+
+
+@pytest.fixture(scope="module")
+def at_true_c(short_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("rec") / "true_c"
+    proc = _replay(short_bag, out, "--c", str(TRUE_C))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out
+
+
+def _final_error(recorded: Path) -> float:
+    return float(_topic(recorded, "twin/weight_comparison")[-1].mean_error_percent)
+
+
+def test_error_small_at_true_c_large_away(short_bag: Path, at_true_c: Path, tmp_path: Path) -> None:
+    small = _final_error(at_true_c)
+    assert small < 0.5
+    for c in (TRUE_C - 0.2, TRUE_C + 0.2):
+        out = tmp_path / f"c_{c:.2f}"
+        proc = _replay(short_bag, out, "--c", f"{c:.2f}")
+        assert proc.returncode == 0, proc.stderr
+        assert _final_error(out) > max(1.0, 4 * small)
+
+
+def test_graph_agrees_with_offline(short_bag: Path, at_true_c: Path) -> None:
+    plant = load_plant()
+    offline = replay_angle(read_charge(short_bag), plant, TRUE_C)
+    pour = _topic(at_true_c, "twin/pour")
+    t = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pour])
+    remaining = np.array([p.remaining_mass for p in pour])
+    seconds = np.arange(math.ceil(t[0]), math.floor(t[-1]) + 1)
+    dds = np.interp(seconds, t, remaining)
+    off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
+    assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
+    assert pour[-1].initial_mass == pytest.approx(offline.initial_hm_mass)
+    # every output of the graph is in the recording
+    for topic in ("twin/joint_states", "twin/friction", "twin/weight_comparison", "diagnostics"):
+        assert _topic(at_true_c, topic), topic
+
+
+def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
+    ns = f"/kill_{uuid.uuid4().hex[:8]}"
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([*CLI, "replay", str(short_bag), "--fast", "--record", str(out),
+                             "--namespace", ns], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pattern = f"ladle_twin_ros.nodes.friction_node.*__ns:={ns}"
+    killed = False
+    assert proc.stdout is not None
+    for line in proc.stdout:  # the replay reports its progress every 10 s of bag time
+        if line.startswith("replay: t = 40 s"):
+            found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True, check=False)
+            for pid in found.stdout.split():
+                os.kill(int(pid), 9)
+                killed = True
+            break
+    stdout, stderr = proc.communicate(timeout=300)
+    assert killed, "the friction node was not found at t = 40 s"
+    assert proc.returncode == 0, stdout + stderr
+    assert "restarted nodes: {'friction_node': 1}" in stdout
+    friction = _topic(out, "twin/friction")
+    assert friction and friction[-1].header.stamp.sec >= int(SHORT.knots_s[-1]) - 2
+
+
+def test_bad_samples_replay_to_the_end(short_bag: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "bad"
+    with BagWriter(bad) as writer:
+        for k, item in enumerate(read_messages(short_bag)):
+            msg, stamp = item.message, item.stamp_ns
+            if 30e9 < stamp < 35e9:
+                continue  # a 5 s gap
+            if item.topic == "crane/ladle_angle" and k % 30 == 0:
+                msg.angle = math.nan
+            if item.topic == "crane/load_cells" and k % 97 == 0:
+                msg.aux_hoist_kg = math.inf
+            if item.topic == "crane/load_cells" and k % 301 == 0:
+                msg.header.stamp.sec = max(0, msg.header.stamp.sec - 3)  # out of order
+            writer.write(item.topic, item.msgtype, stamp, msg)
+    out = tmp_path / "bad_out"
+    proc = _replay(bad, out)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    counts: dict[str, dict[str, int]] = {}
+    for array in _topic(out, "diagnostics"):
+        for status in array.status:
+            values = {kv.key: int(kv.value) for kv in status.values if kv.key.startswith("rejected.")}
+            counts.setdefault(status.name, {}).update(values)
+    assert counts["ladle_twin/flow_node"].get("rejected.non_finite", 0) >= 1
+    assert counts["ladle_twin/comparator_node"].get("rejected.non_finite_load_cells", 0) >= 1
+    assert counts["ladle_twin/comparator_node"].get("rejected.time_backwards", 0) >= 1
+    pour = _topic(out, "twin/pour")
+    assert pour[-1].header.stamp.sec >= int(SHORT.knots_s[-1]) - 2  # replayed to the end
+
+
+def test_not_a_bag_exits_2_before_starting_nodes(tmp_path: Path) -> None:
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "metadata.yaml").write_text("not: a bag\n")
+    proc = subprocess.run([*CLI, "replay", str(junk), "--fast"], capture_output=True, text=True,
+                          timeout=60, check=False)
+    assert proc.returncode == 2
+    assert "error:" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_truth_file_matches(short_bag: Path) -> None:
+    truth = json.loads((short_bag.parent / f"{SHORT.name}.truth.json").read_text())
+    assert truth["true_c"] == TRUE_C

@@ -1,0 +1,60 @@
+"""`ladle-twin run` starts the four nodes, they report on /diagnostics, SIGTERM stops them all;
+the launch file for real Jazzy installs starts the same executables."""
+
+from __future__ import annotations
+
+import ast
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+
+from ladle_twin_ros.launcher import NODES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_run_reports_health_and_stops_on_sigterm() -> None:
+    ns = f"/run_{uuid.uuid4().hex[:8]}"
+    proc = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.cli", "run", "--namespace", ns],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    node = rclpy.create_node("run_test_listener")
+    seen: dict[str, int] = {}
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            seen[status.name] = status.level[0]
+
+    node.create_subscription(DiagnosticArray, f"{ns}/diagnostics", on_diag, 50)
+    try:
+        deadline = time.monotonic() + 90
+        while len(seen) < 4 and time.monotonic() < deadline and proc.poll() is None:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=60)
+    assert set(seen) == {f"ladle_twin/{n}" for n in NODES}, (seen, stderr)
+    # no PLC feed yet: the nodes waiting for input say so (STALE or WARN), not OK
+    assert seen["ladle_twin/crane_model_node"] == 3
+    assert proc.returncode == 0, stderr
+    assert "ladle-twin run: stopped" in stdout
+    left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False)
+    assert not left.stdout.strip()
+
+
+def test_launch_file_starts_the_console_scripts() -> None:
+    tree = ast.parse((ROOT / "launch" / "twin.launch.py").read_text())
+    nodes = next(n for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                 and any(isinstance(t, ast.Name) and t.id == "NODES" for t in n.targets))
+    assert tuple(ast.literal_eval(nodes.value)) == NODES
+    setup = (ROOT / "setup.py").read_text()
+    for name in NODES:
+        assert f'"{name} = ladle_twin_ros.nodes.{name}:main"' in setup

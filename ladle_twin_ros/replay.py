@@ -38,7 +38,10 @@ from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, read_messages
 from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_TOPICS
 from ladle_twin_ros.nodes.common import STREAM_QOS, stamp_seconds, to_stamp
 
-SLICE = 0.1  # s of bag time per fast-mode clock step
+SLICE = 0.1  # s of bag time per fast-mode clock step (< the crane's command_latency)
+# The crane model trails the clock by its command_latency (0.2 s, config/twin.yaml) plus one
+# joint-state period; the player waits for that, not for the clock itself.
+CRANE_TRAIL = 0.25
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 WEIGH_WINDOW = 5.0
@@ -145,7 +148,7 @@ def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None
     t_first, t_last = msgs[0][0], msgs[-1][0]
     try:
         needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 2, ANGLE_TOPIC: 1 if mode == "angle" else 0}
-        node.publish_clock(t_first - SLICE)
+        node.publish_clock(max(t_first - SLICE, 0.0))
 
         def ready() -> bool:
             if poll is not None:
@@ -198,10 +201,10 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
                 cells.append(t)
             k += 1
         node.publish_clock(clock)
-        if progress is not None and round((clock - t_first) / SLICE) % 100 == 0:
+        if progress is not None and round((clock - t_first) / SLICE) % round(10.0 / SLICE) == 0:
             progress(clock - t_first)
         weighing_over = clock > t_first + WEIGH_WINDOW + SLICE
-        target = last_angle if mode == "angle" else clock - 0.05
+        target = last_angle if mode == "angle" else clock - CRANE_TRAIL - 0.05
 
         def caught_up(clock: float = clock, weighing_over: bool = weighing_over,
                       target: float = target) -> bool:
@@ -225,7 +228,7 @@ def _caught_up(latest: dict[str, float], clock: float, weighing_over: bool, targ
     """The graph has answered everything up to ``clock``: the crane's joint states, the flow's
     output for ``target`` (the last tilt sample, or the clock in hoist mode), and the
     comparator's output for every load cell sample the flow's output covers."""
-    if latest.get("twin/joint_states", -math.inf) < clock - 0.05:
+    if latest.get("twin/joint_states", -math.inf) < clock - CRANE_TRAIL:
         return False
     if not weighing_over:
         return True

@@ -8,7 +8,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ladle_twin_ros.io.bag import BagWriter, read_messages
+from helpers.corrupt import write_damaged
+
+from ladle_twin_ros.io.bag import read_messages
 from ladle_twin_ros.resources import bag_path
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
@@ -62,21 +64,9 @@ def test_not_a_bag_exits_2(tmp_path: Path) -> None:
 
 def test_bad_samples_are_counted(tmp_path: Path) -> None:
     """NaN angles and load cells, a gap and out-of-order stamps: replayed to the end, counted."""
-    src = bag_path("charge_1")
     dst = tmp_path / "bad"
-    with BagWriter(dst) as writer:
-        for k, item in enumerate(read_messages(src)):
-            msg = item.message
-            stamp = item.stamp_ns
-            if 100e9 < stamp < 110e9:
-                continue  # a 10 s gap
-            if item.topic == "crane/ladle_angle" and k % 40 == 0:
-                msg.angle = math.nan
-            if item.topic == "crane/load_cells" and k % 97 == 0:
-                msg.main_hoist_kg = math.inf
-            if item.topic == "crane/load_cells" and k % 501 == 0:
-                msg.header.stamp.sec = max(0, msg.header.stamp.sec - 5)  # goes backwards
-            writer.write(item.topic, item.msgtype, stamp, msg)
+    write_damaged(bag_path("charge_1"), dst, gap_s=(100.0, 110.0), nan_angle_every=40, inf_cell_every=97,
+                  backwards_every=501, backwards_s=5)
     proc = _run("replay", str(dst), "--offline")
     assert proc.returncode == 0, proc.stderr
     assert "crane/ladle_angle:non_finite" in proc.stdout

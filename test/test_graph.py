@@ -16,11 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.corrupt import write_damaged
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.bag import BagWriter, read_messages
+from ladle_twin_ros.io.bag import read_messages
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.pipeline import replay_angle
+from ladle_twin_ros.pipeline import replay_angle, replay_hoist
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
@@ -72,17 +73,34 @@ def test_error_small_at_true_c_large_away(short_bag: Path, at_true_c: Path, tmp_
 def test_graph_agrees_with_offline(short_bag: Path, at_true_c: Path) -> None:
     plant = load_plant()
     offline = replay_angle(read_charge(short_bag), plant, TRUE_C)
-    pour = _topic(at_true_c, "twin/pour")
-    t = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pour])
-    remaining = np.array([p.remaining_mass for p in pour])
-    seconds = np.arange(math.ceil(t[0]), math.floor(t[-1]) + 1)
-    dds = np.interp(seconds, t, remaining)
+    seconds, dds = _pour_at_seconds(at_true_c)
     off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
     assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
-    assert pour[-1].initial_mass == pytest.approx(offline.initial_hm_mass)
+    assert _topic(at_true_c, "twin/pour")[-1].initial_mass == pytest.approx(offline.initial_hm_mass)
     # every output of the graph is in the recording
     for topic in ("twin/joint_states", "twin/friction", "twin/weight_comparison", "diagnostics"):
         assert _topic(at_true_c, topic), topic
+
+
+def _pour_at_seconds(recorded: Path) -> tuple[np.ndarray, np.ndarray]:
+    pour = _topic(recorded, "twin/pour")
+    t = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pour])
+    seconds = np.arange(math.ceil(t[0]), math.floor(t[-1]) + 1)
+    return seconds, np.interp(seconds, t, [p.remaining_mass for p in pour])
+
+
+def test_hoist_mode_graph_agrees_with_offline(short_bag: Path, tmp_path: Path) -> None:
+    """The PyBullet crane drives the flow; DDS and in-process runs stay within 0.5 % of the charge."""
+    plant = load_plant()
+    out = tmp_path / "hoist"
+    proc = _replay(short_bag, out, "--mode", "hoist", "--c", str(TRUE_C))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "late_command" not in proc.stderr  # every command acted at its own stamp
+    offline = replay_hoist(read_charge(short_bag), plant, TRUE_C)
+    seconds, dds = _pour_at_seconds(out)
+    off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
+    assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
+    assert _final_error(out) == pytest.approx(offline.error.error_percent, abs=0.1)
 
 
 def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
@@ -110,18 +128,8 @@ def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
 
 def test_bad_samples_replay_to_the_end(short_bag: Path, tmp_path: Path) -> None:
     bad = tmp_path / "bad"
-    with BagWriter(bad) as writer:
-        for k, item in enumerate(read_messages(short_bag)):
-            msg, stamp = item.message, item.stamp_ns
-            if 30e9 < stamp < 35e9:
-                continue  # a 5 s gap
-            if item.topic == "crane/ladle_angle" and k % 30 == 0:
-                msg.angle = math.nan
-            if item.topic == "crane/load_cells" and k % 97 == 0:
-                msg.aux_hoist_kg = math.inf
-            if item.topic == "crane/load_cells" and k % 301 == 0:
-                msg.header.stamp.sec = max(0, msg.header.stamp.sec - 3)  # out of order
-            writer.write(item.topic, item.msgtype, stamp, msg)
+    write_damaged(short_bag, bad, gap_s=(30.0, 35.0), nan_angle_every=30, inf_cell_every=97,
+                  backwards_every=301, backwards_s=3)
     out = tmp_path / "bad_out"
     proc = _replay(bad, out)
     assert proc.returncode == 0, proc.stdout + proc.stderr

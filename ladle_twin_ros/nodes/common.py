@@ -51,6 +51,7 @@ class TwinNode(Node):
         self.plant: Plant = load_plant(Path(plant_file) if plant_file else None)
         self.rejected: Counter[str] = Counter()
         self._inputs: dict[str, float | None] = {}
+        self._last_stamp: dict[str, float] = {}
         self._stale_timeout = float(self.get_parameter("stale_timeout").value)
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(float(self.get_parameter("diagnostics_period").value), self._publish_diagnostics)
@@ -61,6 +62,22 @@ class TwinNode(Node):
 
     def got_input(self, topic: str) -> None:
         self._inputs[topic] = time.monotonic()
+
+    def receive(self, topic: str, stamp: Any) -> float | None:
+        """An input sample arrived: its stamp in s, or None (counted) when it goes backwards.
+
+        Call :meth:`accept` once the sample also passed the node's own checks.
+        """
+        self.got_input(topic)
+        t = stamp_seconds(stamp)
+        last = self._last_stamp.get(topic, -math.inf)
+        if t < last:
+            self.reject("time_backwards", f"{topic} stamp {t:.3f} s < last {last:.3f} s")
+            return None
+        return t
+
+    def accept(self, topic: str, t: float) -> None:
+        self._last_stamp[topic] = t
 
     def reject(self, kind: str, detail: str) -> None:
         """Drop a bad sample: count it, log the first of each kind (then every 100th)."""

@@ -12,7 +12,7 @@ import math
 from ladle_twin_msgs.msg import LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator, measured_hm_mass
-from ladle_twin_ros.nodes.common import STREAM_QOS, TwinNode, run_node, stamp_seconds, to_stamp
+from ladle_twin_ros.nodes.common import STREAM_QOS, TwinNode, run_node, to_stamp
 
 
 class ComparatorNode(TwinNode):
@@ -24,33 +24,27 @@ class ComparatorNode(TwinNode):
         self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
         self.expect_input("crane/load_cells")
         self.expect_input("twin/pour")
-        self.last_cell = -math.inf
-        self.last_pour = -math.inf
         self.latest: WeightComparison | None = None
 
     def on_cells(self, msg: LoadCells) -> None:
-        self.got_input("crane/load_cells")
-        t = stamp_seconds(msg.header.stamp)
+        t = self.receive("crane/load_cells", msg.header.stamp)
+        if t is None:
+            return
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             self.reject("non_finite_load_cells", "NaN/inf load cell value")
             return
-        if t < self.last_cell:
-            self.reject("time_backwards", f"load_cells stamp {t:.3f} < {self.last_cell:.3f}")
-            return
-        self.last_cell = t
+        self.accept("crane/load_cells", t)
         self._publish(self.trailing.add_cell(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg,
                                                                  self.plant)))
 
     def on_pour(self, msg: PourState) -> None:
-        self.got_input("twin/pour")
-        t = stamp_seconds(msg.header.stamp)
-        if t < self.last_pour:
-            self.reject("time_backwards", f"pour stamp {t:.3f} < {self.last_pour:.3f}")
+        t = self.receive("twin/pour", msg.header.stamp)
+        if t is None:
             return
         if not (math.isfinite(msg.remaining_mass) and msg.initial_mass > 0):
             self.reject("bad_pour_state", f"remaining={msg.remaining_mass}, initial={msg.initial_mass}")
             return
-        self.last_pour = t
+        self.accept("twin/pour", t)
         self._publish(self.trailing.add_twin(t, msg.remaining_mass, msg.initial_mass))
 
     def _publish(self, samples: list[tuple[float, ComparisonSample]]) -> None:

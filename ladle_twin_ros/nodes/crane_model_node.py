@@ -2,9 +2,12 @@
 
 Subscribes ``crane/hoist_cmd`` (held between updates), ``twin/friction`` (the
 Coulomb/Stribeck terms for Eq. 1) and ``twin/pour`` (HM left -> ladle mass).
-The model is advanced to each command's stamp before the command is applied,
-and to the node clock on a timer, so under ``use_sim_time`` it runs in lockstep
-with ``/clock``.
+The model is advanced to each command's stamp before the command is applied, so
+commands act at the times the PLC stamped them. A timer also advances it to the
+node clock minus ``command_latency``: time goes on while the PLC is silent, but a
+command that is late by less than that (DDS delivers topics independently, so a
+command may arrive after a /clock tick that passed its stamp) is still applied at
+its own stamp. Under ``use_sim_time`` this runs in lockstep with ``/clock``.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import math
 import time
 
 from ladle_twin_msgs.msg import HoistCommand, JointFriction, PourState
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
@@ -36,19 +40,26 @@ class CraneModelNode(TwinNode):
         super().__init__("crane_model_node")
         self.declare_parameter("time_step", 0.001)
         self.declare_parameter("publish_period", 0.02)
+        self.declare_parameter("command_latency", 0.2)
         self.model = CraneModel(self.plant, time_step=float(self.get_parameter("time_step").value))
         self.publish_period = float(self.get_parameter("publish_period").value)
+        self.command_latency = float(self.get_parameter("command_latency").value)
         self.pub = self.create_publisher(JointState, "twin/joint_states", STREAM_QOS)
         self.create_subscription(HoistCommand, "crane/hoist_cmd", self.on_command, STREAM_QOS)
         self.create_subscription(JointFriction, "twin/friction", self.on_friction, STREAM_QOS)
         self.create_subscription(PourState, "twin/pour", self.on_pour, STREAM_QOS)
         self.expect_input("crane/hoist_cmd")
         self.origin: float | None = None  # clock time of model time 0
-        self.last_cmd_stamp = -math.inf
         self.next_publish = 0.0
         self.lag = 0.0
         self.clamped = 0
-        self.create_timer(self.publish_period, self.on_timer)
+        if self.get_parameter("use_sim_time").value:
+            # /clock as a subscription created after the command subscription: the executor
+            # then takes queued commands before the tick that would step past them (a sim-time
+            # timer would run first, whatever was queued).
+            self.create_subscription(Clock, "/clock", self.on_clock, 10)
+        else:
+            self.create_timer(self.publish_period, self.on_timer)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -74,10 +85,8 @@ class CraneModelNode(TwinNode):
         self.lag = spent / behind if behind > 0 else 0.0
 
     def on_command(self, msg: HoistCommand) -> None:
-        self.got_input("crane/hoist_cmd")
-        t = stamp_seconds(msg.header.stamp)
-        if t < self.last_cmd_stamp:
-            self.reject("time_backwards", f"hoist_cmd stamp {t:.3f} < last {self.last_cmd_stamp:.3f}")
+        t = self.receive("crane/hoist_cmd", msg.header.stamp)
+        if t is None:
             return
         command = DriveCommand(msg.main_hoist_rpm, msg.aux_hoist_rpm, msg.main_trolley_speed,
                                msg.aux_trolley_speed)
@@ -85,7 +94,10 @@ class CraneModelNode(TwinNode):
                                               command.main_trolley_speed, command.aux_trolley_speed)):
             self.reject("non_finite_command", "NaN/inf in hoist_cmd; last good command held")
             return
-        self.last_cmd_stamp = t
+        self.accept("crane/hoist_cmd", t)
+        if self.origin is not None and t - self.origin < self.model.state_time - self.model.dt:
+            late = self.model.state_time - (t - self.origin)
+            self.reject("late_command", f"command {late:.3f} s older than the model; applied now")
         self.advance_to(t)
         result = self.model.set_command(command)
         if result.clamped:
@@ -108,7 +120,10 @@ class CraneModelNode(TwinNode):
             self.reject("bad_pour_state", str(exc))
 
     def on_timer(self) -> None:
-        self.advance_to(self._now())
+        self.advance_to(self._now() - self.command_latency)
+
+    def on_clock(self, msg: Clock) -> None:
+        self.advance_to(stamp_seconds(msg.clock) - self.command_latency)
 
     def publish(self) -> None:
         assert self.origin is not None

@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.friction import joint_friction_terms
 from ladle_twin_ros.core.loads import LoadModel
-from ladle_twin_ros.nodes.common import STREAM_QOS, WARN, TwinNode, run_node, stamp_seconds
+from ladle_twin_ros.nodes.common import STREAM_QOS, WARN, TwinNode, run_node
 
 
 class FrictionNode(TwinNode):
@@ -30,15 +30,12 @@ class FrictionNode(TwinNode):
         self.expect_input("twin/joint_states")
         self.hm_mass = self.plant.hm_mass
         self.latest: JointState | None = None
-        self.last_stamp = -math.inf
         self.slack = False
         self.create_timer(float(self.get_parameter("publish_period").value), self.publish)
 
     def on_joints(self, msg: JointState) -> None:
-        self.got_input("twin/joint_states")
-        t = stamp_seconds(msg.header.stamp)
-        if t < self.last_stamp:
-            self.reject("time_backwards", f"joint_states stamp {t:.3f} < {self.last_stamp:.3f}")
+        t = self.receive("twin/joint_states", msg.header.stamp)
+        if t is None:
             return
         try:
             idx = [list(msg.name).index(n) for n in self.names]
@@ -49,7 +46,7 @@ class FrictionNode(TwinNode):
         if not all(math.isfinite(v) for v in values):
             self.reject("non_finite", "NaN/inf in joint_states")
             return
-        self.last_stamp = t
+        self.accept("twin/joint_states", t)
         self.latest = msg
 
     def on_pour(self, msg: PourState) -> None:

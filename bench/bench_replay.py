@@ -5,7 +5,7 @@ model drives the flow, so the three do comparable work):
   - ``ladle-twin replay BAG --fast --mode hoist`` (four node processes + player, lockstep /clock)
   - the --offline pipeline in this process (crane model + friction + flow + comparison)
   - the crane model alone on the same commands
-plus the offline angle-driven replay. Targets (issue 5): --offline >= 20x real time;
+plus the offline angle-driven replay, and hoist mode again at 5 ms steps (implicit stick). Targets (issue 5): --offline >= 20x real time;
 DDS replay within 2x of --offline.
 
     python bench/bench_replay.py [BAG]
@@ -43,6 +43,18 @@ def main() -> None:
     t_offline = time.perf_counter() - start
 
     start = time.perf_counter()
+    offline5 = replay_hoist(record, plant, plant.flow_resistance_coefficient, time_step=5e-3)
+    t_offline5 = time.perf_counter() - start
+
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "ladle_twin_ros.cli", "replay", str(bag), "--fast",
+                           "--mode", "hoist", "--time-step", "0.005"], capture_output=True, text=True,
+                          check=False)
+    dds5 = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise SystemExit(f"DDS replay (5 ms) failed: {proc.stderr}")
+
+    start = time.perf_counter()
     replay_angle(record, plant, plant.flow_resistance_coefficient)
     t_angle = time.perf_counter() - start
 
@@ -62,8 +74,10 @@ def main() -> None:
           f"{duration / t_angle:6.0f}x real time")
     print(f"bare crane model, same commands:                {t_bare:6.1f} s wall = "
           f"{duration / t_bare:6.1f}x real time")
-    print(f"ratios: DDS / offline hoist = {dds / t_offline:.2f} (target <= 2); "
-          f"offline hoist / bare crane = {t_offline / t_bare:.2f}")
+    print(f"5 ms steps (implicit stick): DDS {dds5:6.1f} s = {duration / dds5:5.1f}x, offline "
+          f"{t_offline5:6.1f} s = {duration / t_offline5:5.1f}x (error {offline5.error.error_percent:.2f} %)")
+    print(f"ratios: DDS / offline hoist = {dds / t_offline:.2f} at 1 ms, {dds5 / t_offline5:.2f} at 5 ms "
+          f"(target <= 2); offline hoist / bare crane = {t_offline / t_bare:.2f}")
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     else:
         from ladle_twin_ros.pipeline import replay_hoist  # noqa: PLC0415
 
-        res = replay_hoist(record, plant, c, dt=args.dt)
+        res = replay_hoist(record, plant, c, dt=args.dt, time_step=args.time_step or 1e-3)
     if args.record:
         from ladle_twin_ros.io.outputs import write_offline_outputs  # noqa: PLC0415
 
@@ -68,6 +68,8 @@ def _params_file(args: argparse.Namespace) -> Path:
 
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, str]]:
     overrides: dict[str, dict[str, str]] = {"flow_node": {"mode": args.mode}}
+    if getattr(args, "time_step", None):
+        overrides["crane_model_node"] = {"time_step": repr(args.time_step)}
     if getattr(args, "c", None) is not None:
         overrides["flow_node"]["flow_resistance_coefficient"] = repr(args.c)
     if args.plant:
@@ -272,6 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--mode", choices=("hoist", "angle"), default="angle")
     replay.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
     replay.add_argument("--dt", type=float, default=0.01, help="flow integration step, s")
+    replay.add_argument("--time-step", type=float, default=None,
+                        help="PyBullet step, s (default 0.001; up to 0.005 with the implicit stick phase)")
     replay.add_argument("--record", help="write the twin's outputs to this new bag")
     pace = replay.add_mutually_exclusive_group()
     pace.add_argument("--fast", action="store_true", help="as fast as the graph keeps up (lockstep)")

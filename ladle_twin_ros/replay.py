@@ -38,10 +38,11 @@ from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, read_messages
 from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_TOPICS
 from ladle_twin_ros.nodes.common import STREAM_QOS, stamp_seconds, to_stamp
 
-SLICE = 0.1  # s of bag time per fast-mode clock step (< the crane's command_latency)
+SLICE = 0.5  # s of bag time per fast-mode clock step
 # The crane model trails the clock by its command_latency (0.2 s, config/twin.yaml) plus one
 # joint-state period; the player waits for that, not for the clock itself.
 CRANE_TRAIL = 0.25
+JOINT_STATE_PERIOD = 0.02  # s, crane_model_node publish_period (config/twin.yaml)
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 WEIGH_WINDOW = 5.0
@@ -184,7 +185,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
                result: ReplayResult, poll: Any, progress: Any) -> None:
     k = 0
     clock = t_first
-    last_angle = -math.inf
+    last_angle = last_command = command_synced = -math.inf
     cells: list[float] = []
     while k < len(msgs):
         clock += SLICE
@@ -199,7 +200,19 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
             elif (topic == CELLS_TOPIC and math.isfinite(msg.main_hoist_kg + msg.aux_hoist_kg)
                   and (not cells or t >= cells[-1])):
                 cells.append(t)
+            elif topic == HOIST_TOPIC and t > last_command and all(
+                    math.isfinite(getattr(msg, f)) for f in INPUT_FIELDS[HOIST_TOPIC]):
+                last_command = t
             k += 1
+        # The crane steps to each command's stamp when it gets it: wait for that before the
+        # clock tick, so no tick can overtake a command in flight (DDS orders per topic only).
+        if last_command > command_synced:
+            def commands_in(stamp: float = last_command) -> bool:
+                return node.latest.get("twin/joint_states", -math.inf) >= stamp - JOINT_STATE_PERIOD - 1e-6
+
+            if not _spin_until(node, commands_in, SYNC_TIMEOUT):
+                result.sync_timeouts += 1
+            command_synced = last_command
         node.publish_clock(clock)
         if progress is not None and round((clock - t_first) / SLICE) % round(10.0 / SLICE) == 0:
             progress(clock - t_first)

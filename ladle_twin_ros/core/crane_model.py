@@ -50,7 +50,8 @@ LOOP_FORCE = 1.0e9  # N, loop constraint force limit (>= 10x the largest load)
 SOLVER_ITERATIONS = 50
 DRIVE_UPDATE_PERIOD = 0.01  # s, outer position loop update period
 HM_COM_UPDATE_PERIOD = 0.1  # s: the liquid's centre of mass moves slowly (tilt rates < 1 deg/s)
-MAX_STEP = 1.0e-3  # s: Eq. 1 with v_d = 1e-3 rad/s is only shown stable with explicit torques here
+EXPLICIT_MAX_STEP = 1.0e-3  # s: Eq. 1 with v_d = 1e-3 rad/s is stable with explicit torques up to here
+MAX_STEP = 5.0e-3  # s: larger steps use the implicit stick phase (see CraneModel.step)
 
 
 @dataclass(frozen=True)
@@ -95,9 +96,7 @@ class CraneModel:
         geometry: LadleGeometry | None = None,
     ) -> None:
         if not 0.0 < time_step <= MAX_STEP:
-            raise ValueError(
-                f"time_step must be in (0, {MAX_STEP}] s (explicit Eq. 1 friction), got {time_step!r}"
-            )
+            raise ValueError(f"time_step must be in (0, {MAX_STEP}] s, got {time_step!r}")
         self.plant = plant
         self.dt = time_step
         self.friction_enabled = friction
@@ -298,7 +297,10 @@ class CraneModel:
         count = self._step_count
         get_states, set_motors, push, advance = (
             pb.getJointStates, pb.setJointMotorControlArray, pb.applyExternalForce, pb.stepSimulation)
-        torque_mode, world = pb.TORQUE_CONTROL, pb.WORLD_FRAME
+        torque_mode, velocity_mode, world = pb.TORQUE_CONTROL, pb.VELOCITY_CONTROL, pb.WORLD_FRAME
+        implicit = dt > EXPLICIT_MAX_STEP
+        stribeck = [t.stribeck for t in self._terms]
+        zeros = [0.0] * 4
         for _ in range(steps):
             if count % every == 0:
                 # The motors hold their target velocity between updates, so the targets
@@ -309,7 +311,25 @@ class CraneModel:
                 self._drive()
             st = get_states(body, ids, physicsClientId=c)
             q1, q2 = st[0][0], st[1][0]
-            if friction:
+            if friction and implicit:
+                # Implicit stick phase: inside |v| < v_d a velocity motor holds the joint still with
+                # at most F_S (the peak of Eq. 1 there); outside, Eq. 1 as an explicit torque. An
+                # explicit Eq. 1 would flip +-F_S every step at this step size (PLATFORM_NOTES).
+                holds, pushes, torques = [], [], []
+                for (_, vel, _, applied), (fc, ds, iv), fs in zip(st, coef, stribeck, strict=True):
+                    x = vel * iv
+                    if -1.0 < x < 1.0:
+                        holds.append(fs)
+                        pushes.append(0.0)
+                        torques.append(applied)  # what the holding motor applied last step
+                    else:
+                        holds.append(0.0)
+                        pushes.append(-(fc * tanh(4.0 * x) + ds * x / (0.25 * x * x + 0.75) ** 2))
+                        torques.append(pushes[-1])
+                set_motors(body, friction_ids, velocity_mode, targetVelocities=zeros, forces=holds,
+                           physicsClientId=c)
+                set_motors(body, friction_ids, torque_mode, forces=pushes, physicsClientId=c)
+            elif friction:
                 # Eq. 1 per joint, opposing the joint velocity.
                 x1, x2, x3, x4 = st[0][1] * iv1, st[1][1] * iv2, st[2][1] * iv3, st[3][1] * iv4
                 torques = [

@@ -99,7 +99,9 @@ class FlowNode(TwinNode):
                 continue
             for k, state in enumerate(states):
                 self.count += 1
-                if self.count % self.publish_every == 0 or k == len(states) - 1:
+                # In angle mode each sample's last state goes out too: it is the newest the
+                # twin knows (and what a lockstep player waits for).
+                if self.count % self.publish_every == 0 or (self.mode == "angle" and k == len(states) - 1):
                     self.publish(state)
         self.pending.clear()
 

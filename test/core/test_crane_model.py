@@ -46,10 +46,15 @@ def test_shipped_urdf_is_generated(plant: Plant) -> None:
     assert (share_dir() / "urdf" / "ladle_crane.urdf").read_text() == crane_urdf(plant)
 
 
-def test_tilt_follows_command_and_settles_at_geometry(plant: Plant) -> None:
+# 1 ms: explicit Eq. 1 torques; 5 ms: the implicit stick phase.
+STEPS = pytest.mark.parametrize("time_step", [1e-3, 5e-3])
+
+
+@STEPS
+def test_tilt_follows_command_and_settles_at_geometry(plant: Plant, time_step: float) -> None:
     t = np.arange(0.0, 62.0, 0.5)
     tilt = np.radians(np.interp(t, [0, 5, 55], [0, 0, 35]))
-    with CraneModel(plant) as model:
+    with CraneModel(plant, time_step=time_step) as model:
         got, errors = _drive(model, plant, t, tilt)
         rms = math.degrees(math.sqrt(np.mean((np.array(got) - tilt[1:]) ** 2)))
         assert rms < 1.0
@@ -59,18 +64,19 @@ def test_tilt_follows_command_and_settles_at_geometry(plant: Plant) -> None:
         assert max(errors) < 1e-3
 
 
-def test_loop_closes_through_full_tilt_while_emptying(plant: Plant) -> None:
+@STEPS
+def test_loop_closes_through_full_tilt_while_emptying(plant: Plant, time_step: float) -> None:
     t = np.arange(0.0, 61.0, 0.5)
     tilt = np.radians(np.interp(t, [0, 60], [0, 100]))
     hm = np.interp(t, [0, 60], [plant.hm_mass, 0.0])
-    with CraneModel(plant) as model:
+    with CraneModel(plant, time_step=time_step) as model:
         got, errors = _drive(model, plant, t, tilt, hm)
     assert max(errors) < 1e-3
     assert math.degrees(got[-1]) == pytest.approx(100.0, abs=1.0)
 
 
-def _swing_rms(plant: Plant, friction: bool) -> float:
-    with CraneModel(plant, friction=friction) as model:
+def _swing_rms(plant: Plant, friction: bool, time_step: float) -> float:
+    with CraneModel(plant, friction=friction, time_step=time_step) as model:
         kick = DriveCommand(main_trolley_speed=0.5, aux_trolley_speed=0.5)
         model.set_command(kick)
         model.run_for(1.0)
@@ -84,16 +90,19 @@ def _swing_rms(plant: Plant, friction: bool) -> float:
     return float(np.sqrt(np.mean(np.square(np.array(swing) - np.mean(swing)))))
 
 
-def test_friction_damps_the_hook_swing(plant: Plant) -> None:
-    free, damped = _swing_rms(plant, friction=False), _swing_rms(plant, friction=True)
+@STEPS
+def test_friction_damps_the_hook_swing(plant: Plant, time_step: float) -> None:
+    free = _swing_rms(plant, friction=False, time_step=time_step)
+    damped = _swing_rms(plant, friction=True, time_step=time_step)
     assert free > 1e-3  # the kick makes the hooks swing (rad)
     assert damped < 0.2 * free
 
 
-def test_stiction_holds_the_ladle(plant: Plant) -> None:
+@STEPS
+def test_stiction_holds_the_ladle(plant: Plant, time_step: float) -> None:
     t = np.arange(0.0, 31.0, 0.5)
     tilt = np.radians(np.interp(t, [0, 30], [0, 40]))
-    with CraneModel(plant, hm_mass=150000.0) as model:
+    with CraneModel(plant, hm_mass=150000.0, time_step=time_step) as model:
         _drive(model, plant, t, tilt)
         model.set_command(DriveCommand())
         model.run_for(2.0)
@@ -126,7 +135,7 @@ def test_bad_commands(plant: Plant) -> None:
         with pytest.raises(ValueError, match="terms"):
             model.set_friction_terms([])
     with pytest.raises(ValueError, match="time_step"):
-        CraneModel(plant, time_step=0.01)
+        CraneModel(plant, time_step=0.02)
 
 
 def test_joint_names_are_the_contract(plant: Plant) -> None:

@@ -12,5 +12,4 @@ import pytest
 def _ros_domain() -> None:
     # Domain ids 0..101 are valid with Fast DDS default ports; keep clear of 0 (the default).
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(20, 99)))
-    os.environ.setdefault("ROS_LOCALHOST_ONLY", "0")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

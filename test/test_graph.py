@@ -158,3 +158,20 @@ def test_not_a_bag_exits_2_before_starting_nodes(tmp_path: Path) -> None:
 def test_truth_file_matches(short_bag: Path) -> None:
     truth = json.loads((short_bag.parent / f"{SHORT.name}.truth.json").read_text())
     assert truth["true_c"] == TRUE_C
+
+
+def test_real_time_rate_replay(short_bag: Path, tmp_path: Path) -> None:
+    """--rate plays by the wall clock (no lockstep): 90 s of bag at 10x takes about 9 s."""
+    out = tmp_path / "rate"
+    ns = f"/t_{uuid.uuid4().hex[:8]}"
+    proc = subprocess.run([*CLI, "replay", str(short_bag), "--rate", "10", "--record", str(out),
+                           "--namespace", ns], capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    line = next(x for x in proc.stdout.splitlines() if "through the DDS graph" in x)
+    wall = float(line.split(" in ")[1].split(" s")[0])
+    assert 8.0 < wall < 20.0, line
+    comparisons = _topic(out, "twin/weight_comparison")
+    assert comparisons and comparisons[-1].pouring_started
+    # angle mode does not depend on the pace: the same mean error as offline (default c = 0.32)
+    offline = replay_angle(read_charge(short_bag), load_plant(), 0.32)
+    assert comparisons[-1].mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.05)

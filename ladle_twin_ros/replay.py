@@ -112,7 +112,8 @@ class BagPlayer(Node):
             if topic == "twin/weight_comparison":
                 self.last_comparison = msg
             if self.writer is not None:
-                self.writer.write_raw(topic, typename, round(t * 1e9), raw)
+                # log time = the message's stamp (sim time); never before the epoch
+                self.writer.write_raw(topic, typename, max(0, round(t * 1e9)), raw)
         return callback
 
     def publish_clock(self, t: float) -> None:

@@ -11,6 +11,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -113,10 +114,13 @@ def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
     assert proc.stdout is not None
     for line in proc.stdout:  # the replay reports its progress every 10 s of bag time
         if line.startswith("replay: t = 40 s"):
-            found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True, check=False)
-            for pid in found.stdout.split():
-                os.kill(int(pid), 9)
-                killed = True
+            deadline = time.monotonic() + 30.0
+            while not killed and time.monotonic() < deadline:
+                found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True, check=False)
+                for pid in found.stdout.split():
+                    os.kill(int(pid), 9)
+                    killed = True
+                time.sleep(0.1)
             break
     stdout, stderr = proc.communicate(timeout=300)
     assert killed, "the friction node was not found at t = 40 s"
@@ -166,7 +170,7 @@ def test_real_time_rate_replay(short_bag: Path, tmp_path: Path) -> None:
     ns = f"/t_{uuid.uuid4().hex[:8]}"
     proc = subprocess.run([*CLI, "replay", str(short_bag), "--rate", "10", "--record", str(out),
                            "--namespace", ns], capture_output=True, text=True, timeout=300, check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.returncode == 0, (proc.returncode, proc.stdout[-2000:], proc.stderr[-3000:])
     line = next(x for x in proc.stdout.splitlines() if "through the DDS graph" in x)
     wall = float(line.split(" in ")[1].split(" s")[0])
     assert 8.0 < wall < 20.0, line

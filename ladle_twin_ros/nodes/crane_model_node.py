@@ -120,10 +120,15 @@ class CraneModelNode(TwinNode):
             self.reject("bad_pour_state", str(exc))
 
     def on_timer(self) -> None:
-        self.advance_to(self._now() - self.command_latency)
+        self._tick(self._now())
 
     def on_clock(self, msg: Clock) -> None:
-        self.advance_to(stamp_seconds(msg.clock) - self.command_latency)
+        self._tick(stamp_seconds(msg.clock))
+
+    def _tick(self, now: float) -> None:
+        if self.origin is None:
+            self.origin = now  # model time 0 is the first time seen, not that minus the trail
+        self.advance_to(now - self.command_latency)
 
     def publish(self) -> None:
         assert self.origin is not None

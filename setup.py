@@ -42,6 +42,7 @@ setup(
             "friction_node = ladle_twin_ros.nodes.friction_node:main",
             "flow_node = ladle_twin_ros.nodes.flow_node:main",
             "comparator_node = ladle_twin_ros.nodes.comparator_node:main",
+            "plc_bridge_node = ladle_twin_ros.nodes.plc_bridge_node:main",
         ],
     },
 )

@@ -7,6 +7,7 @@ not a bag, bad arguments, bad config).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -129,10 +130,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import signal  # noqa: PLC0415
     import time  # noqa: PLC0415
 
-    from ladle_twin_ros.launcher import Launcher  # noqa: PLC0415
+    from ladle_twin_ros.launcher import NODES, Launcher  # noqa: PLC0415
 
+    overrides = _overrides(args)
+    nodes: tuple[str, ...] = NODES
+    if args.plc_config:
+        nodes = (*NODES, "plc_bridge_node")
+        overrides["plc_bridge_node"] = {"plc_config": str(Path(args.plc_config).resolve())}
     launcher = Launcher(_params_file(args), namespace=args.namespace, use_sim_time=args.use_sim_time,
-                        overrides=_overrides(args), log_dir=Path(args.log_dir) if args.log_dir else None)
+                        overrides=overrides, nodes=nodes,
+                        log_dir=Path(args.log_dir) if args.log_dir else None)
     stopping = False
 
     def stop(_sig: int, _frame: object) -> None:
@@ -151,6 +158,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         launcher.stop()
     print("ladle-twin run: stopped", flush=True)
+    return 0
+
+
+def _cmd_plc_sim(args: argparse.Namespace) -> int:
+    import asyncio  # noqa: PLC0415
+
+    from ladle_twin_ros.io.plc_sim import run_plc_sim  # noqa: PLC0415
+    from ladle_twin_ros.io.plc_tags import load_plc_config  # noqa: PLC0415
+    from ladle_twin_ros.resources import config_path  # noqa: PLC0415
+
+    config = load_plc_config(Path(args.plc_config) if args.plc_config
+                             else config_path("plc_reference.yaml"))
+    if args.rate <= 0 or not math.isfinite(args.rate):
+        raise ValueError(f"--rate must be > 0, got {args.rate}")
+    from ladle_twin_ros.io.bag import read_messages  # noqa: PLC0415
+
+    next(iter(read_messages(Path(args.bag))), None)  # a bag that is not a bag fails here, clearly
+    print(f"plc-sim: serving {args.bag} as OPC UA tags at {args.endpoint or config.endpoint} "
+          f"(rate {args.rate:g}{', looping' if args.loop else ''})", flush=True)
+    with contextlib.suppress(KeyboardInterrupt):
+        asyncio.run(run_plc_sim(Path(args.bag), config, args.endpoint, args.rate, args.loop))
+    print("plc-sim: done", flush=True)
     return 0
 
 
@@ -287,8 +316,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=("hoist", "angle"), default="angle")
     run.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
     run.add_argument("--use-sim-time", action="store_true")
+    run.add_argument("--plc-config", help="also start plc_bridge_node with this PLC tag map "
+                                          "(e.g. config/plc_reference.yaml)")
     _graph_args(run)
     run.set_defaults(func=_cmd_run)
+
+    sim = sub.add_parser("plc-sim", help="an OPC UA server playing a bag's inputs as crane PLC tags")
+    sim.add_argument("bag")
+    sim.add_argument("--plc-config", help="tag map YAML (default: config/plc_reference.yaml)")
+    sim.add_argument("--endpoint", help="opc.tcp URL to listen on (default: the config's endpoint)")
+    sim.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
+    sim.add_argument("--loop", action="store_true", help="start over at the end of the bag")
+    sim.set_defaults(func=_cmd_plc_sim)
 
     cal = sub.add_parser("calibrate", help="fit c per charge and over the set (Tables 3-4)")
     cal.add_argument("bags", nargs="+")

@@ -1,0 +1,143 @@
+"""PLC tag map (OPC UA NodeId -> input message field) and the assembly of input messages
+from tag updates, ROS-free. Used by plc_bridge_node and `ladle-twin plc-sim`.
+
+A message is only emitted once every one of its fields has been received since the
+(re)connection: the bridge never publishes a value it did not receive (no zero-filling).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+MESSAGE_FIELDS: dict[str, tuple[str, ...]] = {
+    "hoist_cmd": ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),
+    "load_cells": ("main_hoist_kg", "aux_hoist_kg"),
+    "ladle_angle": ("angle",),
+}
+
+
+@dataclass(frozen=True)
+class TagSpec:
+    node_id: str
+    message: str
+    field: str
+    scale: float = 1.0  # value = raw * scale + offset, in the message's units
+    offset: float = 0.0
+    minimum: float = -math.inf  # after conversion; outside -> dropped and counted
+    maximum: float = math.inf
+
+    def convert(self, raw: Any) -> float:
+        """The message value for a raw tag value; ValueError names what is wrong."""
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            raise ValueError(f"wrong_type: {self.node_id} gave {type(raw).__name__} {raw!r}")
+        value = float(raw) * self.scale + self.offset
+        if not math.isfinite(value):
+            raise ValueError(f"non_finite: {self.node_id} gave {raw!r}")
+        if not self.minimum <= value <= self.maximum:
+            raise ValueError(
+                f"out_of_range: {self.node_id} = {value:g} outside [{self.minimum:g}, {self.maximum:g}]")
+        return value
+
+    def raw_for(self, value: float) -> float:
+        """Inverse of :meth:`convert` (what a simulated PLC writes for ``value``)."""
+        return (value - self.offset) / self.scale
+
+
+@dataclass(frozen=True)
+class PlcConfig:
+    endpoint: str
+    security_policy: str  # "None" or "Basic256Sha256"
+    username: str
+    password: str
+    certificate: str
+    private_key: str
+    angle_source: str
+    tags: tuple[TagSpec, ...]
+    reconnect_min_s: float = 0.5
+    reconnect_max_s: float = 10.0
+
+
+def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
+    try:
+        tags = tuple(
+            TagSpec(node_id=str(t["node_id"]), message=str(t["message"]), field=str(t["field"]),
+                    scale=float(t.get("scale", 1.0)), offset=float(t.get("offset", 0.0)),
+                    minimum=float(t.get("min", -math.inf)), maximum=float(t.get("max", math.inf)))
+            for t in tree["tags"]
+        )
+        security = tree.get("security", {}) or {}
+        config = PlcConfig(
+            endpoint=str(tree["endpoint"]),
+            security_policy=str(security.get("policy", "None")),
+            username=str(security.get("username", "")),
+            password=str(security.get("password", "")),
+            certificate=str(security.get("certificate", "")),
+            private_key=str(security.get("private_key", "")),
+            angle_source=str(tree.get("angle_source", "plc")),
+            tags=tags,
+            reconnect_min_s=float(tree.get("reconnect_min_s", 0.5)),
+            reconnect_max_s=float(tree.get("reconnect_max_s", 10.0)),
+        )
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"PLC config: missing or malformed key {exc}") from exc
+    if config.security_policy not in ("None", "Basic256Sha256"):
+        raise ValueError("PLC config: security.policy must be None or Basic256Sha256, "
+                         f"got {config.security_policy!r}")
+    seen: dict[tuple[str, str], str] = {}
+    for tag in tags:
+        if tag.message not in MESSAGE_FIELDS:
+            raise ValueError(
+                f"PLC config: tag {tag.node_id}: message must be one of {sorted(MESSAGE_FIELDS)}")
+        if tag.field not in MESSAGE_FIELDS[tag.message]:
+            raise ValueError(f"PLC config: tag {tag.node_id}: {tag.message} has no field {tag.field!r}")
+        if tag.scale == 0.0 or not math.isfinite(tag.scale):
+            raise ValueError(f"PLC config: tag {tag.node_id}: scale must be finite and non-zero")
+        if (tag.message, tag.field) in seen:
+            raise ValueError(f"PLC config: {tag.message}.{tag.field} mapped twice")
+        seen[(tag.message, tag.field)] = tag.node_id
+    for message in {t.message for t in tags}:
+        missing = set(MESSAGE_FIELDS[message]) - {f for (m, f) in seen if m == message}
+        if missing:
+            raise ValueError(f"PLC config: {message} lacks tags for {sorted(missing)}")
+    return config
+
+
+def load_plc_config(path: Path) -> PlcConfig:
+    with Path(path).open(encoding="utf-8") as fh:
+        tree = yaml.safe_load(fh)
+    if not isinstance(tree, dict):
+        raise ValueError(f"{path}: PLC config must be a YAML mapping")
+    return plc_config_from_dict(tree)
+
+
+class MessageAssembler:
+    """Collects tag values into complete input messages."""
+
+    def __init__(self, tags: tuple[TagSpec, ...]) -> None:
+        self.by_node = {t.node_id: t for t in tags}
+        self._values: dict[str, dict[str, float]] = {}
+
+    def reset(self) -> None:
+        """Forget every value (after a reconnection nothing old may be re-sent)."""
+        self._values.clear()
+
+    def update(self, node_id: str, raw: Any) -> tuple[str, dict[str, float]] | None:
+        """Apply one tag update; the complete message it finishes or refreshes, if any.
+
+        Raises ValueError ("kind: detail") for a bad value or an unknown tag; the last good
+        value of that field is kept.
+        """
+        tag = self.by_node.get(node_id)
+        if tag is None:
+            raise ValueError(f"unknown_tag: {node_id}")
+        value = tag.convert(raw)
+        fields = self._values.setdefault(tag.message, {})
+        fields[tag.field] = value
+        if len(fields) == len(MESSAGE_FIELDS[tag.message]):
+            return tag.message, dict(fields)
+        return None

@@ -1,0 +1,155 @@
+"""plc_bridge_node: OPC UA client of the crane PLC -> crane/hoist_cmd, crane/load_cells,
+crane/ladle_angle.
+
+Endpoint, security and the tag map come from ``plc_config`` (YAML, example
+config/plc_reference.yaml). The OPC UA client runs on its own asyncio thread,
+subscribes to the tags, and reconnects with doubling back-off when the PLC goes
+away; meanwhile /diagnostics says STALE and nothing is published. After a
+reconnection a message goes out only once all its fields were received again
+(no zero-filling, no stale values). Bad tag values are dropped and counted.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import queue
+import threading
+from pathlib import Path
+from typing import Any
+
+from asyncua.client.client import Client
+from ladle_twin_msgs.msg import HoistCommand, LadleAngle, LoadCells
+
+from ladle_twin_ros.io.plc_tags import MessageAssembler, load_plc_config
+from ladle_twin_ros.nodes.common import OK, STALE, STREAM_QOS, TwinNode, run_node
+from ladle_twin_ros.resources import config_path
+
+TOPICS: dict[str, tuple[str, type]] = {
+    "hoist_cmd": ("crane/hoist_cmd", HoistCommand),
+    "load_cells": ("crane/load_cells", LoadCells),
+    "ladle_angle": ("crane/ladle_angle", LadleAngle),
+}
+
+
+class _Handler:
+    """asyncua subscription handler: hands each data change to the ROS thread."""
+
+    def __init__(self, updates: queue.Queue[tuple[str, Any] | str]) -> None:
+        self.updates = updates
+
+    def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
+        self.updates.put((node.nodeid.to_string(), val))
+
+
+class PlcBridgeNode(TwinNode):
+    def __init__(self) -> None:
+        super().__init__("plc_bridge_node")
+        self.declare_parameter("plc_config", "")
+        path = str(self.get_parameter("plc_config").value) or str(config_path("plc_reference.yaml"))
+        self.config = load_plc_config(Path(path))
+        self.assembler = MessageAssembler(self.config.tags)
+        messages = {t.message for t in self.config.tags}
+        self.pubs = {m: self.create_publisher(TOPICS[m][1], TOPICS[m][0], STREAM_QOS) for m in messages}
+        self.updates: queue.Queue[tuple[str, Any] | str] = queue.Queue()
+        self.connected = False
+        self.connects = 0
+        self.last_error = ""
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._client_thread, name="opcua-client", daemon=True)
+        self._thread.start()
+        self.create_timer(0.01, self.drain)
+
+    # --- OPC UA side (asyncio thread) -----------------------------------------------------
+    def _client_thread(self) -> None:
+        asyncio.run(self._client_loop())
+
+    async def _client_loop(self) -> None:
+        backoff = self.config.reconnect_min_s
+        node_ids = list(self.assembler.by_node)
+        while not self._stop.is_set():
+            client = Client(self.config.endpoint, timeout=2.0)
+            if self.config.username:
+                client.set_user(self.config.username)
+                client.set_password(self.config.password)
+            if self.config.security_policy == "Basic256Sha256":
+                await client.set_security_string(
+                    f"Basic256Sha256,SignAndEncrypt,{self.config.certificate},{self.config.private_key}")
+            try:
+                await client.connect()
+                sub = await client.create_subscription(20, _Handler(self.updates))
+                await sub.subscribe_data_change([client.get_node(n) for n in node_ids])
+                self.updates.put("connected")
+                backoff = self.config.reconnect_min_s
+                while not self._stop.is_set():
+                    await asyncio.sleep(0.5)
+                    await client.check_connection()
+            except Exception as exc:  # any failure of the remote PLC: report it, back off, retry
+                self.updates.put(f"lost:{type(exc).__name__}: {exc}")
+            finally:
+                with contextlib.suppress(Exception):  # the connection may already be gone
+                    await client.disconnect()
+            if self._stop.is_set():
+                break
+            await asyncio.sleep(backoff)
+            backoff = min(2 * backoff, self.config.reconnect_max_s)
+
+    # --- ROS side (executor thread) ---------------------------------------------------------
+    def drain(self) -> None:
+        while True:
+            try:
+                item = self.updates.get_nowait()
+            except queue.Empty:
+                return
+            if item == "connected":
+                self.connected = True
+                self.connects += 1
+                self.assembler.reset()
+                self.get_logger().info(f"connected to the PLC at {self.config.endpoint}")
+                continue
+            if isinstance(item, str):
+                if self.connected or self.connects == 0:
+                    self.get_logger().warning(f"PLC connection lost or refused ({item[5:]}); retrying")
+                self.connected = False
+                self.last_error = item[5:]
+                self.assembler.reset()
+                continue
+            node_id, value = item
+            try:
+                done = self.assembler.update(node_id, value)
+            except ValueError as exc:
+                kind, _, detail = str(exc).partition(": ")
+                self.reject(kind, detail)
+                continue
+            self.got_input("plc")
+            if done is not None:
+                self.publish(*done)
+
+    def publish(self, message: str, fields: dict[str, float]) -> None:
+        msg = TOPICS[message][1]()
+        for name, value in fields.items():
+            setattr(msg, name, value)
+        if message == "ladle_angle":
+            msg.source = self.config.angle_source
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = "crane"
+        self.pubs[message].publish(msg)
+
+    def health(self) -> tuple[int, str, dict[str, str]]:
+        values = {"endpoint": self.config.endpoint, "connects": str(self.connects)}
+        if not self.connected:
+            return STALE, f"PLC away, reconnecting ({self.last_error or 'not connected yet'})", values
+        return OK, "connected", values
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        super().destroy_node()
+
+
+def main() -> int:
+    return run_node(PlcBridgeNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,125 @@
+"""PLC side: the tag map, and plc-sim -> plc_bridge_node over real OPC UA (asyncua) on loopback."""
+
+from __future__ import annotations
+
+import math
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from ladle_twin_msgs.msg import HoistCommand, LoadCells
+
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.io.plc_tags import MessageAssembler, load_plc_config, plc_config_from_dict
+from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+
+CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
+
+
+def _reference_tree() -> dict:
+    return yaml.safe_load(config_path("plc_reference.yaml").read_text())
+
+
+def test_assembler_waits_for_every_field_and_drops_bad_values() -> None:
+    config = load_plc_config(config_path("plc_reference.yaml"))
+    asm = MessageAssembler(config.tags)
+    assert asm.update("ns=2;s=Crane.MainHoist.Load_t", 400.0) is None  # aux load not yet received
+    done = asm.update("ns=2;s=Crane.AuxHoist.Load_t", 12.5)
+    assert done == ("load_cells", {"main_hoist_kg": 400000.0, "aux_hoist_kg": 12500.0})
+    for raw, kind in ((math.nan, "non_finite"), ("7", "wrong_type"), (True, "wrong_type"),
+                      (5000.0, "out_of_range")):
+        with pytest.raises(ValueError, match=kind):
+            asm.update("ns=2;s=Crane.AuxHoist.Load_t", raw)
+    with pytest.raises(ValueError, match="unknown_tag"):
+        asm.update("ns=2;s=Nope", 1.0)
+    asm.reset()  # reconnection: nothing old may be re-sent
+    assert asm.update("ns=2;s=Crane.MainHoist.Load_t", 401.0) is None
+    trolley = asm.update("ns=2;s=Crane.MainTrolley.Speed_mm_s", 100.0)
+    assert trolley is None
+
+
+def test_bad_plc_configs() -> None:
+    tree = _reference_tree()
+    tree["tags"] = [t for t in tree["tags"] if t["field"] != "aux_hoist_kg"]
+    with pytest.raises(ValueError, match="lacks tags"):
+        plc_config_from_dict(tree)
+    tree = _reference_tree()
+    tree["tags"][0]["field"] = "bogus"
+    with pytest.raises(ValueError, match="no field"):
+        plc_config_from_dict(tree)
+    tree = _reference_tree()
+    tree["security"]["policy"] = "Basic128"
+    with pytest.raises(ValueError, match="security.policy"):
+        plc_config_from_dict(tree)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> None:
+    bag = write_charge(ChargeSpec("plc_charge", 11, 0.3, 331500.0, (0, 5, 60), (0, 0, 25)), load_plant(), tmp_path)
+    record = read_charge(bag)
+    port = _free_port()
+    endpoint = f"opc.tcp://127.0.0.1:{port}/ladle_twin/plc"
+    tree = _reference_tree()
+    tree.update(endpoint=endpoint, reconnect_min_s=0.2, reconnect_max_s=1.0)
+    plc_file = tmp_path / "plc.yaml"
+    plc_file.write_text(yaml.safe_dump(tree))
+    ns = f"/plc_{uuid.uuid4().hex[:8]}"
+    sim_cmd = [*CLI, "plc-sim", str(bag), "--plc-config", str(plc_file), "--rate", "2"]
+    sim = subprocess.Popen(sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    bridge = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.plc_bridge_node", "--ros-args",
+                               "-p", f"plc_config:={plc_file}", "-r", f"__ns:={ns}"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rclpy.init()
+    node = rclpy.create_node("plc_test_listener")
+    cells: list[tuple[float, LoadCells]] = []
+    hoist: list[HoistCommand] = []
+    levels: list[tuple[float, int]] = []
+    node.create_subscription(LoadCells, f"{ns}/crane/load_cells", lambda m: cells.append((time.monotonic(), m)), 100)
+    node.create_subscription(HoistCommand, f"{ns}/crane/hoist_cmd", hoist.append, 100)
+    node.create_subscription(DiagnosticArray, f"{ns}/diagnostics",
+                             lambda m: levels.append((time.monotonic(), m.status[0].level[0])), 10)
+
+    def spin_until(done, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not done() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        return bool(done())
+
+    try:
+        assert spin_until(lambda: len(cells) > 20 and len(hoist) > 20, 60), "no data from the bridge"
+        # values are the bag's, converted back through the tag map (t -> kg, mm/s -> m/s)
+        known = {round(v, 6) for v in record.main_hoist_kg}
+        assert sum(round(m.main_hoist_kg, 6) in known for _, m in cells) >= 0.9 * len(cells)
+        assert all(abs(m.aux_trolley_speed) < 1.0 for m in hoist)
+        # the PLC goes away for a while
+        sim.terminate()
+        sim.wait(timeout=10)
+        stopped = time.monotonic()
+        assert spin_until(lambda: any(t > stopped and lvl == 3 for t, lvl in levels), 20), "no STALE"
+        spin_until(lambda: False, 3.0)
+        gap_end = time.monotonic()
+        # nothing is invented while it is away (allow what was in flight at the stop)
+        assert not [m for t, m in cells if stopped + 1.0 < t < gap_end]
+        sim = subprocess.Popen(sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        assert spin_until(lambda: any(t > gap_end for t, _ in cells), 30), "no data after the PLC came back"
+        assert spin_until(lambda: levels[-1][0] > gap_end and levels[-1][1] == 0, 10), levels[-3:]
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for proc in (sim, bridge):
+            proc.terminate()
+            proc.wait(timeout=10)

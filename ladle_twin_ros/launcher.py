@@ -58,11 +58,6 @@ class Launcher:
         for node in self.nodes.values():
             self._spawn(node)
 
-    def pid(self, name: str) -> int:
-        proc = self.nodes[name].process
-        assert proc is not None
-        return proc.pid
-
     def poll(self) -> list[str]:
         """Restart nodes that died; return messages about what happened."""
         events = []

@@ -67,6 +67,7 @@ class ComparatorNode(TwinNode):
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         level, message, values = super().health()
+        values["cells_before_twin_output"] = str(self.trailing.dropped_before_twin)
         if self.latest is not None:
             values["error_percent"] = f"{self.latest.error_percent:.3f}"
             values["mean_error_percent"] = f"{self.latest.mean_error_percent:.3f}"

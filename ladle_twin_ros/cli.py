@@ -184,17 +184,14 @@ def _cmd_plc_sim(args: argparse.Namespace) -> int:
 
 
 def _calibrate(bags: list[Path], plant: Plant) -> dict[str, object]:
-    from ladle_twin_ros.core.calibration import mean_c  # noqa: PLC0415
     from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
-    from ladle_twin_ros.pipeline import calibrate_record, replay_angle  # noqa: PLC0415
+    from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
 
-    records = {bag: read_charge(bag) for bag in bags}
-    cals = {bag: calibrate_record(rec, plant) for bag, rec in records.items()}
-    c_mean = mean_c(list(cals.values()))
+    result = calibrate_set({str(bag): read_charge(bag) for bag in bags}, plant)
     per_bag: dict[str, object] = {}
-    for bag, cal in cals.items():
-        at_mean = replay_angle(records[bag], plant, c_mean).error
-        per_bag[str(bag)] = {
+    for bag, cal in result.charges.items():
+        at_mean = result.at_mean_c[bag]
+        per_bag[bag] = {
             "best_c": cal.best_sweep.c,
             "error_percent": cal.best_sweep.error_percent,
             "error_percent_first75": cal.best_sweep.error_percent_first75,
@@ -204,7 +201,7 @@ def _calibrate(bags: list[Path], plant: Plant) -> dict[str, object]:
             "error_percent_at_mean_c": at_mean.error_percent,
             "error_percent_first75_at_mean_c": at_mean.error_percent_first75,
         }
-    return {"bags": per_bag, "mean_c": c_mean}
+    return {"bags": per_bag, "mean_c": result.mean_c}
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -222,24 +219,23 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _report(bags: list[Path], plant: Plant, out: Path) -> list[Path]:
-    from ladle_twin_ros.core.calibration import mean_c  # noqa: PLC0415
     from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
-    from ladle_twin_ros.pipeline import calibrate_record, replay_angle  # noqa: PLC0415
+    from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
     from ladle_twin_ros.report import ChargeReport, markdown_table, plot_charge  # noqa: PLC0415
 
     out.mkdir(parents=True, exist_ok=True)
     records = {bag.name: read_charge(bag) for bag in bags}
-    cals = {name: calibrate_record(rec, plant) for name, rec in records.items()}
-    c_mean = mean_c(list(cals.values()))
+    result = calibrate_set(records, plant)
     reports = []
     written = []
     for name, rec in records.items():
-        at_mean = replay_angle(rec, plant, c_mean).error
-        reports.append(ChargeReport(name, cals[name], at_mean.error_percent, at_mean.error_percent_first75))
+        at_mean = result.at_mean_c[name]
+        reports.append(ChargeReport(name, result.charges[name], at_mean.error_percent,
+                                    at_mean.error_percent_first75))
         written.append(plot_charge(name, rec, plant, out))
     table = out / "report.md"
     table.write_text("# ladle_twin_ros validation report (angle-driven, offline)\n\n"
-                     + markdown_table(reports, c_mean))
+                     + markdown_table(reports, result.mean_c))
     written.append(table)
     return written
 

@@ -9,7 +9,7 @@ from functools import cache
 
 import numpy as np
 
-from ladle_twin_ros.core.calibration import ChargeCalibration, calibrate_charge
+from ladle_twin_ros.core.calibration import ChargeCalibration, calibrate_charge, mean_c
 from ladle_twin_ros.core.comparison import ChargeError, ChargeWeigher, compare_curves, measured_hm_mass
 from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry, LadleTables
@@ -124,3 +124,19 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, dt: float = 0.01,
 def calibrate_record(record: ChargeRecord, plant: Plant, dt: float = 0.01) -> ChargeCalibration:
     m0 = initial_hm_from_cells(record, plant)
     return calibrate_charge(lambda c: replay_angle(record, plant, c, dt, m0).error)
+
+
+@dataclass(frozen=True)
+class SetCalibration:
+    """Tables 3-4 over a set of charges: per charge its calibration and its error at the mean c."""
+
+    charges: dict[str, ChargeCalibration]
+    mean_c: float
+    at_mean_c: dict[str, ChargeError]
+
+
+def calibrate_set(records: dict[str, ChargeRecord], plant: Plant, dt: float = 0.01) -> SetCalibration:
+    cals = {name: calibrate_record(rec, plant, dt) for name, rec in records.items()}
+    c_mean = mean_c(list(cals.values()))
+    at_mean = {name: replay_angle(rec, plant, c_mean, dt).error for name, rec in records.items()}
+    return SetCalibration(cals, c_mean, at_mean)

@@ -63,13 +63,19 @@ def typestore() -> Typestore:
     return _new_store()
 
 
-def ros_header(time_s: float, frame_id: str) -> Any:
-    """A rosbags std_msgs/Header stamped at ``time_s`` (s)."""
-    store = typestore()
+def split_stamp(time_s: float) -> tuple[int, int]:
+    """(sec, nanosec) of a builtin_interfaces/Time for ``time_s`` seconds."""
     sec = math.floor(time_s)
     nanosec = round((time_s - sec) * 1e9)
     if nanosec >= 1_000_000_000:
         sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return int(sec), int(nanosec)
+
+
+def ros_header(time_s: float, frame_id: str) -> Any:
+    """A rosbags std_msgs/Header stamped at ``time_s`` (s)."""
+    store = typestore()
+    sec, nanosec = split_stamp(time_s)
     stamp = store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
     return store.types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
 

@@ -18,6 +18,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import try_shutdown
 
 from ladle_twin_ros.core.plant import Plant, load_plant
+from ladle_twin_ros.io.bag import split_stamp
 
 # Reliable and deep: a fast replay must not drop samples between nodes.
 STREAM_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -31,11 +32,7 @@ def stamp_seconds(stamp: Any) -> float:
 
 
 def to_stamp(seconds: float, msg_stamp: Any) -> Any:
-    sec = math.floor(seconds)
-    nanosec = round((seconds - sec) * 1e9)
-    if nanosec >= 1_000_000_000:
-        sec, nanosec = sec + 1, nanosec - 1_000_000_000
-    msg_stamp.sec, msg_stamp.nanosec = int(sec), int(nanosec)
+    msg_stamp.sec, msg_stamp.nanosec = split_stamp(seconds)
     return msg_stamp
 
 

@@ -13,6 +13,7 @@ DDS replay within 2x of --offline.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import time
@@ -25,18 +26,26 @@ from ladle_twin_ros.pipeline import replay_angle, replay_hoist
 from ladle_twin_ros.resources import bag_path
 
 
+def _dds_replay(bag: Path, *extra: str) -> tuple[float, float]:
+    """Wall time of ``ladle-twin replay --fast --mode hoist``: whole command (start-up of the
+    five processes included) and the replay itself (as the command reports it)."""
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "ladle_twin_ros.cli", "replay", str(bag), "--fast",
+                           "--mode", "hoist", *extra], capture_output=True, text=True, check=False)
+    total = time.perf_counter() - start
+    found = re.search(r"of bag in ([0-9.]+) s through the DDS graph", proc.stdout)
+    if proc.returncode != 0 or found is None:
+        raise SystemExit(f"DDS replay {extra} failed: {proc.stdout}{proc.stderr}")
+    return total, float(found.group(1))
+
+
 def main() -> None:
     bag = Path(sys.argv[1]) if len(sys.argv) > 1 else bag_path("charge_1")
     plant = load_plant()
     record = read_charge(bag)
     duration = float(record.hoist_time[-1] - record.hoist_time[0])
 
-    start = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "ladle_twin_ros.cli", "replay", str(bag), "--fast",
-                           "--mode", "hoist"], capture_output=True, text=True, check=False)
-    dds = time.perf_counter() - start
-    if proc.returncode != 0:
-        raise SystemExit(f"DDS replay failed: {proc.stderr}")
+    dds, dds_replay = _dds_replay(bag)
 
     start = time.perf_counter()
     offline = replay_hoist(record, plant, plant.flow_resistance_coefficient)
@@ -46,13 +55,7 @@ def main() -> None:
     offline5 = replay_hoist(record, plant, plant.flow_resistance_coefficient, time_step=5e-3)
     t_offline5 = time.perf_counter() - start
 
-    start = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "ladle_twin_ros.cli", "replay", str(bag), "--fast",
-                           "--mode", "hoist", "--time-step", "0.005"], capture_output=True, text=True,
-                          check=False)
-    dds5 = time.perf_counter() - start
-    if proc.returncode != 0:
-        raise SystemExit(f"DDS replay (5 ms) failed: {proc.stderr}")
+    dds5, dds5_replay = _dds_replay(bag, "--time-step", "0.005")
 
     start = time.perf_counter()
     replay_angle(record, plant, plant.flow_resistance_coefficient)
@@ -67,17 +70,20 @@ def main() -> None:
     t_bare = time.perf_counter() - start
 
     print(f"charge {bag.name}: {duration:.0f} s; offline hoist-mode error {offline.error.error_percent:.2f} %")
-    print(f"DDS graph --fast --mode hoist (incl. start-up): {dds:6.1f} s wall = {duration / dds:6.1f}x real time")
+    print(f"DDS graph --fast --mode hoist (incl. start-up): {dds:6.1f} s wall = {duration / dds:6.1f}x real time"
+          f" (replay alone {dds_replay:.1f} s)")
     print(f"--offline --mode hoist:                         {t_offline:6.1f} s wall = "
           f"{duration / t_offline:6.1f}x real time")
     print(f"--offline --mode angle:                         {t_angle:6.2f} s wall = "
           f"{duration / t_angle:6.0f}x real time")
     print(f"bare crane model, same commands:                {t_bare:6.1f} s wall = "
           f"{duration / t_bare:6.1f}x real time")
-    print(f"5 ms steps (implicit stick): DDS {dds5:6.1f} s = {duration / dds5:5.1f}x, offline "
-          f"{t_offline5:6.1f} s = {duration / t_offline5:5.1f}x (error {offline5.error.error_percent:.2f} %)")
-    print(f"ratios: DDS / offline hoist = {dds / t_offline:.2f} at 1 ms, {dds5 / t_offline5:.2f} at 5 ms "
-          f"(target <= 2); offline hoist / bare crane = {t_offline / t_bare:.2f}")
+    print(f"5 ms steps (implicit stick): DDS {dds5:6.1f} s = {duration / dds5:5.1f}x (replay alone "
+          f"{dds5_replay:.1f} s), offline {t_offline5:6.1f} s = {duration / t_offline5:5.1f}x "
+          f"(error {offline5.error.error_percent:.2f} %)")
+    print(f"ratios DDS / offline hoist (target <= 2): 1 ms {dds / t_offline:.2f} "
+          f"(replay alone {dds_replay / t_offline:.2f}), 5 ms {dds5 / t_offline5:.2f} "
+          f"(replay alone {dds5_replay / t_offline5:.2f}); offline hoist / bare crane = {t_offline / t_bare:.2f}")
 
 
 if __name__ == "__main__":

@@ -62,7 +62,7 @@ def replay_angle(record: ChargeRecord, plant: Plant, c: float, dt: float = 0.01,
     return OfflineResult(curve, error, m0)
 
 
-JOINT_STATE_PERIOD = 0.02  # s, as crane_model_node publishes
+JOINT_STATE_PERIOD = 0.04  # s, as crane_model_node publishes
 FRICTION_PERIOD = 0.2  # s, as friction_node publishes
 HM_FEEDBACK_EVERY = 10  # flow steps between HM updates to the crane, as flow_node publishes
 

@@ -2,7 +2,7 @@
 
 The player publishes the bag's input topics (decoded with the bag's own
 definitions) and ``/clock``; the four node processes run with ``use_sim_time``.
-``fast`` advances the clock in 0.1 s slices and waits, after each, until the
+``fast`` advances the clock in ``SLICE`` steps and waits, after each, until the
 graph has caught up (crane joint states, the flow's output for every tilt sample
 sent, the comparator's output for every load cell the twin covers), so nothing
 is dropped however fast the machine is. Otherwise the bag is played at
@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from ladle_twin_msgs.msg import (
     HoistCommand,
@@ -28,21 +27,23 @@ from ladle_twin_msgs.msg import (
     PourState,
     WeightComparison,
 )
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, read_messages
+from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp, read_messages
 from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_TOPICS
 from ladle_twin_ros.nodes.common import STREAM_QOS, stamp_seconds, to_stamp
+from ladle_twin_ros.pipeline import JOINT_STATE_PERIOD
 
 SLICE = 0.5  # s of bag time per fast-mode clock step
 # The crane model trails the clock by its command_latency (0.2 s, config/twin.yaml) plus one
 # joint-state period; the player waits for that, not for the clock itself.
 CRANE_TRAIL = 0.25
-JOINT_STATE_PERIOD = 0.02  # s, crane_model_node publish_period (config/twin.yaml)
+FLOW_PUBLISH_PERIOD = 0.1  # s, flow_node integration_step x publish_every (config/twin.yaml)
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 WEIGH_WINDOW = 5.0
@@ -53,6 +54,8 @@ OUTPUTS: dict[str, tuple[type, str]] = {
     "twin/friction": (JointFriction, "ladle_twin_msgs/msg/JointFriction"),
     "diagnostics": (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray"),
 }
+# what the lockstep waits for; the other outputs are only subscribed to when recording
+SYNC_TOPICS = ("twin/joint_states", "twin/pour", "twin/weight_comparison")
 INPUT_TYPES = {HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle}
 INPUT_FIELDS = {
     HOIST_TOPIC: ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),
@@ -99,18 +102,23 @@ class BagPlayer(Node):
         self.latest: dict[str, float] = {}
         self.counts: dict[str, int] = {}
         self.last_comparison: WeightComparison | None = None
+        # One executor for the whole replay: rclpy.spin_once(node) adds and removes the node
+        # from the global executor on every call, which costs more than most callbacks here.
+        self.spinner = SingleThreadedExecutor()
+        self.spinner.add_node(self)
         for topic, (typ, typename) in OUTPUTS.items():
-            self.create_subscription(typ, topic, self._recorder(topic, typ, typename), STREAM_QOS, raw=True)
+            if self.writer is not None or topic in SYNC_TOPICS:
+                self.create_subscription(typ, topic, self._recorder(topic, typ, typename), STREAM_QOS,
+                                         raw=True)
 
     def _recorder(self, topic: str, typ: type, typename: str) -> Any:
         def callback(raw: bytes) -> None:
-            msg = deserialize_message(raw, typ)
-            t = stamp_seconds(msg.header.stamp)
+            t = cdr_header_stamp(raw)
             self.counts[topic] = self.counts.get(topic, 0) + 1
             if topic != "diagnostics":
                 self.latest[topic] = max(self.latest.get(topic, -math.inf), t)
             if topic == "twin/weight_comparison":
-                self.last_comparison = msg
+                self.last_comparison = deserialize_message(raw, typ)
             if self.writer is not None:
                 # log time = the message's stamp (sim time); never before the epoch
                 self.writer.write_raw(topic, typename, max(0, round(t * 1e9)), raw)
@@ -121,17 +129,22 @@ class BagPlayer(Node):
         to_stamp(t, msg.clock)
         self.clock_pub.publish(msg)
 
+    def spin_once(self, timeout: float) -> None:
+        self.spinner.spin_once(timeout_sec=timeout)
+
     def close(self) -> None:
+        self.spinner.remove_node(self)
+        self.spinner.shutdown()
         if self.writer is not None:
             self.writer.close()
 
 
-def _spin_until(node: Node, done: Any, timeout: float) -> bool:
+def _spin_until(node: BagPlayer, done: Any, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while not done():
         if time.monotonic() > end:
             return False
-        rclpy.spin_once(node, timeout_sec=0.01)
+        node.spin_once(0.01)
     return True
 
 
@@ -156,8 +169,7 @@ def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None
             if poll is not None:
                 poll()
             subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
-            outs = all(node.count_publishers(t) >= 1 for t in ("twin/pour", "twin/weight_comparison",
-                                                               "twin/joint_states"))
+            outs = all(node.count_publishers(t) >= 1 for t in SYNC_TOPICS)
             return subs and outs
 
         if not _spin_until(node, ready, graph_ready_timeout):
@@ -213,12 +225,17 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
 
             if not _spin_until(node, commands_in, SYNC_TIMEOUT):
                 result.sync_timeouts += 1
+                node.get_logger().warning(
+                    f"the crane model did not step to the command stamped {last_command:.2f} s within "
+                    f"{SYNC_TIMEOUT:.0f} s (latest joint state {node.latest.get('twin/joint_states')})")
             command_synced = last_command
         node.publish_clock(clock)
         if progress is not None and round((clock - t_first) / SLICE) % round(10.0 / SLICE) == 0:
             progress(clock - t_first)
         weighing_over = clock > t_first + WEIGH_WINDOW + SLICE
-        target = last_angle if mode == "angle" else clock - CRANE_TRAIL - 0.05
+        # hoist mode: the flow has integrated up to the newest joint state (>= clock - CRANE_TRAIL)
+        # and published at most one publish period before that
+        target = last_angle if mode == "angle" else clock - CRANE_TRAIL - FLOW_PUBLISH_PERIOD
 
         def caught_up(clock: float = clock, weighing_over: bool = weighing_over,
                       target: float = target) -> bool:
@@ -234,7 +251,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
                 f"(latest output stamps {seen}, last tilt sample {last_angle:.2f} s)"
                 + ("; no longer waiting for it" if result.sync_timeouts == MAX_SYNC_TIMEOUTS else ""))
         else:
-            rclpy.spin_once(node, timeout_sec=0.0)
+            node.spin_once(0.0)
 
 
 def _caught_up(latest: dict[str, float], clock: float, weighing_over: bool, target: float,
@@ -264,7 +281,7 @@ def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: fl
             if now_sim >= next_clock:
                 node.publish_clock(now_sim)
                 next_clock = now_sim + 0.01 * rate
-            rclpy.spin_once(node, timeout_sec=min(0.005, max(0.0, due - time.monotonic())))
+            node.spin_once(min(0.005, max(0.0, due - time.monotonic())))
             if poll is not None:
                 poll()
         node.publish_clock(t)

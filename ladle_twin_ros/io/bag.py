@@ -8,6 +8,7 @@ bags open in any ROS 2 tool.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cache
@@ -70,6 +71,16 @@ def split_stamp(time_s: float) -> tuple[int, int]:
     if nanosec >= 1_000_000_000:
         sec, nanosec = sec + 1, nanosec - 1_000_000_000
     return int(sec), int(nanosec)
+
+
+def cdr_header_stamp(raw: bytes) -> float:
+    """The header stamp (s) of a serialized message that starts with std_msgs/Header, read from
+    its CDR bytes (4-byte encapsulation, then int32 sec, uint32 nanosec), for code that only
+    passes messages on and need not deserialize them."""
+    if len(raw) < 12 or raw[0] != 0 or raw[1] not in (0, 1):
+        raise ValueError(f"not a CDR message with a header ({len(raw)} bytes)")
+    sec, nanosec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+    return float(sec + nanosec * 1e-9)
 
 
 def ros_header(time_s: float, frame_id: str) -> Any:

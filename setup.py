@@ -43,6 +43,8 @@ setup(
             "flow_node = ladle_twin_ros.nodes.flow_node:main",
             "comparator_node = ladle_twin_ros.nodes.comparator_node:main",
             "plc_bridge_node = ladle_twin_ros.nodes.plc_bridge_node:main",
+            "hmi_server_node = ladle_twin_ros.nodes.hmi_server_node:main",
+            "foxglove_node = ladle_twin_ros.nodes.foxglove_node:main",
         ],
     },
 )

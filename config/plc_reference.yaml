@@ -9,6 +9,7 @@ security:
   certificate: ""
   private_key: ""
 angle_source: video       # LadleAngle.source for angles read from the PLC
+timestamps: source       # source: the PLC's SourceTimestamp (clocks synchronised, e.g. NTP/PTP); receive: on arrival
 reconnect_min_s: 0.5      # back-off after a lost connection doubles up to reconnect_max_s
 reconnect_max_s: 10.0
 tags:

@@ -135,8 +135,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     overrides = _overrides(args)
     nodes: tuple[str, ...] = NODES
     if args.plc_config:
-        nodes = (*NODES, "plc_bridge_node")
+        from ladle_twin_ros.io.plc_tags import load_plc_config  # noqa: PLC0415
+
+        load_plc_config(Path(args.plc_config))  # a bad config fails here, before any node starts
+        nodes = (*nodes, "plc_bridge_node")
         overrides["plc_bridge_node"] = {"plc_config": str(Path(args.plc_config).resolve())}
+    if args.hmi_config:
+        from ladle_twin_ros.io.hmi_server import load_hmi_config  # noqa: PLC0415
+
+        load_hmi_config(Path(args.hmi_config))
+        nodes = (*nodes, "hmi_server_node")
+        overrides["hmi_server_node"] = {"hmi_config": str(Path(args.hmi_config).resolve())}
+    if args.foxglove is not None:
+        nodes = (*nodes, "foxglove_node")
+        overrides["foxglove_node"] = {"port": str(args.foxglove)}
     launcher = Launcher(_params_file(args), namespace=args.namespace, use_sim_time=args.use_sim_time,
                         overrides=overrides, nodes=nodes,
                         log_dir=Path(args.log_dir) if args.log_dir else None)
@@ -163,6 +175,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_plc_sim(args: argparse.Namespace) -> int:
     import asyncio  # noqa: PLC0415
+    import time  # noqa: PLC0415
 
     from ladle_twin_ros.io.plc_sim import run_plc_sim  # noqa: PLC0415
     from ladle_twin_ros.io.plc_tags import load_plc_config  # noqa: PLC0415
@@ -175,11 +188,41 @@ def _cmd_plc_sim(args: argparse.Namespace) -> int:
     from ladle_twin_ros.io.bag import read_messages  # noqa: PLC0415
 
     next(iter(read_messages(Path(args.bag))), None)  # a bag that is not a bag fails here, clearly
+    # the bag starts a moment from now, once the server is up
+    epoch = args.epoch if args.epoch is not None else time.time() + 2.0
     print(f"plc-sim: serving {args.bag} as OPC UA tags at {args.endpoint or config.endpoint} "
-          f"(rate {args.rate:g}{', looping' if args.loop else ''})", flush=True)
+          f"(rate {args.rate:g}{', looping' if args.loop else ''}); bag start at Unix time {epoch:.3f} "
+          f"(--epoch {epoch:.3f} resumes there after a restart)", flush=True)
     with contextlib.suppress(KeyboardInterrupt):
-        asyncio.run(run_plc_sim(Path(args.bag), config, args.endpoint, args.rate, args.loop))
+        asyncio.run(run_plc_sim(Path(args.bag), config, args.endpoint, args.rate, args.loop, epoch=epoch))
     print("plc-sim: done", flush=True)
+    return 0
+
+
+def _cmd_hmi_certs(args: argparse.Namespace) -> int:
+    import yaml  # noqa: PLC0415
+
+    from ladle_twin_ros.io.certs import CLIENT_URI, SERVER_URI, make_trial_certificates  # noqa: PLC0415
+    from ladle_twin_ros.io.hmi_server import load_hmi_config  # noqa: PLC0415
+    from ladle_twin_ros.resources import config_path  # noqa: PLC0415
+
+    folder = Path(args.dir).resolve()
+    certs = make_trial_certificates(folder, args.host)
+    tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text(encoding="utf-8"))
+    tree["application_uri"] = SERVER_URI
+    tree["security"].update(certificate=str(certs.server_certificate),
+                            private_key=str(certs.server_private_key),
+                            trusted_clients=str(certs.trusted_clients))
+    config = folder / "hmi.yaml"
+    config.write_text("# made by `ladle-twin hmi-certs` from config/hmi_reference.yaml (self-signed, "
+                      "for trials)\n" + yaml.safe_dump(tree, sort_keys=False), encoding="utf-8")
+    load_hmi_config(config)
+    print(f"hmi-certs: server {certs.server_certificate.name} ({SERVER_URI}), trial client "
+          f"{certs.client_certificate.name} ({CLIENT_URI}, trusted in {certs.trusted_clients})")
+    print(f"  config: {config}\n  start: ladle-twin run --hmi-config {config}")
+    print(f"  a client connects with Basic256Sha256/SignAndEncrypt, application URI {CLIENT_URI}, "
+          f"certificate {certs.client_certificate} and key {certs.client_private_key} "
+          "(also as its X509 identity)")
     return 0
 
 
@@ -308,14 +351,24 @@ def build_parser() -> argparse.ArgumentParser:
     _graph_args(replay)
     replay.set_defaults(func=_cmd_replay)
 
-    run = sub.add_parser("run", help="start the four nodes for live shadowing")
+    run = sub.add_parser("run", help="start the twin's nodes for live shadowing (+ PLC, HMI, Foxglove)")
     run.add_argument("--mode", choices=("hoist", "angle"), default="angle")
     run.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
     run.add_argument("--use-sim-time", action="store_true")
     run.add_argument("--plc-config", help="also start plc_bridge_node with this PLC tag map "
                                           "(e.g. config/plc_reference.yaml)")
+    run.add_argument("--hmi-config", help="also start hmi_server_node (OPC UA for HMI/SCADA) with this "
+                                          "config (see `ladle-twin hmi-certs`)")
+    run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                     help="also serve the topics to Foxglove on ws://127.0.0.1:PORT (default 8765); "
+                          "layout: config/foxglove_layout.json")
     _graph_args(run)
     run.set_defaults(func=_cmd_run)
+
+    certs = sub.add_parser("hmi-certs", help="self-signed certificates and an HMI config for trials")
+    certs.add_argument("dir", help="folder to write them to")
+    certs.add_argument("--host", default="localhost", help="DNS name in the certificates (default localhost)")
+    certs.set_defaults(func=_cmd_hmi_certs)
 
     sim = sub.add_parser("plc-sim", help="an OPC UA server playing a bag's inputs as crane PLC tags")
     sim.add_argument("bag")
@@ -323,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--endpoint", help="opc.tcp URL to listen on (default: the config's endpoint)")
     sim.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
     sim.add_argument("--loop", action="store_true", help="start over at the end of the bag")
+    sim.add_argument("--epoch", type=float, default=None,
+                     help="Unix time of the bag's start (default: now); give the first run's epoch to "
+                          "resume after a restart where the crane would be by now")
     sim.set_defaults(func=_cmd_plc_sim)
 
     cal = sub.add_parser("calibrate", help="fit c per charge and over the set (Tables 3-4)")

@@ -55,6 +55,11 @@ def test_launch_file_starts_the_console_scripts() -> None:
     nodes = next(n for n in ast.walk(tree) if isinstance(n, ast.Assign)
                  and any(isinstance(t, ast.Name) and t.id == "NODES" for t in n.targets))
     assert tuple(ast.literal_eval(nodes.value)) == NODES
+    optional = next(n for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                    and any(isinstance(t, ast.Name) and t.id == "OPTIONAL" for t in n.targets))
+    extra = tuple(ast.literal_eval(optional.value))
+    assert extra == ("plc_bridge_node", "hmi_server_node", "foxglove_node")
     setup = (ROOT / "setup.py").read_text()
-    for name in NODES:
+    for name in (*NODES, *extra):
         assert f'"{name} = ladle_twin_ros.nodes.{name}:main"' in setup
+        assert (ROOT / "ladle_twin_ros" / "nodes" / f"{name}.py").exists()

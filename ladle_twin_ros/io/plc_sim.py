@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import asyncio
 import re
+import time
 from pathlib import Path
 from typing import Any
 
 from asyncua import ua
 from asyncua.server.server import Server
+from asyncua.ua.status_codes import StatusCodes
 
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.io.hmi_server import utc_datetime
 from ladle_twin_ros.io.plc_tags import MESSAGE_FIELDS, PlcConfig
 
 NAMESPACE_URI = "urn:ladle-twin:plc-sim"
@@ -42,7 +45,13 @@ def tag_events(bag: Path, config: PlcConfig) -> list[tuple[float, str, float]]:
 
 
 async def run_plc_sim(bag: Path, config: PlcConfig, endpoint: str | None = None, rate: float = 1.0,
-                      loop: bool = False, started: asyncio.Event | None = None) -> None:
+                      loop: bool = False, started: asyncio.Event | None = None,
+                      epoch: float | None = None, hold: float = 5.0) -> None:
+    """Serve the tags and write the bag's samples on a wall-clock schedule: the sample at
+    ``t`` s from the bag's start is due at ``epoch + t / rate`` (Unix time) and carries that as
+    its SourceTimestamp. ``epoch`` defaults to now; a PLC restarted with the same ``epoch``
+    skips what fell due while it was away, as a real crane would have moved on. After the last
+    sample the server stays up ``hold`` s."""
     events = tag_events(bag, config)
     server = Server()
     await server.init()
@@ -57,16 +66,29 @@ async def run_plc_sim(bag: Path, config: PlcConfig, endpoint: str | None = None,
         if match is None or int(match.group(1)) != idx:
             raise ValueError(f"plc-sim serves string NodeIds in ns={idx} only, got {tag.node_id}")
         ua_node = ua.NodeId(ua.String(match.group(2)), ua.Int16(idx))
-        variables[tag.node_id] = await crane.add_variable(ua_node, match.group(2), 0.0)
+        variable = await crane.add_variable(ua_node, match.group(2), 0.0)
+        # no value before the bag's first sample (a bridge must not take a made-up zero)
+        waiting = ua.StatusCode(ua.UInt32(StatusCodes.BadWaitingForInitialData))
+        await variable.write_value(ua.DataValue(StatusCode=waiting))
+        variables[tag.node_id] = variable
+    duration = events[-1][0]
     async with server:
         if started is not None:
             started.set()
+        start = time.time() if epoch is None else epoch
         while True:
-            t0 = asyncio.get_running_loop().time()
             for t, node_id, raw in events:
-                delay = t0 + t / rate - asyncio.get_running_loop().time()
+                due = start + t / rate
+                delay = due - time.time()
+                if delay < -0.5:
+                    continue  # fell due while this PLC was away
                 if delay > 0:
                     await asyncio.sleep(delay)
-                await variables[node_id].write_value(raw)
+                await variables[node_id].write_value(ua.DataValue(ua.Variant(raw, ua.VariantType.Double),
+                                                                  SourceTimestamp=utc_datetime(due)))
             if not loop:
                 break
+            start += (duration + 1.0) / rate
+        # a PLC does not vanish with its last sample: serve the last values a while, so clients
+        # get that sample too, and see the end of data rather than a lost connection
+        await asyncio.sleep(hold)

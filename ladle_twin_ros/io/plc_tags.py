@@ -60,6 +60,9 @@ class PlcConfig:
     tags: tuple[TagSpec, ...]
     reconnect_min_s: float = 0.5
     reconnect_max_s: float = 10.0
+    # "source": stamp messages with the PLC's SourceTimestamp (when it sampled; needs the PLC's
+    # clock synchronised with the twin's), "receive": with the bridge's clock on arrival
+    timestamps: str = "source"
 
 
 def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
@@ -82,12 +85,15 @@ def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
             tags=tags,
             reconnect_min_s=float(tree.get("reconnect_min_s", 0.5)),
             reconnect_max_s=float(tree.get("reconnect_max_s", 10.0)),
+            timestamps=str(tree.get("timestamps", "source")),
         )
     except (KeyError, TypeError) as exc:
         raise ValueError(f"PLC config: missing or malformed key {exc}") from exc
     if config.security_policy not in ("None", "Basic256Sha256"):
         raise ValueError("PLC config: security.policy must be None or Basic256Sha256, "
                          f"got {config.security_policy!r}")
+    if config.timestamps not in ("source", "receive"):
+        raise ValueError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
     seen: dict[tuple[str, str], str] = {}
     for tag in tags:
         if tag.message not in MESSAGE_FIELDS:

@@ -60,10 +60,18 @@ class FlowNode(TwinNode):
             return
         weighed = self.weigher.add(stamp_seconds(msg.header.stamp),
                                    measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
-        if weighed is not None:
-            self.initial = weighed
-            self.get_logger().info(f"charge weighed from the load cells: {weighed / 1e3:.1f} t")
-            self._drain()
+        if weighed is None:
+            return
+        capacity = float(tables_for(self.plant).capacity[0]) * self.plant.hm_density
+        if not 0.0 < weighed <= capacity:
+            # e.g. a PLC that served zeros before its first reading: weigh again from here
+            self.reject("implausible_charge", f"weighed {weighed / 1e3:.1f} t, outside (0, "
+                                              f"{capacity / 1e3:.0f}] t the ladle holds; weighing again")
+            self.weigher = ChargeWeigher()
+            return
+        self.initial = weighed
+        self.get_logger().info(f"charge weighed from the load cells: {weighed / 1e3:.1f} t")
+        self._drain()
 
     def on_angle(self, msg: LadleAngle) -> None:
         self.got_input("crane/ladle_angle")

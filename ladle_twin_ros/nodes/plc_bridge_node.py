@@ -7,22 +7,26 @@ subscribes to the tags, and reconnects with doubling back-off when the PLC goes
 away; meanwhile /diagnostics says STALE and nothing is published. After a
 reconnection a message goes out only once all its fields were received again
 (no zero-filling, no stale values). Bad tag values are dropped and counted.
+Messages are stamped with the PLC's SourceTimestamp (``timestamps: source``, the
+default) or the bridge's clock on arrival (``timestamps: receive``).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import datetime
 import queue
 import threading
 from pathlib import Path
 from typing import Any
 
 from asyncua.client.client import Client
+from asyncua.ua.status_codes import StatusCodes
 from ladle_twin_msgs.msg import HoistCommand, LadleAngle, LoadCells
 
 from ladle_twin_ros.io.plc_tags import MessageAssembler, load_plc_config
-from ladle_twin_ros.nodes.common import OK, STALE, STREAM_QOS, TwinNode, run_node
+from ladle_twin_ros.nodes.common import OK, STALE, STREAM_QOS, TwinNode, run_node, to_stamp
 from ladle_twin_ros.resources import config_path
 
 TOPICS: dict[str, tuple[str, type]] = {
@@ -35,11 +39,20 @@ TOPICS: dict[str, tuple[str, type]] = {
 class _Handler:
     """asyncua subscription handler: hands each data change to the ROS thread."""
 
-    def __init__(self, updates: queue.Queue[tuple[str, Any] | str]) -> None:
+    def __init__(self, updates: queue.Queue[tuple[str, Any, float | None] | str]) -> None:
         self.updates = updates
 
     def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
-        self.updates.put((node.nodeid.to_string(), val))
+        value = data.monitored_item.Value
+        status = value.StatusCode
+        if status is not None and not status.is_good():
+            if status.value != StatusCodes.BadWaitingForInitialData:  # that one is just "no value yet"
+                self.updates.put(f"bad:{node.nodeid.to_string()}: status {status.name}")
+            return
+        source = value.SourceTimestamp
+        if source is not None and source.tzinfo is None:  # OPC UA DateTime is UTC
+            source = source.replace(tzinfo=datetime.UTC)
+        self.updates.put((node.nodeid.to_string(), val, source.timestamp() if source is not None else None))
 
 
 class PlcBridgeNode(TwinNode):
@@ -51,7 +64,7 @@ class PlcBridgeNode(TwinNode):
         self.assembler = MessageAssembler(self.config.tags)
         messages = {t.message for t in self.config.tags}
         self.pubs = {m: self.create_publisher(TOPICS[m][1], TOPICS[m][0], STREAM_QOS) for m in messages}
-        self.updates: queue.Queue[tuple[str, Any] | str] = queue.Queue()
+        self.updates: queue.Queue[tuple[str, Any, float | None] | str] = queue.Queue()
         self.connected = False
         self.connects = 0
         self.last_error = ""
@@ -107,6 +120,9 @@ class PlcBridgeNode(TwinNode):
                 self.assembler.reset()
                 self.get_logger().info(f"connected to the PLC at {self.config.endpoint}")
                 continue
+            if isinstance(item, str) and item.startswith("bad:"):
+                self.reject("bad_status", item[4:])  # e.g. BadWaitingForInitialData: no value
+                continue
             if isinstance(item, str):
                 if self.connected or self.connects == 0:
                     self.get_logger().warning(f"PLC connection lost or refused ({item[5:]}); retrying")
@@ -114,7 +130,7 @@ class PlcBridgeNode(TwinNode):
                 self.last_error = item[5:]
                 self.assembler.reset()
                 continue
-            node_id, value = item
+            node_id, value, source_time = item
             try:
                 done = self.assembler.update(node_id, value)
             except ValueError as exc:
@@ -123,15 +139,18 @@ class PlcBridgeNode(TwinNode):
                 continue
             self.got_input("plc")
             if done is not None:
-                self.publish(*done)
+                self.publish(*done, source_time)
 
-    def publish(self, message: str, fields: dict[str, float]) -> None:
+    def publish(self, message: str, fields: dict[str, float], source_time: float | None) -> None:
         msg = TOPICS[message][1]()
         for name, value in fields.items():
             setattr(msg, name, value)
         if message == "ladle_angle":
             msg.source = self.config.angle_source
-        msg.header.stamp = self.get_clock().now().to_msg()
+        if self.config.timestamps == "source" and source_time is not None:
+            to_stamp(source_time, msg.header.stamp)
+        else:
+            msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = "crane"
         self.pubs[message].publish(msg)
 

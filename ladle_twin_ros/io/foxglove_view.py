@@ -1,0 +1,55 @@
+"""What the twin shows in Foxglove: the channels' schemas (ROS 2 message definitions, so
+Foxglove decodes the CDR bytes itself) and the layout shipped as config/foxglove_layout.json
+(tilt, flow, poured vs measured mass, joint friction)."""
+
+from __future__ import annotations
+
+import json
+
+import foxglove.layouts as fl
+
+from ladle_twin_ros.io.bag import typestore
+
+# ROS topic (relative to the crane's namespace) -> message type
+TOPICS: dict[str, str] = {
+    "twin/pour": "ladle_twin_msgs/msg/PourState",
+    "twin/weight_comparison": "ladle_twin_msgs/msg/WeightComparison",
+    "twin/friction": "ladle_twin_msgs/msg/JointFriction",
+    "twin/joint_states": "sensor_msgs/msg/JointState",
+    "crane/hoist_cmd": "ladle_twin_msgs/msg/HoistCommand",
+    "crane/load_cells": "ladle_twin_msgs/msg/LoadCells",
+    "crane/ladle_angle": "ladle_twin_msgs/msg/LadleAngle",
+    "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+def message_definition(typename: str) -> bytes:
+    """The concatenated ``ros2msg`` definition (the message, then its dependencies)."""
+    text, _ = typestore().generate_msgdef(typename, ros_version=2)
+    return text.encode("utf-8")
+
+
+def _plot(title: str, series: list[tuple[str, str]]) -> fl.SplitItem:
+    return fl.SplitItem(content=fl.PlotPanel(title=title, config=fl.PlotConfig(
+        paths=[fl.PlotSeries(value=path, label=label) for path, label in series], show_legend=True)))
+
+
+def twin_layout() -> str:
+    """The Foxglove layout (JSON), for the topics as served without a namespace."""
+    joints = ("joint 1", "joint 2", "joint 3", "joint 4")
+    layout = fl.Layout(content=fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(content=fl.SplitContainer(direction="row", items=[
+            _plot("Ladle tilt (rad)", [("/twin/pour.tilt_angle", "twin (flow input)"),
+                                       ("/crane/ladle_angle.angle", "measured")]),
+            _plot("Pouring flow (kg/s)", [("/twin/pour.mass_flow_rate", "twin")]),
+        ])),
+        fl.SplitItem(content=fl.SplitContainer(direction="row", items=[
+            _plot("Hot metal in the ladle (kg)", [
+                ("/twin/weight_comparison.measured_hm_mass", "measured (load cells)"),
+                ("/twin/weight_comparison.simulated_hm_mass", "twin"),
+                ("/twin/pour.poured_mass", "poured (twin)")]),
+            _plot("Joint friction torque (N·m)", [(f"/twin/friction.torque[{k}]", name)
+                                                  for k, name in enumerate(joints)]),
+        ])),
+    ]))
+    return json.dumps(json.loads(layout.to_json()), indent=2) + "\n"

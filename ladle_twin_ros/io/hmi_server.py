@@ -1,0 +1,276 @@
+"""The twin's OPC UA server for plant HMI/SCADA (asyncua; no rclpy here).
+
+One object per crane under Objects, holding AnalogItem variables with
+EngineeringUnits (UNECE codes) and EURange, alarm flags and node health:
+
+    <crane>/TiltAngle, PourRate, PouredMass, RemainingMass, InitialMass,
+            MeasuredHmMass, SimulatedHmMass, WeightError, MeanWeightError,
+            MeanWeightErrorFirst75, Pouring, MainHoistLoad, AuxHoistLoad
+    <crane>/Friction/<joint>Torque
+    <crane>/Alarms/PourRateHigh, WeightErrorHigh, InputsStale, TwinFault
+    <crane>/Health/<node>Level (0 OK, 1 WARN, 2 ERROR, 3 STALE), <node>Message
+
+NodeIds are strings ``ns=<ns>;s=<crane>.<path with dots>`` (e.g.
+``ChargingCrane1.Alarms.PourRateHigh``) so SCADA tag lists can name them.
+Secure by default: only Basic256Sha256 (SignAndEncrypt) endpoints, client
+certificates checked against a trusted folder, no anonymous sessions; the None
+policy and anonymous access only when the config lists them.
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, cast
+from urllib.parse import urlparse
+
+import yaml
+from asyncua import ua
+from asyncua.crypto.permission_rules import UserRole
+from asyncua.crypto.truststore import TrustStore
+from asyncua.crypto.validator import CertificateValidator, CertificateValidatorOptions
+from asyncua.server.server import Server
+from asyncua.server.user_managers import CertificateUserManager, PermissiveUserManager
+from asyncua.ua.attribute_ids import AttributeIds
+
+from ladle_twin_ros.core.alarms import AlarmLimits
+from ladle_twin_ros.core.plant import Plant
+
+POLICIES = {
+    "None": ua.SecurityPolicyType.NoSecurity,
+    "Basic256Sha256_Sign": ua.SecurityPolicyType.Basic256Sha256_Sign,
+    "Basic256Sha256_SignAndEncrypt": ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt,
+}
+# UNECE Rec. 20 codes, as OPC UA Part 8 (5.6.3) asks for EUInformation.
+UNITS = {
+    "deg": ("DD", "°", "degree (unit of angle)"),
+    "kg": ("KGM", "kg", "kilogram"),
+    "kg/s": ("KGS", "kg/s", "kilogram per second"),
+    "%": ("P1", "%", "percent"),
+    "N.m": ("NU", "N·m", "newton metre"),
+}
+UNECE_NAMESPACE = "http://www.opcfoundation.org/UA/units/un/cefact"
+TWIN_NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node", "plc_bridge_node")
+VARIANT_TYPES = {"analog": ua.VariantType.Double, "bool": ua.VariantType.Boolean,
+                 "level": ua.VariantType.Int32, "text": ua.VariantType.String}
+
+
+@dataclass(frozen=True)
+class HmiSecurity:
+    policies: tuple[str, ...] = ("Basic256Sha256_SignAndEncrypt",)
+    allow_anonymous: bool = False
+    certificate: Path | None = None
+    private_key: Path | None = None
+    trusted_clients: Path | None = None
+
+    @property
+    def encrypted(self) -> bool:
+        return any(p != "None" for p in self.policies)
+
+
+@dataclass(frozen=True)
+class HmiConfig:
+    endpoint: str
+    crane: str
+    limits: AlarmLimits
+    security: HmiSecurity = field(default_factory=HmiSecurity)
+    application_uri: str = "urn:ladle-twin:hmi-server"
+    namespace_uri: str = "urn:ladle-twin:hmi"
+
+
+def _path(base: Path, value: Any) -> Path | None:
+    if value in (None, ""):
+        return None
+    p = Path(str(value)).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def hmi_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> HmiConfig:
+    """Check and build the HMI config; file paths are relative to ``base``."""
+    where = "HMI config"
+    endpoint = str(tree.get("endpoint", ""))
+    url = urlparse(endpoint)
+    if url.scheme != "opc.tcp" or not url.hostname or url.port is None:
+        raise ValueError(f"{where}: endpoint must look like opc.tcp://127.0.0.1:4850/path, got {endpoint!r}")
+    crane = str(tree.get("crane", ""))
+    if not crane.isidentifier():
+        raise ValueError(f"{where}: crane must be a plain name (letters, digits, _), got {crane!r}")
+    sec = tree.get("security") or {}
+    policies = tuple(str(p) for p in sec.get("policies", ["Basic256Sha256_SignAndEncrypt"]))
+    unknown = [p for p in policies if p not in POLICIES]
+    if not policies or unknown:
+        raise ValueError(f"{where}: security.policies must be a non-empty list of {sorted(POLICIES)}, "
+                         f"got {list(policies)}")
+    security = HmiSecurity(policies, bool(sec.get("allow_anonymous", False)),
+                           _path(base, sec.get("certificate")), _path(base, sec.get("private_key")),
+                           _path(base, sec.get("trusted_clients")))
+    if security.encrypted:
+        for name in ("certificate", "private_key", "trusted_clients"):
+            p = getattr(security, name)
+            if p is None or not p.exists():
+                raise ValueError(f"{where}: Basic256Sha256 needs security.{name} (an existing "
+                                 f"{'folder' if name == 'trusted_clients' else 'file'}), got {p}; "
+                                 "`ladle-twin hmi-certs DIR` makes a self-signed set for trials")
+    elif not security.allow_anonymous:
+        raise ValueError(f"{where}: with only the None policy no client could authenticate; "
+                         "set security.allow_anonymous: true or add Basic256Sha256 policies")
+    alarms = tree.get("alarms") or {}
+    try:
+        limits = AlarmLimits(float(alarms["max_pour_rate"]), float(alarms["max_weight_error_percent"]),
+                             float(alarms.get("hold_time", 1.0)), float(alarms.get("stale_after", 5.0)))
+    except KeyError as exc:
+        raise ValueError(f"{where}: alarms.{exc.args[0]} is required") from None
+    return HmiConfig(endpoint, crane, limits, security,
+                     str(tree.get("application_uri", "urn:ladle-twin:hmi-server")),
+                     str(tree.get("namespace_uri", "urn:ladle-twin:hmi")))
+
+
+def load_hmi_config(path: Path) -> HmiConfig:
+    with Path(path).open(encoding="utf-8") as fh:
+        tree = yaml.safe_load(fh)
+    if not isinstance(tree, dict):
+        raise ValueError(f"{path}: HMI config must be a YAML mapping")
+    return hmi_config_from_dict(tree, Path(path).resolve().parent)
+
+
+@dataclass(frozen=True)
+class Variable:
+    path: str  # under the crane object, "/"-separated
+    kind: str  # analog | bool | level | text
+    unit: str = ""
+    low: float = 0.0
+    high: float = 0.0
+    description: str = ""
+
+
+def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
+    """The address space of one crane; ranges from the plant (EURange = the expected span)."""
+    mass_high = 1.5 * plant.hm_mass
+    load_high = 2.0 * (plant.hm_mass + plant.ladle.empty_mass)
+    crane = plant.crane
+    analog = [
+        Variable("TiltAngle", "analog", "deg", math.degrees(crane.min_tilt), math.degrees(crane.max_tilt),
+                 "ladle tilt, ladle rotation plus main hook swing (twin/pour)"),
+        Variable("PourRate", "analog", "kg/s", 0.0, 2.0 * limits.max_pour_rate, "hot-metal flow rate"),
+        Variable("PouredMass", "analog", "kg", 0.0, mass_high, "hot metal poured since charge start"),
+        Variable("RemainingMass", "analog", "kg", 0.0, mass_high, "hot metal left in the ladle (twin)"),
+        Variable("InitialMass", "analog", "kg", 0.0, mass_high, "hot metal at charge start (weighed)"),
+        Variable("MeasuredHmMass", "analog", "kg", 0.0, mass_high, "hot metal from the load cells"),
+        Variable("SimulatedHmMass", "analog", "kg", 0.0, mass_high, "hot metal the twin holds"),
+        Variable("WeightError", "analog", "%", 0.0, 100.0, "|measured - simulated| / measured, gross"),
+        Variable("MeanWeightError", "analog", "%", 0.0, 100.0, "mean over the pour so far"),
+        Variable("MeanWeightErrorFirst75", "analog", "%", 0.0, 100.0, "mean until 25 % of the HM remains"),
+        Variable("MainHoistLoad", "analog", "kg", 0.0, load_high, "main hoist load cell"),
+        Variable("AuxHoistLoad", "analog", "kg", 0.0, load_high, "aux hoist load cell"),
+        Variable("Pouring", "bool", description="liquid stands above the pouring lip"),
+    ]
+    torque_high = 1e7
+    friction = [Variable(f"Friction/{j.name}Torque", "analog", "N.m", -torque_high, torque_high,
+                         f"friction torque of {j.name} (Eq. 1)") for j in plant.joints]
+    alarms = [
+        Variable("Alarms/PourRateHigh", "bool",
+                 description=f"pour rate above {limits.max_pour_rate:g} kg/s for {limits.hold_time:g} s"),
+        Variable("Alarms/WeightErrorHigh", "bool",
+                 description=f"weight error above {limits.max_weight_error_percent:g} % for "
+                             f"{limits.hold_time:g} s"),
+        Variable("Alarms/InputsStale", "bool",
+                 description=f"no twin output for {limits.stale_after:g} s, or a node reports STALE"),
+        Variable("Alarms/TwinFault", "bool", description="a twin node reports ERROR"),
+    ]
+    health = [v for node in TWIN_NODES for v in (
+        Variable(f"Health/{node}Level", "level", description=f"{node}: 0 OK, 1 WARN, 2 ERROR, 3 STALE"),
+        Variable(f"Health/{node}Message", "text", description=f"{node} diagnostics message"))]
+    return tuple(analog + friction + alarms + health)
+
+
+def unit_information(unit: str) -> ua.EUInformation:
+    code, symbol, name = UNITS[unit]
+    unit_id = 0
+    for ch in code:  # OPC UA Part 8: the UNECE code's characters packed into an Int32
+        unit_id = (unit_id << 8) | ord(ch)
+    return ua.EUInformation(NamespaceUri=UNECE_NAMESPACE, UnitId=unit_id,
+                            DisplayName=ua.LocalizedText(symbol), Description=ua.LocalizedText(name))
+
+
+# NaN until the twin has said something; health STALE until the node is heard from
+INITIAL = {"analog": math.nan, "bool": False, "level": 3, "text": "not heard from yet"}
+
+
+def utc_datetime(seconds: float) -> ua.DateTime:
+    """Unix time as the OPC UA DateTime asyncua takes (an aware UTC datetime)."""
+    return cast(ua.DateTime, datetime.datetime.fromtimestamp(seconds, datetime.UTC))
+
+
+def _node_id(name: str, idx: int) -> ua.NodeId:
+    return ua.NodeId(ua.String(name), ua.Int16(idx))
+
+
+class HmiServer:
+    """asyncua server holding the crane's variables; :meth:`write` updates them."""
+
+    def __init__(self, config: HmiConfig, variables: tuple[Variable, ...]) -> None:
+        self.config = config
+        self.variables = {v.path: v for v in variables}
+        # without anonymous access, only the trusted client certificates are users (X509 identity)
+        self._certificate_users = None if config.security.allow_anonymous else CertificateUserManager()
+        users: Any = self._certificate_users or PermissiveUserManager()
+        self.server = Server(user_manager=users)
+        self._nodes: dict[str, Any] = {}
+
+    async def start(self) -> None:
+        cfg, sec = self.config, self.config.security
+        server = self.server
+        await server.init()
+        server.set_endpoint(cfg.endpoint)
+        server.set_server_name(f"ladle_twin HMI ({cfg.crane})")
+        await server.set_application_uri(cfg.application_uri)
+        server.set_security_policy([POLICIES[p] for p in sec.policies])
+        tokens: list[type] = [ua.X509IdentityToken]
+        if sec.allow_anonymous:
+            tokens.insert(0, ua.AnonymousIdentityToken)
+        server.set_identity_tokens(tokens)
+        if sec.encrypted:
+            assert sec.certificate and sec.private_key and sec.trusted_clients
+            await server.load_certificate(str(sec.certificate))
+            await server.load_private_key(str(sec.private_key))
+            store = TrustStore([sec.trusted_clients], [])
+            await store.load()
+            options = CertificateValidatorOptions.TRUSTED_VALIDATION | CertificateValidatorOptions.PEER_CLIENT
+            server.set_certificate_validator(CertificateValidator(options, store))
+            if self._certificate_users is not None:
+                for n, cert in enumerate(sorted(p for p in sec.trusted_clients.iterdir() if p.is_file())):
+                    await self._certificate_users.add_role(cert, UserRole.User, f"client{n}")
+        idx = await server.register_namespace(cfg.namespace_uri)
+        folders: dict[str, Any] = {"": await server.nodes.objects.add_object(_node_id(cfg.crane, idx),
+                                                                             cfg.crane)}
+        for var in self.variables.values():
+            parent_path, _, name = var.path.rpartition("/")
+            if parent_path not in folders:
+                folders[parent_path] = await folders[""].add_object(
+                    _node_id(f"{cfg.crane}.{parent_path.replace('/', '.')}", idx), parent_path)
+            node_id = _node_id(f"{cfg.crane}.{var.path.replace('/', '.')}", idx)
+            node = await folders[parent_path].add_variable(node_id, name, ua.Variant(INITIAL[var.kind],
+                                                                                VARIANT_TYPES[var.kind]))
+            await node.write_attribute(AttributeIds.Description,
+                                       ua.DataValue(ua.Variant(ua.LocalizedText(var.description))))
+            if var.kind == "analog":
+                await node.add_property(idx, "EngineeringUnits", unit_information(var.unit))
+                await node.add_property(idx, "EURange", ua.Range(var.low, var.high))
+            self._nodes[var.path] = node
+        await server.start()
+
+    async def write(self, values: dict[str, Any], stamp: float | None = None) -> None:
+        """Set variables by path; ``stamp`` (s since the epoch) becomes their SourceTimestamp."""
+        now = utc_datetime(time.time())
+        source = utc_datetime(stamp) if stamp is not None else now
+        for path, value in values.items():
+            kind = self.variables[path].kind
+            variant = ua.Variant(float(value) if kind == "analog" else value, VARIANT_TYPES[kind])
+            await self._nodes[path].write_value(ua.DataValue(variant, SourceTimestamp=source,
+                                                             ServerTimestamp=now))
+
+    async def stop(self) -> None:
+        await self.server.stop()

@@ -1,0 +1,182 @@
+"""hmi_server_node: the twin's outputs as an OPC UA server for plant HMI/SCADA.
+
+Subscribes ``twin/pour``, ``twin/weight_comparison``, ``twin/friction``,
+``crane/load_cells`` and ``diagnostics`` (the twin nodes of this namespace) and
+keeps one crane object of :mod:`ladle_twin_ros.io.hmi_server` up to date, each
+value stamped (SourceTimestamp) with its message's stamp. Alarm flags use
+:class:`~ladle_twin_ros.core.alarms.HeldLimit` on the messages' time. The
+server (asyncua) runs on its own asyncio thread; the config (``hmi_config``,
+example config/hmi_reference.yaml) sets endpoint, security and limits.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from ladle_twin_msgs.msg import JointFriction, LoadCells, PourState, WeightComparison
+
+from ladle_twin_ros.core.alarms import HeldLimit
+from ladle_twin_ros.io.hmi_server import TWIN_NODES, HmiServer, hmi_variables, load_hmi_config
+from ladle_twin_ros.nodes.common import ERROR, OK, STALE, STREAM_QOS, TwinNode, run_node, stamp_seconds
+from ladle_twin_ros.resources import config_path
+
+DIAGNOSTICS_SILENT = 5.0  # s of wall time without a node's diagnostics -> its Health says STALE
+
+
+class HmiServerNode(TwinNode):
+    def __init__(self) -> None:
+        super().__init__("hmi_server_node")
+        self.declare_parameter("hmi_config", "")
+        path = str(self.get_parameter("hmi_config").value) or str(config_path("hmi_reference.yaml"))
+        self.config = load_hmi_config(Path(path))
+        limits = self.config.limits
+        self.server = HmiServer(self.config, hmi_variables(self.plant, limits))
+        self.pour_rate_alarm = HeldLimit(limits.max_pour_rate, limits.hold_time)
+        self.error_alarm = HeldLimit(limits.max_weight_error_percent, limits.hold_time)
+        self.node_levels: dict[str, int] = {}
+        self.node_heard: dict[str, float] = {}
+        self.last_output: float | None = None
+        self.alarms: dict[str, bool] = {}
+        self.writes = 0
+        self._loop = asyncio.new_event_loop()
+        self._started = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._server_thread, name="opcua-server", daemon=True)
+        self._thread.start()
+        self._started.wait(30.0)
+        if self._error is not None or not self._started.is_set():
+            raise RuntimeError(f"HMI OPC UA server did not start on {self.config.endpoint}: {self._error}")
+        self.get_logger().info(f"HMI OPC UA server on {self.config.endpoint} "
+                               f"(policies {', '.join(self.config.security.policies)}, anonymous "
+                               f"{'allowed' if self.config.security.allow_anonymous else 'refused'})")
+        self.create_subscription(PourState, "twin/pour", self.on_pour, STREAM_QOS)
+        self.create_subscription(WeightComparison, "twin/weight_comparison", self.on_comparison, STREAM_QOS)
+        self.create_subscription(JointFriction, "twin/friction", self.on_friction, STREAM_QOS)
+        self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
+        self.create_subscription(DiagnosticArray, "diagnostics", self.on_diagnostics, 50)
+        self.expect_input("twin/pour")
+        self.create_timer(1.0, self.check_stale)
+
+    # --- OPC UA side (asyncio thread) -----------------------------------------------------
+    def _server_thread(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        try:
+            self._loop.run_until_complete(self.server.start())
+        except BaseException as exc:  # reported to the constructor, which raises it with context
+            self._error = exc
+            self._started.set()
+            return
+        self._started.set()
+        self._loop.run_forever()
+        self._loop.run_until_complete(self.server.stop())
+
+    def _write(self, values: dict[str, Any], stamp: float | None) -> None:
+        """Hand the values to the server thread (never blocks the ROS thread)."""
+        self.writes += 1
+        asyncio.run_coroutine_threadsafe(self.server.write(values, stamp), self._loop)
+
+    # --- ROS side ---------------------------------------------------------------------------
+    def _finite(self, kind: str, values: dict[str, float]) -> bool:
+        bad = [k for k, v in values.items() if not math.isfinite(v)]
+        if bad:
+            self.reject(kind, f"non-finite {', '.join(bad)}")
+        return not bad
+
+    def on_pour(self, msg: PourState) -> None:
+        t = self.receive("twin/pour", msg.header.stamp)
+        values = {"TiltAngle": math.degrees(msg.tilt_angle), "PourRate": msg.mass_flow_rate,
+                  "PouredMass": msg.poured_mass, "RemainingMass": msg.remaining_mass,
+                  "InitialMass": msg.initial_mass}
+        if t is None or not self._finite("bad_pour_state", values):
+            return
+        self.accept("twin/pour", t)
+        self.last_output = time.monotonic()
+        self.pour_rate_alarm.update(t, msg.mass_flow_rate)
+        self._write({**values, "Pouring": bool(msg.pouring), **self._alarm_values()}, t)
+
+    def on_comparison(self, msg: WeightComparison) -> None:
+        t = self.receive("twin/weight_comparison", msg.header.stamp)
+        values = {"MeasuredHmMass": msg.measured_hm_mass, "SimulatedHmMass": msg.simulated_hm_mass,
+                  "WeightError": msg.error_percent}
+        if t is None or not self._finite("bad_weight_comparison", values):
+            return
+        self.accept("twin/weight_comparison", t)
+        self.last_output = time.monotonic()
+        self.error_alarm.update(t, msg.error_percent)
+        # the means are NaN until the pour has started: passed on as NaN ("no value yet")
+        means = {"MeanWeightError": msg.mean_error_percent,
+                 "MeanWeightErrorFirst75": msg.mean_error_percent_first75}
+        self._write({**values, **means, **self._alarm_values()}, t)
+
+    def on_friction(self, msg: JointFriction) -> None:
+        values = {f"Friction/{name}Torque": torque for name, torque in zip(msg.joint_names, msg.torque,
+                                                                           strict=False)
+                  if f"Friction/{name}Torque" in self.server.variables}
+        if self._finite("bad_friction", values):
+            self._write(values, stamp_seconds(msg.header.stamp))
+
+    def on_cells(self, msg: LoadCells) -> None:
+        values = {"MainHoistLoad": msg.main_hoist_kg, "AuxHoistLoad": msg.aux_hoist_kg}
+        if self._finite("non_finite_load_cells", values):
+            self._write(values, stamp_seconds(msg.header.stamp))
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        values: dict[str, Any] = {}
+        for status in msg.status:
+            node = status.name.rpartition("/")[2]
+            if node not in TWIN_NODES:
+                continue
+            level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+            self.node_levels[node] = level
+            self.node_heard[node] = time.monotonic()
+            values[f"Health/{node}Level"] = level
+            values[f"Health/{node}Message"] = status.message
+        if values:
+            self._write({**values, **self._alarm_values()}, None)
+
+    def check_stale(self) -> None:
+        now = time.monotonic()
+        values: dict[str, Any] = {}
+        for node, heard in self.node_heard.items():
+            if now - heard > DIAGNOSTICS_SILENT and self.node_levels.get(node) != STALE:
+                self.node_levels[node] = STALE
+                values[f"Health/{node}Level"] = STALE
+                values[f"Health/{node}Message"] = f"no diagnostics for {now - heard:.0f} s"
+        alarms = self._alarm_values()
+        if values or alarms != self.alarms:
+            self._write({**values, **alarms}, None)
+
+    def _alarm_values(self) -> dict[str, bool]:
+        now = time.monotonic()
+        stale_output = self.last_output is None or now - self.last_output > self.config.limits.stale_after
+        self.alarms = {
+            "Alarms/PourRateHigh": self.pour_rate_alarm.active,
+            "Alarms/WeightErrorHigh": self.error_alarm.active,
+            "Alarms/InputsStale": stale_output or STALE in self.node_levels.values(),
+            "Alarms/TwinFault": ERROR in self.node_levels.values(),
+        }
+        return dict(self.alarms)
+
+    def health(self) -> tuple[int, str, dict[str, str]]:
+        values = {"endpoint": self.config.endpoint, "writes": str(self.writes),
+                  **{k.partition("/")[2]: str(v) for k, v in self.alarms.items()}}
+        return OK, "serving", values
+
+    def destroy_node(self) -> None:
+        self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join(timeout=5.0)
+        super().destroy_node()
+
+
+def main() -> int:
+    return run_node(HmiServerNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,163 @@
+"""The HMI OPC UA server (asyncua, real server and clients on loopback): address space with
+engineering units and ranges, and its security: trusted certificates only, no anonymous
+sessions unless configured."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from asyncua import Client, ua
+
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.certs import (
+    CLIENT_URI,
+    TrialCertificates,
+    make_trial_certificates,
+    write_certificate_pair,
+)
+from ladle_twin_ros.io.hmi_server import (
+    HmiServer,
+    hmi_config_from_dict,
+    hmi_variables,
+    load_hmi_config,
+    unit_information,
+)
+from ladle_twin_ros.resources import config_path
+
+CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
+ALARMS = {"max_pour_rate": 5000.0, "max_weight_error_percent": 5.0}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def certs(tmp_path_factory: pytest.TempPathFactory) -> TrialCertificates:
+    return make_trial_certificates(tmp_path_factory.mktemp("certs"))
+
+
+def _config(certs: TrialCertificates, **security: Any) -> dict[str, Any]:
+    return {"endpoint": f"opc.tcp://127.0.0.1:{_free_port()}/hmi", "crane": "Crane1", "alarms": dict(ALARMS),
+            "security": {"certificate": str(certs.server_certificate), "private_key": str(certs.server_private_key),
+                         "trusted_clients": str(certs.trusted_clients), **security}}
+
+
+async def _secure_client(endpoint: str, cert: Path, key: Path, identity: bool = True) -> Client:
+    client = Client(endpoint, timeout=5.0)
+    client.application_uri = CLIENT_URI
+    await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{cert},{key}")
+    if identity:
+        await client.load_client_certificate(str(cert))
+        await client.load_private_key(str(key))
+    return client
+
+
+def _serve(tree: dict[str, Any], check: Any) -> None:
+    async def main() -> None:
+        config = hmi_config_from_dict(tree)
+        server = HmiServer(config, hmi_variables(load_plant(), config.limits))
+        await server.start()
+        try:
+            await check(server, config.endpoint)
+        finally:
+            await server.stop()
+    asyncio.run(main())
+
+
+def test_trusted_client_reads_values_with_units_ranges_and_stamps(certs: TrialCertificates) -> None:
+    async def check(server: HmiServer, endpoint: str) -> None:
+        await server.write({"PouredMass": 123456.0, "TiltAngle": 41.5, "Alarms/PourRateHigh": True,
+                            "Health/flow_nodeLevel": 1}, stamp=1000.25)
+        client = await _secure_client(endpoint, certs.client_certificate, certs.client_private_key)
+        async with client:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            poured = client.get_node(f"ns={idx};s=Crane1.PouredMass")
+            value = await poured.read_data_value()
+            assert value.Value.Value == 123456.0
+            assert value.SourceTimestamp is not None and value.SourceTimestamp.timestamp() == 1000.25
+            units = await (await poured.get_child(f"{idx}:EngineeringUnits")).read_value()
+            assert units.DisplayName.Text == "kg" and units.UnitId == unit_information("kg").UnitId
+            span = await (await poured.get_child(f"{idx}:EURange")).read_value()
+            assert span.Low == 0.0 and span.High > 330000.0
+            tilt_units = await client.get_node(f"ns={idx};s=Crane1.TiltAngle").get_child(f"{idx}:EngineeringUnits")
+            assert (await tilt_units.read_value()).DisplayName.Text == "°"
+            assert await client.get_node(f"ns={idx};s=Crane1.Alarms.PourRateHigh").read_value() is True
+            assert await client.get_node(f"ns={idx};s=Crane1.Health.flow_nodeLevel").read_value() == 1
+            # not yet heard from: NaN / STALE, never a made-up zero
+            measured = await client.get_node(f"ns={idx};s=Crane1.MeasuredHmMass").read_value()
+            assert measured != measured
+            assert await client.get_node(f"ns={idx};s=Crane1.Health.crane_model_nodeLevel").read_value() == 3
+            # HMI clients read; they do not write the twin's values
+            with pytest.raises(ua.UaStatusCodeError):
+                await poured.write_value(ua.DataValue(ua.Variant(0.0, ua.VariantType.Double)))
+    _serve(_config(certs), check)
+
+
+def test_anonymous_and_untrusted_clients_are_refused(certs: TrialCertificates, tmp_path: Path) -> None:
+    rogue_cert, rogue_key = write_certificate_pair(tmp_path, "rogue", CLIENT_URI, "localhost", server=False)
+
+    async def check(server: HmiServer, endpoint: str) -> None:
+        # a trusted secure channel, but an anonymous session
+        anonymous = await _secure_client(endpoint, certs.client_certificate, certs.client_private_key,
+                                         identity=False)
+        with pytest.raises(ua.UaStatusCodeError, match="BadIdentityTokenRejected"):
+            async with anonymous:
+                pass
+        # Basic256Sha256 with a certificate the server does not trust
+        untrusted = await _secure_client(endpoint, rogue_cert, rogue_key)
+        with pytest.raises(ua.UaStatusCodeError, match="BadCertificateUntrusted"):
+            async with untrusted:
+                pass
+        # no security at all: the server offers no such endpoint
+        with pytest.raises(ua.UaError, match="No matching endpoints"):
+            async with Client(endpoint, timeout=5.0):
+                pass
+    _serve(_config(certs), check)
+
+
+def test_anonymous_and_none_only_when_configured(certs: TrialCertificates) -> None:
+    async def check(server: HmiServer, endpoint: str) -> None:
+        await server.write({"RemainingMass": 200000.0})
+        async with Client(endpoint, timeout=5.0) as client:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            assert await client.get_node(f"ns={idx};s=Crane1.RemainingMass").read_value() == 200000.0
+    tree = _config(certs, policies=["None"], allow_anonymous=True)
+    _serve(tree, check)
+
+
+def test_config_errors_are_clear(certs: TrialCertificates) -> None:
+    with pytest.raises(ValueError, match="hmi-certs"):
+        load_hmi_config(config_path("hmi_reference.yaml"))  # secure, and ships without certificates
+    with pytest.raises(ValueError, match="no client could authenticate"):
+        hmi_config_from_dict(_config(certs, policies=["None"]))
+    with pytest.raises(ValueError, match="security.policies"):
+        hmi_config_from_dict(_config(certs, policies=["Basic128Rsa15"]))
+    tree = _config(certs)
+    tree["endpoint"] = "http://127.0.0.1/hmi"
+    with pytest.raises(ValueError, match="endpoint"):
+        hmi_config_from_dict(tree)
+    tree = _config(certs)
+    del tree["alarms"]["max_pour_rate"]
+    with pytest.raises(ValueError, match="max_pour_rate"):
+        hmi_config_from_dict(tree)
+
+
+def test_hmi_certs_command_writes_a_working_config(tmp_path: Path) -> None:
+    out = subprocess.run([*CLI, "hmi-certs", str(tmp_path / "trial")], capture_output=True, text=True,
+                         timeout=60, check=False)
+    assert out.returncode == 0, out.stderr
+    config = load_hmi_config(tmp_path / "trial" / "hmi.yaml")
+    assert config.security.policies == ("Basic256Sha256_SignAndEncrypt",)
+    assert not config.security.allow_anonymous
+    assert (tmp_path / "trial" / "trusted" / "hmi_client_cert.der").exists()
+    assert "127.0.0.1" in yaml.safe_load((tmp_path / "trial" / "hmi.yaml").read_text())["endpoint"]

@@ -86,10 +86,11 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
     rclpy.init()
     node = rclpy.create_node("plc_test_listener")
     cells: list[tuple[float, LoadCells]] = []
-    hoist: list[HoistCommand] = []
+    hoist: list[tuple[float, HoistCommand]] = []
     levels: list[tuple[float, int]] = []
     node.create_subscription(LoadCells, f"{ns}/crane/load_cells", lambda m: cells.append((time.monotonic(), m)), 100)
-    node.create_subscription(HoistCommand, f"{ns}/crane/hoist_cmd", hoist.append, 100)
+    node.create_subscription(HoistCommand, f"{ns}/crane/hoist_cmd", lambda m: hoist.append((time.monotonic(), m)),
+                             100)
     node.create_subscription(DiagnosticArray, f"{ns}/diagnostics",
                              lambda m: levels.append((time.monotonic(), m.status[0].level[0])), 10)
 
@@ -104,7 +105,7 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
         # values are the bag's, converted back through the tag map (t -> kg, mm/s -> m/s)
         known = {round(v, 6) for v in record.main_hoist_kg}
         assert sum(round(m.main_hoist_kg, 6) in known for _, m in cells) >= 0.9 * len(cells)
-        assert all(abs(m.aux_trolley_speed) < 1.0 for m in hoist)
+        assert all(abs(m.aux_trolley_speed) < 1.0 for _, m in hoist)
         # the PLC goes away for a while
         sim.terminate()
         sim.wait(timeout=10)
@@ -116,6 +117,8 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
         assert not [m for t, m in cells if stopped + 1.0 < t < gap_end]
         sim = subprocess.Popen(sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         assert spin_until(lambda: any(t > gap_end for t, _ in cells), 30), "no data after the PLC came back"
+        # hoist commands too, though their trolley tags never change (sent once, on subscribing)
+        assert spin_until(lambda: any(t > gap_end for t, _ in hoist), 10), "no hoist_cmd after the PLC came back"
         assert spin_until(lambda: levels[-1][0] > gap_end and levels[-1][1] == 0, 10), levels[-3:]
     finally:
         node.destroy_node()

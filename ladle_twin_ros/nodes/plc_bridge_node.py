@@ -91,8 +91,10 @@ class PlcBridgeNode(TwinNode):
             try:
                 await client.connect()
                 sub = await client.create_subscription(20, _Handler(self.updates))
-                await sub.subscribe_data_change([client.get_node(n) for n in node_ids])
+                # queued before the first data change, so the ROS thread forgets the old values
+                # first (a tag that never changes is sent once, right after subscribing)
                 self.updates.put("connected")
+                await sub.subscribe_data_change([client.get_node(n) for n in node_ids])
                 backoff = self.config.reconnect_min_s
                 while not self._stop.is_set():
                     await asyncio.sleep(0.5)

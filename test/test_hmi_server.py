@@ -8,6 +8,7 @@ import asyncio
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -161,3 +162,34 @@ def test_hmi_certs_command_writes_a_working_config(tmp_path: Path) -> None:
     assert not config.security.allow_anonymous
     assert (tmp_path / "trial" / "trusted" / "hmi_client_cert.der").exists()
     assert "127.0.0.1" in yaml.safe_load((tmp_path / "trial" / "hmi.yaml").read_text())["endpoint"]
+
+
+def test_node_raises_inputs_stale_when_the_twin_is_silent(tmp_path: Path) -> None:
+    """hmi_server_node alone, nothing publishing: InputsStale must rise from its own timer."""
+    endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/hmi"
+    tree = {"endpoint": endpoint, "crane": "Crane1", "security": {"policies": ["None"], "allow_anonymous": True},
+            "alarms": {**ALARMS, "stale_after": 1.0}}
+    (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(tree))
+    node = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.hmi_server_node", "--ros-args",
+                             "-p", f"hmi_config:={tmp_path / 'hmi.yaml'}", "-r", f"__ns:=/stale_{_free_port()}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    async def check() -> bool:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                async with Client(endpoint, timeout=5.0) as client:
+                    idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+                    stale = client.get_node(f"ns={idx};s=Crane1.Alarms.InputsStale")
+                    while time.monotonic() < deadline:
+                        if await stale.read_value():
+                            return True
+                        await asyncio.sleep(0.2)
+            except (OSError, TimeoutError):
+                await asyncio.sleep(0.5)
+        return False
+    try:
+        assert asyncio.run(check()), "InputsStale never rose with no twin output"
+    finally:
+        node.terminate()
+        node.wait(timeout=10)

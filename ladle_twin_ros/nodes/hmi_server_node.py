@@ -42,7 +42,6 @@ class HmiServerNode(TwinNode):
         self.node_levels: dict[str, int] = {}
         self.node_heard: dict[str, float] = {}
         self.last_output: float | None = None
-        self.alarms: dict[str, bool] = {}
         self.writes = 0
         self._loop = asyncio.new_event_loop()
         self._started = threading.Event()
@@ -148,24 +147,23 @@ class HmiServerNode(TwinNode):
                 self.node_levels[node] = STALE
                 values[f"Health/{node}Level"] = STALE
                 values[f"Health/{node}Message"] = f"no diagnostics for {now - heard:.0f} s"
-        alarms = self._alarm_values()
-        if values or alarms != self.alarms:
-            self._write({**values, **alarms}, None)
+        # every second, so InputsStale rises even when nothing else arrives (clients are only
+        # notified of changes)
+        self._write({**values, **self._alarm_values()}, None)
 
     def _alarm_values(self) -> dict[str, bool]:
         now = time.monotonic()
         stale_output = self.last_output is None or now - self.last_output > self.config.limits.stale_after
-        self.alarms = {
+        return {
             "Alarms/PourRateHigh": self.pour_rate_alarm.active,
             "Alarms/WeightErrorHigh": self.error_alarm.active,
             "Alarms/InputsStale": stale_output or STALE in self.node_levels.values(),
             "Alarms/TwinFault": ERROR in self.node_levels.values(),
         }
-        return dict(self.alarms)
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         values = {"endpoint": self.config.endpoint, "writes": str(self.writes),
-                  **{k.partition("/")[2]: str(v) for k, v in self.alarms.items()}}
+                  **{k.partition("/")[2]: str(v) for k, v in self._alarm_values().items()}}
         return OK, "serving", values
 
     def destroy_node(self) -> None:

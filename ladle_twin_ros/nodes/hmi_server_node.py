@@ -87,26 +87,32 @@ class HmiServerNode(TwinNode):
             self.reject(kind, f"non-finite {', '.join(bad)}")
         return not bad
 
+    def _twin_output(self, topic: str, stamp: Any, kind: str, values: dict[str, float]) -> float | None:
+        """A twin output arrived: its stamp in s, or None (counted) when it goes backwards or
+        holds a non-finite value."""
+        t = self.receive(topic, stamp)
+        if t is None or not self._finite(kind, values):
+            return None
+        self.accept(topic, t)
+        self.last_output = time.monotonic()
+        return t
+
     def on_pour(self, msg: PourState) -> None:
-        t = self.receive("twin/pour", msg.header.stamp)
         values = {"TiltAngle": math.degrees(msg.tilt_angle), "PourRate": msg.mass_flow_rate,
                   "PouredMass": msg.poured_mass, "RemainingMass": msg.remaining_mass,
                   "InitialMass": msg.initial_mass}
-        if t is None or not self._finite("bad_pour_state", values):
+        t = self._twin_output("twin/pour", msg.header.stamp, "bad_pour_state", values)
+        if t is None:
             return
-        self.accept("twin/pour", t)
-        self.last_output = time.monotonic()
         self.pour_rate_alarm.update(t, msg.mass_flow_rate)
         self._write({**values, "Pouring": bool(msg.pouring), **self._alarm_values()}, t)
 
     def on_comparison(self, msg: WeightComparison) -> None:
-        t = self.receive("twin/weight_comparison", msg.header.stamp)
         values = {"MeasuredHmMass": msg.measured_hm_mass, "SimulatedHmMass": msg.simulated_hm_mass,
                   "WeightError": msg.error_percent}
-        if t is None or not self._finite("bad_weight_comparison", values):
+        t = self._twin_output("twin/weight_comparison", msg.header.stamp, "bad_weight_comparison", values)
+        if t is None:
             return
-        self.accept("twin/weight_comparison", t)
-        self.last_output = time.monotonic()
         self.error_alarm.update(t, msg.error_percent)
         # the means are NaN until the pour has started: passed on as NaN ("no value yet")
         means = {"MeanWeightError": msg.mean_error_percent,

@@ -123,7 +123,7 @@ class PlcBridgeNode(TwinNode):
                 self.get_logger().info(f"connected to the PLC at {self.config.endpoint}")
                 continue
             if isinstance(item, str) and item.startswith("bad:"):
-                self.reject("bad_status", item[4:])  # e.g. BadWaitingForInitialData: no value
+                self.reject("bad_status", item[4:])  # e.g. BadSensorFailure
                 continue
             if isinstance(item, str):
                 if self.connected or self.connects == 0:

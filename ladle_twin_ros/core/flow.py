@@ -58,6 +58,10 @@ def flow_rate(
 
 
 _NO_SURFACE = 1e-12
+# Two sample times closer than this are one instant. Absolute, not relative: ROS stamps are whole
+# nanoseconds (a sample on the grid may arrive 0.5 ns off it), and a float64 wall-clock stamp
+# (~1.8e9 s) resolves 0.24 us; a tolerance relative to the stamp would be seconds there.
+STAMP_TOLERANCE = 1e-6
 
 
 def _q(v_r: float, area: float, c: float, lip_radius: float, sqrt_2g: float) -> float:
@@ -202,8 +206,8 @@ class AngleDrivenFlow:
             return [self.model.state], ""
         assert self.model is not None
         t_prev, th_prev = self._last
-        eps = 1e-9 * max(1.0, abs(time))
-        last_k = math.floor((time - self._t0) / self.dt + 1e-9)
+        eps = STAMP_TOLERANCE
+        last_k = math.floor((time - self._t0 + eps) / self.dt)
         out: list[FlowState] = []
         for k in range(self._k + 1, last_k + 1):
             t_k = self._t0 + k * self.dt

@@ -12,6 +12,7 @@ from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.ladle_geometry import LadleTables
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import clean_angle_samples, simulate_angle_pour
+from ladle_twin_ros.io.bag import split_stamp
 
 
 def _flow(tables: LadleTables, plant: Plant) -> AngleDrivenFlow:
@@ -34,6 +35,31 @@ def test_angle_driven_flow_equals_offline(tables: LadleTables, plant: Plant) -> 
     held = np.array([s.volume for s in states]) * plant.hm_density
     np.testing.assert_allclose(times, offline.time, atol=1e-9)
     np.testing.assert_allclose(held, offline.hm_mass, atol=1e-6)
+
+
+@pytest.mark.parametrize("origin", [0.0, 1_797_154_392.0])  # bag time, and a wall-clock (PLC) stamp
+def test_angle_driven_flow_grid_on_nanosecond_stamps(tables: LadleTables, plant: Plant, origin: float) -> None:
+    """25 Hz joint-state tilts through a whole pour, stamped as ROS stamps (whole ns): the flow
+    integrates in its 0.01 s steps, no extra steps, and the same curve whatever the origin."""
+    sec, nsec = split_stamp(origin)
+    flow = _flow(tables, plant)
+    states = []
+    for k in range(7500):
+        ns = round(k * 0.04 * 1e9) + (1 if k % 3 == 0 else -1 if k % 3 == 1 else 0)  # stamps 1 ns off the grid
+        t = sec + (nsec + ns) * 1e-9
+        out, reason = flow.add_sample(t, math.radians(min(85.0, 0.04 * k * 0.3)))
+        assert reason == ""
+        states += out
+    times = np.array([s.time for s in states]) - origin
+    assert len(states) == 1 + 4 * 7499  # one state per 0.01 s step, nothing in between
+    assert np.max(np.diff(times)) < 0.01 + 1e-6
+    np.testing.assert_allclose(times, np.arange(len(states)) * 0.01, atol=1e-6)
+    held = np.array([s.volume for s in states]) * plant.hm_density
+    assert held[-1] < 0.5 * held[0]  # it did pour
+    reference = _flow(tables, plant)
+    expected = [reference.add_sample(k * 0.04, math.radians(min(85.0, 0.04 * k * 0.3)))[0] for k in range(7500)]
+    expected_held = np.array([s.volume for out in expected for s in out]) * plant.hm_density
+    np.testing.assert_allclose(held, expected_held, atol=1.0)  # kg
 
 
 def test_angle_driven_flow_refuses_bad_samples(tables: LadleTables, plant: Plant) -> None:

@@ -111,7 +111,8 @@ def _replay_live(args: argparse.Namespace) -> int:
         try_shutdown()
     print(f"{bag}: replayed {result.sim_time:.1f} s of bag in {result.wall_time:.1f} s through the DDS graph "
           f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})")
-    print(f"  outputs: {result.outputs}")
+    if args.record:
+        print(f"  recorded: {result.outputs}")
     if result.sync_timeouts:
         print(f"  warning: the graph fell behind {result.sync_timeouts} times")
     cmp = result.last_comparison

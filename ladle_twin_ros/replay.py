@@ -36,7 +36,7 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp, read_messages
 from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_TOPICS
-from ladle_twin_ros.nodes.common import STREAM_QOS, stamp_seconds, to_stamp
+from ladle_twin_ros.nodes.common import LATEST_QOS, STREAM_QOS, TWIN_QOS, stamp_seconds, to_stamp
 from ladle_twin_ros.pipeline import JOINT_STATE_PERIOD
 
 SLICE = 0.5  # s of bag time per fast-mode clock step
@@ -47,6 +47,8 @@ FLOW_PUBLISH_PERIOD = 0.1  # s, flow_node integration_step x publish_every (conf
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 WEIGH_WINDOW = 5.0
+# /clock readers of the replayed graph: the four nodes' sim-time sources and the crane's tick
+CLOCK_READERS = 5
 OUTPUTS: dict[str, tuple[type, str]] = {
     "twin/pour": (PourState, "ladle_twin_msgs/msg/PourState"),
     "twin/weight_comparison": (WeightComparison, "ladle_twin_msgs/msg/WeightComparison"),
@@ -108,8 +110,11 @@ class BagPlayer(Node):
         self.spinner.add_node(self)
         for topic, (typ, typename) in OUTPUTS.items():
             if self.writer is not None or topic in SYNC_TOPICS:
-                self.create_subscription(typ, topic, self._recorder(topic, typ, typename), STREAM_QOS,
-                                         raw=True)
+                # Diagnostics are volatile (a transient-local reader would not match them). Not
+                # recording, the lockstep only needs the newest stamp of each output.
+                qos = (STREAM_QOS if topic == "diagnostics" else TWIN_QOS if self.writer is not None
+                       else LATEST_QOS)
+                self.create_subscription(typ, topic, self._recorder(topic, typ, typename), qos, raw=True)
 
     def _recorder(self, topic: str, typ: type, typename: str) -> Any:
         def callback(raw: bytes) -> None:
@@ -166,11 +171,15 @@ def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None
         node.publish_clock(max(t_first - SLICE, 0.0))
 
         def ready() -> bool:
+            # The player's writers count the readers they have matched: a tick or an input sent
+            # before that is lost, and the lockstep would wait for its answer. The twin's
+            # outputs are transient-local, so for those it is enough that their writers exist.
             if poll is not None:
                 poll()
             subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
+            ticks = node.clock_pub.get_subscription_count() >= CLOCK_READERS
             outs = all(node.count_publishers(t) >= 1 for t in SYNC_TOPICS)
-            return subs and outs
+            return subs and ticks and outs
 
         if not _spin_until(node, ready, graph_ready_timeout):
             raise RuntimeError(f"the node graph did not come up within {graph_ready_timeout:.0f} s")

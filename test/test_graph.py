@@ -42,6 +42,7 @@ def _replay(bag: Path, out: Path, *extra: str, timeout: float = 300.0) -> subpro
                            *extra], capture_output=True, text=True, timeout=timeout, check=False)
     left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False)
     assert not left.stdout.strip(), f"node processes outlived the replay: {left.stdout}"
+    assert "fell behind" not in proc.stdout, proc.stdout + proc.stderr  # no output lost on the way
     return proc
 
 
@@ -101,6 +102,8 @@ def test_hoist_mode_graph_agrees_with_offline(short_bag: Path, tmp_path: Path) -
     seconds, dds = _pour_at_seconds(out)
     off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
     assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
+    # from the bag's start: the flow got the crane's first joint states however late it matched
+    assert _topic(out, "twin/pour")[0].header.stamp.sec == 0
     assert _final_error(out) == pytest.approx(offline.error.error_percent, abs=0.1)
 
 

@@ -13,8 +13,13 @@ from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import DurabilityPolicy
+from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.launcher import NODES
+from ladle_twin_ros.nodes.common import TWIN_QOS, stamp_seconds
+
+TWIN_OUTPUTS = ("twin/joint_states", "twin/friction", "twin/pour", "twin/weight_comparison")
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,10 +37,22 @@ def test_run_reports_health_and_stops_on_sigterm() -> None:
             seen[status.name] = status.level[0]
 
     node.create_subscription(DiagnosticArray, f"{ns}/diagnostics", on_diag, 50)
+    durability: dict[str, set[DurabilityPolicy]] = {}
+    late: list[JointState] = []
     try:
         deadline = time.monotonic() + 90
         while len(seen) < 4 and time.monotonic() < deadline and proc.poll() is None:
             rclpy.spin_once(node, timeout_sec=0.1)
+        # The twin's outputs are transient-local: a reader that joins late first gets what the
+        # writer kept (the crane has been publishing on its wall-clock timer since it started).
+        joined = node.get_clock().now().nanoseconds * 1e-9
+        node.create_subscription(JointState, f"{ns}/twin/joint_states", late.append, TWIN_QOS)
+        while (len(durability) < len(TWIN_OUTPUTS) or not late) and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            for topic in TWIN_OUTPUTS:
+                infos = node.get_publishers_info_by_topic(f"{ns}/{topic}")
+                if infos:
+                    durability[topic] = {i.qos_profile.durability for i in infos}
     finally:
         node.destroy_node()
         rclpy.shutdown()
@@ -44,6 +61,8 @@ def test_run_reports_health_and_stops_on_sigterm() -> None:
     assert set(seen) == {f"ladle_twin/{n}" for n in NODES}, (seen, stderr)
     # no PLC feed yet: the nodes waiting for input say so (STALE or WARN), not OK
     assert seen["ladle_twin/crane_model_node"] == 3
+    assert durability == {t: {DurabilityPolicy.TRANSIENT_LOCAL} for t in TWIN_OUTPUTS}, durability
+    assert late and stamp_seconds(late[0].header.stamp) < joined - 0.5, "no kept joint states for a late reader"
     assert proc.returncode == 0, stderr
     assert "ladle-twin run: stopped" in stdout
     left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False)

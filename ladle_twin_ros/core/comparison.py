@@ -130,6 +130,11 @@ class ChargeWeigher:
         self._values: list[float] = []
         self.result: float | None = None
 
+    @property
+    def start(self) -> float | None:
+        """Stamp of the first sample weighed (the time the weighed mass refers to), if any."""
+        return self._t0
+
     def add(self, time: float, measured_hm: float) -> float | None:
         """Feed a sample; returns the weighed mass once a sample past the window arrives."""
         if self.result is not None:

@@ -14,7 +14,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import try_shutdown
 
 from ladle_twin_ros.core.plant import Plant, load_plant
@@ -22,8 +22,16 @@ from ladle_twin_ros.io.bag import split_stamp
 
 # Reliable and deep: a fast replay must not drop samples between nodes.
 STREAM_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-# For a subscriber that only ever uses the newest sample.
-LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# The twin's own outputs (twin/*): also transient-local. A reliable writer only sends to the
+# readers it has matched, and matching can finish after a node already published (discovery
+# once took 2.5 s here; a fast replay's first pour burst was lost to the comparator and the
+# player that way, stalling the lockstep). With this QoS a reader that matches late, or a node
+# restarted mid-run, first gets the writer's kept samples. Volatile readers still match.
+TWIN_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# For a subscriber of a twin output that only ever uses the newest sample.
+LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).
 OK, WARN, ERROR, STALE = 0, 1, 2, 3

@@ -12,15 +12,15 @@ import math
 from ladle_twin_msgs.msg import LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator, measured_hm_mass
-from ladle_twin_ros.nodes.common import STREAM_QOS, TwinNode, run_node, to_stamp
+from ladle_twin_ros.nodes.common import STREAM_QOS, TWIN_QOS, TwinNode, run_node, to_stamp
 
 
 class ComparatorNode(TwinNode):
     def __init__(self) -> None:
         super().__init__("comparator_node")
         self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
-        self.pub = self.create_publisher(WeightComparison, "twin/weight_comparison", STREAM_QOS)
-        self.create_subscription(PourState, "twin/pour", self.on_pour, STREAM_QOS)
+        self.pub = self.create_publisher(WeightComparison, "twin/weight_comparison", TWIN_QOS)
+        self.create_subscription(PourState, "twin/pour", self.on_pour, TWIN_QOS)
         self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
         self.expect_input("crane/load_cells")
         self.expect_input("twin/pour")

@@ -23,8 +23,10 @@ from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
 from ladle_twin_ros.core.friction import FrictionTerms
 from ladle_twin_ros.nodes.common import (
     ERROR,
+    LATEST_QOS,
     OK,
     STREAM_QOS,
+    TWIN_QOS,
     WARN,
     TwinNode,
     run_node,
@@ -44,10 +46,11 @@ class CraneModelNode(TwinNode):
         self.model = CraneModel(self.plant, time_step=float(self.get_parameter("time_step").value))
         self.publish_period = float(self.get_parameter("publish_period").value)
         self.command_latency = float(self.get_parameter("command_latency").value)
-        self.pub = self.create_publisher(JointState, "twin/joint_states", STREAM_QOS)
+        self.pub = self.create_publisher(JointState, "twin/joint_states", TWIN_QOS)
         self.create_subscription(HoistCommand, "crane/hoist_cmd", self.on_command, STREAM_QOS)
-        self.create_subscription(JointFriction, "twin/friction", self.on_friction, STREAM_QOS)
-        self.create_subscription(PourState, "twin/pour", self.on_pour, STREAM_QOS)
+        # only the newest friction terms and HM count: a backlog costs one callback, not one each
+        self.create_subscription(JointFriction, "twin/friction", self.on_friction, LATEST_QOS)
+        self.create_subscription(PourState, "twin/pour", self.on_pour, LATEST_QOS)
         self.expect_input("crane/hoist_cmd")
         self.origin: float | None = None  # clock time of model time 0
         self.next_publish = 0.0

@@ -18,7 +18,15 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.comparison import ChargeWeigher, measured_hm_mass
 from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowState
-from ladle_twin_ros.nodes.common import STREAM_QOS, WARN, TwinNode, run_node, stamp_seconds, to_stamp
+from ladle_twin_ros.nodes.common import (
+    STREAM_QOS,
+    TWIN_QOS,
+    WARN,
+    TwinNode,
+    run_node,
+    stamp_seconds,
+    to_stamp,
+)
 from ladle_twin_ros.pipeline import tables_for
 
 
@@ -41,16 +49,19 @@ class FlowNode(TwinNode):
         self.weigher = ChargeWeigher()
         self.flow: AngleDrivenFlow | None = None
         self.pending: list[tuple[float, float]] = []
-        self.pub = self.create_publisher(PourState, "twin/pour", STREAM_QOS)
+        self.pub = self.create_publisher(PourState, "twin/pour", TWIN_QOS)
         self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
         if self.mode == "angle":
             self.create_subscription(LadleAngle, "crane/ladle_angle", self.on_angle, STREAM_QOS)
             self.expect_input("crane/ladle_angle")
         else:
-            self.create_subscription(JointState, "twin/joint_states", self.on_joints, STREAM_QOS)
+            # Transient-local, so the crane's first joint states are not lost while discovery
+            # is still matching; kept ones from before the charge was weighed are skipped (_drain).
+            self.create_subscription(JointState, "twin/joint_states", self.on_joints, TWIN_QOS)
             self.expect_input("twin/joint_states")
         self.joint_names = (self.plant.joints[0].name, self.plant.joints[1].name)
         self.count = 0
+        self.skipped_before_weighing = 0
 
     def on_cells(self, msg: LoadCells) -> None:
         if self.initial is not None:
@@ -100,7 +111,14 @@ class FlowNode(TwinNode):
             self.flow = AngleDrivenFlow(tables_for(self.plant), self.c, self.initial / self.plant.hm_density,
                                         lad.lip_radius, self.plant.gravity, crane.min_tilt, crane.max_tilt,
                                         self.dt)
+        # Hoist mode, weighing from the load cells: tilts from before the weighing started (a
+        # restarted node gets the crane's kept history) must not be integrated against a charge
+        # weighed after them.
+        since = self.weigher.start if self.mode == "hoist" and self.weigher.result is not None else None
         for t, tilt in self.pending:
+            if since is not None and t < since:
+                self.skipped_before_weighing += 1
+                continue
             states, reason = self.flow.add_sample(t, tilt)
             if reason:
                 self.reject(reason, f"tilt sample t={t:.3f} s, {tilt!r} rad")
@@ -138,6 +156,7 @@ class FlowNode(TwinNode):
         level, message, values = super().health()
         values["initial_hm_mass_kg"] = f"{self.initial:.0f}"
         values["mode"] = self.mode
+        values["tilts_before_weighing"] = str(self.skipped_before_weighing)
         return level, message, values
 
 

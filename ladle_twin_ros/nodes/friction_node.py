@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.friction import joint_friction_terms
 from ladle_twin_ros.core.loads import LoadModel
-from ladle_twin_ros.nodes.common import LATEST_QOS, STREAM_QOS, WARN, TwinNode, run_node
+from ladle_twin_ros.nodes.common import LATEST_QOS, TWIN_QOS, WARN, TwinNode, run_node
 
 
 class FrictionNode(TwinNode):
@@ -24,11 +24,11 @@ class FrictionNode(TwinNode):
         self.declare_parameter("publish_period", 0.2)
         self.loads = LoadModel(self.plant)
         self.names = [j.name for j in self.plant.joints]
-        self.pub = self.create_publisher(JointFriction, "twin/friction", STREAM_QOS)
-        # Only the newest joint state is used (at each publish): keep one, so a burst of them
-        # (fast replay) costs one callback, not one each.
+        self.pub = self.create_publisher(JointFriction, "twin/friction", TWIN_QOS)
+        # Only the newest joint state and HM are used (at each publish): keep one, so a burst of
+        # them (fast replay) costs one callback, not one each.
         self.create_subscription(JointState, "twin/joint_states", self.on_joints, LATEST_QOS)
-        self.create_subscription(PourState, "twin/pour", self.on_pour, STREAM_QOS)
+        self.create_subscription(PourState, "twin/pour", self.on_pour, LATEST_QOS)
         self.expect_input("twin/joint_states")
         self.hm_mass = self.plant.hm_mass
         self.latest: JointState | None = None

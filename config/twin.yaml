@@ -4,7 +4,7 @@ crane_model_node:
   ros__parameters:
     plant_file: ""
     time_step: 0.001          # s, PyBullet fixed step (<= 1 ms: explicit Eq. 1 friction)
-    publish_period: 0.04      # s, twin/joint_states
+    publish_period: 0.1       # s, twin/joint_states (10 Hz; 25 Hz changes the pour < 10 kg)
     command_latency: 0.2      # s the model trails the clock, so late commands still act at their stamps
     stale_timeout: 5.0        # s of wall time without crane/hoist_cmd -> STALE
 friction_node:

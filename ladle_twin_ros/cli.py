@@ -80,12 +80,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, str]]:
 
 
 def _replay_live(args: argparse.Namespace) -> int:
-    import rclpy  # noqa: PLC0415
-    from rclpy.utilities import try_shutdown  # noqa: PLC0415
-
     from ladle_twin_ros.io.bag import read_messages  # noqa: PLC0415
     from ladle_twin_ros.launcher import Launcher  # noqa: PLC0415
-    from ladle_twin_ros.replay import replay  # noqa: PLC0415
 
     bag = Path(args.bag)
     next(iter(read_messages(bag)), None)  # a bag that is not a bag fails here, before any process starts
@@ -93,9 +89,13 @@ def _replay_live(args: argparse.Namespace) -> int:
         raise ValueError(f"--rate must be > 0, got {args.rate}")
     launcher = Launcher(_params_file(args), namespace=args.namespace, use_sim_time=True,
                         overrides=_overrides(args), log_dir=Path(args.log_dir) if args.log_dir else None)
-    rclpy.init()
-    launcher.start()
+    launcher.start()  # the nodes start up while this process loads rclpy and the player
     try:
+        import rclpy  # noqa: PLC0415
+        from rclpy.utilities import try_shutdown  # noqa: PLC0415
+
+        from ladle_twin_ros.replay import replay  # noqa: PLC0415
+
         def poll() -> None:
             for event in launcher.poll():
                 print(f"launcher: {event}", file=sys.stderr)
@@ -103,12 +103,15 @@ def _replay_live(args: argparse.Namespace) -> int:
         def progress(t: float) -> None:
             print(f"replay: t = {t:.0f} s", flush=True)
 
-        result = replay(bag, fast=args.fast, rate=args.rate, mode=args.mode,
-                        record=Path(args.record) if args.record else None, namespace=args.namespace,
-                        poll=poll, progress=progress)
+        rclpy.init()
+        try:
+            result = replay(bag, fast=args.fast, rate=args.rate, mode=args.mode,
+                            record=Path(args.record) if args.record else None, namespace=args.namespace,
+                            poll=poll, progress=progress)
+        finally:
+            try_shutdown()
     finally:
         launcher.stop()
-        try_shutdown()
     print(f"{bag}: replayed {result.sim_time:.1f} s of bag in {result.wall_time:.1f} s through the DDS graph "
           f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})")
     if args.record:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
 MAX_RESTARTS = 5
+LAUNCHER_PID_ENV = "LADLE_TWIN_LAUNCHER_PID"  # a node that sees it stops when that process dies
 
 
 @dataclass
@@ -52,7 +53,8 @@ class Launcher:
             out = (self.log_dir / f"{node.name}.log").open("ab")
         # own process group: a Ctrl-C in the terminal reaches the launcher, which stops the nodes
         node.process = subprocess.Popen(node.argv, stdout=out, stderr=subprocess.STDOUT if out else None,
-                                        start_new_session=True, env=dict(os.environ))
+                                        start_new_session=True,
+                                        env={**os.environ, LAUNCHER_PID_ENV: str(os.getpid())})
 
     def start(self) -> None:
         for node in self.nodes.values():

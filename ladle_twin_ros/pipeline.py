@@ -3,32 +3,19 @@ the nodes use (no rclpy, no DDS): angle-driven mode (the paper's Sect. 4.3 valid
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from functools import cache
 
 import numpy as np
 
 from ladle_twin_ros.core.calibration import ChargeCalibration, calibrate_charge, mean_c
 from ladle_twin_ros.core.comparison import ChargeError, ChargeWeigher, compare_curves, measured_hm_mass
 from ladle_twin_ros.core.flow import AngleDrivenFlow
-from ladle_twin_ros.core.ladle_geometry import LadleGeometry, LadleTables
+from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
 from ladle_twin_ros.io.charge import ChargeRecord
 
-TABLE_STEP = math.radians(0.1)
 INITIAL_WINDOW_S = 5.0
-
-
-@cache
-def _tables_for(plant: Plant) -> LadleTables:
-    return LadleGeometry(plant.ladle).tables(plant.crane.min_tilt, plant.crane.max_tilt, TABLE_STEP)
-
-
-def tables_for(plant: Plant) -> LadleTables:
-    """The plant's V_lad / A_surf tables at 0.1 deg (cached per plant)."""
-    return _tables_for(plant)
 
 
 def measured_hm(record: ChargeRecord, plant: Plant) -> np.ndarray:
@@ -62,7 +49,7 @@ def replay_angle(record: ChargeRecord, plant: Plant, c: float, dt: float = 0.01,
     return OfflineResult(curve, error, m0)
 
 
-JOINT_STATE_PERIOD = 0.04  # s, as crane_model_node publishes
+JOINT_STATE_PERIOD = 0.1  # s, as crane_model_node publishes
 FRICTION_PERIOD = 0.2  # s, as friction_node publishes
 HM_FEEDBACK_EVERY = 10  # flow steps between HM updates to the crane, as flow_node publishes
 

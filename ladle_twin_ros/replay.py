@@ -42,10 +42,11 @@ from ladle_twin_ros.pipeline import JOINT_STATE_PERIOD
 SLICE = 0.5  # s of bag time per fast-mode clock step
 # The crane model trails the clock by its command_latency (0.2 s, config/twin.yaml) plus one
 # joint-state period; the player waits for that, not for the clock itself.
-CRANE_TRAIL = 0.25
+CRANE_TRAIL = 0.2 + JOINT_STATE_PERIOD
 FLOW_PUBLISH_PERIOD = 0.1  # s, flow_node integration_step x publish_every (config/twin.yaml)
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
+END_SLICES = 2  # clock steps played past the bag's last message
 WEIGH_WINDOW = 5.0
 # /clock readers of the replayed graph: the four nodes' sim-time sources and the crane's tick
 CLOCK_READERS = 5
@@ -188,11 +189,10 @@ def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None
             _play_fast(node, msgs, mode, t_first, result, poll, progress)
         else:
             _play_realtime(node, msgs, rate, t_first, poll)
-        # let the last outputs arrive
-        end = t_last + 2 * SLICE
-        node.publish_clock(end)
-        _spin_until(node, lambda: node.latest.get("twin/joint_states", -math.inf) >= t_last - 0.05, 10.0)
-        _spin_until(node, lambda: False, 0.5)
+            # let the last outputs arrive
+            node.publish_clock(t_last + END_SLICES * SLICE)
+            _spin_until(node, lambda: node.latest.get("twin/joint_states", -math.inf) >= t_last - 0.05, 10.0)
+            _spin_until(node, lambda: False, 0.5)
         result.wall_time = time.monotonic() - wall0
         result.sim_time = t_last - t_first
     finally:
@@ -209,7 +209,8 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
     clock = t_first
     last_angle = last_command = command_synced = -math.inf
     cells: list[float] = []
-    while k < len(msgs):
+    # after the last message, END_SLICES more so the graph answers it too
+    while k < len(msgs) or clock < msgs[-1][0] + END_SLICES * SLICE - 1e-9:
         clock += SLICE
         while k < len(msgs) and msgs[k][0] <= clock + 1e-9:
             _, topic, msg = msgs[k]

@@ -20,13 +20,12 @@ from typing import Any
 import numpy as np
 
 from ladle_twin_ros.core.kinematics import commands_from_tilt
-from ladle_twin_ros.core.ladle_geometry import LadleGeometry
+from ladle_twin_ros.core.ladle_geometry import LadleGeometry, tables_for
 from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import AngleSamples, simulate_angle_pour
 from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
 from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC
-from ladle_twin_ros.pipeline import tables_for
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ the launch file for real Jazzy installs starts the same executables."""
 from __future__ import annotations
 
 import ast
+import os
 import signal
 import subprocess
 import sys
@@ -67,6 +68,35 @@ def test_run_reports_health_and_stops_on_sigterm() -> None:
     assert "ladle-twin run: stopped" in stdout
     left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False)
     assert not left.stdout.strip()
+
+
+def test_nodes_stop_when_the_launcher_is_killed() -> None:
+    """SIGKILL leaves the launcher no chance to stop its nodes: they must stop on their own, or
+    they would answer the next replay in the same domain."""
+    ns = f"/orphan_{uuid.uuid4().hex[:8]}"
+    proc = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.cli", "run", "--namespace", ns],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def running() -> list[str]:
+        found = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False)
+        return found.stdout.split()
+
+    try:
+        assert proc.stdout is not None
+        assert "started" in proc.stdout.readline()
+        deadline = time.monotonic() + 60
+        while len(running()) < len(NODES) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert len(running()) == len(NODES)
+        proc.kill()
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 30
+        while running() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not running(), "node processes outlived their launcher"
+    finally:
+        for pid in running():
+            os.kill(int(pid), signal.SIGKILL)
 
 
 def test_launch_file_starts_the_console_scripts() -> None:

@@ -6,7 +6,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from ladle_twin_ros.core.comparison import ChargeError
 
@@ -33,6 +32,8 @@ def calibrate_charge(
     """
     results = tuple(evaluate(c) for c in sweep)
     best = min(results, key=lambda r: r.error_percent)
+    from scipy.optimize import minimize_scalar  # noqa: PLC0415 - 0.4 s to import; only calibration needs it
+
     res = minimize_scalar(lambda c: evaluate(float(c)).error_percent, bounds=bounds,
                           method="bounded", options={"xatol": 1e-3})
     opt = evaluate(float(res.x))

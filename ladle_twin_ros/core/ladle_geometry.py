@@ -19,12 +19,12 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cache, cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ladle_twin_ros.core.plant import LadleSpec
+from ladle_twin_ros.core.plant import LadleSpec, Plant
 from ladle_twin_ros.core.validation import finite, in_range, non_negative, positive
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(64)
@@ -231,3 +231,16 @@ class LadleGeometry:
             capacity[i] = reg.volume
             area[i] = reg.surface_area
         return LadleTables(theta_min, step, capacity, area)
+
+
+TABLE_STEP = math.radians(0.1)
+
+
+@cache
+def _tables_for(plant: Plant) -> LadleTables:
+    return LadleGeometry(plant.ladle).tables(plant.crane.min_tilt, plant.crane.max_tilt, TABLE_STEP)
+
+
+def tables_for(plant: Plant) -> LadleTables:
+    """The plant's V_lad / A_surf tables at 0.1 deg (cached per plant)."""
+    return _tables_for(plant)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import signal
 import sys
 import time
 from collections import Counter
@@ -19,6 +22,7 @@ from rclpy.utilities import try_shutdown
 
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import split_stamp
+from ladle_twin_ros.launcher import LAUNCHER_PID_ENV
 
 # Reliable and deep: a fast replay must not drop samples between nodes.
 STREAM_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -116,8 +120,22 @@ class TwinNode(Node):
         self._diag_pub.publish(array)
 
 
+def _stop_with_launcher() -> None:
+    """Started by the launcher: get SIGTERM when it dies, even by SIGKILL. An orphaned node
+    would go on answering on the same topics, and the next replay in that domain would mix
+    its old stamps into its results."""
+    launcher = os.environ.get(LAUNCHER_PID_ENV)
+    if not launcher or not sys.platform.startswith("linux"):
+        return
+    pr_set_pdeathsig = 1
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+    if os.getppid() != int(launcher):  # it died before that took effect
+        raise SystemExit(f"{sys.argv[0]}: the launcher ({launcher}) is gone; not starting")
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Standard main(): init, spin until Ctrl-C / SIGTERM, shut down cleanly."""
+    _stop_with_launcher()
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     try:

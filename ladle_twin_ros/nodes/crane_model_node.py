@@ -41,7 +41,7 @@ class CraneModelNode(TwinNode):
     def __init__(self) -> None:
         super().__init__("crane_model_node")
         self.declare_parameter("time_step", 0.001)
-        self.declare_parameter("publish_period", 0.04)
+        self.declare_parameter("publish_period", 0.1)
         self.declare_parameter("command_latency", 0.2)
         self.model = CraneModel(self.plant, time_step=float(self.get_parameter("time_step").value))
         self.publish_period = float(self.get_parameter("publish_period").value)

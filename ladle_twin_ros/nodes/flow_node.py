@@ -18,6 +18,7 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.comparison import ChargeWeigher, measured_hm_mass
 from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowState
+from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.nodes.common import (
     STREAM_QOS,
     TWIN_QOS,
@@ -27,7 +28,6 @@ from ladle_twin_ros.nodes.common import (
     stamp_seconds,
     to_stamp,
 )
-from ladle_twin_ros.pipeline import tables_for
 
 
 class FlowNode(TwinNode):

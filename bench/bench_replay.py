@@ -5,8 +5,9 @@ model drives the flow, so the three do comparable work):
   - ``ladle-twin replay BAG --fast --mode hoist`` (four node processes + player, lockstep /clock)
   - the --offline pipeline in this process (crane model + friction + flow + comparison)
   - the crane model alone on the same commands
-plus the offline angle-driven replay, and hoist mode again at 5 ms steps (implicit stick). Targets (issue 5): --offline >= 20x real time;
-DDS replay within 2x of --offline.
+plus the offline angle-driven replay, and all three again at 5 ms steps (implicit stick).
+Targets (issue 5): --offline >= 20x real time; DDS replay (the whole command, start-up of
+the five processes included) within 2x of --offline.
 
     python bench/bench_replay.py [BAG]
 """
@@ -61,13 +62,16 @@ def main() -> None:
     replay_angle(record, plant, plant.flow_resistance_coefficient)
     t_angle = time.perf_counter() - start
 
-    start = time.perf_counter()
-    with CraneModel(plant) as model:
-        for k in range(record.hoist_time.size):
-            model.set_command(DriveCommand(*(float(v) for v in record.hoist[k])))
-            if k + 1 < record.hoist_time.size:
-                model.run_for(float(record.hoist_time[k + 1] - record.hoist_time[k]))
-    t_bare = time.perf_counter() - start
+    def bare_crane(time_step: float) -> float:
+        start = time.perf_counter()
+        with CraneModel(plant, time_step=time_step) as model:
+            for k in range(record.hoist_time.size):
+                model.set_command(DriveCommand(*(float(v) for v in record.hoist[k])))
+                if k + 1 < record.hoist_time.size:
+                    model.run_for(float(record.hoist_time[k + 1] - record.hoist_time[k]))
+        return time.perf_counter() - start
+
+    t_bare, t_bare5 = bare_crane(1e-3), bare_crane(5e-3)
 
     print(f"charge {bag.name}: {duration:.0f} s; offline hoist-mode error {offline.error.error_percent:.2f} %")
     print(f"DDS graph --fast --mode hoist (incl. start-up): {dds:6.1f} s wall = {duration / dds:6.1f}x real time"
@@ -80,10 +84,16 @@ def main() -> None:
           f"{duration / t_bare:6.1f}x real time")
     print(f"5 ms steps (implicit stick): DDS {dds5:6.1f} s = {duration / dds5:5.1f}x (replay alone "
           f"{dds5_replay:.1f} s), offline {t_offline5:6.1f} s = {duration / t_offline5:5.1f}x "
-          f"(error {offline5.error.error_percent:.2f} %)")
+          f"(error {offline5.error.error_percent:.2f} %), bare crane {t_bare5:5.1f} s = "
+          f"{duration / t_bare5:5.1f}x")
     print(f"ratios DDS / offline hoist (target <= 2): 1 ms {dds / t_offline:.2f} "
           f"(replay alone {dds_replay / t_offline:.2f}), 5 ms {dds5 / t_offline5:.2f} "
-          f"(replay alone {dds5_replay / t_offline5:.2f}); offline hoist / bare crane = {t_offline / t_bare:.2f}")
+          f"(replay alone {dds5_replay / t_offline5:.2f}); offline hoist / bare crane = "
+          f"{t_offline / t_bare:.2f} (1 ms), {t_offline5 / t_bare5:.2f} (5 ms)")
+    for step, offline_x, ratio in (("1 ms", duration / t_offline, dds / t_offline),
+                                   ("5 ms", duration / t_offline5, dds5 / t_offline5)):
+        verdict = "both met" if offline_x >= 20 and ratio <= 2 else "not met"
+        print(f"targets at {step}: offline {offline_x:.1f}x (>= 20), DDS/offline {ratio:.2f} (<= 2): {verdict}")
 
 
 if __name__ == "__main__":

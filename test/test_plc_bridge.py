@@ -18,7 +18,7 @@ from ladle_twin_msgs.msg import HoistCommand, LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.io.plc_tags import MessageAssembler, load_plc_config, plc_config_from_dict
+from ladle_twin_ros.io.plc_tags import MessageAssembler, PlcSample, load_plc_config, plc_config_from_dict
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
@@ -32,19 +32,42 @@ def _reference_tree() -> dict:
 def test_assembler_waits_for_every_field_and_drops_bad_values() -> None:
     config = load_plc_config(config_path("plc_reference.yaml"))
     asm = MessageAssembler(config.tags)
-    assert asm.update("ns=2;s=Crane.MainHoist.Load_t", 400.0) is None  # aux load not yet received
-    done = asm.update("ns=2;s=Crane.AuxHoist.Load_t", 12.5)
-    assert done == ("load_cells", {"main_hoist_kg": 400000.0, "aux_hoist_kg": 12500.0})
+    assert asm.update("ns=2;s=Crane.MainHoist.Load_t", 400.0, 1.0) == []
+    assert asm.flush() == []  # aux load not yet received: nothing complete to send
+    assert asm.update("ns=2;s=Crane.AuxHoist.Load_t", 12.5, 1.1) == []
+    assert asm.flush() == [PlcSample("load_cells", {"main_hoist_kg": 400000.0, "aux_hoist_kg": 12500.0}, 1.1)]
     for raw, kind in ((math.nan, "non_finite"), ("7", "wrong_type"), (True, "wrong_type"),
                       (5000.0, "out_of_range")):
         with pytest.raises(ValueError, match=kind):
-            asm.update("ns=2;s=Crane.AuxHoist.Load_t", raw)
+            asm.update("ns=2;s=Crane.AuxHoist.Load_t", raw, 1.2)
+    assert asm.flush() == []  # a bad value opens no sample
     with pytest.raises(ValueError, match="unknown_tag"):
         asm.update("ns=2;s=Nope", 1.0)
     asm.reset()  # reconnection: nothing old may be re-sent
-    assert asm.update("ns=2;s=Crane.MainHoist.Load_t", 401.0) is None
-    trolley = asm.update("ns=2;s=Crane.MainTrolley.Speed_mm_s", 100.0)
-    assert trolley is None
+    assert asm.update("ns=2;s=Crane.MainHoist.Load_t", 401.0, 2.0) == []
+    assert asm.update("ns=2;s=Crane.MainTrolley.Speed_mm_s", 100.0, 2.0) == []
+    assert asm.flush() == []
+
+
+def test_assembler_sends_one_message_per_plc_sample() -> None:
+    """Both load cells change at each PLC sample: one message with both new values, never one
+    with the new main and the old aux value."""
+    asm = MessageAssembler(load_plc_config(config_path("plc_reference.yaml")).tags)
+    main, aux = "ns=2;s=Crane.MainHoist.Load_t", "ns=2;s=Crane.AuxHoist.Load_t"
+    sent = []
+    for k in range(3):  # three samples in one batch, as a lagging bridge drains them
+        sent += asm.update(main, 400.0 - k, 0.1 * k)
+        sent += asm.update(aux, 12.0 - k, 0.1 * k)
+    sent += asm.flush()
+    assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], s.source_time) for s in sent] == [
+        (400000.0, 12000.0, 0.0), (399000.0, 11000.0, 0.1), (398000.0, 10000.0, 0.2)]
+    # only one tag of a sample changed (the aux load held): the message still goes out, once
+    assert asm.update(main, 390.0, 0.3) == []
+    assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"]) for s in asm.flush()] == [(390000.0, 10000.0)]
+    # without source timestamps a tag changing again starts the next sample
+    assert asm.update(main, 389.0, None) == []
+    assert [s.fields["main_hoist_kg"] for s in asm.update(main, 388.0, None)] == [389000.0]
+    assert [s.fields["main_hoist_kg"] for s in asm.flush()] == [388000.0]
 
 
 def test_bad_plc_configs() -> None:

@@ -121,19 +121,37 @@ def load_plc_config(path: Path) -> PlcConfig:
     return plc_config_from_dict(tree)
 
 
+@dataclass(frozen=True)
+class PlcSample:
+    """One complete input message: its fields and the PLC's SourceTimestamp (s), if any."""
+
+    message: str
+    fields: dict[str, float]
+    source_time: float | None
+
+
 class MessageAssembler:
-    """Collects tag values into complete input messages."""
+    """Collects tag values into complete input messages, one per PLC sample.
+
+    The tags of one message change one by one (one OPC UA data change each), so a message
+    is held until its sample is over: a tag of it arrives with another SourceTimestamp, or
+    one of its tags changes a second time, or the caller :meth:`flush` es after a batch.
+    Publishing on every single change would send, e.g., a load cell message with the new
+    main hoist and the old aux hoist value at the new stamp.
+    """
 
     def __init__(self, tags: tuple[TagSpec, ...]) -> None:
         self.by_node = {t.node_id: t for t in tags}
         self._values: dict[str, dict[str, float]] = {}
+        self._pending: dict[str, tuple[float | None, set[str]]] = {}  # message -> (stamp, fields changed)
 
     def reset(self) -> None:
         """Forget every value (after a reconnection nothing old may be re-sent)."""
         self._values.clear()
+        self._pending.clear()
 
-    def update(self, node_id: str, raw: Any) -> tuple[str, dict[str, float]] | None:
-        """Apply one tag update; the complete message it finishes or refreshes, if any.
+    def update(self, node_id: str, raw: Any, source_time: float | None = None) -> list[PlcSample]:
+        """Apply one tag update; the samples it closes (the message's previous one, if complete).
 
         Raises ValueError ("kind: detail") for a bad value or an unknown tag; the last good
         value of that field is kept.
@@ -142,8 +160,21 @@ class MessageAssembler:
         if tag is None:
             raise ValueError(f"unknown_tag: {node_id}")
         value = tag.convert(raw)
-        fields = self._values.setdefault(tag.message, {})
-        fields[tag.field] = value
-        if len(fields) == len(MESSAGE_FIELDS[tag.message]):
-            return tag.message, dict(fields)
-        return None
+        closed = []
+        pending = self._pending.get(tag.message)
+        if pending is not None and (pending[0] != source_time or tag.field in pending[1]):
+            closed = self._close(tag.message)
+        self._values.setdefault(tag.message, {})[tag.field] = value
+        self._pending.setdefault(tag.message, (source_time, set()))[1].add(tag.field)
+        return closed
+
+    def flush(self) -> list[PlcSample]:
+        """Close every held sample (the end of a batch of data changes)."""
+        return [sample for message in list(self._pending) for sample in self._close(message)]
+
+    def _close(self, message: str) -> list[PlcSample]:
+        source_time, _ = self._pending.pop(message)
+        fields = self._values.get(message, {})
+        if len(fields) < len(MESSAGE_FIELDS[message]):
+            return []  # not every field known yet (just connected)
+        return [PlcSample(message, dict(fields), source_time)]

@@ -25,7 +25,7 @@ from asyncua.client.client import Client
 from asyncua.ua.status_codes import StatusCodes
 from ladle_twin_msgs.msg import HoistCommand, LadleAngle, LoadCells
 
-from ladle_twin_ros.io.plc_tags import MessageAssembler, load_plc_config
+from ladle_twin_ros.io.plc_tags import MessageAssembler, PlcSample, load_plc_config
 from ladle_twin_ros.nodes.common import OK, STALE, STREAM_QOS, TwinNode, run_node, to_stamp
 from ladle_twin_ros.resources import config_path
 
@@ -115,6 +115,8 @@ class PlcBridgeNode(TwinNode):
             try:
                 item = self.updates.get_nowait()
             except queue.Empty:
+                for sample in self.assembler.flush():  # the batch is over
+                    self.publish(sample)
                 return
             if item == "connected":
                 self.connected = True
@@ -130,31 +132,33 @@ class PlcBridgeNode(TwinNode):
                     self.get_logger().warning(f"PLC connection lost or refused ({item[5:]}); retrying")
                 self.connected = False
                 self.last_error = item[5:]
+                for sample in self.assembler.flush():  # what arrived before the loss stands
+                    self.publish(sample)
                 self.assembler.reset()
                 continue
             node_id, value, source_time = item
             try:
-                done = self.assembler.update(node_id, value)
+                closed = self.assembler.update(node_id, value, source_time)
             except ValueError as exc:
                 kind, _, detail = str(exc).partition(": ")
                 self.reject(kind, detail)
                 continue
             self.got_input("plc")
-            if done is not None:
-                self.publish(*done, source_time)
+            for sample in closed:
+                self.publish(sample)
 
-    def publish(self, message: str, fields: dict[str, float], source_time: float | None) -> None:
-        msg = TOPICS[message][1]()
-        for name, value in fields.items():
+    def publish(self, sample: PlcSample) -> None:
+        msg = TOPICS[sample.message][1]()
+        for name, value in sample.fields.items():
             setattr(msg, name, value)
-        if message == "ladle_angle":
+        if sample.message == "ladle_angle":
             msg.source = self.config.angle_source
-        if self.config.timestamps == "source" and source_time is not None:
-            to_stamp(source_time, msg.header.stamp)
+        if self.config.timestamps == "source" and sample.source_time is not None:
+            to_stamp(sample.source_time, msg.header.stamp)
         else:
             msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = "crane"
-        self.pubs[message].publish(msg)
+        self.pubs[sample.message].publish(msg)
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         values = {"endpoint": self.config.endpoint, "connects": str(self.connects)}

@@ -39,7 +39,7 @@ from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPU
 from ladle_twin_ros.nodes.common import LATEST_QOS, STREAM_QOS, TWIN_QOS, stamp_seconds, to_stamp
 from ladle_twin_ros.pipeline import JOINT_STATE_PERIOD
 
-SLICE = 0.5  # s of bag time per fast-mode clock step
+SLICE = 1.0  # s of bag time per fast-mode clock step
 # The crane model trails the clock by its command_latency (0.2 s, config/twin.yaml) plus one
 # joint-state period; the player waits for that, not for the clock itself.
 CRANE_TRAIL = 0.2 + JOINT_STATE_PERIOD

@@ -58,9 +58,13 @@ class TwinNode(Node):
         self.declare_parameter("plant_file", "")
         self.declare_parameter("stale_timeout", 5.0)
         self.declare_parameter("diagnostics_period", 1.0)
+        # WARN for this long (s of wall time) after the last dropped sample, then OK again
+        self.declare_parameter("reject_warn_hold", 30.0)
         plant_file = str(self.get_parameter("plant_file").value)
         self.plant: Plant = load_plant(Path(plant_file) if plant_file else None)
         self.rejected: Counter[str] = Counter()
+        self._last_reject = -math.inf
+        self._reject_warn_hold = float(self.get_parameter("reject_warn_hold").value)
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
         self._stale_timeout = float(self.get_parameter("stale_timeout").value)
@@ -93,6 +97,7 @@ class TwinNode(Node):
     def reject(self, kind: str, detail: str) -> None:
         """Drop a bad sample: count it, log the first of each kind (then every 100th)."""
         self.rejected[kind] += 1
+        self._last_reject = time.monotonic()
         n = self.rejected[kind]
         if n == 1 or n % 100 == 0:
             self.get_logger().warning(f"dropped bad input [{kind}] (#{n}): {detail}")
@@ -108,8 +113,9 @@ class TwinNode(Node):
         if stale:
             level = ERROR if level == ERROR else STALE
             message = f"no recent input on {', '.join(stale)}; {message}"
-        if self.rejected and level == OK:
-            level, message = WARN, f"dropped bad samples; {message}"
+        if level == OK and now - self._last_reject <= self._reject_warn_hold:
+            level = WARN
+            message = f"dropped bad samples in the last {self._reject_warn_hold:.0f} s; {message}"
         status = DiagnosticStatus(level=bytes([level]), name=f"ladle_twin/{self.get_name()}",
                                   message=message, hardware_id=self.get_namespace())
         pairs = {**{f"rejected.{k}": str(v) for k, v in sorted(self.rejected.items())}, **values}

@@ -13,9 +13,14 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ladle_twin_ros.core.plant import Plant, load_plant
-from ladle_twin_ros.io.bag import BagError
+from ladle_twin_ros.io.bag import BagError, BagMessage
+from ladle_twin_ros.topics import normalize_namespace
+
+if TYPE_CHECKING:
+    from ladle_twin_ros.io.charge import ChargeRecord
 
 EXIT_BAD_INPUT = 2
 
@@ -34,14 +39,19 @@ def _sample_bags() -> list[Path]:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
+    from ladle_twin_ros.io.charge import charge_record, check_replayable, read_inputs  # noqa: PLC0415
     from ladle_twin_ros.pipeline import replay_angle  # noqa: PLC0415
 
+    bag = Path(args.bag)
+    bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
+    # the whole bag is read and checked before anything runs (before any node starts, live)
+    inputs = read_inputs(bag, bag_ns)
+    record = charge_record(inputs, bag, bag_ns)
+    check_replayable(record, args.mode, bag, bag_ns)
     if not args.offline:
-        return _replay_live(args)
+        return _replay_live(args, inputs)
     plant = _plant(args)
     c = plant.flow_resistance_coefficient if args.c is None else args.c
-    record = read_charge(Path(args.bag))
     if args.mode == "angle":
         res = replay_angle(record, plant, c, dt=args.dt)
     else:
@@ -51,7 +61,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.record:
         from ladle_twin_ros.io.outputs import write_offline_outputs  # noqa: PLC0415
 
-        write_offline_outputs(Path(args.record), record, res, plant)
+        write_offline_outputs(Path(args.record), record, res, plant, args.namespace)
     print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load cells)")
     print(f"  error % over the pour: {res.error.error_percent:.2f}  "
           f"first 75 %: {res.error.error_percent_first75:.2f}  ({res.error.samples} load cell samples)")
@@ -79,12 +89,10 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, str]]:
     return overrides
 
 
-def _replay_live(args: argparse.Namespace) -> int:
-    from ladle_twin_ros.io.bag import read_messages  # noqa: PLC0415
+def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]]) -> int:
     from ladle_twin_ros.launcher import Launcher  # noqa: PLC0415
 
     bag = Path(args.bag)
-    next(iter(read_messages(bag)), None)  # a bag that is not a bag fails here, before any process starts
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise ValueError(f"--rate must be > 0, got {args.rate}")
     launcher = Launcher(_params_file(args), namespace=args.namespace, use_sim_time=True,
@@ -96,16 +104,18 @@ def _replay_live(args: argparse.Namespace) -> int:
 
         from ladle_twin_ros.replay import replay  # noqa: PLC0415
 
-        def poll() -> None:
+        def poll() -> bool:
+            before = launcher.restarts
             for event in launcher.poll():
                 print(f"launcher: {event}", file=sys.stderr)
+            return launcher.restarts > before
 
         def progress(t: float) -> None:
             print(f"replay: t = {t:.0f} s", flush=True)
 
         rclpy.init()
         try:
-            result = replay(bag, fast=args.fast, rate=args.rate, mode=args.mode,
+            result = replay(inputs, fast=args.fast, rate=args.rate, mode=args.mode,
                             record=Path(args.record) if args.record else None, namespace=args.namespace,
                             poll=poll, progress=progress)
         finally:
@@ -181,7 +191,7 @@ def _cmd_plc_sim(args: argparse.Namespace) -> int:
     import asyncio  # noqa: PLC0415
     import time  # noqa: PLC0415
 
-    from ladle_twin_ros.io.plc_sim import run_plc_sim  # noqa: PLC0415
+    from ladle_twin_ros.io.plc_sim import run_plc_sim, tag_events  # noqa: PLC0415
     from ladle_twin_ros.io.plc_tags import load_plc_config  # noqa: PLC0415
     from ladle_twin_ros.resources import config_path  # noqa: PLC0415
 
@@ -189,16 +199,17 @@ def _cmd_plc_sim(args: argparse.Namespace) -> int:
                              else config_path("plc_reference.yaml"))
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise ValueError(f"--rate must be > 0, got {args.rate}")
-    from ladle_twin_ros.io.bag import read_messages  # noqa: PLC0415
+    from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
 
-    next(iter(read_messages(Path(args.bag))), None)  # a bag that is not a bag fails here, clearly
+    # the whole bag is read before the server starts: a bad bag fails here, in one line
+    events = tag_events(read_charge(Path(args.bag), args.namespace), config)
     # the bag starts a moment from now, once the server is up
     epoch = args.epoch if args.epoch is not None else time.time() + 2.0
     print(f"plc-sim: serving {args.bag} as OPC UA tags at {args.endpoint or config.endpoint} "
           f"(rate {args.rate:g}{', looping' if args.loop else ''}); bag start at Unix time {epoch:.3f} "
           f"(--epoch {epoch:.3f} resumes there after a restart)", flush=True)
     with contextlib.suppress(KeyboardInterrupt):
-        asyncio.run(run_plc_sim(Path(args.bag), config, args.endpoint, args.rate, args.loop, epoch=epoch))
+        asyncio.run(run_plc_sim(events, config, args.endpoint, args.rate, args.loop, epoch=epoch))
     print("plc-sim: done", flush=True)
     return 0
 
@@ -230,11 +241,22 @@ def _cmd_hmi_certs(args: argparse.Namespace) -> int:
     return 0
 
 
-def _calibrate(bags: list[Path], plant: Plant) -> dict[str, object]:
-    from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
+def _angle_charges(bags: list[Path], namespace: str) -> dict[Path, ChargeRecord]:
+    """Each bag's charge, checked for what the angle-driven (offline) model needs."""
+    from ladle_twin_ros.io.charge import check_replayable, read_charge  # noqa: PLC0415
+
+    records = {}
+    for bag in bags:
+        records[bag] = read_charge(bag, namespace)
+        check_replayable(records[bag], "angle", bag, namespace)
+    return records
+
+
+def _calibrate(bags: list[Path], plant: Plant, namespace: str) -> dict[str, object]:
     from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
 
-    result = calibrate_set({str(bag): read_charge(bag) for bag in bags}, plant)
+    charges = _angle_charges(bags, namespace)
+    result = calibrate_set({str(bag): rec for bag, rec in charges.items()}, plant)
     per_bag: dict[str, object] = {}
     for bag, cal in result.charges.items():
         at_mean = result.at_mean_c[bag]
@@ -244,6 +266,7 @@ def _calibrate(bags: list[Path], plant: Plant) -> dict[str, object]:
             "error_percent_first75": cal.best_sweep.error_percent_first75,
             "optimum_c": cal.optimum.c,
             "optimum_error_percent": cal.optimum.error_percent,
+            "optimum_error_percent_first75": cal.optimum.error_percent_first75,
             "sweep": {f"{e.c:.1f}": e.error_percent for e in cal.sweep},
             "error_percent_at_mean_c": at_mean.error_percent,
             "error_percent_first75_at_mean_c": at_mean.error_percent_first75,
@@ -252,7 +275,7 @@ def _calibrate(bags: list[Path], plant: Plant) -> dict[str, object]:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    result = _calibrate([Path(b) for b in args.bags], _plant(args))
+    result = _calibrate([Path(b) for b in args.bags], _plant(args), args.namespace)
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -265,13 +288,14 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _report(bags: list[Path], plant: Plant, out: Path) -> list[Path]:
-    from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
+def _report(bags: list[Path], plant: Plant, out: Path, namespace: str = "") -> list[Path]:
     from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
     from ladle_twin_ros.report import ChargeReport, markdown_table, plot_charge  # noqa: PLC0415
 
+    # a bare .mcap file is named by its stem, a rosbag2 folder by its name
+    records = {(bag.stem if bag.is_file() else bag.name): rec
+               for bag, rec in _angle_charges(bags, namespace).items()}
     out.mkdir(parents=True, exist_ok=True)
-    records = {bag.name: read_charge(bag) for bag in bags}
     result = calibrate_set(records, plant)
     reports = []
     written = []
@@ -288,7 +312,7 @@ def _report(bags: list[Path], plant: Plant, out: Path) -> list[Path]:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    for path in _report([Path(b) for b in args.bags], _plant(args), Path(args.out)):
+    for path in _report([Path(b) for b in args.bags], _plant(args), Path(args.out), args.namespace):
         print(f"wrote {path}")
     return 0
 
@@ -305,10 +329,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     shutil.rmtree(record, ignore_errors=True)
     print(f"ladle-twin demo 1/2: {first.name} through the live DDS graph (four node processes, "
           f"lockstep /clock), recording the twin's outputs to {record}", flush=True)
-    live = argparse.Namespace(**{**vars(args), "bag": str(first), "fast": True, "rate": 1.0, "mode": "angle",
-                                 "record": str(record), "c": None, "params": None, "namespace": "",
-                                 "log_dir": None})
-    code = _replay_live(live)
+    live = argparse.Namespace(**{**vars(args), "bag": str(first), "offline": False, "fast": True, "rate": 1.0,
+                                 "mode": "angle", "record": str(record), "c": None, "params": None,
+                                 "namespace": "/", "bag_namespace": None, "log_dir": None,
+                                 "time_step": None})
+    code = _cmd_replay(live)
     if code != 0:
         return code
     print("ladle-twin demo 2/2: offline calibration of c and the Fig. 14 / Tables 3-4 report "
@@ -349,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--time-step", type=float, default=None,
                         help="PyBullet step, s (default 0.001; up to 0.005 with the implicit stick phase)")
     replay.add_argument("--record", help="write the twin's outputs to this new bag")
+    replay.add_argument("--bag-namespace", type=_namespace, default=None,
+                        help="namespace of the inputs in the bag when it is not --namespace (e.g. '/' to "
+                             "replay a bag's /crane/... as crane /crane2)")
     pace = replay.add_mutually_exclusive_group()
     pace.add_argument("--fast", action="store_true", help="as fast as the graph keeps up (lockstep)")
     pace.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
@@ -380,6 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--endpoint", help="opc.tcp URL to listen on (default: the config's endpoint)")
     sim.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
     sim.add_argument("--loop", action="store_true", help="start over at the end of the bag")
+    _namespace_arg(sim)
     sim.add_argument("--epoch", type=float, default=None,
                      help="Unix time of the bag's start (default: now); give the first run's epoch to "
                           "resume after a restart where the crane would be by now")
@@ -388,19 +417,34 @@ def build_parser() -> argparse.ArgumentParser:
     cal = sub.add_parser("calibrate", help="fit c per charge and over the set (Tables 3-4)")
     cal.add_argument("bags", nargs="+")
     cal.add_argument("--json", action="store_true")
+    _namespace_arg(cal)
     cal.set_defaults(func=_cmd_calibrate)
 
     rep = sub.add_parser("report", help="Fig. 14 style PNGs and a markdown table")
     rep.add_argument("bags", nargs="+")
     rep.add_argument("--out", default="out")
+    _namespace_arg(rep)
     rep.set_defaults(func=_cmd_report)
     return parser
 
 
 def _graph_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", help="node parameter YAML (default: the shipped config/twin.yaml)")
-    parser.add_argument("--namespace", default="", help="ROS namespace of the crane, e.g. /crane2")
+    _namespace_arg(parser)
     parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
+
+
+def _namespace_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--namespace", type=_namespace, default="",
+                        help="ROS namespace of the crane, e.g. /crane2: its inputs are read from the bag "
+                             "as /crane2/crane/... (default: /crane/...)")
+
+
+def _namespace(text: str) -> str:
+    try:
+        return normalize_namespace(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def _c_value(text: str) -> float:

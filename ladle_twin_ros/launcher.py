@@ -78,6 +78,11 @@ class Launcher:
             self._spawn(node)
         return events
 
+    @property
+    def restarts(self) -> int:
+        """Restarts done so far, over all nodes."""
+        return sum(min(n.restarts, MAX_RESTARTS) for n in self.nodes.values())
+
     def stop(self, timeout: float = 10.0) -> None:
         procs = [n.process for n in self.nodes.values() if n.process is not None and n.process.poll() is None]
         for proc in procs:

@@ -34,10 +34,11 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp, read_messages
-from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_TOPICS
+from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp
+from ladle_twin_ros.io.charge import message_stamp
 from ladle_twin_ros.nodes.common import LATEST_QOS, STREAM_QOS, TWIN_QOS, stamp_seconds, to_stamp
 from ladle_twin_ros.pipeline import JOINT_STATE_PERIOD
+from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_FIELDS
 
 SLICE = 1.0  # s of bag time per fast-mode clock step
 # The crane model trails the clock by its command_latency (0.2 s, config/twin.yaml) plus one
@@ -60,26 +61,19 @@ OUTPUTS: dict[str, tuple[type, str]] = {
 # what the lockstep waits for; the other outputs are only subscribed to when recording
 SYNC_TOPICS = ("twin/joint_states", "twin/pour", "twin/weight_comparison")
 INPUT_TYPES = {HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle}
-INPUT_FIELDS = {
-    HOIST_TOPIC: ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),
-    CELLS_TOPIC: ("main_hoist_kg", "aux_hoist_kg"),
-    ANGLE_TOPIC: ("angle", "source"),
-}
 
 
-def to_rclpy(item: BagMessage) -> Any:
-    """Copy a bag message (any definition with the contract's fields) into the rclpy type."""
-    msg = INPUT_TYPES[item.topic]()
+def to_rclpy(topic: str, item: BagMessage) -> Any:
+    """Copy a bag message on the contract's ``topic`` (any definition with the contract's
+    fields) into the rclpy type."""
+    msg = INPUT_TYPES[topic]()
     src = item.message
-    for name in INPUT_FIELDS[item.topic]:
+    for name in INPUT_FIELDS[topic]:
         if not hasattr(src, name):
             raise BagError(f"{item.topic}: the bag's {item.msgtype} has no field '{name}'")
-        setattr(msg, name, getattr(src, name) if name == "source" else float(getattr(src, name)))
+        setattr(msg, name, str(getattr(src, name)) if name == "source" else float(getattr(src, name)))
+    to_stamp(message_stamp(item), msg.header.stamp)
     header = getattr(src, "header", None)
-    t = item.stamp_ns * 1e-9
-    if header is not None and (header.stamp.sec or header.stamp.nanosec):
-        t = header.stamp.sec + header.stamp.nanosec * 1e-9
-    to_stamp(t, msg.header.stamp)
     msg.header.frame_id = header.frame_id if header is not None else ""
     return msg
 
@@ -118,6 +112,9 @@ class BagPlayer(Node):
                 self.create_subscription(typ, topic, self._recorder(topic, typ, typename), qos, raw=True)
 
     def _recorder(self, topic: str, typ: type, typename: str) -> Any:
+        # recorded under the resolved name, as ros2 bag record stores it (/crane2/twin/pour)
+        resolved, writer = self.resolve_topic_name(topic), self.writer
+
         def callback(raw: bytes) -> None:
             t = cdr_header_stamp(raw)
             self.counts[topic] = self.counts.get(topic, 0) + 1
@@ -125,9 +122,9 @@ class BagPlayer(Node):
                 self.latest[topic] = max(self.latest.get(topic, -math.inf), t)
             if topic == "twin/weight_comparison":
                 self.last_comparison = deserialize_message(raw, typ)
-            if self.writer is not None:
+            if writer is not None:
                 # log time = the message's stamp (sim time); never before the epoch
-                self.writer.write_raw(topic, typename, max(0, round(t * 1e9)), raw)
+                writer.write_raw(resolved, typename, max(0, round(t * 1e9)), raw)
         return callback
 
     def publish_clock(self, t: float) -> None:
@@ -145,6 +142,32 @@ class BagPlayer(Node):
             self.writer.close()
 
 
+class _Restarts:
+    """The launcher's poll, and a wait for a restarted node to rejoin before the clock goes on:
+    a node that is still starting would miss the ticks and inputs meanwhile. ``poll`` returns
+    True when it restarted a node."""
+
+    def __init__(self, node: BagPlayer, poll: Any, timeout: float) -> None:
+        self.node, self._poll, self.timeout = node, poll, timeout
+        self._known: set[bytes] | None = None  # the /clock readers when a node was restarted
+
+    def _clock_readers(self) -> set[bytes]:
+        # by endpoint id: a killed node's reader stays in the graph until its lease runs out
+        return {bytes(i.endpoint_gid) for i in self.node.get_subscriptions_info_by_topic("/clock")}
+
+    def poll(self) -> None:
+        if self._poll is not None and self._poll() and self._known is None:
+            self._known = self._clock_readers()
+
+    def rejoin(self) -> None:
+        known = self._known
+        if known is None:
+            return
+        self._known = None
+        if not _spin_until(self.node, lambda: bool(self._clock_readers() - known), self.timeout):
+            self.node.get_logger().warning(f"a restarted node did not rejoin within {self.timeout:.0f} s")
+
+
 def _spin_until(node: BagPlayer, done: Any, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while not done():
@@ -154,17 +177,18 @@ def _spin_until(node: BagPlayer, done: Any, timeout: float) -> bool:
     return True
 
 
-def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None, namespace: str = "",
-           graph_ready_timeout: float = 90.0, poll: Any = None, progress: Any = None) -> ReplayResult:
-    """Play ``bag`` into a running graph (started by the caller). ``poll`` is called often
-    (the launcher's restart check)."""
-    items = list(read_messages(bag, set(INPUT_TOPICS)))
-    if not items:
-        raise BagError(f"{bag}: none of the input topics {INPUT_TOPICS} in this bag")
+def replay(inputs: list[tuple[str, BagMessage]], *, fast: bool, rate: float, mode: str,
+           record: Path | None, namespace: str = "", graph_ready_timeout: float = 90.0,
+           poll: Any = None, progress: Any = None) -> ReplayResult:
+    """Play a bag's ``inputs`` (:func:`ladle_twin_ros.io.charge.read_inputs`) into a running graph
+    (started by the caller). ``poll`` is called often (the launcher's restart check)."""
+    if not inputs:
+        raise BagError("no input messages to replay")
     # Played in the bag's (log time) order, the clock following the log time as ros2 bag play
     # does; header stamps are passed on untouched, so stamps out of order reach the nodes as such.
-    msgs = [(item.stamp_ns * 1e-9, item.topic, to_rclpy(item)) for item in items]
+    msgs = [(item.stamp_ns * 1e-9, topic, to_rclpy(topic, item)) for topic, item in inputs]
     node = BagPlayer(record, namespace)
+    restarts = _Restarts(node, poll, graph_ready_timeout)
     result = ReplayResult()
     t_first, t_last = msgs[0][0], msgs[-1][0]
     try:
@@ -175,8 +199,7 @@ def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None
             # The player's writers count the readers they have matched: a tick or an input sent
             # before that is lost, and the lockstep would wait for its answer. The twin's
             # outputs are transient-local, so for those it is enough that their writers exist.
-            if poll is not None:
-                poll()
+            restarts.poll()
             subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
             ticks = node.clock_pub.get_subscription_count() >= CLOCK_READERS
             outs = all(node.count_publishers(t) >= 1 for t in SYNC_TOPICS)
@@ -186,9 +209,9 @@ def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None
             raise RuntimeError(f"the node graph did not come up within {graph_ready_timeout:.0f} s")
         wall0 = time.monotonic()
         if fast:
-            _play_fast(node, msgs, mode, t_first, result, poll, progress)
+            _play_fast(node, msgs, mode, t_first, result, restarts, progress)
         else:
-            _play_realtime(node, msgs, rate, t_first, poll)
+            _play_realtime(node, msgs, rate, t_first, restarts)
             # let the last outputs arrive
             node.publish_clock(t_last + END_SLICES * SLICE)
             _spin_until(node, lambda: node.latest.get("twin/joint_states", -math.inf) >= t_last - 0.05, 10.0)
@@ -204,13 +227,14 @@ def replay(bag: Path, *, fast: bool, rate: float, mode: str, record: Path | None
 
 
 def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t_first: float,
-               result: ReplayResult, poll: Any, progress: Any) -> None:
+               result: ReplayResult, restarts: _Restarts, progress: Any) -> None:
     k = 0
     clock = t_first
     last_angle = last_command = command_synced = -math.inf
     cells: list[float] = []
     # after the last message, END_SLICES more so the graph answers it too
     while k < len(msgs) or clock < msgs[-1][0] + END_SLICES * SLICE - 1e-9:
+        restarts.rejoin()
         clock += SLICE
         while k < len(msgs) and msgs[k][0] <= clock + 1e-9:
             _, topic, msg = msgs[k]
@@ -249,8 +273,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
 
         def caught_up(clock: float = clock, weighing_over: bool = weighing_over,
                       target: float = target) -> bool:
-            if poll is not None:
-                poll()
+            restarts.poll()
             return _caught_up(node.latest, clock, weighing_over, target, cells)
 
         if result.sync_timeouts < MAX_SYNC_TIMEOUTS and not _spin_until(node, caught_up, SYNC_TIMEOUT):
@@ -281,7 +304,7 @@ def _caught_up(latest: dict[str, float], clock: float, weighing_over: bool, targ
 
 
 def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: float, t_first: float,
-                   poll: Any) -> None:
+                   restarts: _Restarts) -> None:
     wall0 = time.monotonic()
     next_clock = 0.0
     for t, topic, msg in msgs:
@@ -292,7 +315,6 @@ def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: fl
                 node.publish_clock(now_sim)
                 next_clock = now_sim + 0.01 * rate
             node.spin_once(min(0.005, max(0.0, due - time.monotonic())))
-            if poll is not None:
-                poll()
+            restarts.poll()
         node.publish_clock(t)
         node.pubs[topic].publish(msg)

@@ -25,7 +25,7 @@ from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import AngleSamples, simulate_angle_pour
 from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
-from ladle_twin_ros.io.charge import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC
+from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, resolve_topic
 
 
 @dataclass(frozen=True)
@@ -51,8 +51,9 @@ SAMPLE_CHARGES = (
 )
 
 
-def write_charge(spec: ChargeSpec, plant: Plant, folder: Path) -> Path:
-    """Make ``folder/<name>`` (an MCAP bag) and ``folder/<name>.truth.json``."""
+def write_charge(spec: ChargeSpec, plant: Plant, folder: Path, namespace: str = "") -> Path:
+    """Make ``folder/<name>`` (an MCAP bag, topics resolved in ``namespace`` as a ROS 2 recorder
+    stores them: ``/crane/load_cells``) and ``folder/<name>.truth.json``."""
     rng = np.random.default_rng(spec.seed)
     tables = tables_for(plant)
     geometry = LadleGeometry(plant.ladle)
@@ -100,7 +101,7 @@ def write_charge(spec: ChargeSpec, plant: Plant, folder: Path) -> Path:
         raise FileExistsError(f"{path} exists: remove it first")
     with BagWriter(path) as writer:
         for t, topic, typ, msg in events:
-            writer.write(topic, typ, round(t * 1e9), msg)
+            writer.write(resolve_topic(topic, namespace), typ, round(t * 1e9), msg)
     every_s = 1.0
     idx = np.searchsorted(truth.time, np.arange(0.0, duration + 1e-9, every_s))
     idx = np.minimum(idx, truth.time.size - 1)

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from helpers.corrupt import write_damaged
 
 from ladle_twin_ros.io.bag import read_messages
@@ -36,7 +37,11 @@ def test_calibrate_json_recovers_true_c() -> None:
         assert at_truth < 0.5
         away = [r["sweep"][k] for k in (f"{truth - 0.2:.1f}", f"{truth + 0.2:.1f}") if k in r["sweep"]]
         assert away and all(e > 1.0 and e > 5 * at_truth for e in away), r["sweep"]
-    assert result["mean_c"] == (0.3 + 0.4) / 2
+        assert set(r) >= {"optimum_error_percent", "optimum_error_percent_first75"}
+        assert r["optimum_error_percent_first75"] >= 0.0
+    # the mean of the continuous optima, not of the 0.1-grid values
+    optima = [result["bags"][str(bag)]["optimum_c"] for bag in bags]
+    assert result["mean_c"] == pytest.approx(sum(optima) / len(optima), rel=1e-12)
 
 
 def test_replay_offline_records_outputs(tmp_path: Path) -> None:
@@ -45,8 +50,9 @@ def test_replay_offline_records_outputs(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     assert "error % over the pour" in proc.stdout
     msgs = list(read_messages(out))
-    pour = [m.message for m in msgs if m.topic == "twin/pour"]
-    comp = [m.message for m in msgs if m.topic == "twin/weight_comparison"]
+    assert {m.topic for m in msgs} == {"/twin/pour", "/twin/weight_comparison"}  # resolved, as recorded
+    pour = [m.message for m in msgs if m.topic == "/twin/pour"]
+    comp = [m.message for m in msgs if m.topic == "/twin/weight_comparison"]
     assert len(pour) > 2000 and len(comp) > 2000
     assert all(abs(p.poured_mass + p.remaining_mass - p.initial_mass) < 1e-6 * p.initial_mass for p in pour)
     assert pour[-1].remaining_mass < 1.0

@@ -20,7 +20,7 @@ import pytest
 from helpers.corrupt import write_damaged
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.bag import read_messages
+from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.pipeline import replay_angle, replay_hoist
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
@@ -39,7 +39,8 @@ def _replay(bag: Path, out: Path, *extra: str, timeout: float = 300.0) -> subpro
     """One replay in a namespace of its own; no node process may outlive it."""
     ns = f"/t_{uuid.uuid4().hex[:8]}"
     proc = subprocess.run([*CLI, "replay", str(bag), "--fast", "--record", str(out), "--namespace", ns,
-                           *extra], capture_output=True, text=True, timeout=timeout, check=False)
+                           "--bag-namespace", "/", *extra], capture_output=True, text=True, timeout=timeout,
+                          check=False)
     left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False)
     assert not left.stdout.strip(), f"node processes outlived the replay: {left.stdout}"
     assert "fell behind" not in proc.stdout, proc.stdout + proc.stderr  # no output lost on the way
@@ -47,7 +48,10 @@ def _replay(bag: Path, out: Path, *extra: str, timeout: float = 300.0) -> subpro
 
 
 def _topic(bag: Path, topic: str) -> list:
-    return [m.message for m in read_messages(bag, {topic})]
+    """A recorded topic by its name relative to the replay's namespace (recorded resolved)."""
+    names = [name for name in bag_topics(bag) if name.endswith("/" + topic)]
+    assert len(names) == 1, (topic, bag_topics(bag))
+    return [m.message for m in read_messages(bag, set(names))]
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +115,7 @@ def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
     ns = f"/kill_{uuid.uuid4().hex[:8]}"
     out = tmp_path / "killed"
     proc = subprocess.Popen([*CLI, "replay", str(short_bag), "--fast", "--record", str(out),
-                             "--namespace", ns], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--namespace", ns, "--bag-namespace", "/"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     pattern = f"ladle_twin_ros.nodes.friction_node.*__ns:={ns}"
     killed = False
     assert proc.stdout is not None
@@ -172,7 +176,7 @@ def test_real_time_rate_replay(short_bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "rate"
     ns = f"/t_{uuid.uuid4().hex[:8]}"
     proc = subprocess.run([*CLI, "replay", str(short_bag), "--rate", "10", "--record", str(out),
-                           "--namespace", ns], capture_output=True, text=True, timeout=300, check=False)
+                           "--namespace", ns, "--bag-namespace", "/"], capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, (proc.returncode, proc.stdout[-2000:], proc.stderr[-3000:])
     line = next(x for x in proc.stdout.splitlines() if "through the DDS graph" in x)
     wall = float(line.split(" in ")[1].split(" s")[0])

@@ -21,7 +21,7 @@ rosbag2_bagfile_information:
   topics_with_message_count:
   - message_count: 3001
     topic_metadata:
-      name: crane/hoist_cmd
+      name: /crane/hoist_cmd
       offered_qos_profiles: []
       serialization_format: cdr
       type: ladle_twin_msgs/msg/HoistCommand
@@ -29,7 +29,7 @@ rosbag2_bagfile_information:
         RIHS01_a7776fc493ca1ad20b65e92aa78ad89a1d6f75efe292c8df8c80ab1387b872ce
   - message_count: 151
     topic_metadata:
-      name: crane/ladle_angle
+      name: /crane/ladle_angle
       offered_qos_profiles: []
       serialization_format: cdr
       type: ladle_twin_msgs/msg/LadleAngle
@@ -37,7 +37,7 @@ rosbag2_bagfile_information:
         RIHS01_531c4cbf6e97c2c0c9d52579fe0b8fdadb8a45d051a008f05c7d294befeb88e0
   - message_count: 3001
     topic_metadata:
-      name: crane/load_cells
+      name: /crane/load_cells
       offered_qos_profiles: []
       serialization_format: cdr
       type: ladle_twin_msgs/msg/LoadCells

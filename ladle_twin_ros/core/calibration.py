@@ -41,7 +41,10 @@ def calibrate_charge(
 
 
 def mean_c(calibrations: Sequence[ChargeCalibration]) -> float:
-    """Table 3's average: the mean of the per-charge best sweep values."""
+    """The set's c: the mean of the per-charge continuous optima. (The paper's Table 3 averages
+    its 0.1-grid best values; the optima carry the same information without the grid's
+    rounding, e.g. 0.302/0.399/0.250 average to 0.317 where the grid values 0.3/0.4/0.3 give
+    0.333.)"""
     if not calibrations:
         raise ValueError("calibrations: need at least one charge")
-    return float(np.mean([cal.best_sweep.c for cal in calibrations]))
+    return float(np.mean([cal.optimum.c for cal in calibrations]))

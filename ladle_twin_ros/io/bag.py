@@ -7,6 +7,7 @@ bags open in any ROS 2 tool.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 from collections.abc import Iterator
@@ -30,6 +31,9 @@ MESSAGE_NAMES = (
     "PourState",
     "WeightComparison",
 )
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 class BagError(Exception):
@@ -100,20 +104,54 @@ class BagMessage:
     message: Any
 
 
-def read_messages(path: Path, topics: set[str] | None = None) -> Iterator[BagMessage]:
-    """Messages of ``path`` in log-time order, decoded with the bag's own definitions.
-
-    Types the bag defines that the twin does not know are registered from the
-    bag's message definitions, so foreign or older bags still decode.
-    """
+def _open(path: Path) -> Reader:
     try:
         reader = Reader(path)
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated types for bad input
-        raise BagError(f"{path}: not a readable rosbag2 bag ({exc})") from exc
+        hint = ""
+        if path.is_dir() and not (path / "metadata.yaml").exists() and any(path.glob("*.mcap")):
+            hint = "; the folder has no metadata.yaml: give the .mcap file itself"
+        elif _cut_mcap(path):
+            hint = "; the MCAP file is truncated (no footer: was the recording cut off?)"
+        raise BagError(f"{path}: not a readable rosbag2 bag ({exc}){hint}") from exc
+    return reader
+
+
+def _cut_mcap(path: Path) -> bool:
+    """An MCAP file that starts as one but does not end with the magic bytes."""
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
+    for file in files:
+        with contextlib.suppress(OSError), file.open("rb") as stream:
+            head = stream.read(len(MCAP_MAGIC))
+            stream.seek(max(0, file.stat().st_size - len(MCAP_MAGIC)))
+            if head == MCAP_MAGIC and stream.read() != MCAP_MAGIC:
+                return True
+    return False
+
+
+def bag_topics(path: Path) -> dict[str, str]:
+    """The bag's topics and their message types."""
+    reader = _open(path)
     try:
-        store = _store_for(reader)
+        return {conn.topic: conn.msgtype for conn in reader.connections}
+    finally:
+        reader.close()
+
+
+def read_messages(path: Path, topics: set[str] | None = None) -> Iterator[BagMessage]:
+    """Messages of ``path`` (a rosbag2 folder or a bare ``.mcap`` file) on ``topics`` (all when
+    None), in log-time order, decoded with the bag's own definitions.
+
+    Types the bag defines that the twin does not know are registered from the
+    bag's message definitions, so foreign or older bags still decode.
+    """
+    reader = _open(path)
+    try:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        if not conns:  # rosbags reads *every* connection for an empty list
+            return
+        store = _store_for(reader)
         for conn, stamp, raw in reader.messages(connections=conns):
             try:
                 msg = store.deserialize_cdr(raw, conn.msgtype)

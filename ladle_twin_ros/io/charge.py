@@ -6,19 +6,22 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ladle_twin_ros.io.bag import BagError, read_messages
+from ladle_twin_ros.io.bag import BagError, BagMessage, bag_topics, read_messages
+from ladle_twin_ros.topics import (
+    ANGLE_TOPIC,
+    CELLS_TOPIC,
+    HOIST_TOPIC,
+    INPUT_FIELDS,
+    INPUT_TOPICS,
+    normalize_namespace,
+    resolve_topic,
+)
 
 FloatArray = NDArray[np.float64]
-
-ANGLE_TOPIC = "crane/ladle_angle"
-CELLS_TOPIC = "crane/load_cells"
-HOIST_TOPIC = "crane/hoist_cmd"
-INPUT_TOPICS = (HOIST_TOPIC, CELLS_TOPIC, ANGLE_TOPIC)
 
 
 @dataclass
@@ -33,15 +36,78 @@ class ChargeRecord:
     rejected: dict[str, int] = field(default_factory=dict)
 
 
-def _stamp(msg: Any, log_ns: int) -> float:
-    st = msg.header.stamp
-    if st.sec == 0 and st.nanosec == 0:
-        return log_ns * 1e-9
-    return float(st.sec) + float(st.nanosec) * 1e-9
+def match_input_topics(topics: dict[str, str], namespace: str = "") -> dict[str, str]:
+    """Bag topic -> contract topic for the twin's inputs among ``topics``.
+
+    Inputs are found by their resolved name in ``namespace`` (``/crane/load_cells``, or
+    ``/crane2/crane/load_cells`` for ``/crane2``), as ROS 2 recorders store them; without a
+    namespace the relative names of this project's older bags (``crane/load_cells``) match too.
+    """
+    ns = normalize_namespace(namespace)
+    matched: dict[str, str] = {}
+    for topic in INPUT_TOPICS:
+        for candidate in (resolve_topic(topic, ns), *((topic,) if ns == "/" else ())):
+            if candidate in topics:
+                matched[candidate] = topic
+                break
+    return matched
 
 
-def read_charge(path: Path) -> ChargeRecord:
-    """Read the input topics of a charge; non-finite values are dropped and counted.
+def _input_namespace(topic: str) -> str | None:
+    """``/crane2/crane/load_cells`` -> ``/crane2``; None for a topic that is no input."""
+    for suffix in INPUT_TOPICS:
+        if topic.endswith("/" + suffix):
+            return topic[: -len(suffix) - 1] or "/"
+    return None
+
+
+def _no_inputs(path: Path, topics: dict[str, str], namespace: str) -> str:
+    needed = ", ".join(resolve_topic(t, namespace) for t in INPUT_TOPICS)
+    has = ", ".join(f"{t} ({typ})" for t, typ in sorted(topics.items())) or "no topics at all"
+    elsewhere = sorted({ns for t in topics if (ns := _input_namespace(t)) not in (None, namespace)})
+    hint = ""
+    if elsewhere:
+        hint = (f"; its inputs are under --namespace {elsewhere[0]}" if elsewhere[0] != "/"
+                else "; its inputs are in the root namespace (no --namespace)")
+    return f"{path}: none of the twin's inputs in this bag: it needs {needed}; it has {has}{hint}"
+
+
+def read_inputs(path: Path, namespace: str = "") -> list[tuple[str, BagMessage]]:
+    """The bag's input messages in log-time order, each with its contract topic (relative).
+
+    Raises BagError naming what is needed and what the bag has when none is found.
+    """
+    topics = bag_topics(path)
+    matched = match_input_topics(topics, namespace)
+    if not matched:
+        raise BagError(_no_inputs(path, topics, normalize_namespace(namespace)))
+    return [(matched[item.topic], item) for item in read_messages(path, set(matched))]
+
+
+def input_values(topic: str, item: BagMessage) -> tuple[float, ...]:
+    """The contract's numeric fields of an input message, from whatever definition the bag used."""
+    try:
+        return tuple(float(getattr(item.message, name)) for name in INPUT_FIELDS[topic] if name != "source")
+    except AttributeError as exc:
+        raise BagError(f"{item.topic}: the bag's {item.msgtype} lacks a field of {topic} "
+                       f"{INPUT_FIELDS[topic]} ({exc})") from exc
+
+
+def message_stamp(item: BagMessage) -> float:
+    """The header stamp (s), or the log time for messages stamped zero or without a header."""
+    header = getattr(item.message, "header", None)
+    if header is None or (header.stamp.sec == 0 and header.stamp.nanosec == 0):
+        return item.stamp_ns * 1e-9
+    return float(header.stamp.sec) + float(header.stamp.nanosec) * 1e-9
+
+
+def read_charge(path: Path, namespace: str = "") -> ChargeRecord:
+    """Read the input topics of a charge (see :func:`charge_record`)."""
+    return charge_record(read_inputs(path, namespace), path, namespace)
+
+
+def charge_record(inputs: list[tuple[str, BagMessage]], path: Path, namespace: str = "") -> ChargeRecord:
+    """The charge in a bag's ``inputs``; non-finite values are dropped and counted.
 
     Out-of-order stamps are kept here (sorted later by the consumers that need
     monotonic time) but counted; the tilt cleaner rejects them for the flow model.
@@ -51,31 +117,41 @@ def read_charge(path: Path) -> ChargeRecord:
     cells: list[tuple[float, float, float]] = []
     hoist: list[tuple[float, float, float, float, float]] = []
     last: dict[str, float] = {}
-    for item in read_messages(path, set(INPUT_TOPICS)):
-        m = item.message
-        t = _stamp(m, item.stamp_ns)
-        if item.topic in last and t < last[item.topic]:
-            rejected[f"{item.topic}:time_backwards"] += 1
+    for topic, item in inputs:
+        t = message_stamp(item)
+        if topic in last and t < last[topic]:
+            rejected[f"{topic}:time_backwards"] += 1
             continue
-        if item.topic == ANGLE_TOPIC:
-            values: tuple[float, ...] = (m.angle,)
-        elif item.topic == CELLS_TOPIC:
-            values = (m.main_hoist_kg, m.aux_hoist_kg)
-        else:
-            values = (m.main_hoist_rpm, m.aux_hoist_rpm, m.main_trolley_speed, m.aux_trolley_speed)
+        values = input_values(topic, item)
         if not all(math.isfinite(v) for v in values):
-            rejected[f"{item.topic}:non_finite"] += 1
+            rejected[f"{topic}:non_finite"] += 1
             continue
-        last[item.topic] = t
-        if item.topic == ANGLE_TOPIC:
+        last[topic] = t
+        if topic == ANGLE_TOPIC:
             angles.append((t, values[0]))
-        elif item.topic == CELLS_TOPIC:
+        elif topic == CELLS_TOPIC:
             cells.append((t, values[0], values[1]))
         else:
             hoist.append((t, *values))  # type: ignore[arg-type]
     if len(angles) < 2 and len(hoist) < 2:
-        raise BagError(f"{path}: no charge in this bag (needs {ANGLE_TOPIC} or {HOIST_TOPIC})")
+        raise BagError(f"{path}: no charge in this bag: fewer than 2 usable samples on both "
+                       f"{resolve_topic(ANGLE_TOPIC, namespace)} and {resolve_topic(HOIST_TOPIC, namespace)}"
+                       + (f" (dropped: {dict(rejected)})" if rejected else ""))
     a = np.array(angles, dtype=float).reshape(-1, 2)
     c = np.array(cells, dtype=float).reshape(-1, 3)
     h = np.array(hoist, dtype=float).reshape(-1, 5)
     return ChargeRecord(a[:, 0], a[:, 1], c[:, 0], c[:, 1], c[:, 2], h[:, 0], h[:, 1:], dict(rejected))
+
+
+def check_replayable(record: ChargeRecord, mode: str, path: Path, namespace: str = "") -> None:
+    """The inputs a replay in ``mode`` needs: at least 2 usable tilt samples (angle mode) or hoist
+    commands (hoist mode), and load cells to weigh the charge and compare with."""
+    needs = {"angle": (ANGLE_TOPIC, record.angle_time.size), "hoist": (HOIST_TOPIC, record.hoist_time.size),
+             "cells": (CELLS_TOPIC, record.cells_time.size)}
+    for key in (mode, "cells"):
+        topic, count = needs[key]
+        if count < 2:
+            dropped = {k: v for k, v in record.rejected.items() if k.startswith(topic)}
+            raise BagError(f"{path}: {mode} mode needs at least 2 usable samples on "
+                           f"{resolve_topic(topic, namespace)}, the bag has {count}"
+                           + (f" (dropped: {dropped})" if dropped else ""))

@@ -13,12 +13,17 @@ from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.pipeline import OfflineResult, measured_hm
+from ladle_twin_ros.topics import resolve_topic
 
 OUTPUT_PERIOD_S = 0.1
 
 
-def write_offline_outputs(path: Path, record: ChargeRecord, result: OfflineResult, plant: Plant) -> None:
-    """twin/pour at 10 Hz and twin/weight_comparison at every load cell sample."""
+def write_offline_outputs(path: Path, record: ChargeRecord, result: OfflineResult, plant: Plant,
+                          namespace: str = "") -> None:
+    """twin/pour at 10 Hz and twin/weight_comparison at every load cell sample, under their
+    resolved names in ``namespace`` (``/twin/pour``), as the live recorder writes them."""
+    pour_topic = resolve_topic("twin/pour", namespace)
+    comparison_topic = resolve_topic("twin/weight_comparison", namespace)
     store = typestore()
     pour_t = store.types[msgtype("PourState")]
     comp_t = store.types[msgtype("WeightComparison")]
@@ -27,7 +32,7 @@ def write_offline_outputs(path: Path, record: ChargeRecord, result: OfflineResul
     events: list[tuple[float, str, str, Any]] = []
     for k in range(0, curve.time.size, stride):
         t = float(curve.time[k])
-        events.append((t, "twin/pour", msgtype("PourState"), pour_t(
+        events.append((t, pour_topic, msgtype("PourState"), pour_t(
             header=ros_header(t, "ladle"), tilt_angle=float(curve.tilt[k]),
             volume_above_lip=math.nan, head=math.nan, lip_chord=math.nan,
             flow_rate=float(curve.mass_flow_rate[k]) / plant.hm_density,
@@ -41,7 +46,7 @@ def write_offline_outputs(path: Path, record: ChargeRecord, result: OfflineResul
     for t, m, s in zip(record.cells_time[inside].tolist(), meas[inside].tolist(), sim[inside].tolist(),
                        strict=True):
         sample = comp.update(m, s)
-        events.append((t, "twin/weight_comparison", msgtype("WeightComparison"), comp_t(
+        events.append((t, comparison_topic, msgtype("WeightComparison"), comp_t(
             header=ros_header(t, "crane"), measured_hm_mass=m, simulated_hm_mass=s,
             measured_gross_mass=m + plant.ladle.empty_mass, simulated_gross_mass=s + plant.ladle.empty_mass,
             error_percent=sample.error_percent, mean_error_percent=sample.mean_error_percent,

@@ -1,19 +1,22 @@
 """A simulated crane PLC: an OPC UA server (asyncua) playing a bag's inputs as PLC tags in real
-time, so the live chain plc-sim -> plc_bridge_node -> twin graph can be tried without a crane."""
+time, so the live chain plc-sim -> plc_bridge_node -> twin graph can be tried without a crane.
+
+Every sample carries crane time as its SourceTimestamp: ``epoch`` + its time in the bag. A
+``rate`` other than 1 only compresses (or stretches) the wall-clock schedule on which the
+samples are written; the crane the twin sees moves as it did in the bag."""
 
 from __future__ import annotations
 
 import asyncio
 import re
 import time
-from pathlib import Path
 from typing import Any
 
 from asyncua import ua
 from asyncua.server.server import Server
 from asyncua.ua.status_codes import StatusCodes
 
-from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.io.hmi_server import utc_datetime
 from ladle_twin_ros.io.plc_tags import MESSAGE_FIELDS, PlcConfig
 
@@ -21,9 +24,8 @@ NAMESPACE_URI = "urn:ladle-twin:plc-sim"
 _STRING_NODE = re.compile(r"^ns=(\d+);s=(.+)$")
 
 
-def tag_events(bag: Path, config: PlcConfig) -> list[tuple[float, str, float]]:
+def tag_events(record: ChargeRecord, config: PlcConfig) -> list[tuple[float, str, float]]:
     """(time from the first sample in s, node id, raw value), in time order."""
-    record = read_charge(bag)
     by_field = {(t.message, t.field): t for t in config.tags}
     columns: dict[str, tuple[Any, tuple[Any, ...]]] = {
         "hoist_cmd": (record.hoist_time, tuple(record.hoist.T)),
@@ -44,15 +46,15 @@ def tag_events(bag: Path, config: PlcConfig) -> list[tuple[float, str, float]]:
     return sorted(((t - start, n, v) for t, n, v in events), key=lambda e: e[0])
 
 
-async def run_plc_sim(bag: Path, config: PlcConfig, endpoint: str | None = None, rate: float = 1.0,
-                      loop: bool = False, started: asyncio.Event | None = None,
+async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig, endpoint: str | None = None,
+                      rate: float = 1.0, loop: bool = False, started: asyncio.Event | None = None,
                       epoch: float | None = None, hold: float = 5.0) -> None:
-    """Serve the tags and write the bag's samples on a wall-clock schedule: the sample at
-    ``t`` s from the bag's start is due at ``epoch + t / rate`` (Unix time) and carries that as
-    its SourceTimestamp. ``epoch`` defaults to now; a PLC restarted with the same ``epoch``
-    skips what fell due while it was away, as a real crane would have moved on. After the last
-    sample the server stays up ``hold`` s."""
-    events = tag_events(bag, config)
+    """Serve the tags and write the :func:`tag_events` on a wall-clock schedule: the sample at
+    ``t`` s from the bag's start is due at ``epoch + t / rate`` (Unix time) and carries crane
+    time, ``epoch + t``, as its SourceTimestamp. ``epoch`` defaults to now; a PLC restarted with
+    the same ``epoch`` skips what fell due while it was away, as a real crane would have moved
+    on. Looping, each round starts 1 s of crane time after the last. After the last sample the
+    server stays up ``hold`` s."""
     server = Server()
     await server.init()
     server.set_endpoint(endpoint or config.endpoint)
@@ -76,19 +78,20 @@ async def run_plc_sim(bag: Path, config: PlcConfig, endpoint: str | None = None,
         if started is not None:
             started.set()
         start = time.time() if epoch is None else epoch
+        crane_start = start
         while True:
             for t, node_id, raw in events:
-                due = start + t / rate
-                delay = due - time.time()
+                delay = start + t / rate - time.time()
                 if delay < -0.5:
                     continue  # fell due while this PLC was away
                 if delay > 0:
                     await asyncio.sleep(delay)
-                await variables[node_id].write_value(ua.DataValue(ua.Variant(raw, ua.VariantType.Double),
-                                                                  SourceTimestamp=utc_datetime(due)))
+                await variables[node_id].write_value(ua.DataValue(
+                    ua.Variant(raw, ua.VariantType.Double), SourceTimestamp=utc_datetime(crane_start + t)))
             if not loop:
                 break
             start += (duration + 1.0) / rate
+            crane_start += duration + 1.0
         # a PLC does not vanish with its last sample: serve the last values a while, so clients
         # get that sample too, and see the end of data rather than a lost connection
         await asyncio.sleep(hold)

@@ -62,6 +62,9 @@ def test_calibration_finds_the_minimum() -> None:
     assert PAPER_SWEEP == (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2)
     assert cal.best_sweep.c == 0.4
     assert cal.optimum.c == pytest.approx(0.37, abs=2e-3)
-    assert mean_c([cal, cal]) == pytest.approx(0.4)
+    other = calibrate_charge(lambda c: ChargeError(c, 1.0 + 40 * (c - 0.25) ** 2, 0.5, 10))
+    assert other.best_sweep.c in (0.2, 0.3)
+    # the mean of the optima, not of the 0.1-grid values
+    assert mean_c([cal, other]) == pytest.approx((0.37 + 0.25) / 2, abs=2e-3)
     with pytest.raises(ValueError, match="at least one"):
         mean_c([])

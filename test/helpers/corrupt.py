@@ -15,10 +15,10 @@ def write_damaged(src: Path, dst: Path, gap_s: tuple[float, float], nan_angle_ev
             msg, stamp = item.message, item.stamp_ns
             if gap_s[0] * 1e9 < stamp < gap_s[1] * 1e9:
                 continue
-            if item.topic == "crane/ladle_angle" and k % nan_angle_every == 0:
+            if item.topic.endswith("crane/ladle_angle") and k % nan_angle_every == 0:
                 msg.angle = math.nan
-            if item.topic == "crane/load_cells" and k % inf_cell_every == 0:
+            if item.topic.endswith("crane/load_cells") and k % inf_cell_every == 0:
                 msg.aux_hoist_kg = math.inf
-            if item.topic == "crane/load_cells" and k % backwards_every == 0:
+            if item.topic.endswith("crane/load_cells") and k % backwards_every == 0:
                 msg.header.stamp.sec = max(0, msg.header.stamp.sec - backwards_s)
             writer.write(item.topic, item.msgtype, stamp, msg)

@@ -1,0 +1,69 @@
+"""Bags made another way than this project's writer: the `mcap` + `mcap-ros2-support` packages
+(not rosbags), resolved topic names, receive-time log stamps, as a ROS 2 recorder writes them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap_ros2.writer import Writer
+
+from ladle_twin_ros.io.bag import read_messages
+from ladle_twin_ros.resources import msg_dir
+
+# the dependencies of the input messages, in ROS 2's concatenated .msg format
+_HEADER = "builtin_interfaces/Time stamp\nstring frame_id\n"
+_TIME = "int32 sec\nuint32 nanosec\n"
+_SEP = "=" * 80
+
+
+def ros2msg_definition(typename: str) -> str:
+    """``pkg/msg/Name`` -> the definition a ROS 2 recorder stores: the .msg text, then each
+    dependency after a separator line and ``MSG: pkg/Name``."""
+    own = (msg_dir() / f"{typename.rpartition('/')[2]}.msg").read_text(encoding="utf-8")
+    return (f"{own}\n{_SEP}\nMSG: std_msgs/Header\n{_HEADER}\n{_SEP}\nMSG: builtin_interfaces/Time\n{_TIME}")
+
+
+def _as_dict(msg: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name in msg.__dataclass_fields__:
+        if name == "__msgtype__":
+            continue
+        value = getattr(msg, name)
+        out[name] = _as_dict(value) if hasattr(value, "__dataclass_fields__") else value
+    return out
+
+
+def write_foreign_copy(src: Path, dst: Path, namespace: str = "", receive_delay_s: float = 0.004,
+                       seed: int = 0, drop_topics: tuple[str, ...] = (),
+                       extra: list[tuple[str, str, str, dict[str, Any]]] | None = None) -> Path:
+    """Copy the inputs of ``src`` (any of this project's bags) to the bare MCAP file ``dst``
+    with the independent writer: topics as ``<namespace>/crane/...``, header stamps unchanged,
+    log time = stamp + a random receive delay in [0, receive_delay_s) (so the log order is not
+    the stamp order), zstd chunks with CRCs. ``extra``: (topic, type, definition, message dict)
+    written once at the start."""
+    rng = np.random.default_rng(seed)
+    prefix = namespace.rstrip("/")
+    records: list[tuple[int, str, str, dict[str, Any]]] = []
+    for item in read_messages(src):
+        relative = item.topic.lstrip("/")
+        if not relative.startswith("crane/") or relative in drop_topics:
+            continue
+        delay = int(rng.uniform(0.0, receive_delay_s) * 1e9)
+        records.append((item.stamp_ns + delay, f"{prefix}/{relative}", item.msgtype, _as_dict(item.message)))
+    records.sort(key=lambda r: r[0])
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with dst.open("wb") as stream:
+        writer = Writer(stream)
+        schemas: dict[str, Any] = {}
+        first = records[0][0] if records else 0
+        for topic, typename, definition, message in extra or []:
+            schema = writer.register_msgdef(typename, definition)
+            writer.write_message(topic, schema, message, log_time=first, publish_time=first)
+        for log_ns, topic, typename, message in records:
+            if typename not in schemas:
+                schemas[typename] = writer.register_msgdef(typename, ros2msg_definition(typename))
+            writer.write_message(topic, schemas[typename], message, log_time=log_ns, publish_time=log_ns)
+        writer.finish()
+    return dst

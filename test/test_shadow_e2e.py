@@ -51,108 +51,188 @@ class _Recorder:
         self.samples.setdefault(name, []).append((stamp.timestamp(), val, time.time()))
 
 
+E2E_SPEC = ChargeSpec("e2e_charge", 21, C, 331500.0, (0, 5, 20, 80), (0, 0, 30, 88))
+
+
+class _Chain:
+    """Configs (loopback ports of their own, trial certificates) and the commands of the chain."""
+
+    def __init__(self, tmp_path: Path, rate: float = 1.0) -> None:
+        plant = load_plant()
+        # a fast 80 s charge: the whole pour, with the outage in its middle
+        self.bag = write_charge(E2E_SPEC, plant, tmp_path)
+        self.certs = make_trial_certificates(tmp_path / "certs")
+        self.hmi_endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/ladle_twin/hmi"
+        hmi_tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text())
+        hmi_tree.update(endpoint=self.hmi_endpoint, crane="Crane1")
+        hmi_tree["security"].update(certificate=str(self.certs.server_certificate),
+                                    private_key=str(self.certs.server_private_key),
+                                    trusted_clients=str(self.certs.trusted_clients))
+        hmi_tree["alarms"]["max_pour_rate"] = 50000.0
+        (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(hmi_tree))
+        plc_tree = yaml.safe_load(config_path("plc_reference.yaml").read_text())
+        plc_tree.update(endpoint=f"opc.tcp://127.0.0.1:{_free_port()}/ladle_twin/plc", reconnect_min_s=0.2,
+                        reconnect_max_s=1.0)
+        (tmp_path / "plc.yaml").write_text(yaml.safe_dump(plc_tree))
+        ns = f"/e2e_{uuid.uuid4().hex[:8]}"
+        self.epoch = time.time() + START_DELAY
+        self.sim_cmd = [*CLI, "plc-sim", str(self.bag), "--plc-config", str(tmp_path / "plc.yaml"),
+                        "--epoch", f"{self.epoch:.6f}", "--rate", str(rate)]
+        self.graph_cmd = [*CLI, "run", "--plc-config", str(tmp_path / "plc.yaml"), "--hmi-config",
+                          str(tmp_path / "hmi.yaml"), "--c", str(C), "--namespace", ns, "--log-dir",
+                          str(tmp_path / "logs")]
+        self.offline = replay_angle(read_charge(self.bag), plant, C)
+
+    async def connect(self) -> Client:
+        end = self.epoch + 60.0  # the HMI server is up well before the charge starts
+        while True:
+            client = Client(self.hmi_endpoint, timeout=5.0)
+            client.application_uri = CLIENT_URI
+            try:  # the secure setup itself asks the server for its endpoints
+                await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{self.certs.client_certificate},"
+                                                 f"{self.certs.client_private_key}")
+                await client.load_client_certificate(str(self.certs.client_certificate))
+                await client.load_private_key(str(self.certs.client_private_key))
+                await client.connect()
+                return client
+            except (OSError, TimeoutError):
+                assert time.time() < end, "the HMI server did not come up"
+                await asyncio.sleep(0.5)
+
+    def poured_vs_offline(self, recorder: _Recorder) -> tuple[float, np.ndarray]:
+        """The worst |HMI PouredMass - offline| over the samples (kg), and the samples' bag times."""
+        known = [s for s in recorder.samples["PouredMass"] if math.isfinite(s[1])]  # NaN: not yet known
+        t = np.array([s[0] - self.epoch for s in known])
+        poured = np.array([s[1] for s in known])
+        expected = np.interp(t, self.offline.curve.time, self.offline.curve.poured_mass)
+        assert poured.max() > 0.95 * self.offline.initial_hm_mass and len(t) > 100  # the whole charge, live
+        return float(np.max(np.abs(poured - expected))), t
+
+
+async def _until(done: Any, deadline: float, what: str) -> None:
+    while not done():
+        assert time.time() < deadline, f"timed out waiting for {what}"
+        await asyncio.sleep(0.1)
+
+
+async def _newest_after(client: Client, node: Any, bag_time: float, chain: _Chain, deadline: float) -> Any:
+    """The variable's value once its SourceTimestamp reached ``bag_time`` (an unchanged value
+    sends no notification, so this reads the newest one)."""
+    while True:
+        newest = await node.read_data_value()
+        if newest.SourceTimestamp is not None and newest.SourceTimestamp.timestamp() - chain.epoch >= bag_time:
+            return newest
+        assert time.time() < deadline, f"the HMI never showed bag time {bag_time} s ({newest})"
+        await asyncio.sleep(0.2)
+
+
+def _stop(*procs: subprocess.Popen[bytes]) -> None:
+    for proc in procs:
+        proc.send_signal(signal.SIGTERM)
+    for proc in procs:
+        proc.wait(timeout=30)
+
+
 def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Path) -> None:
-    plant = load_plant()
-    # a fast 80 s charge: the whole pour, with the outage in its middle
-    bag = write_charge(ChargeSpec("e2e_charge", 21, C, 331500.0, (0, 5, 20, 80), (0, 0, 30, 88)), plant,
-                       tmp_path)
-    certs = make_trial_certificates(tmp_path / "certs")
-    hmi_endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/ladle_twin/hmi"
-    hmi_tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text())
-    hmi_tree.update(endpoint=hmi_endpoint, crane="Crane1")
-    hmi_tree["security"].update(certificate=str(certs.server_certificate),
-                                private_key=str(certs.server_private_key),
-                                trusted_clients=str(certs.trusted_clients))
-    hmi_tree["alarms"]["max_pour_rate"] = 50000.0
-    (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(hmi_tree))
-    plc_tree = yaml.safe_load(config_path("plc_reference.yaml").read_text())
-    plc_tree.update(endpoint=f"opc.tcp://127.0.0.1:{_free_port()}/ladle_twin/plc", reconnect_min_s=0.2,
-                    reconnect_max_s=1.0)
-    (tmp_path / "plc.yaml").write_text(yaml.safe_dump(plc_tree))
-    ns = f"/e2e_{uuid.uuid4().hex[:8]}"
-    epoch = time.time() + START_DELAY
-    sim_cmd = [*CLI, "plc-sim", str(bag), "--plc-config", str(tmp_path / "plc.yaml"), "--epoch", f"{epoch:.6f}"]
-    graph = subprocess.Popen([*CLI, "run", "--plc-config", str(tmp_path / "plc.yaml"), "--hmi-config",
-                              str(tmp_path / "hmi.yaml"), "--c", str(C), "--namespace", ns, "--log-dir",
-                              str(tmp_path / "logs")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    sim = subprocess.Popen(sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    chain = _Chain(tmp_path)
+    epoch = chain.epoch
+    graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     recorder = _Recorder()
     bridge_levels: list[tuple[float, int]] = []  # (bag time seen, level)
+    final: dict[str, float] = {}
 
     def level_now() -> int | None:
         got = recorder.samples.get("Health.plc_bridge_nodeLevel")
         return got[-1][1] if got else None
 
-    async def until(done: Any, deadline: float, what: str) -> None:
-        while not done():
-            assert time.time() < deadline, f"timed out waiting for {what}"
-            await asyncio.sleep(0.1)
-
     async def watch() -> None:
         nonlocal sim
-        end = epoch + 60.0  # the HMI server is up well before the charge starts
-        while True:
-            client = Client(hmi_endpoint, timeout=5.0)
-            client.application_uri = CLIENT_URI
-            try:  # the secure setup itself asks the server for its endpoints
-                await client.set_security_string(
-                    f"Basic256Sha256,SignAndEncrypt,{certs.client_certificate},{certs.client_private_key}")
-                await client.load_client_certificate(str(certs.client_certificate))
-                await client.load_private_key(str(certs.client_private_key))
-                await client.connect()
-                break
-            except (OSError, TimeoutError):
-                assert time.time() < end, "the HMI server did not come up"
-                await asyncio.sleep(0.5)
+        client = await chain.connect()
         try:
             idx = await client.get_namespace_index("urn:ladle-twin:hmi")
             sub = await client.create_subscription(50, recorder)
             names = ("PouredMass", "MeasuredHmMass", "Health.plc_bridge_nodeLevel")
             await sub.subscribe_data_change([client.get_node(f"ns={idx};s=Crane1.{n}") for n in names])
-            await until(lambda: time.time() > epoch + OUTAGE[0], epoch + OUTAGE[0] + 5, "mid-pour")
+            await _until(lambda: time.time() > epoch + OUTAGE[0], epoch + OUTAGE[0] + 5, "mid-pour")
             sim.send_signal(signal.SIGTERM)
             sim.wait(timeout=10)
-            await until(lambda: level_now() == STALE, epoch + OUTAGE[1], "the bridge to report STALE")
+            await _until(lambda: level_now() == STALE, epoch + OUTAGE[1], "the bridge to report STALE")
             bridge_levels.append((time.time() - epoch, STALE))
-            await until(lambda: time.time() > epoch + OUTAGE[1], epoch + OUTAGE[1] + 5, "the outage's end")
-            sim = subprocess.Popen(sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            await until(lambda: level_now() in (OK, WARN), epoch + OUTAGE[1] + 20, "the bridge to reconnect")
+            await _until(lambda: time.time() > epoch + OUTAGE[1], epoch + OUTAGE[1] + 5, "the outage's end")
+            sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            await _until(lambda: level_now() in (OK, WARN), epoch + OUTAGE[1] + 20, "the bridge to reconnect")
             bridge_levels.append((time.time() - epoch, level_now()))
-            # the pour ends at 80 s; angle-mode output trails the last tilt sample by one period
-            # the pour ends at 80 s (angle-mode output trails the last tilt sample by one period);
-            # an unchanged value sends no notification, so read the stamp of the newest one
-            poured_node = client.get_node(f"ns={idx};s=Crane1.PouredMass")
-            while True:
-                newest = await poured_node.read_data_value()
-                if newest.SourceTimestamp is not None and newest.SourceTimestamp.timestamp() - epoch >= 79.0:
-                    break
-                assert time.time() < epoch + 110, f"the HMI never showed the pour's end ({newest})"
-                await asyncio.sleep(0.2)
+            # the pour ends at 80 s (angle-mode output trails the last tilt sample by one period)
+            await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.PouredMass"), 79.0, chain,
+                                epoch + 110)
+            mean_error = await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.MeanWeightError"),
+                                             79.0, chain, epoch + 115)
+            final["mean_error"] = float(mean_error.Value.Value)
         finally:
             await client.disconnect()
 
     try:
         asyncio.run(watch())
     finally:
-        for proc in (sim, graph):
-            proc.send_signal(signal.SIGTERM)
-        for proc in (sim, graph):
-            proc.wait(timeout=30)
+        _stop(sim, graph)
 
-    offline = replay_angle(read_charge(bag), plant, C)
-    m0 = offline.initial_hm_mass
-    known = [s for s in recorder.samples["PouredMass"] if math.isfinite(s[1])]  # NaN: not yet known
-    t = np.array([s[0] - epoch for s in known])
-    poured = np.array([s[1] for s in known])
-    expected = np.interp(t, offline.curve.time, offline.curve.poured_mass)
-    worst = np.max(np.abs(poured - expected))
-    print(f"HMI poured mass vs offline: worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % of the charge "
-          f"over {t.size} samples")
+    m0 = chain.offline.initial_hm_mass
+    worst, t = chain.poured_vs_offline(recorder)
+    print(f"rate 1 with a 10 s PLC outage: HMI poured mass vs offline worst {worst / 1e3:.2f} t = "
+          f"{100 * worst / m0:.2f} % of the charge over {t.size} samples; MeanWeightError "
+          f"{final['mean_error']:.2f} % (offline {chain.offline.error.error_percent:.2f} %)")
     assert worst <= 0.01 * m0, f"HMI poured mass off the offline replay by {worst / 1e3:.2f} t"
-    assert poured.max() > 0.95 * m0 and len(t) > 100  # the whole charge was seen, live
+    assert abs(final["mean_error"] - chain.offline.error.error_percent) < 1.0
     assert any(t < OUTAGE[0]) and any(t > OUTAGE[1] + 5)  # before and after the outage
     # nothing invented while the PLC was away: no load-cell-based value stamped inside the gap
     cells_t = np.array([s[0] - epoch for s in recorder.samples["MeasuredHmMass"] if math.isfinite(s[1])])
     assert not np.any((cells_t > OUTAGE[0] + 0.5) & (cells_t < OUTAGE[1] - 0.5))
     assert np.any(cells_t > OUTAGE[1] + 5)
     assert [lvl for _, lvl in bridge_levels] == [STALE, OK], bridge_levels
+
+
+def test_plc_sim_rate_4_carries_crane_time(tmp_path: Path) -> None:
+    """plc-sim --rate 4 plays the 80 s charge in 20 s of wall time, stamped in crane time: the twin
+    pours and compares as at rate 1 (the offline replay), and no pour-rate alarm rises."""
+    rate = 4.0
+    chain = _Chain(tmp_path, rate=rate)
+    graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    recorder = _Recorder()
+    final: dict[str, float] = {}
+
+    async def watch() -> None:
+        client = await chain.connect()
+        try:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            sub = await client.create_subscription(50, recorder)
+            names = ("PouredMass", "PourRate", "Alarms.PourRateHigh")
+            await sub.subscribe_data_change([client.get_node(f"ns={idx};s=Crane1.{n}") for n in names])
+            wall_end = chain.epoch + E2E_SPEC.knots_s[-1] / rate
+            await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.PouredMass"), 79.0, chain,
+                                wall_end + 30)
+            mean_error = await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.MeanWeightError"),
+                                             79.0, chain, wall_end + 35)
+            final["mean_error"] = float(mean_error.Value.Value)
+            final["wall_done"] = time.time() - chain.epoch
+        finally:
+            await client.disconnect()
+
+    try:
+        asyncio.run(watch())
+    finally:
+        _stop(sim, graph)
+
+    m0 = chain.offline.initial_hm_mass
+    worst, t = chain.poured_vs_offline(recorder)
+    rates = [v for _, v, _ in recorder.samples["PourRate"] if math.isfinite(v)]
+    print(f"rate 4: the 80 s charge shadowed in {final['wall_done']:.1f} s of wall time; HMI poured mass vs "
+          f"offline worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % of the charge over {t.size} samples; "
+          f"MeanWeightError {final['mean_error']:.2f} % (offline {chain.offline.error.error_percent:.2f} %); "
+          f"max PourRate {max(rates):.0f} kg/s")
+    assert final["wall_done"] < 80.0 / rate + 15.0  # it did run fast
+    assert t.max() > 75.0  # stamps in crane time: the bag's 80 s, not 20 s
+    assert worst <= 0.01 * m0, f"HMI poured mass off the offline replay by {worst / 1e3:.2f} t"
+    assert abs(final["mean_error"] - chain.offline.error.error_percent) < 1.0
+    assert not any(v for _, v, _ in recorder.samples.get("Alarms.PourRateHigh", []))

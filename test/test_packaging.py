@@ -1,0 +1,56 @@
+"""Every third-party module the package imports is declared in package.xml (a real Jazzy install
+resolves dependencies from it), and the docs' pip line names every PyPI-only dependency."""
+
+from __future__ import annotations
+
+import ast
+import re
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# top-level module -> its package.xml key
+DECLARED_AS = {
+    "rclpy": "rclpy", "std_msgs": "std_msgs", "sensor_msgs": "sensor_msgs",
+    "diagnostic_msgs": "diagnostic_msgs", "rosgraph_msgs": "rosgraph_msgs",
+    "builtin_interfaces": "rclpy", "ladle_twin_msgs": "ladle_twin_msgs",
+    "ament_index_python": "ament_index_python", "numpy": "python3-numpy", "scipy": "python3-scipy",
+    "yaml": "python3-yaml", "matplotlib": "python3-matplotlib", "pybullet": "python3-pybullet-pip",
+    "rosbags": "python3-rosbags-pip", "asyncua": "python3-asyncua-pip",
+    "foxglove": "python3-foxglove-sdk-pip", "cryptography": "python3-asyncua-pip",
+}
+PIP_NAMES = {"python3-pybullet-pip": "pybullet", "python3-rosbags-pip": "rosbags",
+             "python3-asyncua-pip": "asyncua", "python3-foxglove-sdk-pip": "foxglove-sdk"}
+
+
+def _imports() -> set[str]:
+    found: set[str] = set()
+    for path in (ROOT / "ladle_twin_ros").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                found |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                found.add(node.module.split(".")[0])
+    return found - set(sys.stdlib_module_names) - {"ladle_twin_ros", "__future__"}
+
+
+def _exec_depends() -> set[str]:
+    tree = ET.parse(ROOT / "package.xml")
+    return {e.text or "" for tag in ("exec_depend", "depend") for e in tree.getroot().iter(tag)}
+
+
+def test_every_import_is_declared() -> None:
+    imported = _imports()
+    unknown = imported - set(DECLARED_AS)
+    assert not unknown, f"imported but not mapped to a package.xml key here: {unknown}"
+    missing = {DECLARED_AS[m] for m in imported} - _exec_depends()
+    assert not missing, f"package.xml lacks exec_depend {missing}"
+
+
+def test_the_install_doc_names_every_pip_dependency() -> None:
+    doc = (ROOT / "docs" / "ros_install.md").read_text(encoding="utf-8")
+    line = next(x for x in doc.splitlines() if x.startswith("pip install") and "pybullet" in x)
+    named = set(re.findall(r"([A-Za-z0-9_.-]+)==", line))
+    declared = {PIP_NAMES[k] for k in _exec_depends() if k.endswith("-pip")}
+    assert declared <= named, f"missing from the pip line: {declared - named}"

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from ladle_twin_ros.io.charge import ChargeRecord
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # as a shell reports a process stopped by SIGINT
 
 
 def _plant(args: argparse.Namespace) -> Plant:
@@ -43,12 +44,24 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from ladle_twin_ros.pipeline import replay_angle  # noqa: PLC0415
 
     bag = Path(args.bag)
+    if args.record and Path(args.record).exists():
+        raise ValueError(f"--record {args.record} exists: give a new path (a bag is never overwritten)")
+    if args.offline and args.mode == "angle" and args.time_step is not None:
+        raise ValueError("--time-step is the crane model's step: it applies to --mode hoist or the live "
+                         "graph, not to the offline angle-driven flow (see --dt)")
+    if not (math.isfinite(args.dt) and 0.0 < args.dt <= 0.1):
+        raise ValueError(f"--dt must be in (0, 0.1] s, got {args.dt}")
+    if not args.offline:
+        _check_graph_config(args)
     bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
     # the whole bag is read and checked before anything runs (before any node starts, live)
     inputs = read_inputs(bag, bag_ns)
     record = charge_record(inputs, bag, bag_ns)
     check_replayable(record, args.mode, bag, bag_ns)
     if not args.offline:
+        from ladle_twin_ros.pipeline import check_charge  # noqa: PLC0415
+
+        check_charge(record, _plant(args), args.mode)
         return _replay_live(args, inputs)
     plant = _plant(args)
     c = plant.flow_resistance_coefficient if args.c is None else args.c
@@ -75,6 +88,27 @@ def _params_file(args: argparse.Namespace) -> Path:
     from ladle_twin_ros.resources import config_path  # noqa: PLC0415
 
     return Path(args.params) if args.params else config_path("twin.yaml")
+
+
+def _check_graph_config(args: argparse.Namespace) -> None:
+    """What the nodes will load, checked before any of them starts (a node that cannot start
+    would only print a traceback into its log and be restarted in vain)."""
+    import yaml  # noqa: PLC0415
+
+    from ladle_twin_ros.core.friction import check_time_step  # noqa: PLC0415
+
+    _plant(args)
+    params = _params_file(args)
+    try:
+        tree = yaml.safe_load(params.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"--params {params}: cannot be read as YAML ({' '.join(str(exc).split())})") from exc
+    if not isinstance(tree, dict) or not all(
+            isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict) for v in tree.values()):
+        raise ValueError(f"--params {params}: must map node names to 'ros__parameters:' mappings")
+    time_step = getattr(args, "time_step", None)
+    if time_step is not None:
+        check_time_step(time_step)
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, str]]:
@@ -146,6 +180,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from ladle_twin_ros.launcher import NODES, Launcher  # noqa: PLC0415
 
+    _check_graph_config(args)
     overrides = _overrides(args)
     nodes: tuple[str, ...] = NODES
     if args.plc_config:
@@ -241,14 +276,14 @@ def _cmd_hmi_certs(args: argparse.Namespace) -> int:
     return 0
 
 
-def _angle_charges(bags: list[Path], namespace: str) -> dict[Path, ChargeRecord]:
+def _angle_charges(bags: list[Path], namespace: str) -> list[ChargeRecord]:
     """Each bag's charge, checked for what the angle-driven (offline) model needs."""
     from ladle_twin_ros.io.charge import check_replayable, read_charge  # noqa: PLC0415
 
-    records = {}
+    records = []
     for bag in bags:
-        records[bag] = read_charge(bag, namespace)
-        check_replayable(records[bag], "angle", bag, namespace)
+        records.append(read_charge(bag, namespace))
+        check_replayable(records[-1], "angle", bag, namespace)
     return records
 
 
@@ -256,7 +291,7 @@ def _calibrate(bags: list[Path], plant: Plant, namespace: str) -> dict[str, obje
     from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
 
     charges = _angle_charges(bags, namespace)
-    result = calibrate_set({str(bag): rec for bag, rec in charges.items()}, plant)
+    result = calibrate_set({str(bag): rec for bag, rec in zip(bags, charges, strict=True)}, plant)
     per_bag: dict[str, object] = {}
     for bag, cal in result.charges.items():
         at_mean = result.at_mean_c[bag]
@@ -288,13 +323,27 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _charge_names(bags: list[Path]) -> list[str]:
+    """A name per bag for the report: a bare .mcap file by its stem, a rosbag2 folder by its
+    name; bags of the same name get their parent folders' names in front until they differ."""
+    def name(bag: Path, depth: int) -> str:
+        own = bag.stem if bag.is_file() else bag.name
+        parents = [p.name for p in bag.resolve().parents][:depth]
+        return "_".join([*reversed(parents), own])
+
+    depth = 0
+    while len({name(b, depth) for b in bags}) < len({b.resolve() for b in bags}) and depth < 32:
+        depth += 1
+    return [name(b, depth) for b in bags]
+
+
 def _report(bags: list[Path], plant: Plant, out: Path, namespace: str = "") -> list[Path]:
     from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
     from ladle_twin_ros.report import ChargeReport, markdown_table, plot_charge  # noqa: PLC0415
 
-    # a bare .mcap file is named by its stem, a rosbag2 folder by its name
-    records = {(bag.stem if bag.is_file() else bag.name): rec
-               for bag, rec in _angle_charges(bags, namespace).items()}
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    records = dict(zip(_charge_names(bags), _angle_charges(bags, namespace), strict=True))
     out.mkdir(parents=True, exist_ok=True)
     result = calibrate_set(records, plant)
     reports = []
@@ -464,6 +513,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # Ctrl-C is a normal way to stop; what was recorded is closed
+        print(f"ladle-twin {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return result
 
 

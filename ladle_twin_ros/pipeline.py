@@ -8,7 +8,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ladle_twin_ros.core.calibration import ChargeCalibration, calibrate_charge, mean_c
-from ladle_twin_ros.core.comparison import ChargeError, ChargeWeigher, compare_curves, measured_hm_mass
+from ladle_twin_ros.core.comparison import (
+    ChargeError,
+    ChargeWeigher,
+    compare_curves,
+    implausible_charge,
+    measured_hm_mass,
+)
 from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
@@ -24,8 +30,24 @@ def measured_hm(record: ChargeRecord, plant: Plant) -> np.ndarray:
 
 
 def initial_hm_from_cells(record: ChargeRecord, plant: Plant) -> float:
-    """The charge's HM mass: median of the load cells over the record's first 5 s."""
-    return ChargeWeigher(INITIAL_WINDOW_S).weigh(record.cells_time, measured_hm(record, plant))
+    """The charge's HM mass: median of the load cells over the record's first 5 s.
+
+    Raises ValueError when that cannot be a charge of this ladle (the flow node's rule)."""
+    weighed = ChargeWeigher(INITIAL_WINDOW_S).weigh(record.cells_time, measured_hm(record, plant))
+    reason = implausible_charge(weighed, float(tables_for(plant).capacity[0]) * plant.hm_density)
+    if reason is not None:
+        raise ValueError(f"the load cells' first {INITIAL_WINDOW_S:.0f} s {reason}: not a full ladle of "
+                         "this plant (check the bag, and --plant)")
+    return weighed
+
+
+def check_charge(record: ChargeRecord, plant: Plant, mode: str) -> None:
+    """The rules the offline pipeline applies to a charge, for a live replay to check before its
+    nodes start: the charge weighs as a full ladle, and in angle mode 2 tilt samples remain after
+    the cleaning (range, order). Raises ValueError."""
+    initial_hm_from_cells(record, plant)
+    if mode == "angle":
+        clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt, plant.crane.max_tilt)
 
 
 @dataclass(frozen=True)

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import shutil
+import signal
 import subprocess
 import sys
+import uuid
 from pathlib import Path
+from typing import Any
 
 import pytest
-from helpers.corrupt import write_damaged
+from helpers.corrupt import write_damaged, write_modified
 
 from ladle_twin_ros.io.bag import read_messages
 from ladle_twin_ros.resources import bag_path
@@ -78,3 +83,111 @@ def test_bad_samples_are_counted(tmp_path: Path) -> None:
     assert "crane/ladle_angle:non_finite" in proc.stdout
     assert "crane/load_cells:non_finite" in proc.stdout
     assert "crane/load_cells:time_backwards" in proc.stdout
+
+
+# --- bad input is refused before anything runs: one line, exit 2 ----------------------------
+
+def _one_line_exit_2(proc: subprocess.CompletedProcess[str], pattern: str) -> None:
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert re.search(pattern, lines[0]), lines[0]
+
+
+@pytest.fixture(scope="module")
+def unusable(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("unusable")
+    src = bag_path("charge_1")
+
+    def negative_cells(topic: str, msg: Any) -> None:
+        if topic.endswith("load_cells"):
+            msg.main_hoist_kg, msg.aux_hoist_kg = -msg.main_hoist_kg, -msg.aux_hoist_kg
+
+    def huge_angles(topic: str, msg: Any) -> None:
+        if topic.endswith("ladle_angle"):
+            msg.angle = 1e9
+
+    def nan_angles(topic: str, msg: Any) -> None:
+        if topic.endswith("ladle_angle"):
+            msg.angle = math.nan
+
+    return {name: write_modified(src, folder / name, change) for name, change in
+            (("negative_cells", negative_cells), ("huge_angles", huge_angles), ("nan_angles", nan_angles))}
+
+
+@pytest.mark.parametrize("pace", ["--offline", "--fast"])
+def test_unusable_bags_are_refused_up_front(unusable: dict[str, Path], pace: str) -> None:
+    """The live graph applies the offline rules before any node starts (no 30-100 s run)."""
+    _one_line_exit_2(_run("replay", str(unusable["negative_cells"]), pace),
+                     r"load cells' first 5 s weighed -\d+\.\d t of hot metal, outside")
+    _one_line_exit_2(_run("replay", str(unusable["nan_angles"]), pace),
+                     r"angle mode needs at least 2 usable samples on /crane/ladle_angle, the bag has 0 "
+                     r"\(dropped: \{'crane/ladle_angle:non_finite': 151\}\)")
+    _one_line_exit_2(_run("replay", str(unusable["huge_angles"]), pace), r"tilt_out_of_range': 151")
+
+
+def test_bad_configs_are_refused_before_nodes_start(tmp_path: Path) -> None:
+    bag = str(bag_path("charge_1"))
+    bad_yaml = tmp_path / "bad.yaml"
+    bad_yaml.write_text("a: [unclosed\n")
+    wrong_params = tmp_path / "wrong.yaml"
+    wrong_params.write_text("flow_node:\n  mode: angle\n")
+    negative = tmp_path / "negative_density.yaml"
+    from ladle_twin_ros.resources import config_path
+
+    negative.write_text(config_path("reference_plant.yaml").read_text().replace("hm_density: 6900.0",
+                                                                                 "hm_density: -6900.0"))
+    assert "hm_density: -6900" in negative.read_text()
+    for command in ("replay", "run"):
+        target = [bag, "--fast"] if command == "replay" else []
+        _one_line_exit_2(_run("--plant", str(bad_yaml), command, *target), r"not valid YAML")
+        _one_line_exit_2(_run("--plant", str(negative), command, *target), r"hm_density")
+        _one_line_exit_2(_run(command, *target, "--params", str(bad_yaml)), r"--params .* cannot be read")
+        _one_line_exit_2(_run(command, *target, "--params", str(wrong_params)), r"ros__parameters")
+    _one_line_exit_2(_run("replay", bag, "--fast", "--time-step", "0.1"), r"time_step must be in")
+    _one_line_exit_2(_run("replay", bag, "--offline", "--time-step", "0.002"), r"applies to --mode hoist")
+    bad_ns = _run("replay", bag, "--fast", "--namespace", "/9bad")  # argparse: usage, then the error
+    assert bad_ns.returncode == 2 and "not a valid ROS namespace" in bad_ns.stderr.splitlines()[-1]
+    assert "Traceback" not in bad_ns.stderr
+
+
+def test_outputs_are_checked_before_the_work(tmp_path: Path) -> None:
+    existing = tmp_path / "existing"
+    existing.mkdir()
+    _one_line_exit_2(_run("replay", str(bag_path("charge_1")), "--offline", "--record", str(existing)),
+                     r"--record .* exists")
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    _one_line_exit_2(_run("report", str(bag_path("charge_1")), "--out", str(a_file)), r"is a file")
+
+
+def test_report_names_bags_of_the_same_name_apart(tmp_path: Path) -> None:
+    for folder in ("site_a", "site_b"):
+        shutil.copytree(bag_path("charge_1" if folder == "site_a" else "charge_2"), tmp_path / folder / "charge")
+    out = tmp_path / "report"
+    proc = _run("report", str(tmp_path / "site_a" / "charge"), str(tmp_path / "site_b" / "charge"),
+                "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    table = (out / "report.md").read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| site_")]
+    assert [r.split("|")[1].strip() for r in rows] == ["site_a_charge", "site_b_charge"], table
+    assert rows[0].split("|")[2].strip() == "0.3" and rows[1].split("|")[2].strip() == "0.4"  # own rows
+    assert (out / "site_a_charge_fig14.png").is_file() and (out / "site_b_charge_fig14.png").is_file()
+
+
+def test_ctrl_c_during_a_recorded_fast_replay(tmp_path: Path) -> None:
+    """Ctrl-C is a normal stop: exit 130, one line, no traceback, the bag so far readable."""
+    out = tmp_path / "rec"
+    proc = subprocess.Popen([*CLI, "replay", str(bag_path("charge_1")), "--fast", "--record", str(out),
+                             "--namespace", f"/int_{uuid.uuid4().hex[:8]}", "--bag-namespace", "/"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if line.startswith("replay: t = 20 s"):
+            proc.send_signal(signal.SIGINT)
+            break
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr and "interrupted" in stderr, stderr
+    pours = [m for m in read_messages(out) if m.topic.endswith("/twin/pour")]
+    assert pours, "nothing recorded before the interrupt"

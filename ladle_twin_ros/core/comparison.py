@@ -121,6 +121,15 @@ def compare_curves(
     return ChargeError(c, last.mean_error_percent, last.mean_error_percent_first75, last.sample_count)
 
 
+def implausible_charge(weighed: float, capacity: float) -> str | None:
+    """Why a weighed HM mass (kg) cannot be a charge of a ladle holding ``capacity`` kg, or None
+    (e.g. a PLC that served zeros before its first reading, or load cells of another crane)."""
+    if not 0.0 < weighed <= capacity:
+        return (f"weighed {weighed / 1e3:.1f} t of hot metal, outside the (0, {capacity / 1e3:.0f}] t "
+                "the ladle holds")
+    return None
+
+
 class ChargeWeigher:
     """The charge's HM mass from the load cells: the median over the first ``window`` s."""
 

@@ -38,7 +38,12 @@ from ladle_twin_ros.core.crane_urdf import (
     crane_urdf,
     ladle_shell_mass,
 )
-from ladle_twin_ros.core.friction import FrictionTerms, joint_friction_terms
+from ladle_twin_ros.core.friction import (
+    EXPLICIT_MAX_STEP,
+    FrictionTerms,
+    check_time_step,
+    joint_friction_terms,
+)
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import Plant
@@ -50,8 +55,6 @@ LOOP_FORCE = 1.0e9  # N, loop constraint force limit (>= 10x the largest load)
 SOLVER_ITERATIONS = 50
 DRIVE_UPDATE_PERIOD = 0.01  # s, outer position loop update period
 HM_COM_UPDATE_PERIOD = 0.1  # s: the liquid's centre of mass moves slowly (tilt rates < 1 deg/s)
-EXPLICIT_MAX_STEP = 1.0e-3  # s: Eq. 1 with v_d = 1e-3 rad/s is stable with explicit torques up to here
-MAX_STEP = 5.0e-3  # s: larger steps use the implicit stick phase (see CraneModel.step)
 
 
 @dataclass(frozen=True)
@@ -95,8 +98,7 @@ class CraneModel:
         friction: bool = True,
         geometry: LadleGeometry | None = None,
     ) -> None:
-        if not 0.0 < time_step <= MAX_STEP:
-            raise ValueError(f"time_step must be in (0, {MAX_STEP}] s, got {time_step!r}")
+        check_time_step(time_step)
         self.plant = plant
         self.dt = time_step
         self.friction_enabled = friction

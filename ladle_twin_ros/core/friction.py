@@ -91,3 +91,15 @@ def joint_friction_terms(normal_force: float, joint: JointSpec) -> FrictionTerms
         contact_angle_dynamic=alpha_dyn,
         velocity_tolerance=joint.velocity_tolerance,
     )
+
+
+EXPLICIT_MAX_STEP = 1.0e-3  # s: Eq. 1 with v_d = 1e-3 rad/s is stable with explicit torques up to here
+MAX_STEP = 5.0e-3  # s: from here to EXPLICIT_MAX_STEP the crane model holds stiction implicitly
+
+
+def check_time_step(time_step: float) -> float:
+    """A physics step Eq. 1 can be integrated at (explicitly up to 1 ms, with the implicit stick
+    phase up to 5 ms; larger steps chatter or were never validated). Raises ValueError."""
+    if not (math.isfinite(time_step) and 0.0 < time_step <= MAX_STEP):
+        raise ValueError(f"time_step must be in (0, {MAX_STEP}] s, got {time_step!r}")
+    return time_step

@@ -207,8 +207,11 @@ def load_plant(path: Path | None = None) -> Plant:
         from ladle_twin_ros.resources import config_path  # noqa: PLC0415 - avoid import cycle
 
         path = config_path("reference_plant.yaml")
-    with Path(path).open(encoding="utf-8") as fh:
-        tree = yaml.safe_load(fh)
+    try:
+        with Path(path).open(encoding="utf-8") as fh:
+            tree = yaml.safe_load(fh)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from exc
     if not isinstance(tree, dict):
         raise ValueError(f"{path}: plant config must be a YAML mapping")
     return plant_from_dict(tree)

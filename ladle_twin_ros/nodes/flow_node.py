@@ -16,7 +16,7 @@ import math
 from ladle_twin_msgs.msg import LadleAngle, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
-from ladle_twin_ros.core.comparison import ChargeWeigher, measured_hm_mass
+from ladle_twin_ros.core.comparison import ChargeWeigher, implausible_charge, measured_hm_mass
 from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowState
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.nodes.common import (
@@ -74,10 +74,9 @@ class FlowNode(TwinNode):
         if weighed is None:
             return
         capacity = float(tables_for(self.plant).capacity[0]) * self.plant.hm_density
-        if not 0.0 < weighed <= capacity:
-            # e.g. a PLC that served zeros before its first reading: weigh again from here
-            self.reject("implausible_charge", f"weighed {weighed / 1e3:.1f} t, outside (0, "
-                                              f"{capacity / 1e3:.0f}] t the ladle holds; weighing again")
+        reason = implausible_charge(weighed, capacity)
+        if reason is not None:
+            self.reject("implausible_charge", f"{reason}; weighing again from here")
             self.weigher = ChargeWeigher()
             return
         self.initial = weighed

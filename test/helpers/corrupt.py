@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from ladle_twin_ros.io.bag import BagWriter, read_messages
 
@@ -22,3 +24,12 @@ def write_damaged(src: Path, dst: Path, gap_s: tuple[float, float], nan_angle_ev
             if item.topic.endswith("crane/load_cells") and k % backwards_every == 0:
                 msg.header.stamp.sec = max(0, msg.header.stamp.sec - backwards_s)
             writer.write(item.topic, item.msgtype, stamp, msg)
+
+
+def write_modified(src: Path, dst: Path, change: Callable[[str, Any], None]) -> Path:
+    """A copy of ``src`` with ``change(topic, message)`` applied to every message."""
+    with BagWriter(dst) as writer:
+        for item in read_messages(src):
+            change(item.topic, item.message)
+            writer.write(item.topic, item.msgtype, item.stamp_ns, item.message)
+    return dst

@@ -99,6 +99,14 @@ class _Chain:
                 assert time.time() < end, "the HMI server did not come up"
                 await asyncio.sleep(0.5)
 
+    async def mean_error_at_the_end(self, client: Client, idx: int, deadline: float) -> float:
+        """MeanWeightError once the HMI shows the pour's end (80 s; angle-mode output trails the
+        last tilt sample by one period)."""
+        await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.PouredMass"), 79.0, self, deadline)
+        mean_error = await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.MeanWeightError"),
+                                         79.0, self, deadline + 5)
+        return float(mean_error.Value.Value)
+
     def poured_vs_offline(self, recorder: _Recorder) -> tuple[float, np.ndarray]:
         """The worst |HMI PouredMass - offline| over the samples (kg), and the samples' bag times."""
         known = [s for s in recorder.samples["PouredMass"] if math.isfinite(s[1])]  # NaN: not yet known
@@ -163,12 +171,7 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
             sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             await _until(lambda: level_now() in (OK, WARN), epoch + OUTAGE[1] + 20, "the bridge to reconnect")
             bridge_levels.append((time.time() - epoch, level_now()))
-            # the pour ends at 80 s (angle-mode output trails the last tilt sample by one period)
-            await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.PouredMass"), 79.0, chain,
-                                epoch + 110)
-            mean_error = await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.MeanWeightError"),
-                                             79.0, chain, epoch + 115)
-            final["mean_error"] = float(mean_error.Value.Value)
+            final["mean_error"] = await chain.mean_error_at_the_end(client, idx, epoch + 110)
         finally:
             await client.disconnect()
 
@@ -210,11 +213,7 @@ def test_plc_sim_rate_4_carries_crane_time(tmp_path: Path) -> None:
             names = ("PouredMass", "PourRate", "Alarms.PourRateHigh")
             await sub.subscribe_data_change([client.get_node(f"ns={idx};s=Crane1.{n}") for n in names])
             wall_end = chain.epoch + E2E_SPEC.knots_s[-1] / rate
-            await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.PouredMass"), 79.0, chain,
-                                wall_end + 30)
-            mean_error = await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.MeanWeightError"),
-                                             79.0, chain, wall_end + 35)
-            final["mean_error"] = float(mean_error.Value.Value)
+            final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall_end + 30)
             final["wall_done"] = time.time() - chain.epoch
         finally:
             await client.disconnect()

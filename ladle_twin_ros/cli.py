@@ -139,10 +139,10 @@ def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]])
         from ladle_twin_ros.replay import replay  # noqa: PLC0415
 
         def poll() -> bool:
-            before = launcher.restarts
-            for event in launcher.poll():
+            events = launcher.poll()
+            for event in events:
                 print(f"launcher: {event}", file=sys.stderr)
-            return launcher.restarts > before
+            return bool(events)  # a node died: the player waits for it to rejoin
 
         def progress(t: float) -> None:
             print(f"replay: t = {t:.0f} s", flush=True)
@@ -212,12 +212,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     launcher.start()
     print(f"ladle-twin run: started {', '.join(launcher.nodes)} (Ctrl-C to stop)", flush=True)
     try:
-        while not stopping:
+        while not stopping and not launcher.failed:
             for event in launcher.poll():
                 print(f"launcher: {event}", file=sys.stderr, flush=True)
             time.sleep(0.2)
     finally:
         launcher.stop()
+    if launcher.failed:
+        print(f"error: ladle-twin run: {'; '.join(launcher.failed.values())} (see the node's log)",
+              file=sys.stderr, flush=True)
+        return 1
     print("ladle-twin run: stopped", flush=True)
     return 0
 

@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
-MAX_RESTARTS = 5
+MAX_RESTARTS = 5  # in a row: a node that ran HEALTHY_RUN s before dying starts a new count
+HEALTHY_RUN = 60.0  # s
+BACKOFF_FIRST, BACKOFF_MAX = 0.5, 10.0  # s before a restart, doubling with each one in a row
 LAUNCHER_PID_ENV = "LADLE_TWIN_LAUNCHER_PID"  # a node that sees it stops when that process dies
 
 
@@ -21,8 +23,10 @@ class NodeProcess:
     name: str
     argv: list[str]
     process: subprocess.Popen[bytes] | None = None
-    restarts: int = 0
+    restarts: int = 0  # in a row (see MAX_RESTARTS)
     exits: list[int] = field(default_factory=list)
+    started: float = 0.0  # monotonic time of the last start
+    due: float | None = None  # monotonic time of a pending restart
 
 
 class Launcher:
@@ -34,8 +38,12 @@ class Launcher:
         overrides: dict[str, dict[str, str]] | None = None,
         nodes: tuple[str, ...] = NODES,
         log_dir: Path | None = None,
+        backoff_first: float = BACKOFF_FIRST,
     ) -> None:
         self.log_dir = log_dir
+        self.backoff_first = backoff_first
+        self.restarts = 0  # restarts done, over all nodes and the whole run
+        self.failed: dict[str, str] = {}  # nodes given up on -> why
         self.nodes: dict[str, NodeProcess] = {}
         for name in nodes:
             argv = [sys.executable, "-m", f"ladle_twin_ros.nodes.{name}", "--ros-args",
@@ -52,6 +60,7 @@ class Launcher:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             out = (self.log_dir / f"{node.name}.log").open("ab")
         # own process group: a Ctrl-C in the terminal reaches the launcher, which stops the nodes
+        node.started, node.due = time.monotonic(), None
         node.process = subprocess.Popen(node.argv, stdout=out, stderr=subprocess.STDOUT if out else None,
                                         start_new_session=True,
                                         env={**os.environ, LAUNCHER_PID_ENV: str(os.getpid())})
@@ -61,27 +70,35 @@ class Launcher:
             self._spawn(node)
 
     def poll(self) -> list[str]:
-        """Restart nodes that died; return messages about what happened."""
+        """Restart nodes that died, after a back-off that doubles with each restart in a row;
+        give up on a node after MAX_RESTARTS in a row (it is then listed in ``failed``).
+        Returns messages about what happened."""
         events = []
+        now = time.monotonic()
         for node in self.nodes.values():
+            if node.name in self.failed:
+                continue
+            if node.due is not None:
+                if now >= node.due:
+                    self.restarts += 1
+                    self._spawn(node)
+                continue
             if node.process is None or node.process.poll() is None:
                 continue
             code = node.process.returncode
             node.exits.append(code)
+            if now - node.started >= HEALTHY_RUN:
+                node.restarts = 0
             if node.restarts >= MAX_RESTARTS:
-                if node.restarts == MAX_RESTARTS:
-                    events.append(f"{node.name} exited ({code}) {MAX_RESTARTS} times: not restarting")
-                    node.restarts += 1
+                reason = f"{node.name}: exited ({code}) {MAX_RESTARTS + 1} times in a row; not restarting"
+                self.failed[node.name] = reason
+                events.append(reason)
                 continue
+            delay = min(self.backoff_first * 2 ** node.restarts, BACKOFF_MAX)
             node.restarts += 1
-            events.append(f"{node.name} exited with {code}; restarting (#{node.restarts})")
-            self._spawn(node)
+            node.due = now + delay
+            events.append(f"{node.name} exited with {code}; restarting in {delay:.1f} s (#{node.restarts})")
         return events
-
-    @property
-    def restarts(self) -> int:
-        """Restarts done so far, over all nodes."""
-        return sum(min(n.restarts, MAX_RESTARTS) for n in self.nodes.values())
 
     def stop(self, timeout: float = 10.0) -> None:
         procs = [n.process for n in self.nodes.values() if n.process is not None and n.process.poll() is None]

@@ -145,11 +145,11 @@ class BagPlayer(Node):
 class _Restarts:
     """The launcher's poll, and a wait for a restarted node to rejoin before the clock goes on:
     a node that is still starting would miss the ticks and inputs meanwhile. ``poll`` returns
-    True when it restarted a node."""
+    True when a node died (the launcher restarts it after a back-off)."""
 
     def __init__(self, node: BagPlayer, poll: Any, timeout: float) -> None:
         self.node, self._poll, self.timeout = node, poll, timeout
-        self._known: set[bytes] | None = None  # the /clock readers when a node was restarted
+        self._known: set[bytes] | None = None  # the /clock readers when a node died
 
     def _clock_readers(self) -> set[bytes]:
         # by endpoint id: a killed node's reader stays in the graph until its lease runs out
@@ -164,7 +164,12 @@ class _Restarts:
         if known is None:
             return
         self._known = None
-        if not _spin_until(self.node, lambda: bool(self._clock_readers() - known), self.timeout):
+        def back() -> bool:
+            if self._poll is not None:
+                self._poll()  # spawns the pending restart
+            return bool(self._clock_readers() - known)
+
+        if not _spin_until(self.node, back, self.timeout):
             self.node.get_logger().warning(f"a restarted node did not rejoin within {self.timeout:.0f} s")
 
 

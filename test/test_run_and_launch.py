@@ -4,6 +4,7 @@ the launch file for real Jazzy installs starts the same executables."""
 from __future__ import annotations
 
 import ast
+import itertools
 import os
 import signal
 import subprocess
@@ -11,14 +12,16 @@ import sys
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy
 from sensor_msgs.msg import JointState
 
-from ladle_twin_ros.launcher import NODES
+from ladle_twin_ros.launcher import MAX_RESTARTS, NODES, Launcher
 from ladle_twin_ros.nodes.common import TWIN_QOS, stamp_seconds
+from ladle_twin_ros.resources import config_path
 
 TWIN_OUTPUTS = ("twin/joint_states", "twin/friction", "twin/pour", "twin/weight_comparison")
 
@@ -112,3 +115,29 @@ def test_launch_file_starts_the_console_scripts() -> None:
     for name in (*NODES, *extra):
         assert f'"{name} = ladle_twin_ros.nodes.{name}:main"' in setup
         assert (ROOT / "ladle_twin_ros" / "nodes" / f"{name}.py").exists()
+
+
+def test_a_node_that_cannot_stay_up_is_given_up_with_back_off(tmp_path: Path) -> None:
+    """Restarts wait longer each time in a row; after MAX_RESTARTS the launcher gives up and
+    says why (``ladle-twin run`` then exits 1)."""
+    launcher = Launcher(config_path("twin.yaml"), nodes=("no_such_node",), backoff_first=0.2)
+    spawns: list[float] = []
+    original = launcher._spawn
+
+    def spawn(node: Any) -> None:
+        spawns.append(time.monotonic())
+        original(node)
+
+    launcher._spawn = spawn  # type: ignore[method-assign]
+    launcher.start()
+    deadline = time.monotonic() + 60.0
+    while not launcher.failed and time.monotonic() < deadline:
+        launcher.poll()
+        time.sleep(0.02)
+    launcher.stop()
+    assert list(launcher.failed) == ["no_such_node"], launcher.failed
+    assert "exited (1) 6 times in a row" in launcher.failed["no_such_node"]
+    assert len(spawns) == MAX_RESTARTS + 1 and launcher.restarts == MAX_RESTARTS
+    gaps = [b - a for a, b in itertools.pairwise(spawns)]
+    # each wait at least the back-off (0.2, 0.4, 0.8, 1.6, 3.2 s), doubling
+    assert all(gap >= 0.2 * 2 ** k for k, gap in enumerate(gaps)), gaps

@@ -17,12 +17,15 @@ from typing import TYPE_CHECKING
 
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import BagError, BagMessage
+from ladle_twin_ros.launcher import GraphError
 from ladle_twin_ros.topics import normalize_namespace
 
 if TYPE_CHECKING:
     from ladle_twin_ros.io.charge import ChargeRecord
 
+EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+MAX_DOMAIN_ID = 101  # the largest ROS domain id Fast DDS's default port mapping allows on Linux
 EXIT_INTERRUPTED = 130  # as a shell reports a process stopped by SIGINT
 
 
@@ -123,12 +126,31 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, str]]:
     return overrides
 
 
+def _isolate(args: argparse.Namespace) -> str:
+    """Put this process and the nodes it starts in the replay's own ROS domain, discovered on
+    this host only, so no other graph can mix into the result (nor this replay's inputs reach a
+    live twin); ``--shared-domain`` keeps the environment's. Returns how, for the log."""
+    import os  # noqa: PLC0415
+    import random  # noqa: PLC0415
+
+    if args.shared_domain:
+        return f"in the environment's ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}"
+    current = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    domain = args.domain_id
+    if domain is None:
+        domain = random.SystemRandom().choice([d for d in range(1, MAX_DOMAIN_ID + 1) if d != current])
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return f"in ROS domain {domain} of its own, this host only (ROS_DOMAIN_ID={domain} to watch it)"
+
+
 def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]]) -> int:
     from ladle_twin_ros.launcher import Launcher  # noqa: PLC0415
 
     bag = Path(args.bag)
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise ValueError(f"--rate must be > 0, got {args.rate}")
+    print(f"replay: {bag} {_isolate(args)}", flush=True)
     launcher = Launcher(_params_file(args), namespace=args.namespace, use_sim_time=True,
                         overrides=_overrides(args), log_dir=Path(args.log_dir) if args.log_dir else None)
     launcher.start()  # the nodes start up while this process loads rclpy and the player
@@ -385,7 +407,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     live = argparse.Namespace(**{**vars(args), "bag": str(first), "offline": False, "fast": True, "rate": 1.0,
                                  "mode": "angle", "record": str(record), "c": None, "params": None,
                                  "namespace": "/", "bag_namespace": None, "log_dir": None,
-                                 "time_step": None})
+                                 "time_step": None, "domain_id": None, "shared_domain": False})
     code = _cmd_replay(live)
     if code != 0:
         return code
@@ -430,6 +452,13 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--bag-namespace", type=_namespace, default=None,
                         help="namespace of the inputs in the bag when it is not --namespace (e.g. '/' to "
                              "replay a bag's /crane/... as crane /crane2)")
+    isolation = replay.add_mutually_exclusive_group()
+    isolation.add_argument("--domain-id", type=_domain_id, default=None,
+                           help="ROS domain of the replay's graph (default: a random one of "
+                                f"1-{MAX_DOMAIN_ID} other than ROS_DOMAIN_ID, this host only)")
+    isolation.add_argument("--shared-domain", action="store_true",
+                           help="replay in the environment's ROS domain and discovery range (to watch it "
+                                "from other tools); refused if another graph shares the topics")
     pace = replay.add_mutually_exclusive_group()
     pace.add_argument("--fast", action="store_true", help="as fast as the graph keeps up (lockstep)")
     pace.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
@@ -500,6 +529,13 @@ def _namespace(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
+def _domain_id(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise argparse.ArgumentTypeError(f"domain id must be in 0..{MAX_DOMAIN_ID}, got {text}")
+    return value
+
+
 def _c_value(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and 0.0 < value <= 1.0):
@@ -517,6 +553,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except GraphError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:  # Ctrl-C is a normal way to stop; what was recorded is closed
         print(f"ladle-twin {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

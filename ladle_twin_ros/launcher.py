@@ -18,6 +18,11 @@ BACKOFF_FIRST, BACKOFF_MAX = 0.5, 10.0  # s before a restart, doubling with each
 LAUNCHER_PID_ENV = "LADLE_TWIN_LAUNCHER_PID"  # a node that sees it stops when that process dies
 
 
+class GraphError(Exception):
+    """The node graph cannot give a valid result (it did not come up, a node could not stay up,
+    another graph shares its topics)."""
+
+
 @dataclass
 class NodeProcess:
     name: str

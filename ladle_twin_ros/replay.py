@@ -36,6 +36,7 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp
 from ladle_twin_ros.io.charge import message_stamp
+from ladle_twin_ros.launcher import GraphError
 from ladle_twin_ros.nodes.common import LATEST_QOS, STREAM_QOS, TWIN_QOS, stamp_seconds, to_stamp
 from ladle_twin_ros.pipeline import JOINT_STATE_PERIOD
 from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_FIELDS
@@ -142,22 +143,55 @@ class BagPlayer(Node):
             self.writer.close()
 
 
-class _Restarts:
-    """The launcher's poll, and a wait for a restarted node to rejoin before the clock goes on:
-    a node that is still starting would miss the ticks and inputs meanwhile. ``poll`` returns
-    True when a node died (the launcher restarts it after a back-off)."""
+class _Graph:
+    """The replayed graph as the player sees it: the launcher's poll, a wait for a restarted node
+    to rejoin before the clock goes on (a node still starting would miss ticks and inputs), and
+    a check that no other graph shares the replay's topics. ``poll`` returns True when a node
+    died (the launcher restarts it after a back-off)."""
 
-    def __init__(self, node: BagPlayer, poll: Any, timeout: float) -> None:
+    def __init__(self, node: BagPlayer, poll: Any, timeout: float, readers: dict[str, int]) -> None:
         self.node, self._poll, self.timeout = node, poll, timeout
         self._known: set[bytes] | None = None  # the /clock readers when a node died
+        self.died = False
+        # what this replay's own graph has: one writer of /clock and each input (the player),
+        # ``readers`` readers of each input, one writer of each twin output
+        self._player_topics = ["/clock", *(node.resolve_topic_name(t) for t in INPUT_TYPES)]
+        self._readers = {node.resolve_topic_name(t): n for t, n in readers.items()}
+        self._outputs = [node.resolve_topic_name(t) for t in SYNC_TOPICS]
+        self._next_check = 0.0
+
+    def check_alone(self, strict: bool = False) -> None:
+        """Raise GraphError when another graph publishes on the replay's topics (a second
+        replay, ros2 bag play, a live twin): its messages would mix into this result. Strict
+        (before the first slice) also counts readers of the inputs and writers of the outputs;
+        once a node has restarted, its old endpoints linger until their lease runs out."""
+        now = time.monotonic()
+        if not strict and now < self._next_check:
+            return
+        self._next_check = now + 1.0
+        counts = {t: self.node.count_publishers(t) for t in self._player_topics}
+        if strict or not self.died:
+            counts.update({t: self.node.count_publishers(t) for t in self._outputs})
+        foreign = [f"{n} writers on {t}" for t, n in counts.items() if n > 1]
+        if strict:
+            foreign += [f"{self.node.count_subscribers(t)} readers on {t} (this graph has {n})"
+                        for t, n in self._readers.items() if self.node.count_subscribers(t) > n]
+        if foreign:
+            domain = self.node.context.get_domain_id()
+            raise GraphError(f"another graph shares this replay's topics in ROS domain {domain} "
+                              f"({'; '.join(foreign)}): its messages would mix into the result. "
+                              "Stop it, or replay in a domain of its own (the default; --domain-id N)")
 
     def _clock_readers(self) -> set[bytes]:
         # by endpoint id: a killed node's reader stays in the graph until its lease runs out
         return {bytes(i.endpoint_gid) for i in self.node.get_subscriptions_info_by_topic("/clock")}
 
     def poll(self) -> None:
-        if self._poll is not None and self._poll() and self._known is None:
-            self._known = self._clock_readers()
+        if self._poll is not None and self._poll():
+            self.died = True
+            if self._known is None:
+                self._known = self._clock_readers()
+        self.check_alone()
 
     def rejoin(self) -> None:
         known = self._known
@@ -193,30 +227,32 @@ def replay(inputs: list[tuple[str, BagMessage]], *, fast: bool, rate: float, mod
     # does; header stamps are passed on untouched, so stamps out of order reach the nodes as such.
     msgs = [(item.stamp_ns * 1e-9, topic, to_rclpy(topic, item)) for topic, item in inputs]
     node = BagPlayer(record, namespace)
-    restarts = _Restarts(node, poll, graph_ready_timeout)
+    # readers of each input in the graph: the crane; the flow and the comparator; the flow
+    needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 2, ANGLE_TOPIC: 1 if mode == "angle" else 0}
+    graph = _Graph(node, poll, graph_ready_timeout, needed)
     result = ReplayResult()
     t_first, t_last = msgs[0][0], msgs[-1][0]
     try:
-        needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 2, ANGLE_TOPIC: 1 if mode == "angle" else 0}
         node.publish_clock(max(t_first - SLICE, 0.0))
 
         def ready() -> bool:
             # The player's writers count the readers they have matched: a tick or an input sent
             # before that is lost, and the lockstep would wait for its answer. The twin's
             # outputs are transient-local, so for those it is enough that their writers exist.
-            restarts.poll()
+            graph.poll()
             subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
             ticks = node.clock_pub.get_subscription_count() >= CLOCK_READERS
             outs = all(node.count_publishers(t) >= 1 for t in SYNC_TOPICS)
             return subs and ticks and outs
 
         if not _spin_until(node, ready, graph_ready_timeout):
-            raise RuntimeError(f"the node graph did not come up within {graph_ready_timeout:.0f} s")
+            raise GraphError(f"the node graph did not come up within {graph_ready_timeout:.0f} s")
+        graph.check_alone(strict=True)
         wall0 = time.monotonic()
         if fast:
-            _play_fast(node, msgs, mode, t_first, result, restarts, progress)
+            _play_fast(node, msgs, mode, t_first, result, graph, progress)
         else:
-            _play_realtime(node, msgs, rate, t_first, restarts)
+            _play_realtime(node, msgs, rate, t_first, graph)
             # let the last outputs arrive
             node.publish_clock(t_last + END_SLICES * SLICE)
             _spin_until(node, lambda: node.latest.get("twin/joint_states", -math.inf) >= t_last - 0.05, 10.0)
@@ -232,14 +268,14 @@ def replay(inputs: list[tuple[str, BagMessage]], *, fast: bool, rate: float, mod
 
 
 def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t_first: float,
-               result: ReplayResult, restarts: _Restarts, progress: Any) -> None:
+               result: ReplayResult, graph: _Graph, progress: Any) -> None:
     k = 0
     clock = t_first
     last_angle = last_command = command_synced = -math.inf
     cells: list[float] = []
     # after the last message, END_SLICES more so the graph answers it too
     while k < len(msgs) or clock < msgs[-1][0] + END_SLICES * SLICE - 1e-9:
-        restarts.rejoin()
+        graph.rejoin()
         clock += SLICE
         while k < len(msgs) and msgs[k][0] <= clock + 1e-9:
             _, topic, msg = msgs[k]
@@ -278,7 +314,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
 
         def caught_up(clock: float = clock, weighing_over: bool = weighing_over,
                       target: float = target) -> bool:
-            restarts.poll()
+            graph.poll()
             return _caught_up(node.latest, clock, weighing_over, target, cells)
 
         if result.sync_timeouts < MAX_SYNC_TIMEOUTS and not _spin_until(node, caught_up, SYNC_TIMEOUT):
@@ -309,7 +345,7 @@ def _caught_up(latest: dict[str, float], clock: float, weighing_over: bool, targ
 
 
 def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: float, t_first: float,
-                   restarts: _Restarts) -> None:
+                   graph: _Graph) -> None:
     wall0 = time.monotonic()
     next_clock = 0.0
     for t, topic, msg in msgs:
@@ -320,6 +356,6 @@ def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: fl
                 node.publish_clock(now_sim)
                 next_clock = now_sim + 0.01 * rate
             node.spin_once(min(0.005, max(0.0, due - time.monotonic())))
-            restarts.poll()
+            graph.poll()
         node.publish_clock(t)
         node.pubs[topic].publish(msg)

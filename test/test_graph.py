@@ -186,3 +186,51 @@ def test_real_time_rate_replay(short_bag: Path, tmp_path: Path) -> None:
     # angle mode does not depend on the pace: the same mean error as offline (default c = 0.32)
     offline = replay_angle(read_charge(short_bag), load_plant(), 0.32)
     assert comparisons[-1].mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.05)
+
+
+OTHER = ChargeSpec("other_charge", 8, 0.25, 326000.0, (0, 5, 25, 80), (0, 0, 22, 88))
+RESULT_LINE = "error % over the pour: "
+
+
+def _two_replays(bags: list[Path], *extra: str) -> list[subprocess.CompletedProcess[str]]:
+    """Two replays started together, in the same namespace (the root, as a user would)."""
+    procs = [subprocess.Popen([*CLI, "replay", str(bag), "--fast", *extra], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for bag in bags]
+    done = []
+    for proc, bag in zip(procs, bags, strict=True):
+        out, err = proc.communicate(timeout=300)
+        done.append(subprocess.CompletedProcess([str(bag)], proc.returncode, out, err))
+    return done
+
+
+def _reported_error(proc: subprocess.CompletedProcess[str]) -> float:
+    line = next(x for x in proc.stdout.splitlines() if RESULT_LINE in x)
+    return float(line.split(RESULT_LINE)[1].split()[0])
+
+
+def test_two_replays_at_once_do_not_mix(short_bag: Path, tmp_path: Path) -> None:
+    """Each replay runs in a ROS domain of its own: both give their own offline result."""
+    other = write_charge(OTHER, load_plant(), tmp_path)
+    runs = _two_replays([short_bag, other])
+    for proc, bag in zip(runs, (short_bag, other), strict=True):
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert "of its own" in proc.stdout
+        offline = replay_angle(read_charge(bag), load_plant(), 0.32)
+        assert _reported_error(proc) == pytest.approx(offline.error.error_percent, abs=0.05), proc.stdout
+
+
+def test_replays_sharing_a_domain_refuse_to_mix(short_bag: Path, tmp_path: Path) -> None:
+    """Forced into one domain, a replay that sees another graph on its topics refuses (exit 1,
+    one line); none reports a mixed result as success."""
+    other = write_charge(OTHER, load_plant(), tmp_path)
+    domain = str(int(os.environ.get("ROS_DOMAIN_ID", "0")) % 100 + 1)
+    runs = _two_replays([short_bag, other], "--domain-id", domain)
+    refused = [p for p in runs if p.returncode == 1]
+    assert refused, [(p.returncode, p.stdout[-300:]) for p in runs]
+    for proc in refused:
+        assert "another graph shares this replay's topics" in proc.stderr, proc.stderr
+        assert "Traceback" not in proc.stderr
+    for proc, bag in zip(runs, (short_bag, other), strict=True):
+        if proc.returncode == 0:
+            offline = replay_angle(read_charge(bag), load_plant(), 0.32)
+            assert _reported_error(proc) == pytest.approx(offline.error.error_percent, abs=0.05)

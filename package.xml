@@ -21,21 +21,21 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- From PyPI (rosdep pip keys; if your rosdep sources lack them:
-       pip install pybullet==3.2.7 rosbags==0.11.9 asyncua==2.1.0 foxglove-sdk==0.30.3):
-       the physics engine, bag reading/writing, the PLC bridge / HMI server (OPC UA), and the
-       Foxglove server. -->
+       pip install pybullet==3.2.7 rosbags==0.11.9 mcap==1.6.0 asyncua==2.1.0 foxglove-sdk==0.30.3):
+       the physics engine, bag reading, MCAP writing (with CRCs), the PLC bridge / HMI server
+       (OPC UA), and the Foxglove server. -->
   <exec_depend>python3-pybullet-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-asyncua-pip</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <!-- tests only, from PyPI: pip install pytest-timeout websockets mcap mcap-ros2-support -->
+  <!-- tests only, from PyPI: pip install pytest-timeout websockets mcap-ros2-support -->
   <test_depend>python3-pytest-timeout</test_depend>
   <test_depend>python3-websockets</test_depend>
-  <test_depend>python3-mcap-pip</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
 
   <export>

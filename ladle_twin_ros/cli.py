@@ -544,6 +544,9 @@ def _c_value(text: str) -> float:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import logging  # noqa: PLC0415
+
+    logging.basicConfig(format="warning: %(message)s", level=logging.WARNING)
     args = build_parser().parse_args(argv)
     try:
         result: int = args.func(args)

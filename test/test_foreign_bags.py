@@ -137,7 +137,7 @@ COMMANDS = {
 }
 EXPECTED = {"no_inputs": r"needs /crane/hoist_cmd, /crane/load_cells, /crane/ladle_angle; it has "
                          r"/chatter \(std_msgs/msg/String\)",
-            "truncated": r"truncated|not a readable rosbag2 bag",
+            "truncated": r"truncated MCAP .* without one complete chunk",
             "corrupt": r"corrupt bag"}
 
 

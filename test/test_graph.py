@@ -23,6 +23,7 @@ from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.pipeline import replay_angle, replay_hoist
+from ladle_twin_ros.resources import bag_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
@@ -234,3 +235,29 @@ def test_replays_sharing_a_domain_refuse_to_mix(short_bag: Path, tmp_path: Path)
         if proc.returncode == 0:
             offline = replay_angle(read_charge(bag), load_plant(), 0.32)
             assert _reported_error(proc) == pytest.approx(offline.error.error_percent, abs=0.05)
+
+
+def test_a_killed_recorder_leaves_a_readable_bag(tmp_path: Path) -> None:
+    """SIGKILL (a crash, a power cut of the recorder): the bag reads back up to its last
+    complete chunk, and its nodes stop."""
+    ns = f"/rec_{uuid.uuid4().hex[:8]}"
+    out = tmp_path / "killed_rec"
+    proc = subprocess.Popen([*CLI, "replay", str(bag_path("charge_1")), "--fast", "--record", str(out),
+                             "--namespace", ns, "--bag-namespace", "/"], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if line.startswith("replay: t = 150 s"):
+            proc.kill()
+            break
+    proc.wait(timeout=30)
+    assert proc.returncode == -9
+    assert not (out / "metadata.yaml").exists()  # the writer never closed
+    pours = _topic(out, "twin/pour")
+    assert pours and pours[-1].header.stamp.sec >= 100, len(pours)
+    stamps = [p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pours]
+    assert stamps == sorted(stamps)
+    deadline = time.monotonic() + 20.0
+    while subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, check=False).stdout:
+        assert time.monotonic() < deadline, "the nodes outlived their killed launcher"
+        time.sleep(0.2)

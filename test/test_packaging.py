@@ -17,10 +17,10 @@ DECLARED_AS = {
     "builtin_interfaces": "rclpy", "ladle_twin_msgs": "ladle_twin_msgs",
     "ament_index_python": "ament_index_python", "numpy": "python3-numpy", "scipy": "python3-scipy",
     "yaml": "python3-yaml", "matplotlib": "python3-matplotlib", "pybullet": "python3-pybullet-pip",
-    "rosbags": "python3-rosbags-pip", "asyncua": "python3-asyncua-pip",
+    "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "asyncua": "python3-asyncua-pip",
     "foxglove": "python3-foxglove-sdk-pip", "cryptography": "python3-asyncua-pip",
 }
-PIP_NAMES = {"python3-pybullet-pip": "pybullet", "python3-rosbags-pip": "rosbags",
+PIP_NAMES = {"python3-pybullet-pip": "pybullet", "python3-rosbags-pip": "rosbags", "python3-mcap-pip": "mcap",
              "python3-asyncua-pip": "asyncua", "python3-foxglove-sdk-pip": "foxglove-sdk"}
 
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import logging
+import struct
 from pathlib import Path
 
 import pytest
@@ -12,11 +14,12 @@ from ladle_twin_ros.io.bag import (
     MESSAGE_NAMES,
     BagError,
     BagWriter,
+    bag_topics,
     msgtype,
     read_messages,
     typestore,
 )
-from ladle_twin_ros.resources import msg_dir
+from ladle_twin_ros.resources import bag_path, msg_dir
 
 
 @pytest.mark.parametrize("name", MESSAGE_NAMES)
@@ -79,3 +82,45 @@ def test_not_a_bag_is_a_clear_error(tmp_path: Path) -> None:
         list(read_messages(junk))
     with pytest.raises(BagError):
         list(read_messages(tmp_path / "missing"))
+
+
+def _copy(src: Path, dst: Path) -> None:
+    with BagWriter(dst) as writer:
+        for item in read_messages(src):
+            writer.write(item.topic, item.msgtype, item.stamp_ns, item.message)
+
+
+def test_a_flipped_bit_is_detected(tmp_path: Path) -> None:
+    """Chunks carry CRCs: one bit flipped in a load cell value is a corrupt bag, not a changed
+    value read back silently."""
+    bag = tmp_path / "bag"
+    _copy(bag_path("charge_1"), bag)
+    first = next(m for m in read_messages(bag) if m.topic == "/crane/load_cells")
+    data = bytearray((bag / "bag.mcap").read_bytes())
+    at = data.find(struct.pack("<d", first.message.main_hoist_kg))
+    assert at > 0
+    data[at] ^= 0x01
+    (bag / "bag.mcap").write_bytes(bytes(data))
+    with pytest.raises(BagError, match="corrupt bag .*[Cc]hecksum"):
+        list(read_messages(bag))
+
+
+def test_a_cut_recording_is_read_to_its_last_complete_chunk(tmp_path: Path,
+                                                            caplog: pytest.LogCaptureFixture) -> None:
+    """As a crash leaves it: no metadata.yaml, the MCAP file cut in the middle of a chunk."""
+    whole = tmp_path / "whole"
+    _copy(bag_path("charge_1"), whole)
+    want = list(read_messages(whole))
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    data = (whole / "whole.mcap").read_bytes()
+    (cut / "cut.mcap").write_bytes(data[: len(data) * 2 // 3])
+    with caplog.at_level(logging.WARNING):
+        got = list(read_messages(cut))
+    assert "no metadata.yaml" in caplog.text and "truncated MCAP" in caplog.text
+    assert "bytes (the chunk being written) are lost" in caplog.text
+    # everything before the cut, nothing after it, each message intact
+    assert 0.5 * len(want) < len(got) < 2 / 3 * len(want)
+    assert [(m.topic, m.stamp_ns) for m in got] == [(m.topic, m.stamp_ns) for m in want[: len(got)]]
+    assert got[-1].message == want[len(got) - 1].message
+    assert set(bag_topics(cut)) == set(bag_topics(whole))

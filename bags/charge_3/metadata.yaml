@@ -1,46 +1,43 @@
 rosbag2_bagfile_information:
-  compression_format: ''
-  compression_mode: ''
-  custom_data: null
+  version: 9
+  storage_identifier: mcap
   duration:
     nanoseconds: 300000000000
-  files:
-  - duration:
-      nanoseconds: 300000000000
-    message_count: 6153
-    path: charge_3.mcap
-    starting_time:
-      nanoseconds_since_epoch: 0
-  message_count: 6153
-  relative_file_paths:
-  - charge_3.mcap
-  ros_distro: rosbags
   starting_time:
     nanoseconds_since_epoch: 0
-  storage_identifier: mcap
+  message_count: 6153
   topics_with_message_count:
   - message_count: 3001
     topic_metadata:
       name: /crane/hoist_cmd
-      offered_qos_profiles: []
-      serialization_format: cdr
       type: ladle_twin_msgs/msg/HoistCommand
-      type_description_hash: 
-        RIHS01_a7776fc493ca1ad20b65e92aa78ad89a1d6f75efe292c8df8c80ab1387b872ce
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_a7776fc493ca1ad20b65e92aa78ad89a1d6f75efe292c8df8c80ab1387b872ce
   - message_count: 151
     topic_metadata:
       name: /crane/ladle_angle
-      offered_qos_profiles: []
-      serialization_format: cdr
       type: ladle_twin_msgs/msg/LadleAngle
-      type_description_hash: 
-        RIHS01_531c4cbf6e97c2c0c9d52579fe0b8fdadb8a45d051a008f05c7d294befeb88e0
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_531c4cbf6e97c2c0c9d52579fe0b8fdadb8a45d051a008f05c7d294befeb88e0
   - message_count: 3001
     topic_metadata:
       name: /crane/load_cells
-      offered_qos_profiles: []
-      serialization_format: cdr
       type: ladle_twin_msgs/msg/LoadCells
-      type_description_hash: 
-        RIHS01_171c2a5cfc742733c6367a52c1c62335687499e2e66f14a84540d651857e2d32
-  version: 9
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_171c2a5cfc742733c6367a52c1c62335687499e2e66f14a84540d651857e2d32
+  compression_format: ''
+  compression_mode: ''
+  relative_file_paths:
+  - charge_3.mcap
+  files:
+  - path: charge_3.mcap
+    starting_time:
+      nanoseconds_since_epoch: 0
+    duration:
+      nanoseconds: 300000000000
+    message_count: 6153
+  custom_data: null
+  ros_distro: jazzy

@@ -182,17 +182,26 @@ def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]])
           f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})")
     if args.record:
         print(f"  recorded: {result.outputs}")
-    if result.sync_timeouts:
-        print(f"  warning: the graph fell behind {result.sync_timeouts} times")
     cmp = result.last_comparison
     if cmp is None:
-        print("  no weight comparison was produced")
-        return 1
+        print("error: the graph produced no weight comparison", file=sys.stderr)
+        return EXIT_FAILED
     print(f"  error % over the pour: {cmp.mean_error_percent:.2f}  first 75 %: "
           f"{cmp.mean_error_percent_first75:.2f}  ({cmp.sample_count} load cell samples)")
-    restarts = {n.name: n.restarts for n in launcher.nodes.values() if n.restarts}
+    restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits}
     if restarts:
-        print(f"  restarted nodes: {restarts}")
+        print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)")
+    if args.mode == "hoist" and "crane_model_node" in restarts:
+        print("error: the crane model restarted mid-replay and lost its state (it starts over upright): "
+              "this hoist-mode result is not valid", file=sys.stderr)
+        return EXIT_FAILED
+    late = {k: v for k, v in result.lateness.items() if v}
+    if result.sync_timeouts or (args.mode == "hoist" and late):
+        why = (f"did not answer within 30 s {result.sync_timeouts} times" if result.sync_timeouts else
+               f"did not keep up with the clock ({', '.join(f'{k} {v}' for k, v in late.items())})")
+        pace = "" if args.fast else f" at --rate {args.rate:g}; try a lower rate or --fast"
+        print(f"error: the graph {why}{pace}: this result is not valid", file=sys.stderr)
+        return EXIT_FAILED
     return 0
 
 

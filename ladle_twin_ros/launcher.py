@@ -4,9 +4,11 @@ stop them all cleanly. The PyPI ROS wheels have no ``ros2 launch``; this is its 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,12 +49,16 @@ class Launcher:
     ) -> None:
         self.log_dir = log_dir
         self.backoff_first = backoff_first
+        # the nodes' checkpoints for this run only: a node restarted by this launcher resumes
+        # from its previous process's state, never from another run's
+        self.state_dir = Path(tempfile.mkdtemp(prefix="ladle_twin_state_"))
         self.restarts = 0  # restarts done, over all nodes and the whole run
         self.failed: dict[str, str] = {}  # nodes given up on -> why
         self.nodes: dict[str, NodeProcess] = {}
         for name in nodes:
             argv = [sys.executable, "-m", f"ladle_twin_ros.nodes.{name}", "--ros-args",
-                    "--params-file", str(params_file), "-p", f"use_sim_time:={str(use_sim_time).lower()}"]
+                    "--params-file", str(params_file), "-p", f"use_sim_time:={str(use_sim_time).lower()}",
+                    "-p", f"state_dir:={self.state_dir}"]
             for key, value in (overrides or {}).get(name, {}).items():
                 argv += ["-p", f"{key}:={value}"]
             if namespace:
@@ -108,7 +114,9 @@ class Launcher:
     def stop(self, timeout: float = 10.0) -> None:
         procs = [n.process for n in self.nodes.values() if n.process is not None and n.process.poll() is None]
         for proc in procs:
-            proc.send_signal(signal.SIGINT)
+            # SIGTERM, not SIGINT: a node still importing ends without a KeyboardInterrupt
+            # traceback; a running one gets ExternalShutdownException in spin and stops cleanly
+            proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + timeout
         for proc in procs:
             try:
@@ -116,6 +124,7 @@ class Launcher:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout=5)
+        shutil.rmtree(self.state_dir, ignore_errors=True)
 
     def __enter__(self) -> Launcher:
         self.start()

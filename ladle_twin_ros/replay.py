@@ -46,6 +46,7 @@ SLICE = 1.0  # s of bag time per fast-mode clock step
 # joint-state period; the player waits for that, not for the clock itself.
 CRANE_TRAIL = 0.2 + JOINT_STATE_PERIOD
 FLOW_PUBLISH_PERIOD = 0.1  # s, flow_node integration_step x publish_every (config/twin.yaml)
+ALONE_CHECK_PERIOD = 0.1  # s of wall time between checks that no other graph shares the topics
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 END_SLICES = 2  # clock steps played past the bag's last message
@@ -59,7 +60,10 @@ OUTPUTS: dict[str, tuple[type, str]] = {
     "twin/friction": (JointFriction, "ladle_twin_msgs/msg/JointFriction"),
     "diagnostics": (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray"),
 }
-# what the lockstep waits for; the other outputs are only subscribed to when recording
+# the crane model's counts of commands it got after stepping past their stamp, and of clock
+# jumps it skipped: a graph that did not keep up with the clock
+LATENESS = ("rejected.late_command", "rejected.clock_jump")
+# what the lockstep waits for; the other outputs (but diagnostics) only when recording
 SYNC_TOPICS = ("twin/joint_states", "twin/pour", "twin/weight_comparison")
 INPUT_TYPES = {HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle}
 
@@ -84,6 +88,8 @@ class ReplayResult:
     outputs: dict[str, int] = field(default_factory=dict)
     last_comparison: WeightComparison | None = None
     sync_timeouts: int = 0
+    # what the crane model reported on /diagnostics when it could not keep up with the clock
+    lateness: dict[str, int] = field(default_factory=dict)
     wall_time: float = 0.0
     sim_time: float = 0.0
 
@@ -100,12 +106,13 @@ class BagPlayer(Node):
         self.latest: dict[str, float] = {}
         self.counts: dict[str, int] = {}
         self.last_comparison: WeightComparison | None = None
+        self.lateness: dict[str, int] = {}
         # One executor for the whole replay: rclpy.spin_once(node) adds and removes the node
         # from the global executor on every call, which costs more than most callbacks here.
         self.spinner = SingleThreadedExecutor()
         self.spinner.add_node(self)
         for topic, (typ, typename) in OUTPUTS.items():
-            if self.writer is not None or topic in SYNC_TOPICS:
+            if self.writer is not None or topic in SYNC_TOPICS or topic == "diagnostics":
                 # Diagnostics are volatile (a transient-local reader would not match them). Not
                 # recording, the lockstep only needs the newest stamp of each output.
                 qos = (STREAM_QOS if topic == "diagnostics" else TWIN_QOS if self.writer is not None
@@ -123,6 +130,12 @@ class BagPlayer(Node):
                 self.latest[topic] = max(self.latest.get(topic, -math.inf), t)
             if topic == "twin/weight_comparison":
                 self.last_comparison = deserialize_message(raw, typ)
+            elif topic == "diagnostics":
+                for status in deserialize_message(raw, typ).status:
+                    for kv in status.values:
+                        if kv.key in LATENESS:
+                            key = f"{status.name}:{kv.key}"
+                            self.lateness[key] = max(self.lateness.get(key, 0), int(kv.value))
             if writer is not None:
                 # log time = the message's stamp (sim time); never before the epoch
                 writer.write_raw(resolved, typename, max(0, round(t * 1e9)), raw)
@@ -151,7 +164,7 @@ class _Graph:
 
     def __init__(self, node: BagPlayer, poll: Any, timeout: float, readers: dict[str, int]) -> None:
         self.node, self._poll, self.timeout = node, poll, timeout
-        self._known: set[bytes] | None = None  # the /clock readers when a node died
+        self._known: set[tuple[str, str, bytes]] | None = None  # _readers_now() when a node died
         self.died = False
         # what this replay's own graph has: one writer of /clock and each input (the player),
         # ``readers`` readers of each input, one writer of each twin output
@@ -160,15 +173,15 @@ class _Graph:
         self._outputs = [node.resolve_topic_name(t) for t in SYNC_TOPICS]
         self._next_check = 0.0
 
-    def check_alone(self, strict: bool = False) -> None:
+    def check_alone(self, strict: bool = False, now: bool = False) -> None:
         """Raise GraphError when another graph publishes on the replay's topics (a second
         replay, ros2 bag play, a live twin): its messages would mix into this result. Strict
         (before the first slice) also counts readers of the inputs and writers of the outputs;
         once a node has restarted, its old endpoints linger until their lease runs out."""
-        now = time.monotonic()
-        if not strict and now < self._next_check:
+        wall = time.monotonic()
+        if not (strict or now) and wall < self._next_check:
             return
-        self._next_check = now + 1.0
+        self._next_check = wall + ALONE_CHECK_PERIOD
         counts = {t: self.node.count_publishers(t) for t in self._player_topics}
         if strict or not self.died:
             counts.update({t: self.node.count_publishers(t) for t in self._outputs})
@@ -182,26 +195,42 @@ class _Graph:
                               f"({'; '.join(foreign)}): its messages would mix into the result. "
                               "Stop it, or replay in a domain of its own (the default; --domain-id N)")
 
-    def _clock_readers(self) -> set[bytes]:
-        # by endpoint id: a killed node's reader stays in the graph until its lease runs out
-        return {bytes(i.endpoint_gid) for i in self.node.get_subscriptions_info_by_topic("/clock")}
+    def _readers_now(self) -> set[tuple[str, str, bytes]]:
+        """(topic, node name, endpoint id) of the readers of /clock and the inputs: by endpoint
+        id, since a killed node's readers stay in the graph until their lease runs out."""
+        return {(topic, info.node_name, bytes(info.endpoint_gid)) for topic in self._player_topics
+                for info in self.node.get_subscriptions_info_by_topic(topic)}
+
+    def _rejoined(self, known: set[tuple[str, str, bytes]]) -> bool:
+        """A restarted node (a new /clock reader) reads again every input its old process read:
+        the inputs are volatile, so one sent before its reader matched would be lost."""
+        new = self._readers_now() - known
+        names = {name for topic, name, _ in new if topic == "/clock"}
+        return bool(names) and all(any(t == topic and n == name for t, n, _ in new)
+                                   for topic, name, _ in known if name in names)
 
     def poll(self) -> None:
         if self._poll is not None and self._poll():
             self.died = True
             if self._known is None:
-                self._known = self._clock_readers()
+                self._known = self._readers_now()
         self.check_alone()
+
+    @property
+    def node_down(self) -> bool:
+        """A node died and has not rejoined yet: nothing it would answer is worth waiting for."""
+        return self._known is not None
 
     def rejoin(self) -> None:
         known = self._known
         if known is None:
             return
         self._known = None
+
         def back() -> bool:
             if self._poll is not None:
                 self._poll()  # spawns the pending restart
-            return bool(self._clock_readers() - known)
+            return self._rejoined(known)
 
         if not _spin_until(self.node, back, self.timeout):
             self.node.get_logger().warning(f"a restarted node did not rejoin within {self.timeout:.0f} s")
@@ -257,10 +286,13 @@ def replay(inputs: list[tuple[str, BagMessage]], *, fast: bool, rate: float, mod
             node.publish_clock(t_last + END_SLICES * SLICE)
             _spin_until(node, lambda: node.latest.get("twin/joint_states", -math.inf) >= t_last - 0.05, 10.0)
             _spin_until(node, lambda: False, 0.5)
+        # a graph that appeared near the end would have mixed into the last outputs
+        graph.check_alone(strict=not graph.died, now=True)
         result.wall_time = time.monotonic() - wall0
         result.sim_time = t_last - t_first
     finally:
         result.outputs = dict(node.counts)
+        result.lateness = dict(node.lateness)
         result.last_comparison = node.last_comparison
         node.close()
         node.destroy_node()
@@ -296,7 +328,9 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
         # clock tick, so no tick can overtake a command in flight (DDS orders per topic only).
         if last_command > command_synced:
             def commands_in(stamp: float = last_command) -> bool:
-                return node.latest.get("twin/joint_states", -math.inf) >= stamp - JOINT_STATE_PERIOD - 1e-6
+                graph.poll()
+                stepped = node.latest.get("twin/joint_states", -math.inf)
+                return graph.node_down or stepped >= stamp - JOINT_STATE_PERIOD - 1e-6
 
             if not _spin_until(node, commands_in, SYNC_TIMEOUT):
                 result.sync_timeouts += 1
@@ -315,6 +349,8 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
         def caught_up(clock: float = clock, weighing_over: bool = weighing_over,
                       target: float = target) -> bool:
             graph.poll()
+            if graph.node_down:
+                return True  # rejoin() waits for it before the next slice
             return _caught_up(node.latest, clock, weighing_over, target, cells)
 
         if result.sync_timeouts < MAX_SYNC_TIMEOUTS and not _spin_until(node, caught_up, SYNC_TIMEOUT):

@@ -261,3 +261,15 @@ def test_a_killed_recorder_leaves_a_readable_bag(tmp_path: Path) -> None:
     while subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, check=False).stdout:
         assert time.monotonic() < deadline, "the nodes outlived their killed launcher"
         time.sleep(0.2)
+
+
+def test_a_replay_too_fast_for_the_graph_is_not_a_result(short_bag: Path) -> None:
+    """At --rate 30 in hoist mode the crane model cannot keep up (measured: 19 % instead of
+    0.4 %, exit 0): the replay now says so and exits 1."""
+    ns = f"/late_{uuid.uuid4().hex[:8]}"
+    proc = subprocess.run([*CLI, "replay", str(short_bag), "--rate", "30", "--mode", "hoist", "--time-step",
+                           "0.005", "--namespace", ns, "--bag-namespace", "/"], capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "did not keep up with the clock" in proc.stderr and "this result is not valid" in proc.stderr
+    assert "Traceback" not in proc.stderr

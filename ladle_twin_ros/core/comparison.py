@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -233,3 +234,21 @@ class TrailingComparator:
                 out.append((t, sample))
         self._cells = keep
         return out
+
+    def snapshot(self) -> dict[str, Any] | None:
+        """The running means and the samples waiting for the twin, for a restart (None before the
+        twin's first output)."""
+        c = self.comparator
+        if c is None:
+            return None
+        return {"initial": c.initial, "sum": c._sum, "sum75": c._sum75, "n": c._n, "n75": c._n75,
+                "started": c.started, "first75_done": c.first75_done, "cells": list(self._cells)}
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        """Go on with the running means of a :meth:`snapshot` (a node restarted mid-pour)."""
+        c = WeightComparator(float(snapshot["initial"]), self.empty)
+        c._sum, c._sum75 = float(snapshot["sum"]), float(snapshot["sum75"])
+        c._n, c._n75 = int(snapshot["n"]), int(snapshot["n75"])
+        c.started, c.first75_done = bool(snapshot["started"]), bool(snapshot["first75_done"])
+        self.comparator = c
+        self._cells = [(float(t), float(m)) for t, m in snapshot["cells"]]

@@ -99,7 +99,9 @@ class FlowModel:
         gravity: float,
         start_tilt: float = 0.0,
         start_time: float = 0.0,
+        poured_volume: float = 0.0,
     ) -> None:
+        """``poured_volume``: already poured of ``initial_volume`` (a pour resumed mid-way)."""
         self.tables = tables
         self.c = flow_coefficient("c", c)
         self.lip_radius = positive("lip_radius", lip_radius)
@@ -110,8 +112,10 @@ class FlowModel:
             raise ValueError(
                 f"initial_volume={initial_volume:.3f} m^3 exceeds the ladle's capacity {full:.3f} m^3"
             )
-        self._volume = self.initial_volume
-        self._poured = 0.0
+        if not 0.0 <= poured_volume <= self.initial_volume:
+            raise ValueError(f"poured_volume={poured_volume!r} must be in [0, initial_volume]")
+        self._volume = self.initial_volume - poured_volume
+        self._poured = poured_volume
         self.state = self._describe(finite("start_time", start_time), start_tilt, 0.0)
 
     def _describe(self, time: float, tilt: float, mean_q: float) -> FlowState:
@@ -219,3 +223,34 @@ class AngleDrivenFlow:
         self._k = max(self._k, last_k)
         self._last = (time, tilt)
         return out, ""
+
+    def checkpoint(self) -> FlowCheckpoint | None:
+        """What :meth:`resume` needs to go on from the last sample, None before the first."""
+        if self._last is None or self.model is None:
+            return None
+        s = self.model.state
+        return FlowCheckpoint(self.model.initial_volume, s.poured_volume, s.time, s.tilt, self._t0, self._k)
+
+    def resume(self, checkpoint: FlowCheckpoint) -> None:
+        """Go on from a :meth:`checkpoint` of the same pour (a node restarted mid-pour): the
+        next sample closes the interval from the checkpoint's, on the same integration grid."""
+        if self._last is not None:
+            raise ValueError("resume: this pour has already started")
+        tables, c, _, lip_radius, gravity = self._args
+        self.model = FlowModel(tables, c, checkpoint.initial_volume, lip_radius, gravity,
+                               start_tilt=checkpoint.tilt, start_time=checkpoint.time,
+                               poured_volume=checkpoint.poured_volume)
+        self._t0, self._k = checkpoint.grid_origin, checkpoint.grid_index
+        self._last = (checkpoint.time, checkpoint.tilt)
+
+
+@dataclass(frozen=True)
+class FlowCheckpoint:
+    """A streaming pour's state after its last sample: enough to resume it after a restart."""
+
+    initial_volume: float  # m^3, the charge
+    poured_volume: float  # m^3 poured so far
+    time: float  # s, the last sample's stamp
+    tilt: float  # rad, the last sample's tilt
+    grid_origin: float  # s, the integration grid t0 + k dt
+    grid_index: int

@@ -18,10 +18,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import ok as rclpy_ok
 from rclpy.utilities import try_shutdown
 
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import split_stamp
+from ladle_twin_ros.io.checkpoint import Checkpoints
 from ladle_twin_ros.launcher import LAUNCHER_PID_ENV
 
 # Reliable and deep: a fast replay must not drop samples between nodes.
@@ -60,6 +62,11 @@ class TwinNode(Node):
         self.declare_parameter("diagnostics_period", 1.0)
         # WARN for this long (s of wall time) after the last dropped sample, then OK again
         self.declare_parameter("reject_warn_hold", 30.0)
+        # where the launcher lets a node keep its state across a restart ("": nothing is kept)
+        self.declare_parameter("state_dir", "")
+        state_dir = str(self.get_parameter("state_dir").value)
+        self.checkpoints = Checkpoints(Path(state_dir) if state_dir else None, name)
+        self._next_checkpoint = 0.0
         plant_file = str(self.get_parameter("plant_file").value)
         self.plant: Plant = load_plant(Path(plant_file) if plant_file else None)
         self.rejected: Counter[str] = Counter()
@@ -70,6 +77,14 @@ class TwinNode(Node):
         self._stale_timeout = float(self.get_parameter("stale_timeout").value)
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(float(self.get_parameter("diagnostics_period").value), self._publish_diagnostics)
+
+    def checkpoint_due(self, period: float = 1.0) -> bool:
+        """True at most once per ``period`` s of wall time: when to save the node's state."""
+        now = time.monotonic()
+        if self.checkpoints.path is None or now < self._next_checkpoint:
+            return False
+        self._next_checkpoint = now + period
+        return True
 
     def expect_input(self, topic: str) -> None:
         """Watch ``topic`` for staleness (no sample within ``stale_timeout`` of wall time)."""
@@ -145,7 +160,12 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     try:
-        node = factory()
+        try:
+            node = factory()
+        except Exception:
+            if not rclpy_ok():  # stopped while starting up (rclpy's signal handler shut it down)
+                return 0
+            raise
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

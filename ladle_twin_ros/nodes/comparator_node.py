@@ -8,11 +8,14 @@ with the twin interpolated at that stamp.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from ladle_twin_msgs.msg import LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator, measured_hm_mass
-from ladle_twin_ros.nodes.common import STREAM_QOS, TWIN_QOS, TwinNode, run_node, to_stamp
+from ladle_twin_ros.nodes.common import OK, STREAM_QOS, TWIN_QOS, WARN, TwinNode, run_node, to_stamp
+
+CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states
 
 
 class ComparatorNode(TwinNode):
@@ -25,6 +28,21 @@ class ComparatorNode(TwinNode):
         self.expect_input("crane/load_cells")
         self.expect_input("twin/pour")
         self.latest: WeightComparison | None = None
+        self.resumed = self._resume(self.checkpoints.load())
+
+    def _resume(self, saved: dict[str, Any] | None) -> bool:
+        """A restart mid-pour goes on with the previous process's running means."""
+        if saved is None:
+            return False
+        try:
+            self.trailing.restore(saved)
+        except (KeyError, TypeError, ValueError) as exc:
+            self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
+            self.get_logger().error(f"checkpoint {self.checkpoints.path} unusable ({exc}): starting clean")
+            return False
+        self.get_logger().warning(f"restarted mid-pour: the running means go on from the checkpoint "
+                                  f"({saved['n']} samples); load cells missed while down are lost")
+        return True
 
     def on_cells(self, msg: LoadCells) -> None:
         t = self.receive("crane/load_cells", msg.header.stamp)
@@ -64,10 +82,18 @@ class ComparatorNode(TwinNode):
             out.pouring_started = sample.pouring_started
             self.pub.publish(out)
             self.latest = out
+        if samples and self.checkpoint_due(CHECKPOINT_PERIOD):
+            snapshot = self.trailing.snapshot()
+            if snapshot is not None:
+                self.checkpoints.save(snapshot)
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         level, message, values = super().health()
         values["cells_before_twin_output"] = str(self.trailing.dropped_before_twin)
+        if self.resumed:
+            values["resumed_from_checkpoint"] = "true"
+            if level == OK:
+                level, message = WARN, "restarted mid-pour, running means resumed from the checkpoint"
         if self.latest is not None:
             values["error_percent"] = f"{self.latest.error_percent:.3f}"
             values["mean_error_percent"] = f"{self.latest.mean_error_percent:.3f}"

@@ -53,6 +53,14 @@ class CraneModelNode(TwinNode):
         self.create_subscription(PourState, "twin/pour", self.on_pour, LATEST_QOS)
         self.expect_input("crane/hoist_cmd")
         self.origin: float | None = None  # clock time of model time 0
+        # The PyBullet state (rope lengths, joint angles, drive targets) is not kept across a
+        # restart: a crane model restarted mid-run starts upright and says so, as an ERROR
+        saved = self.checkpoints.load()
+        self.lost_state_at: float | None = float(saved["time"]) if saved and "time" in saved else None
+        if self.lost_state_at is not None:
+            self.get_logger().error(f"restarted mid-run: the crane's state at t = {self.lost_state_at:.2f} s "
+                                    "is lost; the model starts over upright (hoist-mode results from here "
+                                    "are not valid)")
         self.next_publish = 0.0
         self.lag = 0.0
         self.clamped = 0
@@ -86,6 +94,8 @@ class CraneModelNode(TwinNode):
                 self.next_publish += self.publish_period
         spent = time.perf_counter() - wall
         self.lag = spent / behind if behind > 0 else 0.0
+        if self.checkpoint_due():
+            self.checkpoints.save({"time": self.origin + self.model.state_time})
 
     def on_command(self, msg: HoistCommand) -> None:
         t = self.receive("crane/hoist_cmd", msg.header.stamp)
@@ -149,6 +159,10 @@ class CraneModelNode(TwinNode):
         s = self.model.state()
         values = {"tilt_deg": f"{math.degrees(s.tilt):.3f}", "loop_error_mm": f"{s.loop_error * 1e3:.4f}",
                   "hm_mass_kg": f"{s.hm_mass:.0f}", "wall_per_model_second": f"{self.lag:.3f}"}
+        if self.lost_state_at is not None:
+            values["lost_state_at"] = f"{self.lost_state_at:.3f}"
+            return ERROR, (f"restarted mid-run: state at t = {self.lost_state_at:.1f} s lost, "
+                           "hoist-mode results not valid"), values
         if s.loop_error > 1e-3:
             return ERROR, f"loop closure error {s.loop_error * 1e3:.2f} mm", values
         if self.lag > 1.0:

@@ -12,14 +12,17 @@ pipeline's).
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
+from typing import Any
 
 from ladle_twin_msgs.msg import LadleAngle, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.comparison import ChargeWeigher, implausible_charge, measured_hm_mass
-from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowState
+from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowCheckpoint, FlowState
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.nodes.common import (
+    OK,
     STREAM_QOS,
     TWIN_QOS,
     WARN,
@@ -28,6 +31,8 @@ from ladle_twin_ros.nodes.common import (
     stamp_seconds,
     to_stamp,
 )
+
+CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states (a restart resumes from the last)
 
 
 class FlowNode(TwinNode):
@@ -62,6 +67,34 @@ class FlowNode(TwinNode):
         self.joint_names = (self.plant.joints[0].name, self.plant.joints[1].name)
         self.count = 0
         self.skipped_before_weighing = 0
+        self.resumed_at: float | None = None
+        self._resume(self.checkpoints.load())
+
+    def _new_flow(self) -> AngleDrivenFlow:
+        assert self.initial is not None
+        crane, lad = self.plant.crane, self.plant.ladle
+        return AngleDrivenFlow(tables_for(self.plant), self.c, self.initial / self.plant.hm_density,
+                               lad.lip_radius, self.plant.gravity, crane.min_tilt, crane.max_tilt, self.dt)
+
+    def _resume(self, saved: dict[str, Any] | None) -> None:
+        """A restart mid-pour goes on from the previous process's checkpoint: the same charge, the
+        same poured mass; tilts older than it (the crane's kept joint states) are skipped."""
+        if saved is None:
+            return
+        try:
+            checkpoint = FlowCheckpoint(**saved["flow"])
+            self.initial = float(saved["initial"])
+            self.flow = self._new_flow()
+            self.flow.resume(checkpoint)
+        except (KeyError, TypeError, ValueError) as exc:
+            self.initial, self.flow = None, None
+            self.get_logger().error(f"checkpoint {self.checkpoints.path} unusable ({exc}): starting clean")
+            return
+        self.resumed_at = checkpoint.time
+        self.get_logger().warning(
+            f"restarted mid-pour: resumed from the checkpoint at t = {checkpoint.time:.2f} s "
+            f"({checkpoint.poured_volume * self.plant.hm_density / 1e3:.1f} t of "
+            f"{self.initial / 1e3:.1f} t poured); tilts missed while down are interpolated")
 
     def on_cells(self, msg: LoadCells) -> None:
         if self.initial is not None:
@@ -106,17 +139,16 @@ class FlowNode(TwinNode):
         if self.initial is None:
             return
         if self.flow is None:
-            crane, lad = self.plant.crane, self.plant.ladle
-            self.flow = AngleDrivenFlow(tables_for(self.plant), self.c, self.initial / self.plant.hm_density,
-                                        lad.lip_radius, self.plant.gravity, crane.min_tilt, crane.max_tilt,
-                                        self.dt)
+            self.flow = self._new_flow()
         # Hoist mode, weighing from the load cells: tilts from before the weighing started (a
         # restarted node gets the crane's kept history) must not be integrated against a charge
-        # weighed after them.
+        # weighed after them; resumed, those up to the checkpoint are integrated already.
         since = self.weigher.start if self.mode == "hoist" and self.weigher.result is not None else None
         for t, tilt in self.pending:
             if since is not None and t < since:
                 self.skipped_before_weighing += 1
+                continue
+            if self.resumed_at is not None and t <= self.resumed_at:
                 continue
             states, reason = self.flow.add_sample(t, tilt)
             if reason:
@@ -129,6 +161,9 @@ class FlowNode(TwinNode):
                 if self.count % self.publish_every == 0 or (self.mode == "angle" and k == len(states) - 1):
                     self.publish(state)
         self.pending.clear()
+        checkpoint = self.flow.checkpoint()
+        if checkpoint is not None and self.checkpoint_due(CHECKPOINT_PERIOD):
+            self.checkpoints.save({"initial": self.initial, "flow": asdict(checkpoint)})
 
     def publish(self, s: FlowState) -> None:
         assert self.initial is not None
@@ -156,6 +191,10 @@ class FlowNode(TwinNode):
         values["initial_hm_mass_kg"] = f"{self.initial:.0f}"
         values["mode"] = self.mode
         values["tilts_before_weighing"] = str(self.skipped_before_weighing)
+        if self.resumed_at is not None:
+            values["resumed_from_checkpoint_at"] = f"{self.resumed_at:.3f}"
+            if level == OK:
+                level, message = WARN, f"restarted mid-pour, resumed from t = {self.resumed_at:.1f} s"
         return level, message, values
 
 

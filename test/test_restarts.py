@@ -1,0 +1,114 @@
+"""What survives a restart: each node killed mid-pour (SIGKILL), the launcher restarts it.
+
+The flow and the comparator resume from their checkpoints (the charge, the poured mass, the
+running means); the friction node holds no state; the crane model cannot keep its PyBullet
+state, so it says ERROR and a hoist-mode result is refused.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.bag import bag_topics, read_messages
+from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.pipeline import replay_angle
+from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+
+CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
+SPEC = ChargeSpec("restart_charge", 11, 0.32, 331500.0, (0, 5, 20, 100), (0, 0, 24, 88))
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_charge(SPEC, load_plant(), tmp_path_factory.mktemp("restart"))
+
+
+def _topic(recorded: Path, topic: str) -> list:
+    names = {n for n in bag_topics(recorded) if n.endswith("/" + topic)}
+    return [m.message for m in read_messages(recorded, names)]
+
+
+def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float = 0.0,
+                    at_line: str = "of its own") -> subprocess.CompletedProcess[str]:
+    """Replay, SIGKILL ``node`` ``after`` s of wall time past the output line ``at_line`` (a
+    fast replay's progress, "replay: t = 20 s"), let the launcher restart it."""
+    ns = f"/rs_{uuid.uuid4().hex[:8]}"
+    proc = subprocess.Popen([*CLI, "replay", str(bag), "--record", str(out), "--namespace", ns,
+                             "--bag-namespace", "/", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if at_line in line:
+            break
+    time.sleep(after)
+    found = subprocess.run(["pgrep", "-f", f"ladle_twin_ros.nodes.{node}.*__ns:={ns}"], capture_output=True,
+                           text=True, check=False).stdout.split()
+    assert found, f"{node} not running"
+    for pid in found:
+        os.kill(int(pid), 9)
+    stdout, stderr = proc.communicate(timeout=300)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+
+
+def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
+    """Killed at about 40 % of a --rate 4 replay: the same charge, no step back in poured mass,
+    the curve within 1 % of the charge of the offline replay, the mean error as offline."""
+    out = tmp_path / "rec"
+    proc = _replay_killing(bag, out, "flow_node", "--rate", "4", after=9.0)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "restarted nodes: {'flow_node': 1}" in proc.stdout
+    offline = replay_angle(read_charge(bag), load_plant(), 0.32)
+    m0 = offline.initial_hm_mass
+    pours = _topic(out, "twin/pour")
+    t = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pours])
+    poured = np.array([p.poured_mass for p in pours])
+    assert all(p.initial_mass == pytest.approx(m0, rel=1e-9) for p in pours)  # not weighed again
+    assert np.all(np.diff(t) > 0) and np.all(np.diff(poured) >= -1e-6)
+    resumed = [float(kv.value) for a in _topic(out, "diagnostics") for s in a.status
+               if s.name == "ladle_twin/flow_node" for kv in s.values if kv.key == "resumed_from_checkpoint_at"]
+    assert resumed and SPEC.knots_s[1] < resumed[0] < SPEC.knots_s[-1] - 10, resumed  # mid-pour
+    worst = float(np.max(np.abs(poured - np.interp(t, offline.curve.time, offline.curve.poured_mass))))
+    print(f"flow restarted: resumed at t = {resumed[0]:.1f} s; worst poured mass off offline {worst / 1e3:.2f} t "
+          f"= {100 * worst / m0:.2f} % of the charge")
+    assert worst <= 0.01 * m0
+    assert poured[-1] > 0.99 * m0
+    last = _topic(out, "twin/weight_comparison")[-1]
+    assert last.mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.3)
+
+
+def test_comparator_keeps_its_running_means(bag: Path, tmp_path: Path) -> None:
+    out = tmp_path / "rec"
+    proc = _replay_killing(bag, out, "comparator_node", "--rate", "4", after=9.0)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "restarted nodes: {'comparator_node': 1}" in proc.stdout
+    offline = replay_angle(read_charge(bag), load_plant(), 0.32)
+    comparisons = _topic(out, "twin/weight_comparison")
+    counts = [c.sample_count for c in comparisons]
+    assert counts == sorted(counts), "the running mean started over"
+    last = comparisons[-1]
+    print(f"comparator restarted: {last.sample_count} samples (offline {offline.error.samples}), mean "
+          f"{last.mean_error_percent:.3f} % (offline {offline.error.error_percent:.3f} %)")
+    # the running means go on; the load cells of the seconds it was down are lost (volatile input)
+    assert 0.6 * offline.error.samples <= last.sample_count < offline.error.samples
+    assert last.mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.1)
+
+
+def test_a_crane_model_restart_invalidates_a_hoist_mode_result(bag: Path, tmp_path: Path) -> None:
+    out = tmp_path / "rec"
+    proc = _replay_killing(bag, out, "crane_model_node", "--fast", "--mode", "hoist", "--time-step", "0.005",
+                           at_line="replay: t = 20 s")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "restarted mid-replay and lost its state" in proc.stderr, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr
+    errors = [s for a in _topic(out, "diagnostics") for s in a.status
+              if s.name == "ladle_twin/crane_model_node" and s.level == 2 and "restarted" in s.message]
+    assert errors, "the restarted crane model did not report ERROR"

@@ -8,6 +8,7 @@ security:
   password: ""
   certificate: ""
   private_key: ""
+  allow_plaintext_password: false   # a password with policy None travels in plain text: refused unless true
 angle_source: video       # LadleAngle.source for angles read from the PLC
 timestamps: source       # source: the PLC's SourceTimestamp (clocks synchronised, e.g. NTP/PTP); receive: on arrival
 reconnect_min_s: 0.5      # back-off after a lost connection doubles up to reconnect_max_s

@@ -61,10 +61,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     inputs = read_inputs(bag, bag_ns)
     record = charge_record(inputs, bag, bag_ns)
     check_replayable(record, args.mode, bag, bag_ns)
-    if not args.offline:
-        from ladle_twin_ros.pipeline import check_charge  # noqa: PLC0415
+    from ladle_twin_ros.pipeline import check_charge  # noqa: PLC0415
 
-        check_charge(record, _plant(args), args.mode)
+    check_charge(record, _plant(args), args.mode)
+    if not args.offline:
         return _replay_live(args, inputs)
     plant = _plant(args)
     c = plant.flow_resistance_coefficient if args.c is None else args.c
@@ -96,18 +96,13 @@ def _params_file(args: argparse.Namespace) -> Path:
 def _check_graph_config(args: argparse.Namespace) -> None:
     """What the nodes will load, checked before any of them starts (a node that cannot start
     would only print a traceback into its log and be restarted in vain)."""
-    import yaml  # noqa: PLC0415
-
     from ladle_twin_ros.core.friction import check_time_step  # noqa: PLC0415
+    from ladle_twin_ros.core.validation import yaml_mapping  # noqa: PLC0415
 
     _plant(args)
     params = _params_file(args)
-    try:
-        tree = yaml.safe_load(params.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"--params {params}: cannot be read as YAML ({' '.join(str(exc).split())})") from exc
-    if not isinstance(tree, dict) or not all(
-            isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict) for v in tree.values()):
+    tree = yaml_mapping(params, "--params file")
+    if not all(isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict) for v in tree.values()):
         raise ValueError(f"--params {params}: must map node names to 'ros__parameters:' mappings")
     time_step = getattr(args, "time_step", None)
     if time_step is not None:
@@ -311,21 +306,26 @@ def _cmd_hmi_certs(args: argparse.Namespace) -> int:
     return 0
 
 
-def _angle_charges(bags: list[Path], namespace: str) -> list[ChargeRecord]:
+def _angle_charges(bags: list[Path], namespace: str, plant: Plant) -> list[ChargeRecord]:
     """Each bag's charge, checked for what the angle-driven (offline) model needs."""
     from ladle_twin_ros.io.charge import check_replayable, read_charge  # noqa: PLC0415
+    from ladle_twin_ros.pipeline import check_charge  # noqa: PLC0415
 
     records = []
     for bag in bags:
         records.append(read_charge(bag, namespace))
         check_replayable(records[-1], "angle", bag, namespace)
+        try:
+            check_charge(records[-1], plant, "angle")
+        except ValueError as exc:
+            raise ValueError(f"{bag}: {exc}") from exc
     return records
 
 
 def _calibrate(bags: list[Path], plant: Plant, namespace: str) -> dict[str, object]:
     from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
 
-    charges = _angle_charges(bags, namespace)
+    charges = _angle_charges(bags, namespace, plant)
     result = calibrate_set({str(bag): rec for bag, rec in zip(bags, charges, strict=True)}, plant)
     per_bag: dict[str, object] = {}
     for bag, cal in result.charges.items():
@@ -378,7 +378,7 @@ def _report(bags: list[Path], plant: Plant, out: Path, namespace: str = "") -> l
 
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a folder")
-    records = dict(zip(_charge_names(bags), _angle_charges(bags, namespace), strict=True))
+    records = dict(zip(_charge_names(bags), _angle_charges(bags, namespace, plant), strict=True))
     out.mkdir(parents=True, exist_ok=True)
     result = calibrate_set(records, plant)
     reports = []

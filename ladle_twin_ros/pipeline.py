@@ -42,10 +42,17 @@ def initial_hm_from_cells(record: ChargeRecord, plant: Plant) -> float:
 
 
 def check_charge(record: ChargeRecord, plant: Plant, mode: str) -> None:
-    """The rules the offline pipeline applies to a charge, for a live replay to check before its
-    nodes start: the charge weighs as a full ladle, and in angle mode 2 tilt samples remain after
-    the cleaning (range, order). Raises ValueError."""
+    """The rules a charge must pass before any replay (live: before its nodes start): the charge
+    weighs as a full ladle, every load cell sample weighs more than nothing (a gross mass <= 0
+    cannot be compared), and in angle mode 2 tilt samples remain after the cleaning (range,
+    order). Raises ValueError."""
     initial_hm_from_cells(record, plant)
+    gross = measured_hm(record, plant) + plant.ladle.empty_mass
+    if np.any(gross <= 0.0):
+        k = int(np.argmax(gross <= 0.0))
+        raise ValueError(f"{int(np.sum(gross <= 0.0))} load cell samples weigh a gross mass <= 0 (first at "
+                         f"t = {record.cells_time[k]:.1f} s: {gross[k]:.0f} kg): no ladle on these hooks, or "
+                         "the cells are not this plant's (check the bag, and --plant)")
     if mode == "angle":
         clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt, plant.crane.max_tilt)
 

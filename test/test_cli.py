@@ -142,7 +142,7 @@ def test_bad_configs_are_refused_before_nodes_start(tmp_path: Path) -> None:
         target = [bag, "--fast"] if command == "replay" else []
         _one_line_exit_2(_run("--plant", str(bad_yaml), command, *target), r"not valid YAML")
         _one_line_exit_2(_run("--plant", str(negative), command, *target), r"hm_density")
-        _one_line_exit_2(_run(command, *target, "--params", str(bad_yaml)), r"--params .* cannot be read")
+        _one_line_exit_2(_run(command, *target, "--params", str(bad_yaml)), r"--params file is not valid YAML")
         _one_line_exit_2(_run(command, *target, "--params", str(wrong_params)), r"ros__parameters")
     _one_line_exit_2(_run("replay", bag, "--fast", "--time-step", "0.1"), r"time_step must be in")
     _one_line_exit_2(_run("replay", bag, "--offline", "--time-step", "0.002"), r"applies to --mode hoist")

@@ -85,6 +85,24 @@ def test_bad_plc_configs() -> None:
         plc_config_from_dict(tree)
 
 
+def test_a_password_never_travels_in_plain_text_unless_configured() -> None:
+    tree = _reference_tree()
+    tree["security"].update(username="operator", password="secret")
+    with pytest.raises(ValueError, match="would travel in plain text"):
+        plc_config_from_dict(tree)
+    tree["security"]["allow_plaintext_password"] = "yes"  # only a YAML true counts
+    with pytest.raises(ValueError, match="would travel in plain text"):
+        plc_config_from_dict(tree)
+    tree["security"]["allow_plaintext_password"] = True
+    assert plc_config_from_dict(tree).allow_plaintext_password
+    tree = _reference_tree()
+    tree["security"].update(policy="Basic256Sha256", username="operator", password="secret")
+    with pytest.raises(ValueError, match="needs security.certificate"):
+        plc_config_from_dict(tree)
+    tree["security"].update(certificate="client.der", private_key="client.pem")
+    assert plc_config_from_dict(tree).security_policy == "Basic256Sha256"  # encrypted: allowed
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -206,7 +206,10 @@ class TrailingComparator:
         return self.comparator.update(meas, sim)
 
     def add_cell(self, time: float, measured_hm: float) -> list[tuple[float, ComparisonSample]]:
-        """Queue a sample; compared at once if the twin already covers it."""
+        """Queue a sample; compared at once if the twin already covers it. Raises ValueError for a
+        sample that cannot be compared (a gross mass <= 0: no ladle on these load cells)."""
+        if not measured_hm + self.empty > 0.0:
+            raise ValueError(f"measured gross mass {measured_hm + self.empty:.0f} kg is not > 0")
         if self._twin:
             sample = self._compare(time, measured_hm)
             if sample is not None:

@@ -7,9 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from ladle_twin_ros.core.validation import in_range, non_negative, positive
+from ladle_twin_ros.core.validation import in_range, non_negative, positive, yaml_mapping
 
 
 @dataclass(frozen=True)
@@ -207,11 +205,5 @@ def load_plant(path: Path | None = None) -> Plant:
         from ladle_twin_ros.resources import config_path  # noqa: PLC0415 - avoid import cycle
 
         path = config_path("reference_plant.yaml")
-    try:
-        with Path(path).open(encoding="utf-8") as fh:
-            tree = yaml.safe_load(fh)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from exc
-    if not isinstance(tree, dict):
-        raise ValueError(f"{path}: plant config must be a YAML mapping")
+    tree = yaml_mapping(Path(path), "plant config")
     return plant_from_dict(tree)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import Any
 
 
 def finite(name: str, value: float) -> float:
@@ -39,3 +41,19 @@ def flow_coefficient(name: str, value: float) -> float:
     if not 0.0 < v <= 1.0:
         raise ValueError(f"{name} (flow resistance coefficient c) must be in (0, 1], got {value!r}")
     return v
+
+
+def yaml_mapping(path: Path, what: str) -> dict[str, Any]:
+    """The YAML mapping in ``path``; ValueError in one line when it is none (FileNotFoundError
+    when it is missing)."""
+    import yaml  # noqa: PLC0415 - only the config loaders need it
+
+    try:
+        tree = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: {what} is not UTF-8 text ({exc.reason})") from exc
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: {what} is not valid YAML ({' '.join(str(exc).split())})") from exc
+    if not isinstance(tree, dict):
+        raise ValueError(f"{path}: {what} must be a YAML mapping, got {type(tree).__name__}")
+    return tree

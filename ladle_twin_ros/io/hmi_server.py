@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any, cast
 from urllib.parse import urlparse
 
-import yaml
 from asyncua import ua
 from asyncua.crypto.permission_rules import UserRole
 from asyncua.crypto.truststore import TrustStore
@@ -38,6 +37,7 @@ from asyncua.ua.attribute_ids import AttributeIds
 
 from ladle_twin_ros.core.alarms import AlarmLimits
 from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.validation import yaml_mapping
 
 POLICIES = {
     "None": ua.SecurityPolicyType.NoSecurity,
@@ -129,11 +129,7 @@ def hmi_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> HmiConfig
 
 
 def load_hmi_config(path: Path) -> HmiConfig:
-    with Path(path).open(encoding="utf-8") as fh:
-        tree = yaml.safe_load(fh)
-    if not isinstance(tree, dict):
-        raise ValueError(f"{path}: HMI config must be a YAML mapping")
-    return hmi_config_from_dict(tree, Path(path).resolve().parent)
+    return hmi_config_from_dict(yaml_mapping(path, "HMI config"), Path(path).resolve().parent)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
+from ladle_twin_ros.core.validation import yaml_mapping
 
 MESSAGE_FIELDS: dict[str, tuple[str, ...]] = {
     "hoist_cmd": ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),
@@ -63,6 +63,8 @@ class PlcConfig:
     # "source": stamp messages with the PLC's SourceTimestamp (when it sampled; needs the PLC's
     # clock synchronised with the twin's), "receive": with the bridge's clock on arrival
     timestamps: str = "source"
+    # a password over the None policy travels in plain text: only when the config says so
+    allow_plaintext_password: bool = False
 
 
 def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
@@ -86,12 +88,20 @@ def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
             reconnect_min_s=float(tree.get("reconnect_min_s", 0.5)),
             reconnect_max_s=float(tree.get("reconnect_max_s", 10.0)),
             timestamps=str(tree.get("timestamps", "source")),
+            allow_plaintext_password=security.get("allow_plaintext_password", False) is True,
         )
     except (KeyError, TypeError) as exc:
         raise ValueError(f"PLC config: missing or malformed key {exc}") from exc
     if config.security_policy not in ("None", "Basic256Sha256"):
         raise ValueError("PLC config: security.policy must be None or Basic256Sha256, "
                          f"got {config.security_policy!r}")
+    if config.security_policy == "None" and config.password and not config.allow_plaintext_password:
+        raise ValueError("PLC config: a password with security.policy None would travel in plain text: use "
+                         "Basic256Sha256 (certificate, private_key), or set "
+                         "security.allow_plaintext_password: true if the network is trusted")
+    if config.security_policy == "Basic256Sha256" and not (config.certificate and config.private_key):
+        raise ValueError("PLC config: security.policy Basic256Sha256 needs security.certificate and "
+                         "security.private_key")
     if config.timestamps not in ("source", "receive"):
         raise ValueError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
     seen: dict[tuple[str, str], str] = {}
@@ -114,11 +124,7 @@ def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
 
 
 def load_plc_config(path: Path) -> PlcConfig:
-    with Path(path).open(encoding="utf-8") as fh:
-        tree = yaml.safe_load(fh)
-    if not isinstance(tree, dict):
-        raise ValueError(f"{path}: PLC config must be a YAML mapping")
-    return plc_config_from_dict(tree)
+    return plc_config_from_dict(yaml_mapping(path, "PLC config"))
 
 
 @dataclass(frozen=True)

@@ -51,9 +51,14 @@ class ComparatorNode(TwinNode):
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             self.reject("non_finite_load_cells", "NaN/inf load cell value")
             return
+        try:
+            measured = measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
+            samples = self.trailing.add_cell(t, measured)
+        except ValueError as exc:
+            self.reject("implausible_load_cells", str(exc))
+            return
         self.accept("crane/load_cells", t)
-        self._publish(self.trailing.add_cell(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg,
-                                                                 self.plant)))
+        self._publish(samples)
 
     def on_pour(self, msg: PourState) -> None:
         t = self.receive("twin/pour", msg.header.stamp)

@@ -126,17 +126,40 @@ def _isolate(args: argparse.Namespace) -> str:
     this host only, so no other graph can mix into the result (nor this replay's inputs reach a
     live twin); ``--shared-domain`` keeps the environment's. Returns how, for the log."""
     import os  # noqa: PLC0415
-    import random  # noqa: PLC0415
 
     if args.shared_domain:
         return f"in the environment's ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}"
-    current = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-    domain = args.domain_id
-    if domain is None:
-        domain = random.SystemRandom().choice([d for d in range(1, MAX_DOMAIN_ID + 1) if d != current])
+    domain = args.domain_id if args.domain_id is not None else _claim_domain(
+        int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return f"in ROS domain {domain} of its own, this host only (ROS_DOMAIN_ID={domain} to watch it)"
+
+
+_claimed: list[object] = []  # the open lock file of this process's domain, held until it exits
+
+
+def _claim_domain(current: int) -> int:
+    """A random ROS domain (not ``current``) that no other replay on this host holds: each holds
+    an flock on ``<tmp>/ladle_twin_domains/<id>.lock`` while it runs, released when it exits."""
+    import fcntl  # noqa: PLC0415
+    import random  # noqa: PLC0415
+    import tempfile  # noqa: PLC0415
+
+    folder = Path(tempfile.gettempdir()) / "ladle_twin_domains"
+    folder.mkdir(exist_ok=True)
+    candidates = [d for d in range(1, MAX_DOMAIN_ID + 1) if d != current]
+    random.SystemRandom().shuffle(candidates)
+    for domain in candidates:
+        lock = (folder / f"{domain}.lock").open("w")
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        _claimed.append(lock)
+        return domain
+    raise GraphError(f"all ROS domains 1-{MAX_DOMAIN_ID} are held by other replays on this host")
 
 
 def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]]) -> int:

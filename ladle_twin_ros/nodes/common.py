@@ -160,15 +160,15 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     try:
-        try:
-            node = factory()
-        except Exception:
-            if not rclpy_ok():  # stopped while starting up (rclpy's signal handler shut it down)
-                return 0
-            raise
+        node = factory()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # Stopped (SIGTERM/SIGINT: rclpy's handler shuts the context down) while starting up or in
+        # the middle of a callback, which then fails to create or publish: a normal stop.
+        if rclpy_ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -436,10 +436,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     shutil.rmtree(record, ignore_errors=True)
     print(f"ladle-twin demo 1/2: {first.name} through the live DDS graph (four node processes, "
           f"lockstep /clock), recording the twin's outputs to {record}", flush=True)
-    live = argparse.Namespace(**{**vars(args), "bag": str(first), "offline": False, "fast": True, "rate": 1.0,
-                                 "mode": "angle", "record": str(record), "c": None, "params": None,
-                                 "namespace": "/", "bag_namespace": None, "log_dir": None,
-                                 "time_step": None, "domain_id": None, "shared_domain": False})
+    # the replay command's own defaults (parsed, not copied), with the demo's plant
+    live = build_parser().parse_args([*(["--plant", args.plant] if args.plant else []), "replay", str(first),
+                                      "--fast", "--record", str(record)])
     code = _cmd_replay(live)
     if code != 0:
         return code

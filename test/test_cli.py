@@ -191,3 +191,16 @@ def test_ctrl_c_during_a_recorded_fast_replay(tmp_path: Path) -> None:
     assert "Traceback" not in stderr and "interrupted" in stderr, stderr
     pours = [m for m in read_messages(out) if m.topic.endswith("/twin/pour")]
     assert pours, "nothing recorded before the interrupt"
+
+
+def test_demo_end_to_end(tmp_path: Path) -> None:
+    """`make demo`'s job: the DDS replay of charge_1 recorded, calibration and report of all three."""
+    out = tmp_path / "demo"
+    proc = _run("demo", "--out", str(out))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+    pours = [m for m in read_messages(out / "charge_1_twin") if m.topic == "/twin/pour"]
+    assert pours and pours[-1].message.remaining_mass < 0.01 * pours[-1].message.initial_mass
+    rows = [line for line in (out / "report.md").read_text().splitlines() if line.startswith("| charge_")]
+    assert len(rows) == 3
+    assert all((out / f"charge_{k}_fig14.png").stat().st_size > 10_000 for k in (1, 2, 3))

@@ -2,13 +2,17 @@
 # value in the message = raw tag value * scale + offset; samples outside [min, max] are dropped
 # and counted. The NodeIds and scalings are an EXAMPLE: take the real ones from the PLC project.
 endpoint: opc.tcp://127.0.0.1:4841/ladle_twin/plc
+# Relative paths are relative to this file's folder. `ladle-twin plc-certs DIR` makes a self-signed
+# trial set (bridge and plc-sim certificates, DIR/plc.yaml with Basic256Sha256).
 security:
-  policy: None            # None or Basic256Sha256 (then certificate + private_key, PEM/DER paths)
-  username: ""
+  policy: None            # None or Basic256Sha256 (then certificate, private_key, trusted_servers)
+  mode: SignAndEncrypt    # Basic256Sha256 message security: SignAndEncrypt or Sign
+  username: ""            # empty: anonymous session
   password: ""
-  certificate: ""
-  private_key: ""
-  allow_plaintext_password: false   # a password with policy None travels in plain text: refused unless true
+  certificate: ""         # the bridge's certificate (DER or PEM); its URI is the bridge's application URI
+  private_key: ""         # its private key (PEM)
+  trusted_servers: ""     # folder of the PLC certificates the bridge trusts; no credentials go elsewhere
+  allow_plaintext_password: false   # a password that would travel unencrypted is refused unless true
 angle_source: video       # LadleAngle.source for angles read from the PLC
 timestamps: source       # source: the PLC's SourceTimestamp (clocks synchronised, e.g. NTP/PTP); receive: on arrival
 reconnect_min_s: 0.5      # back-off after a lost connection doubles up to reconnect_max_s

@@ -289,16 +289,65 @@ def _cmd_plc_sim(args: argparse.Namespace) -> int:
         raise ValueError(f"--rate must be > 0, got {args.rate}")
     from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
 
+    security = None
+    if args.security:
+        from ladle_twin_ros.io.opcua_security import load_server_security  # noqa: PLC0415
+
+        security = load_server_security(Path(args.security), "plc-sim security",
+                                        "`ladle-twin plc-certs DIR` makes a self-signed set for trials")
     # the whole bag is read before the server starts: a bad bag fails here, in one line
     events = tag_events(read_charge(Path(args.bag), args.namespace), config)
     # the bag starts a moment from now, once the server is up
     epoch = args.epoch if args.epoch is not None else time.time() + 2.0
+    policies = ", ".join(security.policies) if security else "None, anonymous"
     print(f"plc-sim: serving {args.bag} as OPC UA tags at {args.endpoint or config.endpoint} "
-          f"(rate {args.rate:g}{', looping' if args.loop else ''}); bag start at Unix time {epoch:.3f} "
-          f"(--epoch {epoch:.3f} resumes there after a restart)", flush=True)
+          f"({policies}; rate {args.rate:g}{', looping' if args.loop else ''}); bag start at Unix time "
+          f"{epoch:.3f} (--epoch {epoch:.3f} resumes there after a restart)", flush=True)
     with contextlib.suppress(KeyboardInterrupt):
-        asyncio.run(run_plc_sim(events, config, args.endpoint, args.rate, args.loop, epoch=epoch))
+        asyncio.run(run_plc_sim(events, config, args.endpoint, args.rate, args.loop, epoch=epoch,
+                                security=security))
     print("plc-sim: done", flush=True)
+    return 0
+
+
+def _cmd_plc_certs(args: argparse.Namespace) -> int:
+    import secrets  # noqa: PLC0415
+
+    import yaml  # noqa: PLC0415
+
+    from ladle_twin_ros.io.certs import PLC_BRIDGE_URI, PLC_SIM_URI, make_trial_certificates  # noqa: PLC0415
+    from ladle_twin_ros.io.opcua_security import load_server_security  # noqa: PLC0415
+    from ladle_twin_ros.io.plc_tags import load_plc_config  # noqa: PLC0415
+    from ladle_twin_ros.resources import config_path  # noqa: PLC0415
+
+    folder = Path(args.dir).resolve()
+    certs = make_trial_certificates(folder, args.host, ("plc_sim", PLC_SIM_URI),
+                                    ("plc_bridge", PLC_BRIDGE_URI))
+    password = secrets.token_urlsafe(16)
+    sim = folder / "plc_sim.yaml"
+    sim.write_text("# made by `ladle-twin plc-certs`: security of `ladle-twin plc-sim --security` (trials)\n"
+                   + yaml.safe_dump({"security": {
+                       "policies": ["Basic256Sha256_Sign", "Basic256Sha256_SignAndEncrypt"],
+                       "certificate": certs.server_certificate.name,
+                       "private_key": certs.server_private_key.name,
+                       "trusted_clients": certs.trusted_clients.name, "users": {"operator": password}}},
+                       sort_keys=False), encoding="utf-8")
+    tree = yaml.safe_load(config_path("plc_reference.yaml").read_text(encoding="utf-8"))
+    tree["security"].update(policy="Basic256Sha256", mode="SignAndEncrypt", username="operator",
+                            password=password, certificate=certs.client_certificate.name,
+                            private_key=certs.client_private_key.name,
+                            trusted_servers=certs.trusted_servers.name)
+    bridge = folder / "plc.yaml"
+    bridge.write_text("# made by `ladle-twin plc-certs` from config/plc_reference.yaml (self-signed, for "
+                      "trials)\n" + yaml.safe_dump(tree, sort_keys=False), encoding="utf-8")
+    for path in (sim, bridge):
+        path.chmod(0o600)  # they hold the password
+    load_server_security(sim, "plc-sim security")
+    load_plc_config(bridge)
+    print(f"plc-certs: plc-sim {certs.server_certificate.name} ({PLC_SIM_URI}), bridge "
+          f"{certs.client_certificate.name} ({PLC_BRIDGE_URI}), each trusting the other; user operator")
+    print(f"  plc-sim: ladle-twin plc-sim BAG --plc-config {bridge} --security {sim}")
+    print(f"  bridge:  ladle-twin run --plc-config {bridge}")
     return 0
 
 
@@ -515,6 +564,13 @@ def build_parser() -> argparse.ArgumentParser:
     certs.add_argument("--host", default="localhost", help="DNS name in the certificates (default localhost)")
     certs.set_defaults(func=_cmd_hmi_certs)
 
+    plc_certs = sub.add_parser("plc-certs", help="self-signed certificates, a secure plc-sim and a bridge "
+                                                 "config for trials")
+    plc_certs.add_argument("dir", help="folder to write them to")
+    plc_certs.add_argument("--host", default="localhost",
+                           help="DNS name in the certificates (default localhost)")
+    plc_certs.set_defaults(func=_cmd_plc_certs)
+
     sim = sub.add_parser("plc-sim", help="an OPC UA server playing a bag's inputs as crane PLC tags")
     sim.add_argument("bag")
     sim.add_argument("--plc-config", help="tag map YAML (default: config/plc_reference.yaml)")
@@ -522,6 +578,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
     sim.add_argument("--loop", action="store_true", help="start over at the end of the bag")
     _namespace_arg(sim)
+    sim.add_argument("--security", help="YAML with a security: mapping for the server (policies, "
+                                        "certificate, users; see `ladle-twin plc-certs`); default: open")
     sim.add_argument("--epoch", type=float, default=None,
                      help="Unix time of the bag's start (default: now); give the first run's epoch to "
                           "resume after a restart where the crane would be by now")

@@ -86,12 +86,19 @@ def test_trusted_client_reads_values_with_units_ranges_and_stamps(certs: TrialCe
             value = await poured.read_data_value()
             assert value.Value.Value == 123456.0
             assert value.SourceTimestamp is not None and value.SourceTimestamp.timestamp() == 1000.25
-            units = await (await poured.get_child(f"{idx}:EngineeringUnits")).read_value()
+            # a real AnalogItemType with the standard (ns=0) properties, as SCADA clients browse
+            assert (await poured.read_type_definition()).Identifier == ua.ObjectIds.AnalogItemType
+            assert (await poured.read_data_type()).Identifier == ua.ObjectIds.Double
+            assert await poured.read_value_rank() == ua.ValueRank.Scalar
+            units = await (await poured.get_child("0:EngineeringUnits")).read_value()
             assert units.DisplayName.Text == "kg" and units.UnitId == unit_information("kg").UnitId
-            span = await (await poured.get_child(f"{idx}:EURange")).read_value()
+            span = await (await poured.get_child("0:EURange")).read_value()
             assert span.Low == 0.0 and span.High > 330000.0
-            tilt_units = await client.get_node(f"ns={idx};s=Crane1.TiltAngle").get_child(f"{idx}:EngineeringUnits")
+            tilt_units = await client.get_node(f"ns={idx};s=Crane1.TiltAngle").get_child("0:EngineeringUnits")
             assert (await tilt_units.read_value()).DisplayName.Text == "°"
+            pouring = client.get_node(f"ns={idx};s=Crane1.Pouring")
+            assert (await pouring.read_type_definition()).Identifier == ua.ObjectIds.BaseDataVariableType
+            assert (await pouring.read_description()).Text == "liquid stands above the pouring lip"
             assert await client.get_node(f"ns={idx};s=Crane1.Alarms.PourRateHigh").read_value() is True
             assert await client.get_node(f"ns={idx};s=Crane1.Health.flow_nodeLevel").read_value() == 1
             # not yet heard from: NaN / STALE, never a made-up zero
@@ -160,7 +167,7 @@ def test_hmi_certs_command_writes_a_working_config(tmp_path: Path) -> None:
     config = load_hmi_config(tmp_path / "trial" / "hmi.yaml")
     assert config.security.policies == ("Basic256Sha256_SignAndEncrypt",)
     assert not config.security.allow_anonymous
-    assert (tmp_path / "trial" / "trusted" / "hmi_client_cert.der").exists()
+    assert (tmp_path / "trial" / "trusted_clients" / "hmi_client_cert.der").exists()
     assert "127.0.0.1" in yaml.safe_load((tmp_path / "trial" / "hmi.yaml").read_text())["endpoint"]
 
 

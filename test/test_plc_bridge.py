@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ladle_twin_msgs.msg import HoistCommand, LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.certs import PLC_BRIDGE_URI, write_certificate_pair
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.io.plc_tags import MessageAssembler, PlcSample, load_plc_config, plc_config_from_dict
 from ladle_twin_ros.resources import config_path
@@ -85,7 +86,7 @@ def test_bad_plc_configs() -> None:
         plc_config_from_dict(tree)
 
 
-def test_a_password_never_travels_in_plain_text_unless_configured() -> None:
+def test_a_password_never_travels_in_plain_text_unless_configured(tmp_path: Path) -> None:
     tree = _reference_tree()
     tree["security"].update(username="operator", password="secret")
     with pytest.raises(ValueError, match="would travel in plain text"):
@@ -99,8 +100,20 @@ def test_a_password_never_travels_in_plain_text_unless_configured() -> None:
     tree["security"].update(policy="Basic256Sha256", username="operator", password="secret")
     with pytest.raises(ValueError, match="needs security.certificate"):
         plc_config_from_dict(tree)
-    tree["security"].update(certificate="client.der", private_key="client.pem")
-    assert plc_config_from_dict(tree).security_policy == "Basic256Sha256"  # encrypted: allowed
+    tree["security"].update(certificate="bridge_cert.der", private_key="bridge_key.pem", trusted_servers="plcs")
+    with pytest.raises(ValueError, match="needs security.certificate"):
+        plc_config_from_dict(tree, tmp_path)  # files relative to the config's folder, and there
+    write_certificate_pair(tmp_path, "bridge", PLC_BRIDGE_URI, "localhost", server=False)
+    (tmp_path / "plcs").mkdir()
+    with pytest.raises(ValueError, match="holds no certificate: the bridge would trust no PLC"):
+        plc_config_from_dict(tree, tmp_path)
+    write_certificate_pair(tmp_path / "plcs", "plc", "urn:plc", "localhost", server=True)
+    config = plc_config_from_dict(tree, tmp_path)
+    assert config.security_policy == "Basic256Sha256" and config.security_mode == "SignAndEncrypt"
+    assert config.certificate == tmp_path / "bridge_cert.der"
+    tree["security"]["mode"] = "Encrypt"
+    with pytest.raises(ValueError, match="security.mode"):
+        plc_config_from_dict(tree, tmp_path)
 
 
 def _free_port() -> int:

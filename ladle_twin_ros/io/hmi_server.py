@@ -1,7 +1,7 @@
 """The twin's OPC UA server for plant HMI/SCADA (asyncua; no rclpy here).
 
-One object per crane under Objects, holding AnalogItem variables with
-EngineeringUnits (UNECE codes) and EURange, alarm flags and node health:
+One object per crane under Objects, holding AnalogItemType variables with the
+properties EngineeringUnits (UNECE codes) and EURange, alarm flags and node health:
 
     <crane>/TiltAngle, PourRate, PouredMass, RemainingMass, InitialMass,
             MeasuredHmMass, SimulatedHmMass, WeightError, MeanWeightError,
@@ -12,9 +12,9 @@ EngineeringUnits (UNECE codes) and EURange, alarm flags and node health:
 
 NodeIds are strings ``ns=<ns>;s=<crane>.<path with dots>`` (e.g.
 ``ChargingCrane1.Alarms.PourRateHigh``) so SCADA tag lists can name them.
-Secure by default: only Basic256Sha256 (SignAndEncrypt) endpoints, client
-certificates checked against a trusted folder, no anonymous sessions; the None
-policy and anonymous access only when the config lists them.
+Secure by default (:mod:`ladle_twin_ros.io.opcua_security`): only Basic256Sha256
+(SignAndEncrypt) endpoints, client certificates checked against a trusted folder, no
+anonymous sessions; the None policy and anonymous access only when the config lists them.
 """
 
 from __future__ import annotations
@@ -28,22 +28,15 @@ from typing import Any, cast
 from urllib.parse import urlparse
 
 from asyncua import ua
-from asyncua.crypto.permission_rules import UserRole
-from asyncua.crypto.truststore import TrustStore
-from asyncua.crypto.validator import CertificateValidator, CertificateValidatorOptions
+from asyncua.common.node import Node
 from asyncua.server.server import Server
-from asyncua.server.user_managers import CertificateUserManager, PermissiveUserManager
-from asyncua.ua.attribute_ids import AttributeIds
+from asyncua.ua.object_ids import ObjectIds
 
 from ladle_twin_ros.core.alarms import AlarmLimits
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import yaml_mapping
+from ladle_twin_ros.io.opcua_security import ServerSecurity, secure_server, server_security_from_dict
 
-POLICIES = {
-    "None": ua.SecurityPolicyType.NoSecurity,
-    "Basic256Sha256_Sign": ua.SecurityPolicyType.Basic256Sha256_Sign,
-    "Basic256Sha256_SignAndEncrypt": ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt,
-}
 # UNECE Rec. 20 codes, as OPC UA Part 8 (5.6.3) asks for EUInformation.
 UNITS = {
     "deg": ("DD", "°", "degree (unit of angle)"),
@@ -56,19 +49,13 @@ UNECE_NAMESPACE = "http://www.opcfoundation.org/UA/units/un/cefact"
 TWIN_NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node", "plc_bridge_node")
 VARIANT_TYPES = {"analog": ua.VariantType.Double, "bool": ua.VariantType.Boolean,
                  "level": ua.VariantType.Int32, "text": ua.VariantType.String}
+DATA_TYPES = {"analog": ObjectIds.Double, "bool": ObjectIds.Boolean, "level": ObjectIds.Int32,
+              "text": ObjectIds.String}
 
 
-@dataclass(frozen=True)
-class HmiSecurity:
-    policies: tuple[str, ...] = ("Basic256Sha256_SignAndEncrypt",)
-    allow_anonymous: bool = False
-    certificate: Path | None = None
-    private_key: Path | None = None
-    trusted_clients: Path | None = None
-
-    @property
-    def encrypted(self) -> bool:
-        return any(p != "None" for p in self.policies)
+def _standard_node(identifier: int) -> ua.NodeId:
+    """A node of the OPC UA namespace (ns=0)."""
+    return ua.NodeId(ua.Int32(identifier))
 
 
 @dataclass(frozen=True)
@@ -76,16 +63,9 @@ class HmiConfig:
     endpoint: str
     crane: str
     limits: AlarmLimits
-    security: HmiSecurity = field(default_factory=HmiSecurity)
+    security: ServerSecurity = field(default_factory=ServerSecurity)
     application_uri: str = "urn:ladle-twin:hmi-server"
     namespace_uri: str = "urn:ladle-twin:hmi"
-
-
-def _path(base: Path, value: Any) -> Path | None:
-    if value in (None, ""):
-        return None
-    p = Path(str(value)).expanduser()
-    return p if p.is_absolute() else base / p
 
 
 def hmi_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> HmiConfig:
@@ -98,25 +78,8 @@ def hmi_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> HmiConfig
     crane = str(tree.get("crane", ""))
     if not crane.isidentifier():
         raise ValueError(f"{where}: crane must be a plain name (letters, digits, _), got {crane!r}")
-    sec = tree.get("security") or {}
-    policies = tuple(str(p) for p in sec.get("policies", ["Basic256Sha256_SignAndEncrypt"]))
-    unknown = [p for p in policies if p not in POLICIES]
-    if not policies or unknown:
-        raise ValueError(f"{where}: security.policies must be a non-empty list of {sorted(POLICIES)}, "
-                         f"got {list(policies)}")
-    security = HmiSecurity(policies, bool(sec.get("allow_anonymous", False)),
-                           _path(base, sec.get("certificate")), _path(base, sec.get("private_key")),
-                           _path(base, sec.get("trusted_clients")))
-    if security.encrypted:
-        for name in ("certificate", "private_key", "trusted_clients"):
-            p = getattr(security, name)
-            if p is None or not p.exists():
-                raise ValueError(f"{where}: Basic256Sha256 needs security.{name} (an existing "
-                                 f"{'folder' if name == 'trusted_clients' else 'file'}), got {p}; "
-                                 "`ladle-twin hmi-certs DIR` makes a self-signed set for trials")
-    elif not security.allow_anonymous:
-        raise ValueError(f"{where}: with only the None policy no client could authenticate; "
-                         "set security.allow_anonymous: true or add Basic256Sha256 policies")
+    security = server_security_from_dict(tree.get("security") or {}, base, where,
+                                         "`ladle-twin hmi-certs DIR` makes a self-signed set for trials")
     alarms = tree.get("alarms") or {}
     try:
         limits = AlarmLimits(float(alarms["max_pour_rate"]), float(alarms["max_weight_error_percent"]),
@@ -204,41 +167,54 @@ def _node_id(name: str, idx: int) -> ua.NodeId:
     return ua.NodeId(ua.String(name), ua.Int16(idx))
 
 
+async def _add_variable(parent: Node, var: Variable, node_id: ua.NodeId, name: ua.QualifiedName) -> Node:
+    """A read-only scalar variable; an analog one is an AnalogItemType instance (Part 8, 5.3.2)
+    with the standard properties 0:EURange and 0:EngineeringUnits, as SCADA clients browse them."""
+    value = ua.Variant(INITIAL[var.kind], VARIANT_TYPES[var.kind])
+    item = ua.AddNodesItem()
+    item.RequestedNewNodeId = node_id
+    item.BrowseName = name
+    item.NodeClass = ua.NodeClass.Variable
+    item.ParentNodeId = parent.nodeid
+    item.ReferenceTypeId = _standard_node(ObjectIds.HasComponent)
+    item.TypeDefinition = _standard_node(ObjectIds.AnalogItemType if var.kind == "analog"
+                                    else ObjectIds.BaseDataVariableType)
+    attrs = ua.VariableAttributes()
+    attrs.DisplayName = ua.LocalizedText(name.Name)
+    attrs.Description = ua.LocalizedText(var.description)
+    attrs.DataType = _standard_node(DATA_TYPES[var.kind])
+    attrs.Value = value
+    attrs.ValueRank = ua.ValueRank.Scalar
+    attrs.AccessLevel = attrs.UserAccessLevel = ua.AccessLevel.CurrentRead.mask
+    item.NodeAttributes = attrs
+    (result,) = await parent.session.add_nodes([item])
+    result.StatusCode.check()
+    node = parent.new_node(parent.session, result.AddedNodeId)
+    if var.kind == "analog":
+        for prop, prop_value in (("EURange", ua.Range(var.low, var.high)),
+                                 ("EngineeringUnits", unit_information(var.unit))):
+            await node.add_property(_node_id(f"{node_id.Identifier!s}.{prop}", node_id.NamespaceIndex),
+                                    ua.QualifiedName(prop, 0), prop_value)
+    return node
+
+
 class HmiServer:
     """asyncua server holding the crane's variables; :meth:`write` updates them."""
 
     def __init__(self, config: HmiConfig, variables: tuple[Variable, ...]) -> None:
         self.config = config
         self.variables = {v.path: v for v in variables}
-        # without anonymous access, only the trusted client certificates are users (X509 identity)
-        self._certificate_users = None if config.security.allow_anonymous else CertificateUserManager()
-        users: Any = self._certificate_users or PermissiveUserManager()
-        self.server = Server(user_manager=users)
+        self.server = Server()
         self._nodes: dict[str, Any] = {}
 
     async def start(self) -> None:
-        cfg, sec = self.config, self.config.security
+        cfg = self.config
         server = self.server
         await server.init()
         server.set_endpoint(cfg.endpoint)
         server.set_server_name(f"ladle_twin HMI ({cfg.crane})")
         await server.set_application_uri(cfg.application_uri)
-        server.set_security_policy([POLICIES[p] for p in sec.policies])
-        tokens: list[type] = [ua.X509IdentityToken]
-        if sec.allow_anonymous:
-            tokens.insert(0, ua.AnonymousIdentityToken)
-        server.set_identity_tokens(tokens)
-        if sec.encrypted:
-            assert sec.certificate and sec.private_key and sec.trusted_clients
-            await server.load_certificate(str(sec.certificate))
-            await server.load_private_key(str(sec.private_key))
-            store = TrustStore([sec.trusted_clients], [])
-            await store.load()
-            options = CertificateValidatorOptions.TRUSTED_VALIDATION | CertificateValidatorOptions.PEER_CLIENT
-            server.set_certificate_validator(CertificateValidator(options, store))
-            if self._certificate_users is not None:
-                for n, cert in enumerate(sorted(p for p in sec.trusted_clients.iterdir() if p.is_file())):
-                    await self._certificate_users.add_role(cert, UserRole.User, f"client{n}")
+        await secure_server(server, cfg.security)
         idx = await server.register_namespace(cfg.namespace_uri)
         folders: dict[str, Any] = {"": await server.nodes.objects.add_object(_node_id(cfg.crane, idx),
                                                                              cfg.crane)}
@@ -248,14 +224,8 @@ class HmiServer:
                 folders[parent_path] = await folders[""].add_object(
                     _node_id(f"{cfg.crane}.{parent_path.replace('/', '.')}", idx), parent_path)
             node_id = _node_id(f"{cfg.crane}.{var.path.replace('/', '.')}", idx)
-            node = await folders[parent_path].add_variable(node_id, name, ua.Variant(INITIAL[var.kind],
-                                                                                VARIANT_TYPES[var.kind]))
-            await node.write_attribute(AttributeIds.Description,
-                                       ua.DataValue(ua.Variant(ua.LocalizedText(var.description))))
-            if var.kind == "analog":
-                await node.add_property(idx, "EngineeringUnits", unit_information(var.unit))
-                await node.add_property(idx, "EURange", ua.Range(var.low, var.high))
-            self._nodes[var.path] = node
+            self._nodes[var.path] = await _add_variable(folders[parent_path], var, node_id,
+                                                        ua.QualifiedName(name, idx))
         await server.start()
 
     async def write(self, values: dict[str, Any], stamp: float | None = None) -> None:

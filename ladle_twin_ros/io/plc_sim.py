@@ -3,7 +3,12 @@ time, so the live chain plc-sim -> plc_bridge_node -> twin graph can be tried wi
 
 Every sample carries crane time as its SourceTimestamp: ``epoch`` + its time in the bag. A
 ``rate`` other than 1 only compresses (or stretches) the wall-clock schedule on which the
-samples are written; the crane the twin sees moves as it did in the bag."""
+samples are written; the crane the twin sees moves as it did in the bag.
+
+By default the simulated PLC is open (None policy, anonymous); with a
+:class:`~ladle_twin_ros.io.opcua_security.ServerSecurity` (``plc-sim --security FILE``) it serves
+Basic256Sha256 Sign and/or SignAndEncrypt to trusted clients, with users and passwords, as a
+secured crane PLC does."""
 
 from __future__ import annotations
 
@@ -16,8 +21,10 @@ from asyncua import ua
 from asyncua.server.server import Server
 from asyncua.ua.status_codes import StatusCodes
 
+from ladle_twin_ros.io.certs import application_uri
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.io.hmi_server import utc_datetime
+from ladle_twin_ros.io.opcua_security import ServerSecurity, secure_server
 from ladle_twin_ros.io.plc_tags import MESSAGE_FIELDS, PlcConfig
 
 NAMESPACE_URI = "urn:ladle-twin:plc-sim"
@@ -48,18 +55,22 @@ def tag_events(record: ChargeRecord, config: PlcConfig) -> list[tuple[float, str
 
 async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig, endpoint: str | None = None,
                       rate: float = 1.0, loop: bool = False, started: asyncio.Event | None = None,
-                      epoch: float | None = None, hold: float = 5.0) -> None:
+                      epoch: float | None = None, hold: float = 5.0,
+                      security: ServerSecurity | None = None) -> None:
     """Serve the tags and write the :func:`tag_events` on a wall-clock schedule: the sample at
     ``t`` s from the bag's start is due at ``epoch + t / rate`` (Unix time) and carries crane
     time, ``epoch + t``, as its SourceTimestamp. ``epoch`` defaults to now; a PLC restarted with
     the same ``epoch`` skips what fell due while it was away, as a real crane would have moved
     on. Looping, each round starts 1 s of crane time after the last. After the last sample the
-    server stays up ``hold`` s."""
+    server stays up ``hold`` s. ``security`` defaults to an open server (None, anonymous)."""
     server = Server()
     await server.init()
     server.set_endpoint(endpoint or config.endpoint)
     server.set_server_name("ladle_twin plc-sim")
-    server.set_security_policy([ua.SecurityPolicyType.NoSecurity])
+    security = security or ServerSecurity(policies=("None",), allow_anonymous=True)
+    if security.certificate is not None:
+        await server.set_application_uri(application_uri(security.certificate))
+    await secure_server(server, security)
     idx = await server.register_namespace(NAMESPACE_URI)
     crane = await server.nodes.objects.add_object(idx, "CranePLC")
     variables = {}

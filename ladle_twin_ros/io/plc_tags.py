@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ladle_twin_ros.core.validation import yaml_mapping
+from ladle_twin_ros.io.opcua_security import config_file_path
 
 MESSAGE_FIELDS: dict[str, tuple[str, ...]] = {
     "hoist_cmd": ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),
@@ -48,14 +49,17 @@ class TagSpec:
         return (value - self.offset) / self.scale
 
 
+SECURITY_MODES = ("SignAndEncrypt", "Sign")
+
+
 @dataclass(frozen=True)
 class PlcConfig:
     endpoint: str
     security_policy: str  # "None" or "Basic256Sha256"
     username: str
     password: str
-    certificate: str
-    private_key: str
+    certificate: Path | None  # the bridge's own certificate and key (Basic256Sha256)
+    private_key: Path | None
     angle_source: str
     tags: tuple[TagSpec, ...]
     reconnect_min_s: float = 0.5
@@ -65,9 +69,14 @@ class PlcConfig:
     timestamps: str = "source"
     # a password over the None policy travels in plain text: only when the config says so
     allow_plaintext_password: bool = False
+    security_mode: str = "SignAndEncrypt"
+    # folder of the PLC server certificates the bridge trusts (Basic256Sha256): credentials go
+    # to no server outside it
+    trusted_servers: Path | None = None
 
 
-def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
+def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig:
+    """Check and build the PLC config; file paths are relative to ``base`` (the file's folder)."""
     try:
         tags = tuple(
             TagSpec(node_id=str(t["node_id"]), message=str(t["message"]), field=str(t["field"]),
@@ -81,27 +90,40 @@ def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
             security_policy=str(security.get("policy", "None")),
             username=str(security.get("username", "")),
             password=str(security.get("password", "")),
-            certificate=str(security.get("certificate", "")),
-            private_key=str(security.get("private_key", "")),
+            certificate=config_file_path(base, security.get("certificate")),
+            private_key=config_file_path(base, security.get("private_key")),
             angle_source=str(tree.get("angle_source", "plc")),
             tags=tags,
             reconnect_min_s=float(tree.get("reconnect_min_s", 0.5)),
             reconnect_max_s=float(tree.get("reconnect_max_s", 10.0)),
             timestamps=str(tree.get("timestamps", "source")),
             allow_plaintext_password=security.get("allow_plaintext_password", False) is True,
+            security_mode=str(security.get("mode", "SignAndEncrypt")),
+            trusted_servers=config_file_path(base, security.get("trusted_servers")),
         )
-    except (KeyError, TypeError) as exc:
+    except (KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"PLC config: missing or malformed key {exc}") from exc
     if config.security_policy not in ("None", "Basic256Sha256"):
         raise ValueError("PLC config: security.policy must be None or Basic256Sha256, "
                          f"got {config.security_policy!r}")
+    if config.security_mode not in SECURITY_MODES:
+        raise ValueError(f"PLC config: security.mode must be one of {list(SECURITY_MODES)}, "
+                         f"got {config.security_mode!r}")
     if config.security_policy == "None" and config.password and not config.allow_plaintext_password:
         raise ValueError("PLC config: a password with security.policy None would travel in plain text: use "
-                         "Basic256Sha256 (certificate, private_key), or set "
+                         "Basic256Sha256 (certificate, private_key, trusted_servers), or set "
                          "security.allow_plaintext_password: true if the network is trusted")
-    if config.security_policy == "Basic256Sha256" and not (config.certificate and config.private_key):
-        raise ValueError("PLC config: security.policy Basic256Sha256 needs security.certificate and "
-                         "security.private_key")
+    if config.security_policy == "Basic256Sha256":
+        for name, folder in (("certificate", False), ("private_key", False), ("trusted_servers", True)):
+            path = getattr(config, name)
+            if path is None or not (path.is_dir() if folder else path.is_file()):
+                raise ValueError(f"PLC config: security.policy Basic256Sha256 needs security.{name} (an "
+                                 f"existing {'folder of trusted PLC certificates' if folder else 'file'}), "
+                                 f"got {path}; `ladle-twin plc-certs DIR` makes a self-signed set for trials")
+        assert config.trusted_servers is not None
+        if not any(p.is_file() for p in config.trusted_servers.iterdir()):
+            raise ValueError(f"PLC config: security.trusted_servers {config.trusted_servers} holds no "
+                             "certificate: the bridge would trust no PLC; copy the PLC's certificate there")
     if config.timestamps not in ("source", "receive"):
         raise ValueError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
     seen: dict[tuple[str, str], str] = {}
@@ -124,7 +146,7 @@ def plc_config_from_dict(tree: dict[str, Any]) -> PlcConfig:
 
 
 def load_plc_config(path: Path) -> PlcConfig:
-    return plc_config_from_dict(yaml_mapping(path, "PLC config"))
+    return plc_config_from_dict(yaml_mapping(path, "PLC config"), Path(path).resolve().parent)
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,12 @@
 crane/ladle_angle.
 
 Endpoint, security and the tag map come from ``plc_config`` (YAML, example
-config/plc_reference.yaml). The OPC UA client runs on its own asyncio thread,
-subscribes to the tags, and reconnects with doubling back-off when the PLC goes
-away; meanwhile /diagnostics says STALE and nothing is published. After a
+config/plc_reference.yaml; the session: :mod:`ladle_twin_ros.io.plc_client`). The OPC UA
+client runs on its own asyncio thread, subscribes to the tags, and reconnects with doubling
+back-off when the PLC goes away; meanwhile /diagnostics says STALE and nothing is published.
+A refusal on certificates or credentials is logged once as an error, /diagnostics says ERROR
+with the reason, and the bridge retries every ``reconnect_max_s`` (a trusted certificate or
+corrected password is taken without a restart). After a
 reconnection a message goes out only once all its fields were received again
 (no zero-filling, no stale values). Bad tag values are dropped and counted.
 Messages are stamped with the PLC's SourceTimestamp (``timestamps: source``, the
@@ -16,17 +19,18 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import datetime
+import logging
 import queue
 import threading
 from pathlib import Path
 from typing import Any
 
-from asyncua.client.client import Client
 from asyncua.ua.status_codes import StatusCodes
 from ladle_twin_msgs.msg import HoistCommand, LadleAngle, LoadCells
 
+from ladle_twin_ros.io.plc_client import PlcConnectError, connect_plc
 from ladle_twin_ros.io.plc_tags import MessageAssembler, PlcSample, load_plc_config
-from ladle_twin_ros.nodes.common import OK, STALE, STREAM_QOS, TwinNode, run_node, to_stamp
+from ladle_twin_ros.nodes.common import ERROR, OK, STALE, STREAM_QOS, TwinNode, run_node, to_stamp
 from ladle_twin_ros.resources import config_path
 
 TOPICS: dict[str, tuple[str, type]] = {
@@ -68,7 +72,11 @@ class PlcBridgeNode(TwinNode):
         self.connected = False
         self.connects = 0
         self.last_error = ""
+        self.refused = False  # the last attempt failed on certificates or credentials
         self._stop = threading.Event()
+        # the bridge says in one line what went wrong with the PLC (log, /diagnostics); asyncua's
+        # own log of the same events is tracebacks and session details
+        logging.getLogger("asyncua").setLevel(logging.CRITICAL)
         self._thread = threading.Thread(target=self._client_thread, name="opcua-client", daemon=True)
         self._thread.start()
         self.create_timer(0.01, self.drain)
@@ -81,15 +89,9 @@ class PlcBridgeNode(TwinNode):
         backoff = self.config.reconnect_min_s
         node_ids = list(self.assembler.by_node)
         while not self._stop.is_set():
-            client = Client(self.config.endpoint, timeout=2.0)
-            if self.config.username:
-                client.set_user(self.config.username)
-                client.set_password(self.config.password)
-            if self.config.security_policy == "Basic256Sha256":
-                await client.set_security_string(
-                    f"Basic256Sha256,SignAndEncrypt,{self.config.certificate},{self.config.private_key}")
+            client = None
             try:
-                await client.connect()
+                client = await connect_plc(self.config)
                 sub = await client.create_subscription(20, _Handler(self.updates))
                 # queued before the first data change, so the ROS thread forgets the old values
                 # first (a tag that never changes is sent once, right after subscribing)
@@ -99,11 +101,17 @@ class PlcBridgeNode(TwinNode):
                 while not self._stop.is_set():
                     await asyncio.sleep(0.5)
                     await client.check_connection()
+            except PlcConnectError as exc:
+                # a certificate or credentials will not change by retrying fast
+                self.updates.put(f"{'refused' if exc.permanent else 'lost'}:{exc}")
+                if exc.permanent:
+                    backoff = self.config.reconnect_max_s
             except Exception as exc:  # any failure of the remote PLC: report it, back off, retry
                 self.updates.put(f"lost:{type(exc).__name__}: {exc}")
             finally:
-                with contextlib.suppress(Exception):  # the connection may already be gone
-                    await client.disconnect()
+                if client is not None:
+                    with contextlib.suppress(Exception):  # the connection may already be gone
+                        await client.disconnect()
             if self._stop.is_set():
                 break
             await asyncio.sleep(backoff)
@@ -120,6 +128,7 @@ class PlcBridgeNode(TwinNode):
                 return
             if item == "connected":
                 self.connected = True
+                self.refused = False
                 self.connects += 1
                 self.assembler.reset()
                 self.get_logger().info(f"connected to the PLC at {self.config.endpoint}")
@@ -128,10 +137,14 @@ class PlcBridgeNode(TwinNode):
                 self.reject("bad_status", item[4:])  # e.g. BadSensorFailure
                 continue
             if isinstance(item, str):
-                if self.connected or self.connects == 0:
-                    self.get_logger().warning(f"PLC connection lost or refused ({item[5:]}); retrying")
+                kind, _, reason = item.partition(":")
+                self.refused = kind == "refused"
+                if self.refused and reason != self.last_error:
+                    self.get_logger().error(f"PLC connection refused: {reason}")
+                elif not self.refused and (self.connected or self.connects == 0):
+                    self.get_logger().warning(f"PLC connection lost or refused ({reason}); retrying")
                 self.connected = False
-                self.last_error = item[5:]
+                self.last_error = reason
                 for sample in self.assembler.flush():  # what arrived before the loss stands
                     self.publish(sample)
                 self.assembler.reset()
@@ -162,6 +175,8 @@ class PlcBridgeNode(TwinNode):
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         values = {"endpoint": self.config.endpoint, "connects": str(self.connects)}
+        if self.refused:
+            return ERROR, f"PLC refused the connection: {self.last_error}", values
         if not self.connected:
             return STALE, f"PLC away, reconnecting ({self.last_error or 'not connected yet'})", values
         return OK, "connected", values

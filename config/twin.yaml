@@ -1,12 +1,15 @@
-# Parameters of the twin's nodes (ladle-twin run / replay, and launch/twin.launch.py).
-# plant_file: "" = the shipped config/reference_plant.yaml.
+# Parameters of the twin's nodes (ladle-twin run / replay --params, launch/twin.launch.py).
+# Names, defaults and checks: ladle_twin_ros/params.py (this file holds its defaults, a test
+# keeps them equal). Every node also has stale_timeout (s of wall time without an expected input
+# -> STALE), diagnostics_period, reject_warn_hold and state_dir; plant_file "" = the shipped
+# config/reference_plant.yaml. A float parameter needs a float value (5.0, not 5), as in ROS.
 crane_model_node:
   ros__parameters:
     plant_file: ""
-    time_step: 0.001          # s, PyBullet fixed step (<= 1 ms: explicit Eq. 1 friction)
+    time_step: 0.001          # s, PyBullet fixed step (<= 5 ms: explicit Eq. 1 friction)
     publish_period: 0.1       # s, twin/joint_states (10 Hz; 25 Hz changes the pour < 10 kg)
     command_latency: 0.2      # s the model trails the clock, so late commands still act at their stamps
-    stale_timeout: 5.0        # s of wall time without crane/hoist_cmd -> STALE
+    stale_timeout: 5.0
 friction_node:
   ros__parameters:
     plant_file: ""
@@ -16,8 +19,9 @@ flow_node:
   ros__parameters:
     plant_file: ""
     mode: angle               # angle: crane/ladle_angle drives the flow; hoist: twin/joint_states
-    flow_resistance_coefficient: 0.32
-    initial_hm_mass: -1.0     # kg; <= 0: weigh the charge from the load cells (median of the first 5 s)
+    flow_resistance_coefficient: -1.0   # <= 0: the plant's (reference plant: 0.32)
+    initial_hm_mass: -1.0     # kg; <= 0: weigh the charge from the load cells (median over weigh_window)
+    weigh_window: 5.0         # s
     integration_step: 0.01    # s
     publish_every: 10         # publish every 10th integration step (10 Hz) and each sample's end
     stale_timeout: 5.0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import sys
@@ -17,7 +18,8 @@ from typing import TYPE_CHECKING
 
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import BagError, BagMessage
-from ladle_twin_ros.launcher import GraphError
+from ladle_twin_ros.launcher import NODES, GraphError
+from ladle_twin_ros.params import FlowParams, TwinParams, load_twin_params
 from ladle_twin_ros.topics import normalize_namespace
 
 if TYPE_CHECKING:
@@ -52,10 +54,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.offline and args.mode == "angle" and args.time_step is not None:
         raise ValueError("--time-step is the crane model's step: it applies to --mode hoist or the live "
                          "graph, not to the offline angle-driven flow (see --dt)")
-    if not (math.isfinite(args.dt) and 0.0 < args.dt <= 0.1):
-        raise ValueError(f"--dt must be in (0, 0.1] s, got {args.dt}")
-    if not args.offline:
-        _check_graph_config(args)
+    params = _check_graph_config(args)
     bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
     # the whole bag is read and checked before anything runs (before any node starts, live)
     inputs = read_inputs(bag, bag_ns)
@@ -63,21 +62,22 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     check_replayable(record, args.mode, bag, bag_ns)
     from ladle_twin_ros.pipeline import check_charge  # noqa: PLC0415
 
-    check_charge(record, _plant(args), args.mode)
-    if not args.offline:
-        return _replay_live(args, inputs)
     plant = _plant(args)
-    c = plant.flow_resistance_coefficient if args.c is None else args.c
+    check_charge(record, plant, params.flow_node)
+    if not args.offline:
+        return _replay_live(args, inputs, params)
+    c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
     if args.mode == "angle":
-        res = replay_angle(record, plant, c, dt=args.dt)
+        res = replay_angle(record, plant, c, params.flow_node)
     else:
         from ladle_twin_ros.pipeline import replay_hoist  # noqa: PLC0415
 
-        res = replay_hoist(record, plant, c, dt=args.dt, time_step=args.time_step or 1e-3)
+        res = replay_hoist(record, plant, c, params)
     if args.record:
         from ladle_twin_ros.io.outputs import write_offline_outputs  # noqa: PLC0415
 
-        write_offline_outputs(Path(args.record), record, res, plant, args.namespace)
+        write_offline_outputs(Path(args.record), record, res.curve, res.initial_hm_mass, plant,
+                              args.namespace)
     print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load cells)")
     print(f"  error % over the pour: {res.error.error_percent:.2f}  "
           f"first 75 %: {res.error.error_percent_first75:.2f}  ({res.error.samples} load cell samples)")
@@ -87,38 +87,38 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _twin_params(args: argparse.Namespace) -> TwinParams:
+    """The nodes' parameters, for the nodes, the offline pipeline and the player alike: the
+    ``--params`` file (default config/twin.yaml) with the command line's changes, all checked."""
+    params = load_twin_params(_params_file(args), "--params file")
+    changes = [("crane_model_node", "--time-step", "time_step", getattr(args, "time_step", None)),
+               ("flow_node", "--mode", "mode", getattr(args, "mode", None)),
+               ("flow_node", "--c", "flow_resistance_coefficient", getattr(args, "c", None)),
+               ("flow_node", "--dt", "integration_step", getattr(args, "dt", None))]
+    if args.plant:
+        plant_file = str(Path(args.plant).resolve())
+        changes += [(node, "--plant", "plant_file", plant_file) for node in NODES]
+    for node, option, name, value in changes:
+        if value is None:
+            continue
+        try:
+            params = params.with_values(node, **{name: value})
+        except ValueError as exc:
+            raise ValueError(f"{option}: {exc}") from None
+    return params
+
+
+def _check_graph_config(args: argparse.Namespace) -> TwinParams:
+    """What the nodes will load, checked before any of them starts (a node that cannot start
+    would only print a traceback into its log and be restarted in vain)."""
+    _plant(args)
+    return _twin_params(args)
+
+
 def _params_file(args: argparse.Namespace) -> Path:
     from ladle_twin_ros.resources import config_path  # noqa: PLC0415
 
     return Path(args.params) if args.params else config_path("twin.yaml")
-
-
-def _check_graph_config(args: argparse.Namespace) -> None:
-    """What the nodes will load, checked before any of them starts (a node that cannot start
-    would only print a traceback into its log and be restarted in vain)."""
-    from ladle_twin_ros.core.friction import check_time_step  # noqa: PLC0415
-    from ladle_twin_ros.core.validation import yaml_mapping  # noqa: PLC0415
-
-    _plant(args)
-    params = _params_file(args)
-    tree = yaml_mapping(params, "--params file")
-    if not all(isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict) for v in tree.values()):
-        raise ValueError(f"--params {params}: must map node names to 'ros__parameters:' mappings")
-    time_step = getattr(args, "time_step", None)
-    if time_step is not None:
-        check_time_step(time_step)
-
-
-def _overrides(args: argparse.Namespace) -> dict[str, dict[str, str]]:
-    overrides: dict[str, dict[str, str]] = {"flow_node": {"mode": args.mode}}
-    if getattr(args, "time_step", None):
-        overrides["crane_model_node"] = {"time_step": repr(args.time_step)}
-    if getattr(args, "c", None) is not None:
-        overrides["flow_node"]["flow_resistance_coefficient"] = repr(args.c)
-    if args.plant:
-        for node in ("crane_model_node", "friction_node", "flow_node", "comparator_node"):
-            overrides.setdefault(node, {})["plant_file"] = str(Path(args.plant).resolve())
-    return overrides
 
 
 def _isolate(args: argparse.Namespace) -> str:
@@ -162,7 +162,7 @@ def _claim_domain(current: int) -> int:
     raise GraphError(f"all ROS domains 1-{MAX_DOMAIN_ID} are held by other replays on this host")
 
 
-def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]]) -> int:
+def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams) -> int:
     from ladle_twin_ros.launcher import Launcher  # noqa: PLC0415
 
     bag = Path(args.bag)
@@ -170,7 +170,7 @@ def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]])
         raise ValueError(f"--rate must be > 0, got {args.rate}")
     print(f"replay: {bag} {_isolate(args)}", flush=True)
     launcher = Launcher(_params_file(args), namespace=args.namespace, use_sim_time=True,
-                        overrides=_overrides(args), log_dir=Path(args.log_dir) if args.log_dir else None)
+                        overrides=params.overrides(), log_dir=Path(args.log_dir) if args.log_dir else None)
     launcher.start()  # the nodes start up while this process loads rclpy and the player
     try:
         import rclpy  # noqa: PLC0415
@@ -189,7 +189,7 @@ def _replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]])
 
         rclpy.init()
         try:
-            result = replay(inputs, fast=args.fast, rate=args.rate, mode=args.mode,
+            result = replay(inputs, params, fast=args.fast, rate=args.rate,
                             record=Path(args.record) if args.record else None, namespace=args.namespace,
                             poll=poll, progress=progress)
         finally:
@@ -227,10 +227,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import signal  # noqa: PLC0415
     import time  # noqa: PLC0415
 
-    from ladle_twin_ros.launcher import NODES, Launcher  # noqa: PLC0415
+    from ladle_twin_ros.launcher import Launcher  # noqa: PLC0415
 
-    _check_graph_config(args)
-    overrides = _overrides(args)
+    overrides = _check_graph_config(args).overrides()
     nodes: tuple[str, ...] = NODES
     if args.plc_config:
         from ladle_twin_ros.io.plc_tags import load_plc_config  # noqa: PLC0415
@@ -378,7 +377,7 @@ def _cmd_hmi_certs(args: argparse.Namespace) -> int:
     return 0
 
 
-def _angle_charges(bags: list[Path], namespace: str, plant: Plant) -> list[ChargeRecord]:
+def _angle_charges(bags: list[Path], namespace: str, plant: Plant, flow: FlowParams) -> list[ChargeRecord]:
     """Each bag's charge, checked for what the angle-driven (offline) model needs."""
     from ladle_twin_ros.io.charge import check_replayable, read_charge  # noqa: PLC0415
     from ladle_twin_ros.pipeline import check_charge  # noqa: PLC0415
@@ -388,17 +387,22 @@ def _angle_charges(bags: list[Path], namespace: str, plant: Plant) -> list[Charg
         records.append(read_charge(bag, namespace))
         check_replayable(records[-1], "angle", bag, namespace)
         try:
-            check_charge(records[-1], plant, "angle")
+            check_charge(records[-1], plant, flow)
         except ValueError as exc:
             raise ValueError(f"{bag}: {exc}") from exc
     return records
 
 
-def _calibrate(bags: list[Path], plant: Plant, namespace: str) -> dict[str, object]:
+def _angle_flow(args: argparse.Namespace) -> FlowParams:
+    """The flow's parameters for the angle-driven (offline) commands."""
+    return dataclasses.replace(_twin_params(args).flow_node, mode="angle")
+
+
+def _calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams) -> dict[str, object]:
     from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
 
-    charges = _angle_charges(bags, namespace, plant)
-    result = calibrate_set({str(bag): rec for bag, rec in zip(bags, charges, strict=True)}, plant)
+    charges = _angle_charges(bags, namespace, plant, flow)
+    result = calibrate_set({str(bag): rec for bag, rec in zip(bags, charges, strict=True)}, plant, flow)
     per_bag: dict[str, object] = {}
     for bag, cal in result.charges.items():
         at_mean = result.at_mean_c[bag]
@@ -417,7 +421,7 @@ def _calibrate(bags: list[Path], plant: Plant, namespace: str) -> dict[str, obje
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    result = _calibrate([Path(b) for b in args.bags], _plant(args), args.namespace)
+    result = _calibrate([Path(b) for b in args.bags], _plant(args), args.namespace, _angle_flow(args))
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -444,22 +448,22 @@ def _charge_names(bags: list[Path]) -> list[str]:
     return [name(b, depth) for b in bags]
 
 
-def _report(bags: list[Path], plant: Plant, out: Path, namespace: str = "") -> list[Path]:
+def _report(bags: list[Path], plant: Plant, out: Path, flow: FlowParams, namespace: str = "") -> list[Path]:
     from ladle_twin_ros.pipeline import calibrate_set  # noqa: PLC0415
     from ladle_twin_ros.report import ChargeReport, markdown_table, plot_charge  # noqa: PLC0415
 
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a folder")
-    records = dict(zip(_charge_names(bags), _angle_charges(bags, namespace, plant), strict=True))
+    records = dict(zip(_charge_names(bags), _angle_charges(bags, namespace, plant, flow), strict=True))
     out.mkdir(parents=True, exist_ok=True)
-    result = calibrate_set(records, plant)
+    result = calibrate_set(records, plant, flow)
     reports = []
     written = []
     for name, rec in records.items():
         at_mean = result.at_mean_c[name]
         reports.append(ChargeReport(name, result.charges[name], at_mean.error_percent,
                                     at_mean.error_percent_first75))
-        written.append(plot_charge(name, rec, plant, out))
+        written.append(plot_charge(name, rec, plant, out, flow))
     table = out / "report.md"
     table.write_text("# ladle_twin_ros validation report (angle-driven, offline)\n\n"
                      + markdown_table(reports, result.mean_c))
@@ -468,7 +472,8 @@ def _report(bags: list[Path], plant: Plant, out: Path, namespace: str = "") -> l
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    for path in _report([Path(b) for b in args.bags], _plant(args), Path(args.out), args.namespace):
+    for path in _report([Path(b) for b in args.bags], _plant(args), Path(args.out), _angle_flow(args),
+                        args.namespace):
         print(f"wrote {path}")
     return 0
 
@@ -487,7 +492,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
           f"lockstep /clock), recording the twin's outputs to {record}", flush=True)
     # the replay command's own defaults (parsed, not copied), with the demo's plant
     live = build_parser().parse_args([*(["--plant", args.plant] if args.plant else []), "replay", str(first),
-                                      "--fast", "--record", str(record)])
+                                      "--fast", "--record", str(record),
+                                      *(["--params", args.params] if args.params else [])])
     code = _cmd_replay(live)
     if code != 0:
         return code
@@ -496,14 +502,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from ladle_twin_ros.io.charge import read_charge  # noqa: PLC0415
     from ladle_twin_ros.pipeline import replay_angle  # noqa: PLC0415
 
-    c = plant.flow_resistance_coefficient
+    flow = _angle_flow(args)
+    c = flow.coefficient(plant.flow_resistance_coefficient)
     for bag in bags:
-        res = replay_angle(read_charge(bag), plant, c)
+        res = replay_angle(read_charge(bag), plant, c, flow)
         truth = json.loads((bag.parent / f"{bag.name}.truth.json").read_text())
         print(f"  {bag.name}: at c = {c:.2f} error {res.error.error_percent:.2f} % "
               f"(first 75 %: {res.error.error_percent_first75:.2f} %); true c of this synthetic "
               f"charge {truth['true_c']:.2f}")
-    for path in _report(bags, plant, out):
+    for path in _report(bags, plant, out, flow):
         print(f"  wrote {path}")
     print((out / "report.md").read_text())
     return 0
@@ -518,6 +525,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="the main job on the shipped sample bags: DDS replay, "
                                        "calibration, report")
     demo.add_argument("--out", default="out", help="folder for the report (default: out)")
+    _params_arg(demo)
     demo.set_defaults(func=_cmd_demo)
 
     replay = sub.add_parser("replay", help="replay a charge bag through the twin")
@@ -525,7 +533,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--offline", action="store_true", help="in-process deterministic pipeline")
     replay.add_argument("--mode", choices=("hoist", "angle"), default="angle")
     replay.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
-    replay.add_argument("--dt", type=float, default=0.01, help="flow integration step, s")
+    replay.add_argument("--dt", type=float, default=None,
+                        help="flow integration step, s (default: flow_node's integration_step, 0.01)")
     replay.add_argument("--time-step", type=float, default=None,
                         help="PyBullet step, s (default 0.001; up to 0.005 with the implicit stick phase)")
     replay.add_argument("--record", help="write the twin's outputs to this new bag")
@@ -589,20 +598,27 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("bags", nargs="+")
     cal.add_argument("--json", action="store_true")
     _namespace_arg(cal)
+    _params_arg(cal)
     cal.set_defaults(func=_cmd_calibrate)
 
     rep = sub.add_parser("report", help="Fig. 14 style PNGs and a markdown table")
     rep.add_argument("bags", nargs="+")
     rep.add_argument("--out", default="out")
     _namespace_arg(rep)
+    _params_arg(rep)
     rep.set_defaults(func=_cmd_report)
     return parser
 
 
 def _graph_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--params", help="node parameter YAML (default: the shipped config/twin.yaml)")
+    _params_arg(parser)
     _namespace_arg(parser)
     parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
+
+
+def _params_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", help="node parameter YAML (default: the shipped config/twin.yaml); "
+                                         "the offline commands take the flow's from it")
 
 
 def _namespace_arg(parser: argparse.ArgumentParser) -> None:

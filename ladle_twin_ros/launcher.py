@@ -13,11 +13,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ladle_twin_ros.nodes import LAUNCHER_PID_ENV
+
 NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
 MAX_RESTARTS = 5  # in a row: a node that ran HEALTHY_RUN s before dying starts a new count
 HEALTHY_RUN = 60.0  # s
 BACKOFF_FIRST, BACKOFF_MAX = 0.5, 10.0  # s before a restart, doubling with each one in a row
-LAUNCHER_PID_ENV = "LADLE_TWIN_LAUNCHER_PID"  # a node that sees it stops when that process dies
 
 
 class GraphError(Exception):

@@ -1,5 +1,6 @@
 """In-process, deterministic offline replay and calibration over the same core objects
-the nodes use (no rclpy, no DDS): angle-driven mode (the paper's Sect. 4.3 validation)."""
+the nodes use (no rclpy, no DDS): angle-driven mode (the paper's Sect. 4.3 validation).
+Steps, rates and the weighing window are the nodes' (:class:`~ladle_twin_ros.params.TwinParams`)."""
 
 from __future__ import annotations
 
@@ -12,49 +13,50 @@ from ladle_twin_ros.core.comparison import (
     ChargeError,
     ChargeWeigher,
     compare_curves,
-    implausible_charge,
-    measured_hm_mass,
 )
 from ladle_twin_ros.core.flow import AngleDrivenFlow
-from ladle_twin_ros.core.ladle_geometry import tables_for
+from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
 from ladle_twin_ros.io.charge import ChargeRecord
-
-INITIAL_WINDOW_S = 5.0
-
-
-def measured_hm(record: ChargeRecord, plant: Plant) -> np.ndarray:
-    return np.array([measured_hm_mass(m, a, plant)
-                     for m, a in zip(record.main_hoist_kg, record.aux_hoist_kg, strict=True)])
+from ladle_twin_ros.params import DEFAULTS, FlowParams, TwinParams
 
 
-def initial_hm_from_cells(record: ChargeRecord, plant: Plant) -> float:
-    """The charge's HM mass: median of the load cells over the record's first 5 s.
+def initial_hm_from_cells(record: ChargeRecord, plant: Plant,
+                          window: float = DEFAULTS.flow_node.weigh_window) -> float:
+    """The charge's HM mass: median of the load cells over the record's first ``window`` s, or
+    over the first later window that can be a full ladle, as the flow node weighs
+    (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`). Raises ValueError when none can."""
+    try:
+        return ChargeWeigher(window, charge_capacity(plant)).weigh(record.cells_time,
+                                                                   record.measured_hm(plant))
+    except ValueError as exc:
+        raise ValueError(f"the load cells' first {window:g} s {exc}, nor any later {window:g} s: not a full "
+                         "ladle of this plant (check the bag, and --plant)") from None
 
-    Raises ValueError when that cannot be a charge of this ladle (the flow node's rule)."""
-    weighed = ChargeWeigher(INITIAL_WINDOW_S).weigh(record.cells_time, measured_hm(record, plant))
-    reason = implausible_charge(weighed, float(tables_for(plant).capacity[0]) * plant.hm_density)
-    if reason is not None:
-        raise ValueError(f"the load cells' first {INITIAL_WINDOW_S:.0f} s {reason}: not a full ladle of "
-                         "this plant (check the bag, and --plant)")
-    return weighed
 
-
-def check_charge(record: ChargeRecord, plant: Plant, mode: str) -> None:
+def check_charge(record: ChargeRecord, plant: Plant, flow: FlowParams) -> None:
     """The rules a charge must pass before any replay (live: before its nodes start): the charge
     weighs as a full ladle, every load cell sample weighs more than nothing (a gross mass <= 0
     cannot be compared), and in angle mode 2 tilt samples remain after the cleaning (range,
     order). Raises ValueError."""
-    initial_hm_from_cells(record, plant)
-    gross = measured_hm(record, plant) + plant.ladle.empty_mass
+    initial_hm_from_cells(record, plant, flow.weigh_window)
+    gross = record.measured_hm(plant) + plant.ladle.empty_mass
     if np.any(gross <= 0.0):
         k = int(np.argmax(gross <= 0.0))
         raise ValueError(f"{int(np.sum(gross <= 0.0))} load cell samples weigh a gross mass <= 0 (first at "
                          f"t = {record.cells_time[k]:.1f} s: {gross[k]:.0f} kg): no ladle on these hooks, or "
                          "the cells are not this plant's (check the bag, and --plant)")
-    if mode == "angle":
+    if flow.mode == "angle":
         clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt, plant.crane.max_tilt)
+
+
+def _initial_hm(record: ChargeRecord, plant: Plant, flow: FlowParams, given: float | None) -> float:
+    if given is not None:
+        return given
+    if flow.initial_hm_mass > 0.0:
+        return flow.initial_hm_mass
+    return initial_hm_from_cells(record, plant, flow.weigh_window)
 
 
 @dataclass(frozen=True)
@@ -64,45 +66,45 @@ class OfflineResult:
     initial_hm_mass: float
 
 
-def replay_angle(record: ChargeRecord, plant: Plant, c: float, dt: float = 0.01,
+def replay_angle(record: ChargeRecord, plant: Plant, c: float, flow: FlowParams = DEFAULTS.flow_node,
                  initial_hm_mass: float | None = None) -> OfflineResult:
     """Drive the flow model with the record's tilt samples; compare with its load cells."""
     tables = tables_for(plant)
     samples = clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt,
                                   plant.crane.max_tilt)
-    m0 = initial_hm_from_cells(record, plant) if initial_hm_mass is None else initial_hm_mass
+    m0 = _initial_hm(record, plant, flow, initial_hm_mass)
     curve = simulate_angle_pour(tables, samples, c, m0, plant.hm_density, plant.ladle.lip_radius,
-                                plant.gravity, dt=dt)
-    error = compare_curves(record.cells_time, measured_hm(record, plant), curve.time, curve.hm_mass,
+                                plant.gravity, dt=flow.integration_step)
+    error = compare_curves(record.cells_time, record.measured_hm(plant), curve.time, curve.hm_mass,
                            m0, plant.ladle.empty_mass, c)
     return OfflineResult(curve, error, m0)
 
 
-JOINT_STATE_PERIOD = 0.1  # s, as crane_model_node publishes
-FRICTION_PERIOD = 0.2  # s, as friction_node publishes
-HM_FEEDBACK_EVERY = 10  # flow steps between HM updates to the crane, as flow_node publishes
-
-
-def replay_hoist(record: ChargeRecord, plant: Plant, c: float, dt: float = 0.01,
-                 initial_hm_mass: float | None = None, time_step: float = 1e-3) -> OfflineResult:
+def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParams = DEFAULTS,
+                 initial_hm_mass: float | None = None) -> OfflineResult:
     """The whole twin in one process: the PyBullet crane driven by the record's hoist and
     trolley commands, friction terms from its tilt and HM (Eq. 2-10), the flow driven by
-    its tilt (Eq. 11-15), compared with the load cells. Same objects and rates as the graph."""
+    its tilt (Eq. 11-15), compared with the load cells. Same objects and rates as the graph:
+    joint states every crane ``publish_period``, friction every friction ``publish_period``,
+    the HM back to the crane with every published pour state."""
     from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand  # noqa: PLC0415 - pybullet
 
     if record.hoist_time.size < 2:
         raise ValueError("the record has no hoist commands (crane/hoist_cmd) for hoist mode")
-    m0 = initial_hm_from_cells(record, plant) if initial_hm_mass is None else initial_hm_mass
+    m0 = _initial_hm(record, plant, params.flow_node, initial_hm_mass)
+    joint_state_period = params.crane_model_node.publish_period
+    friction_period = params.friction_node.publish_period
+    hm_feedback_every = params.flow_node.publish_every
     tables = tables_for(plant)
     crane = plant.crane
     flow = AngleDrivenFlow(tables, c, m0 / plant.hm_density, plant.ladle.lip_radius, plant.gravity,
-                           crane.min_tilt, crane.max_tilt, dt)
+                           crane.min_tilt, crane.max_tilt, params.flow_node.integration_step)
     times: list[float] = []
     masses: list[float] = []
     tilts: list[float] = []
     t0 = float(record.hoist_time[0])
     t_end = float(record.hoist_time[-1])
-    with CraneModel(plant, time_step=time_step, hm_mass=m0) as model:
+    with CraneModel(plant, time_step=params.crane_model_node.time_step, hm_mass=m0) as model:
         k_cmd = 0
         n_states = 0
         next_friction = 0.0
@@ -121,25 +123,26 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, dt: float = 0.01,
                 times.append(s.time)
                 masses.append(s.volume * plant.hm_density)
                 tilts.append(s.tilt)
-                if n_states % HM_FEEDBACK_EVERY == 0:
+                if n_states % hm_feedback_every == 0:
                     model.set_hm_mass(s.volume * plant.hm_density)
             if t >= next_friction - 1e-9:
                 model.update_friction_from_loads()
-                next_friction += FRICTION_PERIOD
-            model.run_for(JOINT_STATE_PERIOD)
-            t += JOINT_STATE_PERIOD
+                next_friction += friction_period
+            model.run_for(joint_state_period)
+            t += joint_state_period
     time_arr, hm = np.array(times), np.array(masses)
     rate = np.zeros_like(hm)
     rate[1:] = -np.diff(hm) / np.maximum(np.diff(time_arr), 1e-12)
     curve = PourCurve(time_arr, np.array(tilts), hm, m0 - hm, rate, c, {})
-    error = compare_curves(record.cells_time, measured_hm(record, plant), curve.time, curve.hm_mass,
+    error = compare_curves(record.cells_time, record.measured_hm(plant), curve.time, curve.hm_mass,
                            m0, plant.ladle.empty_mass, c)
     return OfflineResult(curve, error, m0)
 
 
-def calibrate_record(record: ChargeRecord, plant: Plant, dt: float = 0.01) -> ChargeCalibration:
-    m0 = initial_hm_from_cells(record, plant)
-    return calibrate_charge(lambda c: replay_angle(record, plant, c, dt, m0).error)
+def calibrate_record(record: ChargeRecord, plant: Plant,
+                     flow: FlowParams = DEFAULTS.flow_node) -> ChargeCalibration:
+    m0 = _initial_hm(record, plant, flow, None)
+    return calibrate_charge(lambda c: replay_angle(record, plant, c, flow, m0).error)
 
 
 @dataclass(frozen=True)
@@ -151,8 +154,9 @@ class SetCalibration:
     at_mean_c: dict[str, ChargeError]
 
 
-def calibrate_set(records: dict[str, ChargeRecord], plant: Plant, dt: float = 0.01) -> SetCalibration:
-    cals = {name: calibrate_record(rec, plant, dt) for name, rec in records.items()}
+def calibrate_set(records: dict[str, ChargeRecord], plant: Plant,
+                  flow: FlowParams = DEFAULTS.flow_node) -> SetCalibration:
+    cals = {name: calibrate_record(rec, plant, flow) for name, rec in records.items()}
     c_mean = mean_c(list(cals.values()))
-    at_mean = {name: replay_angle(rec, plant, c_mean, dt).error for name, rec in records.items()}
+    at_mean = {name: replay_angle(rec, plant, c_mean, flow).error for name, rec in records.items()}
     return SetCalibration(cals, c_mean, at_mean)

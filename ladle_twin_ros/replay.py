@@ -36,23 +36,18 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp
 from ladle_twin_ros.io.charge import message_stamp
-from ladle_twin_ros.launcher import GraphError
+from ladle_twin_ros.launcher import NODES, GraphError
 from ladle_twin_ros.nodes.common import LATEST_QOS, STREAM_QOS, TWIN_QOS, stamp_seconds, to_stamp
-from ladle_twin_ros.pipeline import JOINT_STATE_PERIOD
+from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_FIELDS
 
 SLICE = 1.0  # s of bag time per fast-mode clock step
-# The crane model trails the clock by its command_latency (0.2 s, config/twin.yaml) plus one
-# joint-state period; the player waits for that, not for the clock itself.
-CRANE_TRAIL = 0.2 + JOINT_STATE_PERIOD
-FLOW_PUBLISH_PERIOD = 0.1  # s, flow_node integration_step x publish_every (config/twin.yaml)
 ALONE_CHECK_PERIOD = 0.1  # s of wall time between checks that no other graph shares the topics
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 END_SLICES = 2  # clock steps played past the bag's last message
-WEIGH_WINDOW = 5.0
-# /clock readers of the replayed graph: the four nodes' sim-time sources and the crane's tick
-CLOCK_READERS = 5
+# /clock readers of the replayed graph: the nodes' sim-time sources and the crane's tick
+CLOCK_READERS = len(NODES) + 1
 OUTPUTS: dict[str, tuple[type, str]] = {
     "twin/pour": (PourState, "ladle_twin_msgs/msg/PourState"),
     "twin/weight_comparison": (WeightComparison, "ladle_twin_msgs/msg/WeightComparison"),
@@ -66,6 +61,23 @@ LATENESS = ("rejected.late_command", "rejected.clock_jump")
 # what the lockstep waits for; the other outputs (but diagnostics) only when recording
 SYNC_TOPICS = ("twin/joint_states", "twin/pour", "twin/weight_comparison")
 INPUT_TYPES = {HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle}
+
+
+@dataclass(frozen=True)
+class _Timing:
+    """What the lockstep waits for, from the nodes' own parameters."""
+
+    joint_state_period: float  # s between the crane's joint states
+    crane_trail: float  # s the crane model trails the clock: its command latency + one joint-state period
+    flow_publish_period: float  # s of pour between the flow's outputs (hoist mode)
+    weigh_window: float  # s of load cells the flow weighs the charge over before its first output
+    mode: str
+
+    @classmethod
+    def of(cls, params: TwinParams) -> _Timing:
+        crane, flow = params.crane_model_node, params.flow_node
+        return cls(crane.publish_period, crane.command_latency + crane.publish_period, flow.publish_period,
+                   flow.weigh_window, flow.mode)
 
 
 def to_rclpy(topic: str, item: BagMessage) -> Any:
@@ -245,11 +257,14 @@ def _spin_until(node: BagPlayer, done: Any, timeout: float) -> bool:
     return True
 
 
-def replay(inputs: list[tuple[str, BagMessage]], *, fast: bool, rate: float, mode: str,
+def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bool, rate: float,
            record: Path | None, namespace: str = "", graph_ready_timeout: float = 90.0,
            poll: Any = None, progress: Any = None) -> ReplayResult:
     """Play a bag's ``inputs`` (:func:`ladle_twin_ros.io.charge.read_inputs`) into a running graph
-    (started by the caller). ``poll`` is called often (the launcher's restart check)."""
+    (started by the caller with ``params``). ``poll`` is called often (the launcher's restart
+    check)."""
+    timing = _Timing.of(params)
+    mode = timing.mode
     if not inputs:
         raise BagError("no input messages to replay")
     # Played in the bag's (log time) order, the clock following the log time as ros2 bag play
@@ -279,7 +294,7 @@ def replay(inputs: list[tuple[str, BagMessage]], *, fast: bool, rate: float, mod
         graph.check_alone(strict=True)
         wall0 = time.monotonic()
         if fast:
-            _play_fast(node, msgs, mode, t_first, result, graph, progress)
+            _play_fast(node, msgs, timing, t_first, result, graph, progress)
         else:
             _play_realtime(node, msgs, rate, t_first, graph)
             # let the last outputs arrive
@@ -299,7 +314,7 @@ def replay(inputs: list[tuple[str, BagMessage]], *, fast: bool, rate: float, mod
     return result
 
 
-def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t_first: float,
+def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Timing, t_first: float,
                result: ReplayResult, graph: _Graph, progress: Any) -> None:
     k = 0
     clock = t_first
@@ -330,7 +345,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
             def commands_in(stamp: float = last_command) -> bool:
                 graph.poll()
                 stepped = node.latest.get("twin/joint_states", -math.inf)
-                return graph.node_down or stepped >= stamp - JOINT_STATE_PERIOD - 1e-6
+                return graph.node_down or stepped >= stamp - timing.joint_state_period - 1e-6
 
             if not _spin_until(node, commands_in, SYNC_TIMEOUT):
                 result.sync_timeouts += 1
@@ -341,17 +356,18 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
         node.publish_clock(clock)
         if progress is not None and round((clock - t_first) / SLICE) % round(10.0 / SLICE) == 0:
             progress(clock - t_first)
-        weighing_over = clock > t_first + WEIGH_WINDOW + SLICE
-        # hoist mode: the flow has integrated up to the newest joint state (>= clock - CRANE_TRAIL)
-        # and published at most one publish period before that
-        target = last_angle if mode == "angle" else clock - CRANE_TRAIL - FLOW_PUBLISH_PERIOD
+        weighing_over = clock > t_first + timing.weigh_window + SLICE
+        # hoist mode: the flow has integrated up to the newest joint state (>= clock - crane
+        # trail) and published at most one publish period before that
+        target = (last_angle if timing.mode == "angle"
+                  else clock - timing.crane_trail - timing.flow_publish_period)
 
         def caught_up(clock: float = clock, weighing_over: bool = weighing_over,
                       target: float = target) -> bool:
             graph.poll()
             if graph.node_down:
                 return True  # rejoin() waits for it before the next slice
-            return _caught_up(node.latest, clock, weighing_over, target, cells)
+            return _caught_up(node.latest, clock - timing.crane_trail, weighing_over, target, cells)
 
         if result.sync_timeouts < MAX_SYNC_TIMEOUTS and not _spin_until(node, caught_up, SYNC_TIMEOUT):
             result.sync_timeouts += 1
@@ -364,12 +380,13 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], mode: str, t
             node.spin_once(0.0)
 
 
-def _caught_up(latest: dict[str, float], clock: float, weighing_over: bool, target: float,
+def _caught_up(latest: dict[str, float], crane_due: float, weighing_over: bool, target: float,
                cells: list[float]) -> bool:
-    """The graph has answered everything up to ``clock``: the crane's joint states, the flow's
-    output for ``target`` (the last tilt sample, or the clock in hoist mode), and the
-    comparator's output for every load cell sample the flow's output covers."""
-    if latest.get("twin/joint_states", -math.inf) < clock - CRANE_TRAIL:
+    """The graph has answered everything up to the clock: the crane's joint states up to
+    ``crane_due`` (the clock less the crane's trail), the flow's output for ``target`` (the last
+    tilt sample, or the clock in hoist mode), and the comparator's output for every load cell
+    sample the flow's output covers."""
+    if latest.get("twin/joint_states", -math.inf) < crane_due:
         return False
     if not weighing_over:
         return True

@@ -10,7 +10,8 @@ import numpy as np
 from ladle_twin_ros.core.calibration import ChargeCalibration
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord
-from ladle_twin_ros.pipeline import measured_hm, replay_angle
+from ladle_twin_ros.params import DEFAULTS, FlowParams
+from ladle_twin_ros.pipeline import replay_angle
 
 FIG14_C = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2)
 
@@ -24,6 +25,7 @@ class ChargeReport:
 
 
 def plot_charge(name: str, record: ChargeRecord, plant: Plant, out: Path,
+                flow: FlowParams = DEFAULTS.flow_node,
                 c_values: tuple[float, ...] = FIG14_C) -> Path:
     """Measured HM mass (solid) vs simulated for several c (dotted), as in Fig. 14."""
     import matplotlib  # noqa: PLC0415 - heavy, only for reports
@@ -32,9 +34,9 @@ def plot_charge(name: str, record: ChargeRecord, plant: Plant, out: Path,
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
     fig, ax = plt.subplots(figsize=(8, 4.5), dpi=110)
-    ax.plot(record.cells_time, measured_hm(record, plant) / 1e3, "k-", lw=1.2, label="measured (load cells)")
+    ax.plot(record.cells_time, record.measured_hm(plant) / 1e3, "k-", lw=1.2, label="measured (load cells)")
     for c in c_values:
-        res = replay_angle(record, plant, c)
+        res = replay_angle(record, plant, c, flow)
         ax.plot(res.curve.time[::50], res.curve.hm_mass[::50] / 1e3, ":", lw=1.5,
                 label=f"c = {c:.1f} ({res.error.error_percent:.2f} %)")
     ax.set_xlabel("time (s)")

@@ -1,4 +1,5 @@
-"""The twin's input topics (relative to a crane's namespace) and ROS name resolution.
+"""The twin's input topics (relative to a crane's namespace), ROS name resolution, and the
+fields of its twin/pour messages.
 
 Nodes use the relative names, so ``__ns:=/crane2`` moves a whole crane; bags hold the
 resolved names, as ``ros2 bag record`` writes them (``/crane/load_cells``,
@@ -7,7 +8,10 @@ resolved names, as ``ros2 bag record`` writes them (``/crane/load_cells``,
 
 from __future__ import annotations
 
+import math
 import re
+
+from ladle_twin_ros.core.flow import FlowState
 
 HOIST_TOPIC = "crane/hoist_cmd"
 CELLS_TOPIC = "crane/load_cells"
@@ -43,3 +47,23 @@ def resolve_topic(name: str, namespace: str = "") -> str:
         return name
     ns = normalize_namespace(namespace)
     return f"{'' if ns == '/' else ns}/{name}"
+
+
+def pour_state_fields(state: FlowState, initial_mass: float, c: float,
+                      density: float) -> dict[str, float | bool]:
+    """twin/pour's fields (ladle_twin_msgs/PourState but the header) for a flow state, in SI units;
+    the live flow node and the offline recorder both send these."""
+    return {
+        "tilt_angle": state.tilt,
+        "volume_above_lip": state.volume_above_lip,
+        # no surface left (tilted past the last liquid): the head is unbounded, sent as 0
+        "head": state.head if math.isfinite(state.head) else 0.0,
+        "lip_chord": state.chord,
+        "flow_rate": state.flow_rate,
+        "mass_flow_rate": state.flow_rate * density,
+        "poured_mass": state.poured_volume * density,
+        "remaining_mass": state.volume * density,
+        "initial_mass": initial_mass,
+        "flow_resistance_coefficient": c,
+        "pouring": state.flow_rate > 0.0,
+    }

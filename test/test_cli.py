@@ -62,6 +62,10 @@ def test_replay_offline_records_outputs(tmp_path: Path) -> None:
     assert all(abs(p.poured_mass + p.remaining_mass - p.initial_mass) < 1e-6 * p.initial_mass for p in pour)
     assert pour[-1].remaining_mass < 1.0
     assert comp[-1].pouring_started and not math.isnan(comp[-1].mean_error_percent)
+    # every field as the live flow node fills it: liquid above the lip, its head and chord
+    pouring = [p for p in pour if p.pouring]
+    assert pouring and all(p.volume_above_lip > 0 and p.head > 0 and p.lip_chord > 0 for p in pouring)
+    assert all(math.isfinite(p.head) and math.isfinite(p.lip_chord) for p in pour)
 
 
 def test_not_a_bag_exits_2(tmp_path: Path) -> None:

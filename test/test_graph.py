@@ -17,13 +17,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from helpers.corrupt import write_damaged
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.params import load_twin_params
 from ladle_twin_ros.pipeline import replay_angle, replay_hoist
-from ladle_twin_ros.resources import bag_path
+from ladle_twin_ros.resources import bag_path, config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
@@ -110,6 +112,38 @@ def test_hoist_mode_graph_agrees_with_offline(short_bag: Path, tmp_path: Path) -
     # from the bag's start: the flow got the crane's first joint states however late it matched
     assert _topic(out, "twin/pour")[0].header.stamp.sec == 0
     assert _final_error(out) == pytest.approx(offline.error.error_percent, abs=0.1)
+
+
+def test_non_default_rates_reach_nodes_player_and_offline_alike(short_bag: Path, tmp_path: Path) -> None:
+    """A --params file with other rates, steps and weighing window: the nodes, the lockstep player
+    and the offline pipeline all take them from the same parameter set, so the graph still
+    matches the offline run (hoist mode, where every rate matters), and the recorded outputs come
+    at the file's rates."""
+    tree = yaml.safe_load(config_path("twin.yaml").read_text())
+    changes = {"crane_model_node": {"publish_period": 0.05, "command_latency": 0.3},
+               "friction_node": {"publish_period": 0.4},
+               "flow_node": {"integration_step": 0.005, "publish_every": 40, "weigh_window": 3.0}}
+    for node, values in changes.items():
+        tree[node]["ros__parameters"].update(values)
+    custom = tmp_path / "custom.yaml"
+    custom.write_text(yaml.safe_dump(tree))
+    params = load_twin_params(custom).with_values("flow_node", mode="hoist", flow_resistance_coefficient=TRUE_C)
+    out = tmp_path / "custom_rates"
+    proc = _replay(short_bag, out, "--mode", "hoist", "--c", str(TRUE_C), "--params", str(custom))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    offline = replay_hoist(read_charge(short_bag), load_plant(), TRUE_C, params)
+    seconds, dds = _pour_at_seconds(out)
+    off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
+    assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
+    assert _final_error(out) == pytest.approx(offline.error.error_percent, abs=0.1)
+
+    def period(topic: str) -> float:
+        stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in _topic(out, topic)]
+        return float(np.median(np.diff(stamps)))
+    assert period("twin/joint_states") == pytest.approx(0.05, abs=1e-3)
+    # 40 flow states of at most 5 ms: the grid steps, and one at each joint state off the grid
+    # (the first joint state is 1 ms in, so every 50 ms holds 10 grid steps and 1 sample state)
+    assert 0.17 < period("twin/pour") <= 0.2 + 1e-3
 
 
 def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:

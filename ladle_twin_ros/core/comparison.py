@@ -132,13 +132,21 @@ def implausible_charge(weighed: float, capacity: float) -> str | None:
 
 
 class ChargeWeigher:
-    """The charge's HM mass from the load cells: the median over the first ``window`` s."""
+    """The charge's HM mass from the load cells: the median over the first ``window`` s.
 
-    def __init__(self, window: float = 5.0) -> None:
+    A median that cannot be a charge of a ladle holding ``capacity`` kg
+    (:func:`implausible_charge`) is refused (its reason kept in :attr:`refused`) and the
+    weighing starts again from the sample that closed it: the rule of the live flow node and
+    of the offline pipeline alike.
+    """
+
+    def __init__(self, window: float = 5.0, capacity: float = math.inf) -> None:
         self.window = positive("window", window)
+        self.capacity = capacity
         self._t0: float | None = None
         self._values: list[float] = []
         self.result: float | None = None
+        self.refused: list[str] = []  # why each earlier window was not a charge
 
     @property
     def start(self) -> float | None:
@@ -154,15 +162,32 @@ class ChargeWeigher:
         if time <= self._t0 + self.window:
             self._values.append(measured_hm)
         elif self._values:
-            self.result = float(np.median(self._values))
+            self._close()
+            if self.result is None:  # refused: this sample opens the next window
+                self._t0, self._values = time, [measured_hm]
         return self.result
 
+    def _close(self) -> None:
+        weighed = float(np.median(self._values))
+        reason = implausible_charge(weighed, self.capacity)
+        if reason is None:
+            self.result = weighed
+        else:
+            self.refused.append(reason)
+
     def weigh(self, times: FloatArray, measured: FloatArray) -> float:
-        """Batch form over a whole record."""
+        """Batch form over a whole record (its last window closed by the end of the data);
+        ValueError with the first refusal when no window is a charge."""
         if times.size == 0:
             raise ValueError("no load cell samples to weigh the charge")
-        early = times <= times[0] + self.window
-        return float(np.median(measured[early]))
+        for t, m in zip(times.tolist(), measured.tolist(), strict=True):
+            weighed = self.add(t, m)
+            if weighed is not None:
+                return weighed
+        self._close()
+        if self.result is None:
+            raise ValueError(self.refused[0])
+        return self.result
 
 
 class TrailingComparator:

@@ -40,12 +40,12 @@ from ladle_twin_ros.core.crane_urdf import (
 )
 from ladle_twin_ros.core.friction import (
     EXPLICIT_MAX_STEP,
+    FrictionEstimator,
     FrictionTerms,
     check_time_step,
-    joint_friction_terms,
 )
+from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
-from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import non_negative
 
@@ -103,7 +103,7 @@ class CraneModel:
         self.dt = time_step
         self.friction_enabled = friction
         self.geometry = geometry or LadleGeometry(plant.ladle)
-        self._loads = LoadModel(plant, self.geometry)
+        self._friction = FrictionEstimator(plant, self.geometry)
         self._hm_mass = plant.hm_mass if hm_mass is None else non_negative("hm_mass", hm_mass)
         if self._hm_mass / plant.hm_density > self.geometry.full_volume:
             raise ValueError(f"hm_mass={self._hm_mass} kg does not fit in the ladle")
@@ -164,7 +164,7 @@ class CraneModel:
         pb.changeConstraint(constraint, maxForce=LOOP_FORCE, physicsClientId=c)
         self._command = DriveCommand()
         self._speeds = {name: 0.0 for name in self.drive_joints}
-        self._terms: tuple[FrictionTerms, ...] = self._terms_for_loads(0.0)
+        self._terms: tuple[FrictionTerms, ...] = self._friction.at(0.0, self._hm_mass).terms
         self._torques = [0.0] * 4
         self._com_shift = (0.0, 0.0)  # true HM centre of mass in the ladle frame (x, z from trunnion)
         self._level: float | None = None  # last free-surface level, warm-starts the next search
@@ -245,10 +245,6 @@ class CraneModel:
                           localInertiaDiagonal=[i * scale for i in inertia], physicsClientId=self._client)
         self._update_hm_com(self.tilt())
 
-    def _terms_for_loads(self, tilt: float) -> tuple[FrictionTerms, ...]:
-        loads = self._loads.loads(tilt, self._hm_mass / self.plant.hm_density)
-        return tuple(joint_friction_terms(f, j)
-                     for f, j in zip(loads.joint_normal_forces, self.plant.joints, strict=True))
 
     def _update_hm_com(self, tilt: float) -> None:
         if self._hm_mass <= 0.0:
@@ -377,7 +373,8 @@ class CraneModel:
     def tilt(self) -> float:
         """The paper's "Angle Actual": ladle rotation on the trunnion plus main hook swing (rad)."""
         q = pb.getJointStates(self.body, self._friction_ids[:2], physicsClientId=self._client)
-        return float(q[0][0] + q[1][0])
+        positions = {name: s[0] for name, s in zip(self.friction_joints[:2], q, strict=True)}
+        return tilt_angle(positions, self.plant)
 
     def state(self) -> CraneState:
         states = pb.getJointStates(self.body, self._state_ids, physicsClientId=self._client)
@@ -386,7 +383,7 @@ class CraneModel:
         effort = (0.0,) * 4 + tuple(float(t) for t in self._torques)
         q = dict(zip(self.joint_names, pos, strict=True))
         return CraneState(self._time, self.joint_names, pos, vel, effort,
-                          q[self.friction_joints[0]] + q[self.friction_joints[1]],
+                          tilt_angle(q, self.plant),
                           self._loop_error(q), self._hm_mass, self._terms)
 
     def _loop_error(self, q: dict[str, float]) -> float:
@@ -406,5 +403,4 @@ class CraneModel:
     def update_friction_from_loads(self) -> None:
         """Recompute the terms from Eq. 5-10 at the current tilt and HM (stand-in for the
         friction estimator when the model runs alone)."""
-        t = min(max(self.tilt(), self.plant.crane.min_tilt), self.plant.crane.max_tilt)
-        self._terms = self._terms_for_loads(t)
+        self._terms = self._friction.at(self.tilt(), self._hm_mass).terms

@@ -87,6 +87,16 @@ class FlowState:
     flow_rate: float  # q, m^3/s (mean over the last step)
 
 
+def describe_flow(tables: LadleTables, time: float, tilt: float, volume: float, poured_volume: float,
+                  mean_flow_rate: float, c: float, lip_radius: float, gravity: float) -> FlowState:
+    """The state of the liquid held at ``tilt``: what stands above the lip (V_r = V - V_lad),
+    its head and the stream's chord (Eq. 11, 14)."""
+    cap, area = tables.lookup(tilt)
+    v_r = max(volume - cap, 0.0)
+    _, head, chord = flow_rate(v_r, area, c, lip_radius, gravity)
+    return FlowState(time, tilt, volume, poured_volume, v_r, head, chord, mean_flow_rate)
+
+
 class FlowModel:
     """Integrates Eq. 12 with the midpoint rule, tilt given at each step's ends."""
 
@@ -119,10 +129,8 @@ class FlowModel:
         self.state = self._describe(finite("start_time", start_time), start_tilt, 0.0)
 
     def _describe(self, time: float, tilt: float, mean_q: float) -> FlowState:
-        cap, area = self.tables.lookup(tilt)
-        v_r = max(self._volume - cap, 0.0)
-        _, head, chord = flow_rate(v_r, area, self.c, self.lip_radius, self.gravity)
-        return FlowState(time, tilt, self._volume, self._poured, v_r, head, chord, mean_q)
+        return describe_flow(self.tables, time, tilt, self._volume, self._poured, mean_q, self.c,
+                             self.lip_radius, self.gravity)
 
     def step(self, time: float, tilt: float) -> FlowState:
         """Advance from the last state to ``time`` with the tilt going linearly to ``tilt``."""

@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ladle_twin_ros.core.plant import JointSpec
+from ladle_twin_ros.core.ladle_geometry import LadleGeometry
+from ladle_twin_ros.core.loads import LoadModel
+from ladle_twin_ros.core.plant import JointSpec, Plant
 from ladle_twin_ros.core.validation import finite, non_negative, positive
 
 
@@ -95,6 +97,37 @@ def joint_friction_terms(normal_force: float, joint: JointSpec) -> FrictionTerms
 
 EXPLICIT_MAX_STEP = 1.0e-3  # s: Eq. 1 with v_d = 1e-3 rad/s is stable with explicit torques up to here
 MAX_STEP = 5.0e-3  # s: from here to EXPLICIT_MAX_STEP the crane model holds stiction implicitly
+
+
+@dataclass(frozen=True)
+class FrictionEstimate:
+    """The joints' friction at one tilt and HM (what twin/friction carries)."""
+
+    tilt: float  # rad, within the crane's range
+    hm_mass: float  # kg, at most a full ladle
+    terms: tuple[FrictionTerms, ...]  # joints 1..4
+    aux_rope_slack: bool  # the ladle would tip back on its own (F_Aux < 0, Eq. 8)
+    clamped: bool  # the tilt asked for was outside the crane's range
+
+
+class FrictionEstimator:
+    """The joint-friction estimator: each joint's Eq. 1-4 terms from its normal force at the
+    ladle's tilt and HM (Eq. 5-10). Used by friction_node and by the crane model running alone."""
+
+    def __init__(self, plant: Plant, geometry: LadleGeometry | None = None) -> None:
+        self.plant = plant
+        self.loads = LoadModel(plant, geometry)
+
+    def at(self, tilt: float, hm_mass: float) -> FrictionEstimate:
+        crane = self.plant.crane
+        clamped_tilt = min(max(finite("tilt", tilt), crane.min_tilt), crane.max_tilt)
+        volume = min(non_negative("hm_mass", hm_mass) / self.plant.hm_density,
+                     self.loads.geometry.full_volume)
+        loads = self.loads.loads(clamped_tilt, volume)
+        terms = tuple(joint_friction_terms(f, j)
+                      for f, j in zip(loads.joint_normal_forces, self.plant.joints, strict=True))
+        return FrictionEstimate(clamped_tilt, volume * self.plant.hm_density, terms, loads.aux_rope_slack,
+                                clamped_tilt != tilt)
 
 
 def check_time_step(time_step: float) -> float:

@@ -9,6 +9,7 @@ video angles this way (Sect. 4.3); :func:`commands_from_tilt` does the same.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,12 @@ from numpy.typing import NDArray
 from ladle_twin_ros.core.plant import Plant
 
 FloatArray = NDArray[np.float64]
+
+
+def tilt_angle(joint_positions: Mapping[str, float], plant: Plant) -> float:
+    """The paper's "Angle Actual" (rad): the ladle's rotation on the trunnion (joint 2) plus
+    the main hook's swing (joint 1), from joint positions by name; KeyError names a missing one."""
+    return float(joint_positions[plant.joints[0].name] + joint_positions[plant.joints[1].name])
 
 
 def aux_pin_offset(tilt: FloatArray | float, plant: Plant) -> tuple[FloatArray, FloatArray]:

@@ -244,3 +244,8 @@ def _tables_for(plant: Plant) -> LadleTables:
 def tables_for(plant: Plant) -> LadleTables:
     """The plant's V_lad / A_surf tables at 0.1 deg (cached per plant)."""
     return _tables_for(plant)
+
+
+def charge_capacity(plant: Plant) -> float:
+    """The most hot metal (kg) the plant's ladle holds upright: a charge weighs (0, this]."""
+    return float(tables_for(plant).capacity[0]) * plant.hm_density

@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ladle_twin_ros.core.comparison import measured_hm_mass
+from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.bag import BagError, BagMessage, bag_topics, read_messages
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
@@ -34,6 +36,11 @@ class ChargeRecord:
     hoist_time: FloatArray
     hoist: FloatArray  # columns: main_hoist_rpm, aux_hoist_rpm, main_trolley_speed, aux_trolley_speed
     rejected: dict[str, int] = field(default_factory=dict)
+
+    def measured_hm(self, plant: Plant) -> FloatArray:
+        """The hot metal the load cells weigh at each of their samples, kg."""
+        return np.array([measured_hm_mass(m, a, plant)
+                         for m, a in zip(self.main_hoist_kg, self.aux_hoist_kg, strict=True)])
 
 
 def match_input_topics(topics: dict[str, str], namespace: str = "") -> dict[str, str]:

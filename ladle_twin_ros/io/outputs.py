@@ -2,24 +2,25 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ladle_twin_ros.core.comparison import WeightComparator
+from ladle_twin_ros.core.flow import describe_flow
+from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.pour import PourCurve
 from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
 from ladle_twin_ros.io.charge import ChargeRecord
-from ladle_twin_ros.pipeline import OfflineResult, measured_hm
-from ladle_twin_ros.topics import resolve_topic
+from ladle_twin_ros.topics import pour_state_fields, resolve_topic
 
 OUTPUT_PERIOD_S = 0.1
 
 
-def write_offline_outputs(path: Path, record: ChargeRecord, result: OfflineResult, plant: Plant,
-                          namespace: str = "") -> None:
+def write_offline_outputs(path: Path, record: ChargeRecord, curve: PourCurve, initial_hm_mass: float,
+                          plant: Plant, namespace: str = "") -> None:
     """twin/pour at 10 Hz and twin/weight_comparison at every load cell sample, under their
     resolved names in ``namespace`` (``/twin/pour``), as the live recorder writes them."""
     pour_topic = resolve_topic("twin/pour", namespace)
@@ -27,20 +28,18 @@ def write_offline_outputs(path: Path, record: ChargeRecord, result: OfflineResul
     store = typestore()
     pour_t = store.types[msgtype("PourState")]
     comp_t = store.types[msgtype("WeightComparison")]
-    curve = result.curve
     stride = max(1, round(OUTPUT_PERIOD_S / max(float(curve.time[1] - curve.time[0]), 1e-9)))
     events: list[tuple[float, str, str, Any]] = []
+    tables, rho = tables_for(plant), plant.hm_density
     for k in range(0, curve.time.size, stride):
         t = float(curve.time[k])
+        state = describe_flow(tables, t, float(curve.tilt[k]), float(curve.hm_mass[k]) / rho,
+                              float(curve.poured_mass[k]) / rho, float(curve.mass_flow_rate[k]) / rho,
+                              curve.c, plant.ladle.lip_radius, plant.gravity)
         events.append((t, pour_topic, msgtype("PourState"), pour_t(
-            header=ros_header(t, "ladle"), tilt_angle=float(curve.tilt[k]),
-            volume_above_lip=math.nan, head=math.nan, lip_chord=math.nan,
-            flow_rate=float(curve.mass_flow_rate[k]) / plant.hm_density,
-            mass_flow_rate=float(curve.mass_flow_rate[k]), poured_mass=float(curve.poured_mass[k]),
-            remaining_mass=float(curve.hm_mass[k]), initial_mass=result.initial_hm_mass,
-            flow_resistance_coefficient=curve.c, pouring=bool(curve.mass_flow_rate[k] > 0))))
-    comp = WeightComparator(result.initial_hm_mass, plant.ladle.empty_mass)
-    meas = measured_hm(record, plant)
+            header=ros_header(t, "ladle"), **pour_state_fields(state, initial_hm_mass, curve.c, rho))))
+    comp = WeightComparator(initial_hm_mass, plant.ladle.empty_mass)
+    meas = record.measured_hm(plant)
     inside = (record.cells_time >= curve.time[0]) & (record.cells_time <= curve.time[-1])
     sim = np.interp(record.cells_time, curve.time, curve.hm_mass)
     for t, m, s in zip(record.cells_time[inside].tolist(), meas[inside].tolist(), sim[inside].tolist(),

@@ -22,6 +22,15 @@ MESSAGE_FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 
+class BadTagValueError(ValueError):
+    """A tag value the bridge drops: ``kind`` (counted per kind on /diagnostics) and detail."""
+
+    def __init__(self, kind: str, detail: str) -> None:
+        super().__init__(f"{kind}: {detail}")
+        self.kind = kind
+        self.detail = detail
+
+
 @dataclass(frozen=True)
 class TagSpec:
     node_id: str
@@ -33,15 +42,15 @@ class TagSpec:
     maximum: float = math.inf
 
     def convert(self, raw: Any) -> float:
-        """The message value for a raw tag value; ValueError names what is wrong."""
+        """The message value for a raw tag value; :class:`BadTagValueError` says what is wrong."""
         if isinstance(raw, bool) or not isinstance(raw, int | float):
-            raise ValueError(f"wrong_type: {self.node_id} gave {type(raw).__name__} {raw!r}")
+            raise BadTagValueError("wrong_type", f"{self.node_id} gave {type(raw).__name__} {raw!r}")
         value = float(raw) * self.scale + self.offset
         if not math.isfinite(value):
-            raise ValueError(f"non_finite: {self.node_id} gave {raw!r}")
+            raise BadTagValueError("non_finite", f"{self.node_id} gave {raw!r}")
         if not self.minimum <= value <= self.maximum:
-            raise ValueError(
-                f"out_of_range: {self.node_id} = {value:g} outside [{self.minimum:g}, {self.maximum:g}]")
+            raise BadTagValueError("out_of_range",
+                              f"{self.node_id} = {value:g} outside [{self.minimum:g}, {self.maximum:g}]")
         return value
 
     def raw_for(self, value: float) -> float:
@@ -181,12 +190,12 @@ class MessageAssembler:
     def update(self, node_id: str, raw: Any, source_time: float | None = None) -> list[PlcSample]:
         """Apply one tag update; the samples it closes (the message's previous one, if complete).
 
-        Raises ValueError ("kind: detail") for a bad value or an unknown tag; the last good
-        value of that field is kept.
+        Raises :class:`BadTagValueError` for a bad value or an unknown tag; the last good value of
+        that field is kept.
         """
         tag = self.by_node.get(node_id)
         if tag is None:
-            raise ValueError(f"unknown_tag: {node_id}")
+            raise BadTagValueError("unknown_tag", node_id)
         value = tag.convert(raw)
         closed = []
         pending = self._pending.get(tag.message)

@@ -10,8 +10,9 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
+from dataclasses import fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -24,7 +25,8 @@ from rclpy.utilities import try_shutdown
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import split_stamp
 from ladle_twin_ros.io.checkpoint import Checkpoints
-from ladle_twin_ros.launcher import LAUNCHER_PID_ENV
+from ladle_twin_ros.nodes import LAUNCHER_PID_ENV
+from ladle_twin_ros.params import P, node_params
 
 # Reliable and deep: a fast replay must not drop samples between nodes.
 STREAM_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -52,31 +54,27 @@ def to_stamp(seconds: float, msg_stamp: Any) -> Any:
     return msg_stamp
 
 
-class TwinNode(Node):
-    """Base of the twin's nodes: counts and logs bad input once per kind, publishes health."""
+class TwinNode(Node, Generic[P]):
+    """Base of the twin's nodes: typed parameters, counts and logs bad input once per kind,
+    publishes health."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, params: type[P]) -> None:
         super().__init__(name)
-        self.declare_parameter("plant_file", "")
-        self.declare_parameter("stale_timeout", 5.0)
-        self.declare_parameter("diagnostics_period", 1.0)
-        # WARN for this long (s of wall time) after the last dropped sample, then OK again
-        self.declare_parameter("reject_warn_hold", 30.0)
-        # where the launcher lets a node keep its state across a restart ("": nothing is kept)
-        self.declare_parameter("state_dir", "")
-        state_dir = str(self.get_parameter("state_dir").value)
-        self.checkpoints = Checkpoints(Path(state_dir) if state_dir else None, name)
+        # the ROS parameters are the fields of the node's dataclass (ladle_twin_ros.params), with
+        # its defaults, and their values pass its checks
+        for f in fields(params):
+            self.declare_parameter(f.name, f.default)
+        values = {f.name: self.get_parameter(f.name).value for f in fields(params)}
+        self.params: P = node_params(params, values, name)
+        self.checkpoints = Checkpoints(Path(self.params.state_dir) if self.params.state_dir else None, name)
         self._next_checkpoint = 0.0
-        plant_file = str(self.get_parameter("plant_file").value)
-        self.plant: Plant = load_plant(Path(plant_file) if plant_file else None)
+        self.plant: Plant = load_plant(Path(self.params.plant_file) if self.params.plant_file else None)
         self.rejected: Counter[str] = Counter()
         self._last_reject = -math.inf
-        self._reject_warn_hold = float(self.get_parameter("reject_warn_hold").value)
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
-        self._stale_timeout = float(self.get_parameter("stale_timeout").value)
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_timer(float(self.get_parameter("diagnostics_period").value), self._publish_diagnostics)
+        self.create_timer(self.params.diagnostics_period, self._publish_diagnostics)
 
     def checkpoint_due(self, period: float = 1.0) -> bool:
         """True at most once per ``period`` s of wall time: when to save the node's state."""
@@ -124,13 +122,14 @@ class TwinNode(Node):
     def _publish_diagnostics(self) -> None:
         level, message, values = self.health()
         now = time.monotonic()
-        stale = [t for t, last in self._inputs.items() if last is None or now - last > self._stale_timeout]
+        timeout = self.params.stale_timeout
+        stale = [t for t, last in self._inputs.items() if last is None or now - last > timeout]
         if stale:
             level = ERROR if level == ERROR else STALE
             message = f"no recent input on {', '.join(stale)}; {message}"
-        if level == OK and now - self._last_reject <= self._reject_warn_hold:
+        if level == OK and now - self._last_reject <= self.params.reject_warn_hold:
             level = WARN
-            message = f"dropped bad samples in the last {self._reject_warn_hold:.0f} s; {message}"
+            message = f"dropped bad samples in the last {self.params.reject_warn_hold:.0f} s; {message}"
         status = DiagnosticStatus(level=bytes([level]), name=f"ladle_twin/{self.get_name()}",
                                   message=message, hardware_id=self.get_namespace())
         pairs = {**{f"rejected.{k}": str(v) for k, v in sorted(self.rejected.items())}, **values}

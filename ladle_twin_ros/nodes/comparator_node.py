@@ -14,13 +14,14 @@ from ladle_twin_msgs.msg import LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator, measured_hm_mass
 from ladle_twin_ros.nodes.common import OK, STREAM_QOS, TWIN_QOS, WARN, TwinNode, run_node, to_stamp
+from ladle_twin_ros.params import ComparatorParams
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states
 
 
-class ComparatorNode(TwinNode):
+class ComparatorNode(TwinNode[ComparatorParams]):
     def __init__(self) -> None:
-        super().__init__("comparator_node")
+        super().__init__("comparator_node", ComparatorParams)
         self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
         self.pub = self.create_publisher(WeightComparison, "twin/weight_comparison", TWIN_QOS)
         self.create_subscription(PourState, "twin/pour", self.on_pour, TWIN_QOS)

@@ -33,19 +33,17 @@ from ladle_twin_ros.nodes.common import (
     stamp_seconds,
     to_stamp,
 )
+from ladle_twin_ros.params import CraneModelParams
 
 MAX_CATCH_UP = 10.0  # s of model time stepped at once before the node reports it is lagging
 
 
-class CraneModelNode(TwinNode):
+class CraneModelNode(TwinNode[CraneModelParams]):
     def __init__(self) -> None:
-        super().__init__("crane_model_node")
-        self.declare_parameter("time_step", 0.001)
-        self.declare_parameter("publish_period", 0.1)
-        self.declare_parameter("command_latency", 0.2)
-        self.model = CraneModel(self.plant, time_step=float(self.get_parameter("time_step").value))
-        self.publish_period = float(self.get_parameter("publish_period").value)
-        self.command_latency = float(self.get_parameter("command_latency").value)
+        super().__init__("crane_model_node", CraneModelParams)
+        self.model = CraneModel(self.plant, time_step=self.params.time_step)
+        self.publish_period = self.params.publish_period
+        self.command_latency = self.params.command_latency
         self.pub = self.create_publisher(JointState, "twin/joint_states", TWIN_QOS)
         self.create_subscription(HoistCommand, "crane/hoist_cmd", self.on_command, STREAM_QOS)
         # only the newest friction terms and HM count: a backlog costs one callback, not one each

@@ -18,9 +18,10 @@ from typing import Any
 from ladle_twin_msgs.msg import LadleAngle, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
-from ladle_twin_ros.core.comparison import ChargeWeigher, implausible_charge, measured_hm_mass
+from ladle_twin_ros.core.comparison import ChargeWeigher, measured_hm_mass
 from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowCheckpoint, FlowState
-from ladle_twin_ros.core.ladle_geometry import tables_for
+from ladle_twin_ros.core.kinematics import tilt_angle
+from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.nodes.common import (
     OK,
     STREAM_QOS,
@@ -31,27 +32,22 @@ from ladle_twin_ros.nodes.common import (
     stamp_seconds,
     to_stamp,
 )
+from ladle_twin_ros.params import FlowParams
+from ladle_twin_ros.topics import pour_state_fields
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states (a restart resumes from the last)
 
 
-class FlowNode(TwinNode):
+class FlowNode(TwinNode[FlowParams]):
     def __init__(self) -> None:
-        super().__init__("flow_node")
-        self.declare_parameter("mode", "angle")
-        self.declare_parameter("flow_resistance_coefficient", self.plant.flow_resistance_coefficient)
-        self.declare_parameter("initial_hm_mass", -1.0)
-        self.declare_parameter("integration_step", 0.01)
-        self.declare_parameter("publish_every", 10)
-        self.mode = str(self.get_parameter("mode").value)
-        if self.mode not in ("angle", "hoist"):
-            raise ValueError(f"flow_node: mode must be 'angle' or 'hoist', got {self.mode!r}")
-        self.c = float(self.get_parameter("flow_resistance_coefficient").value)
-        self.dt = float(self.get_parameter("integration_step").value)
-        self.publish_every = max(1, int(self.get_parameter("publish_every").value))
-        initial = float(self.get_parameter("initial_hm_mass").value)
+        super().__init__("flow_node", FlowParams)
+        self.mode = self.params.mode
+        self.c = self.params.coefficient(self.plant.flow_resistance_coefficient)
+        self.dt = self.params.integration_step
+        self.publish_every = self.params.publish_every
+        initial = self.params.initial_hm_mass
         self.initial: float | None = initial if initial > 0 else None
-        self.weigher = ChargeWeigher()
+        self.weigher = ChargeWeigher(self.params.weigh_window, charge_capacity(self.plant))
         self.flow: AngleDrivenFlow | None = None
         self.pending: list[tuple[float, float]] = []
         self.pub = self.create_publisher(PourState, "twin/pour", TWIN_QOS)
@@ -102,15 +98,12 @@ class FlowNode(TwinNode):
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             self.reject("non_finite_load_cells", "NaN/inf load cell value")
             return
+        refused = len(self.weigher.refused)
         weighed = self.weigher.add(stamp_seconds(msg.header.stamp),
                                    measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
+        if len(self.weigher.refused) > refused:
+            self.reject("implausible_charge", f"{self.weigher.refused[-1]}; weighing again from here")
         if weighed is None:
-            return
-        capacity = float(tables_for(self.plant).capacity[0]) * self.plant.hm_density
-        reason = implausible_charge(weighed, capacity)
-        if reason is not None:
-            self.reject("implausible_charge", f"{reason}; weighing again from here")
-            self.weigher = ChargeWeigher()
             return
         self.initial = weighed
         self.get_logger().info(f"charge weighed from the load cells: {weighed / 1e3:.1f} t")
@@ -122,11 +115,9 @@ class FlowNode(TwinNode):
 
     def on_joints(self, msg: JointState) -> None:
         self.got_input("twin/joint_states")
-        names = list(msg.name)
         try:
-            j1, j2 = names.index(self.joint_names[0]), names.index(self.joint_names[1])
-            tilt = msg.position[j1] + msg.position[j2]
-        except (ValueError, IndexError):
+            tilt = tilt_angle(dict(zip(msg.name, msg.position, strict=False)), self.plant)
+        except KeyError:
             self.reject("missing_joint", f"joint_states lacks {self.joint_names}")
             return
         self._tilt(stamp_seconds(msg.header.stamp), tilt)
@@ -167,21 +158,11 @@ class FlowNode(TwinNode):
 
     def publish(self, s: FlowState) -> None:
         assert self.initial is not None
-        rho = self.plant.hm_density
         msg = PourState()
         to_stamp(s.time, msg.header.stamp)
         msg.header.frame_id = "ladle"
-        msg.tilt_angle = s.tilt
-        msg.volume_above_lip = s.volume_above_lip
-        msg.head = s.head if math.isfinite(s.head) else 0.0
-        msg.lip_chord = s.chord
-        msg.flow_rate = s.flow_rate
-        msg.mass_flow_rate = s.flow_rate * rho
-        msg.poured_mass = s.poured_volume * rho
-        msg.remaining_mass = s.volume * rho
-        msg.initial_mass = self.initial
-        msg.flow_resistance_coefficient = self.c
-        msg.pouring = s.flow_rate > 0.0
+        for name, value in pour_state_fields(s, self.initial, self.c, self.plant.hm_density).items():
+            setattr(msg, name, value)
         self.pub.publish(msg)
 
     def health(self) -> tuple[int, str, dict[str, str]]:

@@ -20,6 +20,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ladle_twin_ros.io.bag import cdr_header_stamp
 from ladle_twin_ros.io.foxglove_view import TOPICS, message_definition
 from ladle_twin_ros.nodes.common import OK, TwinNode, run_node
+from ladle_twin_ros.params import FoxgloveParams
 
 # A viewer: best effort, keeps up with the newest rather than holding the twin back.
 VIEW_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -31,13 +32,10 @@ def message_class(typename: str) -> Any:
     return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
-class FoxgloveNode(TwinNode):
+class FoxgloveNode(TwinNode[FoxgloveParams]):
     def __init__(self) -> None:
-        super().__init__("foxglove_node")
-        self.declare_parameter("host", "127.0.0.1")
-        self.declare_parameter("port", 8765)
-        host = str(self.get_parameter("host").value)
-        port = int(self.get_parameter("port").value)
+        super().__init__("foxglove_node", FoxgloveParams)
+        host, port = self.params.host, self.params.port
         self.server = foxglove.start_server(name=f"ladle_twin{self.get_namespace().rstrip('/')}", host=host,
                                             port=port)
         self.forwarded = 0

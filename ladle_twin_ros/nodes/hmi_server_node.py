@@ -24,16 +24,16 @@ from ladle_twin_msgs.msg import JointFriction, LoadCells, PourState, WeightCompa
 from ladle_twin_ros.core.alarms import HeldLimit
 from ladle_twin_ros.io.hmi_server import TWIN_NODES, HmiServer, hmi_variables, load_hmi_config
 from ladle_twin_ros.nodes.common import ERROR, OK, STALE, STREAM_QOS, TwinNode, run_node, stamp_seconds
+from ladle_twin_ros.params import HmiServerParams
 from ladle_twin_ros.resources import config_path
 
 DIAGNOSTICS_SILENT = 5.0  # s of wall time without a node's diagnostics -> its Health says STALE
 
 
-class HmiServerNode(TwinNode):
+class HmiServerNode(TwinNode[HmiServerParams]):
     def __init__(self) -> None:
-        super().__init__("hmi_server_node")
-        self.declare_parameter("hmi_config", "")
-        path = str(self.get_parameter("hmi_config").value) or str(config_path("hmi_reference.yaml"))
+        super().__init__("hmi_server_node", HmiServerParams)
+        path = self.params.hmi_config or str(config_path("hmi_reference.yaml"))
         self.config = load_hmi_config(Path(path))
         limits = self.config.limits
         self.server = HmiServer(self.config, hmi_variables(self.plant, limits))

@@ -22,6 +22,7 @@ import datetime
 import logging
 import queue
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +30,9 @@ from asyncua.ua.status_codes import StatusCodes
 from ladle_twin_msgs.msg import HoistCommand, LadleAngle, LoadCells
 
 from ladle_twin_ros.io.plc_client import PlcConnectError, connect_plc
-from ladle_twin_ros.io.plc_tags import MessageAssembler, PlcSample, load_plc_config
+from ladle_twin_ros.io.plc_tags import BadTagValueError, MessageAssembler, PlcSample, load_plc_config
 from ladle_twin_ros.nodes.common import ERROR, OK, STALE, STREAM_QOS, TwinNode, run_node, to_stamp
+from ladle_twin_ros.params import PlcBridgeParams
 from ladle_twin_ros.resources import config_path
 
 TOPICS: dict[str, tuple[str, type]] = {
@@ -40,10 +42,36 @@ TOPICS: dict[str, tuple[str, type]] = {
 }
 
 
+@dataclass(frozen=True)
+class _TagValue:
+    node_id: str
+    value: Any
+    source_time: float | None  # the PLC's SourceTimestamp, s since the epoch
+
+
+@dataclass(frozen=True)
+class _BadStatus:
+    detail: str  # e.g. "ns=2;s=Crane.MainHoist.Load_t: status BadSensorFailure"
+
+
+@dataclass(frozen=True)
+class _Connected:
+    pass
+
+
+@dataclass(frozen=True)
+class _Lost:
+    reason: str
+    permanent: bool  # a certificate or credentials refused: waiting will not help
+
+
+_Update = _TagValue | _BadStatus | _Connected | _Lost
+
+
 class _Handler:
     """asyncua subscription handler: hands each data change to the ROS thread."""
 
-    def __init__(self, updates: queue.Queue[tuple[str, Any, float | None] | str]) -> None:
+    def __init__(self, updates: queue.Queue[_Update]) -> None:
         self.updates = updates
 
     def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
@@ -51,24 +79,24 @@ class _Handler:
         status = value.StatusCode
         if status is not None and not status.is_good():
             if status.value != StatusCodes.BadWaitingForInitialData:  # that one is just "no value yet"
-                self.updates.put(f"bad:{node.nodeid.to_string()}: status {status.name}")
+                self.updates.put(_BadStatus(f"{node.nodeid.to_string()}: status {status.name}"))
             return
         source = value.SourceTimestamp
         if source is not None and source.tzinfo is None:  # OPC UA DateTime is UTC
             source = source.replace(tzinfo=datetime.UTC)
-        self.updates.put((node.nodeid.to_string(), val, source.timestamp() if source is not None else None))
+        self.updates.put(_TagValue(node.nodeid.to_string(), val,
+                                   source.timestamp() if source is not None else None))
 
 
-class PlcBridgeNode(TwinNode):
+class PlcBridgeNode(TwinNode[PlcBridgeParams]):
     def __init__(self) -> None:
-        super().__init__("plc_bridge_node")
-        self.declare_parameter("plc_config", "")
-        path = str(self.get_parameter("plc_config").value) or str(config_path("plc_reference.yaml"))
+        super().__init__("plc_bridge_node", PlcBridgeParams)
+        path = self.params.plc_config or str(config_path("plc_reference.yaml"))
         self.config = load_plc_config(Path(path))
         self.assembler = MessageAssembler(self.config.tags)
         messages = {t.message for t in self.config.tags}
         self.pubs = {m: self.create_publisher(TOPICS[m][1], TOPICS[m][0], STREAM_QOS) for m in messages}
-        self.updates: queue.Queue[tuple[str, Any, float | None] | str] = queue.Queue()
+        self.updates: queue.Queue[_Update] = queue.Queue()
         self.connected = False
         self.connects = 0
         self.last_error = ""
@@ -95,7 +123,7 @@ class PlcBridgeNode(TwinNode):
                 sub = await client.create_subscription(20, _Handler(self.updates))
                 # queued before the first data change, so the ROS thread forgets the old values
                 # first (a tag that never changes is sent once, right after subscribing)
-                self.updates.put("connected")
+                self.updates.put(_Connected())
                 await sub.subscribe_data_change([client.get_node(n) for n in node_ids])
                 backoff = self.config.reconnect_min_s
                 while not self._stop.is_set():
@@ -103,11 +131,11 @@ class PlcBridgeNode(TwinNode):
                     await client.check_connection()
             except PlcConnectError as exc:
                 # a certificate or credentials will not change by retrying fast
-                self.updates.put(f"{'refused' if exc.permanent else 'lost'}:{exc}")
+                self.updates.put(_Lost(str(exc), exc.permanent))
                 if exc.permanent:
                     backoff = self.config.reconnect_max_s
             except Exception as exc:  # any failure of the remote PLC: report it, back off, retry
-                self.updates.put(f"lost:{type(exc).__name__}: {exc}")
+                self.updates.put(_Lost(f"{type(exc).__name__}: {exc}", False))
             finally:
                 if client is not None:
                     with contextlib.suppress(Exception):  # the connection may already be gone
@@ -126,39 +154,34 @@ class PlcBridgeNode(TwinNode):
                 for sample in self.assembler.flush():  # the batch is over
                     self.publish(sample)
                 return
-            if item == "connected":
+            if isinstance(item, _Connected):
                 self.connected = True
                 self.refused = False
                 self.connects += 1
                 self.assembler.reset()
                 self.get_logger().info(f"connected to the PLC at {self.config.endpoint}")
-                continue
-            if isinstance(item, str) and item.startswith("bad:"):
-                self.reject("bad_status", item[4:])  # e.g. BadSensorFailure
-                continue
-            if isinstance(item, str):
-                kind, _, reason = item.partition(":")
-                self.refused = kind == "refused"
-                if self.refused and reason != self.last_error:
-                    self.get_logger().error(f"PLC connection refused: {reason}")
+            elif isinstance(item, _BadStatus):
+                self.reject("bad_status", item.detail)
+            elif isinstance(item, _Lost):
+                self.refused = item.permanent
+                if self.refused and item.reason != self.last_error:
+                    self.get_logger().error(f"PLC connection refused: {item.reason}")
                 elif not self.refused and (self.connected or self.connects == 0):
-                    self.get_logger().warning(f"PLC connection lost or refused ({reason}); retrying")
+                    self.get_logger().warning(f"PLC connection lost or refused ({item.reason}); retrying")
                 self.connected = False
-                self.last_error = reason
+                self.last_error = item.reason
                 for sample in self.assembler.flush():  # what arrived before the loss stands
                     self.publish(sample)
                 self.assembler.reset()
-                continue
-            node_id, value, source_time = item
-            try:
-                closed = self.assembler.update(node_id, value, source_time)
-            except ValueError as exc:
-                kind, _, detail = str(exc).partition(": ")
-                self.reject(kind, detail)
-                continue
-            self.got_input("plc")
-            for sample in closed:
-                self.publish(sample)
+            else:
+                try:
+                    closed = self.assembler.update(item.node_id, item.value, item.source_time)
+                except BadTagValueError as exc:
+                    self.reject(exc.kind, exc.detail)
+                    continue
+                self.got_input("plc")
+                for sample in closed:
+                    self.publish(sample)
 
     def publish(self, sample: PlcSample) -> None:
         msg = TOPICS[sample.message][1]()

@@ -7,12 +7,15 @@ import math
 import pytest
 
 from ladle_twin_ros.core.friction import (
+    FrictionEstimator,
     brown_mcphee_torque,
     combined_modulus,
     contact_angle,
     contact_factor,
     joint_friction_terms,
 )
+from ladle_twin_ros.core.kinematics import tilt_angle
+from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import Plant
 
 # Normal forces (kN) implied by Table 1's static-mu contact angles, joints 1..4.
@@ -88,3 +91,24 @@ def test_contact_angle_saturates_and_validates(plant: Plant) -> None:
         contact_angle(1.0, -0.1, joint)
     with pytest.raises(ValueError, match="nu1"):
         combined_modulus(1.0, 1.0, 0.7, 0.3)
+
+
+def test_estimator_is_eq_5_10_then_eq_2_4_within_the_crane_range(plant: Plant) -> None:
+    estimator = FrictionEstimator(plant)
+    tilt, hm = math.radians(55.0), 300000.0
+    estimate = estimator.at(tilt, hm)
+    loads = LoadModel(plant).loads(tilt, hm / plant.hm_density)
+    assert not estimate.clamped and estimate.tilt == tilt and estimate.hm_mass == pytest.approx(hm)
+    assert estimate.terms == tuple(joint_friction_terms(f, j)
+                                   for f, j in zip(loads.joint_normal_forces, plant.joints, strict=True))
+    beyond = estimator.at(plant.crane.min_tilt - 0.2, hm)
+    assert beyond.clamped and beyond.tilt == plant.crane.min_tilt
+    overfull = estimator.at(0.0, 10 * hm)
+    assert overfull.hm_mass == pytest.approx(estimator.loads.geometry.full_volume * plant.hm_density)
+
+
+def test_tilt_is_trunnion_rotation_plus_main_hook_swing(plant: Plant) -> None:
+    swing, rotation = plant.joints[0].name, plant.joints[1].name
+    assert tilt_angle({swing: 0.05, rotation: 0.9, "other": 7.0}, plant) == pytest.approx(0.95)
+    with pytest.raises(KeyError):
+        tilt_angle({swing: 0.05}, plant)

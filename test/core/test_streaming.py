@@ -103,3 +103,20 @@ def test_weigher() -> None:
         assert w.add(float(t), 1000.0 + (5.0 if t < 1 else 0.0)) is None
     assert w.add(5.1, 0.0) == 1000.0
     assert w.add(9.0, 3.0) == 1000.0
+
+
+def test_weigher_refuses_what_cannot_be_a_charge_and_weighs_again() -> None:
+    """A PLC serving zeros for its first seconds, then the full ladle: the first window is
+    refused with its reason, the next one weighs the charge; the batch form (offline) agrees."""
+    times = np.arange(0.0, 20.0, 0.1)
+    measured = np.where(times < 6.0, 0.0, 330000.0)
+    streaming = ChargeWeigher(5.0, capacity=340000.0)
+    results = [streaming.add(float(t), float(m)) for t, m in zip(times, measured, strict=True)]
+    assert streaming.result == 330000.0 and streaming.start == pytest.approx(5.1)
+    assert len(streaming.refused) == 1 and "weighed 0.0 t" in streaming.refused[0]
+    assert results.index(330000.0) == 102  # closed by the first sample past 5.1 + 5 s
+    assert ChargeWeigher(5.0, capacity=340000.0).weigh(times, measured) == 330000.0
+    with pytest.raises(ValueError, match="outside the \\(0, 340\\] t"):
+        ChargeWeigher(5.0, capacity=340000.0).weigh(times, measured * 2.0)
+    # the end of the data closes the last window offline
+    assert ChargeWeigher(5.0).weigh(times[:30], measured[:30] + 1.0) == 1.0

@@ -1,0 +1,206 @@
+"""The twin nodes' parameters: one typed set, the only place their names, defaults and checks
+are written (no rclpy here).
+
+``config/twin.yaml`` (ROS ``node_name: ros__parameters:`` form) loads into :class:`TwinParams`;
+each node declares its ROS parameters from its dataclass's fields and defaults and checks the
+values it got with the same rules (:func:`node_params`); the offline pipeline and the lockstep
+player take their rates from the same object, so a ``--params`` file changes all of them alike.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_type_hints
+
+from ladle_twin_ros.core.friction import check_time_step
+from ladle_twin_ros.core.validation import yaml_mapping
+
+Mode = Literal["angle", "hoist"]
+# parameters every ROS node has; a params file may set them, they are not the twin's
+ROS_PARAMETERS = ("use_sim_time",)
+
+
+@dataclass(frozen=True)
+class NodeParams:
+    """What every twin node has."""
+
+    plant_file: str = ""  # "": the shipped config/reference_plant.yaml
+    stale_timeout: float = 5.0  # s of wall time without an expected input -> STALE
+    diagnostics_period: float = 1.0  # s
+    reject_warn_hold: float = 30.0  # s of WARN after the last dropped sample
+    state_dir: str = ""  # where a node keeps its state across a restart ("": nothing is kept)
+
+    def check(self) -> None:
+        for name in ("stale_timeout", "diagnostics_period", "reject_warn_hold"):
+            _positive(self, name)
+
+
+@dataclass(frozen=True)
+class CraneModelParams(NodeParams):
+    time_step: float = 0.001  # s, PyBullet fixed step (<= 5 ms: explicit Eq. 1 friction)
+    publish_period: float = 0.1  # s, twin/joint_states
+    command_latency: float = 0.2  # s the model trails the clock, so late commands act at their stamps
+
+    def check(self) -> None:
+        super().check()
+        check_time_step(self.time_step)
+        _positive(self, "publish_period")
+        if not (math.isfinite(self.command_latency) and self.command_latency >= 0.0):
+            raise ValueError(f"command_latency must be >= 0 s, got {self.command_latency!r}")
+
+
+@dataclass(frozen=True)
+class FrictionParams(NodeParams):
+    publish_period: float = 0.2  # s, twin/friction (the terms change slowly with tilt and HM)
+
+    def check(self) -> None:
+        super().check()
+        _positive(self, "publish_period")
+
+
+@dataclass(frozen=True)
+class FlowParams(NodeParams):
+    mode: Mode = "angle"  # angle: crane/ladle_angle drives the flow; hoist: twin/joint_states
+    flow_resistance_coefficient: float = -1.0  # <= 0: the plant's
+    initial_hm_mass: float = -1.0  # kg; <= 0: weigh the charge from the load cells
+    weigh_window: float = 5.0  # s of load cells at the charge's start whose median is its HM mass
+    integration_step: float = 0.01  # s
+    publish_every: int = 10  # publish every n-th integration step (and, in angle mode, each sample's end)
+
+    def check(self) -> None:
+        super().check()
+        if self.mode not in ("angle", "hoist"):
+            raise ValueError(f"mode must be 'angle' or 'hoist', got {self.mode!r}")
+        c = self.flow_resistance_coefficient
+        if not (math.isfinite(c) and c <= 1.0):
+            raise ValueError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
+        if not math.isfinite(self.initial_hm_mass):
+            raise ValueError(f"initial_hm_mass must be finite, got {self.initial_hm_mass!r}")
+        _positive(self, "weigh_window")
+        if not (math.isfinite(self.integration_step) and 0.0 < self.integration_step <= 0.1):
+            raise ValueError(f"integration_step must be in (0, 0.1] s, got {self.integration_step!r}")
+        if self.publish_every < 1:
+            raise ValueError(f"publish_every must be >= 1, got {self.publish_every!r}")
+
+    @property
+    def publish_period(self) -> float:
+        """s of pour between twin/pour messages (hoist mode)."""
+        return self.integration_step * self.publish_every
+
+    def coefficient(self, plant_c: float) -> float:
+        return self.flow_resistance_coefficient if self.flow_resistance_coefficient > 0.0 else plant_c
+
+
+@dataclass(frozen=True)
+class ComparatorParams(NodeParams):
+    pass
+
+
+@dataclass(frozen=True)
+class PlcBridgeParams(NodeParams):
+    plc_config: str = ""  # the PLC tag map YAML ("": config/plc_reference.yaml)
+
+
+@dataclass(frozen=True)
+class HmiServerParams(NodeParams):
+    hmi_config: str = ""  # the HMI server YAML ("": config/hmi_reference.yaml)
+
+
+@dataclass(frozen=True)
+class FoxgloveParams(NodeParams):
+    host: str = "127.0.0.1"  # the WebSocket server's address (loopback unless set)
+    port: int = 8765
+
+    def check(self) -> None:
+        super().check()
+        if not 0 <= self.port <= 65535:
+            raise ValueError(f"port must be in [0, 65535], got {self.port!r}")
+
+
+@dataclass(frozen=True)
+class TwinParams:
+    """The four twin nodes' parameters, by node name."""
+
+    crane_model_node: CraneModelParams = CraneModelParams()
+    friction_node: FrictionParams = FrictionParams()
+    flow_node: FlowParams = FlowParams()
+    comparator_node: ComparatorParams = ComparatorParams()
+
+    def with_values(self, node: str, **values: Any) -> TwinParams:
+        """A copy with ``values`` set on ``node`` (checked)."""
+        current = getattr(self, node)
+        changed = node_params(type(current), {**dataclasses.asdict(current), **values}, node)
+        return dataclasses.replace(self, **{node: changed})
+
+    def overrides(self) -> dict[str, dict[str, str]]:
+        """What differs from the defaults, per node, as ``-p name:=value`` strings."""
+        out: dict[str, dict[str, str]] = {}
+        for f in fields(self):
+            params, default = getattr(self, f.name), type(getattr(self, f.name))()
+            changed = {g.name: _ros_value(getattr(params, g.name)) for g in fields(params)
+                       if getattr(params, g.name) != getattr(default, g.name)}
+            if changed:
+                out[f.name] = changed
+        return out
+
+
+DEFAULTS = TwinParams()  # the shipped config/twin.yaml holds these
+P = TypeVar("P", bound=NodeParams)
+
+
+def _positive(params: NodeParams, name: str) -> None:
+    value = getattr(params, name)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+
+
+def _ros_value(value: Any) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def node_params(cls: type[P], values: dict[str, Any], node: str) -> P:
+    """``cls`` from ``values`` (a node's parameters), type-checked and checked; ValueError in
+    one line naming the node and the parameter."""
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(values) - known - set(ROS_PARAMETERS))
+    if unknown:
+        raise ValueError(f"{node} has no parameter {', '.join(map(repr, unknown))} "
+                         f"(it has: {', '.join(sorted(known))})")
+    hints = get_type_hints(cls)
+    typed: dict[str, Any] = {}
+    for name in known & set(values):
+        value, hint = values[name], hints[name]
+        expected = str if hint not in (float, int) else hint
+        if type(value) is not expected:  # as ROS: a double parameter does not take 5, only 5.0
+            kind = {float: "a float (e.g. 5.0)", int: "an int", str: "a string"}[expected]
+            raise ValueError(f"{node}: {name} must be {kind}, got {value!r}")
+        typed[name] = value
+    params = cls(**typed)
+    try:
+        params.check()
+    except ValueError as exc:
+        raise ValueError(f"{node}: {exc}") from None
+    return params
+
+
+def twin_params_from_dict(tree: dict[str, Any], where: str = "params") -> TwinParams:
+    nodes = {f.name: f for f in fields(TwinParams)}
+    values: dict[str, Any] = {}
+    for node, section in tree.items():
+        if node not in nodes:
+            raise ValueError(f"{where}: no twin node {node!r} (nodes: {', '.join(nodes)})")
+        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
+            raise ValueError(f"{where}: {node} must hold a 'ros__parameters:' mapping")
+        try:
+            values[node] = node_params(type(getattr(TwinParams(), node)), section["ros__parameters"], node)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+    return TwinParams(**values)
+
+
+def load_twin_params(path: Path, what: str = "node parameter file") -> TwinParams:
+    """The parameters in ``path``; errors name it and ``what`` it is."""
+    return twin_params_from_dict(yaml_mapping(path, what), f"{path} ({what})")

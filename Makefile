@@ -14,7 +14,16 @@ MSGS_STAMP := $(VENV)/.stamp-msgs
 PKG_STAMP  := $(VENV)/.stamp-pkg
 MSG_SRCS   := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/setup.py
 
-.PHONY: setup demo test lint typecheck unit bench clean distclean lock
+.PHONY: help setup demo test lint typecheck unit bench clean distclean lock
+
+help:
+	@echo "make demo       set up .venv, run the main job on the sample bags (out/report.md)"
+	@echo "make test       set up, then ruff, mypy and the whole test suite"
+	@echo "make unit       the pure core's tests (pytest -m 'not slow'), seconds"
+	@echo "make lint       ruff and mypy"
+	@echo "make bench      the benchmarks (ratios measured in one run)"
+	@echo "make lock       re-pin requirements.lock from requirements.in"
+	@echo "make clean / distclean   build outputs / also the venv"
 
 setup: $(PKG_STAMP)
 
@@ -39,14 +48,14 @@ demo: $(PKG_STAMP)
 	$(VENV)/bin/ladle-twin demo --out $(OUT)
 
 lint: $(PKG_STAMP)
-	$(VENV)/bin/ruff check ladle_twin_ros test bench tools
+	$(VENV)/bin/ruff check ladle_twin_ros test bench tools launch setup.py msg_defs/setup.py
 	$(VENV)/bin/mypy
 
 test: lint
 	$(VENV)/bin/python -m pytest
 
 unit: $(PKG_STAMP)
-	$(VENV)/bin/python -m pytest test/core
+	$(VENV)/bin/python -m pytest -m "not slow"
 
 bench: $(PKG_STAMP)
 	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done

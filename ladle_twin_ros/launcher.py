@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ladle_twin_ros.nodes import LAUNCHER_PID_ENV
+from ladle_twin_ros.topics import TWIN_NODES
 
-NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
+NODES = TWIN_NODES  # started by default
 MAX_RESTARTS = 5  # in a row: a node that ran HEALTHY_RUN s before dying starts a new count
 HEALTHY_RUN = 60.0  # s
 BACKOFF_FIRST, BACKOFF_MAX = 0.5, 10.0  # s before a restart, doubling with each one in a row

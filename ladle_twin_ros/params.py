@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar, get_type_hints
 
 from ladle_twin_ros.core.friction import check_time_step
-from ladle_twin_ros.core.validation import yaml_mapping
+from ladle_twin_ros.core.validation import InputError, yaml_mapping
 
 Mode = Literal["angle", "hoist"]
 # parameters every ROS node has; a params file may set them, they are not the twin's
@@ -49,7 +49,7 @@ class CraneModelParams(NodeParams):
         check_time_step(self.time_step)
         _positive(self, "publish_period")
         if not (math.isfinite(self.command_latency) and self.command_latency >= 0.0):
-            raise ValueError(f"command_latency must be >= 0 s, got {self.command_latency!r}")
+            raise InputError(f"command_latency must be >= 0 s, got {self.command_latency!r}")
 
 
 @dataclass(frozen=True)
@@ -73,17 +73,17 @@ class FlowParams(NodeParams):
     def check(self) -> None:
         super().check()
         if self.mode not in ("angle", "hoist"):
-            raise ValueError(f"mode must be 'angle' or 'hoist', got {self.mode!r}")
+            raise InputError(f"mode must be 'angle' or 'hoist', got {self.mode!r}")
         c = self.flow_resistance_coefficient
         if not (math.isfinite(c) and c <= 1.0):
-            raise ValueError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
+            raise InputError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
         if not math.isfinite(self.initial_hm_mass):
-            raise ValueError(f"initial_hm_mass must be finite, got {self.initial_hm_mass!r}")
+            raise InputError(f"initial_hm_mass must be finite, got {self.initial_hm_mass!r}")
         _positive(self, "weigh_window")
         if not (math.isfinite(self.integration_step) and 0.0 < self.integration_step <= 0.1):
-            raise ValueError(f"integration_step must be in (0, 0.1] s, got {self.integration_step!r}")
+            raise InputError(f"integration_step must be in (0, 0.1] s, got {self.integration_step!r}")
         if self.publish_every < 1:
-            raise ValueError(f"publish_every must be >= 1, got {self.publish_every!r}")
+            raise InputError(f"publish_every must be >= 1, got {self.publish_every!r}")
 
     @property
     def publish_period(self) -> float:
@@ -117,7 +117,7 @@ class FoxgloveParams(NodeParams):
     def check(self) -> None:
         super().check()
         if not 0 <= self.port <= 65535:
-            raise ValueError(f"port must be in [0, 65535], got {self.port!r}")
+            raise InputError(f"port must be in [0, 65535], got {self.port!r}")
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ P = TypeVar("P", bound=NodeParams)
 def _positive(params: NodeParams, name: str) -> None:
     value = getattr(params, name)
     if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+        raise InputError(f"{name} must be > 0, got {value!r}")
 
 
 def _ros_value(value: Any) -> str:
@@ -167,7 +167,7 @@ def node_params(cls: type[P], values: dict[str, Any], node: str) -> P:
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(values) - known - set(ROS_PARAMETERS))
     if unknown:
-        raise ValueError(f"{node} has no parameter {', '.join(map(repr, unknown))} "
+        raise InputError(f"{node} has no parameter {', '.join(map(repr, unknown))} "
                          f"(it has: {', '.join(sorted(known))})")
     hints = get_type_hints(cls)
     typed: dict[str, Any] = {}
@@ -176,13 +176,13 @@ def node_params(cls: type[P], values: dict[str, Any], node: str) -> P:
         expected = str if hint not in (float, int) else hint
         if type(value) is not expected:  # as ROS: a double parameter does not take 5, only 5.0
             kind = {float: "a float (e.g. 5.0)", int: "an int", str: "a string"}[expected]
-            raise ValueError(f"{node}: {name} must be {kind}, got {value!r}")
+            raise InputError(f"{node}: {name} must be {kind}, got {value!r}")
         typed[name] = value
     params = cls(**typed)
     try:
         params.check()
     except ValueError as exc:
-        raise ValueError(f"{node}: {exc}") from None
+        raise InputError(f"{node}: {exc}") from None
     return params
 
 
@@ -191,13 +191,13 @@ def twin_params_from_dict(tree: dict[str, Any], where: str = "params") -> TwinPa
     values: dict[str, Any] = {}
     for node, section in tree.items():
         if node not in nodes:
-            raise ValueError(f"{where}: no twin node {node!r} (nodes: {', '.join(nodes)})")
+            raise InputError(f"{where}: no twin node {node!r} (nodes: {', '.join(nodes)})")
         if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
-            raise ValueError(f"{where}: {node} must hold a 'ros__parameters:' mapping")
+            raise InputError(f"{where}: {node} must hold a 'ros__parameters:' mapping")
         try:
             values[node] = node_params(type(getattr(TwinParams(), node)), section["ros__parameters"], node)
         except ValueError as exc:
-            raise ValueError(f"{where}: {exc}") from None
+            raise InputError(f"{where}: {exc}") from None
     return TwinParams(**values)
 
 

@@ -18,6 +18,7 @@ from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.params import DEFAULTS, FlowParams, TwinParams
 
@@ -31,7 +32,7 @@ def initial_hm_from_cells(record: ChargeRecord, plant: Plant,
         return ChargeWeigher(window, charge_capacity(plant)).weigh(record.cells_time,
                                                                    record.measured_hm(plant))
     except ValueError as exc:
-        raise ValueError(f"the load cells' first {window:g} s {exc}, nor any later {window:g} s: not a full "
+        raise InputError(f"the load cells' first {window:g} s {exc}, nor any later {window:g} s: not a full "
                          "ladle of this plant (check the bag, and --plant)") from None
 
 
@@ -44,7 +45,7 @@ def check_charge(record: ChargeRecord, plant: Plant, flow: FlowParams) -> None:
     gross = record.measured_hm(plant) + plant.ladle.empty_mass
     if np.any(gross <= 0.0):
         k = int(np.argmax(gross <= 0.0))
-        raise ValueError(f"{int(np.sum(gross <= 0.0))} load cell samples weigh a gross mass <= 0 (first at "
+        raise InputError(f"{int(np.sum(gross <= 0.0))} load cell samples weigh a gross mass <= 0 (first at "
                          f"t = {record.cells_time[k]:.1f} s: {gross[k]:.0f} kg): no ladle on these hooks, or "
                          "the cells are not this plant's (check the bag, and --plant)")
     if flow.mode == "angle":
@@ -90,7 +91,7 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParam
     from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand  # noqa: PLC0415 - pybullet
 
     if record.hoist_time.size < 2:
-        raise ValueError("the record has no hoist commands (crane/hoist_cmd) for hoist mode")
+        raise InputError("the record has no hoist commands (crane/hoist_cmd) for hoist mode")
     m0 = _initial_hm(record, plant, params.flow_node, initial_hm_mass)
     joint_state_period = params.crane_model_node.publish_period
     friction_period = params.friction_node.publish_period
@@ -116,7 +117,7 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParam
             tilt = model.tilt()
             states, reason = flow.add_sample(t0 + t, tilt)
             if reason:
-                raise ValueError(f"crane model tilt {tilt:.4f} rad at t={t:.2f} s refused by the flow: "
+                raise InputError(f"crane model tilt {tilt:.4f} rad at t={t:.2f} s refused by the flow: "
                                  f"{reason}")
             for s in states:
                 n_states += 1

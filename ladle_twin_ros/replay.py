@@ -14,17 +14,12 @@ from __future__ import annotations
 import bisect
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
 from ladle_twin_msgs.msg import (
-    HoistCommand,
-    JointFriction,
-    LadleAngle,
-    LoadCells,
-    PourState,
     WeightComparison,
 )
 from rclpy.executors import SingleThreadedExecutor
@@ -32,35 +27,48 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp
 from ladle_twin_ros.io.charge import message_stamp
-from ladle_twin_ros.launcher import NODES, GraphError
-from ladle_twin_ros.nodes.common import LATEST_QOS, STREAM_QOS, TWIN_QOS, stamp_seconds, to_stamp
+from ladle_twin_ros.launcher import GraphError
+from ladle_twin_ros.nodes.common import (
+    LATEST_QOS,
+    MESSAGE_CLASSES,
+    STREAM_QOS,
+    TWIN_QOS,
+    stamp_seconds,
+    to_stamp,
+)
 from ladle_twin_ros.params import TwinParams
-from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, INPUT_FIELDS
+from ladle_twin_ros.topics import (
+    ANGLE_TOPIC,
+    CELLS_TOPIC,
+    COMPARISON_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    HOIST_TOPIC,
+    INPUT_FIELDS,
+    INPUT_TOPICS,
+    JOINT_STATES_TOPIC,
+    MESSAGE_TYPES,
+    OUTPUT_TOPICS,
+    POUR_TOPIC,
+    TWIN_NODES,
+)
 
+Poll = Callable[[], bool]  # the launcher's check: True when a node died (the player waits for it)
+Progress = Callable[[float], None]  # told the bag time played, every 10 s of it
 SLICE = 1.0  # s of bag time per fast-mode clock step
 ALONE_CHECK_PERIOD = 0.1  # s of wall time between checks that no other graph shares the topics
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 END_SLICES = 2  # clock steps played past the bag's last message
 # /clock readers of the replayed graph: the nodes' sim-time sources and the crane's tick
-CLOCK_READERS = len(NODES) + 1
-OUTPUTS: dict[str, tuple[type, str]] = {
-    "twin/pour": (PourState, "ladle_twin_msgs/msg/PourState"),
-    "twin/weight_comparison": (WeightComparison, "ladle_twin_msgs/msg/WeightComparison"),
-    "twin/joint_states": (JointState, "sensor_msgs/msg/JointState"),
-    "twin/friction": (JointFriction, "ladle_twin_msgs/msg/JointFriction"),
-    "diagnostics": (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray"),
-}
+CLOCK_READERS = len(TWIN_NODES) + 1
 # the crane model's counts of commands it got after stepping past their stamp, and of clock
 # jumps it skipped: a graph that did not keep up with the clock
 LATENESS = ("rejected.late_command", "rejected.clock_jump")
 # what the lockstep waits for; the other outputs (but diagnostics) only when recording
-SYNC_TOPICS = ("twin/joint_states", "twin/pour", "twin/weight_comparison")
-INPUT_TYPES = {HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle}
+SYNC_TOPICS = (JOINT_STATES_TOPIC, POUR_TOPIC, COMPARISON_TOPIC)
 
 
 @dataclass(frozen=True)
@@ -83,7 +91,7 @@ class _Timing:
 def to_rclpy(topic: str, item: BagMessage) -> Any:
     """Copy a bag message on the contract's ``topic`` (any definition with the contract's
     fields) into the rclpy type."""
-    msg = INPUT_TYPES[topic]()
+    msg = MESSAGE_CLASSES[topic]()
     src = item.message
     for name in INPUT_FIELDS[topic]:
         if not hasattr(src, name):
@@ -112,8 +120,8 @@ class BagPlayer(Node):
         clock_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.VOLATILE)
         self.clock_pub = self.create_publisher(Clock, "/clock", clock_qos)
-        self.pubs = {topic: self.create_publisher(typ, topic, STREAM_QOS)
-                     for topic, typ in INPUT_TYPES.items()}
+        self.pubs = {topic: self.create_publisher(MESSAGE_CLASSES[topic], topic, STREAM_QOS)
+                     for topic in INPUT_TOPICS}
         self.writer = BagWriter(record) if record is not None else None
         self.latest: dict[str, float] = {}
         self.counts: dict[str, int] = {}
@@ -123,11 +131,12 @@ class BagPlayer(Node):
         # from the global executor on every call, which costs more than most callbacks here.
         self.spinner = SingleThreadedExecutor()
         self.spinner.add_node(self)
-        for topic, (typ, typename) in OUTPUTS.items():
-            if self.writer is not None or topic in SYNC_TOPICS or topic == "diagnostics":
+        for topic in OUTPUT_TOPICS:
+            typ, typename = MESSAGE_CLASSES[topic], MESSAGE_TYPES[topic]
+            if self.writer is not None or topic in SYNC_TOPICS or topic == DIAGNOSTICS_TOPIC:
                 # Diagnostics are volatile (a transient-local reader would not match them). Not
                 # recording, the lockstep only needs the newest stamp of each output.
-                qos = (STREAM_QOS if topic == "diagnostics" else TWIN_QOS if self.writer is not None
+                qos = (STREAM_QOS if topic == DIAGNOSTICS_TOPIC else TWIN_QOS if self.writer is not None
                        else LATEST_QOS)
                 self.create_subscription(typ, topic, self._recorder(topic, typ, typename), qos, raw=True)
 
@@ -138,11 +147,11 @@ class BagPlayer(Node):
         def callback(raw: bytes) -> None:
             t = cdr_header_stamp(raw)
             self.counts[topic] = self.counts.get(topic, 0) + 1
-            if topic != "diagnostics":
+            if topic != DIAGNOSTICS_TOPIC:
                 self.latest[topic] = max(self.latest.get(topic, -math.inf), t)
-            if topic == "twin/weight_comparison":
+            if topic == COMPARISON_TOPIC:
                 self.last_comparison = deserialize_message(raw, typ)
-            elif topic == "diagnostics":
+            elif topic == DIAGNOSTICS_TOPIC:
                 for status in deserialize_message(raw, typ).status:
                     for kv in status.values:
                         if kv.key in LATENESS:
@@ -174,13 +183,13 @@ class _Graph:
     a check that no other graph shares the replay's topics. ``poll`` returns True when a node
     died (the launcher restarts it after a back-off)."""
 
-    def __init__(self, node: BagPlayer, poll: Any, timeout: float, readers: dict[str, int]) -> None:
+    def __init__(self, node: BagPlayer, poll: Poll | None, timeout: float, readers: dict[str, int]) -> None:
         self.node, self._poll, self.timeout = node, poll, timeout
         self._known: set[tuple[str, str, bytes]] | None = None  # _readers_now() when a node died
         self.died = False
         # what this replay's own graph has: one writer of /clock and each input (the player),
         # ``readers`` readers of each input, one writer of each twin output
-        self._player_topics = ["/clock", *(node.resolve_topic_name(t) for t in INPUT_TYPES)]
+        self._player_topics = ["/clock", *(node.resolve_topic_name(t) for t in INPUT_TOPICS)]
         self._readers = {node.resolve_topic_name(t): n for t, n in readers.items()}
         self._outputs = [node.resolve_topic_name(t) for t in SYNC_TOPICS]
         self._next_check = 0.0
@@ -248,7 +257,7 @@ class _Graph:
             self.node.get_logger().warning(f"a restarted node did not rejoin within {self.timeout:.0f} s")
 
 
-def _spin_until(node: BagPlayer, done: Any, timeout: float) -> bool:
+def _spin_until(node: BagPlayer, done: Callable[[], bool], timeout: float) -> bool:
     end = time.monotonic() + timeout
     while not done():
         if time.monotonic() > end:
@@ -259,7 +268,7 @@ def _spin_until(node: BagPlayer, done: Any, timeout: float) -> bool:
 
 def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bool, rate: float,
            record: Path | None, namespace: str = "", graph_ready_timeout: float = 90.0,
-           poll: Any = None, progress: Any = None) -> ReplayResult:
+           poll: Poll | None = None, progress: Progress | None = None) -> ReplayResult:
     """Play a bag's ``inputs`` (:func:`ladle_twin_ros.io.charge.read_inputs`) into a running graph
     (started by the caller with ``params``). ``poll`` is called often (the launcher's restart
     check)."""
@@ -299,7 +308,7 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
             _play_realtime(node, msgs, rate, t_first, graph)
             # let the last outputs arrive
             node.publish_clock(t_last + END_SLICES * SLICE)
-            _spin_until(node, lambda: node.latest.get("twin/joint_states", -math.inf) >= t_last - 0.05, 10.0)
+            _spin_until(node, lambda: node.latest.get(JOINT_STATES_TOPIC, -math.inf) >= t_last - 0.05, 10.0)
             _spin_until(node, lambda: False, 0.5)
         # a graph that appeared near the end would have mixed into the last outputs
         graph.check_alone(strict=not graph.died, now=True)
@@ -315,7 +324,7 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
 
 
 def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Timing, t_first: float,
-               result: ReplayResult, graph: _Graph, progress: Any) -> None:
+               result: ReplayResult, graph: _Graph, progress: Progress | None) -> None:
     k = 0
     clock = t_first
     last_angle = last_command = command_synced = -math.inf
@@ -344,7 +353,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
         if last_command > command_synced:
             def commands_in(stamp: float = last_command) -> bool:
                 graph.poll()
-                stepped = node.latest.get("twin/joint_states", -math.inf)
+                stepped = node.latest.get(JOINT_STATES_TOPIC, -math.inf)
                 return graph.node_down or stepped >= stamp - timing.joint_state_period - 1e-6
 
             if not _spin_until(node, commands_in, SYNC_TIMEOUT):
@@ -386,15 +395,15 @@ def _caught_up(latest: dict[str, float], crane_due: float, weighing_over: bool, 
     ``crane_due`` (the clock less the crane's trail), the flow's output for ``target`` (the last
     tilt sample, or the clock in hoist mode), and the comparator's output for every load cell
     sample the flow's output covers."""
-    if latest.get("twin/joint_states", -math.inf) < crane_due:
+    if latest.get(JOINT_STATES_TOPIC, -math.inf) < crane_due:
         return False
     if not weighing_over:
         return True
-    pour = latest.get("twin/pour", -math.inf)
+    pour = latest.get(POUR_TOPIC, -math.inf)
     if pour < target - 1e-6:
         return False
     covered = bisect.bisect_right(cells, pour)
-    return covered == 0 or latest.get("twin/weight_comparison", -math.inf) >= cells[covered - 1] - 1e-6
+    return covered == 0 or latest.get(COMPARISON_TOPIC, -math.inf) >= cells[covered - 1] - 1e-6
 
 
 def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: float, t_first: float,

@@ -11,7 +11,7 @@ from ladle_twin_ros.core.calibration import ChargeCalibration
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.params import DEFAULTS, FlowParams
-from ladle_twin_ros.pipeline import replay_angle
+from ladle_twin_ros.pipeline import calibrate_set, replay_angle
 
 FIG14_C = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2)
 
@@ -69,3 +69,37 @@ def markdown_table(reports: list[ChargeReport], mean_c: float) -> str:
     at_mean = np.mean([r.error_at_mean_c for r in reports])
     lines.append(f"| average | {mean_c:.2f} | {best:.2f} | | | | {at_mean:.2f} | |")
     return "\n".join(lines) + "\n"
+
+
+def charge_names(bags: list[Path]) -> list[str]:
+    """A name per bag for the report: a bare .mcap file by its stem, a rosbag2 folder by its
+    name; bags of the same name get their parent folders' names in front until they differ."""
+    def name(bag: Path, depth: int) -> str:
+        own = bag.stem if bag.is_file() else bag.name
+        parents = [p.name for p in bag.resolve().parents][:depth]
+        return "_".join([*reversed(parents), own])
+
+    depth = 0
+    while len({name(b, depth) for b in bags}) < len({b.resolve() for b in bags}) and depth < 32:
+        depth += 1
+    return [name(b, depth) for b in bags]
+
+
+def write_report(records: dict[str, ChargeRecord], plant: Plant, out: Path,
+                 flow: FlowParams = DEFAULTS.flow_node) -> list[Path]:
+    """Calibrate the set, draw each charge's Fig. 14 panel and write ``out/report.md`` (Tables
+    3-4); the files written."""
+    out.mkdir(parents=True, exist_ok=True)
+    result = calibrate_set(records, plant, flow)
+    reports = []
+    written = []
+    for name, rec in records.items():
+        at_mean = result.at_mean_c[name]
+        reports.append(ChargeReport(name, result.charges[name], at_mean.error_percent,
+                                    at_mean.error_percent_first75))
+        written.append(plot_charge(name, rec, plant, out, flow))
+    table = out / "report.md"
+    table.write_text("# ladle_twin_ros validation report (angle-driven, offline)\n\n"
+                     + markdown_table(reports, result.mean_c))
+    written.append(table)
+    return written

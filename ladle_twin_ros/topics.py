@@ -1,5 +1,6 @@
-"""The twin's input topics (relative to a crane's namespace), ROS name resolution, and the
-fields of its twin/pour messages.
+"""The twin's topic contract (ROS-free): every topic's name (relative to a crane's namespace)
+and message type, the input messages' fields, the nodes, ROS name resolution, and the fields
+of twin/pour.
 
 Nodes use the relative names, so ``__ns:=/crane2`` moves a whole crane; bags hold the
 resolved names, as ``ros2 bag record`` writes them (``/crane/load_cells``,
@@ -12,11 +13,33 @@ import math
 import re
 
 from ladle_twin_ros.core.flow import FlowState
+from ladle_twin_ros.core.validation import InputError
 
+# inputs: the crane's PLC (plc_bridge_node) or a bag
 HOIST_TOPIC = "crane/hoist_cmd"
 CELLS_TOPIC = "crane/load_cells"
 ANGLE_TOPIC = "crane/ladle_angle"
 INPUT_TOPICS = (HOIST_TOPIC, CELLS_TOPIC, ANGLE_TOPIC)
+# the twin's outputs
+JOINT_STATES_TOPIC = "twin/joint_states"  # crane_model_node
+FRICTION_TOPIC = "twin/friction"  # friction_node
+POUR_TOPIC = "twin/pour"  # flow_node
+COMPARISON_TOPIC = "twin/weight_comparison"  # comparator_node
+DIAGNOSTICS_TOPIC = "diagnostics"  # every node
+OUTPUT_TOPICS = (POUR_TOPIC, COMPARISON_TOPIC, JOINT_STATES_TOPIC, FRICTION_TOPIC, DIAGNOSTICS_TOPIC)
+MESSAGE_TYPES: dict[str, str] = {
+    HOIST_TOPIC: "ladle_twin_msgs/msg/HoistCommand",
+    CELLS_TOPIC: "ladle_twin_msgs/msg/LoadCells",
+    ANGLE_TOPIC: "ladle_twin_msgs/msg/LadleAngle",
+    JOINT_STATES_TOPIC: "sensor_msgs/msg/JointState",
+    FRICTION_TOPIC: "ladle_twin_msgs/msg/JointFriction",
+    POUR_TOPIC: "ladle_twin_msgs/msg/PourState",
+    COMPARISON_TOPIC: "ladle_twin_msgs/msg/WeightComparison",
+    DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
+}
+# the twin's four nodes (ladle-twin run/replay, launch/twin.launch.py), and the plant-facing ones
+TWIN_NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
+PLANT_NODES = ("plc_bridge_node", "hmi_server_node", "foxglove_node")
 # the contract's fields of each input message (header aside): what a bag's definition must have
 INPUT_FIELDS: dict[str, tuple[str, ...]] = {
     HOIST_TOPIC: ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),
@@ -36,7 +59,7 @@ def normalize_namespace(namespace: str) -> str:
     tokens = namespace.strip().strip("/").split("/") if namespace.strip("/ ") else []
     for token in tokens:
         if not _TOKEN.fullmatch(token) or "__" in token:
-            raise ValueError(f"namespace {namespace!r} is not a valid ROS namespace: each part must be "
+            raise InputError(f"namespace {namespace!r} is not a valid ROS namespace: each part must be "
                              "letters, digits and single underscores, not starting with a digit")
     return "/" + "/".join(tokens)
 

@@ -208,3 +208,25 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     rows = [line for line in (out / "report.md").read_text().splitlines() if line.startswith("| charge_")]
     assert len(rows) == 3
     assert all((out / f"charge_{k}_fig14.png").stat().st_size > 10_000 for k in (1, 2, 3))
+
+
+def test_a_bug_is_not_reported_as_bad_input(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """The project's checks raise InputError (exit 2, one line); any other ValueError is a bug:
+    exit 1 with its traceback, not a message blaming the user's input."""
+    from ladle_twin_ros import cli
+    from ladle_twin_ros.cli import offline
+    from ladle_twin_ros.core.validation import InputError
+
+    def broken(_args: object) -> int:
+        return int("not a number")  # a ValueError no check of this project raised
+
+    def refused(_args: object) -> int:
+        raise InputError("--c must be in (0, 1]")
+
+    monkeypatch.setattr(offline, "cmd_calibrate", broken)
+    assert cli.main(["calibrate", str(bag_path("charge_1"))]) == 1
+    err = capsys.readouterr().err
+    assert "internal error" in err and "Traceback" in err and "invalid literal" in err
+    monkeypatch.setattr(offline, "cmd_calibrate", refused)
+    assert cli.main(["calibrate", str(bag_path("charge_1"))]) == 2
+    assert capsys.readouterr().err == "error: --c must be in (0, 1]\n"

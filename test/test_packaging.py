@@ -54,3 +54,14 @@ def test_the_install_doc_names_every_pip_dependency() -> None:
     named = set(re.findall(r"([A-Za-z0-9_.-]+)==", line))
     declared = {PIP_NAMES[k] for k in _exec_depends() if k.endswith("-pip")}
     assert declared <= named, f"missing from the pip line: {declared - named}"
+
+
+def test_each_topic_has_its_message_class() -> None:
+    """The contract's type names (ladle_twin_ros.topics, used for bags and Foxglove) and the rclpy
+    classes the nodes publish (nodes.common) name the same message for every topic."""
+    from ladle_twin_ros.nodes.common import MESSAGE_CLASSES
+    from ladle_twin_ros.topics import INPUT_TOPICS, MESSAGE_TYPES, OUTPUT_TOPICS
+
+    assert set(MESSAGE_CLASSES) == set(MESSAGE_TYPES) == set(INPUT_TOPICS) | set(OUTPUT_TOPICS)
+    for topic, cls in MESSAGE_CLASSES.items():
+        assert f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}" == MESSAGE_TYPES[topic], topic

@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ladle_twin_ros.core.validation import InputError
+
 
 @dataclass(frozen=True)
 class AlarmLimits:
@@ -20,9 +22,9 @@ class AlarmLimits:
         for name in ("max_pour_rate", "max_weight_error_percent", "stale_after"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"alarm limit {name} must be a positive number, got {value!r}")
+                raise InputError(f"alarm limit {name} must be a positive number, got {value!r}")
         if not (math.isfinite(self.hold_time) and self.hold_time >= 0.0):
-            raise ValueError(f"alarm hold_time must be >= 0 s, got {self.hold_time!r}")
+            raise InputError(f"alarm hold_time must be >= 0 s, got {self.hold_time!r}")
 
 
 class HeldLimit:

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ladle_twin_ros.core.comparison import ChargeError
+from ladle_twin_ros.core.validation import InputError
 
 PAPER_SWEEP = tuple(round(1.0 - 0.1 * k, 1) for k in range(9))  # 1.0 ... 0.2
 
@@ -46,5 +47,5 @@ def mean_c(calibrations: Sequence[ChargeCalibration]) -> float:
     rounding, e.g. 0.302/0.399/0.250 average to 0.317 where the grid values 0.3/0.4/0.3 give
     0.333.)"""
     if not calibrations:
-        raise ValueError("calibrations: need at least one charge")
+        raise InputError("calibrations: need at least one charge")
     return float(np.mean([cal.optimum.c for cal in calibrations]))

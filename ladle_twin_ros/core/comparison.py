@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.core.validation import finite, non_negative, positive
+from ladle_twin_ros.core.validation import InputError, finite, non_negative, positive
 
 FloatArray = NDArray[np.float64]
 
@@ -34,7 +34,7 @@ def error_percent(measured_hm: float, simulated_hm: float, empty_ladle_mass: flo
     """|measured - simulated| / measured * 100, both gross (HM + empty ladle)."""
     gross = finite("measured_hm", measured_hm) + positive("empty_ladle_mass", empty_ladle_mass)
     if gross <= 0.0:
-        raise ValueError(f"measured gross mass must be > 0, got {gross}")
+        raise InputError(f"measured gross mass must be > 0, got {gross}")
     return abs(measured_hm - finite("simulated_hm", simulated_hm)) / gross * 100.0
 
 
@@ -57,7 +57,7 @@ class WeightComparator:
         self.initial = positive("initial_hm_mass", initial_hm_mass)
         self.empty = positive("empty_ladle_mass", empty_ladle_mass)
         if not 0.0 < start_drop < 0.5:
-            raise ValueError(f"start_drop must be in (0, 0.5), got {start_drop!r}")
+            raise InputError(f"start_drop must be in (0, 0.5), got {start_drop!r}")
         self.start_drop = start_drop
         self._sum = self._sum75 = 0.0
         self._n = self._n75 = 0
@@ -110,7 +110,7 @@ def compare_curves(
     """Batch form of :class:`WeightComparator`: the simulated curve sampled at the measurements."""
     inside = (measured_time >= sim_time[0]) & (measured_time <= sim_time[-1])
     if not np.any(inside):
-        raise ValueError("measured and simulated curves do not overlap in time")
+        raise InputError("measured and simulated curves do not overlap in time")
     comp = WeightComparator(initial_hm_mass, empty_ladle_mass)
     simulated = np.interp(measured_time[inside], sim_time, sim_hm)
     last = None
@@ -118,7 +118,7 @@ def compare_curves(
         last = comp.update(meas, sim)
     assert last is not None
     if not last.pouring_started:
-        raise ValueError("the measured HM mass never falls: no pour in this record")
+        raise InputError("the measured HM mass never falls: no pour in this record")
     return ChargeError(c, last.mean_error_percent, last.mean_error_percent_first75, last.sample_count)
 
 
@@ -179,14 +179,14 @@ class ChargeWeigher:
         """Batch form over a whole record (its last window closed by the end of the data);
         ValueError with the first refusal when no window is a charge."""
         if times.size == 0:
-            raise ValueError("no load cell samples to weigh the charge")
+            raise InputError("no load cell samples to weigh the charge")
         for t, m in zip(times.tolist(), measured.tolist(), strict=True):
             weighed = self.add(t, m)
             if weighed is not None:
                 return weighed
         self._close()
         if self.result is None:
-            raise ValueError(self.refused[0])
+            raise InputError(self.refused[0])
         return self.result
 
 
@@ -234,7 +234,7 @@ class TrailingComparator:
         """Queue a sample; compared at once if the twin already covers it. Raises ValueError for a
         sample that cannot be compared (a gross mass <= 0: no ladle on these load cells)."""
         if not measured_hm + self.empty > 0.0:
-            raise ValueError(f"measured gross mass {measured_hm + self.empty:.0f} kg is not > 0")
+            raise InputError(f"measured gross mass {measured_hm + self.empty:.0f} kg is not > 0")
         if self._twin:
             sample = self._compare(time, measured_hm)
             if sample is not None:

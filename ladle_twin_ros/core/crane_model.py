@@ -47,7 +47,7 @@ from ladle_twin_ros.core.friction import (
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.core.validation import non_negative
+from ladle_twin_ros.core.validation import InputError, non_negative
 
 POSITION_GAIN = 2.0  # 1/s, outer position loop of the hoists and trolleys
 DRIVE_FORCE = 1.0e8  # N, drive motor force limit (>> the 4.7 MN full load)
@@ -106,7 +106,7 @@ class CraneModel:
         self._friction = FrictionEstimator(plant, self.geometry)
         self._hm_mass = plant.hm_mass if hm_mass is None else non_negative("hm_mass", hm_mass)
         if self._hm_mass / plant.hm_density > self.geometry.full_volume:
-            raise ValueError(f"hm_mass={self._hm_mass} kg does not fit in the ladle")
+            raise InputError(f"hm_mass={self._hm_mass} kg does not fit in the ladle")
         upright = self.geometry.liquid(0.0, self._hm_mass / plant.hm_density)
         self._hm_link_com_z = upright.com_z if self._hm_mass > 0 else plant.ladle.empty_com_height
         self._client = pb.connect(pb.DIRECT)
@@ -222,21 +222,21 @@ class CraneModel:
     def set_friction_terms(self, terms: Sequence[FrictionTerms]) -> None:
         """Latest load-dependent Coulomb/Stribeck terms of joints 1..4 (from the friction estimator)."""
         if len(terms) != 4:
-            raise ValueError(f"terms: need 4 joints' terms, got {len(terms)}")
+            raise InputError(f"terms: need 4 joints' terms, got {len(terms)}")
         for t in terms:
             for name in ("coulomb", "stribeck", "velocity_tolerance"):
                 value = getattr(t, name)
                 if not (math.isfinite(value) and value >= 0.0):
-                    raise ValueError(f"terms.{name} must be finite and >= 0, got {value!r}")
+                    raise InputError(f"terms.{name} must be finite and >= 0, got {value!r}")
             if t.velocity_tolerance == 0.0:
-                raise ValueError("terms.velocity_tolerance must be > 0")
+                raise InputError("terms.velocity_tolerance must be > 0")
         self._terms = tuple(terms)
 
     def set_hm_mass(self, hm_mass: float) -> None:
         """Hot metal now in the ladle (from the flow estimator), kg."""
         m = non_negative("hm_mass", hm_mass)
         if m / self.plant.hm_density > self.geometry.full_volume:
-            raise ValueError(f"hm_mass={m} kg does not fit in the ladle")
+            raise InputError(f"hm_mass={m} kg does not fit in the ladle")
         self._hm_mass = m
         link = max(m, 1.0)
         inertia = pb.getDynamicsInfo(self.body, self._hm_link, physicsClientId=self._client)[2]

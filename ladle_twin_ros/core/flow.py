@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from ladle_twin_ros.core.ladle_geometry import LadleTables
 from ladle_twin_ros.core.validation import (
+    InputError,
     finite,
     flow_coefficient,
     in_range,
@@ -119,11 +120,11 @@ class FlowModel:
         self.initial_volume = non_negative("initial_volume", initial_volume)
         full = float(tables.capacity.max())
         if self.initial_volume > full * (1 + 1e-9):
-            raise ValueError(
+            raise InputError(
                 f"initial_volume={initial_volume:.3f} m^3 exceeds the ladle's capacity {full:.3f} m^3"
             )
         if not 0.0 <= poured_volume <= self.initial_volume:
-            raise ValueError(f"poured_volume={poured_volume!r} must be in [0, initial_volume]")
+            raise InputError(f"poured_volume={poured_volume!r} must be in [0, initial_volume]")
         self._volume = self.initial_volume - poured_volume
         self._poured = poured_volume
         self.state = self._describe(finite("start_time", start_time), start_tilt, 0.0)
@@ -139,7 +140,7 @@ class FlowModel:
         prev = self.state
         dt = time - prev.time
         if dt < 0.0:
-            raise ValueError(f"time went backwards: {time} < {prev.time}")
+            raise InputError(f"time went backwards: {time} < {prev.time}")
         if dt == 0.0:
             self.state = self._describe(time, tilt, prev.flow_rate)
             return self.state
@@ -243,7 +244,7 @@ class AngleDrivenFlow:
         """Go on from a :meth:`checkpoint` of the same pour (a node restarted mid-pour): the
         next sample closes the interval from the checkpoint's, on the same integration grid."""
         if self._last is not None:
-            raise ValueError("resume: this pour has already started")
+            raise InputError("resume: this pour has already started")
         tables, c, _, lip_radius, gravity = self._args
         self.model = FlowModel(tables, c, checkpoint.initial_volume, lip_radius, gravity,
                                start_tilt=checkpoint.tilt, start_time=checkpoint.time,

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import JointSpec, Plant
-from ladle_twin_ros.core.validation import finite, non_negative, positive
+from ladle_twin_ros.core.validation import InputError, finite, non_negative, positive
 
 
 def brown_mcphee_torque(
@@ -31,7 +31,7 @@ def combined_modulus(e1: float, e2: float, nu1: float, nu2: float) -> float:
     positive("e2", e2)
     for name, nu in (("nu1", nu1), ("nu2", nu2)):
         if not 0.0 <= finite(name, nu) < 0.5:
-            raise ValueError(f"{name} (Poisson's ratio) must be in [0, 0.5), got {nu!r}")
+            raise InputError(f"{name} (Poisson's ratio) must be in [0, 0.5), got {nu!r}")
     return 1.82 * e1 * e2 / ((1.0 - nu2 * nu2) * e1 + (1.0 - nu1 * nu1) * e2)
 
 
@@ -134,5 +134,5 @@ def check_time_step(time_step: float) -> float:
     """A physics step Eq. 1 can be integrated at (explicitly up to 1 ms, with the implicit stick
     phase up to 5 ms; larger steps chatter or were never validated). Raises ValueError."""
     if not (math.isfinite(time_step) and 0.0 < time_step <= MAX_STEP):
-        raise ValueError(f"time_step must be in (0, {MAX_STEP}] s, got {time_step!r}")
+        raise InputError(f"time_step must be in (0, {MAX_STEP}] s, got {time_step!r}")
     return time_step

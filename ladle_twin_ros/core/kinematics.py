@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.validation import InputError
 
 FloatArray = NDArray[np.float64]
 
@@ -60,12 +61,12 @@ def commands_from_tilt(time: FloatArray, tilt: FloatArray, plant: Plant) -> Comm
     t = np.asarray(time, dtype=float)
     th = np.asarray(tilt, dtype=float)
     if t.ndim != 1 or t.shape != th.shape or t.size < 2:
-        raise ValueError("time and tilt must be 1-D, equal length, at least 2 samples")
+        raise InputError("time and tilt must be 1-D, equal length, at least 2 samples")
     if not np.all(np.isfinite(t)) or not np.all(np.isfinite(th)):
-        raise ValueError("time and tilt must be finite")
+        raise InputError("time and tilt must be finite")
     dt = np.diff(t)
     if np.any(dt <= 0):
-        raise ValueError("time must be strictly increasing")
+        raise InputError("time must be strictly increasing")
     x, z = aux_pin_offset(th, plant)
     crane = plant.crane
     rope_speed = np.append(np.diff(z) / dt, 0.0)

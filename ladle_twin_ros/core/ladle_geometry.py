@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ladle_twin_ros.core.plant import LadleSpec, Plant
-from ladle_twin_ros.core.validation import finite, in_range, non_negative, positive
+from ladle_twin_ros.core.validation import InputError, finite, in_range, non_negative, positive
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(64)
 _SIN_EPS = 1e-12
@@ -66,7 +66,7 @@ class LadleTables:
         pos = (theta - self.theta_min) / self.step
         last = self.capacity.size - 1
         if not 0.0 <= pos <= last:
-            raise ValueError(
+            raise InputError(
                 f"theta={math.degrees(theta):.3f} deg is outside the ladle tables "
                 f"[{math.degrees(self.theta_min):.1f}, {math.degrees(self.theta_max):.1f}] deg"
             )
@@ -181,7 +181,7 @@ class LadleGeometry:
         """
         volume = non_negative("volume", volume)
         if volume > self.full_volume * (1.0 + 1e-9):
-            raise ValueError(
+            raise InputError(
                 f"volume={volume:.4f} m^3 exceeds the ladle's interior {self.full_volume:.4f} m^3"
             )
         lo, hi = self.level_range(finite("theta", theta))
@@ -219,7 +219,7 @@ class LadleGeometry:
         """V_lad and A_surf on a uniform grid from ``theta_min`` to ``theta_max`` (rad)."""
         positive("step", step)
         if not theta_min < theta_max:
-            raise ValueError(f"theta_min ({theta_min}) must be < theta_max ({theta_max})")
+            raise InputError(f"theta_min ({theta_min}) must be < theta_max ({theta_max})")
         in_range("theta_min", theta_min, -math.pi / 2, math.pi)
         in_range("theta_max", theta_max, -math.pi / 2, math.pi)
         n = math.ceil((theta_max - theta_min) / step - 1e-9) + 1

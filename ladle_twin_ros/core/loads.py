@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.core.validation import finite, non_negative
+from ladle_twin_ros.core.validation import InputError, finite, non_negative
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ class LoadModel:
         p, lad = self.plant, self.plant.ladle
         lo, hi = p.crane.min_tilt, p.crane.max_tilt
         if not lo <= tilt <= hi:
-            raise ValueError(
+            raise InputError(
                 f"tilt={math.degrees(tilt):.2f} deg is outside the model's range "
                 f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg"
             )
@@ -81,7 +81,7 @@ class LoadModel:
         moment = moment_hm + moment_ladle
         arm = lad.aux_pin_distance * math.sin(tilt + lad.aux_pin_angle)
         if arm <= 1e-9:
-            raise ValueError(f"tilt={math.degrees(tilt):.2f} deg puts the aux pin above the trunnion")
+            raise InputError(f"tilt={math.degrees(tilt):.2f} deg puts the aux pin above the trunnion")
         aux = moment / arm
         # Eq. 9, Eq. 10: two main hooks share the load; M_M is one hook's mass.
         hm_mass = p.hm_density * hm_volume

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ladle_twin_ros.core.validation import in_range, non_negative, positive, yaml_mapping
+from ladle_twin_ros.core.validation import InputError, in_range, non_negative, positive, yaml_mapping
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class JointSpec:
         non_negative(f"{self.name}.static_mu", self.static_mu)
         non_negative(f"{self.name}.dynamic_mu", self.dynamic_mu)
         if self.outer_radius <= self.inner_radius:
-            raise ValueError(
+            raise InputError(
                 f"{self.name}.outer_radius ({self.outer_radius}) must exceed "
                 f"inner_radius ({self.inner_radius})"
             )
@@ -88,9 +88,9 @@ class CraneSpec:
                     "min_rope_length", "main_hook_length", "aux_hook_length"):
             positive(f"crane.{key}", getattr(self, key))
         if not self.min_rope_length < self.max_rope_length:
-            raise ValueError("crane.limits: min_rope_length must be < max_rope_length")
+            raise InputError("crane.limits: min_rope_length must be < max_rope_length")
         if not self.min_tilt < self.max_tilt:
-            raise ValueError("crane.limits: min_tilt_deg must be < max_tilt_deg")
+            raise InputError("crane.limits: min_tilt_deg must be < max_tilt_deg")
 
     def rope_speed(self, drum_rpm: float) -> float:
         """Hook speed (m/s, + = up) from drum speed: rpm / 60 * pi * D / reeving."""
@@ -117,7 +117,7 @@ class Plant:
         positive("physics.hm_density", self.hm_density)
         non_negative("charge.hm_mass", self.hm_mass)
         if len(self.joints) != 4:
-            raise ValueError(
+            raise InputError(
                 f"joints: the model has 4 friction joints, config gives {len(self.joints)}"
             )
 
@@ -126,7 +126,7 @@ def _get(tree: dict[str, Any], dotted: str) -> Any:
     node: Any = tree
     for key in dotted.split("."):
         if not isinstance(node, dict) or key not in node:
-            raise ValueError(f"plant config: missing key '{dotted}'")
+            raise InputError(f"plant config: missing key '{dotted}'")
         node = node[key]
     return node
 
@@ -134,7 +134,7 @@ def _get(tree: dict[str, Any], dotted: str) -> Any:
 def _num(tree: dict[str, Any], dotted: str) -> float:
     value = _get(tree, dotted)
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"plant config: '{dotted}' must be a number, got {value!r}")
+        raise InputError(f"plant config: '{dotted}' must be a number, got {value!r}")
     return float(value)
 
 
@@ -145,7 +145,7 @@ def plant_from_dict(tree: dict[str, Any]) -> Plant:
             "dynamic_mu", "effective_modulus_gpa", "velocity_tolerance")
     lengths = {k: len(_get(tree, f"joints.{k}")) for k in keys}
     if len(set(lengths.values())) != 1:
-        raise ValueError(f"plant config: joints.* lists differ in length: {lengths}")
+        raise InputError(f"plant config: joints.* lists differ in length: {lengths}")
     joints = tuple(
         JointSpec(
             name=str(j["names"][i]),

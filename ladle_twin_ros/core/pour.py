@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from ladle_twin_ros.core.flow import pour_step
 from ladle_twin_ros.core.ladle_geometry import LadleTables
-from ladle_twin_ros.core.validation import flow_coefficient, non_negative, positive
+from ladle_twin_ros.core.validation import InputError, flow_coefficient, non_negative, positive
 
 FloatArray = NDArray[np.float64]
 
@@ -48,7 +48,7 @@ def clean_angle_samples(
     t = np.asarray(times, dtype=float)
     th = np.asarray(tilts, dtype=float)
     if t.shape != th.shape or t.ndim != 1:
-        raise ValueError(f"times and tilts must be 1-D of equal length, got {t.shape} and {th.shape}")
+        raise InputError(f"times and tilts must be 1-D of equal length, got {t.shape} and {th.shape}")
     rejected: Counter[str] = Counter()
     keep_t: list[float] = []
     keep_th: list[float] = []
@@ -65,7 +65,7 @@ def clean_angle_samples(
             keep_t.append(ti)
             keep_th.append(thi)
     if len(keep_t) < 2:
-        raise ValueError(
+        raise InputError(
             f"tilts: fewer than 2 usable samples ({len(keep_t)} of {t.size}; rejected {dict(rejected)})"
         )
     return AngleSamples(np.array(keep_t), np.array(keep_th), dict(rejected))
@@ -103,13 +103,13 @@ def simulate_angle_pour(
     m0 = non_negative("initial_hm_mass", initial_hm_mass)
     v0 = m0 / density
     if v0 > float(tables.capacity.max()) * (1 + 1e-9):
-        raise ValueError(f"initial_hm_mass={m0:.0f} kg does not fit in the ladle")
+        raise InputError(f"initial_hm_mass={m0:.0f} kg does not fit in the ladle")
     t0, t1 = float(samples.time[0]), float(samples.time[-1])
     n = max(1, math.ceil((t1 - t0) / dt - 1e-9))
     grid = np.minimum(t0 + dt * np.arange(n + 1), t1)
     tilt = np.interp(grid, samples.time, samples.tilt)
     if tilt.min() < tables.theta_min or tilt.max() > tables.theta_max:
-        raise ValueError("tilts: samples outside the ladle tables' range")
+        raise InputError("tilts: samples outside the ladle tables' range")
 
     mid_tilt = 0.5 * (tilt[:-1] + tilt[1:])
     cap, area = tables.lookup_many(tilt)

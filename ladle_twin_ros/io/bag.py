@@ -30,6 +30,7 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.resources import MSG_PACKAGE, msg_dir
 
 MESSAGE_NAMES = (
@@ -103,7 +104,7 @@ def cdr_header_stamp(raw: bytes) -> float:
     its CDR bytes (4-byte encapsulation, then int32 sec, uint32 nanosec), for code that only
     passes messages on and need not deserialize them."""
     if len(raw) < 12 or raw[0] != 0 or raw[1] not in (0, 1):
-        raise ValueError(f"not a CDR message with a header ({len(raw)} bytes)")
+        raise InputError(f"not a CDR message with a header ({len(raw)} bytes)")
     sec, nanosec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
     return float(sec + nanosec * 1e-9)
 
@@ -278,7 +279,7 @@ class BagWriter:
 
     def __init__(self, path: Path, storage: str = "mcap") -> None:
         if storage not in ("mcap", "sqlite3"):
-            raise ValueError(f"storage must be 'mcap' or 'sqlite3', got {storage!r}")
+            raise InputError(f"storage must be 'mcap' or 'sqlite3', got {storage!r}")
         self._store = typestore()
         self._path = path
         self._topics: dict[str, tuple[int, str]] = {}  # topic -> (channel or connection, type)

@@ -21,6 +21,8 @@ from cryptography import x509
 from cryptography.hazmat.primitives.serialization import Encoding
 from cryptography.x509.oid import ExtendedKeyUsageOID
 
+from ladle_twin_ros.core.validation import InputError
+
 SERVER_URI = "urn:ladle-twin:hmi-server"
 CLIENT_URI = "urn:ladle-twin:hmi-client"
 PLC_SIM_URI = "urn:ladle-twin:plc-sim-server"
@@ -81,5 +83,5 @@ def application_uri(certificate: Path) -> str:
         san = None
     uris = san.get_values_for_type(x509.UniformResourceIdentifier) if san is not None else []
     if not uris:
-        raise ValueError(f"{certificate}: no application URI in its subjectAltName, as OPC UA requires")
+        raise InputError(f"{certificate}: no application URI in its subjectAltName, as OPC UA requires")
     return str(uris[0])

@@ -10,18 +10,6 @@ import foxglove.layouts as fl
 
 from ladle_twin_ros.io.bag import typestore
 
-# ROS topic (relative to the crane's namespace) -> message type
-TOPICS: dict[str, str] = {
-    "twin/pour": "ladle_twin_msgs/msg/PourState",
-    "twin/weight_comparison": "ladle_twin_msgs/msg/WeightComparison",
-    "twin/friction": "ladle_twin_msgs/msg/JointFriction",
-    "twin/joint_states": "sensor_msgs/msg/JointState",
-    "crane/hoist_cmd": "ladle_twin_msgs/msg/HoistCommand",
-    "crane/load_cells": "ladle_twin_msgs/msg/LoadCells",
-    "crane/ladle_angle": "ladle_twin_msgs/msg/LadleAngle",
-    "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-}
-
 
 def message_definition(typename: str) -> bytes:
     """The concatenated ``ros2msg`` definition (the message, then its dependencies)."""

@@ -24,7 +24,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Literal, cast
 from urllib.parse import urlparse
 
 from asyncua import ua
@@ -34,8 +34,9 @@ from asyncua.ua.object_ids import ObjectIds
 
 from ladle_twin_ros.core.alarms import AlarmLimits
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.core.validation import yaml_mapping
+from ladle_twin_ros.core.validation import InputError, yaml_mapping
 from ladle_twin_ros.io.opcua_security import ServerSecurity, secure_server, server_security_from_dict
+from ladle_twin_ros.topics import TWIN_NODES
 
 # UNECE Rec. 20 codes, as OPC UA Part 8 (5.6.3) asks for EUInformation.
 UNITS = {
@@ -46,7 +47,7 @@ UNITS = {
     "N.m": ("NU", "N·m", "newton metre"),
 }
 UNECE_NAMESPACE = "http://www.opcfoundation.org/UA/units/un/cefact"
-TWIN_NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node", "plc_bridge_node")
+HEALTH_NODES = (*TWIN_NODES, "plc_bridge_node")  # whose /diagnostics the HMI shows
 VARIANT_TYPES = {"analog": ua.VariantType.Double, "bool": ua.VariantType.Boolean,
                  "level": ua.VariantType.Int32, "text": ua.VariantType.String}
 DATA_TYPES = {"analog": ObjectIds.Double, "bool": ObjectIds.Boolean, "level": ObjectIds.Int32,
@@ -74,10 +75,10 @@ def hmi_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> HmiConfig
     endpoint = str(tree.get("endpoint", ""))
     url = urlparse(endpoint)
     if url.scheme != "opc.tcp" or not url.hostname or url.port is None:
-        raise ValueError(f"{where}: endpoint must look like opc.tcp://127.0.0.1:4850/path, got {endpoint!r}")
+        raise InputError(f"{where}: endpoint must look like opc.tcp://127.0.0.1:4850/path, got {endpoint!r}")
     crane = str(tree.get("crane", ""))
     if not crane.isidentifier():
-        raise ValueError(f"{where}: crane must be a plain name (letters, digits, _), got {crane!r}")
+        raise InputError(f"{where}: crane must be a plain name (letters, digits, _), got {crane!r}")
     security = server_security_from_dict(tree.get("security") or {}, base, where,
                                          "`ladle-twin hmi-certs DIR` makes a self-signed set for trials")
     alarms = tree.get("alarms") or {}
@@ -85,7 +86,7 @@ def hmi_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> HmiConfig
         limits = AlarmLimits(float(alarms["max_pour_rate"]), float(alarms["max_weight_error_percent"]),
                              float(alarms.get("hold_time", 1.0)), float(alarms.get("stale_after", 5.0)))
     except KeyError as exc:
-        raise ValueError(f"{where}: alarms.{exc.args[0]} is required") from None
+        raise InputError(f"{where}: alarms.{exc.args[0]} is required") from None
     return HmiConfig(endpoint, crane, limits, security,
                      str(tree.get("application_uri", "urn:ladle-twin:hmi-server")),
                      str(tree.get("namespace_uri", "urn:ladle-twin:hmi")))
@@ -95,10 +96,13 @@ def load_hmi_config(path: Path) -> HmiConfig:
     return hmi_config_from_dict(yaml_mapping(path, "HMI config"), Path(path).resolve().parent)
 
 
+VariableKind = Literal["analog", "bool", "level", "text"]
+
+
 @dataclass(frozen=True)
 class Variable:
     path: str  # under the crane object, "/"-separated
-    kind: str  # analog | bool | level | text
+    kind: VariableKind
     unit: str = ""
     low: float = 0.0
     high: float = 0.0
@@ -139,7 +143,7 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
                  description=f"no twin output for {limits.stale_after:g} s, or a node reports STALE"),
         Variable("Alarms/TwinFault", "bool", description="a twin node reports ERROR"),
     ]
-    health = [v for node in TWIN_NODES for v in (
+    health = [v for node in HEALTH_NODES for v in (
         Variable(f"Health/{node}Level", "level", description=f"{node}: 0 OK, 1 WARN, 2 ERROR, 3 STALE"),
         Variable(f"Health/{node}Message", "text", description=f"{node} diagnostics message"))]
     return tuple(analog + friction + alarms + health)

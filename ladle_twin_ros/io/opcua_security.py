@@ -24,7 +24,7 @@ from asyncua.crypto.validator import CertificateValidator, CertificateValidatorO
 from asyncua.server.server import Server
 from asyncua.server.user_managers import UserManager
 
-from ladle_twin_ros.core.validation import yaml_mapping
+from ladle_twin_ros.core.validation import InputError, yaml_mapping
 
 POLICIES = {
     "None": ua.SecurityPolicyType.NoSecurity,
@@ -62,11 +62,11 @@ def server_security_from_dict(sec: dict[str, Any], base: Path, where: str,
     policies = tuple(str(p) for p in sec.get("policies", ["Basic256Sha256_SignAndEncrypt"]))
     unknown = [p for p in policies if p not in POLICIES]
     if not policies or unknown:
-        raise ValueError(f"{where}: security.policies must be a non-empty list of {sorted(POLICIES)}, "
+        raise InputError(f"{where}: security.policies must be a non-empty list of {sorted(POLICIES)}, "
                          f"got {list(policies)}")
     users = sec.get("users") or {}
     if not isinstance(users, dict) or not all(isinstance(v, str) and v for v in users.values()):
-        raise ValueError(f"{where}: security.users must map user names to non-empty passwords")
+        raise InputError(f"{where}: security.users must map user names to non-empty passwords")
     security = ServerSecurity(policies, sec.get("allow_anonymous", False) is True,
                               config_file_path(base, sec.get("certificate")),
                               config_file_path(base, sec.get("private_key")),
@@ -76,15 +76,15 @@ def server_security_from_dict(sec: dict[str, Any], base: Path, where: str,
         for name in ("certificate", "private_key", "trusted_clients"):
             p = getattr(security, name)
             if p is None or not p.exists():
-                raise ValueError(f"{where}: Basic256Sha256 needs security.{name} (an existing "
+                raise InputError(f"{where}: Basic256Sha256 needs security.{name} (an existing "
                                  f"{'folder' if name == 'trusted_clients' else 'file'}), got {p}"
                                  f"{'; ' + hint if hint else ''}")
         assert security.trusted_clients is not None
         if not any(p.is_file() for p in security.trusted_clients.iterdir()):
-            raise ValueError(f"{where}: security.trusted_clients {security.trusted_clients} holds no "
+            raise InputError(f"{where}: security.trusted_clients {security.trusted_clients} holds no "
                              "certificate: no client could connect")
     elif not (security.allow_anonymous or security.users):
-        raise ValueError(f"{where}: with only the None policy no client could authenticate; "
+        raise InputError(f"{where}: with only the None policy no client could authenticate; "
                          "set security.allow_anonymous: true, security.users, or add Basic256Sha256 policies")
     return security
 
@@ -93,7 +93,7 @@ def load_server_security(path: Path, where: str, hint: str = "") -> ServerSecuri
     """The ``security:`` mapping of a YAML file (paths relative to the file's folder)."""
     tree = yaml_mapping(path, where)
     if not isinstance(tree.get("security"), dict):
-        raise ValueError(f"{path}: {where} needs a security: mapping")
+        raise InputError(f"{path}: {where} needs a security: mapping")
     return server_security_from_dict(tree["security"], Path(path).resolve().parent, f"{path}: {where}", hint)
 
 
@@ -101,12 +101,12 @@ async def load_trust_store(folder: Path, what: str) -> TrustStore:
     """The certificates in ``folder`` (``what`` they are, for the message); ValueError in one
     line when it holds none or one does not load."""
     if not folder.is_dir() or not any(p.is_file() for p in folder.iterdir()):
-        raise ValueError(f"{folder} holds no certificate: no {what} would be trusted")
+        raise InputError(f"{folder} holds no certificate: no {what} would be trusted")
     store = TrustStore([folder], [])
     try:
         await store.load()
     except Exception as exc:  # cryptography's and asyncua's errors on a bad file
-        raise ValueError(f"{folder}: a certificate there does not load ({exc})") from None
+        raise InputError(f"{folder}: a certificate there does not load ({exc})") from None
     return store
 
 

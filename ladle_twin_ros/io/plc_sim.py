@@ -21,6 +21,7 @@ from asyncua import ua
 from asyncua.server.server import Server
 from asyncua.ua.status_codes import StatusCodes
 
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.certs import application_uri
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.io.hmi_server import utc_datetime
@@ -48,7 +49,7 @@ def tag_events(record: ChargeRecord, config: PlcConfig) -> list[tuple[float, str
             events += [(float(t), tag.node_id, tag.raw_for(float(v)))
                        for t, v in zip(times, series, strict=True)]
     if not events:
-        raise ValueError("none of the bag's inputs has a tag in the PLC config")
+        raise InputError("none of the bag's inputs has a tag in the PLC config")
     start = min(e[0] for e in events)
     return sorted(((t - start, n, v) for t, n, v in events), key=lambda e: e[0])
 
@@ -77,7 +78,7 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
     for tag in config.tags:
         match = _STRING_NODE.match(tag.node_id)
         if match is None or int(match.group(1)) != idx:
-            raise ValueError(f"plc-sim serves string NodeIds in ns={idx} only, got {tag.node_id}")
+            raise InputError(f"plc-sim serves string NodeIds in ns={idx} only, got {tag.node_id}")
         ua_node = ua.NodeId(ua.String(match.group(2)), ua.Int16(idx))
         variable = await crane.add_variable(ua_node, match.group(2), 0.0)
         # no value before the bag's first sample (a bridge must not take a made-up zero)

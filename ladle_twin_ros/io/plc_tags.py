@@ -10,16 +10,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, cast, get_args
 
-from ladle_twin_ros.core.validation import yaml_mapping
+from ladle_twin_ros.core.validation import InputError, yaml_mapping
 from ladle_twin_ros.io.opcua_security import config_file_path
+from ladle_twin_ros.topics import INPUT_FIELDS, INPUT_TOPICS
 
+# the PLC config's message names (the input topics' last part) -> the fields tags may fill (an
+# angle's source is the config's angle_source, not a tag)
+MESSAGE_TOPICS: dict[str, str] = {topic.rpartition("/")[2]: topic for topic in INPUT_TOPICS}
 MESSAGE_FIELDS: dict[str, tuple[str, ...]] = {
-    "hoist_cmd": ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),
-    "load_cells": ("main_hoist_kg", "aux_hoist_kg"),
-    "ladle_angle": ("angle",),
-}
+    name: tuple(f for f in INPUT_FIELDS[topic] if f != "source") for name, topic in MESSAGE_TOPICS.items()}
 
 
 class BadTagValueError(ValueError):
@@ -58,13 +59,16 @@ class TagSpec:
         return (value - self.offset) / self.scale
 
 
-SECURITY_MODES = ("SignAndEncrypt", "Sign")
+SecurityPolicy = Literal["None", "Basic256Sha256"]
+SecurityMode = Literal["SignAndEncrypt", "Sign"]
+Timestamps = Literal["source", "receive"]
+SECURITY_MODES = get_args(SecurityMode)
 
 
 @dataclass(frozen=True)
 class PlcConfig:
     endpoint: str
-    security_policy: str  # "None" or "Basic256Sha256"
+    security_policy: SecurityPolicy
     username: str
     password: str
     certificate: Path | None  # the bridge's own certificate and key (Basic256Sha256)
@@ -75,10 +79,10 @@ class PlcConfig:
     reconnect_max_s: float = 10.0
     # "source": stamp messages with the PLC's SourceTimestamp (when it sampled; needs the PLC's
     # clock synchronised with the twin's), "receive": with the bridge's clock on arrival
-    timestamps: str = "source"
+    timestamps: Timestamps = "source"
     # a password over the None policy travels in plain text: only when the config says so
     allow_plaintext_password: bool = False
-    security_mode: str = "SignAndEncrypt"
+    security_mode: SecurityMode = "SignAndEncrypt"
     # folder of the PLC server certificates the bridge trusts (Basic256Sha256): credentials go
     # to no server outside it
     trusted_servers: Path | None = None
@@ -96,7 +100,7 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
         security = tree.get("security", {}) or {}
         config = PlcConfig(
             endpoint=str(tree["endpoint"]),
-            security_policy=str(security.get("policy", "None")),
+            security_policy=cast(SecurityPolicy, str(security.get("policy", "None"))),
             username=str(security.get("username", "")),
             password=str(security.get("password", "")),
             certificate=config_file_path(base, security.get("certificate")),
@@ -105,52 +109,52 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
             tags=tags,
             reconnect_min_s=float(tree.get("reconnect_min_s", 0.5)),
             reconnect_max_s=float(tree.get("reconnect_max_s", 10.0)),
-            timestamps=str(tree.get("timestamps", "source")),
+            timestamps=cast(Timestamps, str(tree.get("timestamps", "source"))),
             allow_plaintext_password=security.get("allow_plaintext_password", False) is True,
-            security_mode=str(security.get("mode", "SignAndEncrypt")),
+            security_mode=cast(SecurityMode, str(security.get("mode", "SignAndEncrypt"))),
             trusted_servers=config_file_path(base, security.get("trusted_servers")),
         )
     except (KeyError, TypeError, AttributeError) as exc:
-        raise ValueError(f"PLC config: missing or malformed key {exc}") from exc
-    if config.security_policy not in ("None", "Basic256Sha256"):
-        raise ValueError("PLC config: security.policy must be None or Basic256Sha256, "
+        raise InputError(f"PLC config: missing or malformed key {exc}") from exc
+    if config.security_policy not in get_args(SecurityPolicy):
+        raise InputError("PLC config: security.policy must be None or Basic256Sha256, "
                          f"got {config.security_policy!r}")
     if config.security_mode not in SECURITY_MODES:
-        raise ValueError(f"PLC config: security.mode must be one of {list(SECURITY_MODES)}, "
+        raise InputError(f"PLC config: security.mode must be one of {list(SECURITY_MODES)}, "
                          f"got {config.security_mode!r}")
     if config.security_policy == "None" and config.password and not config.allow_plaintext_password:
-        raise ValueError("PLC config: a password with security.policy None would travel in plain text: use "
+        raise InputError("PLC config: a password with security.policy None would travel in plain text: use "
                          "Basic256Sha256 (certificate, private_key, trusted_servers), or set "
                          "security.allow_plaintext_password: true if the network is trusted")
     if config.security_policy == "Basic256Sha256":
         for name, folder in (("certificate", False), ("private_key", False), ("trusted_servers", True)):
             path = getattr(config, name)
             if path is None or not (path.is_dir() if folder else path.is_file()):
-                raise ValueError(f"PLC config: security.policy Basic256Sha256 needs security.{name} (an "
+                raise InputError(f"PLC config: security.policy Basic256Sha256 needs security.{name} (an "
                                  f"existing {'folder of trusted PLC certificates' if folder else 'file'}), "
                                  f"got {path}; `ladle-twin plc-certs DIR` makes a self-signed set for trials")
         assert config.trusted_servers is not None
         if not any(p.is_file() for p in config.trusted_servers.iterdir()):
-            raise ValueError(f"PLC config: security.trusted_servers {config.trusted_servers} holds no "
+            raise InputError(f"PLC config: security.trusted_servers {config.trusted_servers} holds no "
                              "certificate: the bridge would trust no PLC; copy the PLC's certificate there")
-    if config.timestamps not in ("source", "receive"):
-        raise ValueError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
+    if config.timestamps not in get_args(Timestamps):
+        raise InputError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
     seen: dict[tuple[str, str], str] = {}
     for tag in tags:
         if tag.message not in MESSAGE_FIELDS:
-            raise ValueError(
+            raise InputError(
                 f"PLC config: tag {tag.node_id}: message must be one of {sorted(MESSAGE_FIELDS)}")
         if tag.field not in MESSAGE_FIELDS[tag.message]:
-            raise ValueError(f"PLC config: tag {tag.node_id}: {tag.message} has no field {tag.field!r}")
+            raise InputError(f"PLC config: tag {tag.node_id}: {tag.message} has no field {tag.field!r}")
         if tag.scale == 0.0 or not math.isfinite(tag.scale):
-            raise ValueError(f"PLC config: tag {tag.node_id}: scale must be finite and non-zero")
+            raise InputError(f"PLC config: tag {tag.node_id}: scale must be finite and non-zero")
         if (tag.message, tag.field) in seen:
-            raise ValueError(f"PLC config: {tag.message}.{tag.field} mapped twice")
+            raise InputError(f"PLC config: {tag.message}.{tag.field} mapped twice")
         seen[(tag.message, tag.field)] = tag.node_id
     for message in {t.message for t in tags}:
         missing = set(MESSAGE_FIELDS[message]) - {f for (m, f) in seen if m == message}
         if missing:
-            raise ValueError(f"PLC config: {message} lacks tags for {sorted(missing)}")
+            raise InputError(f"PLC config: {message} lacks tags for {sorted(missing)}")
     return config
 
 

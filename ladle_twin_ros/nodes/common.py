@@ -16,17 +16,36 @@ from typing import Any, Generic
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from ladle_twin_msgs.msg import (
+    HoistCommand,
+    JointFriction,
+    LadleAngle,
+    LoadCells,
+    PourState,
+    WeightComparison,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import ok as rclpy_ok
 from rclpy.utilities import try_shutdown
+from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import split_stamp
 from ladle_twin_ros.io.checkpoint import Checkpoints
 from ladle_twin_ros.nodes import LAUNCHER_PID_ENV
 from ladle_twin_ros.params import P, node_params
+from ladle_twin_ros.topics import (
+    ANGLE_TOPIC,
+    CELLS_TOPIC,
+    COMPARISON_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    FRICTION_TOPIC,
+    HOIST_TOPIC,
+    JOINT_STATES_TOPIC,
+    POUR_TOPIC,
+)
 
 # Reliable and deep: a fast replay must not drop samples between nodes.
 STREAM_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -40,6 +59,13 @@ TWIN_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, histor
 # For a subscriber of a twin output that only ever uses the newest sample.
 LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# the rclpy message class of each topic of the contract (ladle_twin_ros.topics.MESSAGE_TYPES)
+MESSAGE_CLASSES: dict[str, type] = {
+    HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle,
+    JOINT_STATES_TOPIC: JointState, FRICTION_TOPIC: JointFriction, POUR_TOPIC: PourState,
+    COMPARISON_TOPIC: WeightComparison, DIAGNOSTICS_TOPIC: DiagnosticArray,
+}
 
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -73,7 +99,7 @@ class TwinNode(Node, Generic[P]):
         self._last_reject = -math.inf
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
-        self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_timer(self.params.diagnostics_period, self._publish_diagnostics)
 
     def checkpoint_due(self, period: float = 1.0) -> bool:

@@ -15,6 +15,7 @@ from ladle_twin_msgs.msg import LoadCells, PourState, WeightComparison
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator, measured_hm_mass
 from ladle_twin_ros.nodes.common import OK, STREAM_QOS, TWIN_QOS, WARN, TwinNode, run_node, to_stamp
 from ladle_twin_ros.params import ComparatorParams
+from ladle_twin_ros.topics import CELLS_TOPIC, COMPARISON_TOPIC, POUR_TOPIC
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states
 
@@ -23,11 +24,11 @@ class ComparatorNode(TwinNode[ComparatorParams]):
     def __init__(self) -> None:
         super().__init__("comparator_node", ComparatorParams)
         self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
-        self.pub = self.create_publisher(WeightComparison, "twin/weight_comparison", TWIN_QOS)
-        self.create_subscription(PourState, "twin/pour", self.on_pour, TWIN_QOS)
-        self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
-        self.expect_input("crane/load_cells")
-        self.expect_input("twin/pour")
+        self.pub = self.create_publisher(WeightComparison, COMPARISON_TOPIC, TWIN_QOS)
+        self.create_subscription(PourState, POUR_TOPIC, self.on_pour, TWIN_QOS)
+        self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
+        self.expect_input(CELLS_TOPIC)
+        self.expect_input(POUR_TOPIC)
         self.latest: WeightComparison | None = None
         self.resumed = self._resume(self.checkpoints.load())
 
@@ -46,7 +47,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         return True
 
     def on_cells(self, msg: LoadCells) -> None:
-        t = self.receive("crane/load_cells", msg.header.stamp)
+        t = self.receive(CELLS_TOPIC, msg.header.stamp)
         if t is None:
             return
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
@@ -58,17 +59,17 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         except ValueError as exc:
             self.reject("implausible_load_cells", str(exc))
             return
-        self.accept("crane/load_cells", t)
+        self.accept(CELLS_TOPIC, t)
         self._publish(samples)
 
     def on_pour(self, msg: PourState) -> None:
-        t = self.receive("twin/pour", msg.header.stamp)
+        t = self.receive(POUR_TOPIC, msg.header.stamp)
         if t is None:
             return
         if not (math.isfinite(msg.remaining_mass) and msg.initial_mass > 0):
             self.reject("bad_pour_state", f"remaining={msg.remaining_mass}, initial={msg.initial_mass}")
             return
-        self.accept("twin/pour", t)
+        self.accept(POUR_TOPIC, t)
         self._publish(self.trailing.add_twin(t, msg.remaining_mass, msg.initial_mass))
 
     def _publish(self, samples: list[tuple[float, ComparisonSample]]) -> None:

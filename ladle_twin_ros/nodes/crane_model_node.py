@@ -34,6 +34,7 @@ from ladle_twin_ros.nodes.common import (
     to_stamp,
 )
 from ladle_twin_ros.params import CraneModelParams
+from ladle_twin_ros.topics import FRICTION_TOPIC, HOIST_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC
 
 MAX_CATCH_UP = 10.0  # s of model time stepped at once before the node reports it is lagging
 
@@ -44,12 +45,12 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self.model = CraneModel(self.plant, time_step=self.params.time_step)
         self.publish_period = self.params.publish_period
         self.command_latency = self.params.command_latency
-        self.pub = self.create_publisher(JointState, "twin/joint_states", TWIN_QOS)
-        self.create_subscription(HoistCommand, "crane/hoist_cmd", self.on_command, STREAM_QOS)
+        self.pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, TWIN_QOS)
+        self.create_subscription(HoistCommand, HOIST_TOPIC, self.on_command, STREAM_QOS)
         # only the newest friction terms and HM count: a backlog costs one callback, not one each
-        self.create_subscription(JointFriction, "twin/friction", self.on_friction, LATEST_QOS)
-        self.create_subscription(PourState, "twin/pour", self.on_pour, LATEST_QOS)
-        self.expect_input("crane/hoist_cmd")
+        self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, LATEST_QOS)
+        self.create_subscription(PourState, POUR_TOPIC, self.on_pour, LATEST_QOS)
+        self.expect_input(HOIST_TOPIC)
         self.origin: float | None = None  # clock time of model time 0
         # The PyBullet state (rope lengths, joint angles, drive targets) is not kept across a
         # restart: a crane model restarted mid-run starts upright and says so, as an ERROR
@@ -96,7 +97,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             self.checkpoints.save({"time": self.origin + self.model.state_time})
 
     def on_command(self, msg: HoistCommand) -> None:
-        t = self.receive("crane/hoist_cmd", msg.header.stamp)
+        t = self.receive(HOIST_TOPIC, msg.header.stamp)
         if t is None:
             return
         command = DriveCommand(msg.main_hoist_rpm, msg.aux_hoist_rpm, msg.main_trolley_speed,
@@ -105,7 +106,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
                                               command.main_trolley_speed, command.aux_trolley_speed)):
             self.reject("non_finite_command", "NaN/inf in hoist_cmd; last good command held")
             return
-        self.accept("crane/hoist_cmd", t)
+        self.accept(HOIST_TOPIC, t)
         if self.origin is not None and t - self.origin < self.model.state_time - self.model.dt:
             late = self.model.state_time - (t - self.origin)
             self.reject("late_command", f"command {late:.3f} s older than the model; applied now")

@@ -33,7 +33,7 @@ from ladle_twin_ros.nodes.common import (
     to_stamp,
 )
 from ladle_twin_ros.params import FlowParams
-from ladle_twin_ros.topics import pour_state_fields
+from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC, pour_state_fields
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states (a restart resumes from the last)
 
@@ -50,16 +50,16 @@ class FlowNode(TwinNode[FlowParams]):
         self.weigher = ChargeWeigher(self.params.weigh_window, charge_capacity(self.plant))
         self.flow: AngleDrivenFlow | None = None
         self.pending: list[tuple[float, float]] = []
-        self.pub = self.create_publisher(PourState, "twin/pour", TWIN_QOS)
-        self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
+        self.pub = self.create_publisher(PourState, POUR_TOPIC, TWIN_QOS)
+        self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         if self.mode == "angle":
-            self.create_subscription(LadleAngle, "crane/ladle_angle", self.on_angle, STREAM_QOS)
-            self.expect_input("crane/ladle_angle")
+            self.create_subscription(LadleAngle, ANGLE_TOPIC, self.on_angle, STREAM_QOS)
+            self.expect_input(ANGLE_TOPIC)
         else:
             # Transient-local, so the crane's first joint states are not lost while discovery
             # is still matching; kept ones from before the charge was weighed are skipped (_drain).
-            self.create_subscription(JointState, "twin/joint_states", self.on_joints, TWIN_QOS)
-            self.expect_input("twin/joint_states")
+            self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joints, TWIN_QOS)
+            self.expect_input(JOINT_STATES_TOPIC)
         self.joint_names = (self.plant.joints[0].name, self.plant.joints[1].name)
         self.count = 0
         self.skipped_before_weighing = 0
@@ -110,11 +110,11 @@ class FlowNode(TwinNode[FlowParams]):
         self._drain()
 
     def on_angle(self, msg: LadleAngle) -> None:
-        self.got_input("crane/ladle_angle")
+        self.got_input(ANGLE_TOPIC)
         self._tilt(stamp_seconds(msg.header.stamp), msg.angle)
 
     def on_joints(self, msg: JointState) -> None:
-        self.got_input("twin/joint_states")
+        self.got_input(JOINT_STATES_TOPIC)
         try:
             tilt = tilt_angle(dict(zip(msg.name, msg.position, strict=False)), self.plant)
         except KeyError:

@@ -1,6 +1,6 @@
 """foxglove_node: the twin's topics over the Foxglove WebSocket protocol (foxglove-sdk).
 
-Each topic of :data:`~ladle_twin_ros.io.foxglove_view.TOPICS` (in this node's
+Each topic of :data:`~ladle_twin_ros.topics.MESSAGE_TYPES` (in this node's
 namespace) becomes a channel named by its full ROS name, carrying the CDR bytes
 as received (no re-encoding) with the ROS 2 message definition as its schema,
 logged at the message's header stamp. Listens on ``host``:``port``
@@ -18,9 +18,10 @@ import foxglove
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ladle_twin_ros.io.bag import cdr_header_stamp
-from ladle_twin_ros.io.foxglove_view import TOPICS, message_definition
+from ladle_twin_ros.io.foxglove_view import message_definition
 from ladle_twin_ros.nodes.common import OK, TwinNode, run_node
 from ladle_twin_ros.params import FoxgloveParams
+from ladle_twin_ros.topics import MESSAGE_TYPES
 
 # A viewer: best effort, keeps up with the newest rather than holding the twin back.
 VIEW_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -40,7 +41,7 @@ class FoxgloveNode(TwinNode[FoxgloveParams]):
                                             port=port)
         self.forwarded = 0
         self.channels: dict[str, foxglove.Channel] = {}
-        for topic, typename in TOPICS.items():
+        for topic, typename in MESSAGE_TYPES.items():
             full = self.resolve_topic_name(topic)
             self.channels[full] = foxglove.Channel(full, message_encoding="cdr", schema=foxglove.Schema(
                 name=typename, encoding="ros2msg", data=message_definition(typename)))

@@ -17,6 +17,7 @@ from ladle_twin_ros.core.friction import FrictionEstimator
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.nodes.common import LATEST_QOS, TWIN_QOS, WARN, TwinNode, run_node
 from ladle_twin_ros.params import FrictionParams
+from ladle_twin_ros.topics import FRICTION_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC
 
 
 class FrictionNode(TwinNode[FrictionParams]):
@@ -24,19 +25,19 @@ class FrictionNode(TwinNode[FrictionParams]):
         super().__init__("friction_node", FrictionParams)
         self.estimator = FrictionEstimator(self.plant)
         self.names = [j.name for j in self.plant.joints]
-        self.pub = self.create_publisher(JointFriction, "twin/friction", TWIN_QOS)
+        self.pub = self.create_publisher(JointFriction, FRICTION_TOPIC, TWIN_QOS)
         # Only the newest joint state and HM are used (at each publish): keep one, so a burst of
         # them (fast replay) costs one callback, not one each.
-        self.create_subscription(JointState, "twin/joint_states", self.on_joints, LATEST_QOS)
-        self.create_subscription(PourState, "twin/pour", self.on_pour, LATEST_QOS)
-        self.expect_input("twin/joint_states")
+        self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joints, LATEST_QOS)
+        self.create_subscription(PourState, POUR_TOPIC, self.on_pour, LATEST_QOS)
+        self.expect_input(JOINT_STATES_TOPIC)
         self.hm_mass = self.plant.hm_mass
         self.latest: JointState | None = None
         self.slack = False
         self.create_timer(self.params.publish_period, self.publish)
 
     def on_joints(self, msg: JointState) -> None:
-        t = self.receive("twin/joint_states", msg.header.stamp)
+        t = self.receive(JOINT_STATES_TOPIC, msg.header.stamp)
         if t is None:
             return
         try:
@@ -48,7 +49,7 @@ class FrictionNode(TwinNode[FrictionParams]):
         if not all(math.isfinite(v) for v in values):
             self.reject("non_finite", "NaN/inf in joint_states")
             return
-        self.accept("twin/joint_states", t)
+        self.accept(JOINT_STATES_TOPIC, t)
         self.latest = msg
 
     def on_pour(self, msg: PourState) -> None:

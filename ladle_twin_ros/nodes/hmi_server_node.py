@@ -11,9 +11,7 @@ example config/hmi_reference.yaml) sets endpoint, security and limits.
 
 from __future__ import annotations
 
-import asyncio
 import math
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -22,10 +20,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ladle_twin_msgs.msg import JointFriction, LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.alarms import HeldLimit
-from ladle_twin_ros.io.hmi_server import TWIN_NODES, HmiServer, hmi_variables, load_hmi_config
+from ladle_twin_ros.io.hmi_server import HEALTH_NODES, HmiServer, hmi_variables, load_hmi_config
+from ladle_twin_ros.io.loop_thread import LoopThread
 from ladle_twin_ros.nodes.common import ERROR, OK, STALE, STREAM_QOS, TwinNode, run_node, stamp_seconds
 from ladle_twin_ros.params import HmiServerParams
 from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.topics import CELLS_TOPIC, COMPARISON_TOPIC, DIAGNOSTICS_TOPIC, FRICTION_TOPIC, POUR_TOPIC
 
 DIAGNOSTICS_SILENT = 5.0  # s of wall time without a node's diagnostics -> its Health says STALE
 
@@ -43,42 +43,27 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         self.node_heard: dict[str, float] = {}
         self.last_output: float | None = None
         self.writes = 0
-        self._loop = asyncio.new_event_loop()
-        self._started = threading.Event()
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._server_thread, name="opcua-server", daemon=True)
-        self._thread.start()
-        self._started.wait(30.0)
-        if self._error is not None or not self._started.is_set():
-            raise RuntimeError(f"HMI OPC UA server did not start on {self.config.endpoint}: {self._error}")
+        self._opcua = LoopThread("opcua-server")
+        try:
+            self._opcua.start(self.server.start)
+        except Exception as exc:
+            self._opcua.stop()
+            raise RuntimeError(f"HMI OPC UA server did not start on {self.config.endpoint}: {exc}") from exc
         self.get_logger().info(f"HMI OPC UA server on {self.config.endpoint} "
                                f"(policies {', '.join(self.config.security.policies)}, anonymous "
                                f"{'allowed' if self.config.security.allow_anonymous else 'refused'})")
-        self.create_subscription(PourState, "twin/pour", self.on_pour, STREAM_QOS)
-        self.create_subscription(WeightComparison, "twin/weight_comparison", self.on_comparison, STREAM_QOS)
-        self.create_subscription(JointFriction, "twin/friction", self.on_friction, STREAM_QOS)
-        self.create_subscription(LoadCells, "crane/load_cells", self.on_cells, STREAM_QOS)
-        self.create_subscription(DiagnosticArray, "diagnostics", self.on_diagnostics, 50)
-        self.expect_input("twin/pour")
+        self.create_subscription(PourState, POUR_TOPIC, self.on_pour, STREAM_QOS)
+        self.create_subscription(WeightComparison, COMPARISON_TOPIC, self.on_comparison, STREAM_QOS)
+        self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, STREAM_QOS)
+        self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self.on_diagnostics, 50)
+        self.expect_input(POUR_TOPIC)
         self.create_timer(1.0, self.check_stale)
-
-    # --- OPC UA side (asyncio thread) -----------------------------------------------------
-    def _server_thread(self) -> None:
-        asyncio.set_event_loop(self._loop)
-        try:
-            self._loop.run_until_complete(self.server.start())
-        except BaseException as exc:  # reported to the constructor, which raises it with context
-            self._error = exc
-            self._started.set()
-            return
-        self._started.set()
-        self._loop.run_forever()
-        self._loop.run_until_complete(self.server.stop())
 
     def _write(self, values: dict[str, Any], stamp: float | None) -> None:
         """Hand the values to the server thread (never blocks the ROS thread)."""
         self.writes += 1
-        asyncio.run_coroutine_threadsafe(self.server.write(values, stamp), self._loop)
+        self._opcua.submit(self.server.write(values, stamp))
 
     # --- ROS side ---------------------------------------------------------------------------
     def _finite(self, kind: str, values: dict[str, float]) -> bool:
@@ -101,7 +86,7 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         values = {"TiltAngle": math.degrees(msg.tilt_angle), "PourRate": msg.mass_flow_rate,
                   "PouredMass": msg.poured_mass, "RemainingMass": msg.remaining_mass,
                   "InitialMass": msg.initial_mass}
-        t = self._twin_output("twin/pour", msg.header.stamp, "bad_pour_state", values)
+        t = self._twin_output(POUR_TOPIC, msg.header.stamp, "bad_pour_state", values)
         if t is None:
             return
         self.pour_rate_alarm.update(t, msg.mass_flow_rate)
@@ -110,7 +95,7 @@ class HmiServerNode(TwinNode[HmiServerParams]):
     def on_comparison(self, msg: WeightComparison) -> None:
         values = {"MeasuredHmMass": msg.measured_hm_mass, "SimulatedHmMass": msg.simulated_hm_mass,
                   "WeightError": msg.error_percent}
-        t = self._twin_output("twin/weight_comparison", msg.header.stamp, "bad_weight_comparison", values)
+        t = self._twin_output(COMPARISON_TOPIC, msg.header.stamp, "bad_weight_comparison", values)
         if t is None:
             return
         self.error_alarm.update(t, msg.error_percent)
@@ -135,7 +120,7 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         values: dict[str, Any] = {}
         for status in msg.status:
             node = status.name.rpartition("/")[2]
-            if node not in TWIN_NODES:
+            if node not in HEALTH_NODES:
                 continue
             level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
             self.node_levels[node] = level
@@ -173,8 +158,7 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         return OK, "serving", values
 
     def destroy_node(self) -> None:
-        self._loop.call_soon_threadsafe(self._loop.stop)
-        self._thread.join(timeout=5.0)
+        self._opcua.stop(self.server.stop)
         super().destroy_node()
 
 

@@ -27,19 +27,28 @@ from pathlib import Path
 from typing import Any
 
 from asyncua.ua.status_codes import StatusCodes
-from ladle_twin_msgs.msg import HoistCommand, LadleAngle, LoadCells
 
+from ladle_twin_ros.io.loop_thread import LoopThread
 from ladle_twin_ros.io.plc_client import PlcConnectError, connect_plc
-from ladle_twin_ros.io.plc_tags import BadTagValueError, MessageAssembler, PlcSample, load_plc_config
-from ladle_twin_ros.nodes.common import ERROR, OK, STALE, STREAM_QOS, TwinNode, run_node, to_stamp
+from ladle_twin_ros.io.plc_tags import (
+    MESSAGE_TOPICS,
+    BadTagValueError,
+    MessageAssembler,
+    PlcSample,
+    load_plc_config,
+)
+from ladle_twin_ros.nodes.common import (
+    ERROR,
+    MESSAGE_CLASSES,
+    OK,
+    STALE,
+    STREAM_QOS,
+    TwinNode,
+    run_node,
+    to_stamp,
+)
 from ladle_twin_ros.params import PlcBridgeParams
 from ladle_twin_ros.resources import config_path
-
-TOPICS: dict[str, tuple[str, type]] = {
-    "hoist_cmd": ("crane/hoist_cmd", HoistCommand),
-    "load_cells": ("crane/load_cells", LoadCells),
-    "ladle_angle": ("crane/ladle_angle", LadleAngle),
-}
 
 
 @dataclass(frozen=True)
@@ -94,8 +103,8 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         path = self.params.plc_config or str(config_path("plc_reference.yaml"))
         self.config = load_plc_config(Path(path))
         self.assembler = MessageAssembler(self.config.tags)
-        messages = {t.message for t in self.config.tags}
-        self.pubs = {m: self.create_publisher(TOPICS[m][1], TOPICS[m][0], STREAM_QOS) for m in messages}
+        topics = {MESSAGE_TOPICS[t.message] for t in self.config.tags}
+        self.pubs = {t: self.create_publisher(MESSAGE_CLASSES[t], t, STREAM_QOS) for t in topics}
         self.updates: queue.Queue[_Update] = queue.Queue()
         self.connected = False
         self.connects = 0
@@ -105,13 +114,12 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         # the bridge says in one line what went wrong with the PLC (log, /diagnostics); asyncua's
         # own log of the same events is tracebacks and session details
         logging.getLogger("asyncua").setLevel(logging.CRITICAL)
-        self._thread = threading.Thread(target=self._client_thread, name="opcua-client", daemon=True)
-        self._thread.start()
+        self._opcua = LoopThread("opcua-client")
+        self._opcua.start()
+        self._client = self._opcua.submit(self._client_loop())
         self.create_timer(0.01, self.drain)
 
     # --- OPC UA side (asyncio thread) -----------------------------------------------------
-    def _client_thread(self) -> None:
-        asyncio.run(self._client_loop())
 
     async def _client_loop(self) -> None:
         backoff = self.config.reconnect_min_s
@@ -184,7 +192,8 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
                     self.publish(sample)
 
     def publish(self, sample: PlcSample) -> None:
-        msg = TOPICS[sample.message][1]()
+        topic = MESSAGE_TOPICS[sample.message]
+        msg = MESSAGE_CLASSES[topic]()
         for name, value in sample.fields.items():
             setattr(msg, name, value)
         if sample.message == "ladle_angle":
@@ -194,7 +203,7 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         else:
             msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = "crane"
-        self.pubs[sample.message].publish(msg)
+        self.pubs[topic].publish(msg)
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         values = {"endpoint": self.config.endpoint, "connects": str(self.connects)}
@@ -206,7 +215,9 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
 
     def destroy_node(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=5.0)
+        with contextlib.suppress(Exception):  # the client loop ends within one check (0.5 s)
+            self._client.result(timeout=5.0)
+        self._opcua.stop()
         super().destroy_node()
 
 

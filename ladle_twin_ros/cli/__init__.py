@@ -1,0 +1,187 @@
+"""`ladle-twin`: replay, calibrate and report on recorded or synthetic charges, run the live twin,
+and its plant-side trial tools. One module per command group (:mod:`.live`, :mod:`.offline`,
+:mod:`.opcua`), loaded only when its command runs.
+
+Exit codes: 0 success, 1 failure of the job itself (or a bug: an internal error), 2 bad input (a
+bag that is not a bag, bad arguments, bad config), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import math
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+
+from ladle_twin_ros.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, MAX_DOMAIN_ID
+from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.io.bag import BagError
+from ladle_twin_ros.launcher import GraphError
+from ladle_twin_ros.topics import normalize_namespace
+
+
+def _command(module: str, name: str) -> Callable[[argparse.Namespace], int]:
+    """The command ``name`` of ``ladle_twin_ros.cli.<module>``, imported when it runs."""
+    def run(args: argparse.Namespace) -> int:
+        result: int = getattr(importlib.import_module(f"ladle_twin_ros.cli.{module}"), name)(args)
+        return result
+    return run
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ladle-twin", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--plant", help="plant YAML (default: the shipped reference_plant.yaml)")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    demo = sub.add_parser("demo", help="the main job on the shipped sample bags: DDS replay, "
+                                       "calibration, report")
+    demo.add_argument("--out", default="out", help="folder for the report (default: out)")
+    _params_arg(demo)
+    demo.set_defaults(func=_command("offline", "cmd_demo"))
+
+    replay = sub.add_parser("replay", help="replay a charge bag through the twin")
+    replay.add_argument("bag")
+    replay.add_argument("--offline", action="store_true", help="in-process deterministic pipeline")
+    replay.add_argument("--mode", choices=("hoist", "angle"), default="angle")
+    replay.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
+    replay.add_argument("--dt", type=float, default=None,
+                        help="flow integration step, s (default: flow_node's integration_step, 0.01)")
+    replay.add_argument("--time-step", type=float, default=None,
+                        help="PyBullet step, s (default 0.001; up to 0.005 with the implicit stick phase)")
+    replay.add_argument("--record", help="write the twin's outputs to this new bag")
+    replay.add_argument("--bag-namespace", type=_namespace, default=None,
+                        help="namespace of the inputs in the bag when it is not --namespace (e.g. '/' to "
+                             "replay a bag's /crane/... as crane /crane2)")
+    isolation = replay.add_mutually_exclusive_group()
+    isolation.add_argument("--domain-id", type=_domain_id, default=None,
+                           help="ROS domain of the replay's graph (default: a random one of "
+                                f"1-{MAX_DOMAIN_ID} other than ROS_DOMAIN_ID, this host only)")
+    isolation.add_argument("--shared-domain", action="store_true",
+                           help="replay in the environment's ROS domain and discovery range (to watch it "
+                                "from other tools); refused if another graph shares the topics")
+    pace = replay.add_mutually_exclusive_group()
+    pace.add_argument("--fast", action="store_true", help="as fast as the graph keeps up (lockstep)")
+    pace.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
+    _graph_args(replay)
+    replay.set_defaults(func=_command("live", "cmd_replay"))
+
+    run = sub.add_parser("run", help="start the twin's nodes for live shadowing (+ PLC, HMI, Foxglove)")
+    run.add_argument("--mode", choices=("hoist", "angle"), default="angle")
+    run.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
+    run.add_argument("--use-sim-time", action="store_true")
+    run.add_argument("--plc-config", help="also start plc_bridge_node with this PLC tag map "
+                                          "(e.g. config/plc_reference.yaml)")
+    run.add_argument("--hmi-config", help="also start hmi_server_node (OPC UA for HMI/SCADA) with this "
+                                          "config (see `ladle-twin hmi-certs`)")
+    run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                     help="also serve the topics to Foxglove on ws://127.0.0.1:PORT (default 8765); "
+                          "layout: config/foxglove_layout.json")
+    _graph_args(run)
+    run.set_defaults(func=_command("live", "cmd_run"))
+
+    certs = sub.add_parser("hmi-certs", help="self-signed certificates and an HMI config for trials")
+    certs.add_argument("dir", help="folder to write them to")
+    certs.add_argument("--host", default="localhost", help="DNS name in the certificates (default localhost)")
+    certs.set_defaults(func=_command("opcua", "cmd_hmi_certs"))
+
+    plc_certs = sub.add_parser("plc-certs", help="self-signed certificates, a secure plc-sim and a bridge "
+                                                 "config for trials")
+    plc_certs.add_argument("dir", help="folder to write them to")
+    plc_certs.add_argument("--host", default="localhost",
+                           help="DNS name in the certificates (default localhost)")
+    plc_certs.set_defaults(func=_command("opcua", "cmd_plc_certs"))
+
+    sim = sub.add_parser("plc-sim", help="an OPC UA server playing a bag's inputs as crane PLC tags")
+    sim.add_argument("bag")
+    sim.add_argument("--plc-config", help="tag map YAML (default: config/plc_reference.yaml)")
+    sim.add_argument("--endpoint", help="opc.tcp URL to listen on (default: the config's endpoint)")
+    sim.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
+    sim.add_argument("--loop", action="store_true", help="start over at the end of the bag")
+    _namespace_arg(sim)
+    sim.add_argument("--security", help="YAML with a security: mapping for the server (policies, "
+                                        "certificate, users; see `ladle-twin plc-certs`); default: open")
+    sim.add_argument("--epoch", type=float, default=None,
+                     help="Unix time of the bag's start (default: now); give the first run's epoch to "
+                          "resume after a restart where the crane would be by now")
+    sim.set_defaults(func=_command("opcua", "cmd_plc_sim"))
+
+    cal = sub.add_parser("calibrate", help="fit c per charge and over the set (Tables 3-4)")
+    cal.add_argument("bags", nargs="+")
+    cal.add_argument("--json", action="store_true")
+    _namespace_arg(cal)
+    _params_arg(cal)
+    cal.set_defaults(func=_command("offline", "cmd_calibrate"))
+
+    rep = sub.add_parser("report", help="Fig. 14 style PNGs and a markdown table")
+    rep.add_argument("bags", nargs="+")
+    rep.add_argument("--out", default="out")
+    _namespace_arg(rep)
+    _params_arg(rep)
+    rep.set_defaults(func=_command("offline", "cmd_report"))
+    return parser
+
+
+def _graph_args(parser: argparse.ArgumentParser) -> None:
+    _params_arg(parser)
+    _namespace_arg(parser)
+    parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
+
+
+def _params_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", help="node parameter YAML (default: the shipped config/twin.yaml); "
+                                         "the offline commands take the flow's from it")
+
+
+def _namespace_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--namespace", type=_namespace, default="",
+                        help="ROS namespace of the crane, e.g. /crane2: its inputs are read from the bag "
+                             "as /crane2/crane/... (default: /crane/...)")
+
+
+def _namespace(text: str) -> str:
+    try:
+        return normalize_namespace(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def _domain_id(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise argparse.ArgumentTypeError(f"domain id must be in 0..{MAX_DOMAIN_ID}, got {text}")
+    return value
+
+
+def _c_value(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and 0.0 < value <= 1.0):
+        raise argparse.ArgumentTypeError(f"c must be in (0, 1], got {text}")
+    return value
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+
+    logging.basicConfig(format="warning: %(message)s", level=logging.WARNING)
+    args = build_parser().parse_args(argv)
+    try:
+        result: int = args.func(args)
+    except (BagError, InputError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError:  # not one of the project's checks: a bug, not the user's input
+
+        traceback.print_exc()
+        print(f"error: ladle-twin {args.command}: internal error (a bug; please report it with the "
+              "traceback above)", file=sys.stderr)
+        return EXIT_FAILED
+    except GraphError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:  # Ctrl-C is a normal way to stop; what was recorded is closed
+        print(f"ladle-twin {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return result

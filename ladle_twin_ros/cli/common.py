@@ -1,0 +1,61 @@
+"""What the commands share: the plant, the nodes' parameters with the command line's changes,
+the sample bags, the exit codes."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ladle_twin_ros.core.plant import Plant, load_plant
+from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.params import TwinParams, load_twin_params
+from ladle_twin_ros.resources import config_path, share_dir
+from ladle_twin_ros.topics import TWIN_NODES
+
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # as a shell reports a process stopped by SIGINT
+MAX_DOMAIN_ID = 101  # the largest ROS domain id Fast DDS's default port mapping allows on Linux
+
+
+def plant_of(args: argparse.Namespace) -> Plant:
+    return load_plant(Path(args.plant) if args.plant else None)
+
+
+def sample_bags() -> list[Path]:
+    bags = sorted(p for p in (share_dir() / "bags").iterdir() if (p / "metadata.yaml").is_file())
+    if not bags:
+        raise FileNotFoundError("no sample bags in the package's bags/ folder")
+    return bags
+
+
+def twin_params(args: argparse.Namespace) -> TwinParams:
+    """The nodes' parameters, for the nodes, the offline pipeline and the player alike: the
+    ``--params`` file (default config/twin.yaml) with the command line's changes, all checked."""
+    params = load_twin_params(params_file(args), "--params file")
+    changes = [("crane_model_node", "--time-step", "time_step", getattr(args, "time_step", None)),
+               ("flow_node", "--mode", "mode", getattr(args, "mode", None)),
+               ("flow_node", "--c", "flow_resistance_coefficient", getattr(args, "c", None)),
+               ("flow_node", "--dt", "integration_step", getattr(args, "dt", None))]
+    if args.plant:
+        plant_file = str(Path(args.plant).resolve())
+        changes += [(node, "--plant", "plant_file", plant_file) for node in TWIN_NODES]
+    for node, option, name, value in changes:
+        if value is None:
+            continue
+        try:
+            params = params.with_values(node, **{name: value})
+        except ValueError as exc:
+            raise InputError(f"{option}: {exc}") from None
+    return params
+
+
+def check_graph_config(args: argparse.Namespace) -> TwinParams:
+    """What the nodes will load, checked before any of them starts (a node that cannot start
+    would only print a traceback into its log and be restarted in vain)."""
+    plant_of(args)
+    return twin_params(args)
+
+
+def params_file(args: argparse.Namespace) -> Path:
+    return Path(args.params) if args.params else config_path("twin.yaml")

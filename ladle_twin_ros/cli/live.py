@@ -1,0 +1,212 @@
+"""The live graph: ``replay`` (offline too) and ``run``."""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import math
+import os
+import random
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ladle_twin_ros.cli.common import (
+    EXIT_FAILED,
+    MAX_DOMAIN_ID,
+    check_graph_config,
+    params_file,
+    plant_of,
+)
+from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.io.bag import BagMessage
+from ladle_twin_ros.io.charge import charge_record, check_replayable, read_inputs
+from ladle_twin_ros.io.outputs import write_offline_outputs
+from ladle_twin_ros.launcher import NODES, GraphError, Launcher
+from ladle_twin_ros.params import TwinParams
+from ladle_twin_ros.pipeline import check_charge, replay_angle, replay_hoist
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+
+    bag = Path(args.bag)
+    if args.record and Path(args.record).exists():
+        raise InputError(f"--record {args.record} exists: give a new path (a bag is never overwritten)")
+    if args.offline and args.mode == "angle" and args.time_step is not None:
+        raise InputError("--time-step is the crane model's step: it applies to --mode hoist or the live "
+                         "graph, not to the offline angle-driven flow (see --dt)")
+    params = check_graph_config(args)
+    bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
+    # the whole bag is read and checked before anything runs (before any node starts, live)
+    inputs = read_inputs(bag, bag_ns)
+    record = charge_record(inputs, bag, bag_ns)
+    check_replayable(record, args.mode, bag, bag_ns)
+
+    plant = plant_of(args)
+    check_charge(record, plant, params.flow_node)
+    if not args.offline:
+        return replay_live(args, inputs, params)
+    c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
+    if args.mode == "angle":
+        res = replay_angle(record, plant, c, params.flow_node)
+    else:
+
+        res = replay_hoist(record, plant, c, params)
+    if args.record:
+
+        write_offline_outputs(Path(args.record), record, res.curve, res.initial_hm_mass, plant,
+                              args.namespace)
+    print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load cells)")
+    print(f"  error % over the pour: {res.error.error_percent:.2f}  "
+          f"first 75 %: {res.error.error_percent_first75:.2f}  ({res.error.samples} load cell samples)")
+    dropped = {**record.rejected, **res.curve.rejected}
+    if dropped:
+        print(f"  dropped samples: {dropped}")
+    return 0
+
+
+def isolate(args: argparse.Namespace) -> str:
+    """Put this process and the nodes it starts in the replay's own ROS domain, discovered on
+    this host only, so no other graph can mix into the result (nor this replay's inputs reach a
+    live twin); ``--shared-domain`` keeps the environment's. Returns how, for the log."""
+    if args.shared_domain:
+        return f"in the environment's ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}"
+    domain = args.domain_id if args.domain_id is not None else claim_domain(
+        int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return f"in ROS domain {domain} of its own, this host only (ROS_DOMAIN_ID={domain} to watch it)"
+
+
+_claimed: list[object] = []  # the open lock file of this process's domain, held until it exits
+
+
+def claim_domain(current: int) -> int:
+    """A random ROS domain (not ``current``) that no other replay on this host holds: each holds
+    an flock on ``<tmp>/ladle_twin_domains/<id>.lock`` while it runs, released when it exits."""
+    folder = Path(tempfile.gettempdir()) / "ladle_twin_domains"
+    folder.mkdir(exist_ok=True)
+    candidates = [d for d in range(1, MAX_DOMAIN_ID + 1) if d != current]
+    random.SystemRandom().shuffle(candidates)
+    for domain in candidates:
+        lock = (folder / f"{domain}.lock").open("w")
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        _claimed.append(lock)
+        return domain
+    raise GraphError(f"all ROS domains 1-{MAX_DOMAIN_ID} are held by other replays on this host")
+
+
+def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams) -> int:
+
+    bag = Path(args.bag)
+    if args.rate <= 0 or not math.isfinite(args.rate):
+        raise InputError(f"--rate must be > 0, got {args.rate}")
+    print(f"replay: {bag} {isolate(args)}", flush=True)
+    launcher = Launcher(params_file(args), namespace=args.namespace, use_sim_time=True,
+                        overrides=params.overrides(), log_dir=Path(args.log_dir) if args.log_dir else None)
+    launcher.start()  # the nodes start up while this process loads rclpy and the player
+    try:
+        import rclpy  # noqa: PLC0415 - the player only: `run` starts nodes without rclpy here
+        from rclpy.utilities import try_shutdown  # noqa: PLC0415
+
+        from ladle_twin_ros.replay import replay  # noqa: PLC0415
+
+        def poll() -> bool:
+            events = launcher.poll()
+            for event in events:
+                print(f"launcher: {event}", file=sys.stderr)
+            return bool(events)  # a node died: the player waits for it to rejoin
+
+        def progress(t: float) -> None:
+            print(f"replay: t = {t:.0f} s", flush=True)
+
+        rclpy.init()
+        try:
+            result = replay(inputs, params, fast=args.fast, rate=args.rate,
+                            record=Path(args.record) if args.record else None, namespace=args.namespace,
+                            poll=poll, progress=progress)
+        finally:
+            try_shutdown()
+    finally:
+        launcher.stop()
+    print(f"{bag}: replayed {result.sim_time:.1f} s of bag in {result.wall_time:.1f} s through the DDS graph "
+          f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})")
+    if args.record:
+        print(f"  recorded: {result.outputs}")
+    cmp = result.last_comparison
+    if cmp is None:
+        print("error: the graph produced no weight comparison", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"  error % over the pour: {cmp.mean_error_percent:.2f}  first 75 %: "
+          f"{cmp.mean_error_percent_first75:.2f}  ({cmp.sample_count} load cell samples)")
+    restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits}
+    if restarts:
+        print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)")
+    if args.mode == "hoist" and "crane_model_node" in restarts:
+        print("error: the crane model restarted mid-replay and lost its state (it starts over upright): "
+              "this hoist-mode result is not valid", file=sys.stderr)
+        return EXIT_FAILED
+    late = {k: v for k, v in result.lateness.items() if v}
+    if result.sync_timeouts or (args.mode == "hoist" and late):
+        why = (f"did not answer within 30 s {result.sync_timeouts} times" if result.sync_timeouts else
+               f"did not keep up with the clock ({', '.join(f'{k} {v}' for k, v in late.items())})")
+        pace = "" if args.fast else f" at --rate {args.rate:g}; try a lower rate or --fast"
+        print(f"error: the graph {why}{pace}: this result is not valid", file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+
+
+    overrides = check_graph_config(args).overrides()
+    nodes: tuple[str, ...] = NODES
+    if args.plc_config:
+
+        from ladle_twin_ros.io.plc_tags import load_plc_config  # noqa: PLC0415 - asyncua, only with a PLC
+
+        load_plc_config(Path(args.plc_config))  # a bad config fails here, before any node starts
+        nodes = (*nodes, "plc_bridge_node")
+        overrides["plc_bridge_node"] = {"plc_config": str(Path(args.plc_config).resolve())}
+    if args.hmi_config:
+
+        from ladle_twin_ros.io.hmi_server import load_hmi_config  # noqa: PLC0415 - asyncua, only with an HMI
+
+        load_hmi_config(Path(args.hmi_config))
+        nodes = (*nodes, "hmi_server_node")
+        overrides["hmi_server_node"] = {"hmi_config": str(Path(args.hmi_config).resolve())}
+    if args.foxglove is not None:
+        nodes = (*nodes, "foxglove_node")
+        overrides["foxglove_node"] = {"port": str(args.foxglove)}
+    launcher = Launcher(params_file(args), namespace=args.namespace, use_sim_time=args.use_sim_time,
+                        overrides=overrides, nodes=nodes,
+                        log_dir=Path(args.log_dir) if args.log_dir else None)
+    stopping = False
+
+    def stop(_sig: int, _frame: object) -> None:
+        nonlocal stopping
+        stopping = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    launcher.start()
+    print(f"ladle-twin run: started {', '.join(launcher.nodes)} (Ctrl-C to stop)", flush=True)
+    try:
+        while not stopping and not launcher.failed:
+            for event in launcher.poll():
+                print(f"launcher: {event}", file=sys.stderr, flush=True)
+            time.sleep(0.2)
+    finally:
+        launcher.stop()
+    if launcher.failed:
+        print(f"error: ladle-twin run: {'; '.join(launcher.failed.values())} (see the node's log)",
+              file=sys.stderr, flush=True)
+        return 1
+    print("ladle-twin run: stopped", flush=True)
+    return 0

@@ -1,0 +1,121 @@
+"""The offline commands on angle-driven charges: ``calibrate``, ``report``, ``demo``."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+from ladle_twin_ros.cli import build_parser
+from ladle_twin_ros.cli.common import plant_of, sample_bags, twin_params
+from ladle_twin_ros.cli.live import cmd_replay
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.io.charge import ChargeRecord, check_replayable, read_charge
+from ladle_twin_ros.params import FlowParams
+from ladle_twin_ros.pipeline import calibrate_set, check_charge, replay_angle
+from ladle_twin_ros.report import charge_names, write_report
+
+
+def angle_charges(bags: list[Path], namespace: str, plant: Plant, flow: FlowParams) -> list[ChargeRecord]:
+    """Each bag's charge, checked for what the angle-driven (offline) model needs."""
+
+    records = []
+    for bag in bags:
+        records.append(read_charge(bag, namespace))
+        check_replayable(records[-1], "angle", bag, namespace)
+        try:
+            check_charge(records[-1], plant, flow)
+        except ValueError as exc:
+            raise InputError(f"{bag}: {exc}") from exc
+    return records
+
+
+def angle_flow(args: argparse.Namespace) -> FlowParams:
+    """The flow's parameters for the angle-driven (offline) commands."""
+    return dataclasses.replace(twin_params(args).flow_node, mode="angle")
+
+
+def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams) -> dict[str, object]:
+    charges = angle_charges(bags, namespace, plant, flow)
+    result = calibrate_set({str(bag): rec for bag, rec in zip(bags, charges, strict=True)}, plant, flow)
+    per_bag: dict[str, object] = {}
+    for bag, cal in result.charges.items():
+        at_mean = result.at_mean_c[bag]
+        per_bag[bag] = {
+            "best_c": cal.best_sweep.c,
+            "error_percent": cal.best_sweep.error_percent,
+            "error_percent_first75": cal.best_sweep.error_percent_first75,
+            "optimum_c": cal.optimum.c,
+            "optimum_error_percent": cal.optimum.error_percent,
+            "optimum_error_percent_first75": cal.optimum.error_percent_first75,
+            "sweep": {f"{e.c:.1f}": e.error_percent for e in cal.sweep},
+            "error_percent_at_mean_c": at_mean.error_percent,
+            "error_percent_first75_at_mean_c": at_mean.error_percent_first75,
+        }
+    return {"bags": per_bag, "mean_c": result.mean_c}
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    result = calibrate([Path(b) for b in args.bags], plant_of(args), args.namespace, angle_flow(args))
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print("charge: best c (sweep 1.0..0.2) / error %, continuous optimum, first-75 % error, error at mean c")
+    for bag, r in result["bags"].items():  # type: ignore[attr-defined]
+        print(f"  {bag}: c={r['best_c']:.1f} {r['error_percent']:.2f} %, optimum c={r['optimum_c']:.3f} "
+              f"{r['optimum_error_percent']:.2f} %, first-75 % {r['error_percent_first75']:.2f} %, "
+              f"at mean c {r['error_percent_at_mean_c']:.2f} %")
+    print(f"mean c = {result['mean_c']:.3f}")
+    return 0
+
+
+def report_bags(bags: list[Path], plant: Plant, out: Path, flow: FlowParams,
+                namespace: str = "") -> list[Path]:
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is a file, not a folder")
+    records = dict(zip(charge_names(bags), angle_charges(bags, namespace, plant, flow), strict=True))
+    return write_report(records, plant, out, flow)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    for path in report_bags([Path(b) for b in args.bags], plant_of(args), Path(args.out), angle_flow(args),
+                        args.namespace):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    plant = plant_of(args)
+    bags = sample_bags()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    first = bags[0]
+    record = out / f"{first.name}_twin"
+    shutil.rmtree(record, ignore_errors=True)
+    print(f"ladle-twin demo 1/2: {first.name} through the live DDS graph (four node processes, "
+          f"lockstep /clock), recording the twin's outputs to {record}", flush=True)
+    # the replay command's own defaults (parsed, not copied), with the demo's plant
+    live = build_parser().parse_args([*(["--plant", args.plant] if args.plant else []), "replay", str(first),
+                                      "--fast", "--record", str(record),
+                                      *(["--params", args.params] if args.params else [])])
+    code = cmd_replay(live)
+    if code != 0:
+        return code
+    print("ladle-twin demo 2/2: offline calibration of c and the Fig. 14 / Tables 3-4 report "
+          "on every sample charge", flush=True)
+
+    flow = angle_flow(args)
+    c = flow.coefficient(plant.flow_resistance_coefficient)
+    for bag in bags:
+        res = replay_angle(read_charge(bag), plant, c, flow)
+        truth = json.loads((bag.parent / f"{bag.name}.truth.json").read_text())
+        print(f"  {bag.name}: at c = {c:.2f} error {res.error.error_percent:.2f} % "
+              f"(first 75 %: {res.error.error_percent_first75:.2f} %); true c of this synthetic "
+              f"charge {truth['true_c']:.2f}")
+    for path in report_bags(bags, plant, out, flow):
+        print(f"  wrote {path}")
+    print((out / "report.md").read_text())
+    return 0

@@ -4,11 +4,13 @@ Steps, rates and the weighing window are the nodes' (:class:`~ladle_twin_ros.par
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ladle_twin_ros.core.calibration import ChargeCalibration, calibrate_charge, mean_c
+from ladle_twin_ros.core.charges import Charge, ChargeLimits, ChargeTracker
 from ladle_twin_ros.core.comparison import (
     ChargeError,
     ChargeWeigher,
@@ -58,6 +60,31 @@ def _initial_hm(record: ChargeRecord, plant: Plant, flow: FlowParams, given: flo
     if flow.initial_hm_mass > 0.0:
         return flow.initial_hm_mass
     return initial_hm_from_cells(record, plant, flow.weigh_window)
+
+
+def split_charges(record: ChargeRecord, plant: Plant,
+                  limits: ChargeLimits | None = None) -> list[tuple[Charge, ChargeRecord]]:
+    """The charges of a record (a shift, or one charge), each with its samples from the ladle
+    hooked to the ladle set down or the next one hooked (:class:`~ladle_twin_ros.core.charges.
+    ChargeTracker` over the load cells and the tilt, in stamp order)."""
+    tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), limits)
+    hm = record.measured_hm(plant)
+    events = sorted([(float(t), 0, float(a)) for t, a in zip(record.angle_time, record.angle, strict=True)]
+                    + [(float(t), 1, float(m)) for t, m in zip(record.cells_time, hm, strict=True)])
+    for t, kind, value in events:
+        if kind == 0:
+            tracker.add_tilt(t, value)
+        else:
+            tracker.add_cells(t, value)
+    end = events[-1][0] if events else 0.0
+    tracker.finish(end)
+    out = []
+    for charge in tracker.charges:
+        assert charge.ended_at is not None
+        # the last charge keeps the stream's last sample
+        stop = charge.ended_at if charge.end_reason != "the stream ended" else math.inf
+        out.append((charge, record.between(charge.hooked_at, stop)))
+    return out
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,7 @@ from ladle_twin_ros.topics import (
 Poll = Callable[[], bool]  # the launcher's check: True when a node died (the player waits for it)
 Progress = Callable[[float], None]  # told the bag time played, every 10 s of it
 SLICE = 1.0  # s of bag time per fast-mode clock step
+LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}  # diagnostic_msgs levels
 ALONE_CHECK_PERIOD = 0.1  # s of wall time between checks that no other graph shares the topics
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
@@ -110,6 +111,7 @@ class ReplayResult:
     sync_timeouts: int = 0
     # what the crane model reported on /diagnostics when it could not keep up with the clock
     lateness: dict[str, int] = field(default_factory=dict)
+    node_status: dict[str, str] = field(default_factory=dict)  # each node's last /diagnostics
     wall_time: float = 0.0
     sim_time: float = 0.0
 
@@ -127,6 +129,8 @@ class BagPlayer(Node):
         self.counts: dict[str, int] = {}
         self.last_comparison: WeightComparison | None = None
         self.lateness: dict[str, int] = {}
+        self.node_status: dict[str, str] = {}  # each node's last /diagnostics: "LEVEL: message"
+        self.readers: dict[str, Any] = {}  # this player's subscriptions to the twin's outputs
         # One executor for the whole replay: rclpy.spin_once(node) adds and removes the node
         # from the global executor on every call, which costs more than most callbacks here.
         self.spinner = SingleThreadedExecutor()
@@ -138,7 +142,8 @@ class BagPlayer(Node):
                 # recording, the lockstep only needs the newest stamp of each output.
                 qos = (STREAM_QOS if topic == DIAGNOSTICS_TOPIC else TWIN_QOS if self.writer is not None
                        else LATEST_QOS)
-                self.create_subscription(typ, topic, self._recorder(topic, typ, typename), qos, raw=True)
+                recorder = self._recorder(topic, typ, typename)
+                self.readers[topic] = self.create_subscription(typ, topic, recorder, qos, raw=True)
 
     def _recorder(self, topic: str, typ: type, typename: str) -> Any:
         # recorded under the resolved name, as ros2 bag record stores it (/crane2/twin/pour)
@@ -153,6 +158,8 @@ class BagPlayer(Node):
                 self.last_comparison = deserialize_message(raw, typ)
             elif topic == DIAGNOSTICS_TOPIC:
                 for status in deserialize_message(raw, typ).status:
+                    level = LEVELS.get(status.level[0], str(status.level[0]))
+                    self.node_status[status.name] = f"{level}: {status.message}"
                     for kv in status.values:
                         if kv.key in LATENESS:
                             key = f"{status.name}:{kv.key}"
@@ -290,12 +297,14 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
 
         def ready() -> bool:
             # The player's writers count the readers they have matched: a tick or an input sent
-            # before that is lost, and the lockstep would wait for its answer. The twin's
-            # outputs are transient-local, so for those it is enough that their writers exist.
+            # before that is lost, and the lockstep would wait for its answer. Its readers of the
+            # twin's outputs count the writers they matched: those are transient-local, so what
+            # a matched writer sent before is not lost.
             graph.poll()
             subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
             ticks = node.clock_pub.get_subscription_count() >= CLOCK_READERS
-            outs = all(node.count_publishers(t) >= 1 for t in SYNC_TOPICS)
+            outs = all(sub.get_publisher_count() >= 1
+                       for t, sub in node.readers.items() if t != DIAGNOSTICS_TOPIC)
             return subs and ticks and outs
 
         if not _spin_until(node, ready, graph_ready_timeout):
@@ -317,6 +326,7 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
     finally:
         result.outputs = dict(node.counts)
         result.lateness = dict(node.lateness)
+        result.node_status = dict(node.node_status)
         result.last_comparison = node.last_comparison
         node.close()
         node.destroy_node()

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import socket
 import struct
 import subprocess
 import sys
@@ -15,6 +14,7 @@ import uuid
 from pathlib import Path
 
 import websockets
+from helpers.ports import free_port
 
 from ladle_twin_ros.io.bag import typestore
 from ladle_twin_ros.io.foxglove_view import twin_layout
@@ -23,11 +23,6 @@ from ladle_twin_ros.resources import config_path
 HELPER = Path(__file__).parent / "helpers" / "pub_pour_state.py"
 MESSAGE_DATA = 0x01  # server -> client binary opcode
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 async def _receive_pour(url: str, topic: str, deadline: float) -> tuple[dict, list[bytes]]:
@@ -62,7 +57,7 @@ async def _receive_pour(url: str, topic: str, deadline: float) -> tuple[dict, li
 
 def test_foxglove_client_receives_twin_pour() -> None:
     ns = f"/fox_{uuid.uuid4().hex[:8]}"
-    port = _free_port()
+    port = free_port()
     node = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.foxglove_node", "--ros-args",
                              "-p", f"port:={port}", "-r", f"__ns:={ns}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

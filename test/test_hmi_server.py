@@ -5,7 +5,6 @@ sessions unless configured."""
 from __future__ import annotations
 
 import asyncio
-import socket
 import subprocess
 import sys
 import time
@@ -15,15 +14,16 @@ from typing import Any
 import pytest
 import yaml
 from asyncua import Client, ua
+from helpers.ports import free_port
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.certs import (
+from ladle_twin_ros.opcua.certs import (
     CLIENT_URI,
     TrialCertificates,
     make_trial_certificates,
     write_certificate_pair,
 )
-from ladle_twin_ros.io.hmi_server import (
+from ladle_twin_ros.opcua.hmi_server import (
     HmiServer,
     hmi_config_from_dict,
     hmi_variables,
@@ -36,11 +36,6 @@ CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 ALARMS = {"max_pour_rate": 5000.0, "max_weight_error_percent": 5.0}
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
 
 @pytest.fixture(scope="module")
 def certs(tmp_path_factory: pytest.TempPathFactory) -> TrialCertificates:
@@ -48,7 +43,7 @@ def certs(tmp_path_factory: pytest.TempPathFactory) -> TrialCertificates:
 
 
 def _config(certs: TrialCertificates, **security: Any) -> dict[str, Any]:
-    return {"endpoint": f"opc.tcp://127.0.0.1:{_free_port()}/hmi", "crane": "Crane1", "alarms": dict(ALARMS),
+    return {"endpoint": f"opc.tcp://127.0.0.1:{free_port()}/hmi", "crane": "Crane1", "alarms": dict(ALARMS),
             "security": {"certificate": str(certs.server_certificate), "private_key": str(certs.server_private_key),
                          "trusted_clients": str(certs.trusted_clients), **security}}
 
@@ -173,12 +168,12 @@ def test_hmi_certs_command_writes_a_working_config(tmp_path: Path) -> None:
 
 def test_node_raises_inputs_stale_when_the_twin_is_silent(tmp_path: Path) -> None:
     """hmi_server_node alone, nothing publishing: InputsStale must rise from its own timer."""
-    endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/hmi"
+    endpoint = f"opc.tcp://127.0.0.1:{free_port()}/hmi"
     tree = {"endpoint": endpoint, "crane": "Crane1", "security": {"policies": ["None"], "allow_anonymous": True},
             "alarms": {**ALARMS, "stale_after": 1.0}}
     (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(tree))
     node = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.hmi_server_node", "--ros-args",
-                             "-p", f"hmi_config:={tmp_path / 'hmi.yaml'}", "-r", f"__ns:=/stale_{_free_port()}"],
+                             "-p", f"hmi_config:={tmp_path / 'hmi.yaml'}", "-r", f"__ns:=/stale_{free_port()}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     async def check() -> bool:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import time
@@ -14,12 +13,13 @@ import pytest
 import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
+from helpers.ports import free_port
 from ladle_twin_msgs.msg import HoistCommand, LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.certs import PLC_BRIDGE_URI, write_certificate_pair
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.io.plc_tags import MessageAssembler, PlcSample, load_plc_config, plc_config_from_dict
+from ladle_twin_ros.opcua.certs import PLC_BRIDGE_URI, write_certificate_pair
+from ladle_twin_ros.opcua.plc_tags import MessageAssembler, PlcSample, load_plc_config, plc_config_from_dict
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
@@ -116,16 +116,11 @@ def test_a_password_never_travels_in_plain_text_unless_configured(tmp_path: Path
         plc_config_from_dict(tree, tmp_path)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
 
 def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> None:
     bag = write_charge(ChargeSpec("plc_charge", 11, 0.3, 331500.0, (0, 5, 60), (0, 0, 25)), load_plant(), tmp_path)
     record = read_charge(bag)
-    port = _free_port()
+    port = free_port()
     endpoint = f"opc.tcp://127.0.0.1:{port}/ladle_twin/plc"
     tree = _reference_tree()
     tree.update(endpoint=endpoint, reconnect_min_s=0.2, reconnect_max_s=1.0)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import asyncio
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -23,25 +22,21 @@ import rclpy
 import yaml
 from asyncua import ua
 from diagnostic_msgs.msg import DiagnosticArray
+from helpers.ports import free_port
 from ladle_twin_msgs.msg import LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.certs import PLC_BRIDGE_URI, write_certificate_pair
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.io.opcua_security import load_server_security
-from ladle_twin_ros.io.plc_client import PlcConnectError, connect_plc
-from ladle_twin_ros.io.plc_sim import run_plc_sim, tag_events
-from ladle_twin_ros.io.plc_tags import PlcConfig, load_plc_config
+from ladle_twin_ros.opcua.certs import PLC_BRIDGE_URI, write_certificate_pair
+from ladle_twin_ros.opcua.plc_client import PlcConnectError, connect_plc
+from ladle_twin_ros.opcua.plc_sim import run_plc_sim, tag_events
+from ladle_twin_ros.opcua.plc_tags import PlcConfig, load_plc_config
+from ladle_twin_ros.opcua.security import load_server_security
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 LOAD_TAG = "ns=2;s=Crane.MainHoist.Load_t"
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +57,7 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _serve(trial: Path, bag: Path, check: Callable[[PlcConfig], Awaitable[None]], **sim: Any) -> None:
     """Run a secure plc-sim (its security changed by ``sim``) and ``check(bridge config)``."""
-    bridge = replace(load_plc_config(trial / "plc.yaml"), endpoint=f"opc.tcp://127.0.0.1:{_free_port()}/plc")
+    bridge = replace(load_plc_config(trial / "plc.yaml"), endpoint=f"opc.tcp://127.0.0.1:{free_port()}/plc")
     security = replace(load_server_security(trial / "plc_sim.yaml", "plc-sim security"), **sim)
     events = tag_events(read_charge(bag), bridge)
 
@@ -163,7 +158,7 @@ def test_bridge_node_over_a_secure_plc_and_its_error_on_a_wrong_password(trial: 
                                                                          tmp_path: Path) -> None:
     """plc-sim --security and two plc_bridge_node processes: one configured right publishes the
     load cells over SignAndEncrypt; one with a wrong password says ERROR with the reason."""
-    endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/plc"
+    endpoint = f"opc.tcp://127.0.0.1:{free_port()}/plc"
     tree = yaml.safe_load((trial / "plc.yaml").read_text())
     tree["endpoint"] = endpoint
     configs = {}

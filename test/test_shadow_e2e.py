@@ -7,21 +7,22 @@ from __future__ import annotations
 import asyncio
 import math
 import signal
-import socket
 import subprocess
 import sys
 import time
 import uuid
+from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 from asyncua import Client
+from helpers.ports import free_port
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.certs import CLIENT_URI, make_trial_certificates
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.opcua.certs import CLIENT_URI, make_trial_certificates
 from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
@@ -32,11 +33,6 @@ START_DELAY = 12.0  # s from now until the PLC's bag starts (the graph comes up 
 OUTAGE = (40.0, 50.0)  # bag time the PLC is away
 STALE, WARN, OK = 3, 1, 0
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class _Recorder:
@@ -62,7 +58,7 @@ class _Chain:
         # a fast 80 s charge: the whole pour, with the outage in its middle
         self.bag = write_charge(E2E_SPEC, plant, tmp_path)
         self.certs = make_trial_certificates(tmp_path / "certs")
-        self.hmi_endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/ladle_twin/hmi"
+        self.hmi_endpoint = f"opc.tcp://127.0.0.1:{free_port()}/ladle_twin/hmi"
         hmi_tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text())
         hmi_tree.update(endpoint=self.hmi_endpoint, crane="Crane1")
         hmi_tree["security"].update(certificate=str(self.certs.server_certificate),
@@ -71,7 +67,7 @@ class _Chain:
         hmi_tree["alarms"]["max_pour_rate"] = 50000.0
         (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(hmi_tree))
         plc_tree = yaml.safe_load(config_path("plc_reference.yaml").read_text())
-        plc_tree.update(endpoint=f"opc.tcp://127.0.0.1:{_free_port()}/ladle_twin/plc", reconnect_min_s=0.2,
+        plc_tree.update(endpoint=f"opc.tcp://127.0.0.1:{free_port()}/ladle_twin/plc", reconnect_min_s=0.2,
                         reconnect_max_s=1.0)
         (tmp_path / "plc.yaml").write_text(yaml.safe_dump(plc_tree))
         ns = f"/e2e_{uuid.uuid4().hex[:8]}"
@@ -82,6 +78,27 @@ class _Chain:
                           str(tmp_path / "hmi.yaml"), "--c", str(C), "--namespace", ns, "--log-dir",
                           str(tmp_path / "logs")]
         self.offline = replay_angle(read_charge(self.bag), plant, C)
+
+    def shadow(self, recorder: _Recorder, names: tuple[str, ...],
+               during: Callable[[Client, int], Awaitable[None]]) -> None:
+        """Start the graph and plc-sim, subscribe the HMI's ``names`` into ``recorder``, run
+        ``during(client, namespace index)``, then stop everything (``self.sim`` may be replaced)."""
+        graph = subprocess.Popen(self.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.sim = subprocess.Popen(self.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+        async def watch() -> None:
+            client = await self.connect()
+            try:
+                idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+                sub = await client.create_subscription(50, recorder)
+                await sub.subscribe_data_change([client.get_node(f"ns={idx};s=Crane1.{n}") for n in names])
+                await during(client, idx)
+            finally:
+                await client.disconnect()
+        try:
+            asyncio.run(watch())
+        finally:
+            _stop(self.sim, graph)
 
     async def connect(self) -> Client:
         end = self.epoch + 60.0  # the HMI server is up well before the charge starts
@@ -144,8 +161,6 @@ def _stop(*procs: subprocess.Popen[bytes]) -> None:
 def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Path) -> None:
     chain = _Chain(tmp_path)
     epoch = chain.epoch
-    graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     recorder = _Recorder()
     bridge_levels: list[tuple[float, int]] = []  # (bag time seen, level)
     final: dict[str, float] = {}
@@ -154,31 +169,19 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
         got = recorder.samples.get("Health.plc_bridge_nodeLevel")
         return got[-1][1] if got else None
 
-    async def watch() -> None:
-        nonlocal sim
-        client = await chain.connect()
-        try:
-            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
-            sub = await client.create_subscription(50, recorder)
-            names = ("PouredMass", "MeasuredHmMass", "Health.plc_bridge_nodeLevel")
-            await sub.subscribe_data_change([client.get_node(f"ns={idx};s=Crane1.{n}") for n in names])
-            await _until(lambda: time.time() > epoch + OUTAGE[0], epoch + OUTAGE[0] + 5, "mid-pour")
-            sim.send_signal(signal.SIGTERM)
-            sim.wait(timeout=10)
-            await _until(lambda: level_now() == STALE, epoch + OUTAGE[1], "the bridge to report STALE")
-            bridge_levels.append((time.time() - epoch, STALE))
-            await _until(lambda: time.time() > epoch + OUTAGE[1], epoch + OUTAGE[1] + 5, "the outage's end")
-            sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            await _until(lambda: level_now() in (OK, WARN), epoch + OUTAGE[1] + 20, "the bridge to reconnect")
-            bridge_levels.append((time.time() - epoch, level_now()))
-            final["mean_error"] = await chain.mean_error_at_the_end(client, idx, epoch + 110)
-        finally:
-            await client.disconnect()
+    async def during(client: Client, idx: int) -> None:
+        await _until(lambda: time.time() > epoch + OUTAGE[0], epoch + OUTAGE[0] + 5, "mid-pour")
+        chain.sim.send_signal(signal.SIGTERM)
+        chain.sim.wait(timeout=10)
+        await _until(lambda: level_now() == STALE, epoch + OUTAGE[1], "the bridge to report STALE")
+        bridge_levels.append((time.time() - epoch, STALE))
+        await _until(lambda: time.time() > epoch + OUTAGE[1], epoch + OUTAGE[1] + 5, "the outage's end")
+        chain.sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        await _until(lambda: level_now() in (OK, WARN), epoch + OUTAGE[1] + 20, "the bridge to reconnect")
+        bridge_levels.append((time.time() - epoch, level_now()))
+        final["mean_error"] = await chain.mean_error_at_the_end(client, idx, epoch + 110)
 
-    try:
-        asyncio.run(watch())
-    finally:
-        _stop(sim, graph)
+    chain.shadow(recorder, ("PouredMass", "MeasuredHmMass", "Health.plc_bridge_nodeLevel"), during)
 
     m0 = chain.offline.initial_hm_mass
     worst, t = chain.poured_vs_offline(recorder)
@@ -200,28 +203,15 @@ def test_plc_sim_rate_4_carries_crane_time(tmp_path: Path) -> None:
     pours and compares as at rate 1 (the offline replay), and no pour-rate alarm rises."""
     rate = 4.0
     chain = _Chain(tmp_path, rate=rate)
-    graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     recorder = _Recorder()
     final: dict[str, float] = {}
 
-    async def watch() -> None:
-        client = await chain.connect()
-        try:
-            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
-            sub = await client.create_subscription(50, recorder)
-            names = ("PouredMass", "PourRate", "Alarms.PourRateHigh")
-            await sub.subscribe_data_change([client.get_node(f"ns={idx};s=Crane1.{n}") for n in names])
-            wall_end = chain.epoch + E2E_SPEC.knots_s[-1] / rate
-            final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall_end + 30)
-            final["wall_done"] = time.time() - chain.epoch
-        finally:
-            await client.disconnect()
+    async def during(client: Client, idx: int) -> None:
+        wall_end = chain.epoch + E2E_SPEC.knots_s[-1] / rate
+        final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall_end + 30)
+        final["wall_done"] = time.time() - chain.epoch
 
-    try:
-        asyncio.run(watch())
-    finally:
-        _stop(sim, graph)
+    chain.shadow(recorder, ("PouredMass", "PourRate", "Alarms.PourRateHigh"), during)
 
     m0 = chain.offline.initial_hm_mass
     worst, t = chain.poured_vs_offline(recorder)

@@ -15,6 +15,7 @@ import math
 import sys
 import traceback
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from ladle_twin_ros.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, MAX_DOMAIN_ID
 from ladle_twin_ros.core.validation import InputError
@@ -109,20 +110,21 @@ def build_parser() -> argparse.ArgumentParser:
                           "resume after a restart where the crane would be by now")
     sim.set_defaults(func=_command("opcua", "cmd_plc_sim"))
 
-    cal = sub.add_parser("calibrate", help="fit c per charge and over the set (Tables 3-4)")
-    cal.add_argument("bags", nargs="+")
-    cal.add_argument("--json", action="store_true")
-    _namespace_arg(cal)
-    _params_arg(cal)
-    cal.set_defaults(func=_command("offline", "cmd_calibrate"))
-
-    rep = sub.add_parser("report", help="Fig. 14 style PNGs and a markdown table")
-    rep.add_argument("bags", nargs="+")
-    rep.add_argument("--out", default="out")
-    _namespace_arg(rep)
-    _params_arg(rep)
-    rep.set_defaults(func=_command("offline", "cmd_report"))
+    _offline_command(sub, "calibrate", "fit c per charge and over the set (Tables 3-4)").add_argument(
+        "--json", action="store_true")
+    _offline_command(sub, "report", "Fig. 14 style PNGs and a markdown table").add_argument(
+        "--out", default="out")
     return parser
+
+
+def _offline_command(sub: Any, name: str, text: str) -> argparse.ArgumentParser:
+    """An offline command over a set of bags (its own options added by the caller)."""
+    cmd: argparse.ArgumentParser = sub.add_parser(name, help=text)
+    cmd.add_argument("bags", nargs="+")
+    _namespace_arg(cmd)
+    _params_arg(cmd)
+    cmd.set_defaults(func=_command("offline", f"cmd_{name}"))
+    return cmd
 
 
 def _graph_args(parser: argparse.ArgumentParser) -> None:

@@ -141,7 +141,8 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         print(f"  recorded: {result.outputs}")
     cmp = result.last_comparison
     if cmp is None:
-        print("error: the graph produced no weight comparison", file=sys.stderr)
+        said = result.node_status.get("ladle_twin/comparator_node", "no diagnostics heard")
+        print(f"error: the graph produced no weight comparison (comparator_node: {said})", file=sys.stderr)
         return EXIT_FAILED
     print(f"  error % over the pour: {cmp.mean_error_percent:.2f}  first 75 %: "
           f"{cmp.mean_error_percent_first75:.2f}  ({cmp.sample_count} load cell samples)")
@@ -169,14 +170,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     nodes: tuple[str, ...] = NODES
     if args.plc_config:
 
-        from ladle_twin_ros.io.plc_tags import load_plc_config  # noqa: PLC0415 - asyncua, only with a PLC
+        from ladle_twin_ros.opcua.plc_tags import load_plc_config  # noqa: PLC0415 - asyncua, only with a PLC
 
         load_plc_config(Path(args.plc_config))  # a bad config fails here, before any node starts
         nodes = (*nodes, "plc_bridge_node")
         overrides["plc_bridge_node"] = {"plc_config": str(Path(args.plc_config).resolve())}
     if args.hmi_config:
 
-        from ladle_twin_ros.io.hmi_server import load_hmi_config  # noqa: PLC0415 - asyncua, only with an HMI
+        from ladle_twin_ros.opcua.hmi_server import load_hmi_config  # noqa: PLC0415 - asyncua, only with an HMI
 
         load_hmi_config(Path(args.hmi_config))
         nodes = (*nodes, "hmi_server_node")

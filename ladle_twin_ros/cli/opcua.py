@@ -13,18 +13,18 @@ from pathlib import Path
 import yaml
 
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.certs import (
+from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.opcua.certs import (
     CLIENT_URI,
     PLC_BRIDGE_URI,
     PLC_SIM_URI,
     SERVER_URI,
     make_trial_certificates,
 )
-from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.io.hmi_server import load_hmi_config
-from ladle_twin_ros.io.opcua_security import load_server_security
-from ladle_twin_ros.io.plc_sim import run_plc_sim, tag_events
-from ladle_twin_ros.io.plc_tags import load_plc_config
+from ladle_twin_ros.opcua.hmi_server import load_hmi_config
+from ladle_twin_ros.opcua.plc_sim import run_plc_sim, tag_events
+from ladle_twin_ros.opcua.plc_tags import load_plc_config
+from ladle_twin_ros.opcua.security import load_server_security
 from ladle_twin_ros.resources import config_path
 
 

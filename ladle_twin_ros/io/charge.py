@@ -42,6 +42,15 @@ class ChargeRecord:
         return np.array([measured_hm_mass(m, a, plant)
                          for m, a in zip(self.main_hoist_kg, self.aux_hoist_kg, strict=True)])
 
+    def between(self, start: float, end: float) -> ChargeRecord:
+        """The samples stamped in [start, end) (one charge of a shift), as a record of their own."""
+        angle = (self.angle_time >= start) & (self.angle_time < end)
+        cells = (self.cells_time >= start) & (self.cells_time < end)
+        hoist = (self.hoist_time >= start) & (self.hoist_time < end)
+        return ChargeRecord(self.angle_time[angle], self.angle[angle], self.cells_time[cells],
+                            self.main_hoist_kg[cells], self.aux_hoist_kg[cells], self.hoist_time[hoist],
+                            self.hoist[hoist], dict(self.rejected))
+
 
 def match_input_topics(topics: dict[str, str], namespace: str = "") -> dict[str, str]:
     """Bag topic -> contract topic for the twin's inputs among ``topics``.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 import os
 import signal
@@ -94,13 +95,17 @@ class TwinNode(Node, Generic[P]):
         self.params: P = node_params(params, values, name)
         self.checkpoints = Checkpoints(Path(self.params.state_dir) if self.params.state_dir else None, name)
         self._next_checkpoint = 0.0
-        self.plant: Plant = load_plant(Path(self.params.plant_file) if self.params.plant_file else None)
         self.rejected: Counter[str] = Counter()
         self._last_reject = -math.inf
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_timer(self.params.diagnostics_period, self._publish_diagnostics)
+
+    @functools.cached_property
+    def plant(self) -> Plant:
+        """The plant, loaded on first use (the PLC bridge and Foxglove nodes never need it)."""
+        return load_plant(Path(self.params.plant_file) if self.params.plant_file else None)
 
     def checkpoint_due(self, period: float = 1.0) -> bool:
         """True at most once per ``period`` s of wall time: when to save the node's state."""

@@ -2,7 +2,7 @@
 
 Subscribes ``twin/pour``, ``twin/weight_comparison``, ``twin/friction``,
 ``crane/load_cells`` and ``diagnostics`` (the twin nodes of this namespace) and
-keeps one crane object of :mod:`ladle_twin_ros.io.hmi_server` up to date, each
+keeps one crane object of :mod:`ladle_twin_ros.opcua.hmi_server` up to date, each
 value stamped (SourceTimestamp) with its message's stamp. Alarm flags use
 :class:`~ladle_twin_ros.core.alarms.HeldLimit` on the messages' time. The
 server (asyncua) runs on its own asyncio thread; the config (``hmi_config``,
@@ -20,9 +20,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ladle_twin_msgs.msg import JointFriction, LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.alarms import HeldLimit
-from ladle_twin_ros.io.hmi_server import HEALTH_NODES, HmiServer, hmi_variables, load_hmi_config
-from ladle_twin_ros.io.loop_thread import LoopThread
 from ladle_twin_ros.nodes.common import ERROR, OK, STALE, STREAM_QOS, TwinNode, run_node, stamp_seconds
+from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, HmiServer, hmi_variables, load_hmi_config
+from ladle_twin_ros.opcua.loop_thread import LoopThread
 from ladle_twin_ros.params import HmiServerParams
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.topics import CELLS_TOPIC, COMPARISON_TOPIC, DIAGNOSTICS_TOPIC, FRICTION_TOPIC, POUR_TOPIC

@@ -2,7 +2,7 @@
 crane/ladle_angle.
 
 Endpoint, security and the tag map come from ``plc_config`` (YAML, example
-config/plc_reference.yaml; the session: :mod:`ladle_twin_ros.io.plc_client`). The OPC UA
+config/plc_reference.yaml; the session: :mod:`ladle_twin_ros.opcua.plc_client`). The OPC UA
 client runs on its own asyncio thread, subscribes to the tags, and reconnects with doubling
 back-off when the PLC goes away; meanwhile /diagnostics says STALE and nothing is published.
 A refusal on certificates or credentials is logged once as an error, /diagnostics says ERROR
@@ -28,15 +28,6 @@ from typing import Any
 
 from asyncua.ua.status_codes import StatusCodes
 
-from ladle_twin_ros.io.loop_thread import LoopThread
-from ladle_twin_ros.io.plc_client import PlcConnectError, connect_plc
-from ladle_twin_ros.io.plc_tags import (
-    MESSAGE_TOPICS,
-    BadTagValueError,
-    MessageAssembler,
-    PlcSample,
-    load_plc_config,
-)
 from ladle_twin_ros.nodes.common import (
     ERROR,
     MESSAGE_CLASSES,
@@ -46,6 +37,15 @@ from ladle_twin_ros.nodes.common import (
     TwinNode,
     run_node,
     to_stamp,
+)
+from ladle_twin_ros.opcua.loop_thread import LoopThread
+from ladle_twin_ros.opcua.plc_client import PlcConnectError, connect_plc
+from ladle_twin_ros.opcua.plc_tags import (
+    MESSAGE_TOPICS,
+    BadTagValueError,
+    MessageAssembler,
+    PlcSample,
+    load_plc_config,
 )
 from ladle_twin_ros.params import PlcBridgeParams
 from ladle_twin_ros.resources import config_path

@@ -26,9 +26,9 @@ from asyncua.ua.uaerrors import UaError, UaStatusCodeError
 from cryptography import x509
 from cryptography.hazmat.primitives.serialization import Encoding
 
-from ladle_twin_ros.io.certs import application_uri
-from ladle_twin_ros.io.opcua_security import load_trust_store
-from ladle_twin_ros.io.plc_tags import PlcConfig
+from ladle_twin_ros.opcua.certs import application_uri
+from ladle_twin_ros.opcua.plc_tags import PlcConfig
+from ladle_twin_ros.opcua.security import load_trust_store
 
 
 class PlcConnectError(Exception):

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, Literal, cast, get_args
 
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
-from ladle_twin_ros.io.opcua_security import config_file_path
+from ladle_twin_ros.opcua.security import check_security_paths, config_file_path
 from ladle_twin_ros.topics import INPUT_FIELDS, INPUT_TOPICS
 
 # the PLC config's message names (the input topics' last part) -> the fields tags may fill (an
@@ -127,16 +127,10 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
                          "Basic256Sha256 (certificate, private_key, trusted_servers), or set "
                          "security.allow_plaintext_password: true if the network is trusted")
     if config.security_policy == "Basic256Sha256":
-        for name, folder in (("certificate", False), ("private_key", False), ("trusted_servers", True)):
-            path = getattr(config, name)
-            if path is None or not (path.is_dir() if folder else path.is_file()):
-                raise InputError(f"PLC config: security.policy Basic256Sha256 needs security.{name} (an "
-                                 f"existing {'folder of trusted PLC certificates' if folder else 'file'}), "
-                                 f"got {path}; `ladle-twin plc-certs DIR` makes a self-signed set for trials")
-        assert config.trusted_servers is not None
-        if not any(p.is_file() for p in config.trusted_servers.iterdir()):
-            raise InputError(f"PLC config: security.trusted_servers {config.trusted_servers} holds no "
-                             "certificate: the bridge would trust no PLC; copy the PLC's certificate there")
+        files = {"certificate": config.certificate, "private_key": config.private_key}
+        empty = "the bridge would trust no PLC; copy the PLC's certificate there"
+        check_security_paths("PLC config", files, ("trusted_servers", config.trusted_servers, empty),
+                             "`ladle-twin plc-certs DIR` makes a self-signed set for trials")
     if config.timestamps not in get_args(Timestamps):
         raise InputError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
     seen: dict[tuple[str, str], str] = {}

@@ -6,7 +6,7 @@ Every sample carries crane time as its SourceTimestamp: ``epoch`` + its time in 
 samples are written; the crane the twin sees moves as it did in the bag.
 
 By default the simulated PLC is open (None policy, anonymous); with a
-:class:`~ladle_twin_ros.io.opcua_security.ServerSecurity` (``plc-sim --security FILE``) it serves
+:class:`~ladle_twin_ros.opcua.security.ServerSecurity` (``plc-sim --security FILE``) it serves
 Basic256Sha256 Sign and/or SignAndEncrypt to trusted clients, with users and passwords, as a
 secured crane PLC does."""
 
@@ -22,11 +22,11 @@ from asyncua.server.server import Server
 from asyncua.ua.status_codes import StatusCodes
 
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.certs import application_uri
 from ladle_twin_ros.io.charge import ChargeRecord
-from ladle_twin_ros.io.hmi_server import utc_datetime
-from ladle_twin_ros.io.opcua_security import ServerSecurity, secure_server
-from ladle_twin_ros.io.plc_tags import MESSAGE_FIELDS, PlcConfig
+from ladle_twin_ros.opcua.certs import application_uri
+from ladle_twin_ros.opcua.hmi_server import utc_datetime
+from ladle_twin_ros.opcua.plc_tags import MESSAGE_FIELDS, PlcConfig
+from ladle_twin_ros.opcua.security import ServerSecurity, secure_server
 
 NAMESPACE_URI = "urn:ladle-twin:plc-sim"
 _STRING_NODE = re.compile(r"^ns=(\d+);s=(.+)$")

@@ -12,7 +12,7 @@ properties EngineeringUnits (UNECE codes) and EURange, alarm flags and node heal
 
 NodeIds are strings ``ns=<ns>;s=<crane>.<path with dots>`` (e.g.
 ``ChargingCrane1.Alarms.PourRateHigh``) so SCADA tag lists can name them.
-Secure by default (:mod:`ladle_twin_ros.io.opcua_security`): only Basic256Sha256
+Secure by default (:mod:`ladle_twin_ros.opcua.security`): only Basic256Sha256
 (SignAndEncrypt) endpoints, client certificates checked against a trusted folder, no
 anonymous sessions; the None policy and anonymous access only when the config lists them.
 """
@@ -35,7 +35,7 @@ from asyncua.ua.object_ids import ObjectIds
 from ladle_twin_ros.core.alarms import AlarmLimits
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
-from ladle_twin_ros.io.opcua_security import ServerSecurity, secure_server, server_security_from_dict
+from ladle_twin_ros.opcua.security import ServerSecurity, secure_server, server_security_from_dict
 from ladle_twin_ros.topics import TWIN_NODES
 
 # UNECE Rec. 20 codes, as OPC UA Part 8 (5.6.3) asks for EUInformation.

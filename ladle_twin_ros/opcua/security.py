@@ -41,6 +41,23 @@ def config_file_path(base: Path, value: Any) -> Path | None:
     return p if p.is_absolute() else base / p
 
 
+def check_security_paths(where: str, files: dict[str, Path | None], trusted: tuple[str, Path | None, str],
+                         hint: str = "") -> None:
+    """Basic256Sha256's paths, checked before anything starts: each of ``files`` an existing file,
+    the ``trusted`` (key, folder, what an empty one means) folder holding a certificate."""
+    hint = f"; {hint}" if hint else ""
+    for name, path in files.items():
+        if path is None or not path.is_file():
+            raise InputError(f"{where}: Basic256Sha256 needs security.{name} (an existing file), "
+                             f"got {path}{hint}")
+    name, folder, empty = trusted
+    if folder is None or not folder.is_dir():
+        raise InputError(f"{where}: Basic256Sha256 needs security.{name} (an existing folder of trusted "
+                         f"certificates), got {folder}{hint}")
+    if not any(p.is_file() for p in folder.iterdir()):
+        raise InputError(f"{where}: security.{name} {folder} holds no certificate: {empty}")
+
+
 @dataclass(frozen=True)
 class ServerSecurity:
     policies: tuple[str, ...] = ("Basic256Sha256_SignAndEncrypt",)
@@ -73,16 +90,9 @@ def server_security_from_dict(sec: dict[str, Any], base: Path, where: str,
                               config_file_path(base, sec.get("trusted_clients")),
                               tuple((str(k), v) for k, v in users.items()))
     if security.encrypted:
-        for name in ("certificate", "private_key", "trusted_clients"):
-            p = getattr(security, name)
-            if p is None or not p.exists():
-                raise InputError(f"{where}: Basic256Sha256 needs security.{name} (an existing "
-                                 f"{'folder' if name == 'trusted_clients' else 'file'}), got {p}"
-                                 f"{'; ' + hint if hint else ''}")
-        assert security.trusted_clients is not None
-        if not any(p.is_file() for p in security.trusted_clients.iterdir()):
-            raise InputError(f"{where}: security.trusted_clients {security.trusted_clients} holds no "
-                             "certificate: no client could connect")
+        files = {"certificate": security.certificate, "private_key": security.private_key}
+        check_security_paths(where, files, ("trusted_clients", security.trusted_clients,
+                                            "no client could connect"), hint)
     elif not (security.allow_anonymous or security.users):
         raise InputError(f"{where}: with only the None policy no client could authenticate; "
                          "set security.allow_anonymous: true, security.users, or add Basic256Sha256 policies")

@@ -1,0 +1,193 @@
+"""A crane's day, charge after charge: the charge lifecycle from the load cells and the tilt.
+
+A charging crane picks up a full ladle, weighs it upright, pours, tilts back, sets the empty
+ladle down (hooks only on the load cells) and picks up the next. :class:`ChargeTracker` follows
+that from the samples alone:
+
+    NO_LADLE -> HOOKED -> WEIGHED -> POURING -> RETURNED -> NO_LADLE (set down)
+
+- **hooked**: the hooks carry more than ``ladle_present`` of an empty ladle beyond their own mass;
+- **weighed**: the median of the first ``weigh_window`` s upright (tilt below ``upright_tilt``)
+  is the charge, if it can be one of this ladle (:class:`~ladle_twin_ros.core.comparison.
+  ChargeWeigher`, the flow's rule);
+- **pouring**: the hot metal fell ``pour_drop`` of the charge below it;
+- **returned**: upright again, after the pour tilted it out of upright;
+- **set down**: the ladle's mass left the hooks. A charge that began to pour is finished here;
+  a ladle lifted and set down without a pour yields no charge.
+
+Abrupt transitions (a bag's charges spliced back to back, ``plc-sim --loop`` jumping from an
+empty ladle at full tilt to a full one upright): a rise of the hot metal by more than
+``new_ladle_rise`` of the ladle's capacity after the pour began is a new ladle; the pour before
+it is finished there. A stream that ends mid-pour (the ladle not poured out) finishes its charge
+as incomplete. NaN samples
+are skipped; a gap of the load cells longer than ``max_gap`` during a charge flags it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from ladle_twin_ros.core.comparison import ChargeWeigher
+from ladle_twin_ros.core.validation import InputError, positive
+
+
+class ChargePhase(Enum):
+    NO_LADLE = "no ladle"
+    HOOKED = "ladle hooked"
+    WEIGHED = "weighed"
+    POURING = "pouring"
+    RETURNED = "returned"
+
+
+@dataclass(frozen=True)
+class ChargeLimits:
+    """Thresholds of the lifecycle; the defaults work for the reference plant."""
+
+    ladle_present: float = 0.5  # of the empty ladle's mass on the hooks: a ladle is hooked
+    upright_tilt: float = math.radians(5.0)  # rad: below it the ladle is upright
+    weigh_window: float = 5.0  # s of upright, steady load cells whose median is the charge
+    pour_drop: float = 0.02  # of the charge: the HM fell that much, the pour began
+    new_ladle_rise: float = 0.2  # of the ladle's capacity: a rise that only a new ladle explains
+    max_gap: float = 10.0  # s without load cells during a charge: it is flagged
+
+    def __post_init__(self) -> None:
+        for name in ("ladle_present", "upright_tilt", "weigh_window", "pour_drop",
+                     "new_ladle_rise", "max_gap"):
+            positive(name, getattr(self, name))
+        if not self.ladle_present < 1.0:
+            raise InputError(f"ladle_present must be < 1 (of the empty ladle's mass), "
+                             f"got {self.ladle_present!r}")
+
+
+@dataclass
+class Charge:
+    """One charge of the day, as the tracker saw it."""
+
+    charge_id: int  # 1, 2, ... since the tracker started
+    hooked_at: float  # s, the first sample with this ladle on the hooks
+    weighed_at: float | None = None  # s, the first sample of the weighing window
+    initial_hm_mass: float | None = None  # kg, weighed
+    pour_started_at: float | None = None  # s
+    ended_at: float | None = None  # s
+    incomplete: bool = False  # the stream ended mid-pour
+    input_gap: float = 0.0  # s, the longest stretch without load cells during the charge
+    end_reason: str = ""
+
+    @property
+    def poured(self) -> bool:
+        return self.pour_started_at is not None
+
+
+class ChargeTracker:
+    """Feeds on load cells (the hot metal they weigh, kg) and tilt (rad), in stamp order per
+    stream; :attr:`charges` holds every charge that began to pour, :attr:`current` the one on
+    the hooks now."""
+
+    def __init__(self, empty_ladle_mass: float, capacity: float, limits: ChargeLimits | None = None) -> None:
+        self.empty = positive("empty_ladle_mass", empty_ladle_mass)
+        self.capacity = positive("capacity", capacity)
+        self.limits = limits or ChargeLimits()
+        self.phase = ChargePhase.NO_LADLE
+        self.current: Charge | None = None
+        self.charges: list[Charge] = []
+        self._next_id = 1
+        self._tilt: float | None = None
+        self._last_cells: float | None = None
+        self._weigher = ChargeWeigher(self.limits.weigh_window, self.capacity)
+        self._last_hm = math.nan
+        self._low_hm = math.inf  # the least HM since the pour began (a rise above it: a new ladle)
+        self._tilted = False  # tilted out of upright since the pour began
+
+    @property
+    def charge_id(self) -> int | None:
+        return self.current.charge_id if self.current is not None else None
+
+    def add_tilt(self, time: float, tilt: float) -> None:
+        if math.isfinite(time) and math.isfinite(tilt):
+            self._tilt = tilt
+            if self.phase == ChargePhase.POURING:
+                if not self._upright():
+                    self._tilted = True
+                elif self._tilted:
+                    self.phase = ChargePhase.RETURNED
+
+    def add_cells(self, time: float, hm_mass: float) -> list[Charge]:
+        """A load cell sample (the HM it weighs: gross payload less the empty ladle); returns the
+        charges this sample finished."""
+        if not (math.isfinite(time) and math.isfinite(hm_mass)):
+            return []
+        finished: list[Charge] = []
+        if self.current is not None and self._last_cells is not None:
+            self.current.input_gap = max(self.current.input_gap, time - self._last_cells)
+        self._last_cells = time
+        self._last_hm = hm_mass
+        on_hooks = hm_mass + self.empty > self.limits.ladle_present * self.empty
+        if self.phase == ChargePhase.NO_LADLE:
+            if on_hooks:
+                self._hook(time)
+        elif not on_hooks:
+            finished += self._end(time, "set down")
+        elif self.phase in (ChargePhase.POURING, ChargePhase.RETURNED) and \
+                hm_mass > self._low_hm + self.limits.new_ladle_rise * self.capacity:
+            finished += self._end(time, "a new ladle came")
+            self._hook(time)
+        if self.current is None:
+            return finished
+        if self.phase == ChargePhase.HOOKED:
+            self._weigh(time, hm_mass)
+        elif self.phase == ChargePhase.WEIGHED:
+            assert self.current.initial_hm_mass is not None
+            if hm_mass < self.current.initial_hm_mass * (1.0 - self.limits.pour_drop):
+                self.current.pour_started_at = time
+                self.phase = ChargePhase.POURING
+                self._low_hm = hm_mass
+                self._tilted = not self._upright()
+        elif self.phase in (ChargePhase.POURING, ChargePhase.RETURNED):
+            self._low_hm = min(self._low_hm, hm_mass)
+        return finished
+
+    def finish(self, time: float) -> list[Charge]:
+        """The stream ended: a charge still on the hooks that began to pour is incomplete."""
+        return self._end(time, "the stream ended", incomplete=True)
+
+    # --- internals ------------------------------------------------------------------------
+    def _upright(self) -> bool:
+        return self._tilt is not None and abs(self._tilt) < self.limits.upright_tilt
+
+    def _hook(self, time: float) -> None:
+        self.current = Charge(self._next_id, time)
+        self.phase = ChargePhase.HOOKED
+        self._weigher = ChargeWeigher(self.limits.weigh_window, self.capacity)
+        self._low_hm = math.inf
+
+    def _weigh(self, time: float, hm_mass: float) -> None:
+        """The median of the first ``weigh_window`` s upright, as the flow weighs a charge
+        (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`), if it can be one."""
+        assert self.current is not None
+        if not self._upright():
+            self._weigher = ChargeWeigher(self.limits.weigh_window, self.capacity)
+            return
+        if self._weigher.add(time, hm_mass) is not None:
+            self.current.weighed_at = self._weigher.start
+            self.current.initial_hm_mass = self._weigher.result
+            self.phase = ChargePhase.WEIGHED
+
+    def _end(self, time: float, reason: str, incomplete: bool = False) -> list[Charge]:
+        charge, self.current = self.current, None
+        was_pouring = self.phase == ChargePhase.POURING
+        self.phase = ChargePhase.NO_LADLE
+        if charge is None or not charge.poured:
+            if charge is not None:  # lifted and set down without a pour: no charge
+                self._next_id = charge.charge_id
+            return []
+        charge.ended_at = time
+        charge.end_reason = reason
+        # the stream ended while the pour went on, the ladle not yet poured out
+        assert charge.initial_hm_mass is not None
+        charge.incomplete = bool(incomplete and was_pouring
+                                 and self._last_hm > self.limits.pour_drop * charge.initial_hm_mass)
+        self.charges.append(charge)
+        self._next_id = charge.charge_id + 1
+        return [charge]

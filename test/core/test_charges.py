@@ -1,0 +1,114 @@
+"""The charge lifecycle (core.charges) on a crane's day made of closed-form streams: exchanges,
+abrupt splices, a lift without a pour, a stream ending mid-pour, NaN and gaps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
+from ladle_twin_ros.core.validation import InputError
+
+EMPTY = 138600.0
+CAPACITY = 340000.0
+DT = 0.1  # s between load cell (and tilt) samples
+
+
+def _pour(t0: float, m0: float, pour_s: float = 40.0, back_to: float = 0.0) -> list[tuple[float, float, float]]:
+    """(time, HM kg, tilt rad) of one ladle: 10 s upright and full, a pour to empty while tilting
+    to 100 deg, the tilt back to ``back_to``."""
+    out = []
+    for t in np.arange(0.0, 10.0, DT):
+        out.append((t0 + t, m0, 0.0))
+    for t in np.arange(0.0, pour_s, DT):
+        out.append((t0 + 10.0 + t, m0 * (1.0 - t / pour_s), math.radians(100.0) * t / pour_s))
+    for t in np.arange(0.0, 10.0, DT):
+        out.append((t0 + 10.0 + pour_s + t, 0.0, math.radians(100.0) + (back_to - math.radians(100.0)) * t / 10.0))
+    return out
+
+
+def _hooks_only(t0: float, seconds: float) -> list[tuple[float, float, float]]:
+    return [(t0 + t, -EMPTY, 0.0) for t in np.arange(0.0, seconds, DT)]
+
+
+def _run(samples: list[tuple[float, float, float]], finish: bool = True) -> ChargeTracker:
+    tracker = ChargeTracker(EMPTY, CAPACITY)
+    for t, hm, tilt in samples:
+        tracker.add_tilt(t, tilt)
+        tracker.add_cells(t, hm)
+    if finish:
+        tracker.finish(samples[-1][0])
+    return tracker
+
+
+def test_a_day_of_exchanges() -> None:
+    day = (_hooks_only(0.0, 5.0) + _pour(5.0, 330000.0) + _hooks_only(65.0, 20.0)
+           + _pour(85.0, 310000.0) + _hooks_only(145.0, 5.0))
+    tracker = _run(day)
+    assert [c.charge_id for c in tracker.charges] == [1, 2]
+    first, second = tracker.charges
+    assert first.initial_hm_mass == pytest.approx(330000.0) and second.initial_hm_mass == pytest.approx(310000.0)
+    assert first.hooked_at == pytest.approx(5.0) and first.weighed_at == pytest.approx(5.0)
+    assert 10.0 < first.pour_started_at - 5.0 < 12.0  # 2 % of the charge gone: 0.8 s into the pour
+    assert first.ended_at == pytest.approx(65.0) and first.end_reason == "set down"
+    assert not first.incomplete and not second.incomplete
+    assert tracker.phase == ChargePhase.NO_LADLE and tracker.current is None
+
+
+def test_abrupt_splice_from_an_empty_ladle_at_full_tilt_to_a_full_one_upright() -> None:
+    # plc-sim --loop: the first charge ends at 100 deg, the next sample is the next full ladle
+    day = _pour(0.0, 330000.0, back_to=math.radians(100.0)) + _pour(60.0, 320000.0)
+    tracker = _run(day)
+    assert [(c.charge_id, c.end_reason) for c in tracker.charges] == [(1, "a new ladle came"), (2, "the stream ended")]
+    assert tracker.charges[1].initial_hm_mass == pytest.approx(320000.0)
+    assert not tracker.charges[0].incomplete
+    assert not tracker.charges[1].incomplete  # back upright when the stream ended
+
+
+def test_a_lift_without_a_pour_is_no_charge() -> None:
+    full_then_down = [(t, 330000.0, 0.0) for t in np.arange(5.0, 25.0, DT)]
+    day = _hooks_only(0.0, 5.0) + full_then_down + _hooks_only(25.0, 5.0) + _pour(30.0, 300000.0)
+    tracker = _run(day)
+    assert [c.charge_id for c in tracker.charges] == [1]
+    assert tracker.charges[0].initial_hm_mass == pytest.approx(300000.0)
+
+
+def test_a_stream_ending_mid_pour_leaves_an_incomplete_charge() -> None:
+    day = _pour(0.0, 330000.0)[:250]  # 10 s upright + 15 s of the pour
+    tracker = _run(day, finish=False)
+    assert tracker.phase == ChargePhase.POURING and tracker.charge_id == 1
+    (charge,) = tracker.finish(day[-1][0])
+    assert charge.incomplete and charge.end_reason == "the stream ended"
+
+
+def test_nan_and_gaps_in_the_load_cells() -> None:
+    day = _hooks_only(0.0, 5.0) + _pour(5.0, 330000.0) + _hooks_only(65.0, 5.0)
+    noisy = [(t, math.nan if k % 7 == 3 else hm, tilt) for k, (t, hm, tilt) in enumerate(day)]
+    gap = [s for s in noisy if not 30.0 < s[0] < 45.0]  # 15 s without load cells mid-pour
+    tracker = _run(gap)
+    (charge,) = tracker.charges
+    assert charge.initial_hm_mass == pytest.approx(330000.0) and not charge.incomplete
+    assert charge.input_gap == pytest.approx(15.0, abs=0.2) and charge.input_gap > ChargeLimits().max_gap
+
+
+def test_weighing_needs_upright_and_plausible() -> None:
+    tracker = ChargeTracker(EMPTY, CAPACITY)
+    for k, t in enumerate(np.arange(0.0, 30.0, DT)):  # a swinging ladle: the median, as the flow weighs
+        tracker.add_tilt(t, 0.0)
+        tracker.add_cells(t, 330000.0 + (5000.0 if k % 2 else -5000.0))
+    assert tracker.phase == ChargePhase.WEIGHED and tracker.current is not None
+    assert tracker.current.initial_hm_mass == pytest.approx(330000.0, abs=5000.0)
+    tracker = ChargeTracker(EMPTY, CAPACITY)
+    for t in np.arange(0.0, 30.0, DT):  # steady but tilted
+        tracker.add_tilt(t, math.radians(20.0))
+        tracker.add_cells(t, 330000.0)
+    assert tracker.phase == ChargePhase.HOOKED
+    tracker = ChargeTracker(EMPTY, CAPACITY)
+    for t in np.arange(0.0, 30.0, DT):  # more than the ladle holds: another crane's cells
+        tracker.add_tilt(t, 0.0)
+        tracker.add_cells(t, 2 * CAPACITY)
+    assert tracker.phase == ChargePhase.HOOKED and tracker.finish(30.0) == []
+    with pytest.raises(InputError, match="ladle_present"):
+        ChargeLimits(ladle_present=1.5)

@@ -1,0 +1,80 @@
+"""The charge lifecycle (core.charges) on the sample bags and on two of them spliced back to
+back, as plc-sim --loop or a shift bag present them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ladle_twin_ros.core.charges import ChargeTracker
+from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.charge import ChargeRecord, read_charge
+from ladle_twin_ros.pipeline import initial_hm_from_cells
+from ladle_twin_ros.resources import bag_path
+
+PLANT = load_plant()
+
+
+def _events(record: ChargeRecord, offset: float = 0.0) -> list[tuple[float, str, float]]:
+    return ([(float(t) + offset, "tilt", float(a)) for t, a in zip(record.angle_time, record.angle, strict=True)]
+            + [(float(t) + offset, "cells", float(m))
+               for t, m in zip(record.cells_time, record.measured_hm(PLANT), strict=True)])
+
+
+def _track(events: list[tuple[float, str, float]]) -> ChargeTracker:
+    tracker = ChargeTracker(PLANT.ladle.empty_mass, charge_capacity(PLANT))
+    for t, kind, value in sorted(events, key=lambda e: e[0]):
+        if kind == "tilt":
+            tracker.add_tilt(t, value)
+        else:
+            tracker.add_cells(t, value)
+    tracker.finish(max(e[0] for e in events))
+    return tracker
+
+
+@pytest.mark.parametrize("name", ["charge_1", "charge_2", "charge_3"])
+def test_each_sample_bag_is_one_complete_charge_weighed_as_the_flow_weighs(name: str) -> None:
+    record = read_charge(bag_path(name))
+    (charge,) = _track(_events(record)).charges
+    assert charge.initial_hm_mass == initial_hm_from_cells(record, PLANT)
+    assert charge.hooked_at == record.cells_time[0] and not charge.incomplete
+    assert charge.pour_started_at is not None and 30.0 < charge.pour_started_at < 120.0
+
+
+def test_two_charges_spliced_back_to_back() -> None:
+    first, second = read_charge(bag_path("charge_1")), read_charge(bag_path("charge_2"))
+    offset = float(first.cells_time[-1]) + 1.0
+    charges = _track(_events(first) + _events(second, offset)).charges
+    assert [(c.charge_id, c.end_reason) for c in charges] == [(1, "a new ladle came"), (2, "the stream ended")]
+    assert charges[1].hooked_at == pytest.approx(offset + float(second.cells_time[0]))
+    assert charges[1].initial_hm_mass == initial_hm_from_cells(second, PLANT)
+    assert not any(c.incomplete for c in charges)
+    # cut in the middle of the second pour: that one is incomplete
+    cut = [e for e in _events(first) + _events(second, offset) if e[0] < offset + 120.0]
+    assert [c.incomplete for c in _track(cut).charges] == [False, True]
+    assert np.isfinite(charges[0].ended_at)
+
+
+def _spliced(first: ChargeRecord, second: ChargeRecord, offset: float) -> ChargeRecord:
+    def cat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.concatenate([a, b])
+    return ChargeRecord(cat(first.angle_time, second.angle_time + offset), cat(first.angle, second.angle),
+                        cat(first.cells_time, second.cells_time + offset), cat(first.main_hoist_kg, second.main_hoist_kg),
+                        cat(first.aux_hoist_kg, second.aux_hoist_kg), cat(first.hoist_time, second.hoist_time + offset),
+                        np.concatenate([first.hoist, second.hoist]))
+
+
+def test_each_charge_of_a_spliced_record_replays_as_its_own_bag() -> None:
+    from ladle_twin_ros.pipeline import replay_angle, split_charges
+
+    first, second = read_charge(bag_path("charge_1")), read_charge(bag_path("charge_2"))
+    shift = _spliced(first, second, float(first.cells_time[-1]) + 1.0)
+    parts = split_charges(shift, PLANT)
+    assert [c.charge_id for c, _ in parts] == [1, 2]
+    for (_, part), own in zip(parts, (first, second), strict=True):
+        assert part.cells_time.size == own.cells_time.size and part.angle_time.size == own.angle_time.size
+        mine, theirs = replay_angle(part, PLANT, 0.32), replay_angle(own, PLANT, 0.32)
+        assert mine.initial_hm_mass == theirs.initial_hm_mass
+        assert mine.error.error_percent == pytest.approx(theirs.error.error_percent, abs=0.05)
+        assert mine.error.error_percent_first75 == pytest.approx(theirs.error.error_percent_first75, abs=0.05)

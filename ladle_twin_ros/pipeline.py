@@ -54,7 +54,8 @@ def check_charge(record: ChargeRecord, plant: Plant, flow: FlowParams) -> None:
         clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt, plant.crane.max_tilt)
 
 
-def _initial_hm(record: ChargeRecord, plant: Plant, flow: FlowParams, given: float | None) -> float:
+def initial_hm(record: ChargeRecord, plant: Plant, flow: FlowParams, given: float | None = None) -> float:
+    """The charge's HM mass: ``given``, else the flow's ``initial_hm_mass`` when > 0, else weighed."""
     if given is not None:
         return given
     if flow.initial_hm_mass > 0.0:
@@ -100,7 +101,7 @@ def replay_angle(record: ChargeRecord, plant: Plant, c: float, flow: FlowParams 
     tables = tables_for(plant)
     samples = clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt,
                                   plant.crane.max_tilt)
-    m0 = _initial_hm(record, plant, flow, initial_hm_mass)
+    m0 = initial_hm(record, plant, flow, initial_hm_mass)
     curve = simulate_angle_pour(tables, samples, c, m0, plant.hm_density, plant.ladle.lip_radius,
                                 plant.gravity, dt=flow.integration_step)
     error = compare_curves(record.cells_time, record.measured_hm(plant), curve.time, curve.hm_mass,
@@ -119,7 +120,7 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParam
 
     if record.hoist_time.size < 2:
         raise InputError("the record has no hoist commands (crane/hoist_cmd) for hoist mode")
-    m0 = _initial_hm(record, plant, params.flow_node, initial_hm_mass)
+    m0 = initial_hm(record, plant, params.flow_node, initial_hm_mass)
     joint_state_period = params.crane_model_node.publish_period
     friction_period = params.friction_node.publish_period
     hm_feedback_every = params.flow_node.publish_every
@@ -169,7 +170,7 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParam
 
 def calibrate_record(record: ChargeRecord, plant: Plant,
                      flow: FlowParams = DEFAULTS.flow_node) -> ChargeCalibration:
-    m0 = _initial_hm(record, plant, flow, None)
+    m0 = initial_hm(record, plant, flow, None)
     return calibrate_charge(lambda c: replay_angle(record, plant, c, flow, m0).error)
 
 

@@ -3,17 +3,24 @@ back, as plc-sim --loop or a shift bag present them."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+from helpers.foreign_bag import write_foreign_shift
 
 from ladle_twin_ros.core.charges import ChargeTracker
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
-from ladle_twin_ros.pipeline import initial_hm_from_cells
+from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle
 from ladle_twin_ros.resources import bag_path
 
 PLANT = load_plant()
+CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 
 
 def _events(record: ChargeRecord, offset: float = 0.0) -> list[tuple[float, str, float]]:
@@ -66,7 +73,7 @@ def _spliced(first: ChargeRecord, second: ChargeRecord, offset: float) -> Charge
 
 
 def test_each_charge_of_a_spliced_record_replays_as_its_own_bag() -> None:
-    from ladle_twin_ros.pipeline import replay_angle, split_charges
+    from ladle_twin_ros.pipeline import split_charges
 
     first, second = read_charge(bag_path("charge_1")), read_charge(bag_path("charge_2"))
     shift = _spliced(first, second, float(first.cells_time[-1]) + 1.0)
@@ -78,3 +85,42 @@ def test_each_charge_of_a_spliced_record_replays_as_its_own_bag() -> None:
         assert mine.initial_hm_mass == theirs.initial_hm_mass
         assert mine.error.error_percent == pytest.approx(theirs.error.error_percent, abs=0.05)
         assert mine.error.error_percent_first75 == pytest.approx(theirs.error.error_percent_first75, abs=0.05)
+
+
+def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path: Path) -> None:
+    """charge_1..3 back to back in one bag written by the independent MCAP writer: `replay
+    --offline --json` finds three charges, each as its own bag's replay within 0.05 %; the live
+    graph refuses the bag in one line (it follows one charge per run so far)."""
+    names = ("charge_1", "charge_2", "charge_3")
+    shift, offsets = write_foreign_shift([bag_path(n) for n in names], tmp_path / "shift.mcap")
+    out = subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True, text=True,
+                         timeout=120, check=False)
+    assert out.returncode == 0, out.stderr
+    charges = json.loads(out.stdout)["charges"]
+    assert [c["charge_id"] for c in charges] == [1, 2, 3]
+    for name, offset, charge in zip(names, offsets, charges, strict=True):
+        own = replay_angle(read_charge(bag_path(name)), PLANT, 0.32)
+        assert charge["start_s"] == pytest.approx(offset, abs=0.01)
+        assert charge["initial_hm_kg"] == pytest.approx(own.initial_hm_mass, rel=1e-12)
+        assert charge["error_percent"] == pytest.approx(own.error.error_percent, abs=0.05)
+        assert charge["error_percent_first75"] == pytest.approx(own.error.error_percent_first75, abs=0.05)
+        assert not charge["incomplete"] and 0.2 < charge["optimum_c"] < 0.5
+    text = subprocess.run([*CLI, "replay", str(shift), "--offline"], capture_output=True, text=True,
+                          timeout=120, check=False).stdout
+    assert "3 charges" in text and text.count("  charge ") == 3 and "shift: mean error %" in text
+    live = subprocess.run([*CLI, "replay", str(shift), "--fast"], capture_output=True, text=True, timeout=120,
+                          check=False)
+    assert live.returncode == 2 and live.stderr.count("\n") == 1 and "holds 3 charges" in live.stderr
+    refused = subprocess.run([*CLI, "report", str(shift)], capture_output=True, text=True, timeout=120,
+                             check=False, cwd=tmp_path)  # one panel per bag so far: refused, not drawn as one
+    assert refused.returncode == 2 and "holds 3 charges" in refused.stderr, refused.stderr
+    cal = subprocess.run([*CLI, "calibrate", str(shift), "--json"], capture_output=True, text=True, timeout=300,
+                         check=False)
+    assert cal.returncode == 0, cal.stderr
+    per_charge = json.loads(cal.stdout)["bags"][str(shift)]["charges"]
+    truths = [json.loads((bag_path(n).parent / f"{n}.truth.json").read_text())["true_c"] for n in names]
+    assert [c["charge_id"] for c in per_charge] == [1, 2, 3]
+    for row, charge, truth in zip(per_charge, charges, truths, strict=True):
+        assert row["optimum_c"] == pytest.approx(charge["optimum_c"], abs=1e-3)  # the same fit as replay --json
+        assert row["optimum_c"] == pytest.approx(truth, abs=0.06)  # recovers each charge's c
+        assert row["start_s"] == charge["start_s"] and row["initial_hm_kg"] == charge["initial_hm_kg"]

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import fcntl
+import json
 import math
 import os
 import random
@@ -13,6 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ladle_twin_ros.cli.common import (
     EXIT_FAILED,
     MAX_DOMAIN_ID,
@@ -20,17 +24,25 @@ from ladle_twin_ros.cli.common import (
     params_file,
     plant_of,
 )
+from ladle_twin_ros.core.charges import Charge
+from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import BagMessage
-from ladle_twin_ros.io.charge import charge_record, check_replayable, read_inputs
+from ladle_twin_ros.io.charge import ChargeRecord, charge_record, check_replayable, read_inputs
 from ladle_twin_ros.io.outputs import write_offline_outputs
 from ladle_twin_ros.launcher import NODES, GraphError, Launcher
 from ladle_twin_ros.params import TwinParams
-from ladle_twin_ros.pipeline import check_charge, replay_angle, replay_hoist
+from ladle_twin_ros.pipeline import (
+    OfflineResult,
+    calibrate_record,
+    check_charge,
+    replay_angle,
+    replay_hoist,
+    split_charges,
+)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-
     bag = Path(args.bag)
     if args.record and Path(args.record).exists():
         raise InputError(f"--record {args.record} exists: give a new path (a bag is never overwritten)")
@@ -43,28 +55,68 @@ def cmd_replay(args: argparse.Namespace) -> int:
     inputs = read_inputs(bag, bag_ns)
     record = charge_record(inputs, bag, bag_ns)
     check_replayable(record, args.mode, bag, bag_ns)
-
     plant = plant_of(args)
-    check_charge(record, plant, params.flow_node)
+    charges: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant)] or [(None, record)]
+    # (no pour found: the whole record, as one charge)
+    for charge, part in charges:
+        try:
+            check_charge(part, plant, params.flow_node)
+        except InputError as exc:
+            raise InputError(f"{bag}: charge {charge.charge_id}: {exc}" if charge and len(charges) > 1
+                             else str(exc)) from None
+    if len(charges) > 1 and (not args.offline or args.record):
+        raise InputError(f"{bag} holds {len(charges)} charges: the live graph and --record follow one charge "
+                         "per run so far; `replay --offline` replays each (or cut the bag)")
+    if not args.offline or args.record:
+        check_charge(record, plant, params.flow_node)  # they play the whole bag, not just its charge
     if not args.offline:
         return replay_live(args, inputs, params)
     c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
-    if args.mode == "angle":
-        res = replay_angle(record, plant, c, params.flow_node)
-    else:
-
-        res = replay_hoist(record, plant, c, params)
+    rows = []
+    for charge, part in charges:
+        res = (replay_angle(part, plant, c, params.flow_node) if args.mode == "angle"
+               else replay_hoist(part, plant, c, params))
+        rows.append((charge, part, res))
     if args.record:
-
-        write_offline_outputs(Path(args.record), record, res.curve, res.initial_hm_mass, plant,
+        write_offline_outputs(Path(args.record), record, rows[0][2].curve, rows[0][2].initial_hm_mass, plant,
                               args.namespace)
-    print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load cells)")
-    print(f"  error % over the pour: {res.error.error_percent:.2f}  "
-          f"first 75 %: {res.error.error_percent_first75:.2f}  ({res.error.samples} load cell samples)")
-    dropped = {**record.rejected, **res.curve.rejected}
+    if args.json:
+        print(json.dumps({"charges": [_charge_json(k, charge, part, res, plant, params)
+                                      for k, (charge, part, res) in enumerate(rows, 1)]}, indent=2))
+        return 0
+    if len(rows) == 1:
+        res = rows[0][2]
+        print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load cells)")
+        print(f"  error % over the pour: {res.error.error_percent:.2f}  "
+              f"first 75 %: {res.error.error_percent_first75:.2f}  ({res.error.samples} load cell samples)")
+    else:
+        print(f"{args.bag}: {len(rows)} charges, c = {c:.3f}")
+        for charge, part, res in rows:
+            assert charge is not None
+            flag = ", incomplete" if charge.incomplete else ""
+            span = f"t {part.cells_time[0]:.1f}-{part.cells_time[-1]:.1f} s{flag}"
+            print(f"  charge {charge.charge_id} ({span}): "
+                  f"initial HM {res.initial_hm_mass / 1e3:.1f} t, error % {res.error.error_percent:.2f}, "
+                  f"first 75 % {res.error.error_percent_first75:.2f}")
+        means = [float(np.mean([r.error.error_percent for _, _, r in rows])),
+                 float(np.mean([r.error.error_percent_first75 for _, _, r in rows]))]
+        print(f"  shift: mean error % {means[0]:.2f}, first 75 % {means[1]:.2f}")
+    dropped = {**record.rejected, **{k: v for _, _, r in rows for k, v in r.curve.rejected.items()}}
     if dropped:
         print(f"  dropped samples: {dropped}")
     return 0
+
+
+def _charge_json(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineResult, plant: Plant,
+                 params: TwinParams) -> dict[str, object]:
+    """One charge of ``replay --json``: where it is, what was poured, its errors, and the c that
+    fits it best (angle-driven calibration of this charge)."""
+    optimum = calibrate_record(part, plant, dataclasses.replace(params.flow_node, mode="angle")).optimum
+    return {"charge_id": charge.charge_id if charge else k, "start_s": float(part.cells_time[0]),
+            "end_s": float(part.cells_time[-1]), "initial_hm_kg": res.initial_hm_mass,
+            "poured_hm_kg": float(res.curve.poured_mass[-1]), "error_percent": res.error.error_percent,
+            "error_percent_first75": res.error.error_percent_first75, "c": res.curve.c,
+            "optimum_c": optimum.c, "incomplete": bool(charge.incomplete) if charge else False}
 
 
 def isolate(args: argparse.Namespace) -> str:

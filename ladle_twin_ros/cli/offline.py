@@ -11,26 +11,43 @@ from pathlib import Path
 from ladle_twin_ros.cli import build_parser
 from ladle_twin_ros.cli.common import plant_of, sample_bags, twin_params
 from ladle_twin_ros.cli.live import cmd_replay
+from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord, check_replayable, read_charge
 from ladle_twin_ros.params import FlowParams
-from ladle_twin_ros.pipeline import calibrate_set, check_charge, replay_angle
+from ladle_twin_ros.pipeline import calibrate_set, check_charge, initial_hm, replay_angle, split_charges
 from ladle_twin_ros.report import charge_names, write_report
 
 
-def angle_charges(bags: list[Path], namespace: str, plant: Plant, flow: FlowParams) -> list[ChargeRecord]:
-    """Each bag's charge, checked for what the angle-driven (offline) model needs."""
-
-    records = []
+def bag_charges(bags: list[Path], namespace: str, plant: Plant,
+                flow: FlowParams) -> list[tuple[Path, Charge | None, ChargeRecord]]:
+    """Every charge of every bag (a shift bag holds several; a bag where no pour is found is one),
+    each checked for what the angle-driven (offline) model needs."""
+    out: list[tuple[Path, Charge | None, ChargeRecord]] = []
     for bag in bags:
-        records.append(read_charge(bag, namespace))
-        check_replayable(records[-1], "angle", bag, namespace)
-        try:
-            check_charge(records[-1], plant, flow)
-        except ValueError as exc:
-            raise InputError(f"{bag}: {exc}") from exc
-    return records
+        record = read_charge(bag, namespace)
+        check_replayable(record, "angle", bag, namespace)
+        parts: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant)] or [(None, record)]
+        for charge, part in parts:
+            try:
+                check_charge(part, plant, flow)
+            except InputError as exc:
+                where = f" charge {charge.charge_id}" if charge is not None and len(parts) > 1 else ""
+                raise InputError(f"{bag}{where}: {exc}") from exc
+            out.append((bag, charge, part))
+    return out
+
+
+def angle_charges(bags: list[Path], namespace: str, plant: Plant, flow: FlowParams) -> list[ChargeRecord]:
+    """Each bag's one charge (a bag with several is refused: the report draws one per bag so far)."""
+    found = bag_charges(bags, namespace, plant, flow)
+    for bag in bags:
+        n = sum(b == bag for b, _, _ in found)
+        if n > 1:
+            raise InputError(f"{bag} holds {n} charges: report takes one charge per bag so far; "
+                             "`calibrate` and `replay --offline` give each charge")
+    return [part for _, _, part in found]
 
 
 def angle_flow(args: argparse.Namespace) -> FlowParams:
@@ -39,12 +56,18 @@ def angle_flow(args: argparse.Namespace) -> FlowParams:
 
 
 def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams) -> dict[str, object]:
-    charges = angle_charges(bags, namespace, plant, flow)
-    result = calibrate_set({str(bag): rec for bag, rec in zip(bags, charges, strict=True)}, plant, flow)
-    per_bag: dict[str, object] = {}
-    for bag, cal in result.charges.items():
-        at_mean = result.at_mean_c[bag]
-        per_bag[bag] = {
+    """Tables 3-4 over every charge of the bags; per bag its ``charges`` (and, for a bag of one
+    charge, that charge's keys at the bag's level too)."""
+    found = bag_charges(bags, namespace, plant, flow)
+    keys = [f"{bag}#{charge.charge_id}" if charge is not None else str(bag) for bag, charge, _ in found]
+    result = calibrate_set({key: part for key, (_, _, part) in zip(keys, found, strict=True)}, plant, flow)
+    per_bag: dict[str, dict[str, object]] = {}
+    for key, (bag, charge, part) in zip(keys, found, strict=True):
+        cal, at_mean = result.charges[key], result.at_mean_c[key]
+        row: dict[str, object] = {
+            "charge_id": charge.charge_id if charge is not None else 1,
+            "start_s": float(part.cells_time[0]), "end_s": float(part.cells_time[-1]),
+            "initial_hm_kg": initial_hm(part, plant, flow),
             "best_c": cal.best_sweep.c,
             "error_percent": cal.best_sweep.error_percent,
             "error_percent_first75": cal.best_sweep.error_percent_first75,
@@ -55,6 +78,12 @@ def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams) 
             "error_percent_at_mean_c": at_mean.error_percent,
             "error_percent_first75_at_mean_c": at_mean.error_percent_first75,
         }
+        per_bag.setdefault(str(bag), {"charges": []})["charges"].append(row)  # type: ignore[attr-defined]
+    for entry in per_bag.values():
+        charges = entry["charges"]
+        assert isinstance(charges, list)
+        if len(charges) == 1:
+            entry.update({k: v for k, v in charges[0].items() if k not in ("charge_id", "start_s", "end_s")})
     return {"bags": per_bag, "mean_c": result.mean_c}
 
 
@@ -64,10 +93,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         print(json.dumps(result, indent=2))
         return 0
     print("charge: best c (sweep 1.0..0.2) / error %, continuous optimum, first-75 % error, error at mean c")
-    for bag, r in result["bags"].items():  # type: ignore[attr-defined]
-        print(f"  {bag}: c={r['best_c']:.1f} {r['error_percent']:.2f} %, optimum c={r['optimum_c']:.3f} "
-              f"{r['optimum_error_percent']:.2f} %, first-75 % {r['error_percent_first75']:.2f} %, "
-              f"at mean c {r['error_percent_at_mean_c']:.2f} %")
+    for bag, entry in result["bags"].items():  # type: ignore[attr-defined]
+        for r in entry["charges"]:
+            name = bag if len(entry["charges"]) == 1 else f"{bag} charge {r['charge_id']}"
+            print(f"  {name}: c={r['best_c']:.1f} {r['error_percent']:.2f} %, optimum c={r['optimum_c']:.3f} "
+                  f"{r['optimum_error_percent']:.2f} %, first-75 % {r['error_percent_first75']:.2f} %, "
+                  f"at mean c {r['error_percent_at_mean_c']:.2f} %")
     print(f"mean c = {result['mean_c']:.3f}")
     return 0
 

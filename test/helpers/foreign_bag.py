@@ -35,23 +35,29 @@ def _as_dict(msg: Any) -> dict[str, Any]:
     return out
 
 
-def write_foreign_copy(src: Path, dst: Path, namespace: str = "", receive_delay_s: float = 0.004,
-                       seed: int = 0, drop_topics: tuple[str, ...] = (),
-                       extra: list[tuple[str, str, str, dict[str, Any]]] | None = None) -> Path:
-    """Copy the inputs of ``src`` (any of this project's bags) to the bare MCAP file ``dst``
-    with the independent writer: topics as ``<namespace>/crane/...``, header stamps unchanged,
-    log time = stamp + a random receive delay in [0, receive_delay_s) (so the log order is not
-    the stamp order), zstd chunks with CRCs. ``extra``: (topic, type, definition, message dict)
-    written once at the start."""
-    rng = np.random.default_rng(seed)
-    prefix = namespace.rstrip("/")
-    records: list[tuple[int, str, str, dict[str, Any]]] = []
+def _shifted(message: dict[str, Any], offset_ns: int) -> dict[str, Any]:
+    if offset_ns and "header" in message:
+        stamp = message["header"]["stamp"]
+        total = stamp["sec"] * 1_000_000_000 + stamp["nanosec"] + offset_ns
+        message["header"]["stamp"] = {"sec": total // 1_000_000_000, "nanosec": total % 1_000_000_000}
+    return message
+
+
+def _input_records(src: Path, prefix: str, rng: np.random.Generator, receive_delay_s: float,
+                   drop_topics: tuple[str, ...], offset_ns: int = 0) -> list[tuple[int, str, str, dict[str, Any]]]:
+    records = []
     for item in read_messages(src):
         relative = item.topic.lstrip("/")
         if not relative.startswith("crane/") or relative in drop_topics:
             continue
         delay = int(rng.uniform(0.0, receive_delay_s) * 1e9)
-        records.append((item.stamp_ns + delay, f"{prefix}/{relative}", item.msgtype, _as_dict(item.message)))
+        records.append((item.stamp_ns + offset_ns + delay, f"{prefix}/{relative}", item.msgtype,
+                        _shifted(_as_dict(item.message), offset_ns)))
+    return records
+
+
+def _write(records: list[tuple[int, str, str, dict[str, Any]]], dst: Path,
+           extra: list[tuple[str, str, str, dict[str, Any]]] | None = None) -> Path:
     records.sort(key=lambda r: r[0])
     dst.parent.mkdir(parents=True, exist_ok=True)
     with dst.open("wb") as stream:
@@ -67,3 +73,32 @@ def write_foreign_copy(src: Path, dst: Path, namespace: str = "", receive_delay_
             writer.write_message(topic, schemas[typename], message, log_time=log_ns, publish_time=log_ns)
         writer.finish()
     return dst
+
+
+def write_foreign_copy(src: Path, dst: Path, namespace: str = "", receive_delay_s: float = 0.004,
+                       seed: int = 0, drop_topics: tuple[str, ...] = (),
+                       extra: list[tuple[str, str, str, dict[str, Any]]] | None = None) -> Path:
+    """Copy the inputs of ``src`` (any of this project's bags) to the bare MCAP file ``dst``
+    with the independent writer: topics as ``<namespace>/crane/...``, header stamps unchanged,
+    log time = stamp + a random receive delay in [0, receive_delay_s) (so the log order is not
+    the stamp order), zstd chunks with CRCs. ``extra``: (topic, type, definition, message dict)
+    written once at the start."""
+    rng = np.random.default_rng(seed)
+    return _write(_input_records(src, namespace.rstrip("/"), rng, receive_delay_s, drop_topics), dst, extra)
+
+
+def write_foreign_shift(srcs: list[Path], dst: Path, gap_s: float = 1.0, seed: int = 0) -> tuple[Path, list[float]]:
+    """The charges of ``srcs`` back to back in one bare MCAP file (as the independent writer
+    above writes them), each ``gap_s`` after the last sample of the one before, stamps shifted:
+    an abrupt splice from an empty ladle at full tilt to the next full one. Returns the file
+    and each charge's time offset (s)."""
+    rng = np.random.default_rng(seed)
+    records: list[tuple[int, str, str, dict[str, Any]]] = []
+    offsets = []
+    offset_ns = 0
+    for src in srcs:
+        offsets.append(offset_ns * 1e-9)
+        part = _input_records(src, "", rng, 0.004, (), offset_ns)
+        records += part
+        offset_ns = max(r[0] for r in part) + round(gap_s * 1e9)
+    return _write(records, dst), offsets

@@ -29,7 +29,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
 from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp
-from ladle_twin_ros.io.charge import message_stamp
+from ladle_twin_ros.io.charge import input_values, message_stamp
 from ladle_twin_ros.launcher import GraphError
 from ladle_twin_ros.nodes.common import (
     LATEST_QOS,
@@ -94,10 +94,11 @@ def to_rclpy(topic: str, item: BagMessage) -> Any:
     fields) into the rclpy type."""
     msg = MESSAGE_CLASSES[topic]()
     src = item.message
-    for name in INPUT_FIELDS[topic]:
-        if not hasattr(src, name):
-            raise BagError(f"{item.topic}: the bag's {item.msgtype} has no field '{name}'")
-        setattr(msg, name, str(getattr(src, name)) if name == "source" else float(getattr(src, name)))
+    numeric = [name for name in INPUT_FIELDS[topic] if name != "source"]
+    for name, value in zip(numeric, input_values(topic, item), strict=True):
+        setattr(msg, name, value)
+    if "source" in INPUT_FIELDS[topic]:
+        msg.source = str(src.source)
     to_stamp(message_stamp(item), msg.header.stamp)
     header = getattr(src, "header", None)
     msg.header.frame_id = header.frame_id if header is not None else ""
@@ -215,8 +216,9 @@ class _Graph:
             counts.update({t: self.node.count_publishers(t) for t in self._outputs})
         foreign = [f"{n} writers on {t}" for t, n in counts.items() if n > 1]
         if strict:
-            foreign += [f"{self.node.count_subscribers(t)} readers on {t} (this graph has {n})"
-                        for t, n in self._readers.items() if self.node.count_subscribers(t) > n]
+            readers = {t: self.node.count_subscribers(t) for t in self._readers}
+            foreign += [f"{readers[t]} readers on {t} (this graph has {n})"
+                        for t, n in self._readers.items() if readers[t] > n]
         if foreign:
             domain = self.node.context.get_domain_id()
             raise GraphError(f"another graph shares this replay's topics in ROS domain {domain} "

@@ -124,3 +124,27 @@ def test_a_cut_recording_is_read_to_its_last_complete_chunk(tmp_path: Path,
     assert [(m.topic, m.stamp_ns) for m in got] == [(m.topic, m.stamp_ns) for m in want[: len(got)]]
     assert got[-1].message == want[len(got) - 1].message
     assert set(bag_topics(cut)) == set(bag_topics(whole))
+
+
+def test_an_input_definition_missing_a_contract_field_is_one_clear_error() -> None:
+    """A foreign LadleAngle without ``source``: the offline reader and the live player say the
+    same, naming the field, instead of one reading it and the other failing later."""
+    from types import SimpleNamespace
+
+    from ladle_twin_ros.io.bag import BagError, BagMessage
+    from ladle_twin_ros.io.charge import input_values
+
+    stamp = SimpleNamespace(sec=1, nanosec=0)
+    foreign = BagMessage("/crane/ladle_angle", "other_msgs/msg/Tilt", 1_000_000_000,
+                         SimpleNamespace(header=SimpleNamespace(stamp=stamp, frame_id=""), angle=0.5))
+    with pytest.raises(BagError, match="has no field 'source'"):
+        input_values("crane/ladle_angle", foreign)
+    complete = BagMessage("/crane/ladle_angle", "other_msgs/msg/Tilt", 1_000_000_000,
+                          SimpleNamespace(header=SimpleNamespace(stamp=stamp, frame_id="x"), angle=0.5, source="video"))
+    assert input_values("crane/ladle_angle", complete) == (0.5,)
+    from ladle_twin_ros.replay import to_rclpy
+
+    with pytest.raises(BagError, match="has no field 'source'"):
+        to_rclpy("crane/ladle_angle", foreign)
+    live = to_rclpy("crane/ladle_angle", complete)
+    assert (live.angle, live.source, live.header.stamp.sec, live.header.frame_id) == (0.5, "video", 1, "x")

@@ -260,6 +260,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     if launcher.failed:
         print(f"error: ladle-twin run: {'; '.join(launcher.failed.values())} (see the node's log)",
               file=sys.stderr, flush=True)
-        return 1
+        return EXIT_FAILED
     print("ladle-twin run: stopped", flush=True)
     return 0

@@ -64,6 +64,20 @@ class WeightComparator:
         self.started = False
         self.first75_done = False
 
+    def snapshot(self) -> dict[str, Any]:
+        """Its running means, for a restart (:meth:`restored`)."""
+        return {"initial": self.initial, "sum": self._sum, "sum75": self._sum75, "n": self._n,
+                "n75": self._n75, "started": self.started, "first75_done": self.first75_done}
+
+    @classmethod
+    def restored(cls, snapshot: dict[str, Any], empty_ladle_mass: float) -> WeightComparator:
+        """A comparator going on with the running means of a :meth:`snapshot`."""
+        c = cls(float(snapshot["initial"]), empty_ladle_mass)
+        c._sum, c._sum75 = float(snapshot["sum"]), float(snapshot["sum75"])
+        c._n, c._n75 = int(snapshot["n"]), int(snapshot["n75"])
+        c.started, c.first75_done = bool(snapshot["started"]), bool(snapshot["first75_done"])
+        return c
+
     def update(self, measured_hm: float, simulated_hm: float) -> ComparisonSample:
         err = error_percent(measured_hm, non_negative("simulated_hm", simulated_hm), self.empty)
         if not self.started and measured_hm < self.initial * (1.0 - self.start_drop):
@@ -266,17 +280,11 @@ class TrailingComparator:
     def snapshot(self) -> dict[str, Any] | None:
         """The running means and the samples waiting for the twin, for a restart (None before the
         twin's first output)."""
-        c = self.comparator
-        if c is None:
+        if self.comparator is None:
             return None
-        return {"initial": c.initial, "sum": c._sum, "sum75": c._sum75, "n": c._n, "n75": c._n75,
-                "started": c.started, "first75_done": c.first75_done, "cells": list(self._cells)}
+        return {**self.comparator.snapshot(), "cells": list(self._cells)}
 
     def restore(self, snapshot: dict[str, Any]) -> None:
         """Go on with the running means of a :meth:`snapshot` (a node restarted mid-pour)."""
-        c = WeightComparator(float(snapshot["initial"]), self.empty)
-        c._sum, c._sum75 = float(snapshot["sum"]), float(snapshot["sum75"])
-        c._n, c._n75 = int(snapshot["n"]), int(snapshot["n75"])
-        c.started, c.first75_done = bool(snapshot["started"]), bool(snapshot["first75_done"])
-        self.comparator = c
+        self.comparator = WeightComparator.restored(snapshot, self.empty)
         self._cells = [(float(t), float(m)) for t, m in snapshot["cells"]]

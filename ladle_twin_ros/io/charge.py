@@ -101,12 +101,13 @@ def read_inputs(path: Path, namespace: str = "") -> list[tuple[str, BagMessage]]
 
 
 def input_values(topic: str, item: BagMessage) -> tuple[float, ...]:
-    """The contract's numeric fields of an input message, from whatever definition the bag used."""
-    try:
-        return tuple(float(getattr(item.message, name)) for name in INPUT_FIELDS[topic] if name != "source")
-    except AttributeError as exc:
-        raise BagError(f"{item.topic}: the bag's {item.msgtype} lacks a field of {topic} "
-                       f"{INPUT_FIELDS[topic]} ({exc})") from exc
+    """The contract's numeric fields of an input message, from whatever definition the bag used
+    (which must have every field of the contract, the angle's ``source`` too)."""
+    missing = [name for name in INPUT_FIELDS[topic] if not hasattr(item.message, name)]
+    if missing:
+        raise BagError(f"{item.topic}: the bag's {item.msgtype} has no field {', '.join(map(repr, missing))} "
+                       f"of {topic} {INPUT_FIELDS[topic]}")
+    return tuple(float(getattr(item.message, name)) for name in INPUT_FIELDS[topic] if name != "source")
 
 
 def message_stamp(item: BagMessage) -> float:

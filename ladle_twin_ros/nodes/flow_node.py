@@ -152,9 +152,10 @@ class FlowNode(TwinNode[FlowParams]):
                 if self.count % self.publish_every == 0 or (self.mode == "angle" and k == len(states) - 1):
                     self.publish(state)
         self.pending.clear()
-        checkpoint = self.flow.checkpoint()
-        if checkpoint is not None and self.checkpoint_due(CHECKPOINT_PERIOD):
-            self.checkpoints.save({"initial": self.initial, "flow": asdict(checkpoint)})
+        if self.checkpoint_due(CHECKPOINT_PERIOD):
+            checkpoint = self.flow.checkpoint()
+            if checkpoint is not None:
+                self.checkpoints.save({"initial": self.initial, "flow": asdict(checkpoint)})
 
     def publish(self, s: FlowState) -> None:
         assert self.initial is not None

@@ -120,3 +120,36 @@ def test_weigher_refuses_what_cannot_be_a_charge_and_weighs_again() -> None:
         ChargeWeigher(5.0, capacity=340000.0).weigh(times, measured * 2.0)
     # the end of the data closes the last window offline
     assert ChargeWeigher(5.0).weigh(times[:30], measured[:30] + 1.0) == 1.0
+
+
+def test_trailing_comparator_restored_from_a_snapshot_goes_on_as_if_never_stopped() -> None:
+    """A comparator restarted mid-pour (snapshot -> JSON -> restore, then the twin's kept
+    history again, as its transient-local twin/pour gives a restarted node) gives the same running
+    means as one that ran through, the samples waiting for the twin included."""
+    import json
+
+    twin_t = np.arange(0.0, 100.1, 0.1)
+    twin = np.maximum(300e3 - 3e3 * np.maximum(twin_t - 10, 0), 0.0)
+    cells_t = np.arange(0.0, 100.0, 0.1) + 0.05
+    cells = np.interp(cells_t, twin_t, twin) * 1.01
+
+    def feed(comp: TrailingComparator, ks: range) -> list[float]:
+        out = []
+        for k in ks:
+            out += [s.mean_error_percent for _, s in comp.add_cell(float(cells_t[k]), float(cells[k]))]
+            if k % 3 == 0:  # the twin trails: it answers every third sample
+                out += [s.mean_error_percent for _, s in comp.add_twin(float(twin_t[k]), float(twin[k]), 300e3)]
+        return out
+
+    through = TrailingComparator(138.6e3)
+    expected = feed(through, range(cells_t.size))
+    first = TrailingComparator(138.6e3)
+    before = feed(first, range(500))
+    snapshot = json.loads(json.dumps(first.snapshot()))
+    assert snapshot["cells"], "samples waiting for the twin are part of the snapshot"
+    second = TrailingComparator(138.6e3)
+    second.restore(snapshot)
+    for k in range(0, 500, 3):  # the kept history comes first; it compares what was waiting
+        before += [s.mean_error_percent for _, s in second.add_twin(float(twin_t[k]), float(twin[k]), 300e3)]
+    after = feed(second, range(500, cells_t.size))
+    np.testing.assert_allclose(np.array(before + after), np.array(expected), rtol=1e-12, equal_nan=True)

@@ -28,6 +28,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
+from ladle_twin_ros.core.charges import ChargeSpan
 from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp
 from ladle_twin_ros.io.charge import input_values, message_stamp
 from ladle_twin_ros.launcher import GraphError
@@ -109,6 +110,7 @@ def to_rclpy(topic: str, item: BagMessage) -> Any:
 class ReplayResult:
     outputs: dict[str, int] = field(default_factory=dict)
     last_comparison: WeightComparison | None = None
+    comparisons: dict[int, WeightComparison] = field(default_factory=dict)  # the last of each charge
     sync_timeouts: int = 0
     # what the crane model reported on /diagnostics when it could not keep up with the clock
     lateness: dict[str, int] = field(default_factory=dict)
@@ -129,6 +131,7 @@ class BagPlayer(Node):
         self.latest: dict[str, float] = {}
         self.counts: dict[str, int] = {}
         self.last_comparison: WeightComparison | None = None
+        self.comparisons: dict[int, WeightComparison] = {}
         self.lateness: dict[str, int] = {}
         self.node_status: dict[str, str] = {}  # each node's last /diagnostics: "LEVEL: message"
         self.readers: dict[str, Any] = {}  # this player's subscriptions to the twin's outputs
@@ -157,6 +160,7 @@ class BagPlayer(Node):
                 self.latest[topic] = max(self.latest.get(topic, -math.inf), t)
             if topic == COMPARISON_TOPIC:
                 self.last_comparison = deserialize_message(raw, typ)
+                self.comparisons[self.last_comparison.charge_id] = self.last_comparison
             elif topic == DIAGNOSTICS_TOPIC:
                 for status in deserialize_message(raw, typ).status:
                     level = LEVELS.get(status.level[0], str(status.level[0]))
@@ -277,10 +281,11 @@ def _spin_until(node: BagPlayer, done: Callable[[], bool], timeout: float) -> bo
 
 def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bool, rate: float,
            record: Path | None, namespace: str = "", graph_ready_timeout: float = 90.0,
-           poll: Poll | None = None, progress: Progress | None = None) -> ReplayResult:
+           poll: Poll | None = None, progress: Progress | None = None,
+           charges: list[ChargeSpan] | None = None) -> ReplayResult:
     """Play a bag's ``inputs`` (:func:`ladle_twin_ros.io.charge.read_inputs`) into a running graph
     (started by the caller with ``params``). ``poll`` is called often (the launcher's restart
-    check)."""
+    check). ``charges``: the bag's charges (default: one, from its first sample)."""
     timing = _Timing.of(params)
     mode = timing.mode
     if not inputs:
@@ -314,7 +319,8 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         graph.check_alone(strict=True)
         wall0 = time.monotonic()
         if fast:
-            _play_fast(node, msgs, timing, t_first, result, graph, progress)
+            spans = charges or [ChargeSpan(-math.inf, t_first + timing.weigh_window)]
+            _play_fast(node, msgs, timing, spans, result, graph, progress)
         else:
             _play_realtime(node, msgs, rate, t_first, graph)
             # let the last outputs arrive
@@ -330,14 +336,16 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         result.lateness = dict(node.lateness)
         result.node_status = dict(node.node_status)
         result.last_comparison = node.last_comparison
+        result.comparisons = dict(node.comparisons)
         node.close()
         node.destroy_node()
     return result
 
 
-def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Timing, t_first: float,
+def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Timing, spans: list[ChargeSpan],
                result: ReplayResult, graph: _Graph, progress: Progress | None) -> None:
     k = 0
+    t_first = msgs[0][0]
     clock = t_first
     last_angle = last_command = command_synced = -math.inf
     cells: list[float] = []
@@ -351,10 +359,13 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
             t = stamp_seconds(msg.header.stamp)
             # What the graph will answer to: samples the nodes drop (non-finite, stamps going
             # backwards) produce no output to wait for.
-            if topic == ANGLE_TOPIC and math.isfinite(msg.angle) and t > last_angle:
+            # Between charges the flow answers no tilt and the comparator no load cell; while a
+            # charge is being weighed its tilts are answered with the first one after.
+            if (topic == ANGLE_TOPIC and math.isfinite(msg.angle) and t > last_angle
+                    and any(span.answers(t) for span in spans)):
                 last_angle = t
             elif (topic == CELLS_TOPIC and math.isfinite(msg.main_hoist_kg + msg.aux_hoist_kg)
-                  and (not cells or t >= cells[-1])):
+                  and (not cells or t >= cells[-1]) and any(span.holds(t) for span in spans)):
                 cells.append(t)
             elif topic == HOIST_TOPIC and t > last_command and all(
                     math.isfinite(getattr(msg, f)) for f in INPUT_FIELDS[HOIST_TOPIC]):
@@ -377,7 +388,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
         node.publish_clock(clock)
         if progress is not None and round((clock - t_first) / SLICE) % round(10.0 / SLICE) == 0:
             progress(clock - t_first)
-        weighing_over = clock > t_first + timing.weigh_window + SLICE
+        weighing_over = any(span.answers_from < clock - SLICE for span in spans)
         # hoist mode: the flow has integrated up to the newest joint state (>= clock - crane
         # trail) and published at most one publish period before that
         target = (last_angle if timing.mode == "angle"

@@ -89,8 +89,8 @@ def test_each_charge_of_a_spliced_record_replays_as_its_own_bag() -> None:
 
 def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path: Path) -> None:
     """charge_1..3 back to back in one bag written by the independent MCAP writer: `replay
-    --offline --json` finds three charges, each as its own bag's replay within 0.05 %; the live
-    graph refuses the bag in one line (it follows one charge per run so far)."""
+    --offline --json` finds three charges, each as its own bag's replay within 0.05 %; what does
+    not follow several charges yet refuses the bag in one line."""
     names = ("charge_1", "charge_2", "charge_3")
     shift, offsets = write_foreign_shift([bag_path(n) for n in names], tmp_path / "shift.mcap")
     out = subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True, text=True,
@@ -108,9 +108,10 @@ def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path
     text = subprocess.run([*CLI, "replay", str(shift), "--offline"], capture_output=True, text=True,
                           timeout=120, check=False).stdout
     assert "3 charges" in text and text.count("  charge ") == 3 and "shift: mean error %" in text
-    live = subprocess.run([*CLI, "replay", str(shift), "--fast"], capture_output=True, text=True, timeout=120,
-                          check=False)
-    assert live.returncode == 2 and live.stderr.count("\n") == 1 and "holds 3 charges" in live.stderr
+    for mode in (("--mode", "hoist", "--fast"), ("--rate", "4")):  # the live graph: angle mode, --fast so far
+        live = subprocess.run([*CLI, "replay", str(shift), *mode], capture_output=True, text=True, timeout=120,
+                              check=False)
+        assert live.returncode == 2 and live.stderr.count("\n") == 1 and "holds 3 charges" in live.stderr
     refused = subprocess.run([*CLI, "report", str(shift)], capture_output=True, text=True, timeout=120,
                              check=False, cwd=tmp_path)  # one panel per bag so far: refused, not drawn as one
     assert refused.returncode == 2 and "holds 3 charges" in refused.stderr, refused.stderr
@@ -124,3 +125,32 @@ def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path
         assert row["optimum_c"] == pytest.approx(charge["optimum_c"], abs=1e-3)  # the same fit as replay --json
         assert row["optimum_c"] == pytest.approx(truth, abs=0.06)  # recovers each charge's c
         assert row["start_s"] == charge["start_s"] and row["initial_hm_kg"] == charge["initial_hm_kg"]
+
+
+def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
+    """The same shift bag through the live graph (--fast, angle mode): the flow weighs each new
+    ladle, the comparator restarts its means, every output carries its charge_id, and each
+    charge's final mean error equals the offline replay of that charge."""
+    shift, _ = write_foreign_shift([bag_path(n) for n in ("charge_1", "charge_2", "charge_3")],
+                                   tmp_path / "shift.mcap")
+    offline = json.loads(subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True,
+                                        text=True, timeout=120, check=True).stdout)["charges"]
+    out = tmp_path / "rec"
+    live = subprocess.run([*CLI, "replay", str(shift), "--fast", "--record", str(out)], capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert live.returncode == 0, live.stdout + live.stderr
+    from ladle_twin_ros.io.bag import bag_topics, read_messages
+
+    def topic(name: str) -> list:
+        return [m.message for m in read_messages(out, {t for t in bag_topics(out) if t.endswith(name)})]
+    comparisons = topic("twin/weight_comparison")
+    pours = topic("twin/pour")
+    assert sorted({p.charge_id for p in pours}) == [1, 2, 3]
+    for charge in offline:
+        own = [c for c in comparisons if c.charge_id == charge["charge_id"]]
+        assert own[-1].mean_error_percent == pytest.approx(charge["error_percent"], abs=0.05), charge
+        initial = {p.initial_mass for p in pours if p.charge_id == charge["charge_id"]}
+        assert len(initial) == 1 and initial.pop() == pytest.approx(charge["initial_hm_kg"], rel=1e-9)
+        counts = [c.sample_count for c in own]
+        assert counts == sorted(counts)  # each charge's running mean from its own start
+    assert live.stdout.count("  charge ") == 3

@@ -24,7 +24,7 @@ from ladle_twin_ros.cli.common import (
     params_file,
     plant_of,
 )
-from ladle_twin_ros.core.charges import Charge
+from ladle_twin_ros.core.charges import Charge, ChargeSpan
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import BagMessage
@@ -64,13 +64,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
         except InputError as exc:
             raise InputError(f"{bag}: charge {charge.charge_id}: {exc}" if charge and len(charges) > 1
                              else str(exc)) from None
-    if len(charges) > 1 and (not args.offline or args.record):
-        raise InputError(f"{bag} holds {len(charges)} charges: the live graph and --record follow one charge "
-                         "per run so far; `replay --offline` replays each (or cut the bag)")
-    if not args.offline or args.record:
+    several = len(charges) > 1
+    live_ok = args.mode == "angle" and args.fast  # what the live graph follows several charges in, so far
+    if several and (args.record if args.offline else not live_ok):
+        raise InputError(f"{bag} holds {len(charges)} charges: the live graph follows several in angle mode "
+                         "with --fast only so far, offline --record one; `replay --offline` replays each")
+    if not several and (not args.offline or args.record):
         check_charge(record, plant, params.flow_node)  # they play the whole bag, not just its charge
     if not args.offline:
-        return replay_live(args, inputs, params)
+        spans = [c.span(params.flow_node.weigh_window) for c, _ in charges if c is not None]
+        return replay_live(args, inputs, params, spans if several else None)
     c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
     rows = []
     for charge, part in charges:
@@ -154,8 +157,8 @@ def claim_domain(current: int) -> int:
     raise GraphError(f"all ROS domains 1-{MAX_DOMAIN_ID} are held by other replays on this host")
 
 
-def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams) -> int:
-
+def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,
+                charges: list[ChargeSpan] | None = None) -> int:
     bag = Path(args.bag)
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise InputError(f"--rate must be > 0, got {args.rate}")
@@ -182,7 +185,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         try:
             result = replay(inputs, params, fast=args.fast, rate=args.rate,
                             record=Path(args.record) if args.record else None, namespace=args.namespace,
-                            poll=poll, progress=progress)
+                            poll=poll, progress=progress, charges=charges)
         finally:
             try_shutdown()
     finally:
@@ -196,8 +199,17 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         said = result.node_status.get("ladle_twin/comparator_node", "no diagnostics heard")
         print(f"error: the graph produced no weight comparison (comparator_node: {said})", file=sys.stderr)
         return EXIT_FAILED
-    print(f"  error % over the pour: {cmp.mean_error_percent:.2f}  first 75 %: "
-          f"{cmp.mean_error_percent_first75:.2f}  ({cmp.sample_count} load cell samples)")
+    if charges:
+        for charge_id, last in sorted(result.comparisons.items()):
+            print(f"  charge {charge_id}: error % {last.mean_error_percent:.2f}, first 75 % "
+                  f"{last.mean_error_percent_first75:.2f} ({last.sample_count} load cell samples)")
+        if len(result.comparisons) != len(charges):
+            print(f"error: the graph compared {len(result.comparisons)} of the bag's {len(charges)} charges",
+                  file=sys.stderr)
+            return EXIT_FAILED
+    else:
+        print(f"  error % over the pour: {cmp.mean_error_percent:.2f}  first 75 %: "
+              f"{cmp.mean_error_percent_first75:.2f}  ({cmp.sample_count} load cell samples)")
     restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits}
     if restarts:
         print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)")
@@ -216,12 +228,9 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-
-
     overrides = check_graph_config(args).overrides()
     nodes: tuple[str, ...] = NODES
     if args.plc_config:
-
         from ladle_twin_ros.opcua.plc_tags import load_plc_config  # noqa: PLC0415 - asyncua, only with a PLC
 
         load_plc_config(Path(args.plc_config))  # a bad config fails here, before any node starts

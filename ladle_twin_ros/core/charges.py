@@ -7,8 +7,8 @@ that from the samples alone:
     NO_LADLE -> HOOKED -> WEIGHED -> POURING -> RETURNED -> NO_LADLE (set down)
 
 - **hooked**: the hooks carry more than ``ladle_present`` of an empty ladle beyond their own mass;
-- **weighed**: the median of the first ``weigh_window`` s upright (tilt below ``upright_tilt``)
-  is the charge, if it can be one of this ladle (:class:`~ladle_twin_ros.core.comparison.
+- **weighed**: the median of the first ``weigh_window`` s upright (tilt below ``upright_tilt``,
+  or not heard yet) is the charge, if it can be one of this ladle (:class:`~ladle_twin_ros.core.comparison.
   ChargeWeigher`, the flow's rule);
 - **pouring**: the hot metal fell ``pour_drop`` of the charge below it;
 - **returned**: upright again, after the pour tilted it out of upright;
@@ -79,6 +79,12 @@ class Charge:
     def poured(self) -> bool:
         return self.pour_started_at is not None
 
+    def span(self, weigh_window: float) -> ChargeSpan:
+        weighed = self.weighed_at if self.weighed_at is not None else self.hooked_at
+        ended = self.ended_at is not None and self.end_reason != "the stream ended"
+        end = self.ended_at if ended and self.ended_at is not None else math.inf
+        return ChargeSpan(self.hooked_at, weighed + weigh_window, end)
+
 
 class ChargeTracker:
     """Feeds on load cells (the hot metal they weigh, kg) and tilt (rad), in stamp order per
@@ -103,6 +109,20 @@ class ChargeTracker:
     @property
     def charge_id(self) -> int | None:
         return self.current.charge_id if self.current is not None else None
+
+    @property
+    def refused(self) -> list[str]:
+        """Why each weighing window of the current charge was not a charge of this ladle."""
+        return self._weigher.refused
+
+    def resume(self, charge: Charge, held_hm: float) -> None:
+        """Go on with ``charge`` (a node restarted mid-pour), which holds ``held_hm`` kg: weighed,
+        and pouring if it began."""
+        self.current = charge
+        self._next_id = charge.charge_id
+        self.phase = ChargePhase.POURING if charge.poured else ChargePhase.WEIGHED
+        self._tilted = charge.poured
+        self._low_hm = held_hm if charge.poured else math.inf  # a rise above it: a new ladle
 
     def add_tilt(self, time: float, tilt: float) -> None:
         if math.isfinite(time) and math.isfinite(tilt):
@@ -154,7 +174,9 @@ class ChargeTracker:
 
     # --- internals ------------------------------------------------------------------------
     def _upright(self) -> bool:
-        return self._tilt is not None and abs(self._tilt) < self.limits.upright_tilt
+        # no tilt heard yet counts as upright: a ladle is hooked upright, and the load cells of a
+        # charge's first seconds are its weighing whichever stream the twin hears first
+        return self._tilt is None or abs(self._tilt) < self.limits.upright_tilt
 
     def _hook(self, time: float) -> None:
         self.current = Charge(self._next_id, time)
@@ -191,3 +213,19 @@ class ChargeTracker:
         self.charges.append(charge)
         self._next_id = charge.charge_id + 1
         return [charge]
+
+
+@dataclass(frozen=True)
+class ChargeSpan:
+    """A charge in stamp time, as a lockstep player waits on it: its ladle hooked, the flow's
+    first answer due (weighed + the weighing window), its end (set down or the next ladle)."""
+
+    hooked: float
+    answers_from: float
+    end: float = math.inf
+
+    def holds(self, t: float) -> bool:
+        return self.hooked <= t < self.end
+
+    def answers(self, t: float) -> bool:
+        return self.answers_from < t < self.end

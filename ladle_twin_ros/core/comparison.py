@@ -277,6 +277,13 @@ class TrailingComparator:
         self._cells = keep
         return out
 
+    def next_charge(self) -> TrailingComparator:
+        """A comparator for the next charge: fresh means; the load cells still waiting for this
+        charge's twin (stamped after its last output) are the next charge's."""
+        nxt = TrailingComparator(self.empty)
+        nxt._cells = list(self._cells)
+        return nxt
+
     def snapshot(self) -> dict[str, Any] | None:
         """The running means and the samples waiting for the twin, for a restart (None before the
         twin's first output)."""

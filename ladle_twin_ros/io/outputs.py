@@ -20,7 +20,7 @@ OUTPUT_PERIOD_S = 0.1
 
 
 def write_offline_outputs(path: Path, record: ChargeRecord, curve: PourCurve, initial_hm_mass: float,
-                          plant: Plant, namespace: str = "") -> None:
+                          plant: Plant, namespace: str = "", charge_id: int = 1) -> None:
     """twin/pour at 10 Hz and twin/weight_comparison at every load cell sample, under their
     resolved names in ``namespace`` (``/twin/pour``), as the live recorder writes them."""
     pour_topic = resolve_topic("twin/pour", namespace)
@@ -37,7 +37,8 @@ def write_offline_outputs(path: Path, record: ChargeRecord, curve: PourCurve, in
                               float(curve.poured_mass[k]) / rho, float(curve.mass_flow_rate[k]) / rho,
                               curve.c, plant.ladle.lip_radius, plant.gravity)
         events.append((t, pour_topic, msgtype("PourState"), pour_t(
-            header=ros_header(t, "ladle"), **pour_state_fields(state, initial_hm_mass, curve.c, rho))))
+            header=ros_header(t, "ladle"), charge_id=charge_id,
+            **pour_state_fields(state, initial_hm_mass, curve.c, rho))))
     comp = WeightComparator(initial_hm_mass, plant.ladle.empty_mass)
     meas = record.measured_hm(plant)
     inside = (record.cells_time >= curve.time[0]) & (record.cells_time <= curve.time[-1])
@@ -46,7 +47,7 @@ def write_offline_outputs(path: Path, record: ChargeRecord, curve: PourCurve, in
                        strict=True):
         sample = comp.update(m, s)
         events.append((t, comparison_topic, msgtype("WeightComparison"), comp_t(
-            header=ros_header(t, "crane"), measured_hm_mass=m, simulated_hm_mass=s,
+            header=ros_header(t, "crane"), charge_id=charge_id, measured_hm_mass=m, simulated_hm_mass=s,
             measured_gross_mass=m + plant.ladle.empty_mass, simulated_gross_mass=s + plant.ladle.empty_mass,
             error_percent=sample.error_percent, mean_error_percent=sample.mean_error_percent,
             mean_error_percent_first75=sample.mean_error_percent_first75,

@@ -30,6 +30,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self.expect_input(CELLS_TOPIC)
         self.expect_input(POUR_TOPIC)
         self.latest: WeightComparison | None = None
+        self.charge_id = 0  # the charge being compared (twin/pour's charge_id)
         self.resumed = self._resume(self.checkpoints.load())
 
     def _resume(self, saved: dict[str, Any] | None) -> bool:
@@ -38,6 +39,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             return False
         try:
             self.trailing.restore(saved)
+            self.charge_id = int(saved.get("charge_id", 0))
         except (KeyError, TypeError, ValueError) as exc:
             self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
             self.get_logger().error(f"checkpoint {self.checkpoints.path} unusable ({exc}): starting clean")
@@ -70,6 +72,11 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             self.reject("bad_pour_state", f"remaining={msg.remaining_mass}, initial={msg.initial_mass}")
             return
         self.accept(POUR_TOPIC, t)
+        if msg.charge_id != self.charge_id:  # the next charge: its own running means
+            if self.charge_id:
+                self.get_logger().info(f"charge {msg.charge_id}: comparing from t = {t:.1f} s")
+            self.trailing = self.trailing.next_charge()
+            self.charge_id = msg.charge_id
         self._publish(self.trailing.add_twin(t, msg.remaining_mass, msg.initial_mass))
 
     def _publish(self, samples: list[tuple[float, ComparisonSample]]) -> None:
@@ -78,6 +85,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             out = WeightComparison()
             to_stamp(stamp, out.header.stamp)
             out.header.frame_id = "crane"
+            out.charge_id = self.charge_id
             out.measured_hm_mass = sample.measured_hm
             out.simulated_hm_mass = sample.simulated_hm
             out.measured_gross_mass = sample.measured_hm + empty
@@ -92,7 +100,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         if samples and self.checkpoint_due(CHECKPOINT_PERIOD):
             snapshot = self.trailing.snapshot()
             if snapshot is not None:
-                self.checkpoints.save(snapshot)
+                self.checkpoints.save({**snapshot, "charge_id": self.charge_id})
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         level, message, values = super().health()

@@ -18,8 +18,9 @@ from typing import Any
 from ladle_twin_msgs.msg import LadleAngle, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
-from ladle_twin_ros.core.comparison import ChargeWeigher, measured_hm_mass
-from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowCheckpoint, FlowState
+from ladle_twin_ros.core.charges import Charge, ChargeLimits, ChargeTracker
+from ladle_twin_ros.core.comparison import measured_hm_mass
+from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheckpoint, FlowState
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.nodes.common import (
@@ -36,6 +37,7 @@ from ladle_twin_ros.params import FlowParams
 from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC, pour_state_fields
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states (a restart resumes from the last)
+PENDING_WITHOUT_LADLE = 50  # tilt samples kept while no ladle is hooked (the next one's start)
 
 
 class FlowNode(TwinNode[FlowParams]):
@@ -45,9 +47,11 @@ class FlowNode(TwinNode[FlowParams]):
         self.c = self.params.coefficient(self.plant.flow_resistance_coefficient)
         self.dt = self.params.integration_step
         self.publish_every = self.params.publish_every
-        initial = self.params.initial_hm_mass
-        self.initial: float | None = initial if initial > 0 else None
-        self.weigher = ChargeWeigher(self.params.weigh_window, charge_capacity(self.plant))
+        self.initial: float | None = None  # the current charge's HM at its start, once weighed
+        # the crane's day: each charge is weighed, poured and compared on its own
+        self.tracker = ChargeTracker(self.plant.ladle.empty_mass, charge_capacity(self.plant),
+                                     ChargeLimits(weigh_window=self.params.weigh_window))
+        self.charge_id = 0  # the charge being integrated (0: none yet)
         self.flow: AngleDrivenFlow | None = None
         self.pending: list[tuple[float, float]] = []
         self.pub = self.create_publisher(PourState, POUR_TOPIC, TWIN_QOS)
@@ -79,6 +83,7 @@ class FlowNode(TwinNode[FlowParams]):
             return
         try:
             checkpoint = FlowCheckpoint(**saved["flow"])
+            charge = Charge(**saved["charge"])
             self.initial = float(saved["initial"])
             self.flow = self._new_flow()
             self.flow.resume(checkpoint)
@@ -86,28 +91,47 @@ class FlowNode(TwinNode[FlowParams]):
             self.initial, self.flow = None, None
             self.get_logger().error(f"checkpoint {self.checkpoints.path} unusable ({exc}): starting clean")
             return
+        held = self.initial - checkpoint.poured_volume * self.plant.hm_density
+        self.tracker.resume(charge, held)
+        self.charge_id = charge.charge_id
         self.resumed_at = checkpoint.time
         self.get_logger().warning(
-            f"restarted mid-pour: resumed from the checkpoint at t = {checkpoint.time:.2f} s "
-            f"({checkpoint.poured_volume * self.plant.hm_density / 1e3:.1f} t of "
+            f"restarted mid-pour: resumed charge {charge.charge_id} from the checkpoint at t = "
+            f"{checkpoint.time:.2f} s ({checkpoint.poured_volume * self.plant.hm_density / 1e3:.1f} t of "
             f"{self.initial / 1e3:.1f} t poured); tilts missed while down are interpolated")
 
     def on_cells(self, msg: LoadCells) -> None:
-        if self.initial is not None:
-            return
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             self.reject("non_finite_load_cells", "NaN/inf load cell value")
             return
-        refused = len(self.weigher.refused)
-        weighed = self.weigher.add(stamp_seconds(msg.header.stamp),
-                                   measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
-        if len(self.weigher.refused) > refused:
-            self.reject("implausible_charge", f"{self.weigher.refused[-1]}; weighing again from here")
-        if weighed is None:
+        refused = len(self.tracker.refused)
+        self.tracker.add_cells(stamp_seconds(msg.header.stamp),
+                               measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
+        if len(self.tracker.refused) > refused:
+            self.reject("implausible_charge", f"{self.tracker.refused[-1]}; weighing again from here")
+        self._follow_charge()
+
+    def _follow_charge(self) -> None:
+        """Start the flow of a newly hooked ladle; take its weighed mass once the tracker has it."""
+        charge = self.tracker.current
+        if charge is None:
             return
-        self.initial = weighed
-        self.get_logger().info(f"charge weighed from the load cells: {weighed / 1e3:.1f} t")
-        self._drain()
+        if charge.charge_id != self.charge_id:
+            self.charge_id = charge.charge_id
+            self.initial, self.flow, self.count, self.resumed_at = None, None, 0, None
+            # tilts of the ladle before belong to its charge, not to this one
+            self.pending = [p for p in self.pending if p[0] >= charge.hooked_at - STAMP_TOLERANCE]
+            if charge.charge_id > 1:
+                self.get_logger().info(f"charge {charge.charge_id}: a ladle hooked at t = "
+                                       f"{charge.hooked_at:.1f} s")
+        if self.initial is None and self.params.initial_hm_mass > 0:  # given: not weighed
+            self.initial = self.params.initial_hm_mass
+            self._drain()
+        elif self.initial is None and charge.initial_hm_mass is not None:
+            self.initial = charge.initial_hm_mass
+            self.get_logger().info(f"charge {charge.charge_id} weighed from the load cells: "
+                                   f"{charge.initial_hm_mass / 1e3:.1f} t")
+            self._drain()
 
     def on_angle(self, msg: LadleAngle) -> None:
         self.got_input(ANGLE_TOPIC)
@@ -123,18 +147,23 @@ class FlowNode(TwinNode[FlowParams]):
         self._tilt(stamp_seconds(msg.header.stamp), tilt)
 
     def _tilt(self, t: float, tilt: float) -> None:
+        self.tracker.add_tilt(t, tilt)
         self.pending.append((t, tilt))
+        if self.tracker.current is None:
+            del self.pending[:-PENDING_WITHOUT_LADLE]  # between ladles: kept only for the next hook
+        self._follow_charge()
         self._drain()
 
     def _drain(self) -> None:
-        if self.initial is None:
-            return
+        charge = self.tracker.current
+        if self.initial is None or charge is None or charge.charge_id != self.charge_id:
+            return  # not weighed yet, or the ladle is set down
         if self.flow is None:
             self.flow = self._new_flow()
         # Hoist mode, weighing from the load cells: tilts from before the weighing started (a
         # restarted node gets the crane's kept history) must not be integrated against a charge
         # weighed after them; resumed, those up to the checkpoint are integrated already.
-        since = self.weigher.start if self.mode == "hoist" and self.weigher.result is not None else None
+        since = charge.weighed_at if self.mode == "hoist" else None
         for t, tilt in self.pending:
             if since is not None and t < since:
                 self.skipped_before_weighing += 1
@@ -155,22 +184,30 @@ class FlowNode(TwinNode[FlowParams]):
         if self.checkpoint_due(CHECKPOINT_PERIOD):
             checkpoint = self.flow.checkpoint()
             if checkpoint is not None:
-                self.checkpoints.save({"initial": self.initial, "flow": asdict(checkpoint)})
+                self.checkpoints.save({"initial": self.initial, "flow": asdict(checkpoint),
+                                       "charge": asdict(charge)})
 
     def publish(self, s: FlowState) -> None:
         assert self.initial is not None
         msg = PourState()
         to_stamp(s.time, msg.header.stamp)
         msg.header.frame_id = "ladle"
+        msg.charge_id = self.charge_id
         for name, value in pour_state_fields(s, self.initial, self.c, self.plant.hm_density).items():
             setattr(msg, name, value)
         self.pub.publish(msg)
 
     def health(self) -> tuple[int, str, dict[str, str]]:
+        if self.tracker.current is None and self.charge_id:
+            level, message, values = super().health()
+            values["charge_id"] = str(self.charge_id)
+            done = f"charge {self.charge_id} done; no ladle on the hooks"
+            return level, message if level != OK else done, values
         if self.initial is None:
             return WARN, "waiting to weigh the charge from the load cells", {}
         level, message, values = super().health()
         values["initial_hm_mass_kg"] = f"{self.initial:.0f}"
+        values["charge_id"] = str(self.charge_id)
         values["mode"] = self.mode
         values["tilts_before_weighing"] = str(self.skipped_before_weighing)
         if self.resumed_at is not None:

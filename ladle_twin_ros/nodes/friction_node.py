@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.friction import FrictionEstimator
 from ladle_twin_ros.core.kinematics import tilt_angle
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.nodes.common import LATEST_QOS, TWIN_QOS, WARN, TwinNode, run_node
 from ladle_twin_ros.params import FrictionParams
 from ladle_twin_ros.topics import FRICTION_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC
@@ -64,7 +65,12 @@ class FrictionNode(TwinNode[FrictionParams]):
             return
         positions = dict(zip(msg.name, msg.position, strict=False))  # on_joints checked ours are there
         tilt = tilt_angle(positions, self.plant)
-        estimate = self.estimator.at(tilt, self.hm_mass)
+        try:
+            estimate = self.estimator.at(tilt, self.hm_mass)
+        except InputError as exc:  # e.g. a tilt and HM no crane holds (a main hook pushing, Eq. 9)
+            self.reject("loads_outside_the_model", f"tilt {math.degrees(tilt):.1f} deg, HM "
+                        f"{self.hm_mass / 1e3:.1f} t: {exc}")
+            return
         if estimate.clamped:
             self.reject("tilt_out_of_range", f"tilt {math.degrees(tilt):.2f} deg outside the model's range")
         self.slack = estimate.aux_rope_slack

@@ -1,5 +1,6 @@
 # Pouring flow state of the twin (paper Eq. 11-15).
 std_msgs/Header header
+uint32 charge_id                     # the charge of the crane's day (1, 2, ...) this state belongs to
 float64 tilt_angle                   # rad, "Angle Actual": ladle rotation plus main hook swing
 float64 volume_above_lip             # m^3, V_r: liquid above the pouring lip plane
 float64 head                         # m, h: liquid height above the lip

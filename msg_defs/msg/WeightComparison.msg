@@ -2,6 +2,7 @@
 # error_percent = |measured - simulated| / measured * 100 on gross masses
 # (the empty ladle weight included in both, as in the paper's Table 3).
 std_msgs/Header header
+uint32 charge_id                    # the charge compared (PourState.charge_id)
 float64 measured_hm_mass            # kg, load cells minus empty ladle and hook blocks
 float64 simulated_hm_mass           # kg, twin's remaining hot metal
 float64 measured_gross_mass         # kg, measured hot metal + empty ladle

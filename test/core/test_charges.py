@@ -112,3 +112,26 @@ def test_weighing_needs_upright_and_plausible() -> None:
     assert tracker.phase == ChargePhase.HOOKED and tracker.finish(30.0) == []
     with pytest.raises(InputError, match="ladle_present"):
         ChargeLimits(ladle_present=1.5)
+
+
+def test_resumed_mid_pour_goes_on_with_the_same_charge() -> None:
+    day = _pour(0.0, 330000.0) + _hooks_only(60.0, 5.0) + _pour(65.0, 300000.0)
+    through = _run(day)
+    cut = 200  # 20 s in: pouring
+    first = _run(day[:cut], finish=False)
+    assert first.phase == ChargePhase.POURING and first.current is not None
+    resumed = ChargeTracker(EMPTY, CAPACITY)
+    resumed.resume(first.current, held_hm=day[cut - 1][1])
+    for t, hm, tilt in day[cut:]:
+        resumed.add_tilt(t, tilt)
+        resumed.add_cells(t, hm)
+    resumed.finish(day[-1][0])
+    assert [(c.charge_id, c.initial_hm_mass, c.ended_at) for c in resumed.charges] == \
+        [(c.charge_id, c.initial_hm_mass, c.ended_at) for c in through.charges]
+
+
+def test_no_tilt_heard_yet_counts_as_upright() -> None:
+    tracker = ChargeTracker(EMPTY, CAPACITY)
+    for t in np.arange(0.0, 6.0, DT):  # load cells only, the angle stream not heard yet
+        tracker.add_cells(t, 330000.0)
+    assert tracker.phase == ChargePhase.WEIGHED

@@ -168,11 +168,19 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
     launcher.start()  # the nodes start up while this process loads rclpy and the player
     try:
         import rclpy  # noqa: PLC0415 - the player only: `run` starts nodes without rclpy here
+        from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
         from rclpy.utilities import try_shutdown  # noqa: PLC0415
 
         from ladle_twin_ros.replay import replay  # noqa: PLC0415
 
+        # Ctrl-C is taken at the player's next poll, not wherever Python is: a KeyboardInterrupt
+        # raised inside an rclpy call (taking a message) surfaces as a pybind11 TypeError
+        interrupted: list[int] = []
+        previous = signal.signal(signal.SIGINT, lambda signum, _frame: interrupted.append(signum))
+
         def poll() -> bool:
+            if interrupted:
+                raise KeyboardInterrupt
             events = launcher.poll()
             for event in events:
                 print(f"launcher: {event}", file=sys.stderr)
@@ -181,12 +189,13 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         def progress(t: float) -> None:
             print(f"replay: t = {t:.0f} s", flush=True)
 
-        rclpy.init()
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # SIGINT is the handler's above
         try:
             result = replay(inputs, params, fast=args.fast, rate=args.rate,
                             record=Path(args.record) if args.record else None, namespace=args.namespace,
                             poll=poll, progress=progress, charges=charges)
         finally:
+            signal.signal(signal.SIGINT, previous)
             try_shutdown()
     finally:
         launcher.stop()

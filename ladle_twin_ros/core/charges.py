@@ -20,17 +20,21 @@ empty ladle at full tilt to a full one upright): a rise of the hot metal by more
 ``new_ladle_rise`` of the ladle's capacity after the pour began is a new ladle; the pour before
 it is finished there. A stream that ends mid-pour (the ladle not poured out) finishes its charge
 as incomplete. NaN samples
-are skipped; a gap of the load cells longer than ``max_gap`` during a charge flags it.
+are skipped; each charge keeps its longest gap of the load cells (``input_gap``;
+:meth:`Charge.inputs_missing` says whether it exceeds ``max_gap``).
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right, insort
 from dataclasses import dataclass
 from enum import Enum
 
 from ladle_twin_ros.core.comparison import ChargeWeigher
 from ladle_twin_ros.core.validation import InputError, positive
+
+TILT_HISTORY = 256  # tilt samples kept to tell whether the ladle was upright at a load cell's stamp
 
 
 class ChargePhase(Enum):
@@ -79,6 +83,10 @@ class Charge:
     def poured(self) -> bool:
         return self.pour_started_at is not None
 
+    def inputs_missing(self, limits: ChargeLimits) -> bool:
+        """The load cells were silent longer than ``limits.max_gap`` during the charge."""
+        return self.input_gap > limits.max_gap
+
     def span(self, weigh_window: float) -> ChargeSpan:
         weighed = self.weighed_at if self.weighed_at is not None else self.hooked_at
         ended = self.ended_at is not None and self.end_reason != "the stream ended"
@@ -105,6 +113,7 @@ class ChargeTracker:
         self._last_hm = math.nan
         self._low_hm = math.inf  # the least HM since the pour began (a rise above it: a new ladle)
         self._tilted = False  # tilted out of upright since the pour began
+        self._tilts: list[tuple[float, float]] = []  # recent tilt samples, by stamp
 
     @property
     def charge_id(self) -> int | None:
@@ -127,6 +136,8 @@ class ChargeTracker:
     def add_tilt(self, time: float, tilt: float) -> None:
         if math.isfinite(time) and math.isfinite(tilt):
             self._tilt = tilt
+            insort(self._tilts, (time, tilt))
+            del self._tilts[:-TILT_HISTORY]
             if self.phase == ChargePhase.POURING:
                 if not self._upright():
                     self._tilted = True
@@ -173,6 +184,12 @@ class ChargeTracker:
         return self._end(time, "the stream ended", incomplete=True)
 
     # --- internals ------------------------------------------------------------------------
+    def _upright_at(self, time: float) -> bool:
+        """Upright at ``time`` by the last tilt sample stamped at or before it: the streams reach a
+        node in no set order (a backlog of tilts may run ahead of the load cells)."""
+        k = bisect_right(self._tilts, (time, math.inf))
+        return k == 0 or abs(self._tilts[k - 1][1]) < self.limits.upright_tilt
+
     def _upright(self) -> bool:
         # no tilt heard yet counts as upright: a ladle is hooked upright, and the load cells of a
         # charge's first seconds are its weighing whichever stream the twin hears first
@@ -188,7 +205,7 @@ class ChargeTracker:
         """The median of the first ``weigh_window`` s upright, as the flow weighs a charge
         (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`), if it can be one."""
         assert self.current is not None
-        if not self._upright():
+        if not self._upright_at(time):
             self._weigher = ChargeWeigher(self.limits.weigh_window, self.capacity)
             return
         if self._weigher.add(time, hm_mass) is not None:

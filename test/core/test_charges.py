@@ -90,7 +90,8 @@ def test_nan_and_gaps_in_the_load_cells() -> None:
     tracker = _run(gap)
     (charge,) = tracker.charges
     assert charge.initial_hm_mass == pytest.approx(330000.0) and not charge.incomplete
-    assert charge.input_gap == pytest.approx(15.0, abs=0.2) and charge.input_gap > ChargeLimits().max_gap
+    assert charge.input_gap == pytest.approx(15.0, abs=0.2) and charge.inputs_missing(ChargeLimits())
+    assert not ChargeTracker(EMPTY, CAPACITY).charges and not _run(day).charges[0].inputs_missing(ChargeLimits())
 
 
 def test_weighing_needs_upright_and_plausible() -> None:
@@ -135,3 +136,15 @@ def test_no_tilt_heard_yet_counts_as_upright() -> None:
     for t in np.arange(0.0, 6.0, DT):  # load cells only, the angle stream not heard yet
         tracker.add_cells(t, 330000.0)
     assert tracker.phase == ChargePhase.WEIGHED
+
+
+def test_weighing_takes_the_tilt_at_each_load_cell_stamp_not_the_newest_heard() -> None:
+    """A node may take a backlog of tilts before the load cells of the same seconds: the ladle
+    was upright when those cells weighed it, though the newest tilt is well into the pour."""
+    day = _pour(0.0, 330000.0)
+    tracker = ChargeTracker(EMPTY, CAPACITY)
+    for t, _, tilt in day[:200]:  # 20 s of tilts first (up to 25 deg)
+        tracker.add_tilt(t, tilt)
+    for t, hm, _ in day[:200]:
+        tracker.add_cells(t, hm)
+    assert tracker.current is not None and tracker.current.initial_hm_mass == pytest.approx(330000.0)

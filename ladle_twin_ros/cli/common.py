@@ -6,9 +6,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.params import TwinParams, load_twin_params
+from ladle_twin_ros.io.charge import ChargeRecord
+from ladle_twin_ros.params import FlowParams, TwinParams, load_twin_params
+from ladle_twin_ros.pipeline import check_charge, split_charges
 from ladle_twin_ros.resources import config_path, share_dir
 from ladle_twin_ros.topics import TWIN_NODES
 
@@ -59,3 +62,17 @@ def check_graph_config(args: argparse.Namespace) -> TwinParams:
 
 def params_file(args: argparse.Namespace) -> Path:
     return Path(args.params) if args.params else config_path("twin.yaml")
+
+
+def checked_charges(record: ChargeRecord, bag: Path, plant: Plant,
+                    flow: FlowParams) -> list[tuple[Charge | None, ChargeRecord]]:
+    """The charges of a bag's record (one with no pour found: the whole record), each checked
+    for what a replay needs; the error names the bag, and the charge when there are several."""
+    charges: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant)] or [(None, record)]
+    for charge, part in charges:
+        try:
+            check_charge(part, plant, flow)
+        except InputError as exc:
+            where = f" charge {charge.charge_id}" if charge is not None and len(charges) > 1 else ""
+            raise InputError(f"{bag}{where}: {exc}") from None
+    return charges

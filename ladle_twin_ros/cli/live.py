@@ -21,6 +21,7 @@ from ladle_twin_ros.cli.common import (
     EXIT_FAILED,
     MAX_DOMAIN_ID,
     check_graph_config,
+    checked_charges,
     params_file,
     plant_of,
 )
@@ -38,7 +39,6 @@ from ladle_twin_ros.pipeline import (
     check_charge,
     replay_angle,
     replay_hoist,
-    split_charges,
 )
 
 
@@ -56,14 +56,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     record = charge_record(inputs, bag, bag_ns)
     check_replayable(record, args.mode, bag, bag_ns)
     plant = plant_of(args)
-    charges: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant)] or [(None, record)]
-    # (no pour found: the whole record, as one charge)
-    for charge, part in charges:
-        try:
-            check_charge(part, plant, params.flow_node)
-        except InputError as exc:
-            raise InputError(f"{bag}: charge {charge.charge_id}: {exc}" if charge and len(charges) > 1
-                             else str(exc)) from None
+    charges = checked_charges(record, bag, plant, params.flow_node)
     several = len(charges) > 1
     live_ok = args.mode == "angle" and args.fast  # what the live graph follows several charges in, so far
     if several and (args.record if args.offline else not live_ok):

@@ -9,14 +9,14 @@ import shutil
 from pathlib import Path
 
 from ladle_twin_ros.cli import build_parser
-from ladle_twin_ros.cli.common import plant_of, sample_bags, twin_params
+from ladle_twin_ros.cli.common import checked_charges, plant_of, sample_bags, twin_params
 from ladle_twin_ros.cli.live import cmd_replay
 from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord, check_replayable, read_charge
 from ladle_twin_ros.params import FlowParams
-from ladle_twin_ros.pipeline import calibrate_set, check_charge, initial_hm, replay_angle, split_charges
+from ladle_twin_ros.pipeline import calibrate_set, initial_hm, replay_angle
 from ladle_twin_ros.report import charge_names, write_report
 
 
@@ -28,14 +28,7 @@ def bag_charges(bags: list[Path], namespace: str, plant: Plant,
     for bag in bags:
         record = read_charge(bag, namespace)
         check_replayable(record, "angle", bag, namespace)
-        parts: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant)] or [(None, record)]
-        for charge, part in parts:
-            try:
-                check_charge(part, plant, flow)
-            except InputError as exc:
-                where = f" charge {charge.charge_id}" if charge is not None and len(parts) > 1 else ""
-                raise InputError(f"{bag}{where}: {exc}") from exc
-            out.append((bag, charge, part))
+        out += [(bag, charge, part) for charge, part in checked_charges(record, bag, plant, flow)]
     return out
 
 

@@ -24,6 +24,16 @@ charge:
   hm_mass: 331500.0                    # kg, Sect. 4.2
   flow_resistance_coefficient: 0.32    # c, Sect. 5.1 (mean of Table 3)
 
+# The charge lifecycle (ladle_twin_ros/core/charges.py): when a ladle is on the hooks, upright,
+# pouring, or a new one. Optional; these are the defaults.
+charges:
+  ladle_present: 0.5      # of the empty ladle's mass on the hooks (beyond the hook blocks): a ladle is hooked
+  upright_tilt_deg: 5.0   # below it the ladle is upright (weighed only then)
+  pour_drop: 0.02         # of the charge: the measured HM fell that much, the pour began
+  new_ladle_rise: 0.2     # of the ladle's capacity: an HM rise after the pour began that only a new ladle explains
+  max_input_gap: 10.0     # s without load cells during a charge: its summary is flagged inputs_missing
+  weigh_spread: 0.03      # of the capacity: a weighing window spread wider (10-90 %) is no steady ladle
+
 ladle:
   empty_mass: 138600.0    # kg, m_k, Table 2
   aux_pin_distance: 3.673 # m, L, Table 2 (trunnion axis to aux lifting pin)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ladle_twin_ros.core.calibration import ChargeCalibration, calibrate_charge, mean_c
-from ladle_twin_ros.core.charges import Charge, ChargeLimits, ChargeTracker
+from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
 from ladle_twin_ros.core.comparison import (
     ChargeError,
     ChargeWeigher,
@@ -20,8 +20,9 @@ from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
+from ladle_twin_ros.core.shift import ChargeSamples
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.charge import ChargeRecord
+from ladle_twin_ros.io.charge import ChargeRecord, FloatArray
 from ladle_twin_ros.params import DEFAULTS, FlowParams, TwinParams
 
 
@@ -31,8 +32,9 @@ def initial_hm_from_cells(record: ChargeRecord, plant: Plant,
     over the first later window that can be a full ladle, as the flow node weighs
     (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`). Raises ValueError when none can."""
     try:
-        return ChargeWeigher(window, charge_capacity(plant)).weigh(record.cells_time,
-                                                                   record.measured_hm(plant))
+        capacity = charge_capacity(plant)
+        weigher = ChargeWeigher(window, capacity, plant.charge_limits.weigh_spread * capacity)
+        return weigher.weigh(record.cells_time, record.measured_hm(plant))
     except ValueError as exc:
         raise InputError(f"the load cells' first {window:g} s {exc}, nor any later {window:g} s: not a full "
                          "ladle of this plant (check the bag, and --plant)") from None
@@ -64,10 +66,12 @@ def initial_hm(record: ChargeRecord, plant: Plant, flow: FlowParams, given: floa
 
 
 def split_charges(record: ChargeRecord, plant: Plant,
-                  limits: ChargeLimits | None = None) -> list[tuple[Charge, ChargeRecord]]:
+                  weigh_window: float = DEFAULTS.flow_node.weigh_window) -> list[tuple[Charge, ChargeRecord]]:
     """The charges of a record (a shift, or one charge), each with its samples from the ladle
     hooked to the ladle set down or the next one hooked (:class:`~ladle_twin_ros.core.charges.
-    ChargeTracker` over the load cells and the tilt, in stamp order)."""
+    ChargeTracker` over the load cells and the tilt, in stamp order, with the plant's thresholds
+    and the flow's ``weigh_window``)."""
+    limits = charge_limits(plant, weigh_window)
     tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), limits)
     hm = record.measured_hm(plant)
     events = sorted([(float(t), 0, float(a)) for t, a in zip(record.angle_time, record.angle, strict=True)]
@@ -88,6 +92,16 @@ def split_charges(record: ChargeRecord, plant: Plant,
     return out
 
 
+def charge_times(charge: Charge | None, part: ChargeRecord) -> tuple[float, float]:
+    """(start, end) of a charge in stamp time, s: its ladle hooked, and set down or the next one
+    hooked (the stream's last load cell sample when it ended on it); ``charge`` None: the record's."""
+    start = charge.hooked_at if charge is not None else float(part.cells_time[0])
+    ended = charge is not None and charge.ended_at is not None and charge.end_reason != "the stream ended"
+    end = charge.ended_at if ended and charge is not None and charge.ended_at is not None \
+        else float(part.cells_time[-1])
+    return float(start), float(end)
+
+
 @dataclass(frozen=True)
 class OfflineResult:
     curve: PourCurve
@@ -98,15 +112,27 @@ class OfflineResult:
 def replay_angle(record: ChargeRecord, plant: Plant, c: float, flow: FlowParams = DEFAULTS.flow_node,
                  initial_hm_mass: float | None = None) -> OfflineResult:
     """Drive the flow model with the record's tilt samples; compare with its load cells."""
-    tables = tables_for(plant)
-    samples = clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt,
-                                  plant.crane.max_tilt)
     m0 = initial_hm(record, plant, flow, initial_hm_mass)
-    curve = simulate_angle_pour(tables, samples, c, m0, plant.hm_density, plant.ladle.lip_radius,
+    return _angle_pour(record.angle_time, record.angle, record.cells_time, record.measured_hm(plant), m0,
+                       plant, c, flow)
+
+
+def _angle_pour(angle_time: FloatArray, angle: FloatArray, cells_time: FloatArray, cells_hm: FloatArray,
+                m0: float, plant: Plant, c: float, flow: FlowParams) -> OfflineResult:
+    samples = clean_angle_samples(angle_time, angle, plant.crane.min_tilt, plant.crane.max_tilt)
+    curve = simulate_angle_pour(tables_for(plant), samples, c, m0, plant.hm_density, plant.ladle.lip_radius,
                                 plant.gravity, dt=flow.integration_step)
-    error = compare_curves(record.cells_time, record.measured_hm(plant), curve.time, curve.hm_mass,
-                           m0, plant.ladle.empty_mass, c)
+    error = compare_curves(cells_time, cells_hm, curve.time, curve.hm_mass, m0, plant.ladle.empty_mass, c)
     return OfflineResult(curve, error, m0)
+
+
+def fit_charge(samples: ChargeSamples, plant: Plant,
+               flow: FlowParams = DEFAULTS.flow_node) -> ChargeCalibration:
+    """:func:`calibrate_record` over a finished charge's samples as the comparator kept them."""
+    angle_time, angle = np.array(samples.tilt_time), np.array(samples.tilt)
+    cells_time, cells_hm = np.array(samples.cells_time), np.array(samples.cells_hm)
+    return calibrate_charge(lambda c: _angle_pour(angle_time, angle, cells_time, cells_hm,
+                                                  samples.initial_hm_mass, plant, c, flow).error)
 
 
 def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParams = DEFAULTS,

@@ -19,9 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ladle_twin_msgs.msg import (
-    WeightComparison,
-)
+from ladle_twin_msgs.msg import ChargeSummary, PourState, WeightComparison
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -29,12 +27,14 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
 from ladle_twin_ros.core.charges import ChargeSpan
+from ladle_twin_ros.core.shift import SUMMARY_HOLD
 from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp
 from ladle_twin_ros.io.charge import input_values, message_stamp
 from ladle_twin_ros.launcher import GraphError
 from ladle_twin_ros.nodes.common import (
     LATEST_QOS,
     MESSAGE_CLASSES,
+    SHIFT_QOS,
     STREAM_QOS,
     TWIN_QOS,
     stamp_seconds,
@@ -44,6 +44,7 @@ from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
     CELLS_TOPIC,
+    CHARGES_TOPIC,
     COMPARISON_TOPIC,
     DIAGNOSTICS_TOPIC,
     HOIST_TOPIC,
@@ -111,6 +112,8 @@ class ReplayResult:
     outputs: dict[str, int] = field(default_factory=dict)
     last_comparison: WeightComparison | None = None
     comparisons: dict[int, WeightComparison] = field(default_factory=dict)  # the last of each charge
+    pours: dict[int, PourState] = field(default_factory=dict)  # the last of each charge
+    summaries: dict[int, ChargeSummary] = field(default_factory=dict)  # twin/charges, by charge
     sync_timeouts: int = 0
     # what the crane model reported on /diagnostics when it could not keep up with the clock
     lateness: dict[str, int] = field(default_factory=dict)
@@ -132,6 +135,8 @@ class BagPlayer(Node):
         self.counts: dict[str, int] = {}
         self.last_comparison: WeightComparison | None = None
         self.comparisons: dict[int, WeightComparison] = {}
+        self.pours: dict[int, PourState] = {}
+        self.summaries: dict[int, ChargeSummary] = {}
         self.lateness: dict[str, int] = {}
         self.node_status: dict[str, str] = {}  # each node's last /diagnostics: "LEVEL: message"
         self.readers: dict[str, Any] = {}  # this player's subscriptions to the twin's outputs
@@ -141,11 +146,11 @@ class BagPlayer(Node):
         self.spinner.add_node(self)
         for topic in OUTPUT_TOPICS:
             typ, typename = MESSAGE_CLASSES[topic], MESSAGE_TYPES[topic]
-            if self.writer is not None or topic in SYNC_TOPICS or topic == DIAGNOSTICS_TOPIC:
+            if self.writer is not None or topic in (*SYNC_TOPICS, DIAGNOSTICS_TOPIC, CHARGES_TOPIC):
                 # Diagnostics are volatile (a transient-local reader would not match them). Not
                 # recording, the lockstep only needs the newest stamp of each output.
-                qos = (STREAM_QOS if topic == DIAGNOSTICS_TOPIC else TWIN_QOS if self.writer is not None
-                       else LATEST_QOS)
+                qos = (STREAM_QOS if topic == DIAGNOSTICS_TOPIC else SHIFT_QOS if topic == CHARGES_TOPIC
+                       else TWIN_QOS if self.writer is not None else LATEST_QOS)
                 recorder = self._recorder(topic, typ, typename)
                 self.readers[topic] = self.create_subscription(typ, topic, recorder, qos, raw=True)
 
@@ -161,6 +166,9 @@ class BagPlayer(Node):
             if topic == COMPARISON_TOPIC:
                 self.last_comparison = deserialize_message(raw, typ)
                 self.comparisons[self.last_comparison.charge_id] = self.last_comparison
+            elif topic in (POUR_TOPIC, CHARGES_TOPIC):
+                msg = deserialize_message(raw, typ)
+                (self.pours if topic == POUR_TOPIC else self.summaries)[msg.charge_id] = msg
             elif topic == DIAGNOSTICS_TOPIC:
                 for status in deserialize_message(raw, typ).status:
                     level = LEVELS.get(status.level[0], str(status.level[0]))
@@ -321,6 +329,9 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         if fast:
             spans = charges or [ChargeSpan(-math.inf, t_first + timing.weigh_window)]
             _play_fast(node, msgs, timing, spans, result, graph, progress)
+            # the summaries of the charges that ended (set down) with time to spare in the bag
+            ended = sum(span.end + SUMMARY_HOLD <= t_last for span in spans)
+            _spin_until(node, lambda: len(node.summaries) >= ended, SYNC_TIMEOUT)
         else:
             _play_realtime(node, msgs, rate, t_first, graph)
             # let the last outputs arrive
@@ -337,6 +348,8 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         result.node_status = dict(node.node_status)
         result.last_comparison = node.last_comparison
         result.comparisons = dict(node.comparisons)
+        result.pours = dict(node.pours)
+        result.summaries = dict(node.summaries)
         node.close()
         node.destroy_node()
     return result

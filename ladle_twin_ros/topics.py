@@ -25,8 +25,10 @@ JOINT_STATES_TOPIC = "twin/joint_states"  # crane_model_node
 FRICTION_TOPIC = "twin/friction"  # friction_node
 POUR_TOPIC = "twin/pour"  # flow_node
 COMPARISON_TOPIC = "twin/weight_comparison"  # comparator_node
+CHARGES_TOPIC = "twin/charges"  # comparator_node: one summary per finished charge
 DIAGNOSTICS_TOPIC = "diagnostics"  # every node
-OUTPUT_TOPICS = (POUR_TOPIC, COMPARISON_TOPIC, JOINT_STATES_TOPIC, FRICTION_TOPIC, DIAGNOSTICS_TOPIC)
+OUTPUT_TOPICS = (POUR_TOPIC, COMPARISON_TOPIC, CHARGES_TOPIC, JOINT_STATES_TOPIC, FRICTION_TOPIC,
+                 DIAGNOSTICS_TOPIC)
 MESSAGE_TYPES: dict[str, str] = {
     HOIST_TOPIC: "ladle_twin_msgs/msg/HoistCommand",
     CELLS_TOPIC: "ladle_twin_msgs/msg/LoadCells",
@@ -35,6 +37,7 @@ MESSAGE_TYPES: dict[str, str] = {
     FRICTION_TOPIC: "ladle_twin_msgs/msg/JointFriction",
     POUR_TOPIC: "ladle_twin_msgs/msg/PourState",
     COMPARISON_TOPIC: "ladle_twin_msgs/msg/WeightComparison",
+    CHARGES_TOPIC: "ladle_twin_msgs/msg/ChargeSummary",
     DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
 }
 # the twin's four nodes (ladle-twin run/replay, launch/twin.launch.py), and the plant-facing ones

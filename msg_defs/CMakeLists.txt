@@ -3,6 +3,7 @@ project(ladle_twin_msgs)
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 
 set(msg_files
@@ -12,11 +13,12 @@ set(msg_files
   "msg/JointFriction.msg"
   "msg/PourState.msg"
   "msg/WeightComparison.msg"
+  "msg/ChargeSummary.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   ${msg_files}
-  DEPENDENCIES std_msgs
+  DEPENDENCIES builtin_interfaces std_msgs
 )
 
 # The ROS 2 Jazzy wheels from PyPI export CMake targets whose include

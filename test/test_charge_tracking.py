@@ -136,9 +136,10 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
     offline = json.loads(subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True,
                                         text=True, timeout=120, check=True).stdout)["charges"]
     out = tmp_path / "rec"
-    live = subprocess.run([*CLI, "replay", str(shift), "--fast", "--record", str(out)], capture_output=True,
-                          text=True, timeout=600, check=False)
+    live = subprocess.run([*CLI, "replay", str(shift), "--fast", "--record", str(out), "--json"],
+                          capture_output=True, text=True, timeout=600, check=False)
     assert live.returncode == 0, live.stdout + live.stderr
+    rows = json.loads(live.stdout)["charges"]  # stdout holds the JSON only
     from ladle_twin_ros.io.bag import bag_topics, read_messages
 
     def topic(name: str) -> list:
@@ -146,11 +147,27 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
     comparisons = topic("twin/weight_comparison")
     pours = topic("twin/pour")
     assert sorted({p.charge_id for p in pours}) == [1, 2, 3]
-    for charge in offline:
+    for charge, row in zip(offline, rows, strict=True):
         own = [c for c in comparisons if c.charge_id == charge["charge_id"]]
         assert own[-1].mean_error_percent == pytest.approx(charge["error_percent"], abs=0.05), charge
         initial = {p.initial_mass for p in pours if p.charge_id == charge["charge_id"]}
         assert len(initial) == 1 and initial.pop() == pytest.approx(charge["initial_hm_kg"], rel=1e-9)
         counts = [c.sample_count for c in own]
         assert counts == sorted(counts)  # each charge's running mean from its own start
-    assert live.stdout.count("  charge ") == 3
+        # replay --json (live) = replay --offline --json, charge by charge
+        assert row["charge_id"] == charge["charge_id"] and row["c"] == charge["c"]
+        for key in ("error_percent", "error_percent_first75"):
+            assert row[key] == pytest.approx(charge[key], abs=0.05), (key, row)
+        assert row["optimum_c"] == pytest.approx(charge["optimum_c"], abs=0.01)
+        assert (row["start_s"], row["end_s"]) == pytest.approx((charge["start_s"], charge["end_s"]), abs=0.01)
+        assert [row[k] for k in ("end_reason", "incomplete", "inputs_missing")] == \
+            [charge[k] for k in ("end_reason", "incomplete", "inputs_missing")]
+        assert row["initial_hm_kg"] == pytest.approx(charge["initial_hm_kg"], rel=1e-9)
+        assert row["poured_hm_kg"] == pytest.approx(charge["poured_hm_kg"], rel=1e-3)
+        assert not row["node_restarted"]
+    # the first two ended when the next ladle came: summarized by the graph on twin/charges
+    summaries = topic("twin/charges")
+    assert [s.charge_id for s in summaries] == [1, 2]
+    assert [r["summary"] for r in rows[:2]] == ["twin/charges"] * 2 and rows[2]["summary"] != "twin/charges"
+    assert all(s.end_reason == "a new ladle came" and s.sample_count > 1000 for s in summaries)
+    assert live.stderr.count("  charge ") == 3

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import struct
 import subprocess
 import sys
@@ -19,6 +20,7 @@ from helpers.ports import free_port
 from ladle_twin_ros.io.bag import typestore
 from ladle_twin_ros.io.foxglove_view import twin_layout
 from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.topics import MESSAGE_TYPES
 
 HELPER = Path(__file__).parent / "helpers" / "pub_pour_state.py"
 MESSAGE_DATA = 0x01  # server -> client binary opcode
@@ -85,5 +87,11 @@ def test_shipped_layout_is_generated() -> None:
     assert shipped == twin_layout(), "run tools/make_foxglove_layout.py"
     text = json.dumps(json.loads(shipped))
     for path in ("/twin/pour.tilt_angle", "/twin/pour.mass_flow_rate", "/twin/weight_comparison.measured_hm_mass",
-                 "/twin/weight_comparison.simulated_hm_mass", "/twin/friction.torque[0]"):
+                 "/twin/weight_comparison.simulated_hm_mass", "/twin/friction.torque[0]", "/twin/pour.charge_id",
+                 '"topicPath": "/twin/charges"'):
         assert path in text
+    # every plotted path is a field of its topic's message
+    store = typestore()
+    for path in re.findall(r'"value": "(/[^"]+)"', text):
+        topic, _, name = path[1:].partition(".")
+        assert name.split("[")[0] in store.types[MESSAGE_TYPES[topic]].__dataclass_fields__, path

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 import yaml
 from asyncua import Client
 from helpers.ports import free_port
@@ -53,7 +54,7 @@ E2E_SPEC = ChargeSpec("e2e_charge", 21, C, 331500.0, (0, 5, 20, 80), (0, 0, 30, 
 class _Chain:
     """Configs (loopback ports of their own, trial certificates) and the commands of the chain."""
 
-    def __init__(self, tmp_path: Path, rate: float = 1.0) -> None:
+    def __init__(self, tmp_path: Path, rate: float = 1.0, loop: bool = False) -> None:
         plant = load_plant()
         # a fast 80 s charge: the whole pour, with the outage in its middle
         self.bag = write_charge(E2E_SPEC, plant, tmp_path)
@@ -73,7 +74,7 @@ class _Chain:
         ns = f"/e2e_{uuid.uuid4().hex[:8]}"
         self.epoch = time.time() + START_DELAY
         self.sim_cmd = [*CLI, "plc-sim", str(self.bag), "--plc-config", str(tmp_path / "plc.yaml"),
-                        "--epoch", f"{self.epoch:.6f}", "--rate", str(rate)]
+                        "--epoch", f"{self.epoch:.6f}", "--rate", str(rate), *(["--loop"] if loop else [])]
         self.graph_cmd = [*CLI, "run", "--plc-config", str(tmp_path / "plc.yaml"), "--hmi-config",
                           str(tmp_path / "hmi.yaml"), "--c", str(C), "--namespace", ns, "--log-dir",
                           str(tmp_path / "logs")]
@@ -126,7 +127,9 @@ class _Chain:
 
     def poured_vs_offline(self, recorder: _Recorder) -> tuple[float, np.ndarray]:
         """The worst |HMI PouredMass - offline| over the samples (kg), and the samples' bag times."""
-        known = [s for s in recorder.samples["PouredMass"] if math.isfinite(s[1])]  # NaN: not yet known
+        # NaN: not yet known; looping, the first round only
+        known = [s for s in recorder.samples["PouredMass"]
+                 if math.isfinite(s[1]) and s[0] - self.epoch <= E2E_SPEC.knots_s[-1] + 0.5]
         t = np.array([s[0] - self.epoch for s in known])
         poured = np.array([s[1] for s in known])
         expected = np.interp(t, self.offline.curve.time, self.offline.curve.poured_mass)
@@ -198,18 +201,32 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
     assert [lvl for _, lvl in bridge_levels] == [STALE, OK], bridge_levels
 
 
-def test_plc_sim_rate_4_carries_crane_time(tmp_path: Path) -> None:
-    """plc-sim --rate 4 plays the 80 s charge in 20 s of wall time, stamped in crane time: the twin
-    pours and compares as at rate 1 (the offline replay), and no pour-rate alarm rises."""
+def test_plc_sim_rate_4_carries_crane_time_charge_after_charge(tmp_path: Path) -> None:
+    """plc-sim --rate 4 --loop plays the 80 s charge in 20 s of wall time, stamped in crane time,
+    round after round (an empty ladle at 88 deg, then the next full one upright): the twin pours
+    and compares as at rate 1 (the offline replay), no pour-rate alarm rises, and the HMI counts
+    the finished charges, the second one's summary as good as the first."""
     rate = 4.0
-    chain = _Chain(tmp_path, rate=rate)
+    chain = _Chain(tmp_path, rate=rate, loop=True)
     recorder = _Recorder()
-    final: dict[str, float] = {}
+    final: dict[str, Any] = {}
+    round_s = E2E_SPEC.knots_s[-1] + 1.0  # crane time of a round of plc-sim --loop
 
     async def during(client: Client, idx: int) -> None:
         wall_end = chain.epoch + E2E_SPEC.knots_s[-1] / rate
         final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall_end + 30)
         final["wall_done"] = time.time() - chain.epoch
+
+        def node(name: str) -> Any:
+            return client.get_node(f"ns={idx};s=Crane1.{name}")
+        # charge 2 is summarized once the third round's ladle is hooked (and weighed)
+        deadline = chain.epoch + (2 * round_s + 10.0) / rate + 30.0
+        while await node("ChargeCount").read_value() < 2:
+            assert time.time() < deadline, "the HMI did not count two finished charges"
+            await asyncio.sleep(0.2)
+        for name in ("ChargeCount", "ChargeId", "ChargeState", "LastCharge.ChargeId", "LastCharge.InitialMass",
+                     "LastCharge.MeanWeightError", "LastCharge.OptimumC", "LastCharge.Incomplete"):
+            final[name] = await node(name).read_value()
 
     chain.shadow(recorder, ("PouredMass", "PourRate", "Alarms.PourRateHigh"), during)
 
@@ -219,9 +236,15 @@ def test_plc_sim_rate_4_carries_crane_time(tmp_path: Path) -> None:
     print(f"rate 4: the 80 s charge shadowed in {final['wall_done']:.1f} s of wall time; HMI poured mass vs "
           f"offline worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % of the charge over {t.size} samples; "
           f"MeanWeightError {final['mean_error']:.2f} % (offline {chain.offline.error.error_percent:.2f} %); "
-          f"max PourRate {max(rates):.0f} kg/s")
+          f"max PourRate {max(rates):.0f} kg/s; after two rounds {final}")
     assert final["wall_done"] < 80.0 / rate + 15.0  # it did run fast
     assert t.max() > 75.0  # stamps in crane time: the bag's 80 s, not 20 s
     assert worst <= 0.01 * m0, f"HMI poured mass off the offline replay by {worst / 1e3:.2f} t"
     assert abs(final["mean_error"] - chain.offline.error.error_percent) < 1.0
     assert not any(v for _, v, _ in recorder.samples.get("Alarms.PourRateHigh", []))
+    # the second round: a charge of its own, weighed again and compared from its own start
+    assert final["ChargeCount"] >= 2 and final["LastCharge.ChargeId"] >= 2 and final["ChargeId"] >= 3
+    assert final["LastCharge.InitialMass"] == pytest.approx(m0, rel=0.005)
+    assert abs(final["LastCharge.MeanWeightError"] - chain.offline.error.error_percent) < 1.0
+    assert abs(final["LastCharge.OptimumC"] - C) < 0.1 and final["LastCharge.Incomplete"] is False
+    assert final["ChargeState"] in ("ladle hooked", "weighed", "pouring", "returned")

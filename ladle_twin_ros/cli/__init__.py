@@ -55,8 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="PyBullet step, s (default 0.001; up to 0.005 with the implicit stick phase)")
     replay.add_argument("--record", help="write the twin's outputs to this new bag")
     replay.add_argument("--json", action="store_true",
-                        help="--offline: a JSON object per charge (where, what was poured, errors, "
-                             "optimum c)")
+                        help="print {\"charges\": [...]}: per charge where it is, what was poured, its "
+                             "errors, the c used and the c that fits it best")
     replay.add_argument("--bag-namespace", type=_namespace, default=None,
                         help="namespace of the inputs in the bag when it is not --namespace (e.g. '/' to "
                              "replay a bag's /crane/... as crane /crane2)")

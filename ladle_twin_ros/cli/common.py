@@ -68,7 +68,8 @@ def checked_charges(record: ChargeRecord, bag: Path, plant: Plant,
                     flow: FlowParams) -> list[tuple[Charge | None, ChargeRecord]]:
     """The charges of a bag's record (one with no pour found: the whole record), each checked
     for what a replay needs; the error names the bag, and the charge when there are several."""
-    charges: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant)] or [(None, record)]
+    charges: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant, flow.weigh_window)]
+    charges = charges or [(None, record)]
     for charge, part in charges:
         try:
             check_charge(part, plant, flow)

@@ -14,6 +14,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,21 +26,27 @@ from ladle_twin_ros.cli.common import (
     params_file,
     plant_of,
 )
-from ladle_twin_ros.core.charges import Charge, ChargeSpan
+from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import BagMessage
 from ladle_twin_ros.io.charge import ChargeRecord, charge_record, check_replayable, read_inputs
-from ladle_twin_ros.io.outputs import write_offline_outputs
+from ladle_twin_ros.io.outputs import ReplayedCharge, write_offline_outputs
 from ladle_twin_ros.launcher import NODES, GraphError, Launcher
 from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.pipeline import (
     OfflineResult,
     calibrate_record,
+    charge_times,
     check_charge,
     replay_angle,
     replay_hoist,
 )
+
+if TYPE_CHECKING:  # rclpy is loaded for the live graph only
+    from ladle_twin_msgs.msg import ChargeSummary
+
+    from ladle_twin_ros.replay import ReplayResult
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -58,15 +65,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
     plant = plant_of(args)
     charges = checked_charges(record, bag, plant, params.flow_node)
     several = len(charges) > 1
-    live_ok = args.mode == "angle" and args.fast  # what the live graph follows several charges in, so far
-    if several and (args.record if args.offline else not live_ok):
-        raise InputError(f"{bag} holds {len(charges)} charges: the live graph follows several in angle mode "
-                         "with --fast only so far, offline --record one; `replay --offline` replays each")
+    if several and args.mode == "hoist" and not args.offline:
+        raise InputError(f"{bag} holds {len(charges)} charges: the live graph follows several in angle "
+                         "mode; in hoist mode its crane model would carry one ladle's tilt into the next "
+                         "(`replay --offline --mode hoist` replays each charge on a crane of its own)")
     if not several and (not args.offline or args.record):
         check_charge(record, plant, params.flow_node)  # they play the whole bag, not just its charge
     if not args.offline:
-        spans = [c.span(params.flow_node.weigh_window) for c, _ in charges if c is not None]
-        return replay_live(args, inputs, params, spans if several else None)
+        return replay_live(args, inputs, params, charges, plant)
     c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
     rows = []
     for charge, part in charges:
@@ -74,8 +80,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
                else replay_hoist(part, plant, c, params))
         rows.append((charge, part, res))
     if args.record:
-        write_offline_outputs(Path(args.record), record, rows[0][2].curve, rows[0][2].initial_hm_mass, plant,
-                              args.namespace)
+        write_offline_outputs(Path(args.record), [_replayed(k, charge, part, res, plant, params)
+                                                  for k, (charge, part, res) in enumerate(rows, 1)],
+                              plant, args.namespace)
     if args.json:
         print(json.dumps({"charges": [_charge_json(k, charge, part, res, plant, params)
                                       for k, (charge, part, res) in enumerate(rows, 1)]}, indent=2))
@@ -103,16 +110,70 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replayed(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineResult, plant: Plant,
+              params: TwinParams) -> ReplayedCharge:
+    """A charge of an offline replay as --record writes it (with its summary when it ended)."""
+    start, end = charge_times(charge, part)
+    reason = charge.end_reason if charge is not None else "the stream ended"
+    return ReplayedCharge(charge.charge_id if charge else k, part, res.curve, res.initial_hm_mass, start, end,
+                          reason, bool(charge and charge.incomplete),
+                          bool(charge and charge.inputs_missing(plant.charge_limits)),
+                          charge.input_gap if charge else 0.0,
+                          _optimum_c(part, plant, params) if reason != "the stream ended" else math.nan)
+
+
+def _optimum_c(part: ChargeRecord, plant: Plant, params: TwinParams) -> float:
+    """The c that fits a charge best (angle-driven calibration of it, as the comparator fits)."""
+    return calibrate_record(part, plant, dataclasses.replace(params.flow_node, mode="angle")).optimum.c
+
+
 def _charge_json(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineResult, plant: Plant,
                  params: TwinParams) -> dict[str, object]:
-    """One charge of ``replay --json``: where it is, what was poured, its errors, and the c that
-    fits it best (angle-driven calibration of this charge)."""
-    optimum = calibrate_record(part, plant, dataclasses.replace(params.flow_node, mode="angle")).optimum
-    return {"charge_id": charge.charge_id if charge else k, "start_s": float(part.cells_time[0]),
-            "end_s": float(part.cells_time[-1]), "initial_hm_kg": res.initial_hm_mass,
-            "poured_hm_kg": float(res.curve.poured_mass[-1]), "error_percent": res.error.error_percent,
+    """One charge of ``replay --offline --json``: where it is, what was poured, its errors, and
+    the c that fits it best."""
+    start, end = charge_times(charge, part)
+    return {"charge_id": charge.charge_id if charge else k, "start_s": start, "end_s": end,
+            "initial_hm_kg": res.initial_hm_mass, "poured_hm_kg": float(res.curve.poured_mass[-1]),
+            "error_percent": res.error.error_percent,
             "error_percent_first75": res.error.error_percent_first75, "c": res.curve.c,
-            "optimum_c": optimum.c, "incomplete": bool(charge.incomplete) if charge else False}
+            "optimum_c": _optimum_c(part, plant, params),
+            "incomplete": bool(charge.incomplete) if charge else False,
+            "inputs_missing": bool(charge.inputs_missing(plant.charge_limits)) if charge else False,
+            "end_reason": charge.end_reason if charge else "the stream ended"}
+
+
+def _summary_json(s: ChargeSummary) -> dict[str, object]:
+    """One charge of ``replay --json`` (live) from the graph's summary on twin/charges."""
+    return {"charge_id": s.charge_id, "start_s": _seconds(s.start), "end_s": _seconds(s.end),
+            "initial_hm_kg": s.initial_mass, "poured_hm_kg": s.poured_mass,
+            "error_percent": s.mean_error_percent, "error_percent_first75": s.mean_error_percent_first75,
+            "c": s.flow_resistance_coefficient,
+            "optimum_c": (s.optimum_flow_resistance_coefficient
+                          if math.isfinite(s.optimum_flow_resistance_coefficient) else None),
+            "incomplete": s.incomplete, "inputs_missing": s.inputs_missing,
+            "node_restarted": s.node_restarted, "end_reason": s.end_reason, "summary": "twin/charges"}
+
+
+def _seconds(stamp: Any) -> float:
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result: ReplayResult,
+                      plant: Plant, params: TwinParams) -> dict[str, object] | None:
+    """A charge the bag ended on, its ladle still on the hooks (no summary from the graph): from the
+    graph's last comparison and pour state of it, flagged as the bag's split says."""
+    cid = charge.charge_id if charge else k
+    cmp, pour = result.comparisons.get(cid), result.pours.get(cid)
+    if cmp is None or pour is None:
+        return None
+    start, end = charge_times(charge, part)
+    return {"charge_id": cid, "start_s": start, "end_s": end, "initial_hm_kg": pour.initial_mass,
+            "poured_hm_kg": pour.poured_mass, "error_percent": cmp.mean_error_percent,
+            "error_percent_first75": cmp.mean_error_percent_first75, "c": pour.flow_resistance_coefficient,
+            "optimum_c": _optimum_c(part, plant, params),
+            "incomplete": bool(charge.incomplete) if charge else False, "inputs_missing": False,
+            "node_restarted": bool(pour.resumed), "end_reason": "the stream ended",
+            "summary": "the bag ended with the ladle on the hooks: the graph's last outputs of it"}
 
 
 def isolate(args: argparse.Namespace) -> str:
@@ -151,11 +212,17 @@ def claim_domain(current: int) -> int:
 
 
 def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,
-                charges: list[ChargeSpan] | None = None) -> int:
+                charges: list[tuple[Charge | None, ChargeRecord]], plant: Plant) -> int:
+    """The bag through the DDS graph; one line per charge (or ``--json``) from the graph's
+    outputs: its summaries on twin/charges, and for a charge the bag ends on (its ladle still on
+    the hooks) its last comparison."""
     bag = Path(args.bag)
+    several = len(charges) > 1
+    spans = [c.span(params.flow_node.weigh_window) for c, _ in charges if c is not None] if several else None
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise InputError(f"--rate must be > 0, got {args.rate}")
-    print(f"replay: {bag} {isolate(args)}", flush=True)
+    out = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only
+    print(f"replay: {bag} {isolate(args)}", file=out, flush=True)
     launcher = Launcher(params_file(args), namespace=args.namespace, use_sim_time=True,
                         overrides=params.overrides(), log_dir=Path(args.log_dir) if args.log_dir else None)
     launcher.start()  # the nodes start up while this process loads rclpy and the player
@@ -180,41 +247,51 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
             return bool(events)  # a node died: the player waits for it to rejoin
 
         def progress(t: float) -> None:
-            print(f"replay: t = {t:.0f} s", flush=True)
+            print(f"replay: t = {t:.0f} s", file=out, flush=True)
 
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # SIGINT is the handler's above
         try:
             result = replay(inputs, params, fast=args.fast, rate=args.rate,
                             record=Path(args.record) if args.record else None, namespace=args.namespace,
-                            poll=poll, progress=progress, charges=charges)
+                            poll=poll, progress=progress, charges=spans)
         finally:
             signal.signal(signal.SIGINT, previous)
             try_shutdown()
     finally:
         launcher.stop()
     print(f"{bag}: replayed {result.sim_time:.1f} s of bag in {result.wall_time:.1f} s through the DDS graph "
-          f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})")
+          f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})", file=out)
     if args.record:
-        print(f"  recorded: {result.outputs}")
-    cmp = result.last_comparison
-    if cmp is None:
+        print(f"  recorded: {result.outputs}", file=out)
+    if result.last_comparison is None:
         said = result.node_status.get("ladle_twin/comparator_node", "no diagnostics heard")
         print(f"error: the graph produced no weight comparison (comparator_node: {said})", file=sys.stderr)
         return EXIT_FAILED
-    if charges:
-        for charge_id, last in sorted(result.comparisons.items()):
-            print(f"  charge {charge_id}: error % {last.mean_error_percent:.2f}, first 75 % "
-                  f"{last.mean_error_percent_first75:.2f} ({last.sample_count} load cell samples)")
-        if len(result.comparisons) != len(charges):
-            print(f"error: the graph compared {len(result.comparisons)} of the bag's {len(charges)} charges",
-                  file=sys.stderr)
+    rows: list[dict[str, object]] = []
+    for k, (charge, part) in enumerate(charges, 1):
+        summary = result.summaries.get(charge.charge_id if charge else k)
+        row = (_summary_json(summary) if summary is not None
+               else _open_charge_json(k, charge, part, result, plant, params))
+        if row is None:
+            print(f"error: the graph compared {len(result.comparisons)} of the bag's {len(charges)} charges "
+                  f"(none of charge {charge.charge_id if charge else k})", file=sys.stderr)
             return EXIT_FAILED
-    else:
-        print(f"  error % over the pour: {cmp.mean_error_percent:.2f}  first 75 %: "
-              f"{cmp.mean_error_percent_first75:.2f}  ({cmp.sample_count} load cell samples)")
+        rows.append(row)
+    if args.json:
+        print(json.dumps({"charges": rows}, indent=2))
+    for row in rows:
+        cmp = result.comparisons.get(int(row["charge_id"]))  # type: ignore[call-overload]
+        samples = f" ({cmp.sample_count} load cell samples)" if cmp is not None else ""
+        flags = [f for f in ("incomplete", "inputs_missing", "node_restarted") if row.get(f)]
+        optimum = row["optimum_c"]
+        name = f"charge {row['charge_id']}: " if several else ""
+        print(f"  {name}error % over the pour: "
+              f"{row['error_percent']:.2f}  first 75 %: {row['error_percent_first75']:.2f}{samples}"
+              + (f", optimum c {optimum:.3f}" if isinstance(optimum, float) else "")
+              + (f" [{', '.join(flags)}]" if flags else ""), file=out)
     restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits}
     if restarts:
-        print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)")
+        print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)", file=out)
     if args.mode == "hoist" and "crane_model_node" in restarts:
         print("error: the crane model restarted mid-replay and lost its state (it starts over upright): "
               "this hoist-mode result is not valid", file=sys.stderr)

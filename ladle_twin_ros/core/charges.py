@@ -26,13 +26,17 @@ are skipped; each charge keeps its longest gap of the load cells (``input_gap``;
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from bisect import bisect_right, insort
 from dataclasses import dataclass
 from enum import Enum
 
 from ladle_twin_ros.core.comparison import ChargeWeigher
-from ladle_twin_ros.core.validation import InputError, positive
+from ladle_twin_ros.core.plant import ChargeLimits, Plant
+from ladle_twin_ros.core.validation import positive
+
+__all__ = ["Charge", "ChargeLimits", "ChargePhase", "ChargeSpan", "ChargeTracker", "charge_limits"]
 
 TILT_HISTORY = 256  # tilt samples kept to tell whether the ladle was upright at a load cell's stamp
 
@@ -45,24 +49,9 @@ class ChargePhase(Enum):
     RETURNED = "returned"
 
 
-@dataclass(frozen=True)
-class ChargeLimits:
-    """Thresholds of the lifecycle; the defaults work for the reference plant."""
-
-    ladle_present: float = 0.5  # of the empty ladle's mass on the hooks: a ladle is hooked
-    upright_tilt: float = math.radians(5.0)  # rad: below it the ladle is upright
-    weigh_window: float = 5.0  # s of upright, steady load cells whose median is the charge
-    pour_drop: float = 0.02  # of the charge: the HM fell that much, the pour began
-    new_ladle_rise: float = 0.2  # of the ladle's capacity: a rise that only a new ladle explains
-    max_gap: float = 10.0  # s without load cells during a charge: it is flagged
-
-    def __post_init__(self) -> None:
-        for name in ("ladle_present", "upright_tilt", "weigh_window", "pour_drop",
-                     "new_ladle_rise", "max_gap"):
-            positive(name, getattr(self, name))
-        if not self.ladle_present < 1.0:
-            raise InputError(f"ladle_present must be < 1 (of the empty ladle's mass), "
-                             f"got {self.ladle_present!r}")
+def charge_limits(plant: Plant, weigh_window: float) -> ChargeLimits:
+    """The plant's lifecycle thresholds with the flow's weighing window (``weigh_window``, s)."""
+    return dataclasses.replace(plant.charge_limits, weigh_window=weigh_window)
 
 
 @dataclass
@@ -109,7 +98,7 @@ class ChargeTracker:
         self._next_id = 1
         self._tilt: float | None = None
         self._last_cells: float | None = None
-        self._weigher = ChargeWeigher(self.limits.weigh_window, self.capacity)
+        self._weigher = self._new_weigher()
         self._last_hm = math.nan
         self._low_hm = math.inf  # the least HM since the pour began (a rise above it: a new ladle)
         self._tilted = False  # tilted out of upright since the pour began
@@ -195,10 +184,14 @@ class ChargeTracker:
         # charge's first seconds are its weighing whichever stream the twin hears first
         return self._tilt is None or abs(self._tilt) < self.limits.upright_tilt
 
+    def _new_weigher(self) -> ChargeWeigher:
+        limits = self.limits
+        return ChargeWeigher(limits.weigh_window, self.capacity, limits.weigh_spread * self.capacity)
+
     def _hook(self, time: float) -> None:
         self.current = Charge(self._next_id, time)
         self.phase = ChargePhase.HOOKED
-        self._weigher = ChargeWeigher(self.limits.weigh_window, self.capacity)
+        self._weigher = self._new_weigher()
         self._low_hm = math.inf
 
     def _weigh(self, time: float, hm_mass: float) -> None:
@@ -206,7 +199,7 @@ class ChargeTracker:
         (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`), if it can be one."""
         assert self.current is not None
         if not self._upright_at(time):
-            self._weigher = ChargeWeigher(self.limits.weigh_window, self.capacity)
+            self._weigher = self._new_weigher()
             return
         if self._weigher.add(time, hm_mass) is not None:
             self.current.weighed_at = self._weigher.start

@@ -149,14 +149,16 @@ class ChargeWeigher:
     """The charge's HM mass from the load cells: the median over the first ``window`` s.
 
     A median that cannot be a charge of a ladle holding ``capacity`` kg
-    (:func:`implausible_charge`) is refused (its reason kept in :attr:`refused`) and the
-    weighing starts again from the sample that closed it: the rule of the live flow node and
-    of the offline pipeline alike.
+    (:func:`implausible_charge`), or a window that is not steady (its samples' 10-90 %
+    spread above ``spread`` kg: the ladle still being lifted onto the hooks), is refused (its
+    reason kept in :attr:`refused`) and the weighing starts again from the sample that closed
+    it: the rule of the live flow node and of the offline pipeline alike.
     """
 
-    def __init__(self, window: float = 5.0, capacity: float = math.inf) -> None:
+    def __init__(self, window: float = 5.0, capacity: float = math.inf, spread: float = math.inf) -> None:
         self.window = positive("window", window)
         self.capacity = capacity
+        self.spread = spread
         self._t0: float | None = None
         self._values: list[float] = []
         self.result: float | None = None
@@ -184,6 +186,11 @@ class ChargeWeigher:
     def _close(self) -> None:
         weighed = float(np.median(self._values))
         reason = implausible_charge(weighed, self.capacity)
+        if reason is None and math.isfinite(self.spread):
+            low, high = np.percentile(self._values, (10.0, 90.0))
+            if high - low > self.spread:
+                reason = (f"moved {(high - low) / 1e3:.1f} t (10-90 % spread), more than a steady ladle's "
+                          f"{self.spread / 1e3:.1f} t")
         if reason is None:
             self.result = weighed
         else:

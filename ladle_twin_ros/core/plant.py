@@ -102,6 +102,29 @@ class CraneSpec:
 
 
 @dataclass(frozen=True)
+class ChargeLimits:
+    """Thresholds of the charge lifecycle (:mod:`ladle_twin_ros.core.charges`), the plant config's
+    ``charges:`` section; the defaults work for the reference plant. ``weigh_window`` is the flow
+    node's parameter (:func:`~ladle_twin_ros.core.charges.charge_limits`)."""
+
+    ladle_present: float = 0.5  # of the empty ladle's mass on the hooks: a ladle is hooked
+    upright_tilt: float = math.radians(5.0)  # rad: below it the ladle is upright
+    weigh_window: float = 5.0  # s of upright, steady load cells whose median is the charge
+    pour_drop: float = 0.02  # of the charge: the HM fell that much, the pour began
+    new_ladle_rise: float = 0.2  # of the ladle's capacity: a rise that only a new ladle explains
+    max_gap: float = 10.0  # s without load cells during a charge: it is flagged
+    weigh_spread: float = 0.03  # of the capacity: a weighing window spread wider (10-90 %) is no steady ladle
+
+    def __post_init__(self) -> None:
+        for name in ("ladle_present", "upright_tilt", "weigh_window", "pour_drop",
+                     "new_ladle_rise", "max_gap", "weigh_spread"):
+            positive(name, getattr(self, name))
+        if not self.ladle_present < 1.0:
+            raise InputError(f"ladle_present must be < 1 (of the empty ladle's mass), "
+                             f"got {self.ladle_present!r}")
+
+
+@dataclass(frozen=True)
 class Plant:
     gravity: float
     hm_density: float
@@ -111,6 +134,7 @@ class Plant:
     crane: CraneSpec
     joints: tuple[JointSpec, ...]
     assumed: tuple[str, ...]
+    charge_limits: ChargeLimits = ChargeLimits()
 
     def __post_init__(self) -> None:
         positive("physics.gravity", self.gravity)
@@ -196,7 +220,31 @@ def plant_from_dict(tree: dict[str, Any]) -> Plant:
         crane=crane,
         joints=joints,
         assumed=tuple(str(a) for a in tree.get("assumed", [])),
+        charge_limits=_charge_limits(tree.get("charges") or {}),
     )
+
+
+# the plant config's charges: keys -> ChargeLimits fields (in the units the file gives)
+_CHARGE_KEYS = {"ladle_present": "ladle_present", "upright_tilt_deg": "upright_tilt",
+                "pour_drop": "pour_drop", "new_ladle_rise": "new_ladle_rise", "max_input_gap": "max_gap",
+                "weigh_spread": "weigh_spread"}
+
+
+def _charge_limits(section: Any) -> ChargeLimits:
+    """The optional ``charges:`` section; what it leaves out keeps the default."""
+    if not isinstance(section, dict):
+        raise InputError(f"plant config: 'charges' must be a mapping, got {section!r}")
+    unknown = sorted(set(section) - set(_CHARGE_KEYS))
+    if unknown:
+        raise InputError(f"plant config: charges has no key {', '.join(map(repr, unknown))} "
+                         f"(it has: {', '.join(_CHARGE_KEYS)})")
+    values = {_CHARGE_KEYS[k]: _num(section, k) for k in section}
+    if "upright_tilt" in values:
+        values["upright_tilt"] = math.radians(values["upright_tilt"])
+    try:
+        return ChargeLimits(**values)
+    except InputError as exc:
+        raise InputError(f"plant config: charges: {exc}") from None
 
 
 def load_plant(path: Path | None = None) -> Plant:

@@ -40,6 +40,7 @@ MESSAGE_NAMES = (
     "JointFriction",
     "PourState",
     "WeightComparison",
+    "ChargeSummary",
 )
 
 

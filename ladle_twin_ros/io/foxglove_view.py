@@ -1,6 +1,7 @@
 """What the twin shows in Foxglove: the channels' schemas (ROS 2 message definitions, so
 Foxglove decodes the CDR bytes itself) and the layout shipped as config/foxglove_layout.json
-(tilt, flow, poured vs measured mass, joint friction)."""
+(tilt, flow, poured vs measured mass, joint friction, the charge number and the last charge's
+summary)."""
 
 from __future__ import annotations
 
@@ -38,6 +39,13 @@ def twin_layout() -> str:
                 ("/twin/pour.poured_mass", "poured (twin)")]),
             _plot("Joint friction torque (N·m)", [(f"/twin/friction.torque[{k}]", name)
                                                   for k, name in enumerate(joints)]),
+        ])),
+        fl.SplitItem(content=fl.SplitContainer(direction="row", items=[
+            _plot("Charge of the day", [("/twin/pour.charge_id", "on the hooks (twin/pour)"),
+                                        ("/twin/charges.charge_id", "finished (twin/charges)")]),
+            fl.SplitItem(content=fl.RawMessagesPanel(
+                title="Last charge (twin/charges)",
+                config=fl.RawMessagesConfig(topic_path="/twin/charges", default_expanded=True))),
         ])),
     ]))
     return json.dumps(json.loads(layout.to_json()), indent=2) + "\n"

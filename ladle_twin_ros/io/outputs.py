@@ -1,7 +1,10 @@
-"""Write the twin's outputs (twin/pour, twin/weight_comparison) of an offline replay to a bag."""
+"""Write the twin's outputs (twin/pour, twin/weight_comparison, twin/charges) of an offline
+replay to a bag, as the live graph's recorder writes them."""
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -12,47 +15,100 @@ from ladle_twin_ros.core.flow import describe_flow
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve
-from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
+from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, split_stamp, typestore
 from ladle_twin_ros.io.charge import ChargeRecord
-from ladle_twin_ros.topics import pour_state_fields, resolve_topic
+from ladle_twin_ros.topics import (
+    CHARGES_TOPIC,
+    COMPARISON_TOPIC,
+    POUR_TOPIC,
+    pour_state_fields,
+    resolve_topic,
+)
 
 OUTPUT_PERIOD_S = 0.1
 
 
-def write_offline_outputs(path: Path, record: ChargeRecord, curve: PourCurve, initial_hm_mass: float,
-                          plant: Plant, namespace: str = "", charge_id: int = 1) -> None:
-    """twin/pour at 10 Hz and twin/weight_comparison at every load cell sample, under their
-    resolved names in ``namespace`` (``/twin/pour``), as the live recorder writes them."""
-    pour_topic = resolve_topic("twin/pour", namespace)
-    comparison_topic = resolve_topic("twin/weight_comparison", namespace)
+@dataclass(frozen=True)
+class ReplayedCharge:
+    """One charge of an offline replay: its samples, the twin's curve and where it ends."""
+
+    charge_id: int
+    record: ChargeRecord
+    curve: PourCurve
+    initial_hm_mass: float
+    start: float  # s, the ladle hooked
+    end: float  # s, set down or the next ladle hooked (or the record's last sample)
+    end_reason: str  # "the stream ended": the bag ended on it, no summary (as live)
+    incomplete: bool = False
+    inputs_missing: bool = False
+    longest_input_gap: float = 0.0
+    optimum_c: float = math.nan
+
+
+def write_offline_outputs(path: Path, charges: list[ReplayedCharge], plant: Plant,
+                          namespace: str = "") -> None:
+    """twin/pour at 10 Hz and twin/weight_comparison at every load cell sample of each charge,
+    and twin/charges for each charge that ended before the bag did, under their resolved names
+    in ``namespace`` (``/twin/pour``), as the live recorder writes them."""
+    topics = {t: resolve_topic(t, namespace) for t in (POUR_TOPIC, COMPARISON_TOPIC, CHARGES_TOPIC)}
+    events: list[Event] = []
+    for charge in charges:
+        events += _charge_events(charge, plant, topics)
+    events.sort(key=lambda e: (e[0], e[1]))
+    with BagWriter(path) as writer:
+        for t, topic, typ, msg in events:
+            writer.write(topic, typ, round(t * 1e9), msg)
+
+
+Event = tuple[float, str, str, Any]  # (stamp s, topic, message type, message)
+
+
+def _charge_events(charge: ReplayedCharge, plant: Plant, topics: dict[str, str]) -> list[Event]:
     store = typestore()
     pour_t = store.types[msgtype("PourState")]
     comp_t = store.types[msgtype("WeightComparison")]
+    curve, record, m0 = charge.curve, charge.record, charge.initial_hm_mass
     stride = max(1, round(OUTPUT_PERIOD_S / max(float(curve.time[1] - curve.time[0]), 1e-9)))
-    events: list[tuple[float, str, str, Any]] = []
+    events: list[Event] = []
     tables, rho = tables_for(plant), plant.hm_density
     for k in range(0, curve.time.size, stride):
         t = float(curve.time[k])
         state = describe_flow(tables, t, float(curve.tilt[k]), float(curve.hm_mass[k]) / rho,
                               float(curve.poured_mass[k]) / rho, float(curve.mass_flow_rate[k]) / rho,
                               curve.c, plant.ladle.lip_radius, plant.gravity)
-        events.append((t, pour_topic, msgtype("PourState"), pour_t(
-            header=ros_header(t, "ladle"), charge_id=charge_id,
-            **pour_state_fields(state, initial_hm_mass, curve.c, rho))))
-    comp = WeightComparator(initial_hm_mass, plant.ladle.empty_mass)
+        events.append((t, topics[POUR_TOPIC], msgtype("PourState"), pour_t(
+            header=ros_header(t, "ladle"), charge_id=charge.charge_id, resumed=False,
+            **pour_state_fields(state, m0, curve.c, rho))))
+    comp = WeightComparator(m0, plant.ladle.empty_mass)
     meas = record.measured_hm(plant)
     inside = (record.cells_time >= curve.time[0]) & (record.cells_time <= curve.time[-1])
     sim = np.interp(record.cells_time, curve.time, curve.hm_mass)
+    pour_start, sample = math.nan, None
     for t, m, s in zip(record.cells_time[inside].tolist(), meas[inside].tolist(), sim[inside].tolist(),
                        strict=True):
         sample = comp.update(m, s)
-        events.append((t, comparison_topic, msgtype("WeightComparison"), comp_t(
-            header=ros_header(t, "crane"), charge_id=charge_id, measured_hm_mass=m, simulated_hm_mass=s,
-            measured_gross_mass=m + plant.ladle.empty_mass, simulated_gross_mass=s + plant.ladle.empty_mass,
+        if sample.pouring_started and math.isnan(pour_start):
+            pour_start = t
+        events.append((t, topics[COMPARISON_TOPIC], msgtype("WeightComparison"), comp_t(
+            header=ros_header(t, "crane"), charge_id=charge.charge_id, measured_hm_mass=m,
+            simulated_hm_mass=s, measured_gross_mass=m + plant.ladle.empty_mass,
+            simulated_gross_mass=s + plant.ladle.empty_mass,
             error_percent=sample.error_percent, mean_error_percent=sample.mean_error_percent,
             mean_error_percent_first75=sample.mean_error_percent_first75,
             sample_count=sample.sample_count, pouring_started=sample.pouring_started)))
-    events.sort(key=lambda e: (e[0], e[1]))
-    with BagWriter(path) as writer:
-        for t, topic, typ, msg in events:
-            writer.write(topic, typ, round(t * 1e9), msg)
+    if charge.end_reason != "the stream ended" and sample is not None:
+        time_t = store.types["builtin_interfaces/msg/Time"]
+
+        def stamp(t: float) -> Any:
+            return time_t(*split_stamp(t)) if math.isfinite(t) else time_t(0, 0)
+        events.append((charge.end, topics[CHARGES_TOPIC], msgtype("ChargeSummary"),
+                       store.types[msgtype("ChargeSummary")](
+            header=ros_header(charge.end, "crane"), charge_id=charge.charge_id, start=stamp(charge.start),
+            end=stamp(charge.end), pour_start=stamp(pour_start), end_reason=charge.end_reason,
+            initial_mass=m0, poured_mass=float(curve.poured_mass[-1]),
+            mean_error_percent=sample.mean_error_percent,
+            mean_error_percent_first75=sample.mean_error_percent_first75, sample_count=sample.sample_count,
+            flow_resistance_coefficient=curve.c, optimum_flow_resistance_coefficient=charge.optimum_c,
+            longest_input_gap=charge.longest_input_gap, incomplete=charge.incomplete,
+            inputs_missing=charge.inputs_missing, node_restarted=False)))
+    return events

@@ -18,6 +18,7 @@ from typing import Any, Generic
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ladle_twin_msgs.msg import (
+    ChargeSummary,
     HoistCommand,
     JointFriction,
     LadleAngle,
@@ -40,6 +41,7 @@ from ladle_twin_ros.params import P, node_params
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
     CELLS_TOPIC,
+    CHARGES_TOPIC,
     COMPARISON_TOPIC,
     DIAGNOSTICS_TOPIC,
     FRICTION_TOPIC,
@@ -57,6 +59,10 @@ STREAM_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, hist
 # restarted mid-run, first gets the writer's kept samples. Volatile readers still match.
 TWIN_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# twin/charges: the shift's summaries, kept for a reader that joins late (an HMI restarted
+# mid-shift gets every finished charge); a day is 30-40 charges.
+SHIFT_QOS = QoSProfile(depth=256, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # For a subscriber of a twin output that only ever uses the newest sample.
 LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -65,7 +71,7 @@ LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history
 MESSAGE_CLASSES: dict[str, type] = {
     HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle,
     JOINT_STATES_TOPIC: JointState, FRICTION_TOPIC: JointFriction, POUR_TOPIC: PourState,
-    COMPARISON_TOPIC: WeightComparison, DIAGNOSTICS_TOPIC: DiagnosticArray,
+    COMPARISON_TOPIC: WeightComparison, CHARGES_TOPIC: ChargeSummary, DIAGNOSTICS_TOPIC: DiagnosticArray,
 }
 
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).

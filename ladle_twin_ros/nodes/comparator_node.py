@@ -1,8 +1,13 @@
-"""comparator_node: load cells vs the twin's HM -> twin/weight_comparison (paper Table 3).
+"""comparator_node: load cells vs the twin's HM -> twin/weight_comparison (paper Table 3),
+and one summary per finished charge -> twin/charges.
 
 Subscribes ``twin/pour`` and ``crane/load_cells``. A load cell sample is compared
 once the twin's output covers its stamp (the flow may trail the measurements),
-with the twin interpolated at that stamp.
+with the twin interpolated at that stamp; only while a ladle is on the hooks. Each
+charge (``PourState.charge_id``) has its own running means; when its ladle has left
+the hooks (:class:`~ladle_twin_ros.core.shift.ShiftLog`) its summary goes out, with
+the c that fits it best (angle-driven calibration over its tilts and load cells,
+:func:`~ladle_twin_ros.pipeline.fit_charge`, ~0.7 s).
 """
 
 from __future__ import annotations
@@ -10,12 +15,25 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ladle_twin_msgs.msg import LoadCells, PourState, WeightComparison
+from ladle_twin_msgs.msg import ChargeSummary, LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator, measured_hm_mass
-from ladle_twin_ros.nodes.common import OK, STREAM_QOS, TWIN_QOS, WARN, TwinNode, run_node, to_stamp
+from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.core.shift import ChargeSamples, ShiftLog
+from ladle_twin_ros.core.shift import ChargeSummary as Summary
+from ladle_twin_ros.nodes.common import (
+    OK,
+    SHIFT_QOS,
+    STREAM_QOS,
+    TWIN_QOS,
+    WARN,
+    TwinNode,
+    run_node,
+    to_stamp,
+)
 from ladle_twin_ros.params import ComparatorParams
-from ladle_twin_ros.topics import CELLS_TOPIC, COMPARISON_TOPIC, POUR_TOPIC
+from ladle_twin_ros.pipeline import fit_charge
+from ladle_twin_ros.topics import CELLS_TOPIC, CHARGES_TOPIC, COMPARISON_TOPIC, POUR_TOPIC
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states
 
@@ -25,6 +43,10 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         super().__init__("comparator_node", ComparatorParams)
         self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
         self.pub = self.create_publisher(WeightComparison, COMPARISON_TOPIC, TWIN_QOS)
+        self.charges_pub = self.create_publisher(ChargeSummary, CHARGES_TOPIC, SHIFT_QOS)
+        self.shift = ShiftLog(self.plant.ladle.empty_mass, charge_capacity(self.plant),
+                              self.plant.charge_limits, self._fit)
+        self.last_summary: Summary | None = None
         self.create_subscription(PourState, POUR_TOPIC, self.on_pour, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.expect_input(CELLS_TOPIC)
@@ -32,6 +54,12 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self.latest: WeightComparison | None = None
         self.charge_id = 0  # the charge being compared (twin/pour's charge_id)
         self.resumed = self._resume(self.checkpoints.load())
+        self.resumed_charge = self.charge_id if self.resumed else None  # its running means go on
+        if self.resumed:
+            self.shift.mark_restarted()
+
+    def _fit(self, samples: ChargeSamples) -> float:
+        return fit_charge(samples, self.plant).optimum.c
 
     def _resume(self, saved: dict[str, Any] | None) -> bool:
         """A restart mid-pour goes on with the previous process's running means."""
@@ -55,14 +83,12 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             self.reject("non_finite_load_cells", "NaN/inf load cell value")
             return
-        try:
-            measured = measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
-            samples = self.trailing.add_cell(t, measured)
-        except ValueError as exc:
-            self.reject("implausible_load_cells", str(exc))
-            return
+        measured = measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
         self.accept(CELLS_TOPIC, t)
-        self._publish(samples)
+        on_hooks, summaries = self.shift.add_cells(t, measured)
+        self._publish_summaries(summaries)
+        if on_hooks:  # hooks only (a ladle set down): nothing to compare, and nothing wrong
+            self._publish(self.trailing.add_cell(t, measured))
 
     def on_pour(self, msg: PourState) -> None:
         t = self.receive(POUR_TOPIC, msg.header.stamp)
@@ -72,7 +98,12 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             self.reject("bad_pour_state", f"remaining={msg.remaining_mass}, initial={msg.initial_mass}")
             return
         self.accept(POUR_TOPIC, t)
-        if msg.charge_id != self.charge_id:  # the next charge: its own running means
+        new, summaries = self.shift.add_pour(t, msg.charge_id, msg.tilt_angle, msg.initial_mass,
+                                             msg.poured_mass, msg.flow_resistance_coefficient, msg.resumed)
+        self._publish_summaries(summaries)
+        if new and msg.charge_id == self.resumed_charge:
+            self.resumed_charge = None
+        elif new:  # the next charge: its own running means
             if self.charge_id:
                 self.get_logger().info(f"charge {msg.charge_id}: comparing from t = {t:.1f} s")
             self.trailing = self.trailing.next_charge()
@@ -97,14 +128,45 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             out.pouring_started = sample.pouring_started
             self.pub.publish(out)
             self.latest = out
+            self.shift.add_comparison(stamp, sample)
         if samples and self.checkpoint_due(CHECKPOINT_PERIOD):
             snapshot = self.trailing.snapshot()
             if snapshot is not None:
                 self.checkpoints.save({**snapshot, "charge_id": self.charge_id})
 
+    def _publish_summaries(self, summaries: list[Summary]) -> None:
+        for s in summaries:
+            out = ChargeSummary()
+            to_stamp(s.end, out.header.stamp)
+            out.header.frame_id = "crane"
+            out.charge_id = s.charge_id
+            to_stamp(s.start, out.start)
+            to_stamp(s.end, out.end)
+            if math.isfinite(s.pour_start):
+                to_stamp(s.pour_start, out.pour_start)
+            out.end_reason = s.end_reason
+            out.initial_mass = s.initial_hm_mass
+            out.poured_mass = s.poured_hm_mass
+            out.mean_error_percent = s.mean_error_percent
+            out.mean_error_percent_first75 = s.mean_error_percent_first75
+            out.sample_count = s.sample_count
+            out.flow_resistance_coefficient = s.c
+            out.optimum_flow_resistance_coefficient = s.optimum_c
+            out.longest_input_gap = s.longest_input_gap
+            out.incomplete = s.incomplete
+            out.inputs_missing = s.inputs_missing
+            out.node_restarted = s.restarted
+            self.charges_pub.publish(out)
+            self.last_summary = s
+            fit = f"optimum c {s.optimum_c:.3f}" if math.isfinite(s.optimum_c) else f"no fit: {s.fit_failure}"
+            self.get_logger().info(f"charge {s.charge_id} over ({s.end_reason}): error "
+                                   f"{s.mean_error_percent:.2f} %, {fit}")
+
     def health(self) -> tuple[int, str, dict[str, str]]:
         level, message, values = super().health()
         values["cells_before_twin_output"] = str(self.trailing.dropped_before_twin)
+        values["charges_finished"] = str(self.shift.finished)
+        values["charge_phase"] = self.shift.phase.value
         if self.resumed:
             values["resumed_from_checkpoint"] = "true"
             if level == OK:

@@ -18,7 +18,7 @@ from typing import Any
 from ladle_twin_msgs.msg import LadleAngle, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
-from ladle_twin_ros.core.charges import Charge, ChargeLimits, ChargeTracker
+from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
 from ladle_twin_ros.core.comparison import measured_hm_mass
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheckpoint, FlowState
 from ladle_twin_ros.core.kinematics import tilt_angle
@@ -50,8 +50,9 @@ class FlowNode(TwinNode[FlowParams]):
         self.initial: float | None = None  # the current charge's HM at its start, once weighed
         # the crane's day: each charge is weighed, poured and compared on its own
         self.tracker = ChargeTracker(self.plant.ladle.empty_mass, charge_capacity(self.plant),
-                                     ChargeLimits(weigh_window=self.params.weigh_window))
-        self.charge_id = 0  # the charge being integrated (0: none yet)
+                                     charge_limits(self.plant, self.params.weigh_window))
+        self.charge: Charge | None = None  # the charge being integrated (its ladle on the hooks)
+        self.charge_id = 0  # its number (0: none yet)
         self.flow: AngleDrivenFlow | None = None
         self.pending: list[tuple[float, float]] = []
         self.pub = self.create_publisher(PourState, POUR_TOPIC, TWIN_QOS)
@@ -93,7 +94,7 @@ class FlowNode(TwinNode[FlowParams]):
             return
         held = self.initial - checkpoint.poured_volume * self.plant.hm_density
         self.tracker.resume(charge, held)
-        self.charge_id = charge.charge_id
+        self.charge, self.charge_id = charge, charge.charge_id
         self.resumed_at = checkpoint.time
         self.get_logger().warning(
             f"restarted mid-pour: resumed charge {charge.charge_id} from the checkpoint at t = "
@@ -116,8 +117,9 @@ class FlowNode(TwinNode[FlowParams]):
         charge = self.tracker.current
         if charge is None:
             return
-        if charge.charge_id != self.charge_id:
-            self.charge_id = charge.charge_id
+        # a new ladle (a lift without a pour gives its number to the next ladle: by identity)
+        if charge is not self.charge:
+            self.charge, self.charge_id = charge, charge.charge_id
             self.initial, self.flow, self.count, self.resumed_at = None, None, 0, None
             # tilts of the ladle before belong to its charge, not to this one
             self.pending = [p for p in self.pending if p[0] >= charge.hooked_at - STAMP_TOLERANCE]
@@ -156,7 +158,7 @@ class FlowNode(TwinNode[FlowParams]):
 
     def _drain(self) -> None:
         charge = self.tracker.current
-        if self.initial is None or charge is None or charge.charge_id != self.charge_id:
+        if self.initial is None or charge is None or charge is not self.charge:
             return  # not weighed yet, or the ladle is set down
         if self.flow is None:
             self.flow = self._new_flow()
@@ -193,6 +195,7 @@ class FlowNode(TwinNode[FlowParams]):
         to_stamp(s.time, msg.header.stamp)
         msg.header.frame_id = "ladle"
         msg.charge_id = self.charge_id
+        msg.resumed = self.resumed_at is not None
         for name, value in pour_state_fields(s, self.initial, self.c, self.plant.hm_density).items():
             setattr(msg, name, value)
         self.pub.publish(msg)

@@ -19,9 +19,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ladle_twin_ros.io.bag import cdr_header_stamp
 from ladle_twin_ros.io.foxglove_view import message_definition
-from ladle_twin_ros.nodes.common import OK, TwinNode, run_node
+from ladle_twin_ros.nodes.common import OK, SHIFT_QOS, TwinNode, run_node
 from ladle_twin_ros.params import FoxgloveParams
-from ladle_twin_ros.topics import MESSAGE_TYPES
+from ladle_twin_ros.topics import CHARGES_TOPIC, MESSAGE_TYPES
 
 # A viewer: best effort, keeps up with the newest rather than holding the twin back.
 VIEW_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -45,7 +45,9 @@ class FoxgloveNode(TwinNode[FoxgloveParams]):
             full = self.resolve_topic_name(topic)
             self.channels[full] = foxglove.Channel(full, message_encoding="cdr", schema=foxglove.Schema(
                 name=typename, encoding="ros2msg", data=message_definition(typename)))
-            self.create_subscription(message_class(typename), full, self._forwarder(full), VIEW_QOS, raw=True)
+            # the shift's summaries as kept for late readers (a few per hour, all of them matter)
+            qos = SHIFT_QOS if topic == CHARGES_TOPIC else VIEW_QOS
+            self.create_subscription(message_class(typename), full, self._forwarder(full), qos, raw=True)
         self.get_logger().info(f"Foxglove WebSocket server on ws://{host}:{self.server.port} "
                                f"({len(self.channels)} channels)")
 

@@ -1,9 +1,10 @@
 """hmi_server_node: the twin's outputs as an OPC UA server for plant HMI/SCADA.
 
-Subscribes ``twin/pour``, ``twin/weight_comparison``, ``twin/friction``,
+Subscribes ``twin/pour``, ``twin/weight_comparison``, ``twin/charges``, ``twin/friction``,
 ``crane/load_cells`` and ``diagnostics`` (the twin nodes of this namespace) and
 keeps one crane object of :mod:`ladle_twin_ros.opcua.hmi_server` up to date, each
-value stamped (SourceTimestamp) with its message's stamp. Alarm flags use
+value stamped (SourceTimestamp) with its message's stamp. ChargeState follows the
+ladle with the lifecycle's own tracker (load cells and the twin's tilt). Alarm flags use
 :class:`~ladle_twin_ros.core.alarms.HeldLimit` on the messages' time. The
 server (asyncua) runs on its own asyncio thread; the config (``hmi_config``,
 example config/hmi_reference.yaml) sets endpoint, security and limits.
@@ -17,15 +18,34 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from ladle_twin_msgs.msg import JointFriction, LoadCells, PourState, WeightComparison
+from ladle_twin_msgs.msg import ChargeSummary, JointFriction, LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.alarms import HeldLimit
-from ladle_twin_ros.nodes.common import ERROR, OK, STALE, STREAM_QOS, TwinNode, run_node, stamp_seconds
+from ladle_twin_ros.core.charges import ChargeTracker
+from ladle_twin_ros.core.comparison import measured_hm_mass
+from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.nodes.common import (
+    ERROR,
+    OK,
+    SHIFT_QOS,
+    STALE,
+    STREAM_QOS,
+    TwinNode,
+    run_node,
+    stamp_seconds,
+)
 from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, HmiServer, hmi_variables, load_hmi_config
 from ladle_twin_ros.opcua.loop_thread import LoopThread
 from ladle_twin_ros.params import HmiServerParams
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.topics import CELLS_TOPIC, COMPARISON_TOPIC, DIAGNOSTICS_TOPIC, FRICTION_TOPIC, POUR_TOPIC
+from ladle_twin_ros.topics import (
+    CELLS_TOPIC,
+    CHARGES_TOPIC,
+    COMPARISON_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    FRICTION_TOPIC,
+    POUR_TOPIC,
+)
 
 DIAGNOSTICS_SILENT = 5.0  # s of wall time without a node's diagnostics -> its Health says STALE
 
@@ -43,6 +63,10 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         self.node_heard: dict[str, float] = {}
         self.last_output: float | None = None
         self.writes = 0
+        self.tracker = ChargeTracker(self.plant.ladle.empty_mass, charge_capacity(self.plant),
+                                     self.plant.charge_limits)
+        self.charge_state = ""
+        self.finished: set[tuple[int, int, int]] = set()  # (charge_id, start) of each summary heard
         self._opcua = LoopThread("opcua-server")
         try:
             self._opcua.start(self.server.start)
@@ -54,6 +78,7 @@ class HmiServerNode(TwinNode[HmiServerParams]):
                                f"{'allowed' if self.config.security.allow_anonymous else 'refused'})")
         self.create_subscription(PourState, POUR_TOPIC, self.on_pour, STREAM_QOS)
         self.create_subscription(WeightComparison, COMPARISON_TOPIC, self.on_comparison, STREAM_QOS)
+        self.create_subscription(ChargeSummary, CHARGES_TOPIC, self.on_charge, SHIFT_QOS)
         self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, STREAM_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self.on_diagnostics, 50)
@@ -90,7 +115,9 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         if t is None:
             return
         self.pour_rate_alarm.update(t, msg.mass_flow_rate)
-        self._write({**values, "Pouring": bool(msg.pouring), **self._alarm_values()}, t)
+        self.tracker.add_tilt(t, msg.tilt_angle)
+        self._write({**values, "Pouring": bool(msg.pouring), "ChargeId": msg.charge_id,
+                     **self._charge_state(), **self._alarm_values()}, t)
 
     def on_comparison(self, msg: WeightComparison) -> None:
         values = {"MeasuredHmMass": msg.measured_hm_mass, "SimulatedHmMass": msg.simulated_hm_mass,
@@ -104,6 +131,24 @@ class HmiServerNode(TwinNode[HmiServerParams]):
                  "MeanWeightErrorFirst75": msg.mean_error_percent_first75}
         self._write({**values, **means, **self._alarm_values()}, t)
 
+    def _charge_state(self) -> dict[str, str]:
+        """ChargeState when it changed (clients are notified of changes only)."""
+        state = self.tracker.phase.value
+        if state == self.charge_state:
+            return {}
+        self.charge_state = state
+        return {"ChargeState": state}
+
+    def on_charge(self, msg: ChargeSummary) -> None:
+        """A finished charge (kept by twin/charges: a restarted HMI hears the shift again)."""
+        self.finished.add((msg.charge_id, msg.start.sec, msg.start.nanosec))
+        self._write({"ChargeCount": len(self.finished), "LastCharge/ChargeId": msg.charge_id,
+                     "LastCharge/InitialMass": msg.initial_mass, "LastCharge/PouredMass": msg.poured_mass,
+                     "LastCharge/MeanWeightError": msg.mean_error_percent,
+                     "LastCharge/MeanWeightErrorFirst75": msg.mean_error_percent_first75,
+                     "LastCharge/OptimumC": msg.optimum_flow_resistance_coefficient,
+                     "LastCharge/Incomplete": bool(msg.incomplete)}, stamp_seconds(msg.header.stamp))
+
     def on_friction(self, msg: JointFriction) -> None:
         values = {f"Friction/{name}Torque": torque for name, torque in zip(msg.joint_names, msg.torque,
                                                                            strict=False)
@@ -114,7 +159,9 @@ class HmiServerNode(TwinNode[HmiServerParams]):
     def on_cells(self, msg: LoadCells) -> None:
         values = {"MainHoistLoad": msg.main_hoist_kg, "AuxHoistLoad": msg.aux_hoist_kg}
         if self._finite("non_finite_load_cells", values):
-            self._write(values, stamp_seconds(msg.header.stamp))
+            t = stamp_seconds(msg.header.stamp)
+            self.tracker.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
+            self._write({**values, **self._charge_state()}, t)
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         values: dict[str, Any] = {}

@@ -6,6 +6,9 @@ properties EngineeringUnits (UNECE codes) and EURange, alarm flags and node heal
     <crane>/TiltAngle, PourRate, PouredMass, RemainingMass, InitialMass,
             MeasuredHmMass, SimulatedHmMass, WeightError, MeanWeightError,
             MeanWeightErrorFirst75, Pouring, MainHoistLoad, AuxHoistLoad
+    <crane>/ChargeId, ChargeCount, ChargeState
+    <crane>/LastCharge/ChargeId, InitialMass, PouredMass, MeanWeightError,
+            MeanWeightErrorFirst75, OptimumC, Incomplete
     <crane>/Friction/<joint>Torque
     <crane>/Alarms/PourRateHigh, WeightErrorHigh, InputsStale, TwinFault
     <crane>/Health/<node>Level (0 OK, 1 WARN, 2 ERROR, 3 STALE), <node>Message
@@ -45,13 +48,14 @@ UNITS = {
     "kg/s": ("KGS", "kg/s", "kilogram per second"),
     "%": ("P1", "%", "percent"),
     "N.m": ("NU", "N·m", "newton metre"),
+    "1": ("C62", "1", "one (dimensionless)"),
 }
 UNECE_NAMESPACE = "http://www.opcfoundation.org/UA/units/un/cefact"
 HEALTH_NODES = (*TWIN_NODES, "plc_bridge_node")  # whose /diagnostics the HMI shows
 VARIANT_TYPES = {"analog": ua.VariantType.Double, "bool": ua.VariantType.Boolean,
-                 "level": ua.VariantType.Int32, "text": ua.VariantType.String}
+                 "level": ua.VariantType.Int32, "text": ua.VariantType.String, "count": ua.VariantType.UInt32}
 DATA_TYPES = {"analog": ObjectIds.Double, "bool": ObjectIds.Boolean, "level": ObjectIds.Int32,
-              "text": ObjectIds.String}
+              "text": ObjectIds.String, "count": ObjectIds.UInt32}
 
 
 def _standard_node(identifier: int) -> ua.NodeId:
@@ -96,7 +100,7 @@ def load_hmi_config(path: Path) -> HmiConfig:
     return hmi_config_from_dict(yaml_mapping(path, "HMI config"), Path(path).resolve().parent)
 
 
-VariableKind = Literal["analog", "bool", "level", "text"]
+VariableKind = Literal["analog", "bool", "level", "text", "count"]
 
 
 @dataclass(frozen=True)
@@ -130,6 +134,20 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
         Variable("AuxHoistLoad", "analog", "kg", 0.0, load_high, "aux hoist load cell"),
         Variable("Pouring", "bool", description="liquid stands above the pouring lip"),
     ]
+    shift = [
+        Variable("ChargeId", "count", description="the charge of the day on the hooks (twin/pour charge_id)"),
+        Variable("ChargeCount", "count", description="charges finished since the start (twin/charges)"),
+        Variable("ChargeState", "text", description="no ladle, ladle hooked, weighed, pouring, returned"),
+        Variable("LastCharge/ChargeId", "count", description="the last finished charge"),
+        Variable("LastCharge/InitialMass", "analog", "kg", 0.0, mass_high, "its hot metal, weighed"),
+        Variable("LastCharge/PouredMass", "analog", "kg", 0.0, mass_high, "hot metal the twin poured"),
+        Variable("LastCharge/MeanWeightError", "analog", "%", 0.0, 100.0, "its mean error over the pour"),
+        Variable("LastCharge/MeanWeightErrorFirst75", "analog", "%", 0.0, 100.0,
+                 "its mean error until 25 % of the HM remained"),
+        Variable("LastCharge/OptimumC", "analog", "1", 0.0, 1.0,
+                 "the flow resistance coefficient c that fits it best (NaN: no fit)"),
+        Variable("LastCharge/Incomplete", "bool", description="the stream ended mid-pour"),
+    ]
     torque_high = 1e7
     friction = [Variable(f"Friction/{j.name}Torque", "analog", "N.m", -torque_high, torque_high,
                          f"friction torque of {j.name} (Eq. 1)") for j in plant.joints]
@@ -146,7 +164,7 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
     health = [v for node in HEALTH_NODES for v in (
         Variable(f"Health/{node}Level", "level", description=f"{node}: 0 OK, 1 WARN, 2 ERROR, 3 STALE"),
         Variable(f"Health/{node}Message", "text", description=f"{node} diagnostics message"))]
-    return tuple(analog + friction + alarms + health)
+    return tuple(analog + shift + friction + alarms + health)
 
 
 def unit_information(unit: str) -> ua.EUInformation:
@@ -159,7 +177,7 @@ def unit_information(unit: str) -> ua.EUInformation:
 
 
 # NaN until the twin has said something; health STALE until the node is heard from
-INITIAL = {"analog": math.nan, "bool": False, "level": 3, "text": "not heard from yet"}
+INITIAL = {"analog": math.nan, "bool": False, "level": 3, "text": "not heard from yet", "count": 0}
 
 
 def utc_datetime(seconds: float) -> ua.DateTime:

@@ -3,34 +3,15 @@ abrupt splices, a lift without a pour, a stream ending mid-pour, NaN and gaps.""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from helpers.days import CAPACITY, DT, EMPTY, hooks_only, pour
 
 from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.validation import InputError
-
-EMPTY = 138600.0
-CAPACITY = 340000.0
-DT = 0.1  # s between load cell (and tilt) samples
-
-
-def _pour(t0: float, m0: float, pour_s: float = 40.0, back_to: float = 0.0) -> list[tuple[float, float, float]]:
-    """(time, HM kg, tilt rad) of one ladle: 10 s upright and full, a pour to empty while tilting
-    to 100 deg, the tilt back to ``back_to``."""
-    out = []
-    for t in np.arange(0.0, 10.0, DT):
-        out.append((t0 + t, m0, 0.0))
-    for t in np.arange(0.0, pour_s, DT):
-        out.append((t0 + 10.0 + t, m0 * (1.0 - t / pour_s), math.radians(100.0) * t / pour_s))
-    for t in np.arange(0.0, 10.0, DT):
-        out.append((t0 + 10.0 + pour_s + t, 0.0, math.radians(100.0) + (back_to - math.radians(100.0)) * t / 10.0))
-    return out
-
-
-def _hooks_only(t0: float, seconds: float) -> list[tuple[float, float, float]]:
-    return [(t0 + t, -EMPTY, 0.0) for t in np.arange(0.0, seconds, DT)]
 
 
 def _run(samples: list[tuple[float, float, float]], finish: bool = True) -> ChargeTracker:
@@ -44,8 +25,8 @@ def _run(samples: list[tuple[float, float, float]], finish: bool = True) -> Char
 
 
 def test_a_day_of_exchanges() -> None:
-    day = (_hooks_only(0.0, 5.0) + _pour(5.0, 330000.0) + _hooks_only(65.0, 20.0)
-           + _pour(85.0, 310000.0) + _hooks_only(145.0, 5.0))
+    day = (hooks_only(0.0, 5.0) + pour(5.0, 330000.0) + hooks_only(65.0, 20.0)
+           + pour(85.0, 310000.0) + hooks_only(145.0, 5.0))
     tracker = _run(day)
     assert [c.charge_id for c in tracker.charges] == [1, 2]
     first, second = tracker.charges
@@ -59,7 +40,7 @@ def test_a_day_of_exchanges() -> None:
 
 def test_abrupt_splice_from_an_empty_ladle_at_full_tilt_to_a_full_one_upright() -> None:
     # plc-sim --loop: the first charge ends at 100 deg, the next sample is the next full ladle
-    day = _pour(0.0, 330000.0, back_to=math.radians(100.0)) + _pour(60.0, 320000.0)
+    day = pour(0.0, 330000.0, back_to=math.radians(100.0)) + pour(60.0, 320000.0)
     tracker = _run(day)
     assert [(c.charge_id, c.end_reason) for c in tracker.charges] == [(1, "a new ladle came"), (2, "the stream ended")]
     assert tracker.charges[1].initial_hm_mass == pytest.approx(320000.0)
@@ -69,14 +50,14 @@ def test_abrupt_splice_from_an_empty_ladle_at_full_tilt_to_a_full_one_upright() 
 
 def test_a_lift_without_a_pour_is_no_charge() -> None:
     full_then_down = [(t, 330000.0, 0.0) for t in np.arange(5.0, 25.0, DT)]
-    day = _hooks_only(0.0, 5.0) + full_then_down + _hooks_only(25.0, 5.0) + _pour(30.0, 300000.0)
+    day = hooks_only(0.0, 5.0) + full_then_down + hooks_only(25.0, 5.0) + pour(30.0, 300000.0)
     tracker = _run(day)
     assert [c.charge_id for c in tracker.charges] == [1]
     assert tracker.charges[0].initial_hm_mass == pytest.approx(300000.0)
 
 
 def test_a_stream_ending_mid_pour_leaves_an_incomplete_charge() -> None:
-    day = _pour(0.0, 330000.0)[:250]  # 10 s upright + 15 s of the pour
+    day = pour(0.0, 330000.0)[:250]  # 10 s upright + 15 s of the pour
     tracker = _run(day, finish=False)
     assert tracker.phase == ChargePhase.POURING and tracker.charge_id == 1
     (charge,) = tracker.finish(day[-1][0])
@@ -84,7 +65,7 @@ def test_a_stream_ending_mid_pour_leaves_an_incomplete_charge() -> None:
 
 
 def test_nan_and_gaps_in_the_load_cells() -> None:
-    day = _hooks_only(0.0, 5.0) + _pour(5.0, 330000.0) + _hooks_only(65.0, 5.0)
+    day = hooks_only(0.0, 5.0) + pour(5.0, 330000.0) + hooks_only(65.0, 5.0)
     noisy = [(t, math.nan if k % 7 == 3 else hm, tilt) for k, (t, hm, tilt) in enumerate(day)]
     gap = [s for s in noisy if not 30.0 < s[0] < 45.0]  # 15 s without load cells mid-pour
     tracker = _run(gap)
@@ -116,7 +97,7 @@ def test_weighing_needs_upright_and_plausible() -> None:
 
 
 def test_resumed_mid_pour_goes_on_with_the_same_charge() -> None:
-    day = _pour(0.0, 330000.0) + _hooks_only(60.0, 5.0) + _pour(65.0, 300000.0)
+    day = pour(0.0, 330000.0) + hooks_only(60.0, 5.0) + pour(65.0, 300000.0)
     through = _run(day)
     cut = 200  # 20 s in: pouring
     first = _run(day[:cut], finish=False)
@@ -141,10 +122,26 @@ def test_no_tilt_heard_yet_counts_as_upright() -> None:
 def test_weighing_takes_the_tilt_at_each_load_cell_stamp_not_the_newest_heard() -> None:
     """A node may take a backlog of tilts before the load cells of the same seconds: the ladle
     was upright when those cells weighed it, though the newest tilt is well into the pour."""
-    day = _pour(0.0, 330000.0)
+    day = pour(0.0, 330000.0)
     tracker = ChargeTracker(EMPTY, CAPACITY)
     for t, _, tilt in day[:200]:  # 20 s of tilts first (up to 25 deg)
         tracker.add_tilt(t, tilt)
     for t, hm, _ in day[:200]:
         tracker.add_cells(t, hm)
     assert tracker.current is not None and tracker.current.initial_hm_mass == pytest.approx(330000.0)
+
+
+def test_a_ladle_being_lifted_onto_the_hooks_is_weighed_once_steady() -> None:
+    # the load cells take the ladle's weight over 4 s (hooks only -> full): that window is no weighing
+    ramp = [(5.0 + t, -EMPTY + (330000.0 + EMPTY) * t / 4.0, 0.0) for t in np.arange(0.0, 4.0, DT)]
+    day = hooks_only(0.0, 5.0) + ramp + pour(9.0, 330000.0) + hooks_only(69.0, 5.0)
+    tracker = _run(day)
+    (charge,) = tracker.charges
+    assert charge.initial_hm_mass == pytest.approx(330000.0)
+    assert charge.hooked_at < 6.0 and charge.weighed_at is not None and charge.weighed_at > 9.0
+    limits = ChargeLimits()
+    with_ramp = ChargeTracker(EMPTY, CAPACITY, dataclasses.replace(limits, weigh_spread=10.0))
+    for t, hm, tilt in day:  # a band no ramp exceeds: the ramp's median would be taken for the charge
+        with_ramp.add_tilt(t, tilt)
+        with_ramp.add_cells(t, hm)
+    assert with_ramp.charges and with_ramp.charges[0].initial_hm_mass < 300000.0

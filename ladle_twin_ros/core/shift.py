@@ -1,0 +1,223 @@
+"""The crane's shift as the comparator sees it: one summary per finished charge (twin/charges).
+
+:class:`ShiftLog` follows the twin's charges (``PourState.charge_id``: the flow node's
+:class:`~ladle_twin_ros.core.charges.ChargeTracker`) and the ladle on the hooks (a tracker of its
+own over the same load cells and the twin's tilt, with the same thresholds). A charge is over
+when its ladle left the hooks (set down) or the next ladle came; its summary waits ``hold`` s of
+load cell stamps after that, so the twin's outputs still on their way for it (the flow trails
+the measurements) are in. The summary holds the weighed and poured HM, the comparator's means
+(Table 3), the c poured with, the c that fits the charge best (an injected angle-driven fit over
+the charge's tilts and load cells) and flags. A charge whose measured HM never fell (a ladle
+lifted and set down) has no summary, as it is no charge.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
+from ladle_twin_ros.core.comparison import ComparisonSample
+from ladle_twin_ros.core.validation import InputError, positive
+
+SUMMARY_HOLD = 3.0  # s of load cell stamps after a charge's end before its summary goes out
+MAX_CHARGE_SAMPLES = 200_000  # tilts + load cells kept per charge (~2.7 h at 10 Hz each)
+
+
+@dataclass
+class ChargeSamples:
+    """What an angle-driven fit of one charge needs: its tilts (rad) and load cells (the HM they
+    weigh, kg), by stamp (s), and the HM it was weighed at."""
+
+    tilt_time: list[float] = field(default_factory=list)
+    tilt: list[float] = field(default_factory=list)
+    cells_time: list[float] = field(default_factory=list)
+    cells_hm: list[float] = field(default_factory=list)
+    initial_hm_mass: float = math.nan
+
+    def __len__(self) -> int:
+        return len(self.tilt_time) + len(self.cells_time)
+
+    def longest_gap(self) -> float:
+        """s, the longest stretch between two load cell samples."""
+        t = self.cells_time
+        return float(max((b - a for a, b in itertools.pairwise(t)), default=0.0))
+
+
+FitC = Callable[[ChargeSamples], float]  # the c that fits a charge best; InputError when none does
+
+
+@dataclass(frozen=True)
+class ChargeSummary:
+    """One finished charge (ladle_twin_msgs/ChargeSummary), SI units, stamps in s."""
+
+    charge_id: int
+    start: float  # the ladle hooked
+    end: float  # set down, the next ladle hooked, or the stream's last sample
+    pour_start: float  # the measured HM began to fall (NaN: it never did)
+    end_reason: str
+    initial_hm_mass: float
+    poured_hm_mass: float
+    mean_error_percent: float
+    mean_error_percent_first75: float
+    sample_count: int
+    c: float
+    optimum_c: float  # NaN: no fit (why: fit_failure)
+    longest_input_gap: float
+    incomplete: bool
+    inputs_missing: bool
+    restarted: bool
+    fit_failure: str = ""
+
+
+@dataclass
+class _Charge:
+    """A charge of the twin as the log follows it."""
+
+    charge_id: int
+    start: float
+    initial: float
+    c: float
+    samples: ChargeSamples
+    restarted: bool
+    poured: float = 0.0
+    pour_start: float = math.nan
+    last: ComparisonSample | None = None
+    end: float | None = None
+    end_reason: str = ""
+    incomplete: bool = False
+
+    def belongs(self, charge_id: int, initial: float) -> bool:
+        # the flow reuses a number after a lift without a pour: a new weighing is a new charge
+        return self.charge_id == charge_id and self.initial == initial
+
+
+class ShiftLog:
+    """Feed it the load cells (:meth:`add_cells`), the twin's pour states (:meth:`add_pour`) and
+    the comparator's samples (:meth:`add_comparison`), in stamp order per stream; each returns
+    the summaries that became due."""
+
+    def __init__(self, empty_ladle_mass: float, capacity: float, limits: ChargeLimits,
+                 fit: FitC | None = None, hold: float = SUMMARY_HOLD) -> None:
+        self.tracker = ChargeTracker(empty_ladle_mass, capacity, limits)
+        self.limits = limits
+        self.fit = fit
+        self.hold = positive("hold", hold)
+        self.open: _Charge | None = None  # the charge being compared
+        self._closing: list[_Charge] = []  # over, waiting for ``hold``
+        self._ladle = ChargeSamples()  # the samples of the ladle on the hooks, since it was hooked
+        self._restarted = False
+        self.finished = 0  # summaries given
+
+    @property
+    def phase(self) -> ChargePhase:
+        """Where the ladle on the hooks is in its lifecycle."""
+        return self.tracker.phase
+
+    def mark_restarted(self) -> None:
+        """The node restarted: the charge it goes on with is flagged."""
+        if self.open is not None:
+            self.open.restarted = True
+        else:
+            self._restarted = True
+
+    def add_cells(self, time: float, hm_mass: float) -> tuple[bool, list[ChargeSummary]]:
+        """A finite load cell sample (the HM it weighs, kg): whether a ladle is on the hooks
+        (only then is it compared), and the summaries due."""
+        before = self.tracker.current
+        self.tracker.add_cells(time, hm_mass)
+        now = self.tracker.current
+        if before is not None and now is not before:  # the ladle left the hooks, or the next came
+            self._end(time, "set down" if now is None else "a new ladle came")
+            self._ladle = ChargeSamples()
+        if now is not None and len(self._ladle) < MAX_CHARGE_SAMPLES:
+            self._ladle.cells_time.append(time)
+            self._ladle.cells_hm.append(hm_mass)
+        return now is not None, self._due(time)
+
+    def add_pour(self, time: float, charge_id: int, tilt: float, initial_hm_mass: float,
+                 poured_hm_mass: float, c: float, resumed: bool = False) -> tuple[bool, list[ChargeSummary]]:
+        """A twin/pour sample: whether it begins a new charge (the comparator's means restart),
+        and the summaries due (a new charge flushes the ones before: the twin publishes in order)."""
+        charge = next((k for k in (self.open, *reversed(self._closing)) if k is not None
+                       and k.belongs(charge_id, initial_hm_mass)
+                       and (k.end is None or time <= k.end)), None)
+        new = charge is None
+        due: list[ChargeSummary] = []
+        if charge is None:
+            if self.open is not None:  # the twin moved on before this log saw the ladle leave
+                self._end(self.open.samples.cells_time[-1] if self.open.samples.cells_time else time,
+                          "the next charge began")
+            due = [s for k in self._closing if (s := self._summary(k)) is not None]
+            self._closing.clear()
+            current = self.tracker.current
+            start = current.hooked_at if current is not None and current.hooked_at <= time else time
+            charge = self.open = _Charge(charge_id, start, initial_hm_mass, c, self._ladle,
+                                         self._restarted or resumed)
+            self._ladle.initial_hm_mass = initial_hm_mass
+            self._restarted = False
+        self.tracker.add_tilt(time, tilt)
+        charge.poured = poured_hm_mass
+        charge.restarted = charge.restarted or resumed
+        if len(charge.samples) < MAX_CHARGE_SAMPLES:
+            charge.samples.tilt_time.append(time)
+            charge.samples.tilt.append(tilt)
+        return new, due
+
+    def add_comparison(self, time: float, sample: ComparisonSample) -> None:
+        """The comparator's sample of the charge being compared (the newest to begin)."""
+        charge = self.open if self.open is not None else (self._closing[-1] if self._closing else None)
+        if charge is None:
+            return
+        charge.last = sample
+        if sample.pouring_started and math.isnan(charge.pour_start):
+            charge.pour_start = time
+
+    def finish(self, time: float) -> list[ChargeSummary]:
+        """The stream ended: the charge on the hooks ends here, incomplete if its ladle was not
+        poured out (the measured HM above ``pour_drop`` of the charge)."""
+        if self.open is not None:
+            last = self.open.last
+            self.open.incomplete = bool(last is not None and last.pouring_started and self.phase ==
+                                        ChargePhase.POURING and last.measured_hm > self.limits.pour_drop
+                                        * self.open.initial)
+            self._end(time, "the stream ended")
+        due = [s for k in self._closing if (s := self._summary(k)) is not None]
+        self._closing.clear()
+        return due
+
+    # --- internals ------------------------------------------------------------------------
+    def _end(self, time: float, reason: str) -> None:
+        if self.open is not None:
+            self.open.end, self.open.end_reason = time, reason
+            self._closing.append(self.open)
+            self.open = None
+
+    def _due(self, time: float) -> list[ChargeSummary]:
+        due = [k for k in self._closing if k.end is not None and time >= k.end + self.hold]
+        self._closing = [k for k in self._closing if k not in due]
+        return [s for k in due if (s := self._summary(k)) is not None]
+
+    def _summary(self, k: _Charge) -> ChargeSummary | None:
+        last = k.last
+        if last is None or not last.pouring_started:
+            return None  # lifted and set down without a pour: no charge
+        assert k.end is not None
+        optimum, failure = math.nan, ""
+        if self.fit is None:
+            failure = "no fit configured"
+        elif len(k.samples) >= MAX_CHARGE_SAMPLES:
+            failure = f"the charge outgrew {MAX_CHARGE_SAMPLES} samples"
+        else:
+            try:
+                optimum = self.fit(k.samples)
+            except InputError as exc:
+                failure = str(exc)
+        gap = k.samples.longest_gap()
+        self.finished += 1
+        return ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, k.end_reason, k.initial, k.poured,
+                             last.mean_error_percent, last.mean_error_percent_first75, last.sample_count,
+                             k.c, optimum, gap, k.incomplete, bool(gap > self.limits.max_gap), k.restarted,
+                             failure)

@@ -1,0 +1,129 @@
+"""The shift log (core.shift): one summary per finished charge, as the comparator node keeps it,
+on closed-form days driven the way the nodes are (the flow's tracker numbers the charges, a
+twin 1 % off the measurements, the comparator's running means)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from helpers.days import CAPACITY, EMPTY, Day, hooks_only, pour
+
+from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
+from ladle_twin_ros.core.comparison import WeightComparator
+from ladle_twin_ros.core.shift import SUMMARY_HOLD, ChargeSamples, ChargeSummary, ShiftLog
+from ladle_twin_ros.core.validation import InputError
+
+TWIN_BIAS = 0.01  # the twin holds 1 % more HM than the load cells weigh
+
+
+class _Fit:
+    """A fit that remembers what it was given."""
+
+    def __init__(self, c: float = 0.42, fails: bool = False) -> None:
+        self.c, self.fails = c, fails
+        self.given: list[ChargeSamples] = []
+
+    def __call__(self, samples: ChargeSamples) -> float:
+        self.given.append(samples)
+        if self.fails:
+            raise InputError("the measured HM mass never falls: no pour in this record")
+        return self.c
+
+
+def _drive(day: Day, fit: _Fit | None = None, finish: bool = True,
+           restart_at: float | None = None) -> tuple[ShiftLog, list[ChargeSummary], dict[int, float]]:
+    """Feed a day as the nodes do; returns the log, its summaries and each charge's last mean
+    error as the comparator published it."""
+    log = ShiftLog(EMPTY, CAPACITY, ChargeLimits(), fit or _Fit())
+    flow = ChargeTracker(EMPTY, CAPACITY)  # the flow node's numbering of the charges
+    comparator: WeightComparator | None = None
+    summaries: list[ChargeSummary] = []
+    means: dict[int, float] = {}
+    for t, hm, tilt in day:
+        if restart_at is not None and t >= restart_at:
+            log.mark_restarted()
+            restart_at = None
+        flow.add_tilt(t, tilt)
+        flow.add_cells(t, hm)
+        on_hooks, due = log.add_cells(t, hm)
+        summaries += due
+        charge = flow.current
+        if charge is None or charge.initial_hm_mass is None:
+            continue
+        simulated = max(hm, 0.0) * (1.0 + TWIN_BIAS)
+        new, due = log.add_pour(t, charge.charge_id, tilt, charge.initial_hm_mass,
+                                charge.initial_hm_mass - simulated, 0.3)
+        summaries += due
+        if new:
+            comparator = WeightComparator(charge.initial_hm_mass, EMPTY)
+        assert comparator is not None
+        if on_hooks:
+            sample = comparator.update(hm, simulated)
+            log.add_comparison(t, sample)
+            means[charge.charge_id] = sample.mean_error_percent
+    if finish:
+        summaries += log.finish(day[-1][0])
+    return log, summaries, means
+
+
+def test_a_day_of_exchanges_gives_a_summary_per_charge() -> None:
+    day = hooks_only(0.0, 5.0) + pour(5.0, 330000.0) + hooks_only(65.0, 20.0) + pour(85.0, 310000.0)
+    day += hooks_only(145.0, 10.0)
+    fit = _Fit()
+    log, summaries, means = _drive(day, fit)
+    first, second = summaries
+    assert (first.charge_id, second.charge_id) == (1, 2)
+    assert (first.end_reason, second.end_reason) == ("set down", "set down")
+    assert first.start == pytest.approx(5.0) and first.end == pytest.approx(65.0)
+    assert 15.0 < first.pour_start < 17.0  # 2 % of the charge gone, 0.8 s into the pour
+    assert first.initial_hm_mass == pytest.approx(330000.0) and second.initial_hm_mass == pytest.approx(310000.0)
+    assert first.poured_hm_mass == pytest.approx(330000.0)  # poured out
+    assert first.mean_error_percent == pytest.approx(means[1]) and second.mean_error_percent == means[2]
+    assert 0.0 < first.mean_error_percent < 1.0 and first.mean_error_percent_first75 > 0.0
+    assert first.c == 0.3 and first.optimum_c == 0.42 and not first.fit_failure
+    assert not (first.incomplete or first.inputs_missing or first.restarted)
+    assert log.finished == 2 and log.phase == ChargePhase.NO_LADLE
+    # the fit got each charge's own samples: from its hook to its end
+    assert [(s.cells_time[0], s.initial_hm_mass) for s in fit.given] == [
+        (pytest.approx(5.0), 330000.0), (pytest.approx(85.0), 310000.0)]
+    assert all(s.cells_time[-1] < 65.0 for s in fit.given[:1])
+
+
+def test_a_summary_waits_for_the_hold_after_the_set_down() -> None:
+    day = pour(0.0, 330000.0) + hooks_only(60.0, SUMMARY_HOLD - 0.5)
+    _, summaries, _ = _drive(day, finish=False)
+    assert summaries == []  # the twin's last outputs may still be on their way
+    _, summaries, _ = _drive(day + hooks_only(60.0 + SUMMARY_HOLD - 0.5, 1.0), finish=False)
+    assert [s.charge_id for s in summaries] == [1]
+
+
+def test_abrupt_splice_and_a_stream_ending_mid_pour() -> None:
+    # plc-sim --loop: an empty ladle at 100 deg, the next sample a full one upright; the bag ends mid-pour
+    day = pour(0.0, 330000.0, back_to=math.radians(100.0)) + pour(60.0, 320000.0)[:250]
+    _, summaries, _ = _drive(day)
+    first, second = summaries
+    assert (first.end_reason, first.end) == ("a new ladle came", pytest.approx(60.0))
+    assert not first.incomplete
+    assert second.end_reason == "the stream ended" and second.incomplete
+    assert second.poured_hm_mass < 0.5 * 320000.0
+
+
+def test_a_lift_without_a_pour_and_a_failed_fit() -> None:
+    lifted = [(5.0 + 0.1 * k, 330000.0, 0.0) for k in range(200)]  # weighed, set down unpoured
+    day = hooks_only(0.0, 5.0) + lifted + hooks_only(25.0, 5.0) + pour(30.0, 300000.0) + hooks_only(90.0, 5.0)
+    _, summaries, _ = _drive(day, _Fit(fails=True))
+    (only,) = summaries  # the lift is no charge; the flow gave its number to the next ladle
+    assert only.charge_id == 1 and only.initial_hm_mass == pytest.approx(300000.0)
+    assert math.isnan(only.optimum_c) and "never falls" in only.fit_failure
+
+
+def test_gaps_nan_free_and_a_restart_are_flagged() -> None:
+    day = hooks_only(0.0, 5.0) + pour(5.0, 330000.0) + hooks_only(65.0, 10.0)
+    gap = [s for s in day if not 30.0 < s[0] < 45.0]  # 15 s without load cells mid-pour
+    _, summaries, _ = _drive(gap + pour(75.0, 300000.0) + hooks_only(135.0, 10.0), restart_at=40.0)
+    first, second = summaries
+    assert first.longest_input_gap == pytest.approx(15.0, abs=0.2) and first.inputs_missing
+    assert first.restarted  # the node restarted during the charge
+    assert not (second.inputs_missing or second.restarted)
+    assert second.longest_input_gap == pytest.approx(0.1, abs=0.01)

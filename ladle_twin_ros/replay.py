@@ -360,7 +360,8 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
     k = 0
     t_first = msgs[0][0]
     clock = t_first
-    last_angle = last_command = command_synced = -math.inf
+    last_command = command_synced = cells_heard = -math.inf
+    angles = [-math.inf]  # the tilt samples the flow will answer, newest last
     cells: list[float] = []
     # after the last message, END_SLICES more so the graph answers it too
     while k < len(msgs) or clock < msgs[-1][0] + END_SLICES * SLICE - 1e-9:
@@ -374,12 +375,13 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
             # backwards) produce no output to wait for.
             # Between charges the flow answers no tilt and the comparator no load cell; while a
             # charge is being weighed its tilts are answered with the first one after.
-            if (topic == ANGLE_TOPIC and math.isfinite(msg.angle) and t > last_angle
+            if (topic == ANGLE_TOPIC and math.isfinite(msg.angle) and t > angles[-1]
                     and any(span.answers(t) for span in spans)):
-                last_angle = t
-            elif (topic == CELLS_TOPIC and math.isfinite(msg.main_hoist_kg + msg.aux_hoist_kg)
-                  and (not cells or t >= cells[-1]) and any(span.holds(t) for span in spans)):
-                cells.append(t)
+                angles = [angles[-1], t]
+            elif topic == CELLS_TOPIC and math.isfinite(msg.main_hoist_kg + msg.aux_hoist_kg):
+                cells_heard = max(cells_heard, t)
+                if (not cells or t >= cells[-1]) and any(span.holds(t) for span in spans):
+                    cells.append(t)
             elif topic == HOIST_TOPIC and t > last_command and all(
                     math.isfinite(getattr(msg, f)) for f in INPUT_FIELDS[HOIST_TOPIC]):
                 last_command = t
@@ -404,6 +406,9 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
         weighing_over = any(span.answers_from < clock - SLICE for span in spans)
         # hoist mode: the flow has integrated up to the newest joint state (>= clock - crane
         # trail) and published at most one publish period before that
+        # angle mode: the flow integrates a tilt once the load cells reached its stamp (the
+        # newest one waits for them)
+        last_angle = angles[-1] if angles[-1] <= cells_heard else angles[0]
         target = (last_angle if timing.mode == "angle"
                   else clock - timing.crane_trail - timing.flow_publish_period)
 

@@ -11,9 +11,22 @@ from ladle_twin_ros.core.calibration import ChargeCalibration
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.params import DEFAULTS, FlowParams
-from ladle_twin_ros.pipeline import calibrate_set, replay_angle
+from ladle_twin_ros.pipeline import SetCalibration, calibrate_set, replay_angle
 
 FIG14_C = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2)
+
+
+@dataclass(frozen=True)
+class ReportCharge:
+    """A charge to report: its name (a panel's file), its samples, and for a charge of a shift
+    bag that bag's name and where the charge lies in it."""
+
+    name: str
+    record: ChargeRecord
+    shift: str | None = None
+    start: float = 0.0  # s
+    end: float = 0.0  # s
+    incomplete: bool = False
 
 
 @dataclass(frozen=True)
@@ -85,11 +98,35 @@ def charge_names(bags: list[Path]) -> list[str]:
     return [name(b, depth) for b in bags]
 
 
-def write_report(records: dict[str, ChargeRecord], plant: Plant, out: Path,
+def shift_tables(charges: list[ReportCharge], result: SetCalibration, plant: Plant, flow: FlowParams) -> str:
+    """Per shift bag: its charges in order, where each lies, its weighed HM, the error at the
+    plant's c and the c that fits it best, and the shift's means."""
+    c = flow.coefficient(plant.flow_resistance_coefficient)
+    out = []
+    for shift in dict.fromkeys(ch.shift for ch in charges if ch.shift is not None):
+        own = [ch for ch in charges if ch.shift == shift]
+        lines = [f"## {shift}: {len(own)} charges", "",
+                 f"| charge | start s | end s | initial HM t | error % at c = {c:.2f} | first-75 % | "
+                 "optimum c | incomplete |", "|---|---|---|---|---|---|---|---|"]
+        errors = []
+        for ch in own:
+            res = replay_angle(ch.record, plant, c, flow)
+            errors.append((res.error.error_percent, res.error.error_percent_first75))
+            lines.append(f"| {ch.name} | {ch.start:.1f} | {ch.end:.1f} | {res.initial_hm_mass / 1e3:.1f} | "
+                         f"{res.error.error_percent:.2f} | {res.error.error_percent_first75:.2f} | "
+                         f"{result.charges[ch.name].optimum.c:.3f} | {'yes' if ch.incomplete else ''} |")
+        means = np.mean(errors, axis=0)
+        lines.append(f"| shift mean | | | | {means[0]:.2f} | {means[1]:.2f} | | |")
+        out.append("\n".join(lines) + "\n")
+    return "\n".join(out)
+
+
+def write_report(charges: list[ReportCharge], plant: Plant, out: Path,
                  flow: FlowParams = DEFAULTS.flow_node) -> list[Path]:
     """Calibrate the set, draw each charge's Fig. 14 panel and write ``out/report.md`` (Tables
-    3-4); the files written."""
+    3-4, and a table per shift bag); the files written."""
     out.mkdir(parents=True, exist_ok=True)
+    records = {ch.name: ch.record for ch in charges}
     result = calibrate_set(records, plant, flow)
     reports = []
     written = []
@@ -98,8 +135,9 @@ def write_report(records: dict[str, ChargeRecord], plant: Plant, out: Path,
         reports.append(ChargeReport(name, result.charges[name], at_mean.error_percent,
                                     at_mean.error_percent_first75))
         written.append(plot_charge(name, rec, plant, out, flow))
+    shifts = shift_tables(charges, result, plant, flow)
     table = out / "report.md"
     table.write_text("# ladle_twin_ros validation report (angle-driven, offline)\n\n"
-                     + markdown_table(reports, result.mean_c))
+                     + markdown_table(reports, result.mean_c) + (f"\n{shifts}" if shifts else ""))
     written.append(table)
     return written

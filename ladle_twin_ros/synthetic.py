@@ -23,7 +23,7 @@ from ladle_twin_ros.core.kinematics import commands_from_tilt
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry, tables_for
 from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.core.pour import AngleSamples, simulate_angle_pour
+from ladle_twin_ros.core.pour import AngleSamples, PourCurve, simulate_angle_pour
 from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
 from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, resolve_topic
 
@@ -42,6 +42,8 @@ class ChargeSpec:
     cell_noise_kg: float = 300.0
     sway_kg: float = 1500.0  # initial amplitude of the vertical bounce, decays over 60 s
     sway_hz: float = 0.3
+    lift_s: float = 0.0  # s the load cells take the ladle's weight before t = 0 (0: hooked full)
+    set_down_s: float = 0.0  # s the ladle's weight leaves the load cells after the last knot (0: kept)
 
 
 SAMPLE_CHARGES = (
@@ -51,9 +53,27 @@ SAMPLE_CHARGES = (
 )
 
 
-def write_charge(spec: ChargeSpec, plant: Plant, folder: Path, namespace: str = "") -> Path:
-    """Make ``folder/<name>`` (an MCAP bag, topics resolved in ``namespace`` as a ROS 2 recorder
-    stores them: ``/crane/load_cells``) and ``folder/<name>.truth.json``."""
+Event = tuple[float, str, str, Any]  # (stamp s, contract topic, message type, message)
+
+
+def _type(name: str) -> Any:
+    return typestore().types[msgtype(name)]
+
+
+def _plc_events(t: float, main_kg: float, aux_kg: float,
+                rpm: tuple[float, float, float, float]) -> list[Event]:
+    """The PLC's sample at ``t``: the load cells and the hoist commands."""
+    h = ros_header(t, "crane")
+    return [(t, CELLS_TOPIC, msgtype("LoadCells"), _type("LoadCells")(header=h, main_hoist_kg=float(main_kg),
+                                                                    aux_hoist_kg=float(aux_kg))),
+            (t, HOIST_TOPIC, msgtype("HoistCommand"), _type("HoistCommand")(
+                header=h, main_hoist_rpm=rpm[0], aux_hoist_rpm=rpm[1], main_trolley_speed=rpm[2],
+                aux_trolley_speed=rpm[3]))]
+
+
+def _charge_events(spec: ChargeSpec, plant: Plant) -> tuple[list[Event], PourCurve]:
+    """The inputs of one charge (from ``-spec.lift_s`` to its last knot + ``spec.set_down_s``)
+    and its true HM curve."""
     rng = np.random.default_rng(spec.seed)
     tables = tables_for(plant)
     geometry = LadleGeometry(plant.ladle)
@@ -73,35 +93,55 @@ def write_charge(spec: ChargeSpec, plant: Plant, folder: Path, namespace: str = 
     angle_meas = np.interp(angle_t, fine_t, true_tilt) + np.radians(
         rng.normal(0.0, spec.angle_noise_deg, angle_t.size))
 
-    store = typestore()
-    cells_t, hoist_t, angle_tt = (store.types[msgtype(n)]
-                                  for n in ("LoadCells", "HoistCommand", "LadleAngle"))
-    path = folder / spec.name
-    folder.mkdir(parents=True, exist_ok=True)
-    events: list[tuple[float, str, str, Any]] = []
-    for k, t in enumerate(plc_t.tolist()):
+    events: list[Event] = []
+    ladle_loads = []  # (main, aux) kg the ladle puts on the hooks at each PLC sample
+    for k in range(plc_t.size):
         f = loads.loads(float(tilt_plc[k]), float(hm_plc[k]) / plant.hm_density)
-        main = 2 * f.main_hook_force / g + plant.crane.main_hook_mass + 0.6 * sway[k]
-        aux = max(f.aux_hook_force, 0.0) / g + plant.crane.aux_hook_mass + 0.4 * sway[k]
-        main += rng.normal(0.0, spec.cell_noise_kg)
-        aux += rng.normal(0.0, spec.cell_noise_kg)
-        h = ros_header(t, "crane")
-        events.append((t, CELLS_TOPIC, msgtype("LoadCells"),
-                       cells_t(header=h, main_hoist_kg=float(main), aux_hoist_kg=float(aux))))
-        events.append((t, HOIST_TOPIC, msgtype("HoistCommand"), hoist_t(
-            header=h, main_hoist_rpm=float(commands.main_hoist_rpm[k]),
-            aux_hoist_rpm=float(commands.aux_hoist_rpm[k]),
-            main_trolley_speed=float(commands.main_trolley_speed[k]),
-            aux_trolley_speed=float(commands.aux_trolley_speed[k]))))
+        ladle_loads.append((2 * f.main_hook_force / g + 0.6 * sway[k],
+                            max(f.aux_hook_force, 0.0) / g + 0.4 * sway[k]))
+    # the ladle's weight coming onto the hooks before t = 0 and leaving them after the last knot,
+    # the ropes still (the crane lifts or lowers it on the main hoist, slowly)
+    period = spec.plc_period_s
+    lift = [(-spec.lift_s + j * period, j * period / spec.lift_s, 0)
+            for j in range(round(spec.lift_s / period))]
+    down = [(duration + j * period, 1.0 - j * period / spec.set_down_s, plc_t.size - 1)
+            for j in range(1, round(spec.set_down_s / period) + 1)]
+    plc = lift + [(float(t), 1.0, k) for k, t in enumerate(plc_t.tolist())] + down
+    for t, share, k in plc:
+        main, aux = ladle_loads[k]
+        rpm = (0.0, 0.0, 0.0, 0.0) if share < 1.0 else (
+            float(commands.main_hoist_rpm[k]), float(commands.aux_hoist_rpm[k]),
+            float(commands.main_trolley_speed[k]), float(commands.aux_trolley_speed[k]))
+        noisy_main = share * main + plant.crane.main_hook_mass + rng.normal(0.0, spec.cell_noise_kg)
+        noisy_aux = share * aux + plant.crane.aux_hook_mass + rng.normal(0.0, spec.cell_noise_kg)
+        events += _plc_events(t, noisy_main, noisy_aux, rpm)
     for t, a in zip(angle_t.tolist(), angle_meas.tolist(), strict=True):
-        h = ros_header(t, "ladle")
-        events.append((t, ANGLE_TOPIC, msgtype("LadleAngle"), angle_tt(header=h, angle=a, source="video")))
-    events.sort(key=lambda e: (e[0], e[1]))
+        events.append((t, ANGLE_TOPIC, msgtype("LadleAngle"), _type("LadleAngle")(
+            header=ros_header(t, "ladle"), angle=a, source="video")))
+    return events, truth
+
+
+def _write(folder: Path, name: str, events: list[Event], namespace: str) -> Path:
+    path = folder / name
     if path.exists():
         raise FileExistsError(f"{path} exists: remove it first")
+    folder.mkdir(parents=True, exist_ok=True)
+    events.sort(key=lambda e: (e[0], e[1]))
     with BagWriter(path) as writer:
         for t, topic, typ, msg in events:
             writer.write(resolve_topic(topic, namespace), typ, round(t * 1e9), msg)
+    return path
+
+
+def write_charge(spec: ChargeSpec, plant: Plant, folder: Path, namespace: str = "") -> Path:
+    """Make ``folder/<name>`` (an MCAP bag, topics resolved in ``namespace`` as a ROS 2 recorder
+    stores them: ``/crane/load_cells``) and ``folder/<name>.truth.json``."""
+    events, truth = _charge_events(spec, plant)
+    if spec.lift_s:  # the bag begins with the lift, at 0 (a log time is never negative)
+        events = [(t + spec.lift_s, topic, typ, _restamped(msg, t + spec.lift_s))
+                  for t, topic, typ, msg in events]
+    path = _write(folder, spec.name, events, namespace)
+    duration = spec.knots_s[-1]
     every_s = 1.0
     idx = np.searchsorted(truth.time, np.arange(0.0, duration + 1e-9, every_s))
     idx = np.minimum(idx, truth.time.size - 1)
@@ -110,8 +150,68 @@ def write_charge(spec: ChargeSpec, plant: Plant, folder: Path, namespace: str = 
         "note": "ground truth of a synthetic charge (ladle_twin_ros.synthetic)",
         "true_c": spec.c,
         "hm_mass_kg": spec.hm_mass,
+        **({"offset_s": spec.lift_s} if spec.lift_s else {}),  # where the knots' t = 0 lies in the bag
         "time_s": truth.time[idx].round(3).tolist(),
         "hm_mass_curve_kg": truth.hm_mass[idx].round(1).tolist(),
         "tilt_deg": np.degrees(truth.tilt[idx]).round(4).tolist(),
     }, indent=1) + "\n")
     return path
+
+
+@dataclass(frozen=True)
+class ShiftSpec:
+    """A crane's shift: charges one after the other. ``hooks_only_s[k]`` is what follows charge k:
+    > 0, its ladle set down (its ``set_down_s``) and the hooks empty that long before the next
+    ladle is lifted (its ``lift_s``); 0, the next ladle's first sample at once (a splice)."""
+
+    name: str
+    seed: int  # of the hooks-only stretches' noise (each charge has its own seed)
+    charges: tuple[ChargeSpec, ...]
+    hooks_only_s: tuple[float, ...]  # one per charge
+    cell_noise_kg: float = 300.0
+
+
+SHIFT_1 = ShiftSpec("shift_1", 100, (
+    ChargeSpec("shift_1_charge_1", 11, 0.30, 331000.0, (0, 10, 40, 170, 190, 200), (0, 0, 19, 88, 0, 0),
+               lift_s=4.0, set_down_s=4.0),
+    ChargeSpec("shift_1_charge_2", 12, 0.40, 318000.0, (0, 10, 35, 120, 160, 180, 195),
+               (0, 0, 20, 50, 88, 0, 0), lift_s=4.0, set_down_s=4.0),
+    ChargeSpec("shift_1_charge_3", 13, 0.25, 334000.0, (0, 10, 45, 190), (0, 0, 18, 89), lift_s=4.0),
+    ChargeSpec("shift_1_charge_4", 14, 0.35, 325000.0, (0, 10, 40, 170, 190, 200), (0, 0, 19, 88, 0, 0),
+               set_down_s=4.0),
+), hooks_only_s=(40.0, 30.0, 0.0, 10.0))
+
+
+def write_shift(spec: ShiftSpec, plant: Plant, folder: Path, namespace: str = "") -> Path:
+    """Make ``folder/<name>`` (one MCAP bag, the charges of ``spec`` back to back, each with the
+    samples :func:`write_charge` makes for it, shifted in time) and ``folder/<name>.truth.json``
+    (per charge its c, mass and where it lies in the bag)."""
+    rng = np.random.default_rng(spec.seed)
+    events: list[Event] = []
+    truth: list[dict[str, Any]] = []
+    period = spec.charges[0].plc_period_s
+    t = 0.0  # where the next ladle's first sample goes
+    for charge, hooks_only in zip(spec.charges, spec.hooks_only_s, strict=True):
+        offset = t + charge.lift_s
+        own, _ = _charge_events(charge, plant)
+        events += [(s + offset, topic, typ, _restamped(msg, s + offset)) for s, topic, typ, msg in own]
+        end = offset + charge.knots_s[-1] + charge.set_down_s
+        truth.append({"name": charge.name, "true_c": charge.c, "hm_mass_kg": charge.hm_mass,
+                      "offset_s": round(offset, 6), "lift_start_s": round(t, 6),
+                      "set_down_end_s": round(end, 6), "then_hooks_only_s": hooks_only})
+        for k in range(1, round(hooks_only / period) + 1):
+            main = plant.crane.main_hook_mass + rng.normal(0.0, spec.cell_noise_kg)
+            aux = plant.crane.aux_hook_mass + rng.normal(0.0, spec.cell_noise_kg)
+            events += _plc_events(end + k * period, main, aux, (0.0, 0.0, 0.0, 0.0))
+        t = end + hooks_only + period
+    path = _write(folder, spec.name, events, namespace)
+    (folder / f"{spec.name}.truth.json").write_text(json.dumps({
+        "note": "ground truth of a synthetic shift (ladle_twin_ros.synthetic.write_shift); each charge is "
+                "the samples write_charge makes for it, offset_s later",
+        "charges": truth, "spec": asdict(spec)}, indent=1) + "\n")
+    return path
+
+
+def _restamped(msg: Any, t: float) -> Any:
+    msg.header = ros_header(t, msg.header.frame_id)
+    return msg

@@ -10,14 +10,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers.foreign_bag import write_foreign_shift
+from helpers.foreign_bag import write_foreign_copy, write_foreign_shift
 
 from ladle_twin_ros.core.charges import ChargeTracker
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
-from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle
+from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle, split_charges
 from ladle_twin_ros.resources import bag_path
+from ladle_twin_ros.synthetic import SHIFT_1, write_charge
 
 PLANT = load_plant()
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
@@ -73,8 +74,6 @@ def _spliced(first: ChargeRecord, second: ChargeRecord, offset: float) -> Charge
 
 
 def test_each_charge_of_a_spliced_record_replays_as_its_own_bag() -> None:
-    from ladle_twin_ros.pipeline import split_charges
-
     first, second = read_charge(bag_path("charge_1")), read_charge(bag_path("charge_2"))
     shift = _spliced(first, second, float(first.cells_time[-1]) + 1.0)
     parts = split_charges(shift, PLANT)
@@ -108,13 +107,10 @@ def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path
     text = subprocess.run([*CLI, "replay", str(shift), "--offline"], capture_output=True, text=True,
                           timeout=120, check=False).stdout
     assert "3 charges" in text and text.count("  charge ") == 3 and "shift: mean error %" in text
-    for mode in (("--mode", "hoist", "--fast"), ("--rate", "4")):  # the live graph: angle mode, --fast so far
-        live = subprocess.run([*CLI, "replay", str(shift), *mode], capture_output=True, text=True, timeout=120,
-                              check=False)
-        assert live.returncode == 2 and live.stderr.count("\n") == 1 and "holds 3 charges" in live.stderr
-    refused = subprocess.run([*CLI, "report", str(shift)], capture_output=True, text=True, timeout=120,
-                             check=False, cwd=tmp_path)  # one panel per bag so far: refused, not drawn as one
-    assert refused.returncode == 2 and "holds 3 charges" in refused.stderr, refused.stderr
+    # the live graph's crane model would carry one ladle's tilt into the next: refused in one line
+    live = subprocess.run([*CLI, "replay", str(shift), "--mode", "hoist", "--fast"], capture_output=True,
+                          text=True, timeout=120, check=False)
+    assert live.returncode == 2 and live.stderr.count("\n") == 1 and "holds 3 charges" in live.stderr
     cal = subprocess.run([*CLI, "calibrate", str(shift), "--json"], capture_output=True, text=True, timeout=300,
                          check=False)
     assert cal.returncode == 0, cal.stderr
@@ -127,12 +123,48 @@ def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path
         assert row["start_s"] == charge["start_s"] and row["initial_hm_kg"] == charge["initial_hm_kg"]
 
 
+def test_shift_1_each_charge_as_its_own_bag(tmp_path: Path) -> None:
+    """The shipped shift (set-downs, hooks only, lifts, one splice): `replay --offline --json`
+    finds its four charges, each within 0.05 % of the bag the generator makes for that charge
+    alone; `calibrate --json` recovers each charge's c; `report` draws a panel per charge and the
+    shift's table."""
+    shift = bag_path("shift_1")
+    truth = json.loads((shift.parent / "shift_1.truth.json").read_text())["charges"]
+    out = subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True, text=True,
+                         timeout=120, check=False)
+    assert out.returncode == 0, out.stderr
+    charges = json.loads(out.stdout)["charges"]
+    assert [c["end_reason"] for c in charges] == ["set down", "set down", "a new ladle came", "set down"]
+    for spec, charge, true in zip(SHIFT_1.charges, charges, truth, strict=True):
+        # as `replay --offline` takes that bag: its charge from its ladle hooked
+        ((_, alone),) = split_charges(read_charge(write_charge(spec, PLANT, tmp_path)), PLANT)
+        own = replay_angle(alone, PLANT, 0.32)
+        assert charge["initial_hm_kg"] == pytest.approx(own.initial_hm_mass, rel=1e-9)
+        assert charge["error_percent"] == pytest.approx(own.error.error_percent, abs=0.05)
+        assert charge["error_percent_first75"] == pytest.approx(own.error.error_percent_first75, abs=0.05)
+        # hooked during the lift (at once after the splice: no lift)
+        assert true["lift_start_s"] <= charge["start_s"] <= true["offset_s"] - spec.lift_s / 2
+        assert charge["end_s"] <= true["set_down_end_s"] + 0.1 and not charge["incomplete"]
+    cal = subprocess.run([*CLI, "calibrate", str(shift), "--json"], capture_output=True, text=True, timeout=300,
+                         check=False)
+    assert cal.returncode == 0, cal.stderr
+    rows = json.loads(cal.stdout)["bags"][str(shift)]["charges"]
+    assert [r["optimum_c"] for r in rows] == pytest.approx([t["true_c"] for t in truth], abs=0.02)
+    report = subprocess.run([*CLI, "report", str(shift), "--out", str(tmp_path / "report")], capture_output=True,
+                            text=True, timeout=300, check=False)
+    assert report.returncode == 0, report.stderr
+    for k in range(1, 5):
+        assert (tmp_path / "report" / f"shift_1_charge_{k}_fig14.png").stat().st_size > 10_000
+    table = (tmp_path / "report" / "report.md").read_text()
+    assert "## shift_1: 4 charges" in table and table.count("| shift_1_charge_") == 8 and "shift mean" in table
+
+
 def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
-    """The same shift bag through the live graph (--fast, angle mode): the flow weighs each new
-    ladle, the comparator restarts its means, every output carries its charge_id, and each
-    charge's final mean error equals the offline replay of that charge."""
-    shift, _ = write_foreign_shift([bag_path(n) for n in ("charge_1", "charge_2", "charge_3")],
-                                   tmp_path / "shift.mcap")
+    """The shipped shift, as the independent MCAP writer writes it, through the live graph
+    (--fast, angle mode): the flow weighs each new ladle, the comparator restarts its means and
+    summarizes each finished charge on twin/charges, every output carries its charge_id, and
+    `replay --json` equals `replay --offline --json` charge by charge."""
+    shift = write_foreign_copy(bag_path("shift_1"), tmp_path / "shift.mcap")
     offline = json.loads(subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True,
                                         text=True, timeout=120, check=True).stdout)["charges"]
     out = tmp_path / "rec"
@@ -146,7 +178,7 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
         return [m.message for m in read_messages(out, {t for t in bag_topics(out) if t.endswith(name)})]
     comparisons = topic("twin/weight_comparison")
     pours = topic("twin/pour")
-    assert sorted({p.charge_id for p in pours}) == [1, 2, 3]
+    assert sorted({p.charge_id for p in pours}) == [1, 2, 3, 4]
     for charge, row in zip(offline, rows, strict=True):
         own = [c for c in comparisons if c.charge_id == charge["charge_id"]]
         assert own[-1].mean_error_percent == pytest.approx(charge["error_percent"], abs=0.05), charge
@@ -165,9 +197,10 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
         assert row["initial_hm_kg"] == pytest.approx(charge["initial_hm_kg"], rel=1e-9)
         assert row["poured_hm_kg"] == pytest.approx(charge["poured_hm_kg"], rel=1e-3)
         assert not row["node_restarted"]
-    # the first two ended when the next ladle came: summarized by the graph on twin/charges
+    # each ended before the bag did: summarized by the graph on twin/charges
     summaries = topic("twin/charges")
-    assert [s.charge_id for s in summaries] == [1, 2]
-    assert [r["summary"] for r in rows[:2]] == ["twin/charges"] * 2 and rows[2]["summary"] != "twin/charges"
-    assert all(s.end_reason == "a new ladle came" and s.sample_count > 1000 for s in summaries)
-    assert live.stderr.count("  charge ") == 3
+    assert [s.charge_id for s in summaries] == [1, 2, 3, 4]
+    assert [r["summary"] for r in rows] == ["twin/charges"] * 4
+    assert [s.end_reason for s in summaries] == ["set down", "set down", "a new ladle came", "set down"]
+    assert all(s.sample_count > 1000 and not s.inputs_missing for s in summaries)
+    assert live.stderr.count("  charge ") == 4

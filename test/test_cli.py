@@ -198,7 +198,8 @@ def test_ctrl_c_during_a_recorded_fast_replay(tmp_path: Path) -> None:
 
 
 def test_demo_end_to_end(tmp_path: Path) -> None:
-    """`make demo`'s job: the DDS replay of charge_1 recorded, calibration and report of all three."""
+    """`make demo`'s job: the DDS replay of charge_1 recorded, calibration and report of every
+    sample charge (the three bags and the shift's four)."""
     out = tmp_path / "demo"
     proc = _run("demo", "--out", str(out))
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
@@ -208,6 +209,8 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     rows = [line for line in (out / "report.md").read_text().splitlines() if line.startswith("| charge_")]
     assert len(rows) == 3
     assert all((out / f"charge_{k}_fig14.png").stat().st_size > 10_000 for k in (1, 2, 3))
+    assert all((out / f"shift_1_charge_{k}_fig14.png").stat().st_size > 10_000 for k in (1, 2, 3, 4))
+    assert "shift_1 charge 4: at c = 0.32" in proc.stdout and "true c of this synthetic charge 0.35" in proc.stdout
 
 
 def test_a_bug_is_not_reported_as_bad_input(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:

@@ -17,7 +17,7 @@ import pytest
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import BagWriter, bag_topics, read_messages
 from ladle_twin_ros.resources import bag_path
-from ladle_twin_ros.synthetic import SAMPLE_CHARGES, write_charge
+from ladle_twin_ros.synthetic import SAMPLE_CHARGES, SHIFT_1, write_charge, write_shift
 
 REL = 1e-9
 
@@ -84,9 +84,17 @@ def test_sample_bag_regenerates(tmp_path: Path, spec: Any) -> None:
                       json.loads((shipped.parent / truth).read_text()), unit=0.1)
 
 
+def test_shift_bag_regenerates(tmp_path: Path) -> None:
+    made = write_shift(SHIFT_1, load_plant(), tmp_path)
+    assert_same_bag(made, bag_path(SHIFT_1.name))
+    truth = f"{SHIFT_1.name}.truth.json"
+    _assert_same_json(json.loads((tmp_path / truth).read_text()),
+                      json.loads((bag_path(SHIFT_1.name).parent / truth).read_text()), unit=1e-6)
+
+
 def test_sample_bags_hold_resolved_names() -> None:
     """As ros2 bag record stores them."""
-    for spec in SAMPLE_CHARGES:
+    for spec in (*SAMPLE_CHARGES, SHIFT_1):
         assert set(bag_topics(bag_path(spec.name))) == {"/crane/hoist_cmd", "/crane/load_cells",
                                                         "/crane/ladle_angle"}
 

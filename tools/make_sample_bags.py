@@ -1,4 +1,4 @@
-"""Regenerate the shipped sample bags: python tools/make_sample_bags.py [OUT_DIR].
+"""Regenerate the shipped sample bags (three charges and a shift): python tools/make_sample_bags.py [OUT_DIR].
 
 Deterministic (seeded) synthetic charges of the reference plant; see
 ladle_twin_ros/synthetic.py for what goes into them.
@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.synthetic import SAMPLE_CHARGES, write_charge
+from ladle_twin_ros.synthetic import SAMPLE_CHARGES, SHIFT_1, write_charge, write_shift
 
 
 def main() -> None:
@@ -18,6 +18,8 @@ def main() -> None:
     for spec in SAMPLE_CHARGES:
         shutil.rmtree(out / spec.name, ignore_errors=True)
         print(write_charge(spec, plant, out))
+    shutil.rmtree(out / SHIFT_1.name, ignore_errors=True)
+    print(write_shift(SHIFT_1, plant, out))
 
 
 if __name__ == "__main__":

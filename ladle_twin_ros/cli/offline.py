@@ -16,8 +16,8 @@ from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord, check_replayable, read_charge
 from ladle_twin_ros.params import FlowParams
-from ladle_twin_ros.pipeline import calibrate_set, initial_hm, replay_angle
-from ladle_twin_ros.report import charge_names, write_report
+from ladle_twin_ros.pipeline import calibrate_set, charge_times, initial_hm, replay_angle
+from ladle_twin_ros.report import ReportCharge, charge_names, write_report
 
 
 def bag_charges(bags: list[Path], namespace: str, plant: Plant,
@@ -30,17 +30,6 @@ def bag_charges(bags: list[Path], namespace: str, plant: Plant,
         check_replayable(record, "angle", bag, namespace)
         out += [(bag, charge, part) for charge, part in checked_charges(record, bag, plant, flow)]
     return out
-
-
-def angle_charges(bags: list[Path], namespace: str, plant: Plant, flow: FlowParams) -> list[ChargeRecord]:
-    """Each bag's one charge (a bag with several is refused: the report draws one per bag so far)."""
-    found = bag_charges(bags, namespace, plant, flow)
-    for bag in bags:
-        n = sum(b == bag for b, _, _ in found)
-        if n > 1:
-            raise InputError(f"{bag} holds {n} charges: report takes one charge per bag so far; "
-                             "`calibrate` and `replay --offline` give each charge")
-    return [part for _, _, part in found]
 
 
 def angle_flow(args: argparse.Namespace) -> FlowParams:
@@ -98,10 +87,20 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def report_bags(bags: list[Path], plant: Plant, out: Path, flow: FlowParams,
                 namespace: str = "") -> list[Path]:
+    """A Fig. 14 panel per charge (a bag of several: ``<bag>_charge_<n>``), Tables 3-4 over all
+    of them, and a table per shift bag."""
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file, not a folder")
-    records = dict(zip(charge_names(bags), angle_charges(bags, namespace, plant, flow), strict=True))
-    return write_report(records, plant, out, flow)
+    names = dict(zip(bags, charge_names(bags), strict=True))
+    found = bag_charges(bags, namespace, plant, flow)
+    several = {bag for bag in bags if sum(b == bag for b, _, _ in found) > 1}
+    charges = []
+    for bag, charge, part in found:
+        shift = names[bag] if bag in several and charge is not None else None
+        name = f"{shift}_charge_{charge.charge_id}" if shift and charge else names[bag]
+        charges.append(ReportCharge(name, part, shift, *charge_times(charge, part),
+                                    bool(charge and charge.incomplete)))
+    return write_report(charges, plant, out, flow)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -133,10 +132,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     flow = angle_flow(args)
     c = flow.coefficient(plant.flow_resistance_coefficient)
-    for bag in bags:
-        res = replay_angle(read_charge(bag), plant, c, flow)
+    for bag, charge, part in bag_charges(bags, "", plant, flow):
+        res = replay_angle(part, plant, c, flow)
         truth = json.loads((bag.parent / f"{bag.name}.truth.json").read_text())
-        print(f"  {bag.name}: at c = {c:.2f} error {res.error.error_percent:.2f} % "
+        shift = "charges" in truth  # a shift: the truth of each of its charges
+        if shift:
+            truth = truth["charges"][charge.charge_id - 1 if charge else 0]
+        name = f"{bag.name} charge {charge.charge_id}" if shift and charge else bag.name
+        print(f"  {name}: at c = {c:.2f} error {res.error.error_percent:.2f} % "
               f"(first 75 %: {res.error.error_percent_first75:.2f} %); true c of this synthetic "
               f"charge {truth['true_c']:.2f}")
     for path in report_bags(bags, plant, out, flow):

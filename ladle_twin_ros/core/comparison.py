@@ -150,9 +150,10 @@ class ChargeWeigher:
 
     A median that cannot be a charge of a ladle holding ``capacity`` kg
     (:func:`implausible_charge`), or a window that is not steady (its samples' 10-90 %
-    spread above ``spread`` kg: the ladle still being lifted onto the hooks), is refused (its
-    reason kept in :attr:`refused`) and the weighing starts again from the sample that closed
-    it: the rule of the live flow node and of the offline pipeline alike.
+    spread above ``spread`` kg: the ladle still being lifted onto the hooks, counted in
+    :attr:`unsteady`), is refused (an implausible one's reason kept in :attr:`refused`) and the
+    weighing starts again from the sample that closed it: the rule of the live flow node and of
+    the offline pipeline alike.
     """
 
     def __init__(self, window: float = 5.0, capacity: float = math.inf, spread: float = math.inf) -> None:
@@ -163,6 +164,8 @@ class ChargeWeigher:
         self._values: list[float] = []
         self.result: float | None = None
         self.refused: list[str] = []  # why each earlier window was not a charge
+        self.unsteady = 0  # windows refused as not steady (a normal lift)
+        self._unsteady_reason = ""
 
     @property
     def start(self) -> float | None:
@@ -189,8 +192,10 @@ class ChargeWeigher:
         if reason is None and math.isfinite(self.spread):
             low, high = np.percentile(self._values, (10.0, 90.0))
             if high - low > self.spread:
-                reason = (f"moved {(high - low) / 1e3:.1f} t (10-90 % spread), more than a steady ladle's "
-                          f"{self.spread / 1e3:.1f} t")
+                self.unsteady += 1
+                self._unsteady_reason = (f"moved {(high - low) / 1e3:.1f} t (10-90 % spread), more than a "
+                                         f"steady ladle's {self.spread / 1e3:.1f} t")
+                return
         if reason is None:
             self.result = weighed
         else:
@@ -207,7 +212,7 @@ class ChargeWeigher:
                 return weighed
         self._close()
         if self.result is None:
-            raise InputError(self.refused[0])
+            raise InputError(self.refused[0] if self.refused else self._unsteady_reason)
         return self.result
 
 

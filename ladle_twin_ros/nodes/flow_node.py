@@ -55,6 +55,7 @@ class FlowNode(TwinNode[FlowParams]):
         self.charge_id = 0  # its number (0: none yet)
         self.flow: AngleDrivenFlow | None = None
         self.pending: list[tuple[float, float]] = []
+        self.cells_until = -math.inf  # the newest load cell stamp heard
         self.pub = self.create_publisher(PourState, POUR_TOPIC, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         if self.mode == "angle":
@@ -106,11 +107,13 @@ class FlowNode(TwinNode[FlowParams]):
             self.reject("non_finite_load_cells", "NaN/inf load cell value")
             return
         refused = len(self.tracker.refused)
-        self.tracker.add_cells(stamp_seconds(msg.header.stamp),
-                               measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
+        t = stamp_seconds(msg.header.stamp)
+        self.tracker.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
+        self.cells_until = max(self.cells_until, t)
         if len(self.tracker.refused) > refused:
             self.reject("implausible_charge", f"{self.tracker.refused[-1]}; weighing again from here")
         self._follow_charge()
+        self._drain()
 
     def _follow_charge(self) -> None:
         """Start the flow of a newly hooked ladle; take its weighed mass once the tracker has it."""
@@ -166,6 +169,10 @@ class FlowNode(TwinNode[FlowParams]):
         # restarted node gets the crane's kept history) must not be integrated against a charge
         # weighed after them; resumed, those up to the checkpoint are integrated already.
         since = charge.weighed_at if self.mode == "hoist" else None
+        # A tilt is integrated once the load cells have reached its stamp: a new ladle there (a
+        # splice) ends this charge first, so its tilt is the next charge's. Load cells late or
+        # missing hold back the newest tilt only.
+        held = [self.pending.pop()] if self.pending and self.pending[-1][0] > self.cells_until else []
         for t, tilt in self.pending:
             if since is not None and t < since:
                 self.skipped_before_weighing += 1
@@ -182,7 +189,7 @@ class FlowNode(TwinNode[FlowParams]):
                 # twin knows (and what a lockstep player waits for).
                 if self.count % self.publish_every == 0 or (self.mode == "angle" and k == len(states) - 1):
                     self.publish(state)
-        self.pending.clear()
+        self.pending = held
         if self.checkpoint_due(CHECKPOINT_PERIOD):
             checkpoint = self.flow.checkpoint()
             if checkpoint is not None:

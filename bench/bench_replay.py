@@ -23,6 +23,7 @@ from pathlib import Path
 from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.params import DEFAULTS
 from ladle_twin_ros.pipeline import replay_angle, replay_hoist
 from ladle_twin_ros.resources import bag_path
 
@@ -53,7 +54,8 @@ def main() -> None:
     t_offline = time.perf_counter() - start
 
     start = time.perf_counter()
-    offline5 = replay_hoist(record, plant, plant.flow_resistance_coefficient, time_step=5e-3)
+    offline5 = replay_hoist(record, plant, plant.flow_resistance_coefficient,
+                            DEFAULTS.with_values("crane_model_node", time_step=5e-3))
     t_offline5 = time.perf_counter() - start
 
     dds5, dds5_replay = _dds_replay(bag, "--time-step", "0.005")

@@ -65,6 +65,7 @@ ALONE_CHECK_PERIOD = 0.1  # s of wall time between checks that no other graph sh
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 END_SLICES = 2  # clock steps played past the bag's last message
+DIAGNOSTICS_WAIT = 2.0  # s of wall time for the nodes' last /diagnostics (sent once a second)
 # /clock readers of the replayed graph: the nodes' sim-time sources and the crane's tick
 CLOCK_READERS = len(TWIN_NODES) + 1
 # the crane model's counts of commands it got after stepping past their stamp, and of clock
@@ -139,6 +140,9 @@ class BagPlayer(Node):
         self.summaries: dict[int, ChargeSummary] = {}
         self.lateness: dict[str, int] = {}
         self.node_status: dict[str, str] = {}  # each node's last /diagnostics: "LEVEL: message"
+        # each node's input samples heard, by input topic, and the (sim) stamp of that report
+        self.heard: dict[str, tuple[float, dict[str, int]]] = {}
+        self.sent: dict[str, int] = {}  # input samples this player published, by topic
         self.readers: dict[str, Any] = {}  # this player's subscriptions to the twin's outputs
         # One executor for the whole replay: rclpy.spin_once(node) adds and removes the node
         # from the global executor on every call, which costs more than most callbacks here.
@@ -170,9 +174,13 @@ class BagPlayer(Node):
                 msg = deserialize_message(raw, typ)
                 (self.pours if topic == POUR_TOPIC else self.summaries)[msg.charge_id] = msg
             elif topic == DIAGNOSTICS_TOPIC:
-                for status in deserialize_message(raw, typ).status:
+                array = deserialize_message(raw, typ)
+                for status in array.status:
                     level = LEVELS.get(status.level[0], str(status.level[0]))
                     self.node_status[status.name] = f"{level}: {status.message}"
+                    heard = {kv.key.removeprefix("received."): int(kv.value) for kv in status.values
+                             if kv.key.startswith("received.")}
+                    self.heard[status.name] = (stamp_seconds(array.header.stamp), heard)
                     for kv in status.values:
                         if kv.key in LATENESS:
                             key = f"{status.name}:{kv.key}"
@@ -181,6 +189,10 @@ class BagPlayer(Node):
                 # log time = the message's stamp (sim time); never before the epoch
                 writer.write_raw(resolved, typename, max(0, round(t * 1e9)), raw)
         return callback
+
+    def publish_input(self, topic: str, msg: Any) -> None:
+        self.pubs[topic].publish(msg)
+        self.sent[topic] = self.sent.get(topic, 0) + 1
 
     def publish_clock(self, t: float) -> None:
         msg = Clock()
@@ -278,6 +290,28 @@ class _Graph:
             self.node.get_logger().warning(f"a restarted node did not rejoin within {self.timeout:.0f} s")
 
 
+def _check_inputs_own(node: BagPlayer, end: float) -> None:
+    """Raise GraphError when a node heard more input samples than this player sent: another
+    graph's player reached it (e.g. before either saw the other: it fed this graph's nodes while
+    they started, then quit), so the result would mix the two. Waits for each node's report
+    stamped at the replay's end (diagnostics come once a second)."""
+    names = [f"ladle_twin/{n}" for n in TWIN_NODES]
+
+    def reported() -> bool:
+        return all(node.heard.get(n, (-math.inf, {}))[0] >= end - 1e-6 for n in names)
+
+    _spin_until(node, reported, 2 * DIAGNOSTICS_WAIT)
+    foreign = [f"{name.rpartition('/')[2]} heard {count} on {topic} (sent {node.sent.get(topic, 0)})"
+               for name, (_, heard) in node.heard.items() for topic, count in heard.items()
+               if topic in INPUT_TOPICS and count > node.sent.get(topic, 0)]
+    if foreign:
+        domain = node.context.get_domain_id()
+        raise GraphError(f"another graph shares this replay's topics in ROS domain {domain}: this replay's "
+                         f"nodes heard inputs it did not send ({'; '.join(foreign)}), so the result would "
+                         "mix the two. Stop it, or replay in a domain of its own (the default; "
+                         "--domain-id N)")
+
+
 def _spin_until(node: BagPlayer, done: Callable[[], bool], timeout: float) -> bool:
     end = time.monotonic() + timeout
     while not done():
@@ -340,6 +374,7 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
             _spin_until(node, lambda: False, 0.5)
         # a graph that appeared near the end would have mixed into the last outputs
         graph.check_alone(strict=not graph.died, now=True)
+        _check_inputs_own(node, t_last + END_SLICES * SLICE if fast else t_last)
         result.wall_time = time.monotonic() - wall0
         result.sim_time = t_last - t_first
     finally:
@@ -369,7 +404,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
         clock += SLICE
         while k < len(msgs) and msgs[k][0] <= clock + 1e-9:
             _, topic, msg = msgs[k]
-            node.pubs[topic].publish(msg)
+            node.publish_input(topic, msg)
             t = stamp_seconds(msg.header.stamp)
             # What the graph will answer to: samples the nodes drop (non-finite, stamps going
             # backwards) produce no output to wait for.
@@ -461,4 +496,4 @@ def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: fl
             node.spin_once(min(0.005, max(0.0, due - time.monotonic())))
             graph.poll()
         node.publish_clock(t)
-        node.pubs[topic].publish(msg)
+        node.publish_input(topic, msg)

@@ -4,8 +4,11 @@ back, as plc-sim --loop or a shift bag present them."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +21,7 @@ from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
 from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle, split_charges
 from ladle_twin_ros.resources import bag_path
-from ladle_twin_ros.synthetic import SHIFT_1, write_charge
+from ladle_twin_ros.synthetic import SHIFT_1, ChargeSpec, ShiftSpec, write_charge, write_shift
 
 PLANT = load_plant()
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
@@ -157,6 +160,20 @@ def test_shift_1_each_charge_as_its_own_bag(tmp_path: Path) -> None:
         assert (tmp_path / "report" / f"shift_1_charge_{k}_fig14.png").stat().st_size > 10_000
     table = (tmp_path / "report" / "report.md").read_text()
     assert "## shift_1: 4 charges" in table and table.count("| shift_1_charge_") == 8 and "shift mean" in table
+    # offline --record: every charge's outputs, and a summary of each that ended before the bag
+    rec = tmp_path / "rec"
+    subprocess.run([*CLI, "replay", str(shift), "--offline", "--record", str(rec)], capture_output=True, timeout=120,
+                   check=True)
+    from ladle_twin_ros.io.bag import read_messages
+
+    summaries = [m.message for m in read_messages(rec, {"/twin/charges"})]
+    assert [s.charge_id for s in summaries] == [1, 2, 3, 4]
+    for summary, charge in zip(summaries, charges, strict=True):
+        assert summary.mean_error_percent == pytest.approx(charge["error_percent"], abs=1e-9)
+        assert summary.optimum_flow_resistance_coefficient == pytest.approx(charge["optimum_c"], abs=1e-9)
+        assert summary.end_reason == charge["end_reason"] and summary.initial_mass == charge["initial_hm_kg"]
+    pours = {m.message.charge_id for m in read_messages(rec, {"/twin/pour"})}
+    assert pours == {1, 2, 3, 4}
 
 
 def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
@@ -204,3 +221,46 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
     assert [s.end_reason for s in summaries] == ["set down", "set down", "a new ladle came", "set down"]
     assert all(s.sample_count > 1000 and not s.inputs_missing for s in summaries)
     assert live.stderr.count("  charge ") == 4
+
+
+def _charge(name: str, seed: int, c: float, mass: float) -> ChargeSpec:
+    return ChargeSpec(name, seed, c, mass, (0, 10, 30, 90, 100, 105), (0, 0, 24, 88, 0, 0), lift_s=4.0,
+                      set_down_s=4.0)
+
+
+# three 2-minute charges, set down between them: charge 2 pours from about 140 s to 220 s of bag
+KILL_SHIFT = ShiftSpec("kill_shift", 7, (_charge("k1", 21, 0.30, 330000.0), _charge("k2", 22, 0.35, 322000.0),
+                                         _charge("k3", 23, 0.28, 334000.0)), hooks_only_s=(15.0, 15.0, 5.0))
+
+
+def test_a_node_killed_in_the_second_charge_flags_that_charge_only(tmp_path: Path) -> None:
+    """flow_node SIGKILLed mid-pour of the second charge (the launcher restarts it, it resumes
+    from its checkpoint): that charge's summary says node_restarted, the first and the third do
+    not, and the third's result equals the offline one."""
+    bag = write_shift(KILL_SHIFT, PLANT, tmp_path)
+    offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", "--json"], capture_output=True,
+                                        text=True, timeout=120, check=True).stdout)["charges"]
+    ns = f"/kill_{uuid.uuid4().hex[:8]}"
+    proc = subprocess.Popen([*CLI, "replay", str(bag), "--fast", "--json", "--namespace", ns, "--bag-namespace", "/"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None
+    lines = []
+    for line in proc.stderr:  # --json: the progress goes to stderr
+        lines.append(line)
+        if line.startswith("replay: t = 170 s"):
+            break
+    pids = subprocess.run(["pgrep", "-f", f"ladle_twin_ros.nodes.flow_node.*__ns:={ns}"], capture_output=True,
+                          text=True, check=False).stdout.split()
+    assert pids, "flow_node not running"
+    for pid in pids:
+        os.kill(int(pid), signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, "".join(lines) + stderr
+    rows = json.loads(stdout)["charges"]
+    assert [r["charge_id"] for r in rows] == [1, 2, 3] and all(r["summary"] == "twin/charges" for r in rows)
+    assert [r["node_restarted"] for r in rows] == [False, True, False], rows
+    assert "restarted nodes: {'flow_node': 1}" in stderr
+    for row, off in zip(rows, offline, strict=True):
+        assert row["initial_hm_kg"] == pytest.approx(off["initial_hm_kg"], rel=1e-9)
+        # the resumed charge loses what its flow missed while down; the others are exact
+        assert row["error_percent"] == pytest.approx(off["error_percent"], abs=0.5 if row["charge_id"] == 2 else 0.05)

@@ -102,6 +102,7 @@ class TwinNode(Node, Generic[P]):
         self.checkpoints = Checkpoints(Path(self.params.state_dir) if self.params.state_dir else None, name)
         self._next_checkpoint = 0.0
         self.rejected: Counter[str] = Counter()
+        self.received: Counter[str] = Counter()  # input samples heard, by topic
         self._last_reject = -math.inf
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
@@ -125,7 +126,14 @@ class TwinNode(Node, Generic[P]):
         """Watch ``topic`` for staleness (no sample within ``stale_timeout`` of wall time)."""
         self._inputs[topic] = None
 
+    def heard(self, topic: str) -> None:
+        """Count an input sample (``received.<topic>`` on /diagnostics: a replay checks that its
+        nodes heard no more than it sent, i.e. no other graph's inputs)."""
+        self.received[topic] += 1
+
     def got_input(self, topic: str) -> None:
+        """An input sample on a watched topic arrived (counted, and not stale)."""
+        self.heard(topic)
         self._inputs[topic] = time.monotonic()
 
     def receive(self, topic: str, stamp: Any) -> float | None:
@@ -169,7 +177,8 @@ class TwinNode(Node, Generic[P]):
             message = f"dropped bad samples in the last {self.params.reject_warn_hold:.0f} s; {message}"
         status = DiagnosticStatus(level=bytes([level]), name=f"ladle_twin/{self.get_name()}",
                                   message=message, hardware_id=self.get_namespace())
-        pairs = {**{f"rejected.{k}": str(v) for k, v in sorted(self.rejected.items())}, **values}
+        pairs = {**{f"rejected.{k}": str(v) for k, v in sorted(self.rejected.items())},
+                 **{f"received.{k}": str(v) for k, v in sorted(self.received.items())}, **values}
         status.values = [KeyValue(key=k, value=v) for k, v in pairs.items()]
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()

@@ -103,6 +103,7 @@ class FlowNode(TwinNode[FlowParams]):
             f"{self.initial / 1e3:.1f} t poured); tilts missed while down are interpolated")
 
     def on_cells(self, msg: LoadCells) -> None:
+        self.heard(CELLS_TOPIC)
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             self.reject("non_finite_load_cells", "NaN/inf load cell value")
             return
@@ -173,6 +174,7 @@ class FlowNode(TwinNode[FlowParams]):
         # splice) ends this charge first, so its tilt is the next charge's. Load cells late or
         # missing hold back the newest tilt only.
         held = [self.pending.pop()] if self.pending and self.pending[-1][0] > self.cells_until else []
+        integrated = bool(self.pending)
         for t, tilt in self.pending:
             if since is not None and t < since:
                 self.skipped_before_weighing += 1
@@ -190,7 +192,8 @@ class FlowNode(TwinNode[FlowParams]):
                 if self.count % self.publish_every == 0 or (self.mode == "angle" and k == len(states) - 1):
                     self.publish(state)
         self.pending = held
-        if self.checkpoint_due(CHECKPOINT_PERIOD):
+        # saved after what was integrated (a drain with nothing new must not use up the period)
+        if integrated and self.checkpoint_due(CHECKPOINT_PERIOD):
             checkpoint = self.flow.checkpoint()
             if checkpoint is not None:
                 self.checkpoints.save({"initial": self.initial, "flow": asdict(checkpoint),

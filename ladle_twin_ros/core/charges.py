@@ -8,8 +8,9 @@ that from the samples alone:
 
 - **hooked**: the hooks carry more than ``ladle_present`` of an empty ladle beyond their own mass;
 - **weighed**: the median of the first ``weigh_window`` s upright (tilt below ``upright_tilt``,
-  or not heard yet) is the charge, if it can be one of this ladle (:class:`~ladle_twin_ros.core.comparison.
-  ChargeWeigher`, the flow's rule);
+  or not heard yet) and steady (spread below ``weigh_spread`` of the capacity) is the charge, if
+  it can be one of this ladle (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`, the
+  flow's rule);
 - **pouring**: the hot metal fell ``pour_drop`` of the charge below it;
 - **returned**: upright again, after the pour tilted it out of upright;
 - **set down**: the ladle's mass left the hooks. A charge that began to pour is finished here;

@@ -238,7 +238,7 @@ def _charge_limits(section: Any) -> ChargeLimits:
     if unknown:
         raise InputError(f"plant config: charges has no key {', '.join(map(repr, unknown))} "
                          f"(it has: {', '.join(_CHARGE_KEYS)})")
-    values = {_CHARGE_KEYS[k]: _num(section, k) for k in section}
+    values = {_CHARGE_KEYS[k]: _num({"charges": section}, f"charges.{k}") for k in section}
     if "upright_tilt" in values:
         values["upright_tilt"] = math.radians(values["upright_tilt"])
     try:

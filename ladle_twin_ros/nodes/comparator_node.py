@@ -167,6 +167,9 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         values["cells_before_twin_output"] = str(self.trailing.dropped_before_twin)
         values["charges_finished"] = str(self.shift.finished)
         values["charge_phase"] = self.shift.phase.value
+        if self.last_summary is not None:
+            last = self.last_summary
+            values["last_charge"] = f"{last.charge_id}: {last.mean_error_percent:.2f} % ({last.end_reason})"
         if self.resumed:
             values["resumed_from_checkpoint"] = "true"
             if level == OK:

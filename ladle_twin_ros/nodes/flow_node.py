@@ -12,6 +12,7 @@ pipeline's).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import asdict
 from typing import Any
 
@@ -38,6 +39,7 @@ from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, JOINT_STATES_TOPIC, 
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states (a restart resumes from the last)
 PENDING_WITHOUT_LADLE = 50  # tilt samples kept while no ladle is hooked (the next one's start)
+CELLS_WAIT = 1.0  # s of wall time a tilt waits for the load cells to reach its stamp, at most
 
 
 class FlowNode(TwinNode[FlowParams]):
@@ -56,6 +58,8 @@ class FlowNode(TwinNode[FlowParams]):
         self.flow: AngleDrivenFlow | None = None
         self.pending: list[tuple[float, float]] = []
         self.cells_until = -math.inf  # the newest load cell stamp heard
+        self.held: tuple[float, float] | None = None  # (stamp, wall time) of the tilt waiting for load cells
+        self.create_timer(CELLS_WAIT / 4, self._cells_late)
         self.pub = self.create_publisher(PourState, POUR_TOPIC, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         if self.mode == "angle":
@@ -160,7 +164,12 @@ class FlowNode(TwinNode[FlowParams]):
         self._follow_charge()
         self._drain()
 
-    def _drain(self) -> None:
+    def _cells_late(self) -> None:
+        """Load cells late or lost (a PLC outage, a restarted reader): integrate the waiting tilt."""
+        if self.held is not None and time.monotonic() - self.held[1] > CELLS_WAIT:
+            self._drain(wait_for_cells=False)
+
+    def _drain(self, wait_for_cells: bool = True) -> None:
         charge = self.tracker.current
         if self.initial is None or charge is None or charge is not self.charge:
             return  # not weighed yet, or the ladle is set down
@@ -172,8 +181,13 @@ class FlowNode(TwinNode[FlowParams]):
         since = charge.weighed_at if self.mode == "hoist" else None
         # A tilt is integrated once the load cells have reached its stamp: a new ladle there (a
         # splice) ends this charge first, so its tilt is the next charge's. Load cells late or
-        # missing hold back the newest tilt only.
-        held = [self.pending.pop()] if self.pending and self.pending[-1][0] > self.cells_until else []
+        # missing hold back the newest tilt only, and for CELLS_WAIT at most.
+        wait = wait_for_cells and bool(self.pending) and self.pending[-1][0] > self.cells_until
+        held = [self.pending.pop()] if wait else []
+        if not held:
+            self.held = None
+        elif self.held is None or self.held[0] != held[0][0]:
+            self.held = (held[0][0], time.monotonic())
         integrated = bool(self.pending)
         for t, tilt in self.pending:
             if since is not None and t < since:

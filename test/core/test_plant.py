@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ladle_twin_ros.core.plant import Plant, plant_from_dict
+from ladle_twin_ros.core.plant import ChargeLimits, Plant, plant_from_dict
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.resources import config_path
 
 
@@ -54,3 +55,21 @@ def test_missing_key() -> None:
     del tree["crane"]["reeving"]
     with pytest.raises(ValueError, match="crane.reeving"):
         plant_from_dict(tree)
+
+
+def test_charge_lifecycle_thresholds() -> None:
+    """The optional charges: section: what it gives, in the file's units; the rest the defaults."""
+    tree = _tree()
+    assert plant_from_dict(tree).charge_limits == ChargeLimits()  # the shipped file holds the defaults
+    tree["charges"] = {"upright_tilt_deg": 3.0, "max_input_gap": 20.0}
+    limits = plant_from_dict(tree).charge_limits
+    assert limits.upright_tilt == pytest.approx(math.radians(3.0)) and limits.max_gap == 20.0
+    assert limits.pour_drop == ChargeLimits().pour_drop
+    del tree["charges"]
+    assert plant_from_dict(tree).charge_limits == ChargeLimits()
+    for section, match in (({"upright": 3.0}, "charges has no key 'upright'"),
+                           ({"ladle_present": 1.5}, "charges: ladle_present must be < 1"),
+                           ({"pour_drop": "some"}, "'charges.pour_drop' must be a number"), ([1], "must be a mapping")):
+        tree["charges"] = section
+        with pytest.raises(InputError, match=match):
+            plant_from_dict(tree)

@@ -143,6 +143,8 @@ class BagPlayer(Node):
         # each node's input samples heard, by input topic, and the (sim) stamp of that report
         self.heard: dict[str, tuple[float, dict[str, int]]] = {}
         self.sent: dict[str, int] = {}  # input samples this player published, by topic
+        # (wall time heard, writers each of its input readers matched) of each node's last report
+        self.matched: dict[str, tuple[float, list[int]]] = {}
         self.readers: dict[str, Any] = {}  # this player's subscriptions to the twin's outputs
         # One executor for the whole replay: rclpy.spin_once(node) adds and removes the node
         # from the global executor on every call, which costs more than most callbacks here.
@@ -181,6 +183,8 @@ class BagPlayer(Node):
                     heard = {kv.key.removeprefix("received."): int(kv.value) for kv in status.values
                              if kv.key.startswith("received.")}
                     self.heard[status.name] = (stamp_seconds(array.header.stamp), heard)
+                    self.matched[status.name] = (time.monotonic(), [int(kv.value) for kv in status.values
+                                                                    if kv.key.startswith("matched.")])
                     for kv in status.values:
                         if kv.key in LATENESS:
                             key = f"{status.name}:{kv.key}"
@@ -255,13 +259,17 @@ class _Graph:
         return {(topic, info.node_name, bytes(info.endpoint_gid)) for topic in self._player_topics
                 for info in self.node.get_subscriptions_info_by_topic(topic)}
 
-    def _rejoined(self, known: set[tuple[str, str, bytes]]) -> bool:
-        """A restarted node (a new /clock reader) reads again every input its old process read:
-        the inputs are volatile, so one sent before its reader matched would be lost."""
+    def _rejoined(self, known: set[tuple[str, str, bytes]], since: float) -> bool:
+        """A restarted node (a new /clock reader) reads again every input its old process read,
+        and says so (its /diagnostics, sent after ``since``, has each input reader matched to
+        a writer): the inputs are volatile, so one sent before its reader matched would be lost,
+        and this player's writers can see a new reader before that reader sees them."""
         new = self._readers_now() - known
         names = {name for topic, name, _ in new if topic == "/clock"}
-        return bool(names) and all(any(t == topic and n == name for t, n, _ in new)
-                                   for topic, name, _ in known if name in names)
+        readers = bool(names) and all(any(t == topic and n == name for t, n, _ in new)
+                                      for topic, name, _ in known if name in names)
+        reports = [self.node.matched.get(f"ladle_twin/{name}", (-math.inf, [])) for name in names]
+        return readers and all(heard > since and counts and min(counts) >= 1 for heard, counts in reports)
 
     def poll(self) -> None:
         if self._poll is not None and self._poll():
@@ -280,11 +288,12 @@ class _Graph:
         if known is None:
             return
         self._known = None
+        since = time.monotonic()
 
         def back() -> bool:
             if self._poll is not None:
                 self._poll()  # spawns the pending restart
-            return self._rejoined(known)
+            return self._rejoined(known, since)
 
         if not _spin_until(self.node, back, self.timeout):
             self.node.get_logger().warning(f"a restarted node did not rejoin within {self.timeout:.0f} s")

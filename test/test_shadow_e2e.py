@@ -1,6 +1,7 @@
 """The whole live chain with real servers on loopback: plc-sim (OPC UA server playing a charge
 as PLC tags) -> plc_bridge_node -> the twin graph (DDS) -> hmi_server_node (OPC UA server,
-Basic256Sha256) -> an asyncua client. The PLC is stopped for 10 s mid-pour and restarted."""
+Basic256Sha256) -> an asyncua client. The PLC is stopped for 10 s (of wall time) mid-pour and
+restarted."""
 
 from __future__ import annotations
 
@@ -31,7 +32,8 @@ from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 C = 0.30
 START_DELAY = 12.0  # s from now until the PLC's bag starts (the graph comes up meanwhile)
-OUTAGE = (40.0, 50.0)  # bag time the PLC is away
+OUTAGE_RATE = 2.0  # plc-sim --rate of the outage test
+OUTAGE = (40.0, 60.0)  # bag time the PLC is away: 10 s of wall time at OUTAGE_RATE
 STALE, WARN, OK = 3, 1, 0
 
 
@@ -162,8 +164,11 @@ def _stop(*procs: subprocess.Popen[bytes]) -> None:
 
 
 def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Path) -> None:
-    chain = _Chain(tmp_path)
+    chain = _Chain(tmp_path, rate=OUTAGE_RATE)
     epoch = chain.epoch
+
+    def wall(bag_time: float) -> float:
+        return epoch + bag_time / OUTAGE_RATE
     recorder = _Recorder()
     bridge_levels: list[tuple[float, int]] = []  # (bag time seen, level)
     final: dict[str, float] = {}
@@ -173,22 +178,22 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
         return got[-1][1] if got else None
 
     async def during(client: Client, idx: int) -> None:
-        await _until(lambda: time.time() > epoch + OUTAGE[0], epoch + OUTAGE[0] + 5, "mid-pour")
+        await _until(lambda: time.time() > wall(OUTAGE[0]), wall(OUTAGE[0]) + 5, "mid-pour")
         chain.sim.send_signal(signal.SIGTERM)
         chain.sim.wait(timeout=10)
-        await _until(lambda: level_now() == STALE, epoch + OUTAGE[1], "the bridge to report STALE")
+        await _until(lambda: level_now() == STALE, wall(OUTAGE[1]), "the bridge to report STALE")
         bridge_levels.append((time.time() - epoch, STALE))
-        await _until(lambda: time.time() > epoch + OUTAGE[1], epoch + OUTAGE[1] + 5, "the outage's end")
+        await _until(lambda: time.time() > wall(OUTAGE[1]), wall(OUTAGE[1]) + 5, "the outage's end")
         chain.sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        await _until(lambda: level_now() in (OK, WARN), epoch + OUTAGE[1] + 20, "the bridge to reconnect")
+        await _until(lambda: level_now() in (OK, WARN), wall(OUTAGE[1]) + 20, "the bridge to reconnect")
         bridge_levels.append((time.time() - epoch, level_now()))
-        final["mean_error"] = await chain.mean_error_at_the_end(client, idx, epoch + 110)
+        final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall(E2E_SPEC.knots_s[-1]) + 30)
 
     chain.shadow(recorder, ("PouredMass", "MeasuredHmMass", "Health.plc_bridge_nodeLevel"), during)
 
     m0 = chain.offline.initial_hm_mass
     worst, t = chain.poured_vs_offline(recorder)
-    print(f"rate 1 with a 10 s PLC outage: HMI poured mass vs offline worst {worst / 1e3:.2f} t = "
+    print(f"rate {OUTAGE_RATE:g} with a 10 s PLC outage: HMI poured mass vs offline worst {worst / 1e3:.2f} t = "
           f"{100 * worst / m0:.2f} % of the charge over {t.size} samples; MeanWeightError "
           f"{final['mean_error']:.2f} % (offline {chain.offline.error.error_percent:.2f} %)")
     assert worst <= 0.01 * m0, f"HMI poured mass off the offline replay by {worst / 1e3:.2f} t"

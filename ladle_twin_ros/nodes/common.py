@@ -26,6 +26,8 @@ from ladle_twin_msgs.msg import (
     PourState,
     WeightComparison,
 )
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -46,6 +48,7 @@ from ladle_twin_ros.topics import (
     DIAGNOSTICS_TOPIC,
     FRICTION_TOPIC,
     HOIST_TOPIC,
+    INPUT_TOPICS,
     JOINT_STATES_TOPIC,
     POUR_TOPIC,
 )
@@ -107,7 +110,13 @@ class TwinNode(Node, Generic[P]):
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.create_timer(self.params.diagnostics_period, self._publish_diagnostics)
+        # on the wall clock: a node says how it is while a replay's /clock waits (after a restart)
+        self.create_timer(self.params.diagnostics_period, self._publish_diagnostics, clock=self.wall_clock)
+
+    @functools.cached_property
+    def wall_clock(self) -> Clock:
+        """For timers that must run whatever /clock does (``use_sim_time``)."""
+        return Clock(clock_type=ClockType.STEADY_TIME)
 
     @functools.cached_property
     def plant(self) -> Plant:
@@ -177,8 +186,12 @@ class TwinNode(Node, Generic[P]):
             message = f"dropped bad samples in the last {self.params.reject_warn_hold:.0f} s; {message}"
         status = DiagnosticStatus(level=bytes([level]), name=f"ladle_twin/{self.get_name()}",
                                   message=message, hardware_id=self.get_namespace())
+        # writers each input reader has matched: a lockstep player waits for them after a restart
+        # (its own writers can see a new reader before that reader sees them)
+        matched = {f"matched.{sub.topic_name}": str(sub.get_publisher_count()) for sub in self.subscriptions
+                   if any(sub.topic_name.endswith("/" + t) for t in INPUT_TOPICS)}
         pairs = {**{f"rejected.{k}": str(v) for k, v in sorted(self.rejected.items())},
-                 **{f"received.{k}": str(v) for k, v in sorted(self.received.items())}, **values}
+                 **{f"received.{k}": str(v) for k, v in sorted(self.received.items())}, **matched, **values}
         status.values = [KeyValue(key=k, value=v) for k, v in pairs.items()]
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()

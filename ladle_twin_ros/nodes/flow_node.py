@@ -59,7 +59,7 @@ class FlowNode(TwinNode[FlowParams]):
         self.pending: list[tuple[float, float]] = []
         self.cells_until = -math.inf  # the newest load cell stamp heard
         self.held: tuple[float, float] | None = None  # (stamp, wall time) of the tilt waiting for load cells
-        self.create_timer(CELLS_WAIT / 4, self._cells_late)
+        self.create_timer(CELLS_WAIT / 4, self._cells_late, clock=self.wall_clock)
         self.pub = self.create_publisher(PourState, POUR_TOPIC, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         if self.mode == "angle":

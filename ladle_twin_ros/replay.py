@@ -269,7 +269,7 @@ class _Graph:
         readers = bool(names) and all(any(t == topic and n == name for t, n, _ in new)
                                       for topic, name, _ in known if name in names)
         reports = [self.node.matched.get(f"ladle_twin/{name}", (-math.inf, [])) for name in names]
-        return readers and all(heard > since and counts and min(counts) >= 1 for heard, counts in reports)
+        return readers and all(heard > since and min(counts, default=1) >= 1 for heard, counts in reports)
 
     def poll(self) -> None:
         if self._poll is not None and self._poll():

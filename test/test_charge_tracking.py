@@ -185,7 +185,10 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
     offline = json.loads(subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True,
                                         text=True, timeout=120, check=True).stdout)["charges"]
     out = tmp_path / "rec"
-    live = subprocess.run([*CLI, "replay", str(shift), "--fast", "--record", str(out), "--json"],
+    # angle mode: the crane model's step (5 ms, as docs/performance.md recommends for shifts) does not
+    # touch the flow or the comparison
+    live = subprocess.run([*CLI, "replay", str(shift), "--fast", "--time-step", "0.005", "--record", str(out),
+                           "--json"],
                           capture_output=True, text=True, timeout=600, check=False)
     assert live.returncode == 0, live.stdout + live.stderr
     rows = json.loads(live.stdout)["charges"]  # stdout holds the JSON only
@@ -241,7 +244,8 @@ def test_a_node_killed_in_the_second_charge_flags_that_charge_only(tmp_path: Pat
     offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", "--json"], capture_output=True,
                                         text=True, timeout=120, check=True).stdout)["charges"]
     ns = f"/kill_{uuid.uuid4().hex[:8]}"
-    proc = subprocess.Popen([*CLI, "replay", str(bag), "--fast", "--json", "--namespace", ns, "--bag-namespace", "/"],
+    proc = subprocess.Popen([*CLI, "replay", str(bag), "--fast", "--time-step", "0.005", "--json", "--namespace", ns,
+                             "--bag-namespace", "/"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None
     lines = []

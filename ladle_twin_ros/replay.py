@@ -376,7 +376,7 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
             ended = sum(span.end + SUMMARY_HOLD <= t_last for span in spans)
             _spin_until(node, lambda: len(node.summaries) >= ended, SYNC_TIMEOUT)
         else:
-            _play_realtime(node, msgs, rate, t_first, graph)
+            _play_realtime(node, msgs, rate, t_first, graph, progress)
             # let the last outputs arrive
             node.publish_clock(t_last + END_SLICES * SLICE)
             _spin_until(node, lambda: node.latest.get(JOINT_STATES_TOPIC, -math.inf) >= t_last - 0.05, 10.0)
@@ -492,10 +492,14 @@ def _caught_up(latest: dict[str, float], crane_due: float, weighing_over: bool, 
 
 
 def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: float, t_first: float,
-                   graph: _Graph) -> None:
+                   graph: _Graph, progress: Progress | None = None) -> None:
     wall0 = time.monotonic()
     next_clock = 0.0
+    told = 0.0  # bag time last told to ``progress``, every 10 s of it
     for t, topic, msg in msgs:
+        if progress is not None and t - t_first >= told + 10.0:
+            told += 10.0 * ((t - t_first - told) // 10.0)
+            progress(told)
         due = wall0 + (t - t_first) / rate
         while time.monotonic() < due:
             now_sim = t_first + (time.monotonic() - wall0) * rate

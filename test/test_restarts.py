@@ -60,10 +60,10 @@ def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float =
 
 
 def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
-    """Killed at about 40 % of a --rate 4 replay: the same charge, no step back in poured mass,
+    """Killed at 30 s of bag (a third of the pour) of a --rate 4 replay: the same charge, no step back in poured mass,
     the curve within 1 % of the charge of the offline replay, the mean error as offline."""
     out = tmp_path / "rec"
-    proc = _replay_killing(bag, out, "flow_node", "--rate", "4", after=9.0)
+    proc = _replay_killing(bag, out, "flow_node", "--rate", "4", at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "restarted nodes: {'flow_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)
@@ -87,7 +87,7 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
 
 def test_comparator_keeps_its_running_means(bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "rec"
-    proc = _replay_killing(bag, out, "comparator_node", "--rate", "4", after=9.0)
+    proc = _replay_killing(bag, out, "comparator_node", "--rate", "4", at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "restarted nodes: {'comparator_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)

@@ -143,6 +143,7 @@ class BagPlayer(Node):
         # each node's input samples heard, by input topic, and the (sim) stamp of that report
         self.heard: dict[str, tuple[float, dict[str, int]]] = {}
         self.sent: dict[str, int] = {}  # input samples this player published, by topic
+        self.clock_back: dict[str, int] = {}  # times each node's clock went back (another player)
         # (wall time heard, writers each of its input readers matched) of each node's last report
         self.matched: dict[str, tuple[float, list[int]]] = {}
         self.readers: dict[str, Any] = {}  # this player's subscriptions to the twin's outputs
@@ -183,6 +184,8 @@ class BagPlayer(Node):
                     heard = {kv.key.removeprefix("received."): int(kv.value) for kv in status.values
                              if kv.key.startswith("received.")}
                     self.heard[status.name] = (stamp_seconds(array.header.stamp), heard)
+                    self.clock_back[status.name] = int(next((kv.value for kv in status.values
+                                                             if kv.key == "clock_back"), 0))
                     self.matched[status.name] = (time.monotonic(), [int(kv.value) for kv in status.values
                                                                     if kv.key.startswith("matched.")])
                     for kv in status.values:
@@ -232,7 +235,8 @@ class _Graph:
 
     def check_alone(self, strict: bool = False, now: bool = False) -> None:
         """Raise GraphError when another graph publishes on the replay's topics (a second
-        replay, ros2 bag play, a live twin): its messages would mix into this result. Strict
+        replay, ros2 bag play, a live twin), or the nodes' reports show one did: its messages
+        would mix into this result. Strict
         (before the first slice) also counts readers of the inputs and writers of the outputs;
         once a node has restarted, its old endpoints linger until their lease runs out."""
         wall = time.monotonic()
@@ -252,6 +256,7 @@ class _Graph:
             raise GraphError(f"another graph shares this replay's topics in ROS domain {domain} "
                               f"({'; '.join(foreign)}): its messages would mix into the result. "
                               "Stop it, or replay in a domain of its own (the default; --domain-id N)")
+        _refuse_mixed(self.node)
 
     def _readers_now(self) -> set[tuple[str, str, bytes]]:
         """(topic, node name, endpoint id) of the readers of /clock and the inputs: by endpoint
@@ -300,24 +305,32 @@ class _Graph:
 
 
 def _check_inputs_own(node: BagPlayer, end: float) -> None:
-    """Raise GraphError when a node heard more input samples than this player sent: another
-    graph's player reached it (e.g. before either saw the other: it fed this graph's nodes while
-    they started, then quit), so the result would mix the two. Waits for each node's report
-    stamped at the replay's end (diagnostics come once a second)."""
+    """Raise GraphError when another graph's player reached this replay's nodes (e.g. before
+    either saw the other: it fed this graph's nodes while they started, then quit). Waits for
+    each node's report stamped at the replay's end (diagnostics come once a second)."""
     names = [f"ladle_twin/{n}" for n in TWIN_NODES]
 
     def reported() -> bool:
         return all(node.heard.get(n, (-math.inf, {}))[0] >= end - 1e-6 for n in names)
 
     _spin_until(node, reported, 2 * DIAGNOSTICS_WAIT)
+    _refuse_mixed(node)
+
+
+def _refuse_mixed(node: BagPlayer) -> None:
+    """Raise GraphError when the nodes' last reports show what only another graph's player
+    explains: more input samples heard than this player sent, or their clock going back (this
+    player's /clock never does), so the result would mix the two."""
     foreign = [f"{name.rpartition('/')[2]} heard {count} on {topic} (sent {node.sent.get(topic, 0)})"
                for name, (_, heard) in node.heard.items() for topic, count in heard.items()
                if topic in INPUT_TOPICS and count > node.sent.get(topic, 0)]
+    foreign += [f"the clock of {name.rpartition('/')[2]} went back {n} times"
+                for name, n in node.clock_back.items() if n]
     if foreign:
         domain = node.context.get_domain_id()
         raise GraphError(f"another graph shares this replay's topics in ROS domain {domain}: this replay's "
-                         f"nodes heard inputs it did not send ({'; '.join(foreign)}), so the result would "
-                         "mix the two. Stop it, or replay in a domain of its own (the default; "
+                         f"nodes heard a player that is not this one ({'; '.join(foreign)}), so the result "
+                         "would mix the two. Stop it, or replay in a domain of its own (the default; "
                          "--domain-id N)")
 
 
@@ -351,8 +364,6 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
     result = ReplayResult()
     t_first, t_last = msgs[0][0], msgs[-1][0]
     try:
-        node.publish_clock(max(t_first - SLICE, 0.0))
-
         def ready() -> bool:
             # The player's writers count the readers they have matched: a tick or an input sent
             # before that is lost, and the lockstep would wait for its answer. Its readers of the
@@ -368,19 +379,22 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         if not _spin_until(node, ready, graph_ready_timeout):
             raise GraphError(f"the node graph did not come up within {graph_ready_timeout:.0f} s")
         graph.check_alone(strict=True)
+        # only now: a tick sent before that could reach another replay's nodes, and take their
+        # clock back
+        node.publish_clock(max(t_first - SLICE, 0.0))
         wall0 = time.monotonic()
+        spans = charges or [ChargeSpan(-math.inf, t_first + timing.weigh_window)]
         if fast:
-            spans = charges or [ChargeSpan(-math.inf, t_first + timing.weigh_window)]
             _play_fast(node, msgs, timing, spans, result, graph, progress)
-            # the summaries of the charges that ended (set down) with time to spare in the bag
-            ended = sum(span.end + SUMMARY_HOLD <= t_last for span in spans)
-            _spin_until(node, lambda: len(node.summaries) >= ended, SYNC_TIMEOUT)
         else:
             _play_realtime(node, msgs, rate, t_first, graph, progress)
             # let the last outputs arrive
             node.publish_clock(t_last + END_SLICES * SLICE)
             _spin_until(node, lambda: node.latest.get(JOINT_STATES_TOPIC, -math.inf) >= t_last - 0.05, 10.0)
             _spin_until(node, lambda: False, 0.5)
+        # the summaries of the charges that ended (set down) with time to spare in the bag
+        ended = sum(span.end + SUMMARY_HOLD <= t_last for span in spans)
+        _spin_until(node, lambda: len(node.summaries) >= ended, SYNC_TIMEOUT)
         # a graph that appeared near the end would have mixed into the last outputs
         graph.check_alone(strict=not graph.died, now=True)
         _check_inputs_own(node, t_last + END_SLICES * SLICE if fast else t_last)
@@ -439,6 +453,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
                 return graph.node_down or stepped >= stamp - timing.joint_state_period - 1e-6
 
             if not _spin_until(node, commands_in, SYNC_TIMEOUT):
+                _refuse_mixed(node)  # a graph that stalls may be one another player reached
                 result.sync_timeouts += 1
                 node.get_logger().warning(
                     f"the crane model did not step to the command stamped {last_command:.2f} s within "
@@ -464,6 +479,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
             return _caught_up(node.latest, clock - timing.crane_trail, weighing_over, target, cells)
 
         if result.sync_timeouts < MAX_SYNC_TIMEOUTS and not _spin_until(node, caught_up, SYNC_TIMEOUT):
+            _refuse_mixed(node)
             result.sync_timeouts += 1
             seen = {k: round(v, 3) for k, v in node.latest.items()}
             node.get_logger().warning(

@@ -18,6 +18,7 @@ from helpers.foreign_bag import write_foreign_copy, write_foreign_shift
 from ladle_twin_ros.core.charges import ChargeTracker
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
 from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle, split_charges
 from ladle_twin_ros.resources import bag_path
@@ -25,6 +26,10 @@ from ladle_twin_ros.synthetic import SHIFT_1, ChargeSpec, ShiftSpec, write_charg
 
 PLANT = load_plant()
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
+
+
+def _recorded(bag: Path, topic: str) -> list:
+    return [m.message for m in read_messages(bag, {t for t in bag_topics(bag) if t.endswith(topic)})]
 
 
 def _events(record: ChargeRecord, offset: float = 0.0) -> list[tuple[float, str, float]]:
@@ -192,10 +197,9 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=600, check=False)
     assert live.returncode == 0, live.stdout + live.stderr
     rows = json.loads(live.stdout)["charges"]  # stdout holds the JSON only
-    from ladle_twin_ros.io.bag import bag_topics, read_messages
 
     def topic(name: str) -> list:
-        return [m.message for m in read_messages(out, {t for t in bag_topics(out) if t.endswith(name)})]
+        return _recorded(out, name)
     comparisons = topic("twin/weight_comparison")
     pours = topic("twin/pour")
     assert sorted({p.charge_id for p in pours}) == [1, 2, 3, 4]
@@ -268,3 +272,38 @@ def test_a_node_killed_in_the_second_charge_flags_that_charge_only(tmp_path: Pat
         assert row["initial_hm_kg"] == pytest.approx(off["initial_hm_kg"], rel=1e-9)
         # the resumed charge loses what its flow missed while down; the others are exact
         assert row["error_percent"] == pytest.approx(off["error_percent"], abs=0.5 if row["charge_id"] == 2 else 0.05)
+
+
+# two charges: the first spliced into the second (the empty ladle at 88 deg, then the next one full
+# and upright), the second tilted back and set down before the bag ends
+RATE_SHIFT = ShiftSpec("rate_shift", 9, (
+    ChargeSpec("r1", 31, 0.28, 329000.0, (0, 8, 25, 75), (0, 0, 24, 88), lift_s=3.0),
+    ChargeSpec("r2", 32, 0.36, 324000.0, (0, 8, 25, 70, 76, 80), (0, 0, 24, 88, 0, 0), set_down_s=3.0)),
+    hooks_only_s=(0.0, 6.0))
+
+
+def test_a_shift_at_rate_10_follows_each_charge_on_the_wall_clock(tmp_path: Path) -> None:
+    """--rate plays by the wall clock (no lockstep): the shift takes about a tenth of its bag
+    time, and each charge's summary, recorded and in --json, equals the offline result (angle
+    mode does not depend on the pace)."""
+    bag = write_shift(RATE_SHIFT, PLANT, tmp_path)
+    offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", "--json"], capture_output=True,
+                                        text=True, timeout=120, check=True).stdout)["charges"]
+    out = tmp_path / "rate"
+    ns = f"/rate_{uuid.uuid4().hex[:8]}"
+    proc = subprocess.run([*CLI, "replay", str(bag), "--rate", "10", "--json", "--record", str(out),
+                           "--namespace", ns, "--bag-namespace", "/"], capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    line = next(x for x in proc.stderr.splitlines() if "through the DDS graph" in x)
+    sim, wall = (float(x.split(" s")[0]) for x in line.split("replayed ")[1].split(" in "))
+    assert sim > 160 and sim / 10 < wall < sim / 10 + 10, line
+    rows = json.loads(proc.stdout)["charges"]
+    assert [r["charge_id"] for r in rows] == [1, 2] and all(r["summary"] == "twin/charges" for r in rows), rows
+    for row, off in zip(rows, offline, strict=True):
+        assert row["initial_hm_kg"] == pytest.approx(off["initial_hm_kg"], rel=1e-9)
+        assert row["error_percent"] == pytest.approx(off["error_percent"], abs=0.05)
+        assert row["optimum_c"] == pytest.approx(off["optimum_c"], abs=0.005)
+        assert not (row["incomplete"] or row["inputs_missing"] or row["node_restarted"])
+    reasons = [s.end_reason for s in _recorded(out, "twin/charges")]
+    assert reasons == [off["end_reason"] for off in offline] == ["a new ladle came", "set down"]

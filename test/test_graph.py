@@ -206,23 +206,6 @@ def test_truth_file_matches(short_bag: Path) -> None:
     assert truth["true_c"] == TRUE_C
 
 
-def test_real_time_rate_replay(short_bag: Path, tmp_path: Path) -> None:
-    """--rate plays by the wall clock (no lockstep): 90 s of bag at 10x takes about 9 s."""
-    out = tmp_path / "rate"
-    ns = f"/t_{uuid.uuid4().hex[:8]}"
-    proc = subprocess.run([*CLI, "replay", str(short_bag), "--rate", "10", "--record", str(out),
-                           "--namespace", ns, "--bag-namespace", "/"], capture_output=True, text=True, timeout=300, check=False)
-    assert proc.returncode == 0, (proc.returncode, proc.stdout[-2000:], proc.stderr[-3000:])
-    line = next(x for x in proc.stdout.splitlines() if "through the DDS graph" in x)
-    wall = float(line.split(" in ")[1].split(" s")[0])
-    assert 8.0 < wall < 20.0, line
-    comparisons = _topic(out, "twin/weight_comparison")
-    assert comparisons and comparisons[-1].pouring_started
-    # angle mode does not depend on the pace: the same mean error as offline (default c = 0.32)
-    offline = replay_angle(read_charge(short_bag), load_plant(), 0.32)
-    assert comparisons[-1].mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.05)
-
-
 OTHER = ChargeSpec("other_charge", 8, 0.25, 326000.0, (0, 5, 25, 80), (0, 0, 22, 88))
 RESULT_LINE = "error % over the pour: "
 

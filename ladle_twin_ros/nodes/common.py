@@ -26,8 +26,9 @@ from ladle_twin_msgs.msg import (
     PourState,
     WeightComparison,
 )
-from rclpy.clock import Clock
+from rclpy.clock import Clock, JumpThreshold, TimeJump
 from rclpy.clock_type import ClockType
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -106,6 +107,12 @@ class TwinNode(Node, Generic[P]):
         self._next_checkpoint = 0.0
         self.rejected: Counter[str] = Counter()
         self.received: Counter[str] = Counter()  # input samples heard, by topic
+        # A replay's /clock never goes back; a second player's does (another graph in the
+        # domain): counted for /diagnostics (``clock_back``), the replay refuses the result.
+        self.clock_back = 0
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=False),
+            post_callback=self._clock_went_back)
         self._last_reject = -math.inf
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
@@ -130,6 +137,9 @@ class TwinNode(Node, Generic[P]):
             return False
         self._next_checkpoint = now + period
         return True
+
+    def _clock_went_back(self, _jump: TimeJump) -> None:
+        self.clock_back += 1
 
     def expect_input(self, topic: str) -> None:
         """Watch ``topic`` for staleness (no sample within ``stale_timeout`` of wall time)."""
@@ -191,7 +201,8 @@ class TwinNode(Node, Generic[P]):
         matched = {f"matched.{sub.topic_name}": str(sub.get_publisher_count()) for sub in self.subscriptions
                    if any(sub.topic_name.endswith("/" + t) for t in INPUT_TOPICS)}
         pairs = {**{f"rejected.{k}": str(v) for k, v in sorted(self.rejected.items())},
-                 **{f"received.{k}": str(v) for k, v in sorted(self.received.items())}, **matched, **values}
+                 **{f"received.{k}": str(v) for k, v in sorted(self.received.items())}, **matched,
+                 "clock_back": str(self.clock_back), **values}
         status.values = [KeyValue(key=k, value=v) for k, v in pairs.items()]
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -60,6 +61,15 @@ def _rss_kib(pid: int) -> int | None:
     return None
 
 
+def _cpu_s(pid: int) -> float | None:
+    """User + system CPU time of ``pid`` so far, s."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _node_pids(parent: int) -> dict[str, int]:
     """The twin's node processes started by ``parent`` (the replay command), by node name."""
     found = {}
@@ -79,21 +89,25 @@ def _node_pids(parent: int) -> dict[str, int]:
 
 
 class RssSampler(threading.Thread):
-    """Each node's RSS (KiB) once a second while the replay runs."""
+    """Each node's RSS (KiB) once a second while the replay runs, and each process's CPU time
+    (the player's too: the replay command itself)."""
 
     def __init__(self, parent: int) -> None:
         super().__init__(daemon=True)
         self.parent = parent
         self.samples: dict[str, list[tuple[float, int]]] = {}
+        self.cpu: dict[str, float] = {}
         self.stop = threading.Event()
 
     def run(self) -> None:
         t0 = time.monotonic()
         while not self.stop.wait(1.0):
-            for name, pid in _node_pids(self.parent).items():
-                rss = _rss_kib(pid)
-                if rss is not None:
+            for name, pid in {**_node_pids(self.parent), "player": self.parent}.items():
+                rss, cpu = _rss_kib(pid), _cpu_s(pid)
+                if rss is not None and name != "player":
                     self.samples.setdefault(name, []).append((time.monotonic() - t0, rss))
+                if cpu is not None:
+                    self.cpu[name] = cpu
 
 
 def main() -> None:
@@ -148,15 +162,20 @@ def main() -> None:
               f"{dds['error_percent']:.3f} offline {off['error_percent']:.3f} (diff {diff:.4f}), optimum c "
               f"DDS {dds['optimum_c']:.3f} offline {off['optimum_c']:.3f}")
     print(f"worst per-charge error difference DDS vs offline: {worst:.4f} % (target <= 0.05)")
+    cpu = sampler.cpu
+    print(f"CPU time (s, to the last second sampled): {', '.join(f'{k} {v:.0f}' for k, v in cpu.items())}; "
+          f"all {sum(cpu.values()):.0f} s = {sum(cpu.values()) / t_dds:.2f} of the {os.cpu_count()} cores")
     for name in TWIN_NODES:
         got = sampler.samples.get(name, [])
         if len(got) < 2:
             print(f"  {name}: RSS not sampled")
             continue
         early = got[min(10, len(got) - 1)][1]  # once started up (10 s in)
+        quarter = got[len(got) // 4][1]  # a few charges in: what a first summary loads is loaded
         peak = max(r for _, r in got)
-        print(f"  {name}: RSS {early / 1024:.0f} MiB at 10 s, {got[-1][1] / 1024:.0f} MiB at the end "
-              f"({(got[-1][1] - early) / 1024:+.0f} MiB), peak {peak / 1024:.0f} MiB")
+        print(f"  {name}: RSS {early / 1024:.0f} MiB at 10 s, {quarter / 1024:.0f} MiB at a quarter of "
+              f"the run, {got[-1][1] / 1024:.0f} MiB at the end ({(got[-1][1] - quarter) / 1024:+.0f} MiB "
+              f"in the last three quarters), peak {peak / 1024:.0f} MiB")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """The twin's topic contract (ROS-free): every topic's name (relative to a crane's namespace)
 and message type, the input messages' fields, the nodes, ROS name resolution, and the fields
-of twin/pour.
+of twin/pour and twin/charges.
 
 Nodes use the relative names, so ``__ns:=/crane2`` moves a whole crane; bags hold the
 resolved names, as ``ros2 bag record`` writes them (``/crane/load_cells``,
@@ -13,6 +13,7 @@ import math
 import re
 
 from ladle_twin_ros.core.flow import FlowState
+from ladle_twin_ros.core.shift import ChargeSummary
 from ladle_twin_ros.core.validation import InputError
 
 # inputs: the crane's PLC (plc_bridge_node) or a bag
@@ -93,3 +94,29 @@ def pour_state_fields(state: FlowState, initial_mass: float, c: float,
         "flow_resistance_coefficient": c,
         "pouring": state.flow_rate > 0.0,
     }
+
+
+SummaryValues = dict[str, float | int | bool | str]
+
+
+def charge_summary_fields(summary: ChargeSummary) -> tuple[SummaryValues, dict[str, float]]:
+    """twin/charges' fields (ladle_twin_msgs/ChargeSummary but the header) for a summary: the
+    values, and the stamps in s (NaN: none, sent as 0); the comparator and the offline recorder
+    both send these."""
+    s = summary
+    values: SummaryValues = {
+        "charge_id": s.charge_id,
+        "end_reason": s.end_reason,
+        "initial_mass": s.initial_hm_mass,
+        "poured_mass": s.poured_hm_mass,
+        "mean_error_percent": s.mean_error_percent,
+        "mean_error_percent_first75": s.mean_error_percent_first75,
+        "sample_count": s.sample_count,
+        "flow_resistance_coefficient": s.c,
+        "optimum_flow_resistance_coefficient": s.optimum_c,
+        "longest_input_gap": s.longest_input_gap,
+        "incomplete": s.incomplete,
+        "inputs_missing": s.inputs_missing,
+        "node_restarted": s.restarted,
+    }
+    return values, {"start": s.start, "end": s.end, "pour_start": s.pour_start}

@@ -6,8 +6,9 @@ own over the same load cells and the twin's tilt, with the same thresholds). A c
 when its ladle left the hooks (set down) or the next ladle came; its summary waits ``hold`` s of
 load cell stamps after that, so the twin's outputs still on their way for it (the flow trails
 the measurements) are in. The summary holds the weighed and poured HM, the comparator's means
-(Table 3), the c poured with, the c that fits the charge best (an injected angle-driven fit over
-the charge's tilts and load cells) and flags. A charge whose measured HM never fell (a ladle
+(Table 3), the c poured with, the c that fits the charge best (an angle-driven fit over the
+charge's tilts and load cells: injected, or left to the caller, :meth:`ChargeSummary.fitted`) and
+flags. A charge whose measured HM never fell (a ladle
 lifted and set down) has no summary, as it is no charge.
 """
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.comparison import ComparisonSample
@@ -39,6 +40,10 @@ class ChargeSamples:
 
     def __len__(self) -> int:
         return len(self.tilt_time) + len(self.cells_time)
+
+    def copy(self) -> ChargeSamples:
+        return ChargeSamples(list(self.tilt_time), list(self.tilt), list(self.cells_time),
+                             list(self.cells_hm), self.initial_hm_mass)
 
     def longest_gap(self) -> float:
         """s, the longest stretch between two load cell samples."""
@@ -70,6 +75,22 @@ class ChargeSummary:
     inputs_missing: bool
     restarted: bool
     fit_failure: str = ""
+    # the charge's tilts and load cells until :meth:`fitted` (then None: they can be large)
+    samples: ChargeSamples | None = field(default=None, repr=False, compare=False)
+
+    def fitted(self, fit: FitC) -> ChargeSummary:
+        """This summary with the optimum c of its samples (NaN and why, when there is none)."""
+        optimum, failure = math.nan, ""
+        if self.samples is None:
+            failure = "no samples kept"
+        elif len(self.samples) >= MAX_CHARGE_SAMPLES:
+            failure = f"the charge outgrew {MAX_CHARGE_SAMPLES} samples"
+        else:
+            try:
+                optimum = fit(self.samples)
+            except InputError as exc:
+                failure = str(exc)
+        return replace(self, optimum_c=optimum, fit_failure=failure, samples=None)
 
 
 @dataclass
@@ -97,7 +118,8 @@ class _Charge:
 class ShiftLog:
     """Feed it the load cells (:meth:`add_cells`), the twin's pour states (:meth:`add_pour`) and
     the comparator's samples (:meth:`add_comparison`), in stamp order per stream; each returns
-    the summaries that became due."""
+    the summaries that became due, fitted with ``fit`` or, without it, holding their samples
+    for the caller's :meth:`ChargeSummary.fitted` (the node fits off its executor)."""
 
     def __init__(self, empty_ladle_mass: float, capacity: float, limits: ChargeLimits,
                  fit: FitC | None = None, hold: float = SUMMARY_HOLD) -> None:
@@ -205,19 +227,10 @@ class ShiftLog:
         if last is None or not last.pouring_started:
             return None  # lifted and set down without a pour: no charge
         assert k.end is not None
-        optimum, failure = math.nan, ""
-        if self.fit is None:
-            failure = "no fit configured"
-        elif len(k.samples) >= MAX_CHARGE_SAMPLES:
-            failure = f"the charge outgrew {MAX_CHARGE_SAMPLES} samples"
-        else:
-            try:
-                optimum = self.fit(k.samples)
-            except InputError as exc:
-                failure = str(exc)
         gap = k.samples.longest_gap()
         self.finished += 1
-        return ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, k.end_reason, k.initial, k.poured,
-                             last.mean_error_percent, last.mean_error_percent_first75, last.sample_count,
-                             k.c, optimum, gap, k.incomplete, bool(gap > self.limits.max_gap), k.restarted,
-                             failure)
+        summary = ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, k.end_reason, k.initial, k.poured,
+                                last.mean_error_percent, last.mean_error_percent_first75, last.sample_count,
+                                k.c, math.nan, gap, k.incomplete, bool(gap > self.limits.max_gap),
+                                k.restarted, samples=k.samples.copy())  # a fit elsewhere sees no later sample
+        return summary if self.fit is None else summary.fitted(self.fit)

@@ -15,12 +15,14 @@ from ladle_twin_ros.core.flow import describe_flow
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve
+from ladle_twin_ros.core.shift import ChargeSummary
 from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, split_stamp, typestore
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.topics import (
     CHARGES_TOPIC,
     COMPARISON_TOPIC,
     POUR_TOPIC,
+    charge_summary_fields,
     pour_state_fields,
     resolve_topic,
 )
@@ -98,17 +100,13 @@ def _charge_events(charge: ReplayedCharge, plant: Plant, topics: dict[str, str])
             sample_count=sample.sample_count, pouring_started=sample.pouring_started)))
     if charge.end_reason != "the stream ended" and sample is not None:
         time_t = store.types["builtin_interfaces/msg/Time"]
-
-        def stamp(t: float) -> Any:
-            return time_t(*split_stamp(t)) if math.isfinite(t) else time_t(0, 0)
+        values, stamps = charge_summary_fields(ChargeSummary(
+            charge.charge_id, charge.start, charge.end, pour_start, charge.end_reason, m0,
+            float(curve.poured_mass[-1]), sample.mean_error_percent, sample.mean_error_percent_first75,
+            sample.sample_count, curve.c, charge.optimum_c, charge.longest_input_gap, charge.incomplete,
+            charge.inputs_missing, False))
         events.append((charge.end, topics[CHARGES_TOPIC], msgtype("ChargeSummary"),
                        store.types[msgtype("ChargeSummary")](
-            header=ros_header(charge.end, "crane"), charge_id=charge.charge_id, start=stamp(charge.start),
-            end=stamp(charge.end), pour_start=stamp(pour_start), end_reason=charge.end_reason,
-            initial_mass=m0, poured_mass=float(curve.poured_mass[-1]),
-            mean_error_percent=sample.mean_error_percent,
-            mean_error_percent_first75=sample.mean_error_percent_first75, sample_count=sample.sample_count,
-            flow_resistance_coefficient=curve.c, optimum_flow_resistance_coefficient=charge.optimum_c,
-            longest_input_gap=charge.longest_input_gap, incomplete=charge.incomplete,
-            inputs_missing=charge.inputs_missing, node_restarted=False)))
+            header=ros_header(charge.end, "crane"), **values,
+            **{k: time_t(*split_stamp(t)) if math.isfinite(t) else time_t(0, 0) for k, t in stamps.items()})))
     return events

@@ -7,12 +7,15 @@ with the twin interpolated at that stamp; only while a ladle is on the hooks. Ea
 charge (``PourState.charge_id``) has its own running means; when its ladle has left
 the hooks (:class:`~ladle_twin_ros.core.shift.ShiftLog`) its summary goes out, with
 the c that fits it best (angle-driven calibration over its tilts and load cells,
-:func:`~ladle_twin_ros.pipeline.fit_charge`, ~0.7 s).
+:func:`~ladle_twin_ros.pipeline.fit_charge`, ~0.7 s of CPU: on a thread of its own, so the
+comparisons go on meanwhile; summaries go out in order).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 from ladle_twin_msgs.msg import ChargeSummary, LoadCells, PourState, WeightComparison
@@ -33,9 +36,16 @@ from ladle_twin_ros.nodes.common import (
 )
 from ladle_twin_ros.params import ComparatorParams
 from ladle_twin_ros.pipeline import fit_charge
-from ladle_twin_ros.topics import CELLS_TOPIC, CHARGES_TOPIC, COMPARISON_TOPIC, POUR_TOPIC
+from ladle_twin_ros.topics import (
+    CELLS_TOPIC,
+    CHARGES_TOPIC,
+    COMPARISON_TOPIC,
+    POUR_TOPIC,
+    charge_summary_fields,
+)
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states
+FIT_POLL_PERIOD = 0.05  # s of wall time between looks for finished fits
 
 
 class ComparatorNode(TwinNode[ComparatorParams]):
@@ -44,9 +54,13 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
         self.pub = self.create_publisher(WeightComparison, COMPARISON_TOPIC, TWIN_QOS)
         self.charges_pub = self.create_publisher(ChargeSummary, CHARGES_TOPIC, SHIFT_QOS)
+        # fitted here, off the executor (_fit_summaries)
         self.shift = ShiftLog(self.plant.ladle.empty_mass, charge_capacity(self.plant),
-                              self.plant.charge_limits, self._fit)
+                              self.plant.charge_limits)
         self.last_summary: Summary | None = None
+        self._fitter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="charge_fit")
+        self._fitting: deque[Future[Summary]] = deque()
+        self.create_timer(FIT_POLL_PERIOD, self._publish_fitted, clock=self.wall_clock)
         self.create_subscription(PourState, POUR_TOPIC, self.on_pour, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.expect_input(CELLS_TOPIC)
@@ -86,7 +100,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         measured = measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
         self.accept(CELLS_TOPIC, t)
         on_hooks, summaries = self.shift.add_cells(t, measured)
-        self._publish_summaries(summaries)
+        self._fit_summaries(summaries)
         if on_hooks:  # hooks only (a ladle set down): nothing to compare, and nothing wrong
             self._publish(self.trailing.add_cell(t, measured))
 
@@ -100,7 +114,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self.accept(POUR_TOPIC, t)
         new, summaries = self.shift.add_pour(t, msg.charge_id, msg.tilt_angle, msg.initial_mass,
                                              msg.poured_mass, msg.flow_resistance_coefficient, msg.resumed)
-        self._publish_summaries(summaries)
+        self._fit_summaries(summaries)
         if new and msg.charge_id == self.resumed_charge:
             self.resumed_charge = None
         elif new:  # the next charge: its own running means
@@ -134,33 +148,33 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             if snapshot is not None:
                 self.checkpoints.save({**snapshot, "charge_id": self.charge_id})
 
-    def _publish_summaries(self, summaries: list[Summary]) -> None:
+    def _fit_summaries(self, summaries: list[Summary]) -> None:
         for s in summaries:
-            out = ChargeSummary()
-            to_stamp(s.end, out.header.stamp)
-            out.header.frame_id = "crane"
-            out.charge_id = s.charge_id
-            to_stamp(s.start, out.start)
-            to_stamp(s.end, out.end)
-            if math.isfinite(s.pour_start):
-                to_stamp(s.pour_start, out.pour_start)
-            out.end_reason = s.end_reason
-            out.initial_mass = s.initial_hm_mass
-            out.poured_mass = s.poured_hm_mass
-            out.mean_error_percent = s.mean_error_percent
-            out.mean_error_percent_first75 = s.mean_error_percent_first75
-            out.sample_count = s.sample_count
-            out.flow_resistance_coefficient = s.c
-            out.optimum_flow_resistance_coefficient = s.optimum_c
-            out.longest_input_gap = s.longest_input_gap
-            out.incomplete = s.incomplete
-            out.inputs_missing = s.inputs_missing
-            out.node_restarted = s.restarted
-            self.charges_pub.publish(out)
-            self.last_summary = s
-            fit = f"optimum c {s.optimum_c:.3f}" if math.isfinite(s.optimum_c) else f"no fit: {s.fit_failure}"
-            self.get_logger().info(f"charge {s.charge_id} over ({s.end_reason}): error "
-                                   f"{s.mean_error_percent:.2f} %, {fit}")
+            self._fitting.append(self._fitter.submit(s.fitted, self._fit))
+
+    def _publish_fitted(self) -> None:
+        while self._fitting and self._fitting[0].done():
+            self._publish_summary(self._fitting.popleft().result())
+
+    def destroy_node(self) -> None:
+        self._fitter.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
+
+    def _publish_summary(self, s: Summary) -> None:
+        out = ChargeSummary()
+        to_stamp(s.end, out.header.stamp)
+        out.header.frame_id = "crane"
+        values, stamps = charge_summary_fields(s)
+        for name, value in values.items():
+            setattr(out, name, value)
+        for name, t in stamps.items():
+            if math.isfinite(t):
+                to_stamp(t, getattr(out, name))
+        self.charges_pub.publish(out)
+        self.last_summary = s
+        fit = f"optimum c {s.optimum_c:.3f}" if math.isfinite(s.optimum_c) else f"no fit: {s.fit_failure}"
+        self.get_logger().info(f"charge {s.charge_id} over ({s.end_reason}): error "
+                               f"{s.mean_error_percent:.2f} %, {fit}")
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         level, message, values = super().health()

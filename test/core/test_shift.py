@@ -5,6 +5,7 @@ twin 1 % off the measurements, the comparator's running means)."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 from helpers.days import CAPACITY, EMPTY, Day, hooks_only, pour
@@ -31,11 +32,11 @@ class _Fit:
         return self.c
 
 
-def _drive(day: Day, fit: _Fit | None = None, finish: bool = True,
-           restart_at: float | None = None) -> tuple[ShiftLog, list[ChargeSummary], dict[int, float]]:
+def _drive(day: Day, fit: _Fit | None = None, finish: bool = True, restart_at: float | None = None,
+           deferred: bool = False) -> tuple[ShiftLog, list[ChargeSummary], dict[int, float]]:
     """Feed a day as the nodes do; returns the log, its summaries and each charge's last mean
-    error as the comparator published it."""
-    log = ShiftLog(EMPTY, CAPACITY, ChargeLimits(), fit or _Fit())
+    error as the comparator published it. ``deferred``: the log does not fit (the node does)."""
+    log = ShiftLog(EMPTY, CAPACITY, ChargeLimits(), None if deferred else fit or _Fit())
     flow = ChargeTracker(EMPTY, CAPACITY)  # the flow node's numbering of the charges
     comparator: WeightComparator | None = None
     summaries: list[ChargeSummary] = []
@@ -88,6 +89,23 @@ def test_a_day_of_exchanges_gives_a_summary_per_charge() -> None:
     assert [(s.cells_time[0], s.initial_hm_mass) for s in fit.given] == [
         (pytest.approx(5.0), 330000.0), (pytest.approx(85.0), 310000.0)]
     assert all(s.cells_time[-1] < 65.0 for s in fit.given[:1])
+
+
+def test_a_summary_the_caller_fits_holds_its_own_samples() -> None:
+    """As the comparator node does it (the fit on a thread of its own): without a fit the log
+    gives each summary with a copy of its charge's samples; ``fitted`` fills in the optimum."""
+    day = hooks_only(0.0, 5.0) + pour(5.0, 330000.0) + hooks_only(65.0, 20.0) + pour(85.0, 310000.0)
+    _, summaries, _ = _drive(day + hooks_only(145.0, 10.0), deferred=True)
+    first, second = summaries
+    assert math.isnan(first.optimum_c) and not first.fit_failure and first.samples is not None
+    assert first.samples.cells_time[0] == pytest.approx(5.0) and first.samples.cells_time[-1] < 65.0
+    assert second.samples is not None and second.samples.initial_hm_mass == 310000.0
+    fit = _Fit(0.37)
+    done = first.fitted(fit)
+    assert fit.given == [first.samples] and done.samples is None
+    assert done == replace(first, optimum_c=0.37)  # the samples are no part of a summary's value
+    failed = second.fitted(_Fit(fails=True))
+    assert math.isnan(failed.optimum_c) and "never falls" in failed.fit_failure
 
 
 def test_a_summary_waits_for_the_hold_after_the_set_down() -> None:

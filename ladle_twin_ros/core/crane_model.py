@@ -46,6 +46,7 @@ from ladle_twin_ros.core.friction import (
 )
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
+from ladle_twin_ros.core.link_poses import root_link, urdf_joints
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, non_negative
 
@@ -123,6 +124,7 @@ class CraneModel:
         pb.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS, solverResidualThreshold=0.0,
                                      physicsClientId=c)
         text = crane_urdf(plant, hm_mass=max(self._hm_mass, 1.0), hm_com_height=self._hm_link_com_z)
+        self.urdf_root = root_link(urdf_joints(text))
         fd, path = tempfile.mkstemp(suffix=".urdf")
         try:
             with os.fdopen(fd, "w") as fh:
@@ -375,6 +377,17 @@ class CraneModel:
         q = pb.getJointStates(self.body, self._friction_ids[:2], physicsClientId=self._client)
         positions = {name: s[0] for name, s in zip(self.friction_joints[:2], q, strict=True)}
         return tilt_angle(positions, self.plant)
+
+    def link_frames(self) -> dict[str, tuple[tuple[float, float, float], tuple[float, float, float, float]]]:
+        """Each URDF link's frame in the world (PyBullet's own forward kinematics): position, m,
+        and orientation (x, y, z, w); the fixed base link at the origin."""
+        c = self._client
+        n = pb.getNumJoints(self.body, physicsClientId=c)
+        names = [pb.getJointInfo(self.body, i, physicsClientId=c)[12].decode() for i in range(n)]
+        states = pb.getLinkStates(self.body, list(range(n)), computeForwardKinematics=True, physicsClientId=c)
+        frames = {name: (tuple(st[4]), tuple(st[5])) for name, st in zip(names, states, strict=True)}
+        base, orientation = pb.getBasePositionAndOrientation(self.body, physicsClientId=c)
+        return {self.urdf_root: (tuple(base), tuple(orientation)), **frames}
 
     def state(self) -> CraneState:
         states = pb.getJointStates(self.body, self._state_ids, physicsClientId=self._client)

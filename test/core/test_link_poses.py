@@ -1,0 +1,85 @@
+"""Forward kinematics over the URDF (what /tf carries): closed-form cases, and the crane's link
+frames against PyBullet's own after a tilt with trolley travel."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
+from ladle_twin_ros.core.crane_urdf import crane_urdf
+from ladle_twin_ros.core.kinematics import commands_from_tilt
+from ladle_twin_ros.core.link_poses import (
+    fixed_transforms,
+    moving_transforms,
+    root_link,
+    rotate,
+    urdf_joints,
+    world_poses,
+)
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.validation import InputError
+
+ARM = """<robot name="arm">
+  <link name="base"/><link name="slide"/><link name="arm"/><link name="tip"/>
+  <joint name="travel" type="prismatic"><parent link="base"/><child link="slide"/>
+    <origin xyz="0 0 1" rpy="0 0 1.5707963267948966"/><axis xyz="1 0 0"/></joint>
+  <joint name="swing" type="revolute"><parent link="slide"/><child link="arm"/>
+    <origin xyz="0 0 0"/><axis xyz="0 1 0"/></joint>
+  <joint name="tool" type="fixed"><parent link="arm"/><child link="tip"/><origin xyz="0 0 -2"/></joint>
+</robot>"""
+
+
+def _close(a: tuple[float, ...], b: tuple[float, ...], tol: float) -> bool:
+    return all(abs(x - y) <= tol for x, y in zip(a, b, strict=True))
+
+
+def test_closed_form_chain() -> None:
+    """Travel 3 m along x of a frame yawed 90 deg (world +y), swing 90 deg about y: the tip
+    2 m below the arm ends up 2 m along the slide's -x (world -y)."""
+    joints = urdf_joints(ARM)
+    assert root_link(joints) == "base"
+    poses = world_poses(joints, {"travel": 3.0, "swing": math.pi / 2})
+    assert _close(poses["slide"][0], (0.0, 3.0, 1.0), 1e-12)
+    # about y by +90 deg, -z goes to -x; the slide's -x is the world's -y
+    assert _close(poses["tip"][0], (0.0, 1.0, 1.0), 1e-12)
+    assert _close(rotate(poses["tip"][1], (1.0, 0.0, 0.0)), (0.0, 0.0, -1.0), 1e-12)
+    assert [t.child for t in moving_transforms(joints, {"travel": 0.0, "swing": 0.0})] == ["slide", "arm"]
+    (tool,) = fixed_transforms(joints)
+    assert (tool.parent, tool.child, tool.translation) == ("arm", "tip", (0.0, 0.0, -2.0))
+    with pytest.raises(KeyError, match="swing"):
+        world_poses(joints, {"travel": 0.0})
+
+
+def test_bad_urdf_is_one_input_error() -> None:
+    with pytest.raises(InputError, match="URDF"):
+        urdf_joints("<robot><joint name='x'")
+    with pytest.raises(InputError, match="one root"):
+        root_link(urdf_joints("<robot><joint name='a' type='fixed'><parent link='p'/><child link='c'/></joint>"
+                              "<joint name='b' type='fixed'><parent link='q'/><child link='d'/></joint></robot>"))
+
+
+def test_crane_link_frames_equal_pybullets_within_a_millimetre(plant: Plant) -> None:
+    """The crane tilted to 60 deg with its trolleys moving: every link's frame composed from the
+    joint states equals PyBullet's within 1 mm and 1e-6 in orientation."""
+    t = np.linspace(0.0, 30.0, 31)
+    tilt = np.radians(np.clip(2.0 * t, 0.0, 60.0))
+    cmd = commands_from_tilt(t, tilt, plant)
+    joints = urdf_joints(crane_urdf(plant))
+    with CraneModel(plant, time_step=0.005) as model:
+        for k in range(t.size - 1):
+            model.set_command(DriveCommand(cmd.main_hoist_rpm[k], cmd.aux_hoist_rpm[k],
+                                           cmd.main_trolley_speed[k] + 0.05, cmd.aux_trolley_speed[k] + 0.05))
+            model.run_for(1.0)
+        state = model.state()
+        frames = model.link_frames()
+    assert math.degrees(state.tilt) > 50.0
+    poses = world_poses(joints, dict(zip(state.joint_names, state.position, strict=True)))
+    assert set(poses) == set(frames)
+    for link, (position, orientation) in frames.items():
+        ours, q = poses[link]
+        assert _close(ours, position, 1e-3), (link, ours, position)
+        dot = abs(sum(a * b for a, b in zip(q, orientation, strict=True)))  # q and -q: one rotation
+        assert dot == pytest.approx(1.0, abs=1e-6), (link, q, orientation)

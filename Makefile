@@ -12,7 +12,11 @@ OUT    ?= out
 DEPS_STAMP := $(VENV)/.stamp-deps
 MSGS_STAMP := $(VENV)/.stamp-msgs
 PKG_STAMP  := $(VENV)/.stamp-pkg
-MSG_SRCS   := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/setup.py
+MSG_SRCS   := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/setup.py \
+              msg_defs/interface_wheel.py msg_defs/wheel_includes.cmake
+TF2_SRCS   := $(wildcard msg_defs/tf2_msgs/msg/*.msg) msg_defs/tf2_msgs/CMakeLists.txt \
+              msg_defs/tf2_msgs/package.xml msg_defs/tf2_msgs/setup.py msg_defs/interface_wheel.py
+TF2_STAMP  := $(VENV)/.stamp-tf2-msgs
 
 .PHONY: help setup demo test lint typecheck unit bench clean distclean lock
 
@@ -40,7 +44,13 @@ $(MSGS_STAMP): $(DEPS_STAMP) $(MSG_SRCS)
 	$(PIP) install -q --no-build-isolation --no-deps --force-reinstall ./msg_defs
 	@touch $@
 
-$(PKG_STAMP): $(MSGS_STAMP) setup.py setup.cfg package.xml
+# the PyPI wheels have no tf2_msgs: its TFMessage (for /tf), built the same way
+$(TF2_STAMP): $(DEPS_STAMP) $(TF2_SRCS)
+	rm -rf msg_defs/tf2_msgs/build
+	$(PIP) install -q --no-build-isolation --no-deps --force-reinstall ./msg_defs/tf2_msgs
+	@touch $@
+
+$(PKG_STAMP): $(MSGS_STAMP) $(TF2_STAMP) setup.py setup.cfg package.xml
 	$(PIP) install -q --no-build-isolation --no-deps -e .
 	@touch $@
 
@@ -48,7 +58,7 @@ demo: $(PKG_STAMP)
 	$(VENV)/bin/ladle-twin demo --out $(OUT)
 
 lint: $(PKG_STAMP)
-	$(VENV)/bin/ruff check ladle_twin_ros test bench tools launch setup.py msg_defs/setup.py
+	$(VENV)/bin/ruff check ladle_twin_ros test bench tools launch setup.py msg_defs
 	$(VENV)/bin/mypy
 
 test: lint

@@ -41,6 +41,18 @@ MESSAGE_TYPES: dict[str, str] = {
     CHARGES_TOPIC: "ladle_twin_msgs/msg/ChargeSummary",
     DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
 }
+# what a viewer needs to draw the crane (crane_model_node, as robot_state_publisher would):
+# the links' poses from the joint states, the fixed joints and a root frame, the URDF
+TF_TOPIC = "tf"
+TF_STATIC_TOPIC = "tf_static"  # transient-local
+ROBOT_DESCRIPTION_TOPIC = "robot_description"  # transient-local
+WORLD_FRAME = "world"  # the root of the twin's TF tree; the crane's bridge is fixed at its origin
+VIEW_TYPES: dict[str, str] = {
+    TF_TOPIC: "tf2_msgs/msg/TFMessage",
+    TF_STATIC_TOPIC: "tf2_msgs/msg/TFMessage",
+    ROBOT_DESCRIPTION_TOPIC: "std_msgs/msg/String",
+}
+LATCHED_TOPICS = (TF_STATIC_TOPIC, ROBOT_DESCRIPTION_TOPIC)
 # the twin's four nodes (ladle-twin run/replay, launch/twin.launch.py), and the plant-facing ones
 TWIN_NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
 PLANT_NODES = ("plc_bridge_node", "hmi_server_node", "foxglove_node")

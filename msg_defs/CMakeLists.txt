@@ -21,35 +21,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   DEPENDENCIES builtin_interfaces std_msgs
 )
 
-# The ROS 2 Jazzy wheels from PyPI export CMake targets whose include
-# directories name the Python of the machine that built them. Drop the
-# directories that do not exist here and add this Python's and numpy's, so
-# the Python type support compiles. On a regular Jazzy install every listed
-# directory exists and this loop changes nothing.
-if(LADLE_TWIN_FIX_WHEEL_INCLUDES)
-  find_package(Python3 REQUIRED COMPONENTS Interpreter Development NumPy)
-  foreach(pkg std_msgs builtin_interfaces service_msgs)
-    foreach(tgt
-        ${pkg}::${pkg}__rosidl_generator_py
-        ${pkg}::${pkg}__rosidl_generator_c
-        ${pkg}::${pkg}__rosidl_typesupport_c
-        ${pkg}::${pkg}__rosidl_typesupport_fastrtps_c
-        ${pkg}::${pkg}__rosidl_typesupport_introspection_c)
-      if(TARGET ${tgt})
-        get_target_property(dirs ${tgt} INTERFACE_INCLUDE_DIRECTORIES)
-        set(kept "")
-        if(dirs)
-          foreach(d ${dirs})
-            if(EXISTS "${d}")
-              list(APPEND kept "${d}")
-            endif()
-          endforeach()
-        endif()
-        list(APPEND kept ${Python3_INCLUDE_DIRS} ${Python3_NumPy_INCLUDE_DIRS})
-        set_target_properties(${tgt} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${kept}")
-      endif()
-    endforeach()
-  endforeach()
+if(LADLE_TWIN_FIX_WHEEL_INCLUDES)  # the venv build from the PyPI wheels (setup.py)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/wheel_includes.cmake)
+  fix_wheel_includes(std_msgs builtin_interfaces service_msgs)
 endif()
 
 ament_export_dependencies(rosidl_default_runtime)

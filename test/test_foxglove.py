@@ -17,10 +17,13 @@ from pathlib import Path
 import websockets
 from helpers.ports import free_port
 
+from ladle_twin_ros.core.crane_urdf import crane_urdf
+from ladle_twin_ros.core.link_poses import moving_transforms, urdf_joints
+from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import typestore
 from ladle_twin_ros.io.foxglove_view import twin_layout
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.topics import MESSAGE_TYPES
+from ladle_twin_ros.topics import MESSAGE_TYPES, VIEW_TYPES
 
 HELPER = Path(__file__).parent / "helpers" / "pub_pour_state.py"
 MESSAGE_DATA = 0x01  # server -> client binary opcode
@@ -95,3 +98,84 @@ def test_shipped_layout_is_generated() -> None:
     for path in re.findall(r'"value": "(/[^"]+)"', text):
         topic, _, name = path[1:].partition(".")
         assert name.split("[")[0] in store.types[MESSAGE_TYPES[topic]].__dataclass_fields__, path
+
+
+async def _view(url: str, ns: str, deadline: float) -> dict[str, list[tuple[int, bytes]]]:
+    """Subscribe to the crane's view topics and its joint states once all are advertised; the
+    messages of each (log time ns, CDR), until /robot_description came and 20 of /tf."""
+    while True:
+        try:
+            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
+            break
+        except OSError:
+            assert time.monotonic() < deadline, "the Foxglove server did not come up"
+            await asyncio.sleep(0.2)
+    wanted = [f"{ns}/{t}" for t in (*VIEW_TYPES, "twin/joint_states")]
+    channels: dict[str, dict] = {}
+    got: dict[str, list[tuple[int, bytes]]] = {t: [] for t in wanted}
+    by_subscription: dict[int, str] = {}
+    async with ws:
+        while not (got[f"{ns}/robot_description"] and len(got[f"{ns}/tf"]) >= 20):
+            remaining = deadline - time.monotonic()
+            assert remaining > 0, ({t: len(v) for t, v in got.items()}, sorted(channels))
+            frame = await asyncio.wait_for(ws.recv(), remaining)
+            if isinstance(frame, str):
+                op = json.loads(frame)
+                if op.get("op") != "advertise":
+                    continue
+                channels.update({c["topic"]: c for c in op["channels"] if c["topic"] in wanted})
+                if len(channels) == len(wanted) and not by_subscription:
+                    # subscribed well after the crane published its URDF once: a late subscriber
+                    by_subscription = {k: t for k, t in enumerate(wanted)}
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": k, "channelId": channels[t]["id"]} for k, t in by_subscription.items()]}))
+            elif frame[0] == MESSAGE_DATA:
+                subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+                got[by_subscription[subscription]].append((log_time, bytes(frame[13:])))
+    for topic, typename in VIEW_TYPES.items():
+        channel = channels[f"{ns}/{topic}"]
+        assert (channel["schemaName"], channel["encoding"]) == (typename, "cdr")
+    return got
+
+
+def test_foxglove_draws_the_crane_from_its_urdf_and_tf() -> None:
+    """crane_model_node + foxglove_node: a client that subscribes late still gets the URDF on
+    /robot_description and the fixed frames on /tf_static; each /tf equals the link transforms
+    of the joint state of the same stamp, rooted at world."""
+    ns = f"/view_{uuid.uuid4().hex[:8]}"
+    port = free_port()
+    nodes = [subprocess.Popen([sys.executable, "-m", f"ladle_twin_ros.nodes.{name}", "--ros-args", *extra,
+                               "-r", f"__ns:={ns}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for name, extra in (("crane_model_node", ()), ("foxglove_node", ("-p", f"port:={port}")))]
+    try:
+        got = asyncio.run(_view(f"ws://127.0.0.1:{port}", ns, time.monotonic() + 60))
+    finally:
+        for proc in nodes:
+            proc.terminate()
+            proc.wait(timeout=10)
+    store = typestore()
+    urdf = store.deserialize_cdr(got[f"{ns}/robot_description"][0][1], "std_msgs/msg/String").data
+    assert urdf == crane_urdf(load_plant())
+    joints = urdf_joints(urdf)
+    (static,) = [store.deserialize_cdr(raw, "tf2_msgs/msg/TFMessage") for _, raw in got[f"{ns}/tf_static"]][:1]
+    assert {(t.header.frame_id, t.child_frame_id) for t in static.transforms} == {
+        ("world", "bridge"), *((j.parent, j.child) for j in joints if j.kind == "fixed")}
+    states = {}
+    for _, raw in got[f"{ns}/twin/joint_states"]:
+        js = store.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
+        states[(js.header.stamp.sec, js.header.stamp.nanosec)] = dict(zip(js.name, js.position, strict=True))
+    compared = 0
+    for _, raw in got[f"{ns}/tf"]:
+        tf = store.deserialize_cdr(raw, "tf2_msgs/msg/TFMessage")
+        stamp = (tf.transforms[0].header.stamp.sec, tf.transforms[0].header.stamp.nanosec)
+        if stamp not in states:
+            continue
+        expected = {t.child: t for t in moving_transforms(joints, states[stamp])}
+        assert {t.child_frame_id for t in tf.transforms} == set(expected)
+        for t in tf.transforms:
+            e, tr, q = expected[t.child_frame_id], t.transform.translation, t.transform.rotation
+            assert t.header.frame_id == e.parent
+            assert max(abs(a - b) for a, b in zip((tr.x, tr.y, tr.z), e.translation, strict=True)) < 1e-3
+            assert max(abs(a - b) for a, b in zip((q.x, q.y, q.z, q.w), e.rotation, strict=True)) < 1e-9
+        compared += 1
+    assert compared >= 5, compared

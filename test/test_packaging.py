@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DECLARED_AS = {
     "rclpy": "rclpy", "std_msgs": "std_msgs", "sensor_msgs": "sensor_msgs",
     "diagnostic_msgs": "diagnostic_msgs", "rosgraph_msgs": "rosgraph_msgs",
-    "builtin_interfaces": "rclpy", "ladle_twin_msgs": "ladle_twin_msgs",
+    "builtin_interfaces": "builtin_interfaces", "ladle_twin_msgs": "ladle_twin_msgs",
+    "geometry_msgs": "geometry_msgs", "tf2_msgs": "tf2_msgs",
     "ament_index_python": "ament_index_python", "numpy": "python3-numpy", "scipy": "python3-scipy",
     "yaml": "python3-yaml", "matplotlib": "python3-matplotlib", "pybullet": "python3-pybullet-pip",
     "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "asyncua": "python3-asyncua-pip",

@@ -28,6 +28,10 @@ def twin_layout() -> str:
     joints = ("joint 1", "joint 2", "joint 3", "joint 4")
     layout = fl.Layout(content=fl.SplitContainer(direction="column", items=[
         fl.SplitItem(content=fl.SplitContainer(direction="row", items=[
+            # the crane from its URDF on /robot_description, posed by /tf (crane_model_node)
+            fl.SplitItem(content=fl.ThreeDeePanel(title="Crane (twin)", config=fl.ThreeDeeConfig(
+                fixed_frame="world", follow_tf="ladle",
+                topics={"/robot_description": fl.BaseRendererUrdfTopicSettings(visible=True)}))),
             _plot("Ladle tilt (rad)", [("/twin/pour.tilt_angle", "twin (flow input)"),
                                        ("/crane/ladle_angle.angle", "measured")]),
             _plot("Pouring flow (kg/s)", [("/twin/pour.mass_flow_rate", "twin")]),

@@ -67,6 +67,10 @@ TWIN_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, histor
 # mid-shift gets every finished charge); a day is 30-40 charges.
 SHIFT_QOS = QoSProfile(depth=256, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /robot_description and /tf_static, as robot_state_publisher sends them: once, for every
+# reader that ever joins (a viewer opened later).
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # For a subscriber of a twin output that only ever uses the newest sample.
 LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)

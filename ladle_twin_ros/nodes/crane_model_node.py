@@ -14,15 +14,29 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import TransformStamped
 from ladle_twin_msgs.msg import HoistCommand, JointFriction, PourState
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 
 from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
+from ladle_twin_ros.core.crane_urdf import crane_urdf
 from ladle_twin_ros.core.friction import FrictionTerms
+from ladle_twin_ros.core.link_poses import (
+    IDENTITY,
+    Transform,
+    fixed_transforms,
+    moving_transforms,
+    urdf_joints,
+)
 from ladle_twin_ros.nodes.common import (
     ERROR,
+    LATCHED_QOS,
     LATEST_QOS,
     OK,
     STREAM_QOS,
@@ -34,7 +48,16 @@ from ladle_twin_ros.nodes.common import (
     to_stamp,
 )
 from ladle_twin_ros.params import CraneModelParams
-from ladle_twin_ros.topics import FRICTION_TOPIC, HOIST_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC
+from ladle_twin_ros.topics import (
+    FRICTION_TOPIC,
+    HOIST_TOPIC,
+    JOINT_STATES_TOPIC,
+    POUR_TOPIC,
+    ROBOT_DESCRIPTION_TOPIC,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
+    WORLD_FRAME,
+)
 
 MAX_CATCH_UP = 10.0  # s of model time stepped at once before the node reports it is lagging
 
@@ -46,6 +69,17 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self.publish_period = self.params.publish_period
         self.command_latency = self.params.command_latency
         self.pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, TWIN_QOS)
+        # the crane drawn from its URDF (a viewer's 3D panel, RViz): its links' poses with every
+        # joint state, from the same joint positions
+        urdf = crane_urdf(self.plant)
+        self.urdf_joints = urdf_joints(urdf)
+        self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, 10)
+        self.description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC, LATCHED_QOS)
+        self.description_pub.publish(String(data=urdf))
+        root = Transform(WORLD_FRAME, self.model.urdf_root, (0.0, 0.0, 0.0), IDENTITY)
+        static = [_transform(t, Time()) for t in (root, *fixed_transforms(self.urdf_joints))]
+        self.static_pub = self.create_publisher(TFMessage, TF_STATIC_TOPIC, LATCHED_QOS)
+        self.static_pub.publish(TFMessage(transforms=static))  # stamp 0: valid at any time
         self.create_subscription(HoistCommand, HOIST_TOPIC, self.on_command, STREAM_QOS)
         # only the newest friction terms and HM count: a backlog costs one callback, not one each
         self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, LATEST_QOS)
@@ -153,6 +187,9 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         msg.velocity = list(s.velocity)
         msg.effort = list(s.effort)
         self.pub.publish(msg)
+        positions = dict(zip(s.joint_names, s.position, strict=True))
+        self.tf_pub.publish(TFMessage(transforms=[_transform(t, msg.header.stamp)
+                                                  for t in moving_transforms(self.urdf_joints, positions)]))
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         s = self.model.state()
@@ -167,6 +204,17 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         if self.lag > 1.0:
             return WARN, "stepping slower than the clock (lagging)", values
         return OK, "running", values
+
+
+def _transform(t: Transform, stamp: Any) -> TransformStamped:
+    out = TransformStamped()
+    out.header.stamp = stamp
+    out.header.frame_id = t.parent
+    out.child_frame_id = t.child
+    tr, q = out.transform.translation, out.transform.rotation
+    tr.x, tr.y, tr.z = t.translation
+    q.x, q.y, q.z, q.w = t.rotation
+    return out
 
 
 def main() -> int:

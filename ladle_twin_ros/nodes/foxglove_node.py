@@ -3,7 +3,10 @@
 Each topic of :data:`~ladle_twin_ros.topics.MESSAGE_TYPES` (in this node's
 namespace) becomes a channel named by its full ROS name, carrying the CDR bytes
 as received (no re-encoding) with the ROS 2 message definition as its schema,
-logged at the message's header stamp. Listens on ``host``:``port``
+logged at the message's header stamp; the crane's ``/tf``, ``/tf_static`` and
+``/robot_description`` too (:data:`~ladle_twin_ros.topics.VIEW_TYPES`, logged on
+arrival: no header), the latched two sent again to each client that subscribes, so
+a 3D panel opened late still draws the crane. Listens on ``host``:``port``
 (127.0.0.1:8765 by default: loopback unless configured otherwise). Open
 config/foxglove_layout.json in Foxglove for tilt, flow, poured vs measured
 mass and joint friction.
@@ -15,13 +18,14 @@ import importlib
 from typing import Any
 
 import foxglove
+from foxglove.websocket import ChannelView, Client, ServerListener
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ladle_twin_ros.io.bag import cdr_header_stamp
 from ladle_twin_ros.io.foxglove_view import message_definition
-from ladle_twin_ros.nodes.common import OK, SHIFT_QOS, TwinNode, run_node
+from ladle_twin_ros.nodes.common import LATCHED_QOS, OK, SHIFT_QOS, TwinNode, run_node
 from ladle_twin_ros.params import FoxgloveParams
-from ladle_twin_ros.topics import CHARGES_TOPIC, MESSAGE_TYPES
+from ladle_twin_ros.topics import CHARGES_TOPIC, LATCHED_TOPICS, MESSAGE_TYPES, VIEW_TYPES
 
 # A viewer: best effort, keeps up with the newest rather than holding the twin back.
 VIEW_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -33,36 +37,57 @@ def message_class(typename: str) -> Any:
     return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
+class Relatch(ServerListener):
+    """Sends a latched topic's last message again when a client subscribes to it: the WebSocket
+    protocol keeps no message for a late subscriber (a DDS transient-local reader gets it)."""
+
+    def __init__(self) -> None:
+        self.kept: dict[int, tuple[foxglove.Channel, bytes]] = {}  # by channel id
+
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        kept = self.kept.get(channel.id)
+        if kept is not None:
+            kept[0].log(kept[1])
+
+
 class FoxgloveNode(TwinNode[FoxgloveParams]):
     def __init__(self) -> None:
         super().__init__("foxglove_node", FoxgloveParams)
         host, port = self.params.host, self.params.port
-        self.server = foxglove.start_server(name=f"ladle_twin{self.get_namespace().rstrip('/')}", host=host,
-                                            port=port)
         self.forwarded = 0
         self.channels: dict[str, foxglove.Channel] = {}
-        for topic, typename in MESSAGE_TYPES.items():
+        self.relatch = Relatch()
+        latched = {self.resolve_topic_name(t) for t in LATCHED_TOPICS}
+        for topic, typename in {**MESSAGE_TYPES, **VIEW_TYPES}.items():
             full = self.resolve_topic_name(topic)
             self.channels[full] = foxglove.Channel(full, message_encoding="cdr", schema=foxglove.Schema(
                 name=typename, encoding="ros2msg", data=message_definition(typename)))
             # the shift's summaries as kept for late readers (a few per hour, all of them matter)
-            qos = SHIFT_QOS if topic == CHARGES_TOPIC else VIEW_QOS
-            self.create_subscription(message_class(typename), full, self._forwarder(full), qos, raw=True)
+            qos = (SHIFT_QOS if topic == CHARGES_TOPIC else LATCHED_QOS if full in latched else VIEW_QOS)
+            callback = self._forwarder(full, stamped=topic in MESSAGE_TYPES, latched=full in latched)
+            self.create_subscription(message_class(typename), full, callback, qos, raw=True)
+        self.server = foxglove.start_server(name=f"ladle_twin{self.get_namespace().rstrip('/')}", host=host,
+                                            port=port, server_listener=self.relatch)
         self.get_logger().info(f"Foxglove WebSocket server on ws://{host}:{self.server.port} "
                                f"({len(self.channels)} channels)")
 
-    def _forwarder(self, topic: str) -> Any:
+    def _forwarder(self, topic: str, stamped: bool, latched: bool) -> Any:
         channel = self.channels[topic]
 
         def forward(raw: bytes) -> None:
-            try:
-                stamp = cdr_header_stamp(raw)
-            except ValueError as exc:
-                self.reject("no_header_stamp", f"{topic}: {exc}")
-                return
-            channel.log(raw, log_time=max(0, round(stamp * 1e9)))
+            log_time = None  # now
+            if stamped:
+                try:
+                    log_time = max(0, round(cdr_header_stamp(raw) * 1e9))
+                except ValueError as exc:
+                    self.reject("no_header_stamp", f"{topic}: {exc}")
+                    return
+            if latched:
+                self.relatch.kept[channel.id()] = (channel, raw)
+            channel.log(raw, log_time=log_time)
             self.forwarded += 1
         return forward
+
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         return OK, "serving", {"port": str(self.server.port), "forwarded": str(self.forwarded)}

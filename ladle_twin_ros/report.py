@@ -1,8 +1,14 @@
-"""Validation report like the paper's Fig. 14 and Tables 3-4: PNG plots and a markdown table."""
+"""Validation report like the paper's Fig. 14 and Tables 3-4: per charge a Fig. 14 panel and a
+figure of stacked panels on one time axis (tilt, flow, HM measured vs the twin at the c used and
+at the charge's optimum, the error) with its c sweep; the tables, a table per shift; as
+``report.md`` and as ``report.html`` (one self-contained page: the figures embedded)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import base64
+import html
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -64,24 +70,41 @@ def plot_charge(name: str, record: ChargeRecord, plant: Plant, out: Path,
     return path
 
 
-def markdown_table(reports: list[ChargeReport], mean_c: float) -> str:
-    lines = [
-        "| charge | best c (sweep) | error % | continuous optimum c | error % | first-75 % error % "
-        f"| error % at mean c = {mean_c:.2f} | first-75 % at mean c |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
+@dataclass(frozen=True)
+class Table:
+    title: str | None
+    header: tuple[str, ...]
+    rows: list[tuple[str, ...]] = field(default_factory=list)
+
+    def markdown(self) -> str:
+        lines = [f"## {self.title}", ""] if self.title else []
+        lines += ["| " + " | ".join(self.header) + " |", "|" + "---|" * len(self.header)]
+        lines += ["| " + " | ".join(row) + " |" for row in self.rows]
+        return "\n".join(lines) + "\n"
+
+    def html(self) -> str:
+        head = f"<h2>{html.escape(self.title)}</h2>\n" if self.title else ""
+        cells = "".join(f"<th>{html.escape(h)}</th>" for h in self.header)
+        body = "\n".join("<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in row) + "</tr>"
+                         for row in self.rows)
+        return f"{head}<table>\n<thead><tr>{cells}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>\n"
+
+
+def set_table(reports: list[ChargeReport], mean_c: float) -> Table:
+    """Tables 3-4 over the set: each charge's best c of the sweep and continuous optimum, and the
+    errors at the set's mean c."""
+    table = Table(None, ("charge", "best c (sweep)", "error %", "continuous optimum c", "error %",
+                         "first-75 % error %", f"error % at mean c = {mean_c:.2f}", "first-75 % at mean c"))
     for r in reports:
         cal = r.calibration
-        lines.append(
-            f"| {r.name} | {cal.best_sweep.c:.1f} | {cal.best_sweep.error_percent:.2f} | "
-            f"{cal.optimum.c:.3f} | {cal.optimum.error_percent:.2f} | "
-            f"{cal.best_sweep.error_percent_first75:.2f} | {r.error_at_mean_c:.2f} | "
-            f"{r.error_first75_at_mean_c:.2f} |"
-        )
+        table.rows.append((r.name, f"{cal.best_sweep.c:.1f}", f"{cal.best_sweep.error_percent:.2f}",
+                           f"{cal.optimum.c:.3f}", f"{cal.optimum.error_percent:.2f}",
+                           f"{cal.best_sweep.error_percent_first75:.2f}", f"{r.error_at_mean_c:.2f}",
+                           f"{r.error_first75_at_mean_c:.2f}"))
     best = np.mean([r.calibration.best_sweep.error_percent for r in reports])
     at_mean = np.mean([r.error_at_mean_c for r in reports])
-    lines.append(f"| average | {mean_c:.2f} | {best:.2f} | | | | {at_mean:.2f} | |")
-    return "\n".join(lines) + "\n"
+    table.rows.append(("average", f"{mean_c:.2f}", f"{best:.2f}", "", "", "", f"{at_mean:.2f}", ""))
+    return table
 
 
 def charge_names(bags: list[Path]) -> list[str]:
@@ -98,46 +121,150 @@ def charge_names(bags: list[Path]) -> list[str]:
     return [name(b, depth) for b in bags]
 
 
-def shift_tables(charges: list[ReportCharge], result: SetCalibration, plant: Plant, flow: FlowParams) -> str:
+def shift_tables(charges: list[ReportCharge], result: SetCalibration, plant: Plant,
+                 flow: FlowParams) -> list[Table]:
     """Per shift bag: its charges in order, where each lies, its weighed HM, the error at the
     plant's c and the c that fits it best, and the shift's means."""
     c = flow.coefficient(plant.flow_resistance_coefficient)
     out = []
     for shift in dict.fromkeys(ch.shift for ch in charges if ch.shift is not None):
         own = [ch for ch in charges if ch.shift == shift]
-        lines = [f"## {shift}: {len(own)} charges", "",
-                 f"| charge | start s | end s | initial HM t | error % at c = {c:.2f} | first-75 % | "
-                 "optimum c | incomplete |", "|---|---|---|---|---|---|---|---|"]
+        table = Table(f"{shift}: {len(own)} charges", (
+            "charge", "start s", "end s", "initial HM t", f"error % at c = {c:.2f}", "first-75 %",
+            "optimum c", "incomplete"))
         errors = []
         for ch in own:
             res = replay_angle(ch.record, plant, c, flow)
             errors.append((res.error.error_percent, res.error.error_percent_first75))
-            lines.append(f"| {ch.name} | {ch.start:.1f} | {ch.end:.1f} | {res.initial_hm_mass / 1e3:.1f} | "
-                         f"{res.error.error_percent:.2f} | {res.error.error_percent_first75:.2f} | "
-                         f"{result.charges[ch.name].optimum.c:.3f} | {'yes' if ch.incomplete else ''} |")
+            table.rows.append((ch.name, f"{ch.start:.1f}", f"{ch.end:.1f}",
+                               f"{res.initial_hm_mass / 1e3:.1f}", f"{res.error.error_percent:.2f}",
+                               f"{res.error.error_percent_first75:.2f}",
+                               f"{result.charges[ch.name].optimum.c:.3f}", "yes" if ch.incomplete else ""))
         means = np.mean(errors, axis=0)
-        lines.append(f"| shift mean | | | | {means[0]:.2f} | {means[1]:.2f} | | |")
-        out.append("\n".join(lines) + "\n")
-    return "\n".join(out)
+        table.rows.append(("shift mean", "", "", "", f"{means[0]:.2f}", f"{means[1]:.2f}", "", ""))
+        out.append(table)
+    return out
+
+
+def plot_charge_panels(name: str, record: ChargeRecord, plant: Plant, calibration: ChargeCalibration,
+                       out: Path, flow: FlowParams = DEFAULTS.flow_node) -> Path:
+    """One charge on one time axis: tilt (measured, and the twin's flow input), the twin's pouring
+    flow, HM measured vs the twin at the plant's c and at the charge's optimum, the error of
+    each (Table 3's |measured - simulated| / measured gross, per load cell sample); beside
+    them the c sweep (mean error over the pour vs c) with the optimum."""
+    import matplotlib  # noqa: PLC0415 - heavy, only for reports
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    c_used = flow.coefficient(plant.flow_resistance_coefficient)
+    runs = [(f"c = {c_used:.2f} (plant)", replay_angle(record, plant, c_used, flow), "tab:blue"),
+            (f"c = {calibration.optimum.c:.3f} (optimum)",
+             replay_angle(record, plant, calibration.optimum.c, flow), "tab:red")]
+    measured = record.measured_hm(plant)
+    fig = plt.figure(figsize=(11, 9), dpi=100)
+    grid = fig.add_gridspec(4, 2, width_ratios=(3, 1), hspace=0.12, wspace=0.25, top=0.95)
+    tilt_ax = fig.add_subplot(grid[0, 0])
+    axes = [tilt_ax, *(fig.add_subplot(grid[k, 0], sharex=tilt_ax) for k in (1, 2, 3))]
+    tilt, flow_ax, hm, err = axes
+    tilt.plot(record.angle_time, np.degrees(record.angle), "k.", ms=3, label="measured")
+    tilt.plot(runs[0][1].curve.time, np.degrees(runs[0][1].curve.tilt), "-", color="0.5", lw=1,
+              label="twin (flow input)")
+    tilt.set_ylabel("tilt (deg)")
+    hm.plot(record.cells_time, measured / 1e3, "k-", lw=1.2, label="measured (load cells)")
+    for label, res, colour in runs:
+        curve = res.curve
+        flow_ax.plot(curve.time, curve.mass_flow_rate / 1e3, "-", color=colour, lw=1, label=label)
+        hm.plot(curve.time, curve.hm_mass / 1e3, "--", color=colour, lw=1.3,
+                label=f"{label}: {res.error.error_percent:.2f} %")
+        inside = (record.cells_time >= curve.time[0]) & (record.cells_time <= curve.time[-1])
+        simulated = np.interp(record.cells_time[inside], curve.time, curve.hm_mass)
+        gross = measured[inside] + plant.ladle.empty_mass
+        err.plot(record.cells_time[inside], np.abs(measured[inside] - simulated) / gross * 100.0, "-",
+                 color=colour, lw=0.8, label=label)
+    # the last tonnes leave within one flow step at the empty angle (a one-step spike): the
+    # scales follow the rest of the pour
+    for ax in (flow_ax, err):
+        top = max(float(np.percentile(np.asarray(line.get_ydata(), dtype=float), 99.0))
+                  for line in ax.get_lines())
+        ax.set_ylim(0.0, 1.3 * top if top > 0 else 1.0)
+    flow_ax.set_ylabel("flow (t/s)")
+    hm.set_ylabel("HM in ladle (t)")
+    err.set_ylabel("error %")
+    err.set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    sweep = fig.add_subplot(grid[:, 1])
+    points = sorted(calibration.sweep, key=lambda e: e.c)
+    sweep.plot([e.c for e in points], [e.error_percent for e in points], "o-", color="tab:blue", ms=4,
+               label="sweep (Table 3)")
+    if math.isfinite(calibration.optimum.error_percent):
+        sweep.plot([calibration.optimum.c], [calibration.optimum.error_percent], "*", color="tab:red", ms=12,
+                   label=f"optimum c = {calibration.optimum.c:.3f}")
+    sweep.set_xlabel("c")
+    sweep.set_ylabel("mean error over the pour %")
+    sweep.grid(alpha=0.3)
+    sweep.legend(fontsize=7)
+    fig.suptitle(f"{name}: tilt, flow, HM and error on one time axis; c sweep", y=0.98)
+    path = out / f"{name}_charge.png"
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def write_html(path: Path, title: str, tables: list[Table], figures: list[tuple[str, Path, str]]) -> Path:
+    """One page, readable from the disk without a server: the tables, then a figure per charge
+    (its PNG embedded, and a caption)."""
+    parts = [f"<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+             f"<title>{html.escape(title)}</title>\n<style>\n"
+             "body { font-family: sans-serif; margin: 2em; max-width: 80em; }\n"
+             "table { border-collapse: collapse; margin: 1em 0; }\n"
+             "th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: right; }\n"
+             "th:first-child, td:first-child { text-align: left; }\n"
+             "figure { margin: 2em 0; } img { max-width: 100%; }\n"
+             "</style>\n</head>\n<body>\n", f"<h1>{html.escape(title)}</h1>\n"]
+    parts += [t.html() for t in tables]
+    parts.append("<h2>Charges</h2>\n")
+    for name, png, caption in figures:
+        data = base64.b64encode(png.read_bytes()).decode("ascii")
+        parts.append(f"<figure class=\"charge\" id=\"{html.escape(name)}\">\n"
+                     f"<img src=\"data:image/png;base64,{data}\" alt=\"{html.escape(name)}: tilt, flow, HM, "
+                     f"error and c sweep\">\n<figcaption>{html.escape(caption)}</figcaption>\n</figure>\n")
+    parts.append("</body>\n</html>\n")
+    path.write_text("".join(parts), encoding="utf-8")
+    return path
 
 
 def write_report(charges: list[ReportCharge], plant: Plant, out: Path,
                  flow: FlowParams = DEFAULTS.flow_node) -> list[Path]:
-    """Calibrate the set, draw each charge's Fig. 14 panel and write ``out/report.md`` (Tables
-    3-4, and a table per shift bag); the files written."""
+    """Calibrate the set, draw each charge's Fig. 14 panel and its stacked panels, write
+    ``out/report.md`` (Tables 3-4, and a table per shift bag) and ``out/report.html``; the files
+    written."""
     out.mkdir(parents=True, exist_ok=True)
     records = {ch.name: ch.record for ch in charges}
     result = calibrate_set(records, plant, flow)
     reports = []
     written = []
+    figures = []
     for name, rec in records.items():
         at_mean = result.at_mean_c[name]
         reports.append(ChargeReport(name, result.charges[name], at_mean.error_percent,
                                     at_mean.error_percent_first75))
         written.append(plot_charge(name, rec, plant, out, flow))
-    shifts = shift_tables(charges, result, plant, flow)
-    table = out / "report.md"
-    table.write_text("# ladle_twin_ros validation report (angle-driven, offline)\n\n"
-                     + markdown_table(reports, result.mean_c) + (f"\n{shifts}" if shifts else ""))
-    written.append(table)
+        optimum = result.charges[name].optimum
+        caption = (f"{name}: mean error {at_mean.error_percent:.2f} % at the set's c = {result.mean_c:.2f}, "
+                   f"{optimum.error_percent:.2f} % at its own optimum c = {optimum.c:.3f}")
+        figures.append((name, plot_charge_panels(name, rec, plant, result.charges[name], out, flow), caption))
+        written.append(figures[-1][1])
+    tables = [set_table(reports, result.mean_c), *shift_tables(charges, result, plant, flow)]
+    title = "ladle_twin_ros validation report (angle-driven, offline)"
+    report = out / "report.md"
+    images = "".join(f"![{text}]({png.name})\n\n" for _, png, text in figures)
+    body = "\n".join(t.markdown() for t in tables)
+    report.write_text(f"# {title}\n\n{body}\n## Charges\n\n{images}")
+    written.append(report)
+    written.append(write_html(out / "report.html", title, tables, figures))
     return written

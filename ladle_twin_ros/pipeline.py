@@ -5,6 +5,7 @@ Steps, rates and the weighing window are the nodes' (:class:`~ladle_twin_ros.par
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -209,9 +210,15 @@ class SetCalibration:
     at_mean_c: dict[str, ChargeError]
 
 
-def calibrate_set(records: dict[str, ChargeRecord], plant: Plant,
-                  flow: FlowParams = DEFAULTS.flow_node) -> SetCalibration:
-    cals = {name: calibrate_record(rec, plant, flow) for name, rec in records.items()}
+def calibrate_set(records: dict[str, ChargeRecord], plant: Plant, flow: FlowParams = DEFAULTS.flow_node,
+                  each: Callable[[int], None] | None = None) -> SetCalibration:
+    """Each charge's calibration (``each`` is told how many are done), the set's mean c and the
+    errors at it."""
+    cals = {}
+    for name, rec in records.items():
+        cals[name] = calibrate_record(rec, plant, flow)
+        if each is not None:
+            each(len(cals))
     c_mean = mean_c(list(cals.values()))
     at_mean = {name: replay_angle(rec, plant, c_mean, flow).error for name, rec in records.items()}
     return SetCalibration(cals, c_mean, at_mean)

@@ -58,7 +58,7 @@ from ladle_twin_ros.topics import (
 )
 
 Poll = Callable[[], bool]  # the launcher's check: True when a node died (the player waits for it)
-Progress = Callable[[float], None]  # told the bag time played, every 10 s of it
+Progress = Callable[[float], None]  # told the bag time played, every 1 s of it
 SLICE = 1.0  # s of bag time per fast-mode clock step
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}  # diagnostic_msgs levels
 ALONE_CHECK_PERIOD = 0.1  # s of wall time between checks that no other graph shares the topics
@@ -460,7 +460,7 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
                     f"{SYNC_TIMEOUT:.0f} s (latest joint state {node.latest.get('twin/joint_states')})")
             command_synced = last_command
         node.publish_clock(clock)
-        if progress is not None and round((clock - t_first) / SLICE) % round(10.0 / SLICE) == 0:
+        if progress is not None:
             progress(clock - t_first)
         weighing_over = any(span.answers_from < clock - SLICE for span in spans)
         # hoist mode: the flow has integrated up to the newest joint state (>= clock - crane
@@ -511,10 +511,10 @@ def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: fl
                    graph: _Graph, progress: Progress | None = None) -> None:
     wall0 = time.monotonic()
     next_clock = 0.0
-    told = 0.0  # bag time last told to ``progress``, every 10 s of it
+    told = 0.0  # bag time last told to ``progress``, every 1 s of it
     for t, topic, msg in msgs:
-        if progress is not None and t - t_first >= told + 10.0:
-            told += 10.0 * ((t - t_first - told) // 10.0)
+        if progress is not None and t - t_first >= told + 1.0:
+            told += (t - t_first - told) // 1.0
             progress(told)
         due = wall0 + (t - t_first) / rate
         while time.monotonic() < due:

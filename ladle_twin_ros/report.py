@@ -8,6 +8,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -238,14 +239,20 @@ def write_html(path: Path, title: str, tables: list[Table], figures: list[tuple[
     return path
 
 
-def write_report(charges: list[ReportCharge], plant: Plant, out: Path,
-                 flow: FlowParams = DEFAULTS.flow_node) -> list[Path]:
+def write_report(charges: list[ReportCharge], plant: Plant, out: Path, flow: FlowParams = DEFAULTS.flow_node,
+                 each: Callable[[int, str], None] | None = None) -> list[Path]:
     """Calibrate the set, draw each charge's Fig. 14 panel and its stacked panels, write
     ``out/report.md`` (Tables 3-4, and a table per shift bag) and ``out/report.html``; the files
-    written."""
+    written. ``each`` is told the steps done (a calibration, then a drawing per charge: twice
+    the charges in all) and what it does."""
     out.mkdir(parents=True, exist_ok=True)
     records = {ch.name: ch.record for ch in charges}
-    result = calibrate_set(records, plant, flow)
+
+    def told(done: int, doing: str) -> None:
+        if each is not None:
+            each(done, doing)
+
+    result = calibrate_set(records, plant, flow, lambda k: told(k, "calibrating"))
     reports = []
     written = []
     figures = []
@@ -259,6 +266,7 @@ def write_report(charges: list[ReportCharge], plant: Plant, out: Path,
                    f"{optimum.error_percent:.2f} % at its own optimum c = {optimum.c:.3f}")
         figures.append((name, plot_charge_panels(name, rec, plant, result.charges[name], out, flow), caption))
         written.append(figures[-1][1])
+        told(len(records) + len(figures), "drawing")
     tables = [set_table(reports, result.mean_c), *shift_tables(charges, result, plant, flow)]
     title = "ladle_twin_ros validation report (angle-driven, offline)"
     report = out / "report.md"

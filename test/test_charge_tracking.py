@@ -249,7 +249,7 @@ def test_a_node_killed_in_the_second_charge_flags_that_charge_only(tmp_path: Pat
                                         text=True, timeout=120, check=True).stdout)["charges"]
     ns = f"/kill_{uuid.uuid4().hex[:8]}"
     proc = subprocess.Popen([*CLI, "replay", str(bag), "--fast", "--time-step", "0.005", "--json", "--namespace", ns,
-                             "--bag-namespace", "/"],
+                             "--bag-namespace", "/", "--progress", "lines"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None
     lines = []

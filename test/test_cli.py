@@ -183,7 +183,8 @@ def test_ctrl_c_during_a_recorded_fast_replay(tmp_path: Path) -> None:
     """Ctrl-C is a normal stop: exit 130, one line, no traceback, the bag so far readable."""
     out = tmp_path / "rec"
     proc = subprocess.Popen([*CLI, "replay", str(bag_path("charge_1")), "--fast", "--record", str(out),
-                             "--namespace", f"/int_{uuid.uuid4().hex[:8]}", "--bag-namespace", "/"],
+                             "--namespace", f"/int_{uuid.uuid4().hex[:8]}", "--bag-namespace", "/",
+                             "--progress", "lines"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     for line in proc.stdout:

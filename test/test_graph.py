@@ -150,7 +150,8 @@ def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
     ns = f"/kill_{uuid.uuid4().hex[:8]}"
     out = tmp_path / "killed"
     proc = subprocess.Popen([*CLI, "replay", str(short_bag), "--fast", "--record", str(out),
-                             "--namespace", ns, "--bag-namespace", "/"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     pattern = f"ladle_twin_ros.nodes.friction_node.*__ns:={ns}"
     killed = False
     assert proc.stdout is not None
@@ -260,8 +261,8 @@ def test_a_killed_recorder_leaves_a_readable_bag(tmp_path: Path) -> None:
     ns = f"/rec_{uuid.uuid4().hex[:8]}"
     out = tmp_path / "killed_rec"
     proc = subprocess.Popen([*CLI, "replay", str(bag_path("charge_1")), "--fast", "--record", str(out),
-                             "--namespace", ns, "--bag-namespace", "/"], stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True)
+                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     assert proc.stdout is not None
     for line in proc.stdout:
         if line.startswith("replay: t = 150 s"):

@@ -43,7 +43,7 @@ def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float =
     fast replay's progress, "replay: t = 20 s"), let the launcher restart it."""
     ns = f"/rs_{uuid.uuid4().hex[:8]}"
     proc = subprocess.Popen([*CLI, "replay", str(bag), "--record", str(out), "--namespace", ns,
-                             "--bag-namespace", "/", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             "--bag-namespace", "/", "--progress", "lines", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     assert proc.stdout is not None
     for line in proc.stdout:

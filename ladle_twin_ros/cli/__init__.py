@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from ladle_twin_ros.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, MAX_DOMAIN_ID
+from ladle_twin_ros.cli.progress import MODES
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import BagError
 from ladle_twin_ros.launcher import GraphError
@@ -42,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
                                        "calibration, report")
     demo.add_argument("--out", default="out", help="folder for the report (default: out)")
     _params_arg(demo)
+    _progress_arg(demo)
     demo.set_defaults(func=_command("offline", "cmd_demo"))
 
     replay = sub.add_parser("replay", help="replay a charge bag through the twin")
@@ -71,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     pace.add_argument("--fast", action="store_true", help="as fast as the graph keeps up (lockstep)")
     pace.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
     _graph_args(replay)
+    _progress_arg(replay)
     replay.set_defaults(func=_command("live", "cmd_replay"))
 
     run = sub.add_parser("run", help="start the twin's nodes for live shadowing (+ PLC, HMI, Foxglove)")
@@ -126,8 +129,15 @@ def _offline_command(sub: Any, name: str, text: str) -> argparse.ArgumentParser:
     cmd.add_argument("bags", nargs="+")
     _namespace_arg(cmd)
     _params_arg(cmd)
+    _progress_arg(cmd)
     cmd.set_defaults(func=_command("offline", f"cmd_{name}"))
     return cmd
+
+
+def _progress_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--progress", choices=MODES, default="auto",
+                        help="auto: progress on stderr when it is a terminal (default); lines: a plain "
+                             "line every 10 s of bag or every charge, also in a log or pipe; off")
 
 
 def _graph_args(parser: argparse.ArgumentParser) -> None:

@@ -26,6 +26,7 @@ from ladle_twin_ros.cli.common import (
     params_file,
     plant_of,
 )
+from ladle_twin_ros.cli.progress import Progress
 from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
@@ -75,10 +76,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return replay_live(args, inputs, params, charges, plant)
     c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
     rows = []
+    shown = Progress("replay", len(charges), "charges", args.progress,
+                     line="charge {done:.0f} of {total:.0f}")
     for charge, part in charges:
         res = (replay_angle(part, plant, c, params.flow_node) if args.mode == "angle"
                else replay_hoist(part, plant, c, params))
         rows.append((charge, part, res))
+        shown.update(len(rows))
+    shown.close()
     if args.record:
         write_offline_outputs(Path(args.record), [_replayed(k, charge, part, res, plant, params)
                                                   for k, (charge, part, res) in enumerate(rows, 1)],
@@ -246,8 +251,15 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
                 print(f"launcher: {event}", file=sys.stderr)
             return bool(events)  # a node died: the player waits for it to rejoin
 
+        stamps = [item.stamp_ns * 1e-9 for _, item in inputs]
+        t_first = min(stamps)
+        shown = Progress("replay", max(stamps) - t_first, "s of bag", args.progress, line="t = {done:.0f} s",
+                         line_every=10.0, lines_to=out)
+        starts = [c.hooked_at for c, _ in charges if c is not None] if several else []
+
         def progress(t: float) -> None:
-            print(f"replay: t = {t:.0f} s", file=out, flush=True)
+            k = sum(start <= t_first + t for start in starts)
+            shown.update(t, f"charge {k} of {len(charges)}" if k else "")
 
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # SIGINT is the handler's above
         try:
@@ -255,6 +267,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
                             record=Path(args.record) if args.record else None, namespace=args.namespace,
                             poll=poll, progress=progress, charges=spans)
         finally:
+            shown.close()
             signal.signal(signal.SIGINT, previous)
             try_shutdown()
     finally:

@@ -11,6 +11,7 @@ from pathlib import Path
 from ladle_twin_ros.cli import build_parser
 from ladle_twin_ros.cli.common import checked_charges, plant_of, sample_bags, twin_params
 from ladle_twin_ros.cli.live import cmd_replay
+from ladle_twin_ros.cli.progress import Mode, Progress
 from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
@@ -37,12 +38,18 @@ def angle_flow(args: argparse.Namespace) -> FlowParams:
     return dataclasses.replace(twin_params(args).flow_node, mode="angle")
 
 
-def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams) -> dict[str, object]:
+def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams,
+              progress: Mode = "off") -> dict[str, object]:
     """Tables 3-4 over every charge of the bags; per bag its ``charges`` (and, for a bag of one
     charge, that charge's keys at the bag's level too)."""
     found = bag_charges(bags, namespace, plant, flow)
     keys = [f"{bag}#{charge.charge_id}" if charge is not None else str(bag) for bag, charge, _ in found]
-    result = calibrate_set({key: part for key, (_, _, part) in zip(keys, found, strict=True)}, plant, flow)
+    shown = Progress("calibrate", len(found), "charges", progress, line="charge {done:.0f} of {total:.0f}")
+    try:
+        records = {key: part for key, (_, _, part) in zip(keys, found, strict=True)}
+        result = calibrate_set(records, plant, flow, shown.update)
+    finally:
+        shown.close()
     per_bag: dict[str, dict[str, object]] = {}
     for key, (bag, charge, part) in zip(keys, found, strict=True):
         cal, at_mean = result.charges[key], result.at_mean_c[key]
@@ -70,7 +77,8 @@ def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams) 
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    result = calibrate([Path(b) for b in args.bags], plant_of(args), args.namespace, angle_flow(args))
+    result = calibrate([Path(b) for b in args.bags], plant_of(args), args.namespace, angle_flow(args),
+                       args.progress)
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -86,7 +94,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def report_bags(bags: list[Path], plant: Plant, out: Path, flow: FlowParams,
-                namespace: str = "") -> list[Path]:
+                namespace: str = "", progress: Mode = "off") -> list[Path]:
     """A Fig. 14 panel per charge (a bag of several: ``<bag>_charge_<n>``), Tables 3-4 over all
     of them, and a table per shift bag."""
     if out.exists() and not out.is_dir():
@@ -100,12 +108,16 @@ def report_bags(bags: list[Path], plant: Plant, out: Path, flow: FlowParams,
         name = f"{shift}_charge_{charge.charge_id}" if shift and charge else names[bag]
         charges.append(ReportCharge(name, part, shift, *charge_times(charge, part),
                                     bool(charge and charge.incomplete)))
-    return write_report(charges, plant, out, flow)
+    shown = Progress("report", 2 * len(charges), "steps", progress, line="step {done:.0f} of {total:.0f}")
+    try:
+        return write_report(charges, plant, out, flow, shown.update)
+    finally:
+        shown.close()
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     for path in report_bags([Path(b) for b in args.bags], plant_of(args), Path(args.out), angle_flow(args),
-                        args.namespace):
+                            args.namespace, args.progress):
         print(f"wrote {path}")
     return 0
 
@@ -122,7 +134,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
           f"lockstep /clock), recording the twin's outputs to {record}", flush=True)
     # the replay command's own defaults (parsed, not copied), with the demo's plant
     live = build_parser().parse_args([*(["--plant", args.plant] if args.plant else []), "replay", str(first),
-                                      "--fast", "--record", str(record),
+                                      "--fast", "--record", str(record), "--progress", args.progress,
                                       *(["--params", args.params] if args.params else [])])
     code = cmd_replay(live)
     if code != 0:
@@ -142,7 +154,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"  {name}: at c = {c:.2f} error {res.error.error_percent:.2f} % "
               f"(first 75 %: {res.error.error_percent_first75:.2f} %); true c of this synthetic "
               f"charge {truth['true_c']:.2f}")
-    for path in report_bags(bags, plant, out, flow):
+    for path in report_bags(bags, plant, out, flow, progress=args.progress):
         print(f"  wrote {path}")
     print((out / "report.md").read_text())
     return 0

@@ -17,8 +17,8 @@ from pathlib import Path
 import websockets
 from helpers.ports import free_port
 
-from ladle_twin_ros.core.crane_urdf import crane_urdf
-from ladle_twin_ros.core.link_poses import moving_transforms, urdf_joints
+from ladle_twin_ros.core.crane_urdf import HM_SURFACE, crane_urdf
+from ladle_twin_ros.core.link_poses import moving_transforms, quat_mul, rotate, urdf_joints, world_poses
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import typestore
 from ladle_twin_ros.io.foxglove_view import twin_layout
@@ -155,7 +155,7 @@ def test_foxglove_draws_the_crane_from_its_urdf_and_tf() -> None:
             proc.wait(timeout=10)
     store = typestore()
     urdf = store.deserialize_cdr(got[f"{ns}/robot_description"][0][1], "std_msgs/msg/String").data
-    assert urdf == crane_urdf(load_plant())
+    assert urdf == crane_urdf(load_plant(), display=True)
     joints = urdf_joints(urdf)
     (static,) = [store.deserialize_cdr(raw, "tf2_msgs/msg/TFMessage") for _, raw in got[f"{ns}/tf_static"]][:1]
     assert {(t.header.frame_id, t.child_frame_id) for t in static.transforms} == {
@@ -171,8 +171,17 @@ def test_foxglove_draws_the_crane_from_its_urdf_and_tf() -> None:
         if stamp not in states:
             continue
         expected = {t.child: t for t in moving_transforms(joints, states[stamp])}
-        assert {t.child_frame_id for t in tf.transforms} == set(expected)
+        assert {t.child_frame_id for t in tf.transforms} == {*expected, HM_SURFACE}
+        # the HM disc: in the ladle's frame, level in the world
+        (disc,) = [t for t in tf.transforms if t.child_frame_id == HM_SURFACE]
+        r = disc.transform.rotation
+        ladle_q = world_poses(joints, states[stamp])["ladle"][1]
+        assert disc.header.frame_id == "ladle"
+        up = rotate(quat_mul(ladle_q, (r.x, r.y, r.z, r.w)), (0.0, 0.0, 1.0))
+        assert max(abs(a - b) for a, b in zip(up, (0.0, 0.0, 1.0), strict=True)) < 1e-6
         for t in tf.transforms:
+            if t.child_frame_id == HM_SURFACE:
+                continue
             e, tr, q = expected[t.child_frame_id], t.transform.translation, t.transform.rotation
             assert t.header.frame_id == e.parent
             assert max(abs(a - b) for a, b in zip((tr.x, tr.y, tr.z), e.translation, strict=True)) < 1e-3

@@ -378,6 +378,11 @@ class CraneModel:
         positions = {name: s[0] for name, s in zip(self.friction_joints[:2], q, strict=True)}
         return tilt_angle(positions, self.plant)
 
+    @property
+    def free_surface_level(self) -> float | None:
+        """The HM's free surface: the level u of :meth:`LadleGeometry.liquid` (None: no HM)."""
+        return self._level if self._hm_mass > 0.0 else None
+
     def link_frames(self) -> dict[str, tuple[tuple[float, float, float], tuple[float, float, float, float]]]:
         """Each URDF link's frame in the world (PyBullet's own forward kinematics): position, m,
         and orientation (x, y, z, w); the fixed base link at the origin."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ladle_twin_ros.core.link_poses import Quat, Vec3, axis_angle
 from ladle_twin_ros.core.plant import Plant
 
 MAIN_TROLLEY = "main_trolley"
@@ -72,7 +73,10 @@ def _inertial(m: LinkMass) -> str:
             "</inertial>\n")
 
 
-_COLOURS = {"grey": "0.5 0.5 0.5 1", "blue": "0.2 0.3 0.8 1", "orange": "0.9 0.4 0.1 1"}
+_COLOURS = {"grey": "0.5 0.5 0.5 1", "blue": "0.2 0.3 0.8 1", "orange": "0.9 0.4 0.1 1",
+            "shell": "0.9 0.4 0.1 0.45", "hot_metal": "1.0 0.75 0.1 1"}
+HM_SURFACE = "hot_metal_surface"  # display only: a disc at the HM's free surface (its pose on /tf)
+HM_SURFACE_THICKNESS = 0.04  # m
 
 
 def _visual(shape: str, xyz: tuple[float, float, float], colour: str) -> str:
@@ -88,14 +92,18 @@ def _link(name: str, mass: LinkMass, visual: str = "") -> str:
 def _joint(name: str, kind: str, parent: str, child: str, xyz: tuple[float, float, float],
            axis: tuple[float, float, float] = (0.0, 1.0, 0.0)) -> str:
     x, y, z = xyz
-    ax = f'<axis xyz="{axis[0]:g} {axis[1]:g} {axis[2]:g}"/>' if kind != "fixed" else ""
+    ax = f'<axis xyz="{axis[0]:g} {axis[1]:g} {axis[2]:g}"/>' if kind not in ("fixed", "floating") else ""
     limit = '<limit lower="-1000" upper="1000" effort="1e12" velocity="100"/>' if kind == "prismatic" else ""
     return (f'  <joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
             f'<origin xyz="{x:.6g} {y:.6g} {z:.6g}"/>{ax}{limit}</joint>\n')
 
 
-def crane_urdf(plant: Plant, hm_mass: float | None = None, hm_com_height: float | None = None) -> str:
-    """The URDF text. ``hm_mass``/``hm_com_height`` default to the charge standing upright."""
+def crane_urdf(plant: Plant, hm_mass: float | None = None, hm_com_height: float | None = None,
+               display: bool = False) -> str:
+    """The URDF text. ``hm_mass``/``hm_com_height`` default to the charge standing upright.
+    ``display`` (/robot_description, for a viewer): the shell see-through, and a disc at the
+    HM's free surface on a floating joint, posed by the crane model
+    (:func:`hm_surface_transform`); the physics model has neither."""
     lad, crane, joints = plant.ladle, plant.crane, plant.joints
     j1, j2, j3, j4 = (j.name for j in joints)
     a, b = crane.main_hook_length, crane.aux_hook_length
@@ -126,7 +134,7 @@ def crane_urdf(plant: Plant, hm_mass: float | None = None, hm_com_height: float 
         _joint(j2, "continuous", "main_hook", "ladle", (0, 0, -a)),
         _link("ladle", ladle_shell_mass(plant),
               _visual(f'<cylinder radius="{r_out:.6g}" length="{lad.depth:.6g}"/>',
-                      (0, 0, lad.depth / 2 - lad.trunnion_height), orange)),
+                      (0, 0, lad.depth / 2 - lad.trunnion_height), "shell" if display else orange)),
         _joint("hot_metal_fixed", "fixed", "ladle", "hot_metal", (0, 0, 0)),
         _link("hot_metal", hm_link_mass(plant, hm, z_hm)),
         _joint(AUX_TROLLEY, "prismatic", "bridge", "aux_trolley_link", (0, 0, crane.boom_height),
@@ -138,6 +146,21 @@ def crane_urdf(plant: Plant, hm_mass: float | None = None, hm_com_height: float 
         _link("aux_hook", aux_hook, _visual(f'<box size="0.3 0.6 {b:.6g}"/>', (0, 0, -b / 2), blue)),
         _joint(j3, "continuous", "aux_hook", "aux_pin", (0, 0, -b)),
         _link("aux_pin", pin),
-        "</robot>\n",
     ]
+    if display:
+        disc = f'<cylinder radius="{lad.top_radius:.6g}" length="{HM_SURFACE_THICKNESS:g}"/>'
+        parts += [_joint(HM_SURFACE, "floating", "ladle", HM_SURFACE, (0, 0, 0)),
+                  _link(HM_SURFACE, tiny, _visual(disc, (0, 0, 0), "hot_metal"))]
+    parts.append("</robot>\n")
     return "".join(parts)
+
+
+def hm_surface_transform(plant: Plant, tilt: float, level: float | None) -> tuple[Vec3, Quat]:
+    """Where the display's HM disc sits in the ladle frame (origin on the trunnion axis): on the
+    ladle's axis where the free surface u = cos(tilt) z - sin(tilt) x = level crosses it (within
+    the interior), turned back by the tilt so it lies level in the world. ``level`` None: no
+    HM, the disc on the bottom."""
+    lad = plant.ladle
+    c = math.cos(tilt)
+    z = 0.0 if level is None or c <= 1e-6 else min(max(level / c, 0.0), lad.depth)
+    return (0.0, 0.0, z - lad.trunnion_height), axis_angle((0.0, 1.0, 0.0), -tilt)

@@ -26,7 +26,7 @@ MOVING = ("revolute", "continuous", "prismatic")
 @dataclass(frozen=True)
 class UrdfJoint:
     name: str
-    kind: str  # revolute, continuous, prismatic, fixed
+    kind: str  # revolute, continuous, prismatic, fixed, floating
     parent: str
     child: str
     xyz: Vec3
@@ -135,8 +135,9 @@ def moving_transforms(joints: tuple[UrdfJoint, ...], positions: Mapping[str, flo
 
 
 def fixed_transforms(joints: tuple[UrdfJoint, ...]) -> list[Transform]:
-    """The transforms of the fixed joints (``/tf_static``)."""
-    return [joint_transform(j) for j in joints if j.kind not in MOVING]
+    """The transforms of the fixed joints (``/tf_static``; a floating joint's pose is the
+    publisher's own, on ``/tf``)."""
+    return [joint_transform(j) for j in joints if j.kind == "fixed"]
 
 
 Pose = tuple[Vec3, Quat]

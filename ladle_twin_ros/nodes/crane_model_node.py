@@ -25,7 +25,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
-from ladle_twin_ros.core.crane_urdf import crane_urdf
+from ladle_twin_ros.core.crane_urdf import HM_SURFACE, crane_urdf, hm_surface_transform
 from ladle_twin_ros.core.friction import FrictionTerms
 from ladle_twin_ros.core.link_poses import (
     IDENTITY,
@@ -71,7 +71,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self.pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, TWIN_QOS)
         # the crane drawn from its URDF (a viewer's 3D panel, RViz): its links' poses with every
         # joint state, from the same joint positions
-        urdf = crane_urdf(self.plant)
+        urdf = crane_urdf(self.plant, display=True)
         self.urdf_joints = urdf_joints(urdf)
         self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, 10)
         self.description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC, LATCHED_QOS)
@@ -188,8 +188,10 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         msg.effort = list(s.effort)
         self.pub.publish(msg)
         positions = dict(zip(s.joint_names, s.position, strict=True))
-        self.tf_pub.publish(TFMessage(transforms=[_transform(t, msg.header.stamp)
-                                                  for t in moving_transforms(self.urdf_joints, positions)]))
+        surface = Transform("ladle", HM_SURFACE, *hm_surface_transform(self.plant, s.tilt,
+                                                                       self.model.free_surface_level))
+        links = [*moving_transforms(self.urdf_joints, positions), surface]
+        self.tf_pub.publish(TFMessage(transforms=[_transform(t, msg.header.stamp) for t in links]))
 
     def health(self) -> tuple[int, str, dict[str, str]]:
         s = self.model.state()

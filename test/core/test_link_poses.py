@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
-from ladle_twin_ros.core.crane_urdf import crane_urdf
+from ladle_twin_ros.core.crane_urdf import crane_urdf, hm_surface_transform
 from ladle_twin_ros.core.kinematics import commands_from_tilt
 from ladle_twin_ros.core.link_poses import (
     fixed_transforms,
     moving_transforms,
+    quat_mul,
     root_link,
     rotate,
     urdf_joints,
@@ -83,3 +84,30 @@ def test_crane_link_frames_equal_pybullets_within_a_millimetre(plant: Plant) -> 
         assert _close(ours, position, 1e-3), (link, ours, position)
         dot = abs(sum(a * b for a, b in zip(q, orientation, strict=True)))  # q and -q: one rotation
         assert dot == pytest.approx(1.0, abs=1e-6), (link, q, orientation)
+
+
+def test_the_hm_disc_lies_on_the_free_surface_and_level_in_the_world(plant: Plant) -> None:
+    """At 40 deg, after the crane model found the free surface of its HM: the display disc's
+    centre is on that surface (u = level, in the geometry's frame from the inner bottom) and its
+    axis is vertical in the world; upright, at the level; no HM, on the bottom."""
+    lad = plant.ladle
+    t = np.linspace(0.0, 20.0, 21)
+    cmd = commands_from_tilt(t, np.radians(np.clip(2.0 * t, 0.0, 40.0)), plant)
+    with CraneModel(plant, time_step=0.005) as model:
+        for k in range(t.size - 1):
+            model.set_command(DriveCommand(cmd.main_hoist_rpm[k], cmd.aux_hoist_rpm[k],
+                                           cmd.main_trolley_speed[k], cmd.aux_trolley_speed[k]))
+            model.run_for(1.0)
+        state, level = model.state(), model.free_surface_level
+    assert level is not None and math.degrees(state.tilt) > 35.0
+    (x, _, z), q = hm_surface_transform(plant, state.tilt, level)
+    assert x == 0.0
+    # on the plane u = cos(tilt) z - sin(tilt) x = level, z from the inner bottom
+    assert math.cos(state.tilt) * (z + lad.trunnion_height) == pytest.approx(level, abs=1e-9)
+    poses = world_poses(urdf_joints(crane_urdf(plant, display=True)),
+                        dict(zip(state.joint_names, state.position, strict=True)))
+    ladle_q = poses["ladle"][1]
+    assert _close(rotate(quat_mul(ladle_q, q), (0.0, 0.0, 1.0)), (0.0, 0.0, 1.0), 1e-9)
+    upright, q0 = hm_surface_transform(plant, 0.0, 2.0)
+    assert _close(upright, (0.0, 0.0, 2.0 - lad.trunnion_height), 1e-12) and _close(q0, (0.0, 0.0, 0.0, 1.0), 1e-12)
+    assert hm_surface_transform(plant, 0.5, None)[0] == (0.0, 0.0, -lad.trunnion_height)

@@ -91,7 +91,8 @@ def test_shipped_layout_is_generated() -> None:
     text = json.dumps(json.loads(shipped))
     for path in ("/twin/pour.tilt_angle", "/twin/pour.mass_flow_rate", "/twin/weight_comparison.measured_hm_mass",
                  "/twin/weight_comparison.simulated_hm_mass", "/twin/friction.torque[0]", "/twin/pour.charge_id",
-                 '"topicPath": "/twin/charges"'):
+                 '"topicPath": "/twin/charges"', '"/robot_description"', '"panelType": "ThreeDee"',
+                 'status[:]{name==\\"ladle_twin/comparator_node\\"}'):
         assert path in text
     # every plotted path is a field of its topic's message
     store = typestore()

@@ -50,6 +50,11 @@ def twin_layout() -> str:
             fl.SplitItem(content=fl.RawMessagesPanel(
                 title="Last charge (twin/charges)",
                 config=fl.RawMessagesConfig(topic_path="/twin/charges", default_expanded=True))),
+            # charge_phase, last_charge, charges_finished: the comparator's own report
+            fl.SplitItem(content=fl.RawMessagesPanel(
+                title="Charge state (comparator_node)",
+                config=fl.RawMessagesConfig(topic_path='/diagnostics.status[:]{name=="ladle_twin/comparator_node"}',
+                                            default_expanded=True))),
         ])),
     ]))
     return json.dumps(json.loads(layout.to_json()), indent=2) + "\n"

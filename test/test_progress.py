@@ -66,7 +66,7 @@ def test_eta_text() -> None:
 
 
 def test_report_under_a_terminal_shows_progress_and_in_a_pipe_none(tmp_path: Path) -> None:
-    args = [*CLI, "report", str(bag_path("shift_1")), "--out"]
+    args = [*CLI, "report", str(bag_path("charge_1")), "--out"]
     primary, secondary = os.openpty()
     try:
         proc = subprocess.run([*args, str(tmp_path / "tty")], stderr=secondary, stdout=subprocess.PIPE,
@@ -85,7 +85,8 @@ def test_report_under_a_terminal_shows_progress_and_in_a_pipe_none(tmp_path: Pat
         os.close(primary)
     assert proc.returncode == 0
     text = seen.decode(errors="replace")
-    assert "\rreport: 8 of 8 steps (100 %), drawing" in text and "calibrating" in text, text[-500:]
+    assert "\rreport: 1 of 2 steps (50 %), calibrating" in text, text[-500:]
+    assert "\rreport: 2 of 2 steps (100 %), drawing" in text, text[-500:]
     piped = subprocess.run([*args, str(tmp_path / "pipe")], capture_output=True, text=True, timeout=300,
                            check=False)
     assert piped.returncode == 0 and "report:" not in piped.stderr, piped.stderr[-500:]

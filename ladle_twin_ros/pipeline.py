@@ -18,6 +18,7 @@ from ladle_twin_ros.core.comparison import (
     compare_curves,
 )
 from ladle_twin_ros.core.flow import AngleDrivenFlow
+from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimate, FlowEstimator, FlowPrediction
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
@@ -222,3 +223,60 @@ def calibrate_set(records: dict[str, ChargeRecord], plant: Plant, flow: FlowPara
     c_mean = mean_c(list(cals.values()))
     at_mean = {name: replay_angle(rec, plant, c_mean, flow).error for name, rec in records.items()}
     return SetCalibration(cals, c_mean, at_mean)
+
+
+@dataclass(frozen=True)
+class EstimationResult:
+    """The online estimate of c over one charge, as a live estimator would have given it."""
+
+    estimates: list[FlowEstimate]
+    c_estimate_at: dict[float, float]  # the estimate when that fraction of the charge was poured
+    prediction_error_percent_30s: float  # mean |predicted - measured| HM 30 s ahead, % of the charge
+    adaptive: OfflineResult  # the twin following the estimate (its c the latest at each step)
+    initial_hm_mass: float
+
+
+POURED_MARKS = (0.25, 0.5, 0.75)
+
+
+def estimate_charge(record: ChargeRecord, plant: Plant, flow: FlowParams = DEFAULTS.flow_node,
+                    settings: EstimatorSettings | None = None, initial_hm_mass: float | None = None,
+                    predict_every: float = 1.0) -> EstimationResult:
+    """Feed the record's tilts and load cells in stamp order to a :class:`FlowEstimator`, as a
+    node would; predict every ``predict_every`` s of the pour and score each 30 s prediction
+    against the load cells then; replay the twin following the estimate."""
+    m0 = initial_hm(record, plant, flow, initial_hm_mass)
+    c0 = flow.coefficient(plant.flow_resistance_coefficient)
+    est = FlowEstimator(tables_for(plant), m0, plant.hm_density, plant.ladle.lip_radius, plant.gravity,
+                        plant.crane.min_tilt, plant.crane.max_tilt,
+                        settings or EstimatorSettings(c0=c0))
+    measured = record.measured_hm(plant)
+    events = sorted([(float(t), 0, float(a)) for t, a in zip(record.angle_time, record.angle, strict=True)]
+                    + [(float(t), 1, float(m)) for t, m in zip(record.cells_time, measured, strict=True)])
+    estimates: list[FlowEstimate] = []
+    predictions: list[FlowPrediction] = []
+    next_prediction = -math.inf
+    for t, kind, value in events:
+        new = est.add_tilt(t, value) if kind == 0 else est.add_cells(t, value)
+        estimates += new
+        if new and new[-1].pouring and new[-1].time >= next_prediction:
+            predictions.append(est.predict())
+            next_prediction = new[-1].time + predict_every
+    if not estimates:
+        raise InputError("no load cell sample after the first tilt sample: nothing to estimate")
+    marks = {}
+    for e in estimates:
+        for f in POURED_MARKS:
+            if f not in marks and e.poured_fraction >= f:
+                marks[f] = e.c
+    end = float(record.cells_time[-1])
+    scored = [p for p in predictions if p.time + 30.0 <= end]
+    errors = [abs(p.hm_in_30s - float(np.interp(p.time + 30.0, record.cells_time, measured))) for p in scored]
+    schedule = (np.array([e.time for e in estimates]), np.array([e.c for e in estimates]))
+    samples = clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt, plant.crane.max_tilt)
+    curve = simulate_angle_pour(tables_for(plant), samples, c0, m0, plant.hm_density, plant.ladle.lip_radius,
+                                plant.gravity, dt=flow.integration_step, c_schedule=schedule)
+    error = compare_curves(record.cells_time, measured, curve.time, curve.hm_mass, m0, plant.ladle.empty_mass,
+                           c0)
+    return EstimationResult(estimates, marks, float(np.mean(errors)) / m0 * 100.0 if errors else math.nan,
+                            OfflineResult(curve, error, m0), m0)

@@ -44,6 +44,8 @@ class ChargeSpec:
     sway_hz: float = 0.3
     lift_s: float = 0.0  # s the load cells take the ladle's weight before t = 0 (0: hooked full)
     set_down_s: float = 0.0  # s the ladle's weight leaves the load cells after the last knot (0: kept)
+    # c at the last knot, linear in time from ``c`` at t = 0 (skull or slag on the lip); None: c throughout
+    c_end: float | None = None
 
 
 SAMPLE_CHARGES = (
@@ -82,7 +84,9 @@ def _charge_events(spec: ChargeSpec, plant: Plant) -> tuple[list[Event], PourCur
     fine_t = np.arange(0.0, duration + 1e-9, 0.1)
     true_tilt = np.radians(np.interp(fine_t, spec.knots_s, spec.knots_deg))
     truth = simulate_angle_pour(tables, AngleSamples(fine_t, true_tilt), spec.c, spec.hm_mass,
-                                plant.hm_density, plant.ladle.lip_radius, plant.gravity, dt=0.01)
+                                plant.hm_density, plant.ladle.lip_radius, plant.gravity, dt=0.01,
+                                c_schedule=None if spec.c_end is None else
+                                (np.array([0.0, duration]), np.array([spec.c, spec.c_end])))
     g = plant.gravity
     plc_t = np.arange(0.0, duration + 1e-9, spec.plc_period_s)
     tilt_plc = np.interp(plc_t, fine_t, true_tilt)

@@ -91,13 +91,19 @@ def simulate_angle_pour(
     lip_radius: float,
     gravity: float,
     dt: float = 0.01,
+    c_schedule: tuple[FloatArray, FloatArray] | None = None,
 ) -> PourCurve:
     """Integrate Eq. 12 along the interpolated tilt at step ``dt`` (midpoint rule).
 
     The grid runs from the first to the last sample; tilt between samples is
-    linear, as the paper interpolated its 2 s video angles.
+    linear, as the paper interpolated its 2 s video angles. ``c_schedule``: c
+    changing in time, (stamps, c), interpolated linearly (a pour whose lip fouls;
+    a twin following an online estimate); the curve's ``c`` stays ``c``.
     """
     c = flow_coefficient("c", c)
+    if c_schedule is not None:
+        for value in np.asarray(c_schedule[1], dtype=float).tolist():
+            flow_coefficient("c_schedule", value)
     positive("dt", dt)
     positive("density", density)
     m0 = non_negative("initial_hm_mass", initial_hm_mass)
@@ -120,9 +126,11 @@ def simulate_angle_pour(
     volume[0] = v = v0
     cap_l, area_l = cap.tolist(), area.tolist()
     cap_mid_l, area_mid_l, steps_l = cap_mid.tolist(), area_mid.tolist(), steps.tolist()
+    c_at = ([c] * n if c_schedule is None else
+            np.interp(0.5 * (grid[:-1] + grid[1:]), c_schedule[0], c_schedule[1]).tolist())
     for k in range(n):
         v -= pour_step(v, steps_l[k], (cap_l[k], area_l[k]), (cap_mid_l[k], area_mid_l[k]),
-                       cap_l[k + 1], c, lip_radius, sqrt_2g)
+                       cap_l[k + 1], c_at[k], lip_radius, sqrt_2g)
         volume[k + 1] = v
     hm = volume * density
     poured = m0 - hm

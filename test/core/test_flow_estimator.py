@@ -1,0 +1,125 @@
+"""The online estimate of c (core.flow_estimator, pipeline.estimate_charge) on synthetic pours
+with a known c: constant away from the plant's 0.32, drifting within the pour, with noise and
+sway (the generator's), NaN, a 10 s gap, stamps out of order, a tilt offset."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimator
+from ladle_twin_ros.core.ladle_geometry import tables_for
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.io.charge import ChargeRecord, read_charge
+from ladle_twin_ros.params import DEFAULTS
+from ladle_twin_ros.pipeline import estimate_charge, initial_hm, replay_angle
+from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+
+KNOTS = ((0, 10, 35, 200), (0, 0, 19, 88))
+
+
+def _record(tmp_path: Path, plant: Plant, c: float, c_end: float | None = None, seed: int = 5) -> ChargeRecord:
+    spec = ChargeSpec(f"est_{seed}", seed, c, 328000.0, *KNOTS, c_end=c_end)
+    return read_charge(write_charge(spec, plant, tmp_path))
+
+
+def _true_c(c: float, c_end: float | None, t: float) -> float:
+    return c if c_end is None else c + (c_end - c) * t / KNOTS[0][-1]
+
+
+@pytest.mark.parametrize("c", [0.22, 0.42])
+def test_c_away_from_the_plants_is_found_and_the_adaptive_twin_halves_the_error(
+        tmp_path: Path, plant: Plant, c: float) -> None:
+    rec = _record(tmp_path, plant, c)
+    result = estimate_charge(rec, plant)
+    assert abs(result.c_estimate_at[0.25] - c) <= 0.05
+    assert abs(result.c_estimate_at[0.5] - c) <= 0.03 and abs(result.c_estimate_at[0.75] - c) <= 0.03
+    last = result.estimates[-1]
+    assert 0.0 < last.c_sigma < 0.05 and last.poured_fraction > 0.95
+    fixed = replay_angle(rec, plant, 0.32)
+    assert result.adaptive.error.error_percent <= 0.5 * fixed.error.error_percent
+    assert result.prediction_error_percent_30s < 1.5
+
+
+def test_a_drifting_c_is_followed(tmp_path: Path, plant: Plant) -> None:
+    """c from 0.25 to 0.40 over the pour (a lip fouling): the estimate follows the change, within
+    0.03 of the c of that moment once the pour is under way."""
+    rec = _record(tmp_path, plant, 0.25, 0.40, seed=6)
+    result = estimate_charge(rec, plant)
+    poured = [e for e in result.estimates if 0.3 < e.poured_fraction < 0.9]
+    worst = max(abs(e.c - _true_c(0.25, 0.40, e.time)) for e in poured)
+    assert worst <= 0.03, worst
+    assert result.estimates[-1].c > 0.33  # not the average of the pour
+
+
+def _feed(est: FlowEstimator, rec: ChargeRecord, plant: Plant,
+          cells: list[tuple[float, float]] | None = None) -> list:
+    """Tilts and load cells as they arrive: by stamp, but each load cell sample in its list's
+    order (one stamped out of order arrives where the list has it)."""
+    measured = rec.measured_hm(plant)
+    pairs = cells if cells is not None else list(zip(rec.cells_time.tolist(), measured.tolist(), strict=True))
+    arrival = np.maximum.accumulate([t for t, _ in pairs]).tolist()
+    events = sorted([(t, 0, t, a) for t, a in zip(rec.angle_time.tolist(), rec.angle.tolist(), strict=True)]
+                    + [(at, 1, t, m) for at, (t, m) in zip(arrival, pairs, strict=True)], key=lambda e: (e[0], e[1]))
+    out = []
+    for _, kind, t, value in events:
+        out += est.add_tilt(t, value) if kind == 0 else est.add_cells(t, value)
+    return out
+
+
+def _estimator(rec: ChargeRecord, plant: Plant, **settings: object) -> FlowEstimator:
+    m0 = initial_hm(rec, plant, DEFAULTS.flow_node)
+    return FlowEstimator(tables_for(plant), m0, plant.hm_density, plant.ladle.lip_radius, plant.gravity,
+                         plant.crane.min_tilt, plant.crane.max_tilt, EstimatorSettings(**settings))  # type: ignore[arg-type]
+
+
+def test_nan_a_gap_and_stamps_out_of_order_are_refused_not_used(tmp_path: Path, plant: Plant) -> None:
+    rec = _record(tmp_path, plant, 0.38, seed=7)
+    pairs = list(zip(rec.cells_time.tolist(), rec.measured_hm(plant).tolist(), strict=True))
+    kept = [(t, m) for t, m in pairs if not 100.0 <= t < 110.0]  # 10 s without load cells mid-pour
+    nan = (kept[500][0] + 0.01, math.nan)
+    late = (kept[899][0] - 5.03, 1e5)  # 5 s late, between two samples
+    broken = [*kept[:501], nan, *kept[501:900], late, *kept[900:]]
+    est = _estimator(rec, plant)
+    out = _feed(est, rec, plant, broken)
+    assert est.refused == {"non_finite_cells": 1, "cells_time_backwards": 1}
+    assert not any(100.0 <= e.time < 110.0 for e in out)
+    assert all(math.isfinite(e.c) for e in out)
+    assert abs(out[-1].c - 0.38) <= 0.03
+
+
+def test_an_uncorrected_tilt_offset_biases_c_and_estimating_it_removes_that(tmp_path: Path, plant: Plant) -> None:
+    """The video angle reads 1.5 deg high: with the offset fixed at 0 the estimate of c is far
+    off; with the offset estimated (pinned by where the flow starts) c is back within 0.05."""
+    rec = _record(tmp_path, plant, 0.30, seed=8)
+    biased = dataclasses.replace(rec, angle=rec.angle + math.radians(1.5))
+    plain = _feed(_estimator(biased, plant), biased, plant)
+    assert abs(plain[-1].c - 0.30) > 0.08
+    with_offset = _feed(_estimator(biased, plant, offset=True), biased, plant)
+    assert abs(with_offset[-1].c - 0.30) <= 0.05
+    assert math.degrees(with_offset[-1].tilt_offset) == pytest.approx(-1.5, abs=0.5)
+
+
+def test_predictions_hold_when_the_tilt_stops(tmp_path: Path, plant: Plant) -> None:
+    """Mid-pour, the tilt held from here on: nothing more than what stands above the lip runs
+    out (the final poured mass, in closed form), and the ladle never empties."""
+    rec = _record(tmp_path, plant, 0.32, seed=9)
+    cut = rec.between(0.0, 120.0)
+    held = dataclasses.replace(cut, angle_time=np.append(cut.angle_time, [150.0, 200.0]),
+                               angle=np.append(cut.angle, [cut.angle[-1]] * 2))
+    est = _estimator(held, plant)
+    _feed(est, cut, plant)
+    est.add_tilt(150.0, float(cut.angle[-1]))
+    est.add_tilt(200.0, float(cut.angle[-1]))
+    p = est.predict()
+    capacity = tables_for(plant).lookup(float(cut.angle[-1]))[0]
+    v = float(est.x[0])
+    assert p.final_poured_if_stopped == pytest.approx(est.initial - min(v, capacity) * plant.hm_density)
+    assert p.time_to_empty == math.inf
+    assert p.hm_in_30s <= p.hm_in_10s <= est.estimate().hm_mass
+    # what stands above the lip runs out ever slower (q ~ h^1.5), never below what the lip holds
+    assert min(v, capacity) * plant.hm_density <= p.hm_in_30s < est.estimate().hm_mass

@@ -272,8 +272,12 @@ def estimate_charge(record: ChargeRecord, plant: Plant, flow: FlowParams = DEFAU
     end = float(record.cells_time[-1])
     scored = [p for p in predictions if p.time + 30.0 <= end]
     errors = [abs(p.hm_in_30s - float(np.interp(p.time + 30.0, record.cells_time, measured))) for p in scored]
-    schedule = (np.array([e.time for e in estimates]), np.array([e.c for e in estimates]))
-    samples = clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt, plant.crane.max_tilt)
+    stamps = np.array([e.time for e in estimates])
+    schedule = (stamps, np.array([e.c for e in estimates]))
+    # the twin following the estimate takes its tilt offset too (0 unless estimated)
+    offset = np.interp(record.angle_time, stamps, [e.tilt_offset for e in estimates])
+    samples = clean_angle_samples(record.angle_time, record.angle + offset, plant.crane.min_tilt,
+                                  plant.crane.max_tilt)
     curve = simulate_angle_pour(tables_for(plant), samples, c0, m0, plant.hm_density, plant.ladle.lip_radius,
                                 plant.gravity, dt=flow.integration_step, c_schedule=schedule)
     error = compare_curves(record.cells_time, measured, curve.time, curve.hm_mass, m0, plant.ladle.empty_mass,

@@ -14,6 +14,7 @@ set(msg_files
   "msg/PourState.msg"
   "msg/WeightComparison.msg"
   "msg/ChargeSummary.msg"
+  "msg/FlowEstimate.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

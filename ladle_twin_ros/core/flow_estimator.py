@@ -200,14 +200,16 @@ class FlowEstimator:
                             held, 1.0 - held / self.initial, self.pouring)
 
     # --- what comes next --------------------------------------------------------------------
-    def tilt_rate(self, span: float = 6.0) -> float:
-        """rad/s: the slope of the tilt samples over the last ``span`` s (least squares)."""
-        if len(self._tilt_t) < 2:
+    def tilt_rate(self, at: float, span: float = 20.0) -> float:
+        """rad/s: the slope (least squares) of the tilt over the ``span`` s up to ``at``: the
+        samples in it and the tilt interpolated at ``at``. Samples after ``at`` are not used,
+        so the rate does not depend on how far the tilt ran ahead of the load cells."""
+        lo, hi = bisect.bisect_left(self._tilt_t, at - span), bisect.bisect_right(self._tilt_t, at)
+        t = np.array([*self._tilt_t[lo:hi], at])
+        a = np.array([*self._tilt[lo:hi], self._tilt_at(at)])
+        if t.size < 2 or t[-1] - t[0] <= 0.0:
             return 0.0
-        k = bisect.bisect_left(self._tilt_t, self._tilt_t[-1] - span)
-        t = np.array(self._tilt_t[min(k, len(self._tilt_t) - 2):])
-        a = np.array(self._tilt[min(k, len(self._tilt) - 2):])
-        return float(np.polyfit(t - t[-1], a, 1)[0])
+        return float(np.polyfit(t - at, a, 1)[0])
 
     def predict(self, horizon: float = 300.0, step: float = 0.2, rate_span: float = 20.0) -> FlowPrediction:
         """From the newest estimate, the tilt going on at its current rate (up to the ladle's
@@ -215,7 +217,7 @@ class FlowEstimator:
         HM poured in all if the tilt stopped now (what stands above the lip runs out)."""
         est = self.estimate()
         offset = est.tilt_offset
-        rate = self.tilt_rate(rate_span)
+        rate = self.tilt_rate(est.time, rate_span)
         t0 = est.time
         tilt0 = self._tilt_at(t0)
         v, c = float(self.x[0]), est.c

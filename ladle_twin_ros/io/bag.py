@@ -41,6 +41,7 @@ MESSAGE_NAMES = (
     "PourState",
     "WeightComparison",
     "ChargeSummary",
+    "FlowEstimate",
 )
 
 

@@ -109,14 +109,16 @@ def test_predictions_hold_when_the_tilt_stops(tmp_path: Path, plant: Plant) -> N
     out (the final poured mass, in closed form), and the ladle never empties."""
     rec = _record(tmp_path, plant, 0.32, seed=9)
     cut = rec.between(0.0, 120.0)
-    held = dataclasses.replace(cut, angle_time=np.append(cut.angle_time, [150.0, 200.0]),
-                               angle=np.append(cut.angle, [cut.angle[-1]] * 2))
-    est = _estimator(held, plant)
+    est = _estimator(cut, plant)
     _feed(est, cut, plant)
-    est.add_tilt(150.0, float(cut.angle[-1]))
-    est.add_tilt(200.0, float(cut.angle[-1]))
+    last_tilt, last_hm = float(cut.angle[-1]), float(cut.measured_hm(plant)[-1])
+    for k in range(1, 21):  # 40 s more at that tilt; the load cells as they were
+        est.add_tilt(120.0 + 2.0 * k, last_tilt)
+        for j in range(20):
+            est.add_cells(118.0 + 2.0 * k + 0.1 * j + 0.05, last_hm)
+    assert est.tilt_rate(est.estimate().time) == pytest.approx(0.0, abs=1e-9)
     p = est.predict()
-    capacity = tables_for(plant).lookup(float(cut.angle[-1]))[0]
+    capacity = tables_for(plant).lookup(last_tilt)[0]
     v = float(est.x[0])
     assert p.final_poured_if_stopped == pytest.approx(est.initial - min(v, capacity) * plant.hm_density)
     assert p.time_to_empty == math.inf

@@ -59,7 +59,7 @@ def main() -> None:
           f"{'ms/sample':>9s}")
     for name, spec, rec, settings in cases:
         start = time.perf_counter()
-        result = estimate_charge(rec, plant, settings=settings, predict_every=math.inf)
+        result = estimate_charge(rec, plant, settings=settings, predict_every=0)
         cost = (time.perf_counter() - start) / rec.cells_time.size * 1e3
         scored = estimate_charge(rec, plant, settings=settings)  # with the predictions, once a second
         marks = []

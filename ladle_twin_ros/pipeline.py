@@ -18,7 +18,12 @@ from ladle_twin_ros.core.comparison import (
     compare_curves,
 )
 from ladle_twin_ros.core.flow import AngleDrivenFlow
-from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimate, FlowEstimator, FlowPrediction
+from ladle_twin_ros.core.flow_estimator import (
+    EstimatorOutput,
+    EstimatorSettings,
+    FlowEstimate,
+    ShiftEstimator,
+)
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
@@ -240,30 +245,27 @@ POURED_MARKS = (0.25, 0.5, 0.75)
 
 
 def estimate_charge(record: ChargeRecord, plant: Plant, flow: FlowParams = DEFAULTS.flow_node,
-                    settings: EstimatorSettings | None = None, initial_hm_mass: float | None = None,
-                    predict_every: float = 1.0) -> EstimationResult:
-    """Feed the record's tilts and load cells in stamp order to a :class:`FlowEstimator`, as a
-    node would; predict every ``predict_every`` s of the pour and score each 30 s prediction
-    against the load cells then; replay the twin following the estimate."""
-    m0 = initial_hm(record, plant, flow, initial_hm_mass)
+                    settings: EstimatorSettings | None = None, predict_every: int = 10) -> EstimationResult:
+    """The record's first charge through a :class:`ShiftEstimator` (its tilts and load cells by
+    stamp; what a live estimator node gives for the same samples), a prediction with every
+    ``predict_every``-th estimate (0: none), each 30 s prediction made while pouring scored
+    against the load cells 30 s on; and the twin following the estimate."""
     c0 = flow.coefficient(plant.flow_resistance_coefficient)
-    est = FlowEstimator(tables_for(plant), m0, plant.hm_density, plant.ladle.lip_radius, plant.gravity,
-                        plant.crane.min_tilt, plant.crane.max_tilt,
-                        settings or EstimatorSettings(c0=c0))
+    shift = ShiftEstimator(tables_for(plant), plant, charge_limits(plant, flow.weigh_window),
+                           settings or EstimatorSettings(c0=c0), predict_every)
     measured = record.measured_hm(plant)
     events = sorted([(float(t), 0, float(a)) for t, a in zip(record.angle_time, record.angle, strict=True)]
                     + [(float(t), 1, float(m)) for t, m in zip(record.cells_time, measured, strict=True)])
-    estimates: list[FlowEstimate] = []
-    predictions: list[FlowPrediction] = []
-    next_prediction = -math.inf
+    outputs: list[EstimatorOutput] = []
     for t, kind, value in events:
-        new = est.add_tilt(t, value) if kind == 0 else est.add_cells(t, value)
-        estimates += new
-        if new and new[-1].pouring and new[-1].time >= next_prediction:
-            predictions.append(est.predict())
-            next_prediction = new[-1].time + predict_every
-    if not estimates:
-        raise InputError("no load cell sample after the first tilt sample: nothing to estimate")
+        outputs += shift.add_tilt(t, value) if kind == 0 else shift.add_cells(t, value)
+    if not outputs:
+        raise InputError("no charge weighed, or no load cell sample after its first tilt: "
+                         "nothing to estimate")
+    first = outputs[0].charge_id
+    estimates = [o.estimate for o in outputs if o.charge_id == first]
+    m0 = outputs[0].initial_hm_mass
+    predictions = [e.prediction for e in estimates if e.prediction is not None and e.pouring]
     marks = {}
     for e in estimates:
         for f in POURED_MARKS:

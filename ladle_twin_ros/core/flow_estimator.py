@@ -21,17 +21,21 @@ refused. Sway at the crane's pendulum period is load cell noise here (``cell_sig
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from ladle_twin_ros.core.charges import Charge, ChargeLimits, ChargeTracker
 from ladle_twin_ros.core.flow import pour_step
-from ladle_twin_ros.core.ladle_geometry import LadleTables
+from ladle_twin_ros.core.ladle_geometry import LadleTables, charge_capacity
+from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, flow_coefficient, positive
 
 C_MIN, C_MAX = 0.02, 1.0
+TILTS_WITHOUT_LADLE = 60.0  # s of tilt samples kept while no ladle is hooked (the next one's start)
 
 
 @dataclass(frozen=True)
@@ -55,6 +59,15 @@ class EstimatorSettings:
 
 
 @dataclass(frozen=True)
+class FlowPrediction:
+    time: float
+    hm_in_10s: float  # kg held 10 s on, the tilt going on at its current rate
+    hm_in_30s: float
+    time_to_empty: float  # s until 1 % of the charge is left at the current tilt rate (inf: never)
+    final_poured_if_stopped: float  # kg poured in all if the tilt stops now
+
+
+@dataclass(frozen=True)
 class FlowEstimate:
     time: float  # s, the load cell stamp it is for
     c: float
@@ -64,21 +77,18 @@ class FlowEstimate:
     hm_mass: float  # kg held, as the filter sees it
     poured_fraction: float  # of the weighed charge
     pouring: bool  # liquid stands above the lip
-
-
-@dataclass(frozen=True)
-class FlowPrediction:
-    time: float
-    hm_in_10s: float  # kg held 10 s on, the tilt going on at its current rate
-    hm_in_30s: float
-    time_to_empty: float  # s until 1 % of the charge is left at the current tilt rate (inf: never)
-    final_poured_if_stopped: float  # kg poured in all if the tilt stops now
+    prediction: FlowPrediction | None = None  # made with this estimate (every predict_every-th)
 
 
 class FlowEstimator:
     def __init__(self, tables: LadleTables, initial_hm_mass: float, density: float, lip_radius: float,
                  gravity: float, tilt_min: float, tilt_max: float,
-                 settings: EstimatorSettings = EstimatorSettings()) -> None:
+                 settings: EstimatorSettings = EstimatorSettings(), predict_every: int = 0) -> None:
+        """``predict_every``: every n-th estimate carries a prediction made from it (0: none)."""
+        if predict_every < 0:
+            raise InputError(f"predict_every must be >= 0, got {predict_every!r}")
+        self.predict_every = predict_every
+        self.count = 0  # estimates made
         self.tables, self.lip, self.settings = tables, lip_radius, settings
         self.rho = positive("density", density)
         self.sqrt_2g = math.sqrt(2.0 * positive("gravity", gravity))
@@ -116,6 +126,11 @@ class FlowEstimator:
         self._last_cell = time
         self._cells.append((time, hm_mass))
         return self._drain()
+
+    @property
+    def waiting(self) -> bool:
+        """Load cell samples wait for the tilt to reach their stamp."""
+        return bool(self._cells)
 
     def _refuse(self, kind: str) -> list[FlowEstimate]:
         self.refused[kind] = self.refused.get(kind, 0) + 1
@@ -187,7 +202,11 @@ class FlowEstimator:
         x[1] = min(max(x[1], C_MIN), C_MAX)
         x[0] = max(x[0], 0.0)
         self.x, self.P, self.time = x, P, t
-        return self.estimate()
+        self.count += 1
+        estimate = self.estimate()
+        if self.predict_every and self.count % self.predict_every == 0:
+            return dataclasses.replace(estimate, prediction=self.predict())
+        return estimate
 
     def estimate(self) -> FlowEstimate:
         if self.time is None:
@@ -215,7 +234,12 @@ class FlowEstimator:
         """From the newest estimate, the tilt going on at its current rate (up to the ladle's
         maximum): the HM held 10 s and 30 s on, the time until 1 % of the charge is left; and the
         HM poured in all if the tilt stopped now (what stands above the lip runs out)."""
-        est = self.estimate()
+        return self.predict_at(self.estimate(), horizon, step, rate_span)
+
+    def predict_at(self, est: FlowEstimate, horizon: float = 300.0, step: float = 0.2,
+                   rate_span: float = 20.0) -> FlowPrediction:
+        """:meth:`predict` from ``est``, the newest estimate (a batch of them released at once:
+        each is predicted from before the next was made, as the newest only is the state)."""
         offset = est.tilt_offset
         rate = self.tilt_rate(est.time, rate_span)
         t0 = est.time
@@ -246,3 +270,77 @@ class FlowEstimator:
         capacity = lookup(clamp(tilt0 + offset))[0]
         final = self.initial - min(float(self.x[0]), capacity) * self.rho
         return FlowPrediction(t0, held[10.0], held[30.0], empty_at, final)
+
+
+@dataclass(frozen=True)
+class EstimatorOutput:
+    charge_id: int
+    initial_hm_mass: float  # kg, the charge as weighed
+    estimate: FlowEstimate
+
+
+class ShiftEstimator:
+    """A :class:`FlowEstimator` for each charge of the crane's day in turn: a
+    :class:`~ladle_twin_ros.core.charges.ChargeTracker` of its own over the same samples and
+    limits as the flow node's weighs each new ladle; the ladle's samples since it was hooked are
+    kept until then and fed first (by stamp), later ones as they come. What it gives depends on
+    the samples only, not on how the two streams interleave: a live node and an offline replay
+    of the same samples give the same estimates."""
+
+    def __init__(self, tables: LadleTables, plant: Plant, limits: ChargeLimits,
+                 settings: EstimatorSettings = EstimatorSettings(), predict_every: int = 5) -> None:
+        self.tables, self.plant, self.settings, self.predict_every = tables, plant, settings, predict_every
+        self.tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), limits)
+        self.charge: Charge | None = None
+        self.estimator: FlowEstimator | None = None
+        # tilts since the current ladle was hooked (the next ladle's may run ahead of its load
+        # cells), or of the last TILTS_WITHOUT_LADLE s between ladles; load cells until weighed
+        self._tilts: list[tuple[float, float]] = []
+        self._cells: list[tuple[float, float]] = []
+        # a charge that ended with load cells still waiting for their tilt (the tilt lags)
+        self._closing: list[tuple[Charge, FlowEstimator]] = []
+
+    def add_tilt(self, time: float, tilt: float) -> list[EstimatorOutput]:
+        self.tracker.add_tilt(time, tilt)
+        if math.isfinite(time) and math.isfinite(tilt):
+            self._tilts.append((time, tilt))
+        if self.charge is None:
+            newest = max(t for t, _ in self._tilts) if self._tilts else time
+            self._tilts = [p for p in self._tilts if p[0] >= newest - TILTS_WITHOUT_LADLE]
+        out = []
+        for charge, est in self._closing:
+            out += self._outputs(est.add_tilt(time, tilt), charge)
+        self._closing = [(c, e) for c, e in self._closing if e.waiting]
+        if self.estimator is not None:
+            out += self._outputs(self.estimator.add_tilt(time, tilt))
+        return out
+
+    def add_cells(self, time: float, hm_mass: float) -> list[EstimatorOutput]:
+        self.tracker.add_cells(time, hm_mass)
+        charge = self.tracker.current
+        if charge is not self.charge:  # a new ladle (or none): its own estimator, once weighed
+            if self.charge is not None and self.estimator is not None and self.estimator.waiting:
+                self._closing.append((self.charge, self.estimator))
+            self.charge, self.estimator, self._cells = charge, None, []
+            if charge is not None:
+                self._tilts = [p for p in self._tilts if p[0] >= charge.hooked_at]
+        if charge is None:
+            return []
+        if self.estimator is not None:
+            return self._outputs(self.estimator.add_cells(time, hm_mass))
+        self._cells.append((time, hm_mass))
+        if charge.initial_hm_mass is None:
+            return []
+        crane, lad = self.plant.crane, self.plant.ladle
+        self.estimator = est = FlowEstimator(
+            self.tables, charge.initial_hm_mass, self.plant.hm_density, lad.lip_radius, self.plant.gravity,
+            crane.min_tilt, crane.max_tilt, self.settings, self.predict_every)
+        kept = sorted([(t, 0, a) for t, a in self._tilts] + [(t, 1, m) for t, m in self._cells])
+        self._cells = []
+        return self._outputs([e for t, kind, v in kept
+                              for e in (est.add_tilt(t, v) if kind == 0 else est.add_cells(t, v))])
+
+    def _outputs(self, estimates: list[FlowEstimate], charge: Charge | None = None) -> list[EstimatorOutput]:
+        charge = charge or self.charge
+        assert charge is not None and charge.initial_hm_mass is not None
+        return [EstimatorOutput(charge.charge_id, charge.initial_hm_mass, e) for e in estimates]

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimator
+from ladle_twin_ros.core.charges import charge_limits
+from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimator, ShiftEstimator
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
@@ -125,3 +126,38 @@ def test_predictions_hold_when_the_tilt_stops(tmp_path: Path, plant: Plant) -> N
     assert p.hm_in_30s <= p.hm_in_10s <= est.estimate().hm_mass
     # what stands above the lip runs out ever slower (q ~ h^1.5), never below what the lip holds
     assert min(v, capacity) * plant.hm_density <= p.hm_in_30s < est.estimate().hm_mass
+
+
+def test_the_estimates_depend_on_the_samples_not_on_how_the_streams_interleave(
+        tmp_path: Path, plant: Plant) -> None:
+    """As a node hears them: tilts running 30 s ahead of the load cells give the same estimates
+    and predictions as the samples by stamp, and so do tilts 1.9 s behind (the video period) in
+    the charge; a second ladle spliced in gets an estimator of its own, weighed anew. (Tilts
+    lagging across a splice can move the new ladle's weighing window, as the flow node's: the
+    same tracker.)"""
+    first, second = _record(tmp_path, plant, 0.28, seed=10), _record(tmp_path, plant, 0.38, seed=11)
+    offset = float(first.cells_time[-1]) + 0.1
+    tilts = [(t, a) for t, a in zip(first.angle_time.tolist(), first.angle.tolist(), strict=True)]
+    tilts += [(t + offset, a) for t, a in zip(second.angle_time.tolist(), second.angle.tolist(), strict=True)]
+    cells = list(zip(first.cells_time.tolist(), first.measured_hm(plant).tolist(), strict=True))
+    cells += [(t + offset, m) for t, m in zip(second.cells_time.tolist(), second.measured_hm(plant).tolist(),
+                                              strict=True)]
+
+    def run(lead: float, upto: float = math.inf) -> list:
+        shift = ShiftEstimator(tables_for(plant), plant, charge_limits(plant, 5.0), predict_every=7)
+        events = sorted([(t - lead, 0, t, a) for t, a in tilts if t < upto]
+                        + [(t, 1, t, m) for t, m in cells if t < upto])
+        out = []
+        for _, kind, t, value in events:
+            out += shift.add_tilt(t, value) if kind == 0 else shift.add_cells(t, value)
+        return out
+
+    by_stamp = run(0.0)
+    assert run(30.0) == by_stamp
+    assert run(-1.9, upto=offset) == run(0.0, upto=offset)
+    assert sorted({o.charge_id for o in by_stamp}) == [1, 2]
+    (w1,), (w2,) = ({o.initial_hm_mass for o in by_stamp if o.charge_id == k} for k in (1, 2))
+    assert w1 == pytest.approx(328000.0, rel=0.01) and w2 == pytest.approx(328000.0, rel=0.01)
+    last = {o.charge_id: o.estimate for o in by_stamp}
+    assert abs(last[1].c - 0.28) <= 0.03 and abs(last[2].c - 0.38) <= 0.03
+    assert any(o.estimate.prediction is not None for o in by_stamp)

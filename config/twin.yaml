@@ -29,3 +29,11 @@ comparator_node:
   ros__parameters:
     plant_file: ""
     stale_timeout: 5.0
+estimator_node:               # started with --estimate-c (run, replay): c online, twin/flow_estimate
+  ros__parameters:
+    plant_file: ""
+    flow_resistance_coefficient: -1.0   # the estimate's prior; <= 0: the plant's
+    # weigh_window: flow_node's, unless set here (then it must be the same: both weigh the charge)
+    estimate_tilt_offset: false         # estimate the measured tilt's offset with c
+    publish_every: 5          # every 5th estimate (2 Hz at 10 Hz load cells), with its predictions
+    stale_timeout: 5.0

@@ -100,6 +100,29 @@ class ComparatorParams(NodeParams):
 
 
 @dataclass(frozen=True)
+class EstimatorParams(NodeParams):
+    """estimator_node (optional: ``--estimate-c``): c online, an extended Kalman filter
+    (core.flow_estimator)."""
+
+    flow_resistance_coefficient: float = -1.0  # the prior; <= 0: the plant's
+    weigh_window: float = 5.0  # s; from a params file: flow_node's unless given (then the same)
+    estimate_tilt_offset: bool = False  # estimate the measured tilt's offset with c
+    publish_every: int = 5  # publish every n-th estimate, with its predictions (2 Hz at 10 Hz load cells)
+
+    def check(self) -> None:
+        super().check()
+        c = self.flow_resistance_coefficient
+        if not (math.isfinite(c) and c <= 1.0):
+            raise InputError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
+        _positive(self, "weigh_window")
+        if self.publish_every < 1:
+            raise InputError(f"publish_every must be >= 1, got {self.publish_every!r}")
+
+    def coefficient(self, plant_c: float) -> float:
+        return self.flow_resistance_coefficient if self.flow_resistance_coefficient > 0.0 else plant_c
+
+
+@dataclass(frozen=True)
 class PlcBridgeParams(NodeParams):
     plc_config: str = ""  # the PLC tag map YAML ("": config/plc_reference.yaml)
 
@@ -122,12 +145,13 @@ class FoxgloveParams(NodeParams):
 
 @dataclass(frozen=True)
 class TwinParams:
-    """The four twin nodes' parameters, by node name."""
+    """The twin nodes' parameters, by node name (the estimator's too: it is started on request)."""
 
     crane_model_node: CraneModelParams = CraneModelParams()
     friction_node: FrictionParams = FrictionParams()
     flow_node: FlowParams = FlowParams()
     comparator_node: ComparatorParams = ComparatorParams()
+    estimator_node: EstimatorParams = EstimatorParams()
 
     def with_values(self, node: str, **values: Any) -> TwinParams:
         """A copy with ``values`` set on ``node`` (checked)."""
@@ -158,6 +182,8 @@ def _positive(params: NodeParams, name: str) -> None:
 
 
 def _ros_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
     return repr(value) if isinstance(value, float) else str(value)
 
 
@@ -173,9 +199,10 @@ def node_params(cls: type[P], values: dict[str, Any], node: str) -> P:
     typed: dict[str, Any] = {}
     for name in known & set(values):
         value, hint = values[name], hints[name]
-        expected = str if hint not in (float, int) else hint
+        expected = hint if hint in (float, int, bool) else str
         if type(value) is not expected:  # as ROS: a double parameter does not take 5, only 5.0
-            kind = {float: "a float (e.g. 5.0)", int: "an int", str: "a string"}[expected]
+            kind = {float: "a float (e.g. 5.0)", int: "an int", bool: "true or false",
+                    str: "a string"}[expected]
             raise InputError(f"{node}: {name} must be {kind}, got {value!r}")
         typed[name] = value
     params = cls(**typed)
@@ -198,7 +225,16 @@ def twin_params_from_dict(tree: dict[str, Any], where: str = "params") -> TwinPa
             values[node] = node_params(type(getattr(TwinParams(), node)), section["ros__parameters"], node)
         except ValueError as exc:
             raise InputError(f"{where}: {exc}") from None
-    return TwinParams(**values)
+    params = TwinParams(**values)
+    # the estimator weighs a charge as the flow does: it takes the flow's window unless it has its own
+    flow_window = params.flow_node.weigh_window
+    given = tree.get("estimator_node", {}).get("ros__parameters", {})
+    if "weigh_window" not in given:
+        params = params.with_values("estimator_node", weigh_window=flow_window)
+    elif params.estimator_node.weigh_window != flow_window:
+        raise InputError(f"{where}: estimator_node's weigh_window ({params.estimator_node.weigh_window}) "
+                         f"must be flow_node's ({flow_window}): both weigh the same charge")
+    return params
 
 
 def load_twin_params(path: Path, what: str = "node parameter file") -> TwinParams:

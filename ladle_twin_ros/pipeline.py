@@ -245,11 +245,12 @@ POURED_MARKS = (0.25, 0.5, 0.75)
 
 
 def estimate_charge(record: ChargeRecord, plant: Plant, flow: FlowParams = DEFAULTS.flow_node,
-                    settings: EstimatorSettings | None = None, predict_every: int = 10) -> EstimationResult:
+                    settings: EstimatorSettings | None = None, predict_every: int = 5) -> EstimationResult:
     """The record's first charge through a :class:`ShiftEstimator` (its tilts and load cells by
     stamp; what a live estimator node gives for the same samples), a prediction with every
-    ``predict_every``-th estimate (0: none), each 30 s prediction made while pouring scored
-    against the load cells 30 s on; and the twin following the estimate."""
+    ``predict_every``-th estimate (the ones the node publishes; 0: none), each 30 s prediction made
+    while pouring scored against the load cells 30 s on; c at 25/50/75 % poured from the
+    published estimates (all, with none); and the twin following the estimate."""
     c0 = flow.coefficient(plant.flow_resistance_coefficient)
     shift = ShiftEstimator(tables_for(plant), plant, charge_limits(plant, flow.weigh_window),
                            settings or EstimatorSettings(c0=c0), predict_every)
@@ -265,15 +266,11 @@ def estimate_charge(record: ChargeRecord, plant: Plant, flow: FlowParams = DEFAU
     first = outputs[0].charge_id
     estimates = [o.estimate for o in outputs if o.charge_id == first]
     m0 = outputs[0].initial_hm_mass
-    predictions = [e.prediction for e in estimates if e.prediction is not None and e.pouring]
-    marks = {}
-    for e in estimates:
-        for f in POURED_MARKS:
-            if f not in marks and e.poured_fraction >= f:
-                marks[f] = e.c
-    end = float(record.cells_time[-1])
-    scored = [p for p in predictions if p.time + 30.0 <= end]
-    errors = [abs(p.hm_in_30s - float(np.interp(p.time + 30.0, record.cells_time, measured))) for p in scored]
+    # c at the marks from the estimates a node publishes (those with a prediction), or all
+    published = [e for e in estimates if e.prediction is not None] if predict_every else estimates
+    marks = poured_marks([(e.poured_fraction, e.c) for e in published])
+    predicted = [(e.time, e.prediction.hm_in_30s) for e in estimates
+                 if e.prediction is not None and e.pouring]
     stamps = np.array([e.time for e in estimates])
     schedule = (stamps, np.array([e.c for e in estimates]))
     # the twin following the estimate takes its tilt offset too (0 unless estimated)
@@ -284,5 +281,26 @@ def estimate_charge(record: ChargeRecord, plant: Plant, flow: FlowParams = DEFAU
                                 plant.gravity, dt=flow.integration_step, c_schedule=schedule)
     error = compare_curves(record.cells_time, measured, curve.time, curve.hm_mass, m0, plant.ladle.empty_mass,
                            c0)
-    return EstimationResult(estimates, marks, float(np.mean(errors)) / m0 * 100.0 if errors else math.nan,
+    return EstimationResult(estimates, marks, prediction_error_percent(predicted, record, plant, m0),
                             OfflineResult(curve, error, m0), m0)
+
+
+def poured_marks(estimates: list[tuple[float, float]]) -> dict[float, float]:
+    """The first estimate of c, of (poured fraction, c) in stamp order, at each of POURED_MARKS."""
+    marks: dict[float, float] = {}
+    for fraction, c in estimates:
+        for f in POURED_MARKS:
+            if f not in marks and fraction >= f:
+                marks[f] = c
+    return marks
+
+
+def prediction_error_percent(predicted: list[tuple[float, float]], record: ChargeRecord, plant: Plant,
+                             initial_hm_mass: float) -> float:
+    """Mean |predicted - measured| HM 30 s on, % of the charge, of (stamp, HM predicted 30 s on)
+    made while pouring, against the record's load cells (NaN: none to score)."""
+    end = float(record.cells_time[-1])
+    measured = record.measured_hm(plant)
+    errors = [abs(hm - float(np.interp(t + 30.0, record.cells_time, measured))) for t, hm in predicted
+              if t + 30.0 <= end]
+    return float(np.mean(errors)) / initial_hm_mass * 100.0 if errors else math.nan

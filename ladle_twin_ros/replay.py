@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ladle_twin_msgs.msg import ChargeSummary, PourState, WeightComparison
+from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, PourState, WeightComparison
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -47,6 +47,8 @@ from ladle_twin_ros.topics import (
     CHARGES_TOPIC,
     COMPARISON_TOPIC,
     DIAGNOSTICS_TOPIC,
+    ESTIMATOR_NODE,
+    FLOW_ESTIMATE_TOPIC,
     HOIST_TOPIC,
     INPUT_FIELDS,
     INPUT_TOPICS,
@@ -115,6 +117,7 @@ class ReplayResult:
     comparisons: dict[int, WeightComparison] = field(default_factory=dict)  # the last of each charge
     pours: dict[int, PourState] = field(default_factory=dict)  # the last of each charge
     summaries: dict[int, ChargeSummary] = field(default_factory=dict)  # twin/charges, by charge
+    estimates: dict[int, list[FlowEstimate]] = field(default_factory=dict)  # twin/flow_estimate, by charge
     sync_timeouts: int = 0
     # what the crane model reported on /diagnostics when it could not keep up with the clock
     lateness: dict[str, int] = field(default_factory=dict)
@@ -138,6 +141,7 @@ class BagPlayer(Node):
         self.comparisons: dict[int, WeightComparison] = {}
         self.pours: dict[int, PourState] = {}
         self.summaries: dict[int, ChargeSummary] = {}
+        self.estimates: dict[int, list[FlowEstimate]] = {}
         self.lateness: dict[str, int] = {}
         self.node_status: dict[str, str] = {}  # each node's last /diagnostics: "LEVEL: message"
         # each node's input samples heard, by input topic, and the (sim) stamp of that report
@@ -153,7 +157,8 @@ class BagPlayer(Node):
         self.spinner.add_node(self)
         for topic in OUTPUT_TOPICS:
             typ, typename = MESSAGE_CLASSES[topic], MESSAGE_TYPES[topic]
-            if self.writer is not None or topic in (*SYNC_TOPICS, DIAGNOSTICS_TOPIC, CHARGES_TOPIC):
+            if self.writer is not None or topic in (*SYNC_TOPICS, DIAGNOSTICS_TOPIC, CHARGES_TOPIC,
+                                                    FLOW_ESTIMATE_TOPIC):
                 # Diagnostics are volatile (a transient-local reader would not match them). Not
                 # recording, the lockstep only needs the newest stamp of each output.
                 qos = (STREAM_QOS if topic == DIAGNOSTICS_TOPIC else SHIFT_QOS if topic == CHARGES_TOPIC
@@ -176,6 +181,9 @@ class BagPlayer(Node):
             elif topic in (POUR_TOPIC, CHARGES_TOPIC):
                 msg = deserialize_message(raw, typ)
                 (self.pours if topic == POUR_TOPIC else self.summaries)[msg.charge_id] = msg
+            elif topic == FLOW_ESTIMATE_TOPIC:
+                msg = deserialize_message(raw, typ)
+                self.estimates.setdefault(msg.charge_id, []).append(msg)
             elif topic == DIAGNOSTICS_TOPIC:
                 array = deserialize_message(raw, typ)
                 for status in array.status:
@@ -346,10 +354,12 @@ def _spin_until(node: BagPlayer, done: Callable[[], bool], timeout: float) -> bo
 def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bool, rate: float,
            record: Path | None, namespace: str = "", graph_ready_timeout: float = 90.0,
            poll: Poll | None = None, progress: Progress | None = None,
-           charges: list[ChargeSpan] | None = None) -> ReplayResult:
+           charges: list[ChargeSpan] | None = None, estimator: bool = False) -> ReplayResult:
     """Play a bag's ``inputs`` (:func:`ladle_twin_ros.io.charge.read_inputs`) into a running graph
     (started by the caller with ``params``). ``poll`` is called often (the launcher's restart
-    check). ``charges``: the bag's charges (default: one, from its first sample)."""
+    check). ``charges``: the bag's charges (default: one, from its first sample). ``estimator``:
+    estimator_node runs too (it reads the load cells and the tilt; its outputs are waited for at
+    the end)."""
     timing = _Timing.of(params)
     mode = timing.mode
     if not inputs:
@@ -359,7 +369,8 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
     msgs = [(item.stamp_ns * 1e-9, topic, to_rclpy(topic, item)) for topic, item in inputs]
     node = BagPlayer(record, namespace)
     # readers of each input in the graph: the crane; the flow and the comparator; the flow
-    needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 2, ANGLE_TOPIC: 1 if mode == "angle" else 0}
+    needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 2 + estimator,
+              ANGLE_TOPIC: (1 if mode == "angle" else 0) + estimator}
     graph = _Graph(node, poll, graph_ready_timeout, needed)
     result = ReplayResult()
     t_first, t_last = msgs[0][0], msgs[-1][0]
@@ -372,8 +383,8 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
             graph.poll()
             subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
             ticks = node.clock_pub.get_subscription_count() >= CLOCK_READERS
-            outs = all(sub.get_publisher_count() >= 1
-                       for t, sub in node.readers.items() if t != DIAGNOSTICS_TOPIC)
+            outs = all(sub.get_publisher_count() >= 1 for t, sub in node.readers.items()
+                       if t != DIAGNOSTICS_TOPIC and (estimator or t != FLOW_ESTIMATE_TOPIC))
             return subs and ticks and outs
 
         if not _spin_until(node, ready, graph_ready_timeout):
@@ -398,6 +409,11 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         # a graph that appeared near the end would have mixed into the last outputs
         graph.check_alone(strict=not graph.died, now=True)
         _check_inputs_own(node, t_last + END_SLICES * SLICE if fast else t_last)
+        if estimator:  # it answers no lockstep: wait until it has taken every load cell sample
+            name = f"ladle_twin/{ESTIMATOR_NODE}"
+            _spin_until(node, lambda: node.heard.get(name, (0.0, {}))[1].get(CELLS_TOPIC, 0)
+                        >= node.sent.get(CELLS_TOPIC, 0), SYNC_TIMEOUT)
+            _spin_until(node, lambda: False, 0.3)  # its last estimates on their way
         result.wall_time = time.monotonic() - wall0
         result.sim_time = t_last - t_first
     finally:
@@ -408,6 +424,7 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         result.comparisons = dict(node.comparisons)
         result.pours = dict(node.pours)
         result.summaries = dict(node.summaries)
+        result.estimates = dict(node.estimates)
         node.close()
         node.destroy_node()
     return result

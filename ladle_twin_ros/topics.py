@@ -27,9 +27,10 @@ FRICTION_TOPIC = "twin/friction"  # friction_node
 POUR_TOPIC = "twin/pour"  # flow_node
 COMPARISON_TOPIC = "twin/weight_comparison"  # comparator_node
 CHARGES_TOPIC = "twin/charges"  # comparator_node: one summary per finished charge
+FLOW_ESTIMATE_TOPIC = "twin/flow_estimate"  # estimator_node (optional): c online, predictions
 DIAGNOSTICS_TOPIC = "diagnostics"  # every node
 OUTPUT_TOPICS = (POUR_TOPIC, COMPARISON_TOPIC, CHARGES_TOPIC, JOINT_STATES_TOPIC, FRICTION_TOPIC,
-                 DIAGNOSTICS_TOPIC)
+                 FLOW_ESTIMATE_TOPIC, DIAGNOSTICS_TOPIC)
 MESSAGE_TYPES: dict[str, str] = {
     HOIST_TOPIC: "ladle_twin_msgs/msg/HoistCommand",
     CELLS_TOPIC: "ladle_twin_msgs/msg/LoadCells",
@@ -39,6 +40,7 @@ MESSAGE_TYPES: dict[str, str] = {
     POUR_TOPIC: "ladle_twin_msgs/msg/PourState",
     COMPARISON_TOPIC: "ladle_twin_msgs/msg/WeightComparison",
     CHARGES_TOPIC: "ladle_twin_msgs/msg/ChargeSummary",
+    FLOW_ESTIMATE_TOPIC: "ladle_twin_msgs/msg/FlowEstimate",
     DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
 }
 # what a viewer needs to draw the crane (crane_model_node, as robot_state_publisher would):
@@ -56,6 +58,7 @@ LATCHED_TOPICS = (TF_STATIC_TOPIC, ROBOT_DESCRIPTION_TOPIC)
 # the twin's four nodes (ladle-twin run/replay, launch/twin.launch.py), and the plant-facing ones
 TWIN_NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
 PLANT_NODES = ("plc_bridge_node", "hmi_server_node", "foxglove_node")
+ESTIMATOR_NODE = "estimator_node"  # started with --estimate-c
 # the contract's fields of each input message (header aside): what a bag's definition must have
 INPUT_FIELDS: dict[str, tuple[str, ...]] = {
     HOIST_TOPIC: ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),

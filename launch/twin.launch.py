@@ -1,10 +1,11 @@
 """ros2 launch ladle_twin_ros twin.launch.py [mode:=angle|hoist] [use_sim_time:=true] [namespace:=/crane2]
                                            [plc_config:=FILE] [hmi_config:=FILE] [foxglove_port:=8765]
+                                           [estimate_c:=true]
 
 Starts the twin's four nodes with config/twin.yaml, as `ladle-twin run` does on
 machines without ros2 launch, and, when their argument is given, plc_bridge_node
-(PLC tag map), hmi_server_node (HMI OPC UA server config) and foxglove_node.
-Respawns a node that dies.
+(PLC tag map), hmi_server_node (HMI OPC UA server config), foxglove_node and
+estimator_node (c online). Respawns a node that dies.
 """
 
 import os
@@ -43,6 +44,10 @@ def generate_launch_description() -> LaunchDescription:
                           parameters=[params, {"use_sim_time": use_sim_time, parameter: value}],
                           respawn=True, respawn_delay=1.0, output="screen",
                           condition=IfCondition(PythonExpression(["'", value, "' != ''"]))))
+    nodes.append(Node(package="ladle_twin_ros", executable="estimator_node", name="estimator_node",
+                      namespace=namespace, parameters=[params, {"use_sim_time": use_sim_time}], respawn=True,
+                      respawn_delay=1.0, output="screen",
+                      condition=IfCondition(LaunchConfiguration("estimate_c"))))
     return LaunchDescription([
         DeclareLaunchArgument("use_sim_time", default_value="false"),
         DeclareLaunchArgument("namespace", default_value=""),
@@ -53,5 +58,7 @@ def generate_launch_description() -> LaunchDescription:
                               description="HMI server config: starts hmi_server_node"),
         DeclareLaunchArgument("foxglove_port", default_value="",
                               description="starts foxglove_node on this port"),
+        DeclareLaunchArgument("estimate_c", default_value="false",
+                              description="true: starts estimator_node (c online, twin/flow_estimate)"),
         *nodes,
     ])

@@ -24,7 +24,7 @@ from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.params import load_twin_params
-from ladle_twin_ros.pipeline import replay_angle, replay_hoist
+from ladle_twin_ros.pipeline import estimate_charge, replay_angle, replay_hoist
 from ladle_twin_ros.resources import bag_path, config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
@@ -291,3 +291,27 @@ def test_a_replay_too_fast_for_the_graph_is_not_a_result(short_bag: Path) -> Non
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "did not keep up with the clock" in proc.stderr and "this result is not valid" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_the_estimator_node_equals_the_offline_estimator(short_bag: Path, tmp_path: Path) -> None:
+    """replay --estimate-c: estimator_node's twin/flow_estimate, every message, equals the
+    offline estimator's estimate and predictions of the same stamp (the same samples, whatever
+    their interleaving on the way); replay --json carries c at 25/50/75 % poured as offline."""
+    out = tmp_path / "est"
+    proc = _replay(short_bag, out, "--estimate-c", "--json")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    row = json.loads(proc.stdout)["charges"][0]
+    offline = estimate_charge(read_charge(short_bag), load_plant(), predict_every=5)
+    expected = {round(e.time, 6): e for e in offline.estimates if e.prediction is not None}
+    got = _topic(out, "twin/flow_estimate")
+    assert len(got) == len(expected), (len(got), len(expected))
+    for msg in got:
+        e = expected[round(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, 6)]
+        assert e.prediction is not None
+        assert msg.flow_resistance_coefficient == pytest.approx(e.c, rel=1e-9)
+        assert msg.flow_resistance_coefficient_sigma == pytest.approx(e.c_sigma, rel=1e-9)
+        assert msg.remaining_mass == pytest.approx(e.hm_mass, rel=1e-9)
+        assert msg.remaining_mass_in_30s == pytest.approx(e.prediction.hm_in_30s, rel=1e-9)
+        assert msg.final_poured_mass_if_stopped == pytest.approx(e.prediction.final_poured_if_stopped, rel=1e-9)
+    assert row["c_estimate_at"] == {f"{f:g}": pytest.approx(c, rel=1e-9) for f, c in offline.c_estimate_at.items()}
+    assert abs(row["c_estimate_final"] - TRUE_C) <= 0.03

@@ -111,8 +111,9 @@ def test_launch_file_starts_the_console_scripts() -> None:
                     and any(isinstance(t, ast.Name) and t.id == "OPTIONAL" for t in n.targets))
     extra = tuple(ast.literal_eval(optional.value))
     assert extra == ("plc_bridge_node", "hmi_server_node", "foxglove_node")
+    assert '"estimator_node"' in (ROOT / "launch" / "twin.launch.py").read_text()
     setup = (ROOT / "setup.py").read_text()
-    for name in (*NODES, *extra):
+    for name in (*NODES, *extra, "estimator_node"):
         assert f'"{name} = ladle_twin_ros.nodes.{name}:main"' in setup
         assert (ROOT / "ladle_twin_ros" / "nodes" / f"{name}.py").exists()
 

@@ -13,7 +13,7 @@ from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.params import FlowParams, TwinParams, load_twin_params
 from ladle_twin_ros.pipeline import check_charge, split_charges
 from ladle_twin_ros.resources import config_path, share_dir
-from ladle_twin_ros.topics import TWIN_NODES
+from ladle_twin_ros.topics import ESTIMATOR_NODE, TWIN_NODES
 
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -42,7 +42,7 @@ def twin_params(args: argparse.Namespace) -> TwinParams:
                ("flow_node", "--dt", "integration_step", getattr(args, "dt", None))]
     if args.plant:
         plant_file = str(Path(args.plant).resolve())
-        changes += [(node, "--plant", "plant_file", plant_file) for node in TWIN_NODES]
+        changes += [(node, "--plant", "plant_file", plant_file) for node in (*TWIN_NODES, ESTIMATOR_NODE)]
     for node, option, name, value in changes:
         if value is None:
             continue

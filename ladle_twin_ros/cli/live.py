@@ -28,6 +28,7 @@ from ladle_twin_ros.cli.common import (
 )
 from ladle_twin_ros.cli.progress import Progress
 from ladle_twin_ros.core.charges import Charge
+from ladle_twin_ros.core.flow_estimator import EstimatorSettings
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import BagMessage
@@ -36,13 +37,19 @@ from ladle_twin_ros.io.outputs import ReplayedCharge, write_offline_outputs
 from ladle_twin_ros.launcher import NODES, GraphError, Launcher
 from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.pipeline import (
+    POURED_MARKS,
+    EstimationResult,
     OfflineResult,
     calibrate_record,
     charge_times,
     check_charge,
+    estimate_charge,
+    poured_marks,
+    prediction_error_percent,
     replay_angle,
     replay_hoist,
 )
+from ladle_twin_ros.topics import ESTIMATOR_NODE
 
 if TYPE_CHECKING:  # rclpy is loaded for the live graph only
     from ladle_twin_msgs.msg import ChargeSummary
@@ -88,9 +95,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         write_offline_outputs(Path(args.record), [_replayed(k, charge, part, res, plant, params)
                                                   for k, (charge, part, res) in enumerate(rows, 1)],
                               plant, args.namespace)
+    estimates = [estimate_charge(part, plant, params.flow_node, _estimator_settings(params, plant),
+                                 params.estimator_node.publish_every)
+                 if args.estimate_c else None for _, part, _ in rows]
     if args.json:
-        print(json.dumps({"charges": [_charge_json(k, charge, part, res, plant, params)
-                                      for k, (charge, part, res) in enumerate(rows, 1)]}, indent=2))
+        table = [{**_charge_json(k, charge, part, res, plant, params),
+                  **(_estimate_json(est) if est is not None else {})}
+                 for k, ((charge, part, res), est) in enumerate(zip(rows, estimates, strict=True), 1)]
+        print(json.dumps({"charges": table}, indent=2))
         return 0
     if len(rows) == 1:
         res = rows[0][2]
@@ -109,6 +121,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
         means = [float(np.mean([r.error.error_percent for _, _, r in rows])),
                  float(np.mean([r.error.error_percent_first75 for _, _, r in rows]))]
         print(f"  shift: mean error % {means[0]:.2f}, first 75 % {means[1]:.2f}")
+    for k, est in enumerate(estimates, 1):
+        if est is not None:
+            print(f"  {f'charge {k}: ' if len(rows) > 1 else ''}{_estimate_line(est)}")
     dropped = {**record.rejected, **{k: v for _, _, r in rows for k, v in r.curve.rejected.items()}}
     if dropped:
         print(f"  dropped samples: {dropped}")
@@ -145,6 +160,53 @@ def _charge_json(k: int, charge: Charge | None, part: ChargeRecord, res: Offline
             "incomplete": bool(charge.incomplete) if charge else False,
             "inputs_missing": bool(charge.inputs_missing(plant.charge_limits)) if charge else False,
             "end_reason": charge.end_reason if charge else "the stream ended"}
+
+
+def _estimator_settings(params: TwinParams, plant: Plant) -> EstimatorSettings:
+    p = params.estimator_node
+    return EstimatorSettings(c0=p.coefficient(plant.flow_resistance_coefficient),
+                             offset=p.estimate_tilt_offset)
+
+
+def _marks_json(marks: dict[float, float]) -> dict[str, float]:
+    return {f"{f:g}": c for f, c in marks.items()}
+
+
+def _estimate_json(est: EstimationResult) -> dict[str, object]:
+    """``--estimate-c`` offline: c at 25/50/75 % poured, the last estimate, the 30 s prediction
+    error and the twin's error following the estimate."""
+    last = est.estimates[-1]
+    return {"c_estimate_at": _marks_json(est.c_estimate_at), "c_estimate_final": last.c,
+            "c_estimate_sigma_final": last.c_sigma, "tilt_offset_deg": math.degrees(last.tilt_offset),
+            "prediction_error_percent_30s": _finite_or_none(est.prediction_error_percent_30s),
+            "error_percent_adaptive": est.adaptive.error.error_percent}
+
+
+def _estimate_line(est: EstimationResult) -> str:
+    marks = "/".join(f"{est.c_estimate_at[f]:.3f}" if f in est.c_estimate_at else "-" for f in POURED_MARKS)
+    last = est.estimates[-1]
+    return (f"online c {marks} at 25/50/75 % poured, last {last.c:.3f} +- {last.c_sigma:.3f}; HM predicted "
+            f"30 s ahead off by {est.prediction_error_percent_30s:.2f} % of the charge; the twin following "
+            f"the estimate {est.adaptive.error.error_percent:.2f} %")
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _live_estimate_json(cid: int, part: ChargeRecord, result: ReplayResult,
+                        plant: Plant) -> dict[str, object]:
+    """``--estimate-c`` live: from the graph's twin/flow_estimate of the charge (c at 25/50/75 %
+    poured, the last one) and its 30 s predictions scored against the bag's load cells."""
+    got = result.estimates.get(cid, [])
+    if not got:
+        return {"c_estimate_at": {}, "c_estimate_final": None, "prediction_error_percent_30s": None}
+    marks = poured_marks([(e.poured_fraction, e.flow_resistance_coefficient) for e in got])
+    predicted = [(_seconds(e.header.stamp), e.remaining_mass_in_30s) for e in got if e.pouring]
+    return {"c_estimate_at": _marks_json(marks), "c_estimate_final": got[-1].flow_resistance_coefficient,
+            "c_estimate_sigma_final": got[-1].flow_resistance_coefficient_sigma,
+            "prediction_error_percent_30s": _finite_or_none(
+                prediction_error_percent(predicted, part, plant, got[-1].initial_mass))}
 
 
 def _summary_json(s: ChargeSummary) -> dict[str, object]:
@@ -228,8 +290,10 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         raise InputError(f"--rate must be > 0, got {args.rate}")
     out = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only
     print(f"replay: {bag} {isolate(args)}", file=out, flush=True)
+    nodes = (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES
     launcher = Launcher(params_file(args), namespace=args.namespace, use_sim_time=True,
-                        overrides=params.overrides(), log_dir=Path(args.log_dir) if args.log_dir else None)
+                        overrides=params.overrides(), nodes=nodes,
+                        log_dir=Path(args.log_dir) if args.log_dir else None)
     launcher.start()  # the nodes start up while this process loads rclpy and the player
     try:
         import rclpy  # noqa: PLC0415 - the player only: `run` starts nodes without rclpy here
@@ -265,7 +329,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         try:
             result = replay(inputs, params, fast=args.fast, rate=args.rate,
                             record=Path(args.record) if args.record else None, namespace=args.namespace,
-                            poll=poll, progress=progress, charges=spans)
+                            poll=poll, progress=progress, charges=spans, estimator=args.estimate_c)
         finally:
             shown.close()
             signal.signal(signal.SIGINT, previous)
@@ -289,6 +353,8 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
             print(f"error: the graph compared {len(result.comparisons)} of the bag's {len(charges)} charges "
                   f"(none of charge {charge.charge_id if charge else k})", file=sys.stderr)
             return EXIT_FAILED
+        if args.estimate_c:
+            row.update(_live_estimate_json(int(row["charge_id"]), part, result, plant))  # type: ignore[call-overload]
         rows.append(row)
     if args.json:
         print(json.dumps({"charges": rows}, indent=2))
@@ -321,7 +387,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
 
 def cmd_run(args: argparse.Namespace) -> int:
     overrides = check_graph_config(args).overrides()
-    nodes: tuple[str, ...] = NODES
+    nodes: tuple[str, ...] = (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES
     if args.plc_config:
         from ladle_twin_ros.opcua.plc_tags import load_plc_config  # noqa: PLC0415 - asyncua, only with a PLC
 

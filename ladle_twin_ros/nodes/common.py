@@ -19,6 +19,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ladle_twin_msgs.msg import (
     ChargeSummary,
+    FlowEstimate,
     HoistCommand,
     JointFriction,
     LadleAngle,
@@ -47,6 +48,7 @@ from ladle_twin_ros.topics import (
     CHARGES_TOPIC,
     COMPARISON_TOPIC,
     DIAGNOSTICS_TOPIC,
+    FLOW_ESTIMATE_TOPIC,
     FRICTION_TOPIC,
     HOIST_TOPIC,
     INPUT_TOPICS,
@@ -79,7 +81,8 @@ LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history
 MESSAGE_CLASSES: dict[str, type] = {
     HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle,
     JOINT_STATES_TOPIC: JointState, FRICTION_TOPIC: JointFriction, POUR_TOPIC: PourState,
-    COMPARISON_TOPIC: WeightComparison, CHARGES_TOPIC: ChargeSummary, DIAGNOSTICS_TOPIC: DiagnosticArray,
+    COMPARISON_TOPIC: WeightComparison, CHARGES_TOPIC: ChargeSummary, FLOW_ESTIMATE_TOPIC: FlowEstimate,
+    DIAGNOSTICS_TOPIC: DiagnosticArray,
 }
 
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).

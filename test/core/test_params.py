@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 import yaml
 
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.params import (
     DEFAULTS,
     FlowParams,
@@ -28,9 +29,11 @@ def _shipped() -> dict[str, Any]:
 def test_shipped_file_holds_every_parameter_at_its_default() -> None:
     assert load_twin_params(config_path("twin.yaml")) == TwinParams() == DEFAULTS
     common = {f.name for f in fields(NodeParams)} - {"plant_file", "stale_timeout"}
+    derived = {"estimator_node": {"weigh_window"}}  # flow_node's unless set
     for f in fields(TwinParams):
         listed = set(_shipped()[f.name]["ros__parameters"])
-        assert listed == {g.name for g in fields(getattr(DEFAULTS, f.name))} - common, f.name
+        expected = {g.name for g in fields(getattr(DEFAULTS, f.name))} - common - derived.get(f.name, set())
+        assert listed == expected, f.name
 
 
 @pytest.mark.parametrize(("node", "values", "message"), [
@@ -77,3 +80,18 @@ def test_changes_and_the_overrides_they_give_the_nodes() -> None:
     assert FlowParams(flow_resistance_coefficient=0.4).coefficient(0.32) == 0.4
     with pytest.raises(ValueError, match="crane_model_node has no parameter 'mode'"):
         node_params(type(DEFAULTS.crane_model_node), {"mode": "angle"}, "crane_model_node")
+
+
+def test_the_estimator_weighs_with_the_flows_window_and_takes_a_bool() -> None:
+    same = {"flow_node": {"ros__parameters": {"weigh_window": 4.0}},
+            "estimator_node": {"ros__parameters": {"weigh_window": 4.0, "estimate_tilt_offset": True}}}
+    params = twin_params_from_dict(same)
+    assert params.estimator_node.estimate_tilt_offset is True
+    assert params.overrides()["estimator_node"]["estimate_tilt_offset"] == "true"
+    with pytest.raises(InputError, match="must be flow_node's"):
+        twin_params_from_dict({"estimator_node": {"ros__parameters": {"weigh_window": 4.0}}})
+    flow_only = twin_params_from_dict({"flow_node": {"ros__parameters": {"weigh_window": 3.0}}})
+    assert flow_only.estimator_node.weigh_window == 3.0  # taken from the flow's
+    assert flow_only.overrides()["estimator_node"]["weigh_window"] == "3.0"
+    with pytest.raises(InputError, match="true or false"):
+        twin_params_from_dict({"estimator_node": {"ros__parameters": {"estimate_tilt_offset": "yes"}}})

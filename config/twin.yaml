@@ -24,6 +24,7 @@ flow_node:
     weigh_window: 5.0         # s
     integration_step: 0.01    # s
     publish_every: 10         # publish every 10th integration step (10 Hz) and each sample's end
+    adapt_c: false            # true: follow estimator_node's c during the pour (--adapt-c)
     stale_timeout: 5.0
 comparator_node:
   ros__parameters:

@@ -69,6 +69,7 @@ class FlowParams(NodeParams):
     weigh_window: float = 5.0  # s of load cells at the charge's start whose median is its HM mass
     integration_step: float = 0.01  # s
     publish_every: int = 10  # publish every n-th integration step (and, in angle mode, each sample's end)
+    adapt_c: bool = False  # follow estimator_node's c (twin/flow_estimate) during the pour
 
     def check(self) -> None:
         super().check()

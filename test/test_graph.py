@@ -315,3 +315,23 @@ def test_the_estimator_node_equals_the_offline_estimator(short_bag: Path, tmp_pa
         assert msg.final_poured_mass_if_stopped == pytest.approx(e.prediction.final_poured_if_stopped, rel=1e-9)
     assert row["c_estimate_at"] == {f"{f:g}": pytest.approx(c, rel=1e-9) for f, c in offline.c_estimate_at.items()}
     assert abs(row["c_estimate_final"] - TRUE_C) <= 0.03
+
+
+HIGH_C = ChargeSpec("high_c_charge", 12, 0.42, 326000.0, (0, 5, 20, 90), (0, 0, 20, 88))
+
+
+def test_a_flow_that_follows_the_estimate_halves_the_fixed_c_error(tmp_path: Path) -> None:
+    """replay --adapt-c of a charge poured at c = 0.42 (the plant's 0.32): the live twin's mean
+    error is at most half of the fixed-c one, and near the offline twin that follows the
+    offline estimate (the live flow takes each estimate as it arrives)."""
+    bag = write_charge(HIGH_C, load_plant(), tmp_path)
+    proc = _replay(bag, tmp_path / "adapt", "--adapt-c", "--json")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    row = json.loads(proc.stdout)["charges"][0]
+    record = read_charge(bag)
+    fixed = replay_angle(record, load_plant(), 0.32).error.error_percent
+    offline = estimate_charge(record, load_plant())
+    assert row["error_percent"] <= 0.5 * fixed, (row["error_percent"], fixed)
+    assert row["error_percent"] == pytest.approx(offline.adaptive.error.error_percent, abs=0.3)
+    pours = _topic(tmp_path / "adapt", "twin/pour")
+    assert abs(pours[-1].flow_resistance_coefficient - 0.42) <= 0.03  # the flow poured on at the estimate

@@ -60,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also estimate c online during each pour (estimator_node live; offline the "
                              "same estimator): c at 25/50/75 %% poured, the 30 s prediction error, the "
                              "twin following the estimate (offline)")
+    replay.add_argument("--adapt-c", action="store_true",
+                        help="the live twin's flow follows the online estimate of c (implies --estimate-c)")
     replay.add_argument("--json", action="store_true",
                         help="print {\"charges\": [...]}: per charge where it is, what was poured, its "
                              "errors, the c used and the c that fits it best")
@@ -86,6 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--use-sim-time", action="store_true")
     run.add_argument("--estimate-c", action="store_true",
                      help="also start estimator_node: c online during the pour, twin/flow_estimate")
+    run.add_argument("--adapt-c", action="store_true",
+                     help="the flow follows the online estimate of c (implies --estimate-c)")
     run.add_argument("--plc-config", help="also start plc_bridge_node with this PLC tag map "
                                           "(e.g. config/plc_reference.yaml)")
     run.add_argument("--hmi-config", help="also start hmi_server_node (OPC UA for HMI/SCADA) with this "

@@ -39,7 +39,8 @@ def twin_params(args: argparse.Namespace) -> TwinParams:
     changes = [("crane_model_node", "--time-step", "time_step", getattr(args, "time_step", None)),
                ("flow_node", "--mode", "mode", getattr(args, "mode", None)),
                ("flow_node", "--c", "flow_resistance_coefficient", getattr(args, "c", None)),
-               ("flow_node", "--dt", "integration_step", getattr(args, "dt", None))]
+               ("flow_node", "--dt", "integration_step", getattr(args, "dt", None)),
+               ("flow_node", "--adapt-c", "adapt_c", True if getattr(args, "adapt_c", False) else None)]
     if args.plant:
         plant_file = str(Path(args.plant).resolve())
         changes += [(node, "--plant", "plant_file", plant_file) for node in (*TWIN_NODES, ESTIMATOR_NODE)]

@@ -59,6 +59,7 @@ if TYPE_CHECKING:  # rclpy is loaded for the live graph only
 
 def cmd_replay(args: argparse.Namespace) -> int:
     bag = Path(args.bag)
+    args.estimate_c = args.estimate_c or args.adapt_c  # the flow follows the estimator's c
     if args.record and Path(args.record).exists():
         raise InputError(f"--record {args.record} exists: give a new path (a bag is never overwritten)")
     if args.offline and args.mode == "angle" and args.time_step is not None:
@@ -386,6 +387,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    args.estimate_c = args.estimate_c or args.adapt_c  # the flow follows the estimator's c
     overrides = check_graph_config(args).overrides()
     nodes: tuple[str, ...] = (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES
     if args.plc_config:

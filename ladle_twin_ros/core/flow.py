@@ -205,6 +205,13 @@ class AngleDrivenFlow:
         self._k = 0
         self._last: tuple[float, float] | None = None
 
+    def set_c(self, c: float) -> None:
+        """Pour on with ``c`` from here (a twin following an online estimate of it)."""
+        tables, _, volume, lip_radius, gravity = self._args
+        self._args = (tables, flow_coefficient("c", c), volume, lip_radius, gravity)
+        if self.model is not None:
+            self.model.c = c
+
     def add_sample(self, time: float, tilt: float) -> tuple[list[FlowState], str]:
         """States on the grid up to ``time`` (empty with a reason when the sample is refused)."""
         if not (math.isfinite(time) and math.isfinite(tilt)):

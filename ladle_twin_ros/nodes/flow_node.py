@@ -16,7 +16,7 @@ import time
 from dataclasses import asdict
 from typing import Any
 
-from ladle_twin_msgs.msg import LadleAngle, LoadCells, PourState
+from ladle_twin_msgs.msg import FlowEstimate, LadleAngle, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
@@ -25,6 +25,7 @@ from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheck
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.nodes.common import (
+    LATEST_QOS,
     OK,
     STREAM_QOS,
     TWIN_QOS,
@@ -35,7 +36,14 @@ from ladle_twin_ros.nodes.common import (
     to_stamp,
 )
 from ladle_twin_ros.params import FlowParams
-from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC, pour_state_fields
+from ladle_twin_ros.topics import (
+    ANGLE_TOPIC,
+    CELLS_TOPIC,
+    FLOW_ESTIMATE_TOPIC,
+    JOINT_STATES_TOPIC,
+    POUR_TOPIC,
+    pour_state_fields,
+)
 
 CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states (a restart resumes from the last)
 PENDING_WITHOUT_LADLE = 50  # tilt samples kept while no ladle is hooked (the next one's start)
@@ -46,7 +54,8 @@ class FlowNode(TwinNode[FlowParams]):
     def __init__(self) -> None:
         super().__init__("flow_node", FlowParams)
         self.mode = self.params.mode
-        self.c = self.params.coefficient(self.plant.flow_resistance_coefficient)
+        self.c_configured = self.params.coefficient(self.plant.flow_resistance_coefficient)
+        self.c = self.c_configured  # adapt_c: the estimate's, from the charge's configured c on
         self.dt = self.params.integration_step
         self.publish_every = self.params.publish_every
         self.initial: float | None = None  # the current charge's HM at its start, once weighed
@@ -70,6 +79,9 @@ class FlowNode(TwinNode[FlowParams]):
             # is still matching; kept ones from before the charge was weighed are skipped (_drain).
             self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joints, TWIN_QOS)
             self.expect_input(JOINT_STATES_TOPIC)
+        if self.params.adapt_c:
+            # the newest estimate of this charge's c, while it pours (estimator_node, --adapt-c)
+            self.create_subscription(FlowEstimate, FLOW_ESTIMATE_TOPIC, self.on_estimate, LATEST_QOS)
         self.joint_names = (self.plant.joints[0].name, self.plant.joints[1].name)
         self.count = 0
         self.skipped_before_weighing = 0
@@ -129,6 +141,7 @@ class FlowNode(TwinNode[FlowParams]):
         if charge is not self.charge:
             self.charge, self.charge_id = charge, charge.charge_id
             self.initial, self.flow, self.count, self.resumed_at = None, None, 0, None
+            self.c = self.c_configured
             # tilts of the ladle before belong to its charge, not to this one
             self.pending = [p for p in self.pending if p[0] >= charge.hooked_at - STAMP_TOLERANCE]
             if charge.charge_id > 1:
@@ -142,6 +155,11 @@ class FlowNode(TwinNode[FlowParams]):
             self.get_logger().info(f"charge {charge.charge_id} weighed from the load cells: "
                                    f"{charge.initial_hm_mass / 1e3:.1f} t")
             self._drain()
+
+    def on_estimate(self, msg: FlowEstimate) -> None:
+        if msg.charge_id == self.charge_id and msg.pouring and self.flow is not None:
+            self.c = msg.flow_resistance_coefficient
+            self.flow.set_c(self.c)
 
     def on_angle(self, msg: LadleAngle) -> None:
         self.got_input(ANGLE_TOPIC)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from ladle_twin_ros.core.flow import FlowModel, flow_rate, lip_chord
-from ladle_twin_ros.core.ladle_geometry import LadleTables
+from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowModel, flow_rate, lip_chord
+from ladle_twin_ros.core.ladle_geometry import LadleTables, tables_for
 from ladle_twin_ros.core.plant import Plant
 
 
@@ -95,3 +95,29 @@ def test_bad_input(tables: LadleTables, plant: Plant) -> None:
         model.step(2.0, math.nan)
     with pytest.raises(ValueError, match="initial_volume"):
         FlowModel(tables, 0.3, -1.0, 0.75, 9.8)
+
+
+def test_a_streaming_flow_pours_on_at_a_new_c(plant: Plant) -> None:
+    """set_c mid-pour (a twin following an online estimate): the intervals integrated after it
+    pour at the new c (here from the sample before, 58 s, on), and the charge's mass is kept."""
+    tables, lad = tables_for(plant), plant.ladle
+    v0 = 300000.0 / plant.hm_density
+
+    def pour(switch_at: float | None) -> list:
+        flow = AngleDrivenFlow(tables, 0.3, v0, lad.lip_radius, plant.gravity, plant.crane.min_tilt,
+                               plant.crane.max_tilt)
+        states = []
+        for k in range(0, 61):
+            t = 2.0 * k
+            if switch_at is not None and t == switch_at:
+                flow.set_c(0.45)
+            states += flow.add_sample(t, math.radians(min(0.8 * t, 88.0)))[0]
+        return states
+
+    same, switched = pour(None), pour(60.0)
+    before = [s for s in switched if s.time <= 58.0]
+    assert before == same[:len(before)]
+    after_same = next(s for s in same if s.time >= 80.0)
+    after = next(s for s in switched if s.time >= 80.0)
+    assert after.volume < after_same.volume  # the larger c pours faster
+    assert after.volume + after.poured_volume == pytest.approx(v0)

@@ -296,10 +296,11 @@ class _Graph:
         """A node died and has not rejoined yet: nothing it would answer is worth waiting for."""
         return self._known is not None
 
-    def rejoin(self) -> None:
+    def rejoin(self) -> bool:
+        """Wait for a restarted node to rejoin; True if one had died."""
         known = self._known
         if known is None:
-            return
+            return False
         self._known = None
         since = time.monotonic()
 
@@ -310,6 +311,7 @@ class _Graph:
 
         if not _spin_until(self.node, back, self.timeout):
             self.node.get_logger().warning(f"a restarted node did not rejoin within {self.timeout:.0f} s")
+        return True
 
 
 def _check_inputs_own(node: BagPlayer, end: float) -> None:
@@ -440,7 +442,11 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
     cells: list[float] = []
     # after the last message, END_SLICES more so the graph answers it too
     while k < len(msgs) or clock < msgs[-1][0] + END_SLICES * SLICE - 1e-9:
-        graph.rejoin()
+        if graph.rejoin():
+            # Inputs sent between the node's death and the player noticing it are lost to it (they
+            # are volatile): its answer to them is not waited for, only to what is sent from here.
+            angles = [-math.inf]
+            cells.clear()
         clock += SLICE
         while k < len(msgs) and msgs[k][0] <= clock + 1e-9:
             _, topic, msg = msgs[k]

@@ -5,6 +5,7 @@ sessions unless configured."""
 from __future__ import annotations
 
 import asyncio
+import math
 import subprocess
 import sys
 import time
@@ -25,6 +26,7 @@ from ladle_twin_ros.opcua.certs import (
 )
 from ladle_twin_ros.opcua.hmi_server import (
     HmiServer,
+    estimate_values,
     hmi_config_from_dict,
     hmi_variables,
     load_hmi_config,
@@ -195,3 +197,26 @@ def test_node_raises_inputs_stale_when_the_twin_is_silent(tmp_path: Path) -> Non
     finally:
         node.terminate()
         node.wait(timeout=10)
+
+
+def test_the_online_estimate_reads_with_its_units(certs: TrialCertificates) -> None:
+    """twin/flow_estimate's values as the HMI node writes them (estimate_values): c, its sigma,
+    the predictions in kg and s; a time to empty of inf ("never") stays inf."""
+    values = estimate_values(0.41, 0.012, math.radians(-1.2), 0.37, 200000.0, 150000.0, math.inf, 310000.0)
+    assert values["Estimate/PouredFraction"] == pytest.approx(37.0)
+    assert values["Estimate/TiltOffset"] == pytest.approx(-1.2)
+
+    async def check(server: HmiServer, endpoint: str) -> None:
+        await server.write(values, stamp=2000.0)
+        client = await _secure_client(endpoint, certs.client_certificate, certs.client_private_key)
+        async with client:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            c = client.get_node(f"ns={idx};s=Crane1.Estimate.C")
+            assert await c.read_value() == 0.41
+            assert (await (await c.get_child("0:EngineeringUnits")).read_value()).DisplayName.Text == "1"
+            empty = client.get_node(f"ns={idx};s=Crane1.Estimate.TimeToEmpty")
+            assert await empty.read_value() == math.inf
+            assert (await (await empty.get_child("0:EngineeringUnits")).read_value()).DisplayName.Text == "s"
+            in30 = await client.get_node(f"ns={idx};s=Crane1.Estimate.RemainingMassIn30s").read_value()
+            assert in30 == 150000.0
+    _serve(_config(certs), check)

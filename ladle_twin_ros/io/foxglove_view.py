@@ -44,6 +44,15 @@ def twin_layout() -> str:
             _plot("Joint friction torque (N·m)", [(f"/twin/friction.torque[{k}]", name)
                                                   for k, name in enumerate(joints)]),
         ])),
+        # with --estimate-c: c online and what the estimator predicts (estimator_node)
+        fl.SplitItem(content=fl.SplitContainer(direction="row", items=[
+            _plot("c estimated online", [("/twin/flow_estimate.flow_resistance_coefficient", "c"),
+                                         ("/twin/flow_estimate.flow_resistance_coefficient_sigma", "sigma")]),
+            _plot("Hot metal predicted (kg)", [("/twin/flow_estimate.remaining_mass", "held (estimate)"),
+                                               ("/twin/flow_estimate.remaining_mass_in_30s", "30 s on"),
+                                               ("/twin/flow_estimate.final_poured_mass_if_stopped",
+                                                "poured in all if the tilt stopped")]),
+        ])),
         fl.SplitItem(content=fl.SplitContainer(direction="row", items=[
             _plot("Charge of the day", [("/twin/pour.charge_id", "on the hooks (twin/pour)"),
                                         ("/twin/charges.charge_id", "finished (twin/charges)")]),

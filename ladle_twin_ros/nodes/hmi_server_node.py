@@ -18,7 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from ladle_twin_msgs.msg import ChargeSummary, JointFriction, LoadCells, PourState, WeightComparison
+from ladle_twin_msgs.msg import (
+    ChargeSummary,
+    FlowEstimate,
+    JointFriction,
+    LoadCells,
+    PourState,
+    WeightComparison,
+)
 
 from ladle_twin_ros.core.alarms import HeldLimit
 from ladle_twin_ros.core.charges import ChargeTracker
@@ -34,7 +41,13 @@ from ladle_twin_ros.nodes.common import (
     run_node,
     stamp_seconds,
 )
-from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, HmiServer, hmi_variables, load_hmi_config
+from ladle_twin_ros.opcua.hmi_server import (
+    HEALTH_NODES,
+    HmiServer,
+    estimate_values,
+    hmi_variables,
+    load_hmi_config,
+)
 from ladle_twin_ros.opcua.loop_thread import LoopThread
 from ladle_twin_ros.params import HmiServerParams
 from ladle_twin_ros.resources import config_path
@@ -43,6 +56,7 @@ from ladle_twin_ros.topics import (
     CHARGES_TOPIC,
     COMPARISON_TOPIC,
     DIAGNOSTICS_TOPIC,
+    FLOW_ESTIMATE_TOPIC,
     FRICTION_TOPIC,
     POUR_TOPIC,
 )
@@ -80,6 +94,7 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         self.create_subscription(WeightComparison, COMPARISON_TOPIC, self.on_comparison, STREAM_QOS)
         self.create_subscription(ChargeSummary, CHARGES_TOPIC, self.on_charge, SHIFT_QOS)
         self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, STREAM_QOS)
+        self.create_subscription(FlowEstimate, FLOW_ESTIMATE_TOPIC, self.on_estimate, STREAM_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self.on_diagnostics, 50)
         self.expect_input(POUR_TOPIC)
@@ -148,6 +163,16 @@ class HmiServerNode(TwinNode[HmiServerParams]):
                      "LastCharge/MeanWeightErrorFirst75": msg.mean_error_percent_first75,
                      "LastCharge/OptimumC": msg.optimum_flow_resistance_coefficient,
                      "LastCharge/Incomplete": bool(msg.incomplete)}, stamp_seconds(msg.header.stamp))
+
+    def on_estimate(self, msg: FlowEstimate) -> None:
+        """estimator_node's estimate (with --estimate-c); time_to_empty may be inf ("never")."""
+        values = estimate_values(msg.flow_resistance_coefficient, msg.flow_resistance_coefficient_sigma,
+                                 msg.tilt_offset, msg.poured_fraction, msg.remaining_mass_in_10s,
+                                 msg.remaining_mass_in_30s, msg.time_to_empty,
+                                 msg.final_poured_mass_if_stopped)
+        checked = {k: v for k, v in values.items() if k != "Estimate/TimeToEmpty"}
+        if self._finite("bad_flow_estimate", checked):
+            self._write(values, stamp_seconds(msg.header.stamp))
 
     def on_friction(self, msg: JointFriction) -> None:
         values = {f"Friction/{name}Torque": torque for name, torque in zip(msg.joint_names, msg.torque,

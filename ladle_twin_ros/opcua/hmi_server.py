@@ -9,6 +9,8 @@ properties EngineeringUnits (UNECE codes) and EURange, alarm flags and node heal
     <crane>/ChargeId, ChargeCount, ChargeState
     <crane>/LastCharge/ChargeId, InitialMass, PouredMass, MeanWeightError,
             MeanWeightErrorFirst75, OptimumC, Incomplete
+    <crane>/Estimate/C, CSigma, TiltOffset, PouredFraction, RemainingMassIn10s,
+            RemainingMassIn30s, TimeToEmpty, FinalPouredMassIfStopped (with --estimate-c)
     <crane>/Friction/<joint>Torque
     <crane>/Alarms/PourRateHigh, WeightErrorHigh, InputsStale, TwinFault
     <crane>/Health/<node>Level (0 OK, 1 WARN, 2 ERROR, 3 STALE), <node>Message
@@ -49,6 +51,7 @@ UNITS = {
     "%": ("P1", "%", "percent"),
     "N.m": ("NU", "N·m", "newton metre"),
     "1": ("C62", "1", "one (dimensionless)"),
+    "s": ("SEC", "s", "second"),
 }
 UNECE_NAMESPACE = "http://www.opcfoundation.org/UA/units/un/cefact"
 HEALTH_NODES = (*TWIN_NODES, "plc_bridge_node")  # whose /diagnostics the HMI shows
@@ -148,6 +151,21 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
                  "the flow resistance coefficient c that fits it best (NaN: no fit)"),
         Variable("LastCharge/Incomplete", "bool", description="the stream ended mid-pour"),
     ]
+    estimate = [
+        Variable("Estimate/C", "analog", "1", 0.0, 1.0, "flow resistance coefficient c estimated online"),
+        Variable("Estimate/CSigma", "analog", "1", 0.0, 1.0, "its standard deviation"),
+        Variable("Estimate/TiltOffset", "analog", "deg", -10.0, 10.0,
+                 "the measured tilt's offset (0 unless estimated)"),
+        Variable("Estimate/PouredFraction", "analog", "%", 0.0, 100.0,
+                 "of the charge, as the estimator sees it"),
+        Variable("Estimate/RemainingMassIn10s", "analog", "kg", 0.0, mass_high,
+                 "hot metal predicted 10 s on, the tilt going on at its rate"),
+        Variable("Estimate/RemainingMassIn30s", "analog", "kg", 0.0, mass_high, "predicted 30 s on"),
+        Variable("Estimate/TimeToEmpty", "analog", "s", 0.0, 600.0,
+                 "until 1 % of the charge is left at the current tilt rate (inf: never)"),
+        Variable("Estimate/FinalPouredMassIfStopped", "analog", "kg", 0.0, mass_high,
+                 "hot metal poured in all if the tilt stopped now"),
+    ]
     torque_high = 1e7
     friction = [Variable(f"Friction/{j.name}Torque", "analog", "N.m", -torque_high, torque_high,
                          f"friction torque of {j.name} (Eq. 1)") for j in plant.joints]
@@ -164,7 +182,16 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
     health = [v for node in HEALTH_NODES for v in (
         Variable(f"Health/{node}Level", "level", description=f"{node}: 0 OK, 1 WARN, 2 ERROR, 3 STALE"),
         Variable(f"Health/{node}Message", "text", description=f"{node} diagnostics message"))]
-    return tuple(analog + shift + friction + alarms + health)
+    return tuple(analog + shift + estimate + friction + alarms + health)
+
+
+def estimate_values(c: float, c_sigma: float, tilt_offset: float, poured_fraction: float, in_10s: float,
+                    in_30s: float, time_to_empty: float, final_if_stopped: float) -> dict[str, float]:
+    """The Estimate/ variables of a twin/flow_estimate (SI in, the HMI's units out)."""
+    return {"Estimate/C": c, "Estimate/CSigma": c_sigma, "Estimate/TiltOffset": math.degrees(tilt_offset),
+            "Estimate/PouredFraction": 100.0 * poured_fraction, "Estimate/RemainingMassIn10s": in_10s,
+            "Estimate/RemainingMassIn30s": in_30s, "Estimate/TimeToEmpty": time_to_empty,
+            "Estimate/FinalPouredMassIfStopped": final_if_stopped}
 
 
 def unit_information(unit: str) -> ua.EUInformation:

@@ -332,6 +332,7 @@ def test_a_flow_that_follows_the_estimate_halves_the_fixed_c_error(tmp_path: Pat
     fixed = replay_angle(record, load_plant(), 0.32).error.error_percent
     offline = estimate_charge(record, load_plant())
     assert row["error_percent"] <= 0.5 * fixed, (row["error_percent"], fixed)
+    assert row["error_percent_adaptive"] == row["error_percent"]
     assert row["error_percent"] == pytest.approx(offline.adaptive.error.error_percent, abs=0.3)
     pours = _topic(tmp_path / "adapt", "twin/pour")
     assert abs(pours[-1].flow_resistance_coefficient - 0.42) <= 0.03  # the flow poured on at the estimate

@@ -356,6 +356,8 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
             return EXIT_FAILED
         if args.estimate_c:
             row.update(_live_estimate_json(int(row["charge_id"]), part, result, plant))  # type: ignore[call-overload]
+        if args.adapt_c:  # the graph's twin followed the estimate: its error is the adaptive one
+            row["error_percent_adaptive"] = row["error_percent"]
         rows.append(row)
     if args.json:
         print(json.dumps({"charges": rows}, indent=2))

@@ -293,15 +293,23 @@ def test_a_replay_too_fast_for_the_graph_is_not_a_result(short_bag: Path) -> Non
     assert "Traceback" not in proc.stderr
 
 
-def test_the_estimator_node_equals_the_offline_estimator(short_bag: Path, tmp_path: Path) -> None:
-    """replay --estimate-c: estimator_node's twin/flow_estimate, every message, equals the
-    offline estimator's estimate and predictions of the same stamp (the same samples, whatever
-    their interleaving on the way); replay --json carries c at 25/50/75 % poured as offline."""
-    out = tmp_path / "est"
-    proc = _replay(short_bag, out, "--estimate-c", "--json")
+HIGH_C = ChargeSpec("high_c_charge", 12, 0.42, 326000.0, (0, 5, 20, 90), (0, 0, 20, 88))
+
+
+def test_the_estimator_node_equals_offline_and_a_flow_following_it_halves_the_error(tmp_path: Path) -> None:
+    """replay --adapt-c of a charge poured at c = 0.42 (the plant's 0.32): estimator_node's
+    twin/flow_estimate, every message, equals the offline estimator's estimate and predictions of
+    the same stamp (the same samples, whatever their interleaving on the way), replay --json
+    carries c at 25/50/75 % poured as offline; the live twin following the estimate has at most
+    half the fixed-c mean error, near the offline twin that follows the offline estimate (the
+    live flow takes each estimate as it arrives)."""
+    bag = write_charge(HIGH_C, load_plant(), tmp_path)
+    out = tmp_path / "adapt"
+    proc = _replay(bag, out, "--adapt-c", "--json")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     row = json.loads(proc.stdout)["charges"][0]
-    offline = estimate_charge(read_charge(short_bag), load_plant(), predict_every=5)
+    record = read_charge(bag)
+    offline = estimate_charge(record, load_plant(), predict_every=5)
     expected = {round(e.time, 6): e for e in offline.estimates if e.prediction is not None}
     got = _topic(out, "twin/flow_estimate")
     assert len(got) == len(expected), (len(got), len(expected))
@@ -314,25 +322,10 @@ def test_the_estimator_node_equals_the_offline_estimator(short_bag: Path, tmp_pa
         assert msg.remaining_mass_in_30s == pytest.approx(e.prediction.hm_in_30s, rel=1e-9)
         assert msg.final_poured_mass_if_stopped == pytest.approx(e.prediction.final_poured_if_stopped, rel=1e-9)
     assert row["c_estimate_at"] == {f"{f:g}": pytest.approx(c, rel=1e-9) for f, c in offline.c_estimate_at.items()}
-    assert abs(row["c_estimate_final"] - TRUE_C) <= 0.03
-
-
-HIGH_C = ChargeSpec("high_c_charge", 12, 0.42, 326000.0, (0, 5, 20, 90), (0, 0, 20, 88))
-
-
-def test_a_flow_that_follows_the_estimate_halves_the_fixed_c_error(tmp_path: Path) -> None:
-    """replay --adapt-c of a charge poured at c = 0.42 (the plant's 0.32): the live twin's mean
-    error is at most half of the fixed-c one, and near the offline twin that follows the
-    offline estimate (the live flow takes each estimate as it arrives)."""
-    bag = write_charge(HIGH_C, load_plant(), tmp_path)
-    proc = _replay(bag, tmp_path / "adapt", "--adapt-c", "--json")
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-    row = json.loads(proc.stdout)["charges"][0]
-    record = read_charge(bag)
+    assert abs(row["c_estimate_final"] - HIGH_C.c) <= 0.03
     fixed = replay_angle(record, load_plant(), 0.32).error.error_percent
-    offline = estimate_charge(record, load_plant())
     assert row["error_percent"] <= 0.5 * fixed, (row["error_percent"], fixed)
     assert row["error_percent_adaptive"] == row["error_percent"]
     assert row["error_percent"] == pytest.approx(offline.adaptive.error.error_percent, abs=0.3)
-    pours = _topic(tmp_path / "adapt", "twin/pour")
-    assert abs(pours[-1].flow_resistance_coefficient - 0.42) <= 0.03  # the flow poured on at the estimate
+    pours = _topic(out, "twin/pour")
+    assert abs(pours[-1].flow_resistance_coefficient - HIGH_C.c) <= 0.03  # the flow poured on at the estimate

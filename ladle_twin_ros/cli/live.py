@@ -371,6 +371,12 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
               f"{row['error_percent']:.2f}  first 75 %: {row['error_percent_first75']:.2f}{samples}"
               + (f", optimum c {optimum:.3f}" if isinstance(optimum, float) else "")
               + (f" [{', '.join(flags)}]" if flags else ""), file=out)
+        marks = row.get("c_estimate_at")
+        if isinstance(marks, dict) and marks:
+            at = "/".join(f"{marks[f'{f:g}']:.3f}" if f"{f:g}" in marks else "-" for f in POURED_MARKS)
+            print(f"  {name}online c {at} at 25/50/75 % poured, last {row['c_estimate_final']:.3f}; HM "
+                  f"predicted 30 s ahead off by {row['prediction_error_percent_30s'] or math.nan:.2f} % of "
+                  "the charge", file=out)
     restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits}
     if restarts:
         print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)", file=out)

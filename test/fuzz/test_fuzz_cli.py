@@ -3,6 +3,7 @@ exit 2 with one line; never a traceback, never a hang past a deadline."""
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import subprocess
@@ -96,6 +97,19 @@ def _check(proc: subprocess.CompletedProcess[str], what: str) -> None:
         assert len(verdict) == 1 and verdict[0].startswith("error: "), f"{what}: {proc.stderr[-1500:]}"
 
 
+def _run_batch(commands: list[list[str]]) -> list[subprocess.CompletedProcess[str]]:
+    """The offline commands in one process (helpers/cli_batch.py): each its own exit code and
+    streams, as from a process of its own, without paying the imports each time."""
+    batch = [sys.executable, str(Path(__file__).parents[1] / "helpers" / "cli_batch.py"), json.dumps(commands)]
+    try:
+        proc = subprocess.run(batch, capture_output=True, text=True, timeout=DEADLINE * len(commands), check=False)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"ladle-twin {commands} hung past {DEADLINE:.0f} s each")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return [subprocess.CompletedProcess(args, r["returncode"], r["stdout"], r["stderr"])
+            for args, r in zip(commands, json.loads(proc.stdout), strict=True)]
+
+
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
     try:
         return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=DEADLINE, check=False)
@@ -107,9 +121,10 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
                                            "random_bytes", "zero_length", "empty_dir", "missing"]))
 def test_bad_bags(bad_bags: dict[str, Path], tmp_path: Path, family: str) -> None:
     bag = str(bad_bags[family])
-    for args in (("replay", bag, "--offline"), ("calibrate", bag, "--json"),
-                 ("report", bag, "--out", str(tmp_path / "out"))):
-        _check(_run(*args), f"{family}: {args[0]}")
+    commands = [["replay", bag, "--offline"], ["calibrate", bag, "--json"],
+                ["report", bag, "--out", str(tmp_path / "out")]]
+    for args, proc in zip(commands, _run_batch(commands), strict=True):
+        _check(proc, f"{family}: {args[0]}")
 
 
 @pytest.mark.parametrize("family", ["angles_1e9", "cells_negative", "empty", "cut_0.05", "random_bytes",

@@ -147,7 +147,8 @@ class BagPlayer(Node):
         # each node's input samples heard, by input topic, and the (sim) stamp of that report
         self.heard: dict[str, tuple[float, dict[str, int]]] = {}
         self.sent: dict[str, int] = {}  # input samples this player published, by topic
-        self.clock_back: dict[str, int] = {}  # times each node's clock went back (another player)
+        self.clock_back: dict[str, int] = {}  # the most times a node's clock went back (another player)
+        self.heard_most: dict[str, dict[str, int]] = {}  # the most input samples a node reported
         # (wall time heard, writers each of its input readers matched) of each node's last report
         self.matched: dict[str, tuple[float, list[int]]] = {}
         self.readers: dict[str, Any] = {}  # this player's subscriptions to the twin's outputs
@@ -192,8 +193,13 @@ class BagPlayer(Node):
                     heard = {kv.key.removeprefix("received."): int(kv.value) for kv in status.values
                              if kv.key.startswith("received.")}
                     self.heard[status.name] = (stamp_seconds(array.header.stamp), heard)
-                    self.clock_back[status.name] = int(next((kv.value for kv in status.values
-                                                             if kv.key == "clock_back"), 0))
+                    # The most any report of that name said: another graph's node of the same
+                    # name reports too, and its reports must not hide this graph's evidence.
+                    most = self.heard_most.setdefault(status.name, {})
+                    for heard_topic, count in heard.items():
+                        most[heard_topic] = max(most.get(heard_topic, 0), count)
+                    back = int(next((kv.value for kv in status.values if kv.key == "clock_back"), 0))
+                    self.clock_back[status.name] = max(self.clock_back.get(status.name, 0), back)
                     self.matched[status.name] = (time.monotonic(), [int(kv.value) for kv in status.values
                                                                     if kv.key.startswith("matched.")])
                     for kv in status.values:
@@ -328,11 +334,11 @@ def _check_inputs_own(node: BagPlayer, end: float) -> None:
 
 
 def _refuse_mixed(node: BagPlayer) -> None:
-    """Raise GraphError when the nodes' last reports show what only another graph's player
-    explains: more input samples heard than this player sent, or their clock going back (this
-    player's /clock never does), so the result would mix the two."""
+    """Raise GraphError when the nodes' reports show what only another graph's player explains:
+    more input samples heard than this player sent, or their clock going back (this player's
+    /clock never does), so the result would mix the two."""
     foreign = [f"{name.rpartition('/')[2]} heard {count} on {topic} (sent {node.sent.get(topic, 0)})"
-               for name, (_, heard) in node.heard.items() for topic, count in heard.items()
+               for name, heard in node.heard_most.items() for topic, count in heard.items()
                if topic in INPUT_TOPICS and count > node.sent.get(topic, 0)]
     foreign += [f"the clock of {name.rpartition('/')[2]} went back {n} times"
                 for name, n in node.clock_back.items() if n]

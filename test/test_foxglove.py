@@ -13,6 +13,7 @@ import sys
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 import websockets
 from helpers.ports import free_port
@@ -30,14 +31,17 @@ MESSAGE_DATA = 0x01  # server -> client binary opcode
 
 
 
-async def _receive_pour(url: str, topic: str, deadline: float) -> tuple[dict, list[bytes]]:
+async def _connect(url: str, deadline: float) -> Any:
     while True:  # the node needs a moment to start listening
         try:
-            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
-            break
+            return await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
         except OSError:
             assert time.monotonic() < deadline, "the Foxglove server did not come up"
             await asyncio.sleep(0.2)
+
+
+async def _receive_pour(url: str, topic: str, deadline: float) -> tuple[dict, list[bytes]]:
+    ws = await _connect(url, deadline)
     channel: dict | None = None
     payloads: list[bytes] = []
     async with ws:
@@ -104,13 +108,7 @@ def test_shipped_layout_is_generated() -> None:
 async def _view(url: str, ns: str, deadline: float) -> dict[str, list[tuple[int, bytes]]]:
     """Subscribe to the crane's view topics and its joint states once all are advertised; the
     messages of each (log time ns, CDR), until /robot_description came and 20 of /tf."""
-    while True:
-        try:
-            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
-            break
-        except OSError:
-            assert time.monotonic() < deadline, "the Foxglove server did not come up"
-            await asyncio.sleep(0.2)
+    ws = await _connect(url, deadline)
     wanted = [f"{ns}/{t}" for t in (*VIEW_TYPES, "twin/joint_states")]
     channels: dict[str, dict] = {}
     got: dict[str, list[tuple[int, bytes]]] = {t: [] for t in wanted}

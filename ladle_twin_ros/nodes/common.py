@@ -37,6 +37,7 @@ from rclpy.utilities import ok as rclpy_ok
 from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 
+from ladle_twin_ros.core.comparison import measured_hm_mass
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import split_stamp
 from ladle_twin_ros.io.checkpoint import Checkpoints
@@ -177,6 +178,18 @@ class TwinNode(Node, Generic[P]):
 
     def accept(self, topic: str, t: float) -> None:
         self._last_stamp[topic] = t
+
+    def receive_cells(self, msg: LoadCells) -> tuple[float, float] | None:
+        """A load cell sample: (its stamp, the hot metal it weighs), or None (counted) when its
+        stamp goes backwards or a value is NaN/inf."""
+        t = self.receive(CELLS_TOPIC, msg.header.stamp)
+        if t is None:
+            return None
+        if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
+            self.reject("non_finite_load_cells", "NaN/inf load cell value")
+            return None
+        self.accept(CELLS_TOPIC, t)
+        return t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
 
     def reject(self, kind: str, detail: str) -> None:
         """Drop a bad sample: count it, log the first of each kind (then every 100th)."""

@@ -20,7 +20,7 @@ from typing import Any
 
 from ladle_twin_msgs.msg import ChargeSummary, LoadCells, PourState, WeightComparison
 
-from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator, measured_hm_mass
+from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.shift import ChargeSamples, ShiftLog
 from ladle_twin_ros.core.shift import ChargeSummary as Summary
@@ -91,14 +91,10 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         return True
 
     def on_cells(self, msg: LoadCells) -> None:
-        t = self.receive(CELLS_TOPIC, msg.header.stamp)
-        if t is None:
+        sample = self.receive_cells(msg)
+        if sample is None:
             return
-        if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
-            self.reject("non_finite_load_cells", "NaN/inf load cell value")
-            return
-        measured = measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
-        self.accept(CELLS_TOPIC, t)
+        t, measured = sample
         on_hooks, summaries = self.shift.add_cells(t, measured)
         self._fit_summaries(summaries)
         if on_hooks:  # hooks only (a ladle set down): nothing to compare, and nothing wrong

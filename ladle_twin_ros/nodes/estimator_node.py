@@ -18,7 +18,6 @@ import math
 from ladle_twin_msgs.msg import FlowEstimate, LadleAngle, LoadCells
 
 from ladle_twin_ros.core.charges import charge_limits
-from ladle_twin_ros.core.comparison import measured_hm_mass
 from ladle_twin_ros.core.flow_estimator import EstimatorOutput, EstimatorSettings, ShiftEstimator
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.nodes.common import OK, STREAM_QOS, TWIN_QOS, WARN, TwinNode, run_node, to_stamp
@@ -42,15 +41,9 @@ class EstimatorNode(TwinNode[EstimatorParams]):
         self.last: EstimatorOutput | None = None
 
     def on_cells(self, msg: LoadCells) -> None:
-        t = self.receive(CELLS_TOPIC, msg.header.stamp)
-        if t is None:
-            return
-        if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
-            self.reject("non_finite_load_cells", "NaN/inf load cell value")
-            return
-        self.accept(CELLS_TOPIC, t)
-        hm = measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
-        self._publish(self.shift.add_cells(t, hm))
+        sample = self.receive_cells(msg)
+        if sample is not None:
+            self._publish(self.shift.add_cells(*sample))
 
     def on_angle(self, msg: LadleAngle) -> None:
         t = self.receive(ANGLE_TOPIC, msg.header.stamp)

@@ -134,8 +134,7 @@ def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path
 def test_shift_1_each_charge_as_its_own_bag(tmp_path: Path) -> None:
     """The shipped shift (set-downs, hooks only, lifts, one splice): `replay --offline --json`
     finds its four charges, each within 0.05 % of the bag the generator makes for that charge
-    alone; `calibrate --json` recovers each charge's c; `report` draws a panel per charge and the
-    shift's table."""
+    alone; `calibrate --json` recovers each charge's c (its report: test_cli's demo test)."""
     shift = bag_path("shift_1")
     truth = json.loads((shift.parent / "shift_1.truth.json").read_text())["charges"]
     out = subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True, text=True,
@@ -158,13 +157,6 @@ def test_shift_1_each_charge_as_its_own_bag(tmp_path: Path) -> None:
     assert cal.returncode == 0, cal.stderr
     rows = json.loads(cal.stdout)["bags"][str(shift)]["charges"]
     assert [r["optimum_c"] for r in rows] == pytest.approx([t["true_c"] for t in truth], abs=0.02)
-    report = subprocess.run([*CLI, "report", str(shift), "--out", str(tmp_path / "report")], capture_output=True,
-                            text=True, timeout=300, check=False)
-    assert report.returncode == 0, report.stderr
-    for k in range(1, 5):
-        assert (tmp_path / "report" / f"shift_1_charge_{k}_fig14.png").stat().st_size > 10_000
-    table = (tmp_path / "report" / "report.md").read_text()
-    assert "## shift_1: 4 charges" in table and table.count("| shift_1_charge_") == 8 and "shift mean" in table
     # offline --record: every charge's outputs, and a summary of each that ended before the bag
     rec = tmp_path / "rec"
     subprocess.run([*CLI, "replay", str(shift), "--offline", "--record", str(rec)], capture_output=True, timeout=120,

@@ -200,7 +200,7 @@ def test_ctrl_c_during_a_recorded_fast_replay(tmp_path: Path) -> None:
 
 def test_demo_end_to_end(tmp_path: Path) -> None:
     """`make demo`'s job: the DDS replay of charge_1 recorded, calibration and report of every
-    sample charge (the three bags and the shift's four)."""
+    sample charge (the three bags and the shift's four: a panel each, the shift's table)."""
     out = tmp_path / "demo"
     proc = _run("demo", "--out", str(out))
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
@@ -211,6 +211,8 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     assert len(rows) == 3
     assert all((out / f"charge_{k}_fig14.png").stat().st_size > 10_000 for k in (1, 2, 3))
     assert all((out / f"shift_1_charge_{k}_fig14.png").stat().st_size > 10_000 for k in (1, 2, 3, 4))
+    table = (out / "report.md").read_text()
+    assert "## shift_1: 4 charges" in table and table.count("| shift_1_charge_") == 8 and "shift mean" in table
     assert "shift_1 charge 4: at c = 0.32" in proc.stdout and "true c of this synthetic charge 0.35" in proc.stdout
 
 

@@ -100,7 +100,8 @@ def test_dds_replay_of_a_namespaced_independent_bag(bags: dict[str, Path], tmp_p
     ns = f"/crane2_{uuid.uuid4().hex[:8]}"
     bag = write_foreign_copy(bags["own"], tmp_path / "ns.mcap", namespace=ns, seed=2)
     out = tmp_path / "recorded"
-    proc = _run("replay", str(bag), "--fast", "--namespace", ns, "--record", str(out))
+    proc = _run("replay", str(bag), "--fast", "--time-step", "0.005", "--namespace", ns,
+                "--record", str(out))  # angle mode: the crane step leaves the result alone
     assert proc.returncode == 0, proc.stdout + proc.stderr
     topics = set(bag_topics(out))
     assert {f"{ns}/twin/pour", f"{ns}/twin/weight_comparison", f"{ns}/twin/joint_states",

@@ -31,6 +31,9 @@ from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 TRUE_C = 0.35
 SHORT = ChargeSpec("short_charge", 7, TRUE_C, 331500.0, (0, 5, 20, 90), (0, 0, 20, 88))
+# angle mode: the crane model's step touches neither the flow nor the comparison, and at 5 ms the
+# graph plays about twice as fast as at the default 1 ms
+ANGLE_STEP = ("--time-step", "0.005")
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +44,9 @@ def short_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _replay(bag: Path, out: Path, *extra: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
     """One replay in a namespace of its own; no node process may outlive it."""
     ns = f"/t_{uuid.uuid4().hex[:8]}"
+    step = ANGLE_STEP if "--mode" not in extra else ()
     proc = subprocess.run([*CLI, "replay", str(bag), "--fast", "--record", str(out), "--namespace", ns,
-                           "--bag-namespace", "/", *extra], capture_output=True, text=True, timeout=timeout,
+                           "--bag-namespace", "/", *step, *extra], capture_output=True, text=True, timeout=timeout,
                           check=False)
     left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False)
     assert not left.stdout.strip(), f"node processes outlived the replay: {left.stdout}"
@@ -70,13 +74,13 @@ def _final_error(recorded: Path) -> float:
 
 
 def test_error_small_at_true_c_large_away(short_bag: Path, at_true_c: Path, tmp_path: Path) -> None:
+    """One c away (the offline sweep's tests cover the curve's shape on both sides)."""
     small = _final_error(at_true_c)
     assert small < 0.5
-    for c in (TRUE_C - 0.2, TRUE_C + 0.2):
-        out = tmp_path / f"c_{c:.2f}"
-        proc = _replay(short_bag, out, "--c", f"{c:.2f}")
-        assert proc.returncode == 0, proc.stderr
-        assert _final_error(out) > max(1.0, 4 * small)
+    out = tmp_path / "c_away"
+    proc = _replay(short_bag, out, "--c", f"{TRUE_C - 0.2:.2f}")
+    assert proc.returncode == 0, proc.stderr
+    assert _final_error(out) > max(1.0, 4 * small)
 
 
 def test_graph_agrees_with_offline(short_bag: Path, at_true_c: Path) -> None:
@@ -150,7 +154,7 @@ def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
     ns = f"/kill_{uuid.uuid4().hex[:8]}"
     out = tmp_path / "killed"
     proc = subprocess.Popen([*CLI, "replay", str(short_bag), "--fast", "--record", str(out),
-                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines"],
+                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines", *ANGLE_STEP],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     pattern = f"ladle_twin_ros.nodes.friction_node.*__ns:={ns}"
     killed = False
@@ -213,7 +217,7 @@ RESULT_LINE = "error % over the pour: "
 
 def _two_replays(bags: list[Path], *extra: str) -> list[subprocess.CompletedProcess[str]]:
     """Two replays started together, in the same namespace (the root, as a user would)."""
-    procs = [subprocess.Popen([*CLI, "replay", str(bag), "--fast", *extra], stdout=subprocess.PIPE,
+    procs = [subprocess.Popen([*CLI, "replay", str(bag), "--fast", *ANGLE_STEP, *extra], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for bag in bags]
     done = []
     for proc, bag in zip(procs, bags, strict=True):
@@ -261,7 +265,7 @@ def test_a_killed_recorder_leaves_a_readable_bag(tmp_path: Path) -> None:
     ns = f"/rec_{uuid.uuid4().hex[:8]}"
     out = tmp_path / "killed_rec"
     proc = subprocess.Popen([*CLI, "replay", str(bag_path("charge_1")), "--fast", "--record", str(out),
-                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines"],
+                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines", *ANGLE_STEP],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     assert proc.stdout is not None
     for line in proc.stdout:

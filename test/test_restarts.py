@@ -49,6 +49,9 @@ def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float =
     for line in proc.stdout:
         if at_line in line:
             break
+    else:
+        stdout, stderr = proc.communicate(timeout=60)
+        pytest.fail(f"the replay ended before {at_line!r} (rc {proc.returncode}):\n{stdout}\n{stderr}")
     time.sleep(after)
     found = subprocess.run(["pgrep", "-f", f"ladle_twin_ros.nodes.{node}.*__ns:={ns}"], capture_output=True,
                            text=True, check=False).stdout.split()
@@ -60,10 +63,10 @@ def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float =
 
 
 def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
-    """Killed at 30 s of bag (a third of the pour) of a --rate 4 replay: the same charge, no step back in poured mass,
+    """Killed at 30 s of bag (a third of the pour) of a --rate 8 replay: the same charge, no step back in poured mass,
     the curve within 1 % of the charge of the offline replay, the mean error as offline."""
     out = tmp_path / "rec"
-    proc = _replay_killing(bag, out, "flow_node", "--rate", "4", at_line="replay: t = 30 s")
+    proc = _replay_killing(bag, out, "flow_node", "--rate", "8", at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "restarted nodes: {'flow_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)
@@ -87,7 +90,7 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
 
 def test_comparator_keeps_its_running_means(bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "rec"
-    proc = _replay_killing(bag, out, "comparator_node", "--rate", "4", at_line="replay: t = 30 s")
+    proc = _replay_killing(bag, out, "comparator_node", "--rate", "8", at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "restarted nodes: {'comparator_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)

@@ -31,9 +31,9 @@ from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 C = 0.30
-START_DELAY = 12.0  # s from now until the PLC's bag starts (the graph comes up meanwhile)
-OUTAGE_RATE = 2.0  # plc-sim --rate of the outage test
-OUTAGE = (40.0, 60.0)  # bag time the PLC is away: 10 s of wall time at OUTAGE_RATE
+START_DELAY = 8.0  # s from now until the PLC's bag starts (the graph comes up meanwhile)
+OUTAGE_RATE = 4.0  # plc-sim --rate of the outage test
+OUTAGE = (40.0, 60.0)  # bag time the PLC is away: 5 s of wall time at OUTAGE_RATE
 STALE, WARN, OK = 3, 1, 0
 
 
@@ -51,15 +51,17 @@ class _Recorder:
 
 
 E2E_SPEC = ChargeSpec("e2e_charge", 21, C, 331500.0, (0, 5, 20, 80), (0, 0, 30, 88))
+# the looped charge: a shorter pour, so two rounds end soon
+LOOP_SPEC = ChargeSpec("loop_charge", 22, C, 328000.0, (0, 5, 15, 50), (0, 0, 30, 88))
 
 
 class _Chain:
     """Configs (loopback ports of their own, trial certificates) and the commands of the chain."""
 
-    def __init__(self, tmp_path: Path, rate: float = 1.0, loop: bool = False) -> None:
+    def __init__(self, tmp_path: Path, rate: float = 1.0, loop: bool = False, spec: ChargeSpec = E2E_SPEC) -> None:
         plant = load_plant()
-        # a fast 80 s charge: the whole pour, with the outage in its middle
-        self.bag = write_charge(E2E_SPEC, plant, tmp_path)
+        self.spec = spec
+        self.bag = write_charge(spec, plant, tmp_path)
         self.certs = make_trial_certificates(tmp_path / "certs")
         self.hmi_endpoint = f"opc.tcp://127.0.0.1:{free_port()}/ladle_twin/hmi"
         hmi_tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text())
@@ -120,18 +122,19 @@ class _Chain:
                 await asyncio.sleep(0.5)
 
     async def mean_error_at_the_end(self, client: Client, idx: int, deadline: float) -> float:
-        """MeanWeightError once the HMI shows the pour's end (80 s; angle-mode output trails the
+        """MeanWeightError once the HMI shows the pour's end (less 1 s: angle-mode output trails the
         last tilt sample by one period)."""
-        await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.PouredMass"), 79.0, self, deadline)
+        end = self.spec.knots_s[-1] - 1.0
+        await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.PouredMass"), end, self, deadline)
         mean_error = await _newest_after(client, client.get_node(f"ns={idx};s=Crane1.MeanWeightError"),
-                                         79.0, self, deadline + 5)
+                                         end, self, deadline + 5)
         return float(mean_error.Value.Value)
 
     def poured_vs_offline(self, recorder: _Recorder) -> tuple[float, np.ndarray]:
         """The worst |HMI PouredMass - offline| over the samples (kg), and the samples' bag times."""
         # NaN: not yet known; looping, the first round only
         known = [s for s in recorder.samples["PouredMass"]
-                 if math.isfinite(s[1]) and s[0] - self.epoch <= E2E_SPEC.knots_s[-1] + 0.5]
+                 if math.isfinite(s[1]) and s[0] - self.epoch <= self.spec.knots_s[-1] + 0.5]
         t = np.array([s[0] - self.epoch for s in known])
         poured = np.array([s[1] for s in known])
         expected = np.interp(t, self.offline.curve.time, self.offline.curve.poured_mass)
@@ -193,7 +196,7 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
 
     m0 = chain.offline.initial_hm_mass
     worst, t = chain.poured_vs_offline(recorder)
-    print(f"rate {OUTAGE_RATE:g} with a 10 s PLC outage: HMI poured mass vs offline worst {worst / 1e3:.2f} t = "
+    print(f"rate {OUTAGE_RATE:g} with a 5 s PLC outage: HMI poured mass vs offline worst {worst / 1e3:.2f} t = "
           f"{100 * worst / m0:.2f} % of the charge over {t.size} samples; MeanWeightError "
           f"{final['mean_error']:.2f} % (offline {chain.offline.error.error_percent:.2f} %)")
     assert worst <= 0.01 * m0, f"HMI poured mass off the offline replay by {worst / 1e3:.2f} t"
@@ -207,18 +210,19 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
 
 
 def test_plc_sim_rate_4_carries_crane_time_charge_after_charge(tmp_path: Path) -> None:
-    """plc-sim --rate 4 --loop plays the 80 s charge in 20 s of wall time, stamped in crane time,
+    """plc-sim --rate 4 --loop plays a 50 s charge in 12.5 s of wall time, stamped in crane time,
     round after round (an empty ladle at 88 deg, then the next full one upright): the twin pours
     and compares as at rate 1 (the offline replay), no pour-rate alarm rises, and the HMI counts
     the finished charges, the second one's summary as good as the first."""
     rate = 4.0
-    chain = _Chain(tmp_path, rate=rate, loop=True)
+    chain = _Chain(tmp_path, rate=rate, loop=True, spec=LOOP_SPEC)
     recorder = _Recorder()
     final: dict[str, Any] = {}
-    round_s = E2E_SPEC.knots_s[-1] + 1.0  # crane time of a round of plc-sim --loop
+    end = LOOP_SPEC.knots_s[-1]
+    round_s = end + 1.0  # crane time of a round of plc-sim --loop
 
     async def during(client: Client, idx: int) -> None:
-        wall_end = chain.epoch + E2E_SPEC.knots_s[-1] / rate
+        wall_end = chain.epoch + end / rate
         final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall_end + 30)
         final["wall_done"] = time.time() - chain.epoch
 
@@ -238,12 +242,12 @@ def test_plc_sim_rate_4_carries_crane_time_charge_after_charge(tmp_path: Path) -
     m0 = chain.offline.initial_hm_mass
     worst, t = chain.poured_vs_offline(recorder)
     rates = [v for _, v, _ in recorder.samples["PourRate"] if math.isfinite(v)]
-    print(f"rate 4: the 80 s charge shadowed in {final['wall_done']:.1f} s of wall time; HMI poured mass vs "
+    print(f"rate 4: the {end:.0f} s charge shadowed in {final['wall_done']:.1f} s of wall time; HMI poured mass vs "
           f"offline worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % of the charge over {t.size} samples; "
           f"MeanWeightError {final['mean_error']:.2f} % (offline {chain.offline.error.error_percent:.2f} %); "
           f"max PourRate {max(rates):.0f} kg/s; after two rounds {final}")
-    assert final["wall_done"] < 80.0 / rate + 15.0  # it did run fast
-    assert t.max() > 75.0  # stamps in crane time: the bag's 80 s, not 20 s
+    assert final["wall_done"] < end / rate + 15.0  # it did run fast
+    assert t.max() > end - 5.0  # stamps in crane time: the bag's 50 s, not 12.5 s
     assert worst <= 0.01 * m0, f"HMI poured mass off the offline replay by {worst / 1e3:.2f} t"
     assert abs(final["mean_error"] - chain.offline.error.error_percent) < 1.0
     assert not any(v for _, v, _ in recorder.samples.get("Alarms.PourRateHigh", []))

@@ -9,6 +9,8 @@ crane_model_node:
     time_step: 0.001          # s, PyBullet fixed step (<= 5 ms: explicit Eq. 1 friction)
     publish_period: 0.1       # s, twin/joint_states (10 Hz; 25 Hz changes the pour < 10 kg)
     command_latency: 0.2      # s the model trails the clock, so late commands still act at their stamps
+    frame_prefix: ""          # before each TF frame and URDF link ("crane1/": cranes sharing one TF tree)
+    runway_position: 0.0      # m, where the bridge stands along the runway (world y) in that tree
     stale_timeout: 5.0
 friction_node:
   ros__parameters:

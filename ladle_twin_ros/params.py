@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_type_hints
 
 from ladle_twin_ros.core.friction import check_time_step
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
+from ladle_twin_ros.topics import normalize_namespace
 
 Mode = Literal["angle", "hoist"]
 # parameters every ROS node has; a params file may set them, they are not the twin's
@@ -43,6 +45,10 @@ class CraneModelParams(NodeParams):
     time_step: float = 0.001  # s, PyBullet fixed step (<= 5 ms: explicit Eq. 1 friction)
     publish_period: float = 0.1  # s, twin/joint_states
     command_latency: float = 0.2  # s the model trails the clock, so late commands act at their stamps
+    # the crane in a TF tree shared with other cranes: "crane1/" before each link's frame, its
+    # bridge this far along the runway (world y, m)
+    frame_prefix: str = ""
+    runway_position: float = 0.0
 
     def check(self) -> None:
         super().check()
@@ -50,6 +56,11 @@ class CraneModelParams(NodeParams):
         _positive(self, "publish_period")
         if not (math.isfinite(self.command_latency) and self.command_latency >= 0.0):
             raise InputError(f"command_latency must be >= 0 s, got {self.command_latency!r}")
+        if self.frame_prefix and not re.fullmatch(r"([A-Za-z_][A-Za-z0-9_]*/)+", self.frame_prefix):
+            raise InputError(f"frame_prefix must be names each ending in '/' (crane1/), got "
+                             f"{self.frame_prefix!r}")
+        if not math.isfinite(self.runway_position):
+            raise InputError(f"runway_position must be finite, got {self.runway_position!r}")
 
 
 @dataclass(frozen=True)
@@ -137,11 +148,16 @@ class HmiServerParams(NodeParams):
 class FoxgloveParams(NodeParams):
     host: str = "127.0.0.1"  # the WebSocket server's address (loopback unless set)
     port: int = 8765
+    cranes: str = ""  # the cranes' namespaces, comma-separated ("/crane1,/crane2"); "": its own
 
     def check(self) -> None:
         super().check()
         if not 0 <= self.port <= 65535:
             raise InputError(f"port must be in [0, 65535], got {self.port!r}")
+        self.crane_namespaces()
+
+    def crane_namespaces(self) -> tuple[str, ...]:
+        return tuple(normalize_namespace(ns) for ns in self.cranes.split(",") if ns.strip())
 
 
 @dataclass(frozen=True)

@@ -132,6 +132,7 @@ class BagPlayer(Node):
         clock_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.VOLATILE)
         self.clock_pub = self.create_publisher(Clock, "/clock", clock_qos)
+        self.clock_now = -math.inf  # the last tick sent
         self.pubs = {topic: self.create_publisher(MESSAGE_CLASSES[topic], topic, STREAM_QOS)
                      for topic in INPUT_TOPICS}
         self.writer = BagWriter(record) if record is not None else None
@@ -216,8 +217,12 @@ class BagPlayer(Node):
         self.sent[topic] = self.sent.get(topic, 0) + 1
 
     def publish_clock(self, t: float) -> None:
+        """A /clock tick at ``t``, never before the last one: the pacing's float arithmetic can put a
+        tick 1e-15 s behind the message it waited for, which the nodes would count as their clock
+        going back (another player's sign)."""
+        self.clock_now = max(t, self.clock_now)
         msg = Clock()
-        to_stamp(t, msg.clock)
+        to_stamp(self.clock_now, msg.clock)
         self.clock_pub.publish(msg)
 
     def spin_once(self, timeout: float) -> None:

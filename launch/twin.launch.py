@@ -1,11 +1,14 @@
 """ros2 launch ladle_twin_ros twin.launch.py [mode:=angle|hoist] [use_sim_time:=true] [namespace:=/crane2]
                                            [plc_config:=FILE] [hmi_config:=FILE] [foxglove_port:=8765]
-                                           [estimate_c:=true]
+                                           [estimate_c:=true] [twin_nodes:=crane_model_node,friction_node]
+                                           [frame_prefix:=crane2/] [runway_position:=40.0]
+                                           [foxglove_cranes:=/crane1,/crane2]
 
-Starts the twin's four nodes with config/twin.yaml, as `ladle-twin run` does on
-machines without ros2 launch, and, when their argument is given, plc_bridge_node
-(PLC tag map), hmi_server_node (HMI OPC UA server config), foxglove_node and
-estimator_node (c online). Respawns a node that dies.
+Starts the twin's four nodes with config/twin.yaml (or those of twin_nodes: the rest run on
+other hosts), as `ladle-twin run` does on machines without ros2 launch, and, when their
+argument is given, plc_bridge_node (PLC tag map), hmi_server_node (HMI OPC UA server config),
+foxglove_node and estimator_node (c online). frame_prefix and runway_position place the crane
+in a TF tree shared with other cranes (docs/deployment.md). Respawns a node that dies.
 """
 
 import os
@@ -16,6 +19,7 @@ from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
 # optional node -> (its launch argument, the node parameter it sets)
@@ -31,17 +35,27 @@ def generate_launch_description() -> LaunchDescription:
     use_sim_time = LaunchConfiguration("use_sim_time")
     namespace = LaunchConfiguration("namespace")
     mode = LaunchConfiguration("mode")
+    twin_nodes = LaunchConfiguration("twin_nodes")
     nodes = []
     for name in NODES:
         overrides = {"use_sim_time": use_sim_time}
         if name == "flow_node":
             overrides["mode"] = mode
+        if name == "crane_model_node":
+            # typed: an empty prefix must stay a string, not YAML's null
+            overrides["frame_prefix"] = ParameterValue(LaunchConfiguration("frame_prefix"), value_type=str)
+            overrides["runway_position"] = ParameterValue(LaunchConfiguration("runway_position"),
+                                                          value_type=float)
+        wanted = IfCondition(PythonExpression(["'", name, "' in '", twin_nodes, "'.split(',')"]))
         nodes.append(Node(package="ladle_twin_ros", executable=name, name=name, namespace=namespace,
-                          parameters=[params, overrides], respawn=True, respawn_delay=1.0, output="screen"))
+                          parameters=[params, overrides], respawn=True, respawn_delay=1.0, output="screen",
+                          condition=wanted))
     for name, (argument, parameter) in OPTIONAL.items():
         value = LaunchConfiguration(argument)
+        extra = ({"cranes": ParameterValue(LaunchConfiguration("foxglove_cranes"), value_type=str)}
+                 if name == "foxglove_node" else {})
         nodes.append(Node(package="ladle_twin_ros", executable=name, name=name, namespace=namespace,
-                          parameters=[params, {"use_sim_time": use_sim_time, parameter: value}],
+                          parameters=[params, {"use_sim_time": use_sim_time, parameter: value, **extra}],
                           respawn=True, respawn_delay=1.0, output="screen",
                           condition=IfCondition(PythonExpression(["'", value, "' != ''"]))))
     nodes.append(Node(package="ladle_twin_ros", executable="estimator_node", name="estimator_node",
@@ -60,5 +74,13 @@ def generate_launch_description() -> LaunchDescription:
                               description="starts foxglove_node on this port"),
         DeclareLaunchArgument("estimate_c", default_value="false",
                               description="true: starts estimator_node (c online, twin/flow_estimate)"),
+        DeclareLaunchArgument("twin_nodes", default_value=",".join(NODES),
+                              description="the twin's nodes to start here (the others on other hosts)"),
+        DeclareLaunchArgument("frame_prefix", default_value="",
+                              description="before the crane's TF frames, e.g. crane2/ (cranes in one tree)"),
+        DeclareLaunchArgument("runway_position", default_value="0.0",
+                              description="m along the runway (world y) where this crane's bridge stands"),
+        DeclareLaunchArgument("foxglove_cranes", default_value="",
+                              description="namespaces foxglove_node serves: /crane1,/crane2 (default: own)"),
         *nodes,
     ])

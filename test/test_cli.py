@@ -236,3 +236,17 @@ def test_a_bug_is_not_reported_as_bad_input(monkeypatch: pytest.MonkeyPatch, cap
     monkeypatch.setattr(offline, "cmd_calibrate", refused)
     assert cli.main(["calibrate", str(bag_path("charge_1"))]) == 2
     assert capsys.readouterr().err == "error: --c must be in (0, 1]\n"
+
+
+def test_the_plant_deployment_options_are_checked_before_nodes_start() -> None:
+    """run --nodes, replay --attach and serve refuse what cannot work, in one line (exit 2)."""
+    cases = {
+        ("run", "--nodes", "crane_model_node,pump_node"): "unknown node pump_node",
+        ("run", "--nodes", ""): "starts none of the twin's nodes",
+        ("replay", str(bag_path("charge_1")), "--attach", "--c", "0.3"): "--c would not reach its nodes",
+        ("serve",): "give --hmi-config, --foxglove or both",
+        ("serve", "--foxglove", "--cranes", "/crane1,/9bad"): "not a valid ROS namespace",
+    }
+    for args, message in cases.items():
+        proc = _run(*args)
+        assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, (args, proc.stderr)

@@ -7,6 +7,7 @@ state, so it says ERROR and a hoist-mode result is refused.
 
 from __future__ import annotations
 
+import itertools
 import os
 import subprocess
 import sys
@@ -20,6 +21,7 @@ import pytest
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.nodes.comparator_node import CHECKPOINT_PERIOD
 from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
@@ -96,7 +98,12 @@ def test_comparator_keeps_its_running_means(bag: Path, tmp_path: Path) -> None:
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)
     comparisons = _topic(out, "twin/weight_comparison")
     counts = [c.sample_count for c in comparisons]
-    assert counts == sorted(counts), "the running mean started over"
+    # It goes on from its last checkpoint (saved every CHECKPOINT_PERIOD of wall time): what it
+    # compared after that and before its death is compared no more, at most that period's load
+    # cells (10 Hz at --rate 8); it never starts over.
+    drops = [a - b for a, b in itertools.pairwise(counts) if b < a]
+    assert len(drops) <= 1 and sum(drops) <= CHECKPOINT_PERIOD * 8 * 10 + 2, ("the running mean started over",
+                                                                           drops)
     last = comparisons[-1]
     print(f"comparator restarted: {last.sample_count} samples (offline {offline.error.samples}), mean "
           f"{last.mean_error_percent:.3f} % (offline {offline.error.error_percent:.3f} %)")

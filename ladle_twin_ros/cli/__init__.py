@@ -22,7 +22,7 @@ from ladle_twin_ros.cli.progress import MODES
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import BagError
 from ladle_twin_ros.launcher import GraphError
-from ladle_twin_ros.topics import normalize_namespace
+from ladle_twin_ros.topics import ESTIMATOR_NODE, TWIN_NODES, normalize_namespace
 
 
 def _command(module: str, name: str) -> Callable[[argparse.Namespace], int]:
@@ -69,6 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="namespace of the inputs in the bag when it is not --namespace (e.g. '/' to "
                              "replay a bag's /crane/... as crane /crane2)")
     isolation = replay.add_mutually_exclusive_group()
+    isolation.add_argument("--attach", action="store_true",
+                           help="start no nodes: play into a graph already running in the environment's "
+                                "ROS domain (`ladle-twin run --use-sim-time`, on one host or several), "
+                                "started for this replay with the same --params")
     isolation.add_argument("--domain-id", type=_domain_id, default=None,
                            help="ROS domain of the replay's graph (default: a random one of "
                                 f"1-{MAX_DOMAIN_ID} other than ROS_DOMAIN_ID, this host only)")
@@ -85,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="start the twin's nodes for live shadowing (+ PLC, HMI, Foxglove)")
     run.add_argument("--mode", choices=("hoist", "angle"), default="angle")
     run.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
+    run.add_argument("--time-step", type=float, default=None,
+                     help="PyBullet step, s (default 0.001; up to 0.005 with the implicit stick phase)")
     run.add_argument("--use-sim-time", action="store_true")
     run.add_argument("--estimate-c", action="store_true",
                      help="also start estimator_node: c online during the pour, twin/flow_estimate")
@@ -92,13 +98,23 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the flow follows the online estimate of c (implies --estimate-c)")
     run.add_argument("--plc-config", help="also start plc_bridge_node with this PLC tag map "
                                           "(e.g. config/plc_reference.yaml)")
-    run.add_argument("--hmi-config", help="also start hmi_server_node (OPC UA for HMI/SCADA) with this "
-                                          "config (see `ladle-twin hmi-certs`)")
-    run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
-                     help="also serve the topics to Foxglove on ws://127.0.0.1:PORT (default 8765); "
-                          "layout: config/foxglove_layout.json")
+    run.add_argument("--nodes", type=_node_list, default=None, metavar="NODE,NODE",
+                     help="start only these of the twin's nodes (the rest run on other hosts), e.g. "
+                          "crane_model_node,friction_node; '' for none (a PLC gateway host: the bridge)")
+    run.add_argument("--runway-position", type=float, default=None, metavar="M",
+                     help="where this crane's bridge stands along the runway in the shared TF tree (m)")
+    _server_args(run)
     _graph_args(run)
     run.set_defaults(func=_command("live", "cmd_run"))
+
+    serve = sub.add_parser("serve", help="the HMI OPC UA server and/or Foxglove alone, for several cranes "
+                                         "(each its own `ladle-twin run --namespace`)")
+    _server_args(serve)
+    serve.add_argument("--cranes", type=_namespace_list, default=None, metavar="NS,NS",
+                       help="the cranes' namespaces Foxglove shows (default: the HMI config's cranes)")
+    _params_arg(serve)
+    serve.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
+    serve.set_defaults(func=_command("live", "cmd_serve"))
 
     certs = sub.add_parser("hmi-certs", help="self-signed certificates and an HMI config for trials")
     certs.add_argument("dir", help="folder to write them to")
@@ -142,6 +158,28 @@ def _offline_command(sub: Any, name: str, text: str) -> argparse.ArgumentParser:
     _progress_arg(cmd)
     cmd.set_defaults(func=_command("offline", f"cmd_{name}"))
     return cmd
+
+
+def _server_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--hmi-config", help="start hmi_server_node (OPC UA for HMI/SCADA) with this config "
+                                             "(see `ladle-twin hmi-certs`; cranes: one object per crane)")
+    parser.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                        help="serve the topics to Foxglove on ws://127.0.0.1:PORT (default 8765); "
+                             "layout: config/foxglove_layout.json")
+
+
+def _node_list(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    known = (*TWIN_NODES, ESTIMATOR_NODE)
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown node {', '.join(unknown)}: the twin's nodes are "
+                                         f"{', '.join(known)} (PLC, HMI and Foxglove have options)")
+    return names
+
+
+def _namespace_list(text: str) -> list[str]:
+    return [_namespace(ns) for ns in text.split(",") if ns.strip()]
 
 
 def _progress_arg(parser: argparse.ArgumentParser) -> None:

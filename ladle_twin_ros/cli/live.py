@@ -65,6 +65,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.offline and args.mode == "angle" and args.time_step is not None:
         raise InputError("--time-step is the crane model's step: it applies to --mode hoist or the live "
                          "graph, not to the offline angle-driven flow (see --dt)")
+    if args.attach:
+        given = [o for o, v in (("--c", args.c), ("--dt", args.dt), ("--time-step", args.time_step),
+                                ("--offline", args.offline or None)) if v is not None]
+        if given:
+            raise InputError(f"--attach plays into a running graph: {', '.join(given)} would not reach its "
+                             "nodes (give them to its `ladle-twin run`)")
     params = check_graph_config(args)
     bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
     # the whole bag is read and checked before anything runs (before any node starts, live)
@@ -290,12 +296,17 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise InputError(f"--rate must be > 0, got {args.rate}")
     out = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only
-    print(f"replay: {bag} {isolate(args)}", file=out, flush=True)
     nodes = (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES
-    launcher = Launcher(params_file(args), namespace=args.namespace, use_sim_time=True,
-                        overrides=params.overrides(), nodes=nodes,
-                        log_dir=Path(args.log_dir) if args.log_dir else None)
-    launcher.start()  # the nodes start up while this process loads rclpy and the player
+    # --attach: the graph runs already (`ladle-twin run --use-sim-time`, on this host or spread
+    # over several), in the environment's domain; this process only plays and listens
+    launcher = None if args.attach else Launcher(
+        params_file(args), namespace=args.namespace, use_sim_time=True, overrides=params.overrides(),
+        nodes=nodes, log_dir=Path(args.log_dir) if args.log_dir else None)
+    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+    where = f"into the running graph in ROS domain {domain}" if launcher is None else isolate(args)
+    print(f"replay: {bag} {where}", file=out, flush=True)
+    if launcher is not None:
+        launcher.start()  # the nodes start up while this process loads rclpy and the player
     try:
         import rclpy  # noqa: PLC0415 - the player only: `run` starts nodes without rclpy here
         from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
@@ -311,7 +322,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         def poll() -> bool:
             if interrupted:
                 raise KeyboardInterrupt
-            events = launcher.poll()
+            events = launcher.poll() if launcher is not None else []
             for event in events:
                 print(f"launcher: {event}", file=sys.stderr)
             return bool(events)  # a node died: the player waits for it to rejoin
@@ -336,7 +347,8 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
             signal.signal(signal.SIGINT, previous)
             try_shutdown()
     finally:
-        launcher.stop()
+        if launcher is not None:
+            launcher.stop()
     print(f"{bag}: replayed {result.sim_time:.1f} s of bag in {result.wall_time:.1f} s through the DDS graph "
           f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})", file=out)
     if args.record:
@@ -377,7 +389,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
             print(f"  {name}online c {at} at 25/50/75 % poured, last {row['c_estimate_final']:.3f}; HM "
                   f"predicted 30 s ahead off by {row['prediction_error_percent_30s'] or math.nan:.2f} % of "
                   "the charge", file=out)
-    restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits}
+    restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits} if launcher else {}
     if restarts:
         print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)", file=out)
     if args.mode == "hoist" and "crane_model_node" in restarts:
@@ -396,27 +408,62 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
 
 def cmd_run(args: argparse.Namespace) -> int:
     args.estimate_c = args.estimate_c or args.adapt_c  # the flow follows the estimator's c
-    overrides = check_graph_config(args).overrides()
-    nodes: tuple[str, ...] = (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES
+    params = check_graph_config(args)
+    overrides = params.overrides()
+    nodes: tuple[str, ...] = (args.nodes if args.nodes is not None
+                              else (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES)
+    crane = overrides.setdefault("crane_model_node", {})
+    if args.namespace not in ("", "/") and not params.crane_model_node.frame_prefix:
+        # several cranes in one TF tree (a melt shop's Foxglove or RViz): each its own frames
+        crane["frame_prefix"] = args.namespace.strip("/") + "/"
+    if args.runway_position is not None:
+        crane["runway_position"] = repr(float(args.runway_position))
     if args.plc_config:
         from ladle_twin_ros.opcua.plc_tags import load_plc_config  # noqa: PLC0415 - asyncua, only with a PLC
 
         load_plc_config(Path(args.plc_config))  # a bad config fails here, before any node starts
         nodes = (*nodes, "plc_bridge_node")
         overrides["plc_bridge_node"] = {"plc_config": str(Path(args.plc_config).resolve())}
-    if args.hmi_config:
+    nodes = (*nodes, *_plant_servers(args, overrides))
+    if not nodes:
+        raise InputError("run: --nodes '' starts none of the twin's nodes; give --plc-config, --hmi-config "
+                         "or --foxglove for this host")
+    launcher = Launcher(params_file(args), namespace=args.namespace, use_sim_time=args.use_sim_time,
+                        overrides={k: v for k, v in overrides.items() if v}, nodes=nodes,
+                        log_dir=Path(args.log_dir) if args.log_dir else None)
+    return _run_until_stopped(launcher, "run")
 
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    """The plant-facing servers alone, for the cranes each ``ladle-twin run --namespace`` runs."""
+    if not (args.hmi_config or args.foxglove is not None):
+        raise InputError("serve: give --hmi-config, --foxglove or both")
+    overrides: dict[str, dict[str, str]] = {}
+    nodes = _plant_servers(args, overrides)
+    launcher = Launcher(params_file(args), overrides=overrides, nodes=nodes,
+                        log_dir=Path(args.log_dir) if args.log_dir else None)
+    return _run_until_stopped(launcher, "serve")
+
+
+def _plant_servers(args: argparse.Namespace, overrides: dict[str, dict[str, str]]) -> tuple[str, ...]:
+    """hmi_server_node (--hmi-config) and foxglove_node (--foxglove), their configs checked before
+    any node starts. Foxglove shows the HMI config's cranes, or those of --cranes."""
+    nodes: tuple[str, ...] = ()
+    cranes = ",".join(getattr(args, "cranes", None) or [])
+    if args.hmi_config:
         from ladle_twin_ros.opcua.hmi_server import load_hmi_config  # noqa: PLC0415 - asyncua, only with an HMI
 
-        load_hmi_config(Path(args.hmi_config))
+        config = load_hmi_config(Path(args.hmi_config))
         nodes = (*nodes, "hmi_server_node")
         overrides["hmi_server_node"] = {"hmi_config": str(Path(args.hmi_config).resolve())}
+        cranes = cranes or ",".join(c.namespace for c in config.cranes if c.namespace)
     if args.foxglove is not None:
         nodes = (*nodes, "foxglove_node")
-        overrides["foxglove_node"] = {"port": str(args.foxglove)}
-    launcher = Launcher(params_file(args), namespace=args.namespace, use_sim_time=args.use_sim_time,
-                        overrides=overrides, nodes=nodes,
-                        log_dir=Path(args.log_dir) if args.log_dir else None)
+        overrides["foxglove_node"] = {"port": str(args.foxglove), **({"cranes": cranes} if cranes else {})}
+    return nodes
+
+
+def _run_until_stopped(launcher: Launcher, command: str) -> int:
     stopping = False
 
     def stop(_sig: int, _frame: object) -> None:
@@ -426,7 +473,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     launcher.start()
-    print(f"ladle-twin run: started {', '.join(launcher.nodes)} (Ctrl-C to stop)", flush=True)
+    print(f"ladle-twin {command}: started {', '.join(launcher.nodes)} (Ctrl-C to stop)", flush=True)
     try:
         while not stopping and not launcher.failed:
             for event in launcher.poll():
@@ -435,8 +482,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         launcher.stop()
     if launcher.failed:
-        print(f"error: ladle-twin run: {'; '.join(launcher.failed.values())} (see the node's log)",
+        print(f"error: ladle-twin {command}: {'; '.join(launcher.failed.values())} (see the node's log)",
               file=sys.stderr, flush=True)
         return EXIT_FAILED
-    print("ladle-twin run: stopped", flush=True)
+    print(f"ladle-twin {command}: stopped", flush=True)
     return 0

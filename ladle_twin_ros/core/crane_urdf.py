@@ -12,6 +12,7 @@ All revolute joints turn about +y: positive angles lower the pouring lip (+x).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from ladle_twin_ros.core.link_poses import Quat, Vec3, axis_angle
@@ -99,11 +100,13 @@ def _joint(name: str, kind: str, parent: str, child: str, xyz: tuple[float, floa
 
 
 def crane_urdf(plant: Plant, hm_mass: float | None = None, hm_com_height: float | None = None,
-               display: bool = False) -> str:
+               display: bool = False, frame_prefix: str = "") -> str:
     """The URDF text. ``hm_mass``/``hm_com_height`` default to the charge standing upright.
     ``display`` (/robot_description, for a viewer): the shell see-through, and a disc at the
     HM's free surface on a floating joint, posed by the crane model
-    (:func:`hm_surface_transform`); the physics model has neither."""
+    (:func:`hm_surface_transform`); the physics model has neither. ``frame_prefix`` goes before
+    every link name (not the joints': the joint states name them), so several cranes' links are
+    frames of one TF tree (robot_state_publisher's frame_prefix)."""
     lad, crane, joints = plant.ladle, plant.crane, plant.joints
     j1, j2, j3, j4 = (j.name for j in joints)
     a, b = crane.main_hook_length, crane.aux_hook_length
@@ -152,7 +155,7 @@ def crane_urdf(plant: Plant, hm_mass: float | None = None, hm_com_height: float 
         parts += [_joint(HM_SURFACE, "floating", "ladle", HM_SURFACE, (0, 0, 0)),
                   _link(HM_SURFACE, tiny, _visual(disc, (0, 0, 0), "hot_metal"))]
     parts.append("</robot>\n")
-    return "".join(parts)
+    return re.sub(r'(<link name="|link=")', rf"\g<1>{frame_prefix}", "".join(parts))
 
 
 def hm_surface_transform(plant: Plant, tilt: float, level: float | None) -> tuple[Vec3, Quat]:

@@ -146,8 +146,10 @@ class TwinNode(Node, Generic[P]):
         self._next_checkpoint = now + period
         return True
 
-    def _clock_went_back(self, _jump: TimeJump) -> None:
+    def _clock_went_back(self, jump: TimeJump) -> None:
         self.clock_back += 1
+        self.get_logger().warning(f"the clock went back {-jump.delta.nanoseconds * 1e-9:.9f} s to "
+                                  f"{self.get_clock().now().nanoseconds * 1e-9:.6f} s (#{self.clock_back})")
 
     def expect_input(self, topic: str) -> None:
         """Watch ``topic`` for staleness (no sample within ``stale_timeout`` of wall time)."""

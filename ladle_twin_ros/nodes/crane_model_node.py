@@ -71,12 +71,14 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self.pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, TWIN_QOS)
         # the crane drawn from its URDF (a viewer's 3D panel, RViz): its links' poses with every
         # joint state, from the same joint positions
-        urdf = crane_urdf(self.plant, display=True)
+        self.prefix = self.params.frame_prefix
+        urdf = crane_urdf(self.plant, display=True, frame_prefix=self.prefix)
         self.urdf_joints = urdf_joints(urdf)
         self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, 10)
         self.description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC, LATCHED_QOS)
         self.description_pub.publish(String(data=urdf))
-        root = Transform(WORLD_FRAME, self.model.urdf_root, (0.0, 0.0, 0.0), IDENTITY)
+        bridge_at = (0.0, self.params.runway_position, 0.0)
+        root = Transform(WORLD_FRAME, self.prefix + self.model.urdf_root, bridge_at, IDENTITY)
         static = [_transform(t, Time()) for t in (root, *fixed_transforms(self.urdf_joints))]
         self.static_pub = self.create_publisher(TFMessage, TF_STATIC_TOPIC, LATCHED_QOS)
         self.static_pub.publish(TFMessage(transforms=static))  # stamp 0: valid at any time
@@ -181,15 +183,15 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         s = self.model.state()
         msg = JointState()
         to_stamp(self.origin + s.time, msg.header.stamp)
-        msg.header.frame_id = "bridge"
+        msg.header.frame_id = self.prefix + "bridge"
         msg.name = list(s.joint_names)
         msg.position = list(s.position)
         msg.velocity = list(s.velocity)
         msg.effort = list(s.effort)
         self.pub.publish(msg)
         positions = dict(zip(s.joint_names, s.position, strict=True))
-        surface = Transform("ladle", HM_SURFACE, *hm_surface_transform(self.plant, s.tilt,
-                                                                       self.model.free_surface_level))
+        surface = Transform(self.prefix + "ladle", self.prefix + HM_SURFACE,
+                            *hm_surface_transform(self.plant, s.tilt, self.model.free_surface_level))
         links = [*moving_transforms(self.urdf_joints, positions), surface]
         self.tf_pub.publish(TFMessage(transforms=[_transform(t, msg.header.stamp) for t in links]))
 

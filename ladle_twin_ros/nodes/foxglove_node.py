@@ -1,7 +1,8 @@
 """foxglove_node: the twin's topics over the Foxglove WebSocket protocol (foxglove-sdk).
 
 Each topic of :data:`~ladle_twin_ros.topics.MESSAGE_TYPES` (in this node's
-namespace) becomes a channel named by its full ROS name, carrying the CDR bytes
+namespace, or in each namespace of ``cranes``: one server for a melt shop's cranes)
+becomes a channel named by its full ROS name, carrying the CDR bytes
 as received (no re-encoding) with the ROS 2 message definition as its schema,
 logged at the message's header stamp; the crane's ``/tf``, ``/tf_static`` and
 ``/robot_description`` too (:data:`~ladle_twin_ros.topics.VIEW_TYPES`, logged on
@@ -15,6 +16,7 @@ mass and joint friction.
 from __future__ import annotations
 
 import importlib
+import itertools
 from typing import Any
 
 import foxglove
@@ -25,7 +27,7 @@ from ladle_twin_ros.io.bag import cdr_header_stamp
 from ladle_twin_ros.io.foxglove_view import message_definition
 from ladle_twin_ros.nodes.common import LATCHED_QOS, OK, SHIFT_QOS, TwinNode, run_node
 from ladle_twin_ros.params import FoxgloveParams
-from ladle_twin_ros.topics import CHARGES_TOPIC, LATCHED_TOPICS, MESSAGE_TYPES, VIEW_TYPES
+from ladle_twin_ros.topics import CHARGES_TOPIC, LATCHED_TOPICS, MESSAGE_TYPES, VIEW_TYPES, resolve_topic
 
 # A viewer: best effort, keeps up with the newest rather than holding the twin back.
 VIEW_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -57,17 +59,18 @@ class FoxgloveNode(TwinNode[FoxgloveParams]):
         self.forwarded = 0
         self.channels: dict[str, foxglove.Channel] = {}
         self.relatch = Relatch()
-        latched = {self.resolve_topic_name(t) for t in LATCHED_TOPICS}
-        for topic, typename in {**MESSAGE_TYPES, **VIEW_TYPES}.items():
-            full = self.resolve_topic_name(topic)
+        cranes = self.params.crane_namespaces() or (self.get_namespace(),)
+        for ns, (topic, typename) in itertools.product(cranes, {**MESSAGE_TYPES, **VIEW_TYPES}.items()):
+            full = resolve_topic(topic, ns)
             self.channels[full] = foxglove.Channel(full, message_encoding="cdr", schema=foxglove.Schema(
                 name=typename, encoding="ros2msg", data=message_definition(typename)))
             # the shift's summaries as kept for late readers (a few per hour, all of them matter)
-            qos = (SHIFT_QOS if topic == CHARGES_TOPIC else LATCHED_QOS if full in latched else VIEW_QOS)
-            callback = self._forwarder(full, stamped=topic in MESSAGE_TYPES, latched=full in latched)
+            latched = topic in LATCHED_TOPICS
+            qos = SHIFT_QOS if topic == CHARGES_TOPIC else LATCHED_QOS if latched else VIEW_QOS
+            callback = self._forwarder(full, stamped=topic in MESSAGE_TYPES, latched=latched)
             self.create_subscription(message_class(typename), full, callback, qos, raw=True)
-        self.server = foxglove.start_server(name=f"ladle_twin{self.get_namespace().rstrip('/')}", host=host,
-                                            port=port, server_listener=self.relatch)
+        name = "ladle_twin " + ", ".join(cranes) if len(cranes) > 1 else f"ladle_twin{cranes[0].rstrip('/')}"
+        self.server = foxglove.start_server(name=name, host=host, port=port, server_listener=self.relatch)
         self.get_logger().info(f"Foxglove WebSocket server on ws://{host}:{self.server.port} "
                                f"({len(self.channels)} channels)")
 

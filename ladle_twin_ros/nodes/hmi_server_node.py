@@ -1,8 +1,9 @@
 """hmi_server_node: the twin's outputs as an OPC UA server for plant HMI/SCADA.
 
 Subscribes ``twin/pour``, ``twin/weight_comparison``, ``twin/charges``, ``twin/friction``,
-``crane/load_cells`` and ``diagnostics`` (the twin nodes of this namespace) and
-keeps one crane object of :mod:`ladle_twin_ros.opcua.hmi_server` up to date, each
+``twin/flow_estimate``, ``crane/load_cells`` and ``diagnostics`` of each crane of its config
+(the twin nodes of this namespace for ``crane:``; of each crane's namespace for ``cranes:``)
+and keeps that crane's object of :mod:`ladle_twin_ros.opcua.hmi_server` up to date, each
 value stamped (SourceTimestamp) with its message's stamp. ChargeState follows the
 ladle with the lifecycle's own tracker (load cells and the twin's tilt). Alarm flags use
 :class:`~ladle_twin_ros.core.alarms.HeldLimit` on the messages' time. The
@@ -43,6 +44,7 @@ from ladle_twin_ros.nodes.common import (
 )
 from ladle_twin_ros.opcua.hmi_server import (
     HEALTH_NODES,
+    HmiCrane,
     HmiServer,
     estimate_values,
     hmi_variables,
@@ -59,66 +61,52 @@ from ladle_twin_ros.topics import (
     FLOW_ESTIMATE_TOPIC,
     FRICTION_TOPIC,
     POUR_TOPIC,
+    resolve_topic,
 )
 
 DIAGNOSTICS_SILENT = 5.0  # s of wall time without a node's diagnostics -> its Health says STALE
 
 
-class HmiServerNode(TwinNode[HmiServerParams]):
-    def __init__(self) -> None:
-        super().__init__("hmi_server_node", HmiServerParams)
-        path = self.params.hmi_config or str(config_path("hmi_reference.yaml"))
-        self.config = load_hmi_config(Path(path))
-        limits = self.config.limits
-        self.server = HmiServer(self.config, hmi_variables(self.plant, limits))
+class CraneFeed:
+    """One crane object of the server, kept up to date from the twin graph in its namespace: the
+    crane's own alarms, charge tracker and node health (nothing is shared between cranes)."""
+
+    def __init__(self, node: HmiServerNode, crane: HmiCrane) -> None:
+        self.node, self.name = node, crane.name
+        plant, limits = node.plant, node.config.limits
         self.pour_rate_alarm = HeldLimit(limits.max_pour_rate, limits.hold_time)
         self.error_alarm = HeldLimit(limits.max_weight_error_percent, limits.hold_time)
         self.node_levels: dict[str, int] = {}
         self.node_heard: dict[str, float] = {}
         self.last_output: float | None = None
-        self.writes = 0
-        self.tracker = ChargeTracker(self.plant.ladle.empty_mass, charge_capacity(self.plant),
-                                     self.plant.charge_limits)
+        self.tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), plant.charge_limits)
         self.charge_state = ""
         self.finished: set[tuple[int, int, int]] = set()  # (charge_id, start) of each summary heard
-        self._opcua = LoopThread("opcua-server")
-        try:
-            self._opcua.start(self.server.start)
-        except Exception as exc:
-            self._opcua.stop()
-            raise RuntimeError(f"HMI OPC UA server did not start on {self.config.endpoint}: {exc}") from exc
-        self.get_logger().info(f"HMI OPC UA server on {self.config.endpoint} "
-                               f"(policies {', '.join(self.config.security.policies)}, anonymous "
-                               f"{'allowed' if self.config.security.allow_anonymous else 'refused'})")
-        self.create_subscription(PourState, POUR_TOPIC, self.on_pour, STREAM_QOS)
-        self.create_subscription(WeightComparison, COMPARISON_TOPIC, self.on_comparison, STREAM_QOS)
-        self.create_subscription(ChargeSummary, CHARGES_TOPIC, self.on_charge, SHIFT_QOS)
-        self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, STREAM_QOS)
-        self.create_subscription(FlowEstimate, FLOW_ESTIMATE_TOPIC, self.on_estimate, STREAM_QOS)
-        self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self.on_diagnostics, 50)
-        self.expect_input(POUR_TOPIC)
-        self.create_timer(1.0, self.check_stale)
+
+        def topic(name: str) -> str:  # the node's own namespace (relative) or the crane's
+            return resolve_topic(name, crane.namespace) if crane.namespace else name
+        self.pour_topic, self.comparison_topic = topic(POUR_TOPIC), topic(COMPARISON_TOPIC)
+        for name, typ, callback, qos in (
+                (POUR_TOPIC, PourState, self.on_pour, STREAM_QOS),
+                (COMPARISON_TOPIC, WeightComparison, self.on_comparison, STREAM_QOS),
+                (CHARGES_TOPIC, ChargeSummary, self.on_charge, SHIFT_QOS),
+                (FRICTION_TOPIC, JointFriction, self.on_friction, STREAM_QOS),
+                (FLOW_ESTIMATE_TOPIC, FlowEstimate, self.on_estimate, STREAM_QOS),
+                (CELLS_TOPIC, LoadCells, self.on_cells, STREAM_QOS),
+                (DIAGNOSTICS_TOPIC, DiagnosticArray, self.on_diagnostics, 50)):
+            node.create_subscription(typ, topic(name), callback, qos)
+        node.expect_input(self.pour_topic)
 
     def _write(self, values: dict[str, Any], stamp: float | None) -> None:
-        """Hand the values to the server thread (never blocks the ROS thread)."""
-        self.writes += 1
-        self._opcua.submit(self.server.write(values, stamp))
-
-    # --- ROS side ---------------------------------------------------------------------------
-    def _finite(self, kind: str, values: dict[str, float]) -> bool:
-        bad = [k for k, v in values.items() if not math.isfinite(v)]
-        if bad:
-            self.reject(kind, f"non-finite {', '.join(bad)}")
-        return not bad
+        self.node.write(self.name, values, stamp)
 
     def _twin_output(self, topic: str, stamp: Any, kind: str, values: dict[str, float]) -> float | None:
         """A twin output arrived: its stamp in s, or None (counted) when it goes backwards or
         holds a non-finite value."""
-        t = self.receive(topic, stamp)
-        if t is None or not self._finite(kind, values):
+        t = self.node.receive(topic, stamp)
+        if t is None or not self.node.finite(kind, values):
             return None
-        self.accept(topic, t)
+        self.node.accept(topic, t)
         self.last_output = time.monotonic()
         return t
 
@@ -126,25 +114,25 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         values = {"TiltAngle": math.degrees(msg.tilt_angle), "PourRate": msg.mass_flow_rate,
                   "PouredMass": msg.poured_mass, "RemainingMass": msg.remaining_mass,
                   "InitialMass": msg.initial_mass}
-        t = self._twin_output(POUR_TOPIC, msg.header.stamp, "bad_pour_state", values)
+        t = self._twin_output(self.pour_topic, msg.header.stamp, "bad_pour_state", values)
         if t is None:
             return
         self.pour_rate_alarm.update(t, msg.mass_flow_rate)
         self.tracker.add_tilt(t, msg.tilt_angle)
         self._write({**values, "Pouring": bool(msg.pouring), "ChargeId": msg.charge_id,
-                     **self._charge_state(), **self._alarm_values()}, t)
+                     **self._charge_state(), **self.alarm_values()}, t)
 
     def on_comparison(self, msg: WeightComparison) -> None:
         values = {"MeasuredHmMass": msg.measured_hm_mass, "SimulatedHmMass": msg.simulated_hm_mass,
                   "WeightError": msg.error_percent}
-        t = self._twin_output(COMPARISON_TOPIC, msg.header.stamp, "bad_weight_comparison", values)
+        t = self._twin_output(self.comparison_topic, msg.header.stamp, "bad_weight_comparison", values)
         if t is None:
             return
         self.error_alarm.update(t, msg.error_percent)
         # the means are NaN until the pour has started: passed on as NaN ("no value yet")
         means = {"MeanWeightError": msg.mean_error_percent,
                  "MeanWeightErrorFirst75": msg.mean_error_percent_first75}
-        self._write({**values, **means, **self._alarm_values()}, t)
+        self._write({**values, **means, **self.alarm_values()}, t)
 
     def _charge_state(self) -> dict[str, str]:
         """ChargeState when it changed (clients are notified of changes only)."""
@@ -171,21 +159,21 @@ class HmiServerNode(TwinNode[HmiServerParams]):
                                  msg.remaining_mass_in_30s, msg.time_to_empty,
                                  msg.final_poured_mass_if_stopped)
         checked = {k: v for k, v in values.items() if k != "Estimate/TimeToEmpty"}
-        if self._finite("bad_flow_estimate", checked):
+        if self.node.finite("bad_flow_estimate", checked):
             self._write(values, stamp_seconds(msg.header.stamp))
 
     def on_friction(self, msg: JointFriction) -> None:
         values = {f"Friction/{name}Torque": torque for name, torque in zip(msg.joint_names, msg.torque,
                                                                            strict=False)
-                  if f"Friction/{name}Torque" in self.server.variables}
-        if self._finite("bad_friction", values):
+                  if f"Friction/{name}Torque" in self.node.server.variables}
+        if self.node.finite("bad_friction", values):
             self._write(values, stamp_seconds(msg.header.stamp))
 
     def on_cells(self, msg: LoadCells) -> None:
         values = {"MainHoistLoad": msg.main_hoist_kg, "AuxHoistLoad": msg.aux_hoist_kg}
-        if self._finite("non_finite_load_cells", values):
+        if self.node.finite("non_finite_load_cells", values):
             t = stamp_seconds(msg.header.stamp)
-            self.tracker.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
+            self.tracker.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.node.plant))
             self._write({**values, **self._charge_state()}, t)
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -200,7 +188,7 @@ class HmiServerNode(TwinNode[HmiServerParams]):
             values[f"Health/{node}Level"] = level
             values[f"Health/{node}Message"] = status.message
         if values:
-            self._write({**values, **self._alarm_values()}, None)
+            self._write({**values, **self.alarm_values()}, None)
 
     def check_stale(self) -> None:
         now = time.monotonic()
@@ -212,11 +200,12 @@ class HmiServerNode(TwinNode[HmiServerParams]):
                 values[f"Health/{node}Message"] = f"no diagnostics for {now - heard:.0f} s"
         # every second, so InputsStale rises even when nothing else arrives (clients are only
         # notified of changes)
-        self._write({**values, **self._alarm_values()}, None)
+        self._write({**values, **self.alarm_values()}, None)
 
-    def _alarm_values(self) -> dict[str, bool]:
+    def alarm_values(self) -> dict[str, bool]:
         now = time.monotonic()
-        stale_output = self.last_output is None or now - self.last_output > self.config.limits.stale_after
+        stale_after = self.node.config.limits.stale_after
+        stale_output = self.last_output is None or now - self.last_output > stale_after
         return {
             "Alarms/PourRateHigh": self.pour_rate_alarm.active,
             "Alarms/WeightErrorHigh": self.error_alarm.active,
@@ -224,9 +213,47 @@ class HmiServerNode(TwinNode[HmiServerParams]):
             "Alarms/TwinFault": ERROR in self.node_levels.values(),
         }
 
+
+class HmiServerNode(TwinNode[HmiServerParams]):
+    def __init__(self) -> None:
+        super().__init__("hmi_server_node", HmiServerParams)
+        path = self.params.hmi_config or str(config_path("hmi_reference.yaml"))
+        self.config = load_hmi_config(Path(path))
+        self.server = HmiServer(self.config, hmi_variables(self.plant, self.config.limits))
+        self.writes = 0
+        self._opcua = LoopThread("opcua-server")
+        try:
+            self._opcua.start(self.server.start)
+        except Exception as exc:
+            self._opcua.stop()
+            raise RuntimeError(f"HMI OPC UA server did not start on {self.config.endpoint}: {exc}") from exc
+        cranes = ", ".join(f"{c.name} ({c.namespace or self.get_namespace()})" for c in self.config.cranes)
+        self.get_logger().info(f"HMI OPC UA server on {self.config.endpoint} for {cranes} "
+                               f"(policies {', '.join(self.config.security.policies)}, anonymous "
+                               f"{'allowed' if self.config.security.allow_anonymous else 'refused'})")
+        self.feeds = [CraneFeed(self, crane) for crane in self.config.cranes]
+        self.create_timer(1.0, self.check_stale)
+
+    def write(self, crane: str, values: dict[str, Any], stamp: float | None) -> None:
+        """Hand a crane's values to the server thread (never blocks the ROS thread)."""
+        self.writes += 1
+        self._opcua.submit(self.server.write(values, stamp, crane))
+
+    def finite(self, kind: str, values: dict[str, float]) -> bool:
+        bad = [k for k, v in values.items() if not math.isfinite(v)]
+        if bad:
+            self.reject(kind, f"non-finite {', '.join(bad)}")
+        return not bad
+
+    def check_stale(self) -> None:
+        for feed in self.feeds:
+            feed.check_stale()
+
     def health(self) -> tuple[int, str, dict[str, str]]:
-        values = {"endpoint": self.config.endpoint, "writes": str(self.writes),
-                  **{k.partition("/")[2]: str(v) for k, v in self._alarm_values().items()}}
+        values = {"endpoint": self.config.endpoint, "writes": str(self.writes)}
+        for feed in self.feeds:
+            prefix = f"{feed.name}." if len(self.feeds) > 1 else ""
+            values.update({prefix + k.partition("/")[2]: str(v) for k, v in feed.alarm_values().items()})
         return OK, "serving", values
 
     def destroy_node(self) -> None:

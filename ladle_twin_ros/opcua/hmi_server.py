@@ -1,7 +1,8 @@
 """The twin's OPC UA server for plant HMI/SCADA (asyncua; no rclpy here).
 
-One object per crane under Objects, holding AnalogItemType variables with the
-properties EngineeringUnits (UNECE codes) and EURange, alarm flags and node health:
+One object per crane under Objects (the config's ``crane``, or each of its ``cranes``),
+holding AnalogItemType variables with the properties EngineeringUnits (UNECE codes) and
+EURange, alarm flags and node health:
 
     <crane>/TiltAngle, PourRate, PouredMass, RemainingMass, InitialMass,
             MeasuredHmMass, SimulatedHmMass, WeightError, MeanWeightError,
@@ -41,7 +42,7 @@ from ladle_twin_ros.core.alarms import AlarmLimits
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
 from ladle_twin_ros.opcua.security import ServerSecurity, secure_server, server_security_from_dict
-from ladle_twin_ros.topics import TWIN_NODES
+from ladle_twin_ros.topics import TWIN_NODES, normalize_namespace
 
 # UNECE Rec. 20 codes, as OPC UA Part 8 (5.6.3) asks for EUInformation.
 UNITS = {
@@ -67,9 +68,17 @@ def _standard_node(identifier: int) -> ua.NodeId:
 
 
 @dataclass(frozen=True)
+class HmiCrane:
+    """A crane object of the server and the twin graph that feeds it."""
+
+    name: str  # the object under Objects; NodeIds "<name>.<path>"
+    namespace: str = ""  # its graph's ROS namespace ("/crane1"); "": the HMI node's own
+
+
+@dataclass(frozen=True)
 class HmiConfig:
     endpoint: str
-    crane: str
+    cranes: tuple[HmiCrane, ...]
     limits: AlarmLimits
     security: ServerSecurity = field(default_factory=ServerSecurity)
     application_uri: str = "urn:ladle-twin:hmi-server"
@@ -83,9 +92,7 @@ def hmi_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> HmiConfig
     url = urlparse(endpoint)
     if url.scheme != "opc.tcp" or not url.hostname or url.port is None:
         raise InputError(f"{where}: endpoint must look like opc.tcp://127.0.0.1:4850/path, got {endpoint!r}")
-    crane = str(tree.get("crane", ""))
-    if not crane.isidentifier():
-        raise InputError(f"{where}: crane must be a plain name (letters, digits, _), got {crane!r}")
+    cranes = _cranes(tree, where)
     security = server_security_from_dict(tree.get("security") or {}, base, where,
                                          "`ladle-twin hmi-certs DIR` makes a self-signed set for trials")
     alarms = tree.get("alarms") or {}
@@ -94,9 +101,45 @@ def hmi_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> HmiConfig
                              float(alarms.get("hold_time", 1.0)), float(alarms.get("stale_after", 5.0)))
     except KeyError as exc:
         raise InputError(f"{where}: alarms.{exc.args[0]} is required") from None
-    return HmiConfig(endpoint, crane, limits, security,
+    return HmiConfig(endpoint, cranes, limits, security,
                      str(tree.get("application_uri", "urn:ladle-twin:hmi-server")),
                      str(tree.get("namespace_uri", "urn:ladle-twin:hmi")))
+
+
+def _crane_name(value: object, where: str) -> str:
+    name = str(value or "")
+    if not name.isidentifier():
+        raise InputError(f"{where} must be a plain name (letters, digits, _), got {name!r}")
+    return name
+
+
+def _cranes(tree: dict[str, Any], where: str) -> tuple[HmiCrane, ...]:
+    """``crane: Name`` (one crane, fed from the HMI node's own namespace) or ``cranes:`` a list of
+    ``{name, namespace}`` (one server for the cranes of a melt shop, each from its namespace)."""
+    if "cranes" not in tree:
+        return (HmiCrane(_crane_name(tree.get("crane"), f"{where}: crane")),)
+    if "crane" in tree:
+        raise InputError(f"{where}: give crane (one crane, from the node's own namespace) or cranes (a list "
+                         "of name and namespace), not both")
+    items = tree["cranes"]
+    if not isinstance(items, list) or not items:
+        raise InputError(f"{where}: cranes must be a list of {{name, namespace}}, got {items!r}")
+    cranes = []
+    for k, item in enumerate(items):
+        at = f"{where}: cranes[{k}]"
+        if not isinstance(item, dict) or set(item) != {"name", "namespace"}:
+            raise InputError(f"{at} must be a mapping of name and namespace, got {item!r}")
+        try:
+            namespace = normalize_namespace(str(item["namespace"]))
+        except InputError as exc:
+            raise InputError(f"{at}.namespace: {exc}") from None
+        cranes.append(HmiCrane(_crane_name(item["name"], f"{at}.name"), namespace))
+    for key in ("name", "namespace"):
+        values = [getattr(c, key) for c in cranes]
+        twice = sorted({v for v in values if values.count(v) > 1})
+        if twice:
+            raise InputError(f"{where}: cranes must have distinct {key}s; {', '.join(twice)} more than once")
+    return tuple(cranes)
 
 
 def load_hmi_config(path: Path) -> HmiConfig:
@@ -248,44 +291,47 @@ async def _add_variable(parent: Node, var: Variable, node_id: ua.NodeId, name: u
 
 
 class HmiServer:
-    """asyncua server holding the crane's variables; :meth:`write` updates them."""
+    """asyncua server holding each crane's variables; :meth:`write` updates them."""
 
     def __init__(self, config: HmiConfig, variables: tuple[Variable, ...]) -> None:
         self.config = config
         self.variables = {v.path: v for v in variables}
         self.server = Server()
-        self._nodes: dict[str, Any] = {}
+        self._nodes: dict[tuple[str, str], Any] = {}  # by (crane, path)
 
     async def start(self) -> None:
         cfg = self.config
         server = self.server
         await server.init()
         server.set_endpoint(cfg.endpoint)
-        server.set_server_name(f"ladle_twin HMI ({cfg.crane})")
+        server.set_server_name(f"ladle_twin HMI ({', '.join(c.name for c in cfg.cranes)})")
         await server.set_application_uri(cfg.application_uri)
         await secure_server(server, cfg.security)
         idx = await server.register_namespace(cfg.namespace_uri)
-        folders: dict[str, Any] = {"": await server.nodes.objects.add_object(_node_id(cfg.crane, idx),
-                                                                             cfg.crane)}
-        for var in self.variables.values():
-            parent_path, _, name = var.path.rpartition("/")
-            if parent_path not in folders:
-                folders[parent_path] = await folders[""].add_object(
-                    _node_id(f"{cfg.crane}.{parent_path.replace('/', '.')}", idx), parent_path)
-            node_id = _node_id(f"{cfg.crane}.{var.path.replace('/', '.')}", idx)
-            self._nodes[var.path] = await _add_variable(folders[parent_path], var, node_id,
-                                                        ua.QualifiedName(name, idx))
+        for crane in (c.name for c in cfg.cranes):
+            folders: dict[str, Any] = {"": await server.nodes.objects.add_object(_node_id(crane, idx), crane)}
+            for var in self.variables.values():
+                parent_path, _, name = var.path.rpartition("/")
+                if parent_path not in folders:
+                    folders[parent_path] = await folders[""].add_object(
+                        _node_id(f"{crane}.{parent_path.replace('/', '.')}", idx), parent_path)
+                node_id = _node_id(f"{crane}.{var.path.replace('/', '.')}", idx)
+                self._nodes[crane, var.path] = await _add_variable(folders[parent_path], var, node_id,
+                                                                   ua.QualifiedName(name, idx))
         await server.start()
 
-    async def write(self, values: dict[str, Any], stamp: float | None = None) -> None:
-        """Set variables by path; ``stamp`` (s since the epoch) becomes their SourceTimestamp."""
+    async def write(self, values: dict[str, Any], stamp: float | None = None,
+                    crane: str | None = None) -> None:
+        """Set variables of ``crane`` (default: the first) by path; ``stamp`` (s since the epoch)
+        becomes their SourceTimestamp."""
+        name = crane if crane is not None else self.config.cranes[0].name
         now = utc_datetime(time.time())
         source = utc_datetime(stamp) if stamp is not None else now
         for path, value in values.items():
             kind = self.variables[path].kind
             variant = ua.Variant(float(value) if kind == "analog" else value, VARIANT_TYPES[kind])
-            await self._nodes[path].write_value(ua.DataValue(variant, SourceTimestamp=source,
-                                                             ServerTimestamp=now))
+            await self._nodes[name, path].write_value(ua.DataValue(variant, SourceTimestamp=source,
+                                                                   ServerTimestamp=now))
 
     async def stop(self) -> None:
         await self.server.stop()

@@ -4,6 +4,7 @@ frames against PyBullet's own after a tilt with trolley travel."""
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -111,3 +112,14 @@ def test_the_hm_disc_lies_on_the_free_surface_and_level_in_the_world(plant: Plan
     upright, q0 = hm_surface_transform(plant, 0.0, 2.0)
     assert _close(upright, (0.0, 0.0, 2.0 - lad.trunnion_height), 1e-12) and _close(q0, (0.0, 0.0, 0.0, 1.0), 1e-12)
     assert hm_surface_transform(plant, 0.5, None)[0] == (0.0, 0.0, -lad.trunnion_height)
+
+
+def test_a_frame_prefix_names_every_link_and_no_joint(plant: Plant) -> None:
+    """Several cranes in one TF tree: the display URDF's links (and so the frames the crane model
+    posts) carry the prefix; the joints keep the names the joint states use."""
+    plain, prefixed = (urdf_joints(crane_urdf(plant, display=True, frame_prefix=p)) for p in ("", "crane2/"))
+    assert [j.name for j in prefixed] == [j.name for j in plain]
+    assert [(j.parent, j.child) for j in prefixed] == [("crane2/" + j.parent, "crane2/" + j.child) for j in plain]
+    assert root_link(prefixed) == "crane2/" + root_link(plain)
+    links = ET.fromstring(crane_urdf(plant, display=True, frame_prefix="crane2/")).iter("link")
+    assert all(link.get("name", "").startswith("crane2/") for link in links)

@@ -1,0 +1,234 @@
+"""Two cranes in one graph, as a melt shop runs them: `ladle-twin run --namespace` per crane, each
+fed by its own PLC (a plc-sim per crane, playing different charges), and one `ladle-twin serve`
+with one HMI OPC UA server (an object per crane) and one Foxglove server for both. Each crane's
+HMI values follow its own charge's offline replay; nothing of one crane reaches the other."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import signal
+import struct
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import websockets
+import yaml
+from asyncua import Client
+from helpers.ports import free_port
+
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.io.bag import typestore
+from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.opcua.certs import CLIENT_URI, make_trial_certificates
+from ladle_twin_ros.opcua.hmi_server import hmi_config_from_dict
+from ladle_twin_ros.pipeline import replay_angle
+from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+
+CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
+C = 0.32  # both twins' c; the charges were poured at other c, each its own
+RATE = 4.0
+START_DELAY = 10.0  # s from now until both PLCs start playing (the graphs come up meanwhile)
+# different masses, c and timing: a value of one crane on the other's object would show
+CHARGES = {"Crane1": ChargeSpec("mc_charge_1", 41, 0.29, 331500.0, (0, 5, 15, 50), (0, 0, 30, 88)),
+           "Crane2": ChargeSpec("mc_charge_2", 42, 0.37, 318000.0, (0, 8, 20, 56), (0, 0, 26, 88))}
+MESSAGE_DATA = 0x01
+
+
+class _Recorder:
+    """asyncua subscription handler: (SourceTimestamp, value) per (crane, variable)."""
+
+    def __init__(self) -> None:
+        self.samples: dict[tuple[str, str], list[tuple[float, Any]]] = {}
+
+    def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
+        crane, _, name = str(node.nodeid.Identifier).partition(".")
+        stamp = data.monitored_item.Value.SourceTimestamp
+        self.samples.setdefault((crane, name), []).append((stamp.timestamp(), val))
+
+
+async def _hmi_client(endpoint: str, certs: Any, deadline: float) -> Client:
+    while True:
+        client = Client(endpoint, timeout=5.0)
+        client.application_uri = CLIENT_URI
+        try:
+            await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{certs.client_certificate},"
+                                             f"{certs.client_private_key}")
+            await client.load_client_certificate(str(certs.client_certificate))
+            await client.load_private_key(str(certs.client_private_key))
+            await client.connect()
+            return client
+        except (OSError, TimeoutError):
+            assert time.time() < deadline, "the HMI server did not come up"
+            await asyncio.sleep(0.5)
+
+
+async def _foxglove_pours(url: str, namespaces: dict[str, str], deadline: float) -> dict[str, list[bytes]]:
+    """Each crane's twin/pour and /tf from the one Foxglove server, until 5 of each came."""
+    while True:
+        try:
+            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
+            break
+        except OSError:
+            assert time.time() < deadline, "the Foxglove server did not come up"
+            await asyncio.sleep(0.3)
+    wanted = [f"{ns}/{topic}" for ns in namespaces.values() for topic in ("twin/pour", "tf")]
+    got: dict[str, list[bytes]] = {t: [] for t in wanted}
+    by_id: dict[int, str] = {}
+    async with ws:
+        while not all(len(v) >= 5 for v in got.values()):
+            remaining = deadline - time.time()
+            assert remaining > 0, {t: len(v) for t, v in got.items()}
+            frame = await asyncio.wait_for(ws.recv(), remaining)
+            if isinstance(frame, str):
+                op = json.loads(frame)
+                if op.get("op") == "advertise":
+                    channels = {c["topic"]: c["id"] for c in op["channels"] if c["topic"] in wanted}
+                    new = {len(by_id) + k: t for k, t in enumerate(sorted(channels)) if t not in by_id.values()}
+                    by_id.update(new)
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": k, "channelId": channels[t]} for k, t in new.items()]}))
+            elif frame[0] == MESSAGE_DATA:
+                subscription, _ = struct.unpack_from("<IQ", frame, 1)
+                got[by_id[subscription]].append(bytes(frame[13:]))
+    return got
+
+
+def _stop(*procs: subprocess.Popen[bytes]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    for proc in procs:
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> None:
+    plant = load_plant()
+    run_id = uuid.uuid4().hex[:6]
+    namespaces = {name: f"/mc{run_id}_{name.lower()}" for name in CHARGES}
+    certs = make_trial_certificates(tmp_path / "certs")
+    hmi_endpoint = f"opc.tcp://127.0.0.1:{free_port()}/ladle_twin/hmi"
+    hmi_tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text())
+    del hmi_tree["crane"]
+    hmi_tree.update(endpoint=hmi_endpoint, cranes=[{"name": n, "namespace": ns} for n, ns in namespaces.items()])
+    hmi_tree["security"].update(certificate=str(certs.server_certificate), private_key=str(certs.server_private_key),
+                                trusted_clients=str(certs.trusted_clients))
+    (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(hmi_tree))
+    fox_port = free_port()
+    epoch = time.time() + START_DELAY
+    procs: list[subprocess.Popen[bytes]] = []
+    offline = {}
+    for name, spec in CHARGES.items():
+        bag = write_charge(spec, plant, tmp_path / name)
+        offline[name] = replay_angle(read_charge(bag), plant, C)
+        plc = yaml.safe_load(config_path("plc_reference.yaml").read_text())
+        plc.update(endpoint=f"opc.tcp://127.0.0.1:{free_port()}/ladle_twin/plc", reconnect_min_s=0.2,
+                   reconnect_max_s=1.0)
+        plc_file = tmp_path / f"{name}_plc.yaml"
+        plc_file.write_text(yaml.safe_dump(plc))
+        procs.append(subprocess.Popen([*CLI, "plc-sim", str(bag), "--plc-config", str(plc_file), "--epoch",
+                                       f"{epoch:.6f}", "--rate", str(RATE)],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        procs.append(subprocess.Popen([*CLI, "run", "--plc-config", str(plc_file), "--c", str(C), "--namespace",
+                                       namespaces[name], "--log-dir", str(tmp_path / f"{name}_logs")],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    serve_out = (tmp_path / "serve.out").open("wb")
+    serve = subprocess.Popen([*CLI, "serve", "--hmi-config", str(tmp_path / "hmi.yaml"), "--foxglove", str(fox_port),
+                              "--log-dir", str(tmp_path / "serve_logs")], stdout=serve_out, stderr=subprocess.STDOUT)
+    procs.append(serve)
+    recorder = _Recorder()
+    names = ("PouredMass", "InitialMass", "ChargeId")
+    final: dict[str, dict[str, float]] = {}
+    end = max(spec.knots_s[-1] for spec in CHARGES.values())
+
+    async def watch() -> dict[str, list[bytes]]:
+        client = await _hmi_client(hmi_endpoint, certs, epoch + 30)
+        try:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            sub = await client.create_subscription(50, recorder)
+            await sub.subscribe_data_change([client.get_node(f"ns={idx};s={crane}.{n}")
+                                             for crane in CHARGES for n in names])
+            pours = await _foxglove_pours(f"ws://127.0.0.1:{fox_port}", namespaces, epoch + end / RATE + 30)
+            for crane, spec in CHARGES.items():
+                node = client.get_node(f"ns={idx};s={crane}.MeanWeightError")
+                deadline = epoch + end / RATE + 30
+                while True:  # the crane's mean error once its pour's end is shown
+                    value = await node.read_data_value()
+                    if value.SourceTimestamp and value.SourceTimestamp.timestamp() - epoch >= spec.knots_s[-1] - 1:
+                        break
+                    assert time.time() < deadline, f"{crane}: the HMI never showed the pour's end ({value})"
+                    await asyncio.sleep(0.2)
+                final[crane] = {"mean_error": float(value.Value.Value)}
+            return pours
+        finally:
+            await client.disconnect()
+    try:
+        pours = asyncio.run(watch())
+    finally:
+        _stop(*procs)
+    serve_out.close()
+    assert serve.returncode == 0, (tmp_path / "serve.out").read_text()
+
+    store = typestore()
+    for crane in CHARGES:
+        mine = offline[crane]
+        m0 = mine.initial_hm_mass
+        # the HMI's object of this crane: its own charge, weighed, poured and compared as offline
+        initial = [v for _, v in recorder.samples[crane, "InitialMass"] if math.isfinite(v)]
+        assert initial and all(v == pytest.approx(m0, rel=1e-6) for v in initial), (crane, set(initial), m0)
+        poured = [(t - epoch, v) for t, v in recorder.samples[crane, "PouredMass"] if math.isfinite(v)]
+        worst = max(abs(v - float(np.interp(t, mine.curve.time, mine.curve.poured_mass))) for t, v in poured)
+        print(f"{crane}: {len(poured)} PouredMass samples, worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % "
+              f"of its charge; MeanWeightError {final[crane]['mean_error']:.2f} % (its offline "
+              f"{mine.error.error_percent:.2f} %)")
+        assert max(v for _, v in poured) > 0.95 * m0 and worst <= 0.01 * m0
+        assert abs(final[crane]["mean_error"] - mine.error.error_percent) < 1.0
+        assert {v for _, v in recorder.samples[crane, "ChargeId"]} <= {0, 1}
+        # Foxglove: this crane's pour states (its weighed mass) and its own TF frames
+        ns = namespaces[crane]
+        states = [store.deserialize_cdr(p, "ladle_twin_msgs/msg/PourState") for p in pours[f"{ns}/twin/pour"]]
+        assert all(s.initial_mass == pytest.approx(m0, rel=1e-6) for s in states if s.initial_mass > 0)
+        frames = {t.child_frame_id for p in pours[f"{ns}/tf"]
+                  for t in store.deserialize_cdr(p, "tf2_msgs/msg/TFMessage").transforms}
+        assert frames and all(f.startswith(ns.strip("/") + "/") for f in frames), frames
+    # the two charges really differ: had one crane's values reached the other, they would show
+    a, b = (offline[c].initial_hm_mass for c in CHARGES)
+    assert abs(a - b) > 0.02 * a
+
+
+def test_the_hmi_config_names_each_crane_once(tmp_path: Path) -> None:
+    base = {"endpoint": "opc.tcp://127.0.0.1:4850/hmi", "alarms": {"max_pour_rate": 5000.0,
+                                                                   "max_weight_error_percent": 5.0},
+            "security": {"policies": ["None"], "allow_anonymous": True}}
+    config = hmi_config_from_dict({**base, "cranes": [{"name": "Crane1", "namespace": "crane1"},
+                                                      {"name": "Crane2", "namespace": "/crane2/"}]})
+    assert [(c.name, c.namespace) for c in config.cranes] == [("Crane1", "/crane1"), ("Crane2", "/crane2")]
+    assert [(c.name, c.namespace) for c in hmi_config_from_dict({**base, "crane": "Crane1"}).cranes] == \
+        [("Crane1", "")]
+    bad = {
+        "both": ({"crane": "A", "cranes": [{"name": "B", "namespace": "/b"}]}, "not both"),
+        "same name": ({"cranes": [{"name": "A", "namespace": "/a"}, {"name": "A", "namespace": "/b"}]},
+                      "distinct names; A"),
+        "same namespace": ({"cranes": [{"name": "A", "namespace": "/a"}, {"name": "B", "namespace": "a"}]},
+                           "distinct namespaces; /a"),
+        "bad namespace": ({"cranes": [{"name": "A", "namespace": "/9a"}]}, "cranes[0].namespace"),
+        "no namespace": ({"cranes": [{"name": "A"}]}, "mapping of name and namespace"),
+        "empty": ({"cranes": []}, "must be a list"),
+        "bad name": ({"cranes": [{"name": "A.B", "namespace": "/a"}]}, "cranes[0].name must be a plain name"),
+    }
+    for case, (tree, message) in bad.items():
+        with pytest.raises(InputError, match=message.replace(".", r"\.").replace("[", r"\[").replace("]", r"\]")):
+            hmi_config_from_dict({**base, **tree})
+        print(case, "refused")

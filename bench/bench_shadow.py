@@ -4,20 +4,24 @@ One run, the same tag writes for both: an asyncua server stands for the crane PL
 the main-hoist load-cell tag at 20 Hz (N updates, default 1200). Measured per update, from the
 write to the client's data-change notification:
   - shadow chain: PLC -> plc_bridge_node (OPC UA client) -> crane/load_cells over DDS ->
-    hmi_server_node -> OPC UA client of Crane1.MainHoistLoad;
+    hmi_server_node -> OPC UA client of Crane1.MainHoistLoad; split per hop by the HMI value's
+    timestamps (one clock, this host's): SourceTimestamp = the load-cell message's stamp, taken by
+    the bridge when the PLC's data change reached it (``timestamps: receive``), ServerTimestamp =
+    when the HMI server wrote the value;
   - baseline: an asyncua client subscribed to the PLC tag itself (bare client <- server).
-Both clients subscribe with the bridge's publishing interval (20 ms); security None with
-anonymous access on loopback for both, so the difference is the twin's own path.
+The HMI client and the baseline subscribe at the client publishing interval, the bridge at the
+PLC config's (``publishing_interval_ms``); security None with anonymous access on loopback for all,
+so the difference is the twin's own path. Target: the chain's p99 < 20 ms, no update lost.
 
-    python bench/bench_shadow.py [N]
+    python bench/bench_shadow.py [N] [--client-publishing-ms MS] [--plc-publishing-ms MS]
 """
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import math
 import socket
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -32,7 +36,7 @@ from ladle_twin_ros.launcher import Launcher
 from ladle_twin_ros.resources import config_path
 
 RATE_HZ = 20.0
-PUBLISHING_MS = 20
+TARGET_P99_MS = 20.0
 MAIN_TAG, AUX_TAG = "Crane.MainHoist.Load_t", "Crane.AuxHoist.Load_t"
 
 
@@ -43,13 +47,18 @@ def _free_port() -> int:
 
 
 class _Arrivals:
+    """Per update key: (arrival, SourceTimestamp, ServerTimestamp), Unix time in s."""
+
     def __init__(self, to_key: Any) -> None:
         self.to_key = to_key
-        self.at: dict[int, float] = {}
+        self.at: dict[int, tuple[float, float, float]] = {}
 
     def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
         if isinstance(val, float) and math.isfinite(val):
-            self.at.setdefault(self.to_key(val), time.perf_counter())
+            value = data.monitored_item.Value
+            stamps = [t.timestamp() if t is not None else math.nan
+                      for t in (value.SourceTimestamp, value.ServerTimestamp)]
+            self.at.setdefault(self.to_key(val), (time.time(), *stamps))
 
 
 def _summary(name: str, latencies: np.ndarray) -> str:
@@ -58,11 +67,11 @@ def _summary(name: str, latencies: np.ndarray) -> str:
             f"max {ms.max():7.2f} ms over {ms.size} updates")
 
 
-async def main(n: int, folder: Path) -> None:
+async def main(n: int, folder: Path, client_ms: float, plc_ms: float) -> None:
     plc_endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/bench/plc"
     hmi_endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/bench/hmi"
     plc_tree = yaml.safe_load(config_path("plc_reference.yaml").read_text())
-    plc_tree.update(endpoint=plc_endpoint, timestamps="receive")
+    plc_tree.update(endpoint=plc_endpoint, timestamps="receive", publishing_interval_ms=plc_ms)
     plc_tree["tags"] = [t for t in plc_tree["tags"] if t["message"] == "load_cells"]
     (folder / "plc.yaml").write_text(yaml.safe_dump(plc_tree))
     hmi_tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text())
@@ -96,7 +105,7 @@ async def main(n: int, folder: Path) -> None:
             bare, chain = _Arrivals(key_t), _Arrivals(key_kg)
             baseline = Client(plc_endpoint)
             await baseline.connect()
-            await (await baseline.create_subscription(PUBLISHING_MS, bare)).subscribe_data_change(
+            await (await baseline.create_subscription(client_ms, bare)).subscribe_data_change(
                 baseline.get_node(main.nodeid))
             hmi = Client(hmi_endpoint)
             for _ in range(120):
@@ -106,20 +115,20 @@ async def main(n: int, folder: Path) -> None:
                 except (OSError, TimeoutError):
                     await asyncio.sleep(0.5)
             hmi_idx = await hmi.get_namespace_index("urn:ladle-twin:hmi")
-            await (await hmi.create_subscription(PUBLISHING_MS, chain)).subscribe_data_change(
+            await (await hmi.create_subscription(client_ms, chain)).subscribe_data_change(
                 hmi.get_node(f"ns={hmi_idx};s=Crane1.MainHoistLoad"))
             # warm up until the chain delivers (bridge connected, DDS matched)
             written: dict[int, float] = {}
             k, period = 0, 1.0 / RATE_HZ
-            next_due = time.perf_counter()
-            warm_until = time.perf_counter() + 120.0
+            next_due = time.time()
+            warm_until = time.time() + 120.0
             started = None
             while True:
-                now = time.perf_counter()
+                now = time.time()
                 if now < next_due:
                     await asyncio.sleep(next_due - now)
                 k += 1
-                written[k] = time.perf_counter()
+                written[k] = time.time()
                 await main.write_value(400.0 + k * 1e-3)
                 if k == 1:
                     await aux.write_value(30.0)
@@ -127,7 +136,7 @@ async def main(n: int, folder: Path) -> None:
                 if started is None:
                     if chain.at:
                         started = k
-                    elif time.perf_counter() > warm_until:
+                    elif time.time() > warm_until:
                         raise SystemExit("the shadow chain delivered nothing within 120 s")
                 elif k >= started + n:
                     break
@@ -139,16 +148,34 @@ async def main(n: int, folder: Path) -> None:
     assert started is not None
     keys = [j for j in range(started + 1, started + n + 1)]
     lost = {name: sum(j not in arr.at for j in keys) for name, arr in (("bare", bare), ("chain", chain))}
-    lat_bare = np.array([bare.at[j] - written[j] for j in keys if j in bare.at])
-    lat_chain = np.array([chain.at[j] - written[j] for j in keys if j in chain.at])
-    print(f"{n} tag changes at {RATE_HZ:g} Hz, subscriptions at {PUBLISHING_MS} ms publishing interval")
-    print(_summary("bare asyncua client <- server      ", lat_bare))
-    print(_summary("PLC -> bridge -> DDS -> HMI -> client", lat_chain))
+    lat_bare = np.array([bare.at[j][0] - written[j] for j in keys if j in bare.at])
+    seen = [(written[j], *chain.at[j]) for j in keys if j in chain.at]
+    wrote, arrived, source, served = (np.array(c) for c in zip(*seen, strict=True))
+    lat_chain = arrived - wrote
+    print(f"{n} tag changes at {RATE_HZ:g} Hz; the bridge subscribes at {plc_ms:g} ms publishing interval, "
+          f"the HMI client and the bare client at {client_ms:g} ms")
+    print(_summary("bare asyncua client <- server          ", lat_bare))
+    print(_summary("PLC -> bridge -> DDS -> HMI -> client   ", lat_chain))
+    print(_summary("  PLC -> bridge (its stamp)            ", source - wrote))
+    print(_summary("  bridge -> DDS -> HMI node (its write)", served - source))
+    print(_summary("  HMI node -> client                   ", arrived - served))
+    p99 = float(np.percentile(lat_chain, 99)) * 1e3
     print(f"ratio chain / bare: median {np.median(lat_chain) / np.median(lat_bare):.2f}, "
           f"p99 {np.percentile(lat_chain, 99) / np.percentile(lat_bare, 99):.2f}; updates not seen: {lost}")
+    met = p99 < TARGET_P99_MS and not lost["chain"]
+    print(f"target p99 < {TARGET_P99_MS:g} ms, none lost: {'met' if met else 'MISSED'} (p99 {p99:.2f} ms, "
+          f"{lost['chain']} lost)")
 
 
 if __name__ == "__main__":
-    count = int(sys.argv[1]) if len(sys.argv) > 1 else 1200
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("n", nargs="?", type=int, default=1200)
+    parser.add_argument("--client-publishing-ms", type=float, default=5.0,
+                        help="the HMI client's and the bare client's publishing interval (default 5)")
+    parser.add_argument("--plc-publishing-ms", type=float, default=None,
+                        help="the bridge's (default: config/plc_reference.yaml's publishing_interval_ms)")
+    args = parser.parse_args()
+    plc_default = yaml.safe_load(config_path("plc_reference.yaml").read_text())["publishing_interval_ms"]
     with tempfile.TemporaryDirectory() as tmp:
-        asyncio.run(main(count, Path(tmp)))
+        asyncio.run(main(args.n, Path(tmp), args.client_publishing_ms,
+                         args.plc_publishing_ms if args.plc_publishing_ms is not None else float(plc_default)))

@@ -15,6 +15,8 @@ security:
   allow_plaintext_password: false   # a password that would travel unencrypted is refused unless true
 angle_source: video       # LadleAngle.source for angles read from the PLC
 timestamps: source       # source: the PLC's SourceTimestamp (clocks synchronised, e.g. NTP/PTP); receive: on arrival
+publishing_interval_ms: 10  # the longest a tag change waits in the PLC before it is sent (docs/performance.md)
+sampling_interval_ms: 0   # how often the PLC samples each tag; 0: as fast as it can, or on change
 reconnect_min_s: 0.5      # back-off after a lost connection doubles up to reconnect_max_s
 reconnect_max_s: 10.0
 tags:

@@ -64,6 +64,7 @@ crane:
     max_rope_length: 30.0         # m
     min_tilt_deg: -10.0           # model range of the ladle tilt
     max_tilt_deg: 120.0
+    max_tilt_rate_deg_s: 3.0      # the fastest a planned pour tilts the ladle (and back)
 
 # Table 1: joints 1..4 = main hook-boom, trunnion-main hook, aux pin-aux hook, aux hook-aux block.
 joints:

@@ -84,6 +84,12 @@ def test_bad_plc_configs() -> None:
     tree["security"]["policy"] = "Basic128"
     with pytest.raises(ValueError, match="security.policy"):
         plc_config_from_dict(tree)
+    for key, value in (("publishing_interval_ms", -1.0), ("sampling_interval_ms", math.nan),
+                       ("publishing_interval_ms", 1e9)):
+        tree = {**_reference_tree(), key: value}
+        with pytest.raises(ValueError, match=f"{key} must be in"):
+            plc_config_from_dict(tree)
+    assert plc_config_from_dict(_reference_tree()).publishing_interval_ms == 10.0
 
 
 def test_a_password_never_travels_in_plain_text_unless_configured(tmp_path: Path) -> None:

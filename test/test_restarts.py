@@ -21,7 +21,7 @@ import pytest
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.nodes.comparator_node import CHECKPOINT_PERIOD
+from ladle_twin_ros.nodes.common import CHECKPOINT_PERIOD
 from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
@@ -65,8 +65,9 @@ def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float =
 
 
 def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
-    """Killed at 30 s of bag (a third of the pour) of a --rate 8 replay: the same charge, no step back in poured mass,
-    the curve within 1 % of the charge of the offline replay, the mean error as offline."""
+    """Killed at 30 s of bag (a third of the pour) of a --rate 8 replay: the same charge, at most the
+    checkpoint period poured again, the curve within 1 % of the charge of the offline replay, the
+    mean error as offline."""
     out = tmp_path / "rec"
     proc = _replay_killing(bag, out, "flow_node", "--rate", "8", at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -77,7 +78,13 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
     t = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pours])
     poured = np.array([p.poured_mass for p in pours])
     assert all(p.initial_mass == pytest.approx(m0, rel=1e-9) for p in pours)  # not weighed again
-    assert np.all(np.diff(t) > 0) and np.all(np.diff(poured) >= -1e-6)
+    # It goes on from its last checkpoint (every CHECKPOINT_PERIOD of wall time): what it poured
+    # after that and before its death is poured again, from there, once: at --rate 8 at most
+    # that period's bag time, and the flow of it.
+    back = [a - b for a, b in itertools.pairwise(t) if b <= a]
+    drops = [a - b for a, b in itertools.pairwise(poured) if b < a - 1e-6]
+    assert len(back) <= 1 and sum(back) <= CHECKPOINT_PERIOD * 8 + 0.2, back
+    assert len(drops) <= 1 and sum(drops) <= 0.005 * m0, drops
     resumed = [float(kv.value) for a in _topic(out, "diagnostics") for s in a.status
                if s.name == "ladle_twin/flow_node" for kv in s.values if kv.key == "resumed_from_checkpoint_at"]
     assert resumed and SPEC.knots_s[1] < resumed[0] < SPEC.knots_s[-1] - 10, resumed  # mid-pour

@@ -142,6 +142,25 @@ def build_parser() -> argparse.ArgumentParser:
                           "resume after a restart where the crane would be by now")
     sim.set_defaults(func=_command("opcua", "cmd_plc_sim"))
 
+    plan = sub.add_parser("pour-plan", help="plan the tilt for a target flow and try it on the twin (hoist "
+                                            "mode): target vs twin flow")
+    plan.add_argument("--target-rate", type=float, required=True, metavar="KG_S", help="steady flow, kg/s")
+    plan.add_argument("--ramp", type=float, default=10.0, metavar="S",
+                      help="s from the flow's start to the steady rate (default 10)")
+    plan.add_argument("--profile", help="CSV of time_s,rate_kg_s from the flow's start (instead of the ramp)")
+    plan.add_argument("--total", type=float, default=None, metavar="KG",
+                      help="hot metal to pour (default: the whole charge, tipped out at the end)")
+    plan.add_argument("--charge", type=float, default=None, metavar="KG",
+                      help="hot metal in the ladle (default: the plant's charge)")
+    plan.add_argument("--c", type=_c_value, default=None, help="c the plan assumes (default: the plant's)")
+    plan.add_argument("--plant-c", type=_c_value, default=None,
+                      help="c the twin standing for the real ladle pours at (default: --c)")
+    plan.add_argument("--out", required=True, help="the bag of the plan's commands to write")
+    plan.add_argument("--json", action="store_true", help="print the result as JSON")
+    plan.add_argument("--plot", help="PNG: target and twin flow, tilt, hoist and trolley commands")
+    _params_arg(plan)
+    plan.set_defaults(func=_command("control", "cmd_pour_plan"))
+
     _offline_command(sub, "calibrate", "fit c per charge and over the set (Tables 3-4)").add_argument(
         "--json", action="store_true")
     _offline_command(sub, "report", "Fig. 14 style PNGs and a markdown table").add_argument(

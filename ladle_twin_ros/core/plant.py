@@ -80,12 +80,13 @@ class CraneSpec:
     max_rope_length: float
     min_tilt: float  # rad
     max_tilt: float  # rad
+    max_tilt_rate: float = math.radians(3.0)  # rad/s a pour may tilt the ladle at (a planned one)
 
     def __post_init__(self) -> None:
         for key in ("main_hook_mass", "aux_hook_mass"):
             non_negative(f"crane.{key}", getattr(self, key))
         for key in ("drum_diameter", "reeving", "max_hoist_rpm", "max_trolley_speed",
-                    "min_rope_length", "main_hook_length", "aux_hook_length"):
+                    "min_rope_length", "main_hook_length", "aux_hook_length", "max_tilt_rate"):
             positive(f"crane.{key}", getattr(self, key))
         if not self.min_rope_length < self.max_rope_length:
             raise InputError("crane.limits: min_rope_length must be < max_rope_length")
@@ -155,6 +156,15 @@ def _get(tree: dict[str, Any], dotted: str) -> Any:
     return node
 
 
+def _has(tree: dict[str, Any], dotted: str) -> bool:
+    node: Any = tree
+    for key in dotted.split("."):
+        if not isinstance(node, dict) or key not in node:
+            return False
+        node = node[key]
+    return True
+
+
 def _num(tree: dict[str, Any], dotted: str) -> float:
     value = _get(tree, dotted)
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -210,6 +220,8 @@ def plant_from_dict(tree: dict[str, Any]) -> Plant:
         max_rope_length=_num(tree, "crane.limits.max_rope_length"),
         min_tilt=math.radians(_num(tree, "crane.limits.min_tilt_deg")),
         max_tilt=math.radians(_num(tree, "crane.limits.max_tilt_deg")),
+        max_tilt_rate=math.radians(_num(tree, "crane.limits.max_tilt_rate_deg_s")
+                                   if _has(tree, "crane.limits.max_tilt_rate_deg_s") else 3.0),
     )
     return Plant(
         gravity=_num(tree, "physics.gravity"),

@@ -86,6 +86,10 @@ MESSAGE_CLASSES: dict[str, type] = {
     DIAGNOSTICS_TOPIC: DiagnosticArray,
 }
 
+# s of wall time between a node's saved states: a node restarted mid-pour goes on from the last
+# (what it did after it, before its death, is done again from there)
+CHECKPOINT_PERIOD = 0.2
+
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 

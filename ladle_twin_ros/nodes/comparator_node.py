@@ -25,6 +25,7 @@ from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.shift import ChargeSamples, ShiftLog
 from ladle_twin_ros.core.shift import ChargeSummary as Summary
 from ladle_twin_ros.nodes.common import (
+    CHECKPOINT_PERIOD,
     OK,
     SHIFT_QOS,
     STREAM_QOS,
@@ -44,7 +45,6 @@ from ladle_twin_ros.topics import (
     charge_summary_fields,
 )
 
-CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states
 FIT_POLL_PERIOD = 0.05  # s of wall time between looks for finished fits
 
 

@@ -25,6 +25,7 @@ from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheck
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.nodes.common import (
+    CHECKPOINT_PERIOD,
     LATEST_QOS,
     OK,
     STREAM_QOS,
@@ -45,7 +46,6 @@ from ladle_twin_ros.topics import (
     pour_state_fields,
 )
 
-CHECKPOINT_PERIOD = 0.2  # s of wall time between saved states (a restart resumes from the last)
 PENDING_WITHOUT_LADLE = 50  # tilt samples kept while no ladle is hooked (the next one's start)
 CELLS_WAIT = 1.0  # s of wall time a tilt waits for the load cells to reach its stamp, at most
 

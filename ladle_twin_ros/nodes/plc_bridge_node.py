@@ -26,7 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from asyncua import ua
 from asyncua.ua.status_codes import StatusCodes
+from rclpy.guard_condition import GuardCondition
 
 from ladle_twin_ros.nodes.common import (
     ERROR,
@@ -77,10 +79,31 @@ class _Lost:
 _Update = _TagValue | _BadStatus | _Connected | _Lost
 
 
+class _Handoff:
+    """The OPC UA thread's updates for the ROS thread: queued, and the executor woken once they
+    are all in (after the data changes of one publish response: asyncua runs each in a task of
+    its own, all ready before the wake-up queued behind them), so a sample is not split."""
+
+    def __init__(self, wake: GuardCondition) -> None:
+        self.queue: queue.Queue[_Update] = queue.Queue()
+        self._wake = wake
+        self._pending = False
+
+    def put(self, update: _Update) -> None:
+        self.queue.put(update)
+        if not self._pending:
+            self._pending = True
+            asyncio.get_running_loop().call_soon(self._fire)
+
+    def _fire(self) -> None:
+        self._pending = False
+        self._wake.trigger()
+
+
 class _Handler:
     """asyncua subscription handler: hands each data change to the ROS thread."""
 
-    def __init__(self, updates: queue.Queue[_Update]) -> None:
+    def __init__(self, updates: _Handoff) -> None:
         self.updates = updates
 
     def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
@@ -105,7 +128,6 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         self.assembler = MessageAssembler(self.config.tags)
         topics = {MESSAGE_TOPICS[t.message] for t in self.config.tags}
         self.pubs = {t: self.create_publisher(MESSAGE_CLASSES[t], t, STREAM_QOS) for t in topics}
-        self.updates: queue.Queue[_Update] = queue.Queue()
         self.connected = False
         self.connects = 0
         self.last_error = ""
@@ -114,10 +136,12 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         # the bridge says in one line what went wrong with the PLC (log, /diagnostics); asyncua's
         # own log of the same events is tracebacks and session details
         logging.getLogger("asyncua").setLevel(logging.CRITICAL)
+        # The OPC UA thread hands updates over and wakes the executor at once (no polling timer
+        # on the way: a PLC tag reaches DDS as soon as its notification arrived).
+        self.updates = _Handoff(self.create_guard_condition(self.drain))
         self._opcua = LoopThread("opcua-client")
         self._opcua.start()
         self._client = self._opcua.submit(self._client_loop())
-        self.create_timer(0.01, self.drain)
 
     # --- OPC UA side (asyncio thread) -----------------------------------------------------
 
@@ -128,11 +152,13 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
             client = None
             try:
                 client = await connect_plc(self.config)
-                sub = await client.create_subscription(20, _Handler(self.updates))
+                sub = await client.create_subscription(self.config.publishing_interval_ms,
+                                                       _Handler(self.updates))
                 # queued before the first data change, so the ROS thread forgets the old values
                 # first (a tag that never changes is sent once, right after subscribing)
                 self.updates.put(_Connected())
-                await sub.subscribe_data_change([client.get_node(n) for n in node_ids])
+                await sub.subscribe_data_change([client.get_node(n) for n in node_ids],
+                                                sampling_interval=ua.Duration(self.config.sampling_interval_ms))
                 backoff = self.config.reconnect_min_s
                 while not self._stop.is_set():
                     await asyncio.sleep(0.5)
@@ -157,7 +183,7 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
     def drain(self) -> None:
         while True:
             try:
-                item = self.updates.get_nowait()
+                item = self.updates.queue.get_nowait()
             except queue.Empty:
                 for sample in self.assembler.flush():  # the batch is over
                     self.publish(sample)

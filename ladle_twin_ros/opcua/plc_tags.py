@@ -86,6 +86,11 @@ class PlcConfig:
     # folder of the PLC server certificates the bridge trusts (Basic256Sha256): credentials go
     # to no server outside it
     trusted_servers: Path | None = None
+    # the bridge's OPC UA subscription: the PLC sends what changed every publishing interval
+    # (the longest a change waits), sampling each tag every sampling interval (0: as fast as the
+    # PLC does, or on change); a PLC revises both to what it supports
+    publishing_interval_ms: float = 10.0
+    sampling_interval_ms: float = 0.0
 
 
 def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig:
@@ -113,6 +118,8 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
             allow_plaintext_password=security.get("allow_plaintext_password", False) is True,
             security_mode=cast(SecurityMode, str(security.get("mode", "SignAndEncrypt"))),
             trusted_servers=config_file_path(base, security.get("trusted_servers")),
+            publishing_interval_ms=float(tree.get("publishing_interval_ms", 10.0)),
+            sampling_interval_ms=float(tree.get("sampling_interval_ms", 0.0)),
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise InputError(f"PLC config: missing or malformed key {exc}") from exc
@@ -131,6 +138,10 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
         empty = "the bridge would trust no PLC; copy the PLC's certificate there"
         check_security_paths("PLC config", files, ("trusted_servers", config.trusted_servers, empty),
                              "`ladle-twin plc-certs DIR` makes a self-signed set for trials")
+    for name in ("publishing_interval_ms", "sampling_interval_ms"):
+        value = getattr(config, name)
+        if not (math.isfinite(value) and 0.0 <= value <= 60_000.0):
+            raise InputError(f"PLC config: {name} must be in [0, 60000] ms, got {value!r}")
     if config.timestamps not in get_args(Timestamps):
         raise InputError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
     seen: dict[tuple[str, str], str] = {}

@@ -46,6 +46,7 @@ setup(
             "hmi_server_node = ladle_twin_ros.nodes.hmi_server_node:main",
             "foxglove_node = ladle_twin_ros.nodes.foxglove_node:main",
             "estimator_node = ladle_twin_ros.nodes.estimator_node:main",
+            "pour_controller_node = ladle_twin_ros.nodes.pour_controller_node:main",
         ],
     },
 )

@@ -6,8 +6,8 @@ model drives the flow, so the three do comparable work):
   - the --offline pipeline in this process (crane model + friction + flow + comparison)
   - the crane model alone on the same commands
 plus the offline angle-driven replay, and all three again at 5 ms steps (implicit stick).
-Targets (issue 5): --offline >= 20x real time; DDS replay (the whole command, start-up of
-the five processes included) within 2x of --offline.
+Targets: --offline >= 20x real time (issue 5); the DDS replay (the whole command, start-up of
+the five processes included) within 1.5x of --offline at both steps (issue 17; issue 5 asked 2x).
 
     python bench/bench_replay.py [BAG]
 """
@@ -26,6 +26,8 @@ from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.params import DEFAULTS
 from ladle_twin_ros.pipeline import replay_angle, replay_hoist
 from ladle_twin_ros.resources import bag_path
+
+RATIO_TARGET = 1.5
 
 
 def _dds_replay(bag: Path, *extra: str) -> tuple[float, float]:
@@ -88,14 +90,15 @@ def main() -> None:
           f"{dds5_replay:.1f} s), offline {t_offline5:6.1f} s = {duration / t_offline5:5.1f}x "
           f"(error {offline5.error.error_percent:.2f} %), bare crane {t_bare5:5.1f} s = "
           f"{duration / t_bare5:5.1f}x")
-    print(f"ratios DDS / offline hoist (target <= 2): 1 ms {dds / t_offline:.2f} "
+    print(f"ratios DDS / offline hoist (target <= 1.5): 1 ms {dds / t_offline:.2f} "
           f"(replay alone {dds_replay / t_offline:.2f}), 5 ms {dds5 / t_offline5:.2f} "
           f"(replay alone {dds5_replay / t_offline5:.2f}); offline hoist / bare crane = "
           f"{t_offline / t_bare:.2f} (1 ms), {t_offline5 / t_bare5:.2f} (5 ms)")
     for step, offline_x, ratio in (("1 ms", duration / t_offline, dds / t_offline),
                                    ("5 ms", duration / t_offline5, dds5 / t_offline5)):
-        verdict = "both met" if offline_x >= 20 and ratio <= 2 else "not met"
-        print(f"targets at {step}: offline {offline_x:.1f}x (>= 20), DDS/offline {ratio:.2f} (<= 2): {verdict}")
+        verdict = "both met" if offline_x >= 20 and ratio <= RATIO_TARGET else "not met"
+        print(f"targets at {step}: offline {offline_x:.1f}x (>= 20), DDS/offline {ratio:.2f} "
+              f"(<= {RATIO_TARGET:g}, start-up included): {verdict}")
 
 
 if __name__ == "__main__":

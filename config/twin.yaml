@@ -40,3 +40,13 @@ estimator_node:               # started with --estimate-c (run, replay): c onlin
     estimate_tilt_offset: false         # estimate the measured tilt's offset with c
     publish_every: 5          # every 5th estimate (2 Hz at 10 Hz load cells), with its predictions
     stale_timeout: 5.0
+pour_controller_node:         # started with --pour-control (run): crane/pour_target -> crane/hoist_cmd
+  ros__parameters:
+    plant_file: ""
+    max_pour_rate: 3000.0     # kg/s never asked for; the twin's flow held above it 1 s: tilt back
+    ramp_s: 10.0              # s from the flow's start to the target rate
+    gain: 0.2                 # 1/s: kg/s of correction per kg of poured-mass error
+    stale_after: 1.0          # s without the twin's pour state: tilt back
+    tick_period: 0.1          # s between hoist commands
+    flow_resistance_coefficient: -1.0   # c without an online estimate; <= 0: the plant's
+    stale_timeout: 5.0

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar, get_type_hints
 
 from ladle_twin_ros.core.friction import check_time_step
+from ladle_twin_ros.core.pour_control import ControllerSettings
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
 from ladle_twin_ros.topics import normalize_namespace
 
@@ -135,6 +136,33 @@ class EstimatorParams(NodeParams):
 
 
 @dataclass(frozen=True)
+class PourControllerParams(NodeParams):
+    """pour_controller_node: a target flow held by the tilt (core.pour_control)."""
+
+    max_pour_rate: float = 3000.0  # kg/s never asked for; the flow held above it: tilt back
+    ramp_s: float = 10.0  # s from the flow's start to the target rate
+    gain: float = 0.2  # 1/s: kg/s of correction per kg of poured-mass error
+    stale_after: float = 1.0  # s of wall time without the twin's pour state: tilt back
+    tick_period: float = 0.1  # s between hoist commands
+    # c when no online estimate comes (twin/flow_estimate); <= 0: the plant's
+    flow_resistance_coefficient: float = -1.0
+
+    def check(self) -> None:
+        super().check()
+        self.settings()
+        _positive(self, "tick_period")
+        c = self.flow_resistance_coefficient
+        if not (math.isfinite(c) and c <= 1.0):
+            raise InputError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
+
+    def settings(self) -> ControllerSettings:
+        return ControllerSettings(self.max_pour_rate, self.ramp_s, self.gain, self.stale_after)
+
+    def coefficient(self, plant_c: float) -> float:
+        return self.flow_resistance_coefficient if self.flow_resistance_coefficient > 0.0 else plant_c
+
+
+@dataclass(frozen=True)
 class PlcBridgeParams(NodeParams):
     plc_config: str = ""  # the PLC tag map YAML ("": config/plc_reference.yaml)
 
@@ -162,13 +190,15 @@ class FoxgloveParams(NodeParams):
 
 @dataclass(frozen=True)
 class TwinParams:
-    """The twin nodes' parameters, by node name (the estimator's too: it is started on request)."""
+    """The twin nodes' parameters, by node name (the estimator's and the pour controller's too:
+    they are started on request)."""
 
     crane_model_node: CraneModelParams = CraneModelParams()
     friction_node: FrictionParams = FrictionParams()
     flow_node: FlowParams = FlowParams()
     comparator_node: ComparatorParams = ComparatorParams()
     estimator_node: EstimatorParams = EstimatorParams()
+    pour_controller_node: PourControllerParams = PourControllerParams()
 
     def with_values(self, node: str, **values: Any) -> TwinParams:
         """A copy with ``values`` set on ``node`` (checked)."""

@@ -10,8 +10,20 @@ from pathlib import Path
 
 import numpy as np
 
+from ladle_twin_ros.core.flow import AngleDrivenFlow
+from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimator
+from ladle_twin_ros.core.kinematics import commands_from_tilt
+from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.pour_control import (
+    ControllerSettings,
+    ControlOutput,
+    ControlState,
+    PourController,
+    PourTarget,
+)
 from ladle_twin_ros.core.pour_plan import FlowTarget, PourPlan, plan_pour, rms_rate_error_percent
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.params import DEFAULTS, TwinParams
 from ladle_twin_ros.pipeline import OfflineResult, replay_hoist
@@ -71,3 +83,89 @@ def try_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, out: Pa
     bag = write_charge(spec, plant, out.parent)
     twin = replay_hoist(read_charge(bag), plant, true_c, params, initial_hm_mass=hm_mass)
     return PourTrial(plan, twin, target, bag)
+
+
+DEFAULT_CONTROL = ControllerSettings()
+
+
+@dataclass(frozen=True)
+class ClosedLoopTrial:
+    time: np.ndarray  # s, the twin's flow steps
+    rate: np.ndarray  # kg/s the ladle pours (the twin at the plant's c)
+    tick: np.ndarray  # s, the controller's ticks
+    tilt: np.ndarray  # rad, the crane's tilt at each tick
+    c_estimate: np.ndarray  # the online estimate the controller used at each tick
+    asked: np.ndarray  # kg/s the controller asked for at each tick
+    poured: float  # kg, by the ladle
+    flow_start: float | None
+    stopped_at: float  # s: the controller began tilting back
+    final: ControlOutput
+
+    def rms_rate_error_percent(self, rate: float, after: float) -> float:
+        """RMS of the ladle's flow against ``rate`` from ``after`` s of pouring to the tilt back, % of it."""
+        if self.flow_start is None:
+            return math.nan
+        inside = (self.time >= self.flow_start + after) & (self.time <= self.stopped_at)
+        if not inside.any():
+            return math.nan
+        return float(100.0 * np.sqrt(np.mean((self.rate[inside] - rate) ** 2)) / rate)
+
+
+def try_closed_loop(plant: Plant, hm_mass: float, controller_c: float, plant_c: float, target: PourTarget,
+                    settings: ControllerSettings = DEFAULT_CONTROL, params: TwinParams = DEFAULTS,
+                    cell_noise_kg: float = 300.0, seed: int = 1,
+                    max_duration: float = 600.0) -> ClosedLoopTrial:
+    """The controller in the loop with the twin as the real crane: every 0.1 s the PyBullet crane's
+    tilt drives a ladle pouring at ``plant_c``, its load cells (with noise) go to the online
+    estimator (started from ``controller_c``), the controller takes the estimate's HM and c and
+    asks for the next tilt, which the kinematics turn into aux hoist and trolley commands."""
+    from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand  # noqa: PLC0415 - pybullet
+
+    rng = np.random.default_rng(seed)
+    tables = tables_for(plant)
+    crane, rho, dt = plant.crane, plant.hm_density, 0.1
+    ladle = AngleDrivenFlow(tables, plant_c, hm_mass / rho, plant.ladle.lip_radius, plant.gravity,
+                            crane.min_tilt, crane.max_tilt, params.flow_node.integration_step)
+    estimator = FlowEstimator(tables, hm_mass, rho, plant.ladle.lip_radius, plant.gravity, crane.min_tilt,
+                              crane.max_tilt, EstimatorSettings(c0=controller_c))
+    controller = PourController(plant, hm_mass, controller_c, settings, dt)
+    times: list[float] = []
+    rates: list[float] = []
+    ticks, tilts, cs, asked = [], [], [], []
+    held, c_now, true_hm = hm_mass, controller_c, hm_mass
+    stopped = math.inf
+    out = None
+    with CraneModel(plant, time_step=params.crane_model_node.time_step, hm_mass=hm_mass) as model:
+        t = 0.0
+        while t <= max_duration:
+            tilt = model.tilt()
+            states, reason = ladle.add_sample(t, tilt)
+            if reason:
+                raise InputError(f"crane tilt {tilt:.4f} rad at t = {t:.1f} s refused by the flow: {reason}")
+            for state in states:
+                times.append(state.time)
+                rates.append(state.flow_rate * rho)
+                true_hm = state.volume * rho
+            estimator.add_tilt(t, tilt)
+            for est in estimator.add_cells(t, true_hm + float(rng.normal(0.0, cell_noise_kg))):
+                held, c_now = est.hm_mass, est.c
+            modelled = controller.inverse.q(held / rho, tilt) * rho if held > 0 else 0.0
+            out = controller.step(t, tilt, t, held, t, c_now, target, measured_rate=modelled)
+            ticks.append(t)
+            tilts.append(tilt)
+            cs.append(c_now)
+            asked.append(out.rate)
+            if out.state in (ControlState.STOPPING, ControlState.DONE, ControlState.ABORTED):
+                stopped = min(stopped, t)
+            if out.state in (ControlState.DONE, ControlState.ABORTED):
+                break
+            commands = commands_from_tilt(np.array([t, t + dt]), np.array([out.base, out.tilt]), plant)
+            model.set_command(DriveCommand(0.0, float(commands.aux_hoist_rpm[0]), 0.0,
+                                           float(commands.aux_trolley_speed[0])))
+            model.set_hm_mass(true_hm)
+            model.update_friction_from_loads()
+            model.run_for(dt)
+            t += dt
+    assert out is not None
+    return ClosedLoopTrial(np.array(times), np.array(rates), np.array(ticks), np.array(tilts), np.array(cs),
+                           np.array(asked), hm_mass - true_hm, controller.flow_start, stopped, out)

@@ -21,6 +21,8 @@ HOIST_TOPIC = "crane/hoist_cmd"
 CELLS_TOPIC = "crane/load_cells"
 ANGLE_TOPIC = "crane/ladle_angle"
 INPUT_TOPICS = (HOIST_TOPIC, CELLS_TOPIC, ANGLE_TOPIC)
+# a pouring target for pour_controller_node (optional), which then sends crane/hoist_cmd
+POUR_TARGET_TOPIC = "crane/pour_target"
 # the twin's outputs
 JOINT_STATES_TOPIC = "twin/joint_states"  # crane_model_node
 FRICTION_TOPIC = "twin/friction"  # friction_node
@@ -41,6 +43,7 @@ MESSAGE_TYPES: dict[str, str] = {
     COMPARISON_TOPIC: "ladle_twin_msgs/msg/WeightComparison",
     CHARGES_TOPIC: "ladle_twin_msgs/msg/ChargeSummary",
     FLOW_ESTIMATE_TOPIC: "ladle_twin_msgs/msg/FlowEstimate",
+    POUR_TARGET_TOPIC: "ladle_twin_msgs/msg/PourTarget",
     DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
 }
 # what a viewer needs to draw the crane (crane_model_node, as robot_state_publisher would):
@@ -59,6 +62,7 @@ LATCHED_TOPICS = (TF_STATIC_TOPIC, ROBOT_DESCRIPTION_TOPIC)
 TWIN_NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
 PLANT_NODES = ("plc_bridge_node", "hmi_server_node", "foxglove_node")
 ESTIMATOR_NODE = "estimator_node"  # started with --estimate-c
+POUR_CONTROLLER_NODE = "pour_controller_node"  # started with --pour-control
 # the contract's fields of each input message (header aside): what a bag's definition must have
 INPUT_FIELDS: dict[str, tuple[str, ...]] = {
     HOIST_TOPIC: ("main_hoist_rpm", "aux_hoist_rpm", "main_trolley_speed", "aux_trolley_speed"),

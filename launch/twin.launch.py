@@ -2,7 +2,7 @@
                                            [plc_config:=FILE] [hmi_config:=FILE] [foxglove_port:=8765]
                                            [estimate_c:=true] [twin_nodes:=crane_model_node,friction_node]
                                            [frame_prefix:=crane2/] [runway_position:=40.0]
-                                           [foxglove_cranes:=/crane1,/crane2]
+                                           [foxglove_cranes:=/crane1,/crane2] [pour_control:=true]
 
 Starts the twin's four nodes with config/twin.yaml (or those of twin_nodes: the rest run on
 other hosts), as `ladle-twin run` does on machines without ros2 launch, and, when their
@@ -58,10 +58,11 @@ def generate_launch_description() -> LaunchDescription:
                           parameters=[params, {"use_sim_time": use_sim_time, parameter: value, **extra}],
                           respawn=True, respawn_delay=1.0, output="screen",
                           condition=IfCondition(PythonExpression(["'", value, "' != ''"]))))
-    nodes.append(Node(package="ladle_twin_ros", executable="estimator_node", name="estimator_node",
-                      namespace=namespace, parameters=[params, {"use_sim_time": use_sim_time}], respawn=True,
-                      respawn_delay=1.0, output="screen",
-                      condition=IfCondition(LaunchConfiguration("estimate_c"))))
+    for name, argument in (("estimator_node", "estimate_c"), ("pour_controller_node", "pour_control")):
+        nodes.append(Node(package="ladle_twin_ros", executable=name, name=name, namespace=namespace,
+                          parameters=[params, {"use_sim_time": use_sim_time}], respawn=True,
+                          respawn_delay=1.0, output="screen",
+                          condition=IfCondition(LaunchConfiguration(argument))))
     return LaunchDescription([
         DeclareLaunchArgument("use_sim_time", default_value="false"),
         DeclareLaunchArgument("namespace", default_value=""),
@@ -74,6 +75,8 @@ def generate_launch_description() -> LaunchDescription:
                               description="starts foxglove_node on this port"),
         DeclareLaunchArgument("estimate_c", default_value="false",
                               description="true: starts estimator_node (c online, twin/flow_estimate)"),
+        DeclareLaunchArgument("pour_control", default_value="false",
+                              description="true: starts pour_controller_node (pour_target -> hoist_cmd)"),
         DeclareLaunchArgument("twin_nodes", default_value=",".join(NODES),
                               description="the twin's nodes to start here (the others on other hosts)"),
         DeclareLaunchArgument("frame_prefix", default_value="",

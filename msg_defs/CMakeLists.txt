@@ -15,6 +15,7 @@ set(msg_files
   "msg/WeightComparison.msg"
   "msg/ChargeSummary.msg"
   "msg/FlowEstimate.msg"
+  "msg/PourTarget.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

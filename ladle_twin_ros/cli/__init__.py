@@ -96,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also start estimator_node: c online during the pour, twin/flow_estimate")
     run.add_argument("--adapt-c", action="store_true",
                      help="the flow follows the online estimate of c (implies --estimate-c)")
+    run.add_argument("--pour-control", action="store_true",
+                     help="also start pour_controller_node: crane/pour_target -> crane/hoist_cmd "
+                          "(docs/pour_control.md)")
     run.add_argument("--plc-config", help="also start plc_bridge_node with this PLC tag map "
                                           "(e.g. config/plc_reference.yaml)")
     run.add_argument("--nodes", type=_node_list, default=None, metavar="NODE,NODE",

@@ -13,7 +13,7 @@ from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.params import FlowParams, TwinParams, load_twin_params
 from ladle_twin_ros.pipeline import check_charge, split_charges
 from ladle_twin_ros.resources import config_path, share_dir
-from ladle_twin_ros.topics import ESTIMATOR_NODE, TWIN_NODES
+from ladle_twin_ros.topics import ESTIMATOR_NODE, POUR_CONTROLLER_NODE, TWIN_NODES
 
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -43,7 +43,8 @@ def twin_params(args: argparse.Namespace) -> TwinParams:
                ("flow_node", "--adapt-c", "adapt_c", True if getattr(args, "adapt_c", False) else None)]
     if args.plant:
         plant_file = str(Path(args.plant).resolve())
-        changes += [(node, "--plant", "plant_file", plant_file) for node in (*TWIN_NODES, ESTIMATOR_NODE)]
+        changes += [(node, "--plant", "plant_file", plant_file)
+                    for node in (*TWIN_NODES, ESTIMATOR_NODE, POUR_CONTROLLER_NODE)]
     for node, option, name, value in changes:
         if value is None:
             continue

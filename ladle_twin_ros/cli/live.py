@@ -49,7 +49,7 @@ from ladle_twin_ros.pipeline import (
     replay_angle,
     replay_hoist,
 )
-from ladle_twin_ros.topics import ESTIMATOR_NODE
+from ladle_twin_ros.topics import ESTIMATOR_NODE, POUR_CONTROLLER_NODE
 
 if TYPE_CHECKING:  # rclpy is loaded for the live graph only
     from ladle_twin_msgs.msg import ChargeSummary
@@ -424,6 +424,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         load_plc_config(Path(args.plc_config))  # a bad config fails here, before any node starts
         nodes = (*nodes, "plc_bridge_node")
         overrides["plc_bridge_node"] = {"plc_config": str(Path(args.plc_config).resolve())}
+    if args.pour_control:
+        nodes = (*nodes, POUR_CONTROLLER_NODE)
     nodes = (*nodes, *_plant_servers(args, overrides))
     if not nodes:
         raise InputError("run: --nodes '' starts none of the twin's nodes; give --plc-config, --hmi-config "

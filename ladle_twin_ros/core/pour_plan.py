@@ -107,7 +107,7 @@ def max_tilt_rate(tilt: float, plant: Plant) -> float:
     return min(crane.max_tilt_rate, 0.9 * drives)
 
 
-def _tilt_step(theta: float, toward: float, dt: float, plant: Plant) -> float:
+def tilt_step(theta: float, toward: float, dt: float, plant: Plant) -> float:
     """The most the tilt may move toward ``toward`` in ``dt``: the rate limit over the step."""
     rate = max_tilt_rate(theta, plant)
     ahead = theta + math.copysign(rate * dt, toward - theta)
@@ -131,7 +131,7 @@ def tip_out_limit(plant: Plant) -> float:
     return min(plant.crane.max_tilt, math.radians(max(last - TIP_OUT_MARGIN_DEG, 0)))
 
 
-class _Inverse:
+class FlowInverse:
     """theta for a wanted flow at the held volume (Eq. 11, 14, 15 inverted on the tables)."""
 
     def __init__(self, tables: LadleTables, c: float, plant: Plant) -> None:
@@ -179,7 +179,7 @@ def plan_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, dt: fl
     positive("hot metal mass", hm_mass)
     tables = tables_for(plant)
     rho = plant.hm_density
-    inv = _Inverse(tables, c, plant)
+    inv = FlowInverse(tables, c, plant)
     unmet: list[str] = []
     total = target.total if target.total is not None else hm_mass
     whole = target.total is None
@@ -208,13 +208,13 @@ def plan_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, dt: fl
     # up to the lip at the drives' pace
     lip = inv.lip_angle(hm_mass / rho, 0.0)
     while theta < lip - 1e-9:
-        advance(min(lip, theta + _tilt_step(theta, lip, dt, plant)), 0.0)
+        advance(min(lip, theta + tilt_step(theta, lip, dt, plant)), 0.0)
     flow_start = t
     while t < max_duration:
         volume = flow.state.volume
         poured = hm_mass - volume * rho
         near = total - poured < 60.0 * max(wanted[-1], 1.0)  # within a minute of flow of the total
-        if not whole and near and poured + _tilt_back_pour(flow, theta, dt, plant) * rho >= total:
+        if not whole and near and poured + tilt_back_pour(tables, c, plant, volume, theta, dt) * rho >= total:
             break
         want = target.at(t + dt - flow_start)
         left = volume * rho
@@ -235,7 +235,7 @@ def plan_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, dt: fl
             if whole:
                 break  # the rest is the tip-out: no tilt gives more than the limit's flow
             goal = inv.theta_max
-        step = _tilt_step(theta, goal, dt, plant)
+        step = tilt_step(theta, goal, dt, plant)
         if abs(goal - theta) > step:
             goal = theta + math.copysign(step, goal - theta)
             limited.append(t + dt)
@@ -245,11 +245,11 @@ def plan_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, dt: fl
     tilt_back = t
     if whole:  # tip out: to the limit, held until it is empty (or the time is up)
         while theta < inv.theta_max - 1e-9 and t < max_duration:
-            advance(min(inv.theta_max, theta + _tilt_step(theta, inv.theta_max, dt, plant)), 0.0)
+            advance(min(inv.theta_max, theta + tilt_step(theta, inv.theta_max, dt, plant)), 0.0)
         while flow.state.volume * rho > 1e-4 * hm_mass and t < max_duration:
             advance(theta, 0.0)
     while theta > 1e-9:  # back upright at the drives' pace
-        advance(max(0.0, theta - _tilt_step(theta, 0.0, dt, plant)), 0.0)
+        advance(max(0.0, theta - tilt_step(theta, 0.0, dt, plant)), 0.0)
     for _ in range(round(HOLD_S / dt)):
         advance(0.0, 0.0)
     time, tilt, held = np.array(times), np.array(tilts), np.array(masses)
@@ -276,17 +276,17 @@ def plan_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, dt: fl
                     tilt_back, tuple(unmet))
 
 
-def _tilt_back_pour(flow: FlowModel, theta: float, dt: float, plant: Plant) -> float:
-    """m^3 that would still flow if the ladle were tilted back from now at the drives' pace."""
-    held = flow.state.volume
-    shadow = FlowModel(flow.tables, flow.c, flow.initial_volume, flow.lip_radius, flow.gravity,
-                       start_tilt=theta, start_time=0.0, poured_volume=flow.initial_volume - held)
+def tilt_back_pour(tables: LadleTables, c: float, plant: Plant, volume: float, theta: float,
+                   dt: float) -> float:
+    """m^3 that would still flow from ``volume`` held at ``theta`` if the ladle were tilted back
+    from now at the drives' pace."""
+    shadow = FlowModel(tables, c, volume, plant.ladle.lip_radius, plant.gravity, start_tilt=theta)
     t = 0.0
     while True:
-        volume = shadow.state.volume
-        if theta <= 0.0 or volume <= flow.tables.lookup(theta)[0]:
-            return held - volume
-        theta = max(0.0, theta - _tilt_step(theta, 0.0, dt, plant))
+        held = shadow.state.volume
+        if theta <= 0.0 or held <= tables.lookup(theta)[0]:
+            return volume - held
+        theta = max(0.0, theta - tilt_step(theta, 0.0, dt, plant))
         t += dt
         shadow.step(t, theta)
 

@@ -42,6 +42,7 @@ MESSAGE_NAMES = (
     "WeightComparison",
     "ChargeSummary",
     "FlowEstimate",
+    "PourTarget",
 )
 
 

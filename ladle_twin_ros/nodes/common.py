@@ -25,6 +25,7 @@ from ladle_twin_msgs.msg import (
     LadleAngle,
     LoadCells,
     PourState,
+    PourTarget,
     WeightComparison,
 )
 from rclpy.clock import Clock, JumpThreshold, TimeJump
@@ -54,6 +55,7 @@ from ladle_twin_ros.topics import (
     HOIST_TOPIC,
     INPUT_TOPICS,
     JOINT_STATES_TOPIC,
+    POUR_TARGET_TOPIC,
     POUR_TOPIC,
 )
 
@@ -83,7 +85,7 @@ MESSAGE_CLASSES: dict[str, type] = {
     HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle,
     JOINT_STATES_TOPIC: JointState, FRICTION_TOPIC: JointFriction, POUR_TOPIC: PourState,
     COMPARISON_TOPIC: WeightComparison, CHARGES_TOPIC: ChargeSummary, FLOW_ESTIMATE_TOPIC: FlowEstimate,
-    DIAGNOSTICS_TOPIC: DiagnosticArray,
+    POUR_TARGET_TOPIC: PourTarget, DIAGNOSTICS_TOPIC: DiagnosticArray,
 }
 
 # s of wall time between a node's saved states: a node restarted mid-pour goes on from the last

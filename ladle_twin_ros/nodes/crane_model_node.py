@@ -189,6 +189,8 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         msg.velocity = list(s.velocity)
         msg.effort = list(s.effort)
         self.pub.publish(msg)
+        if not self.tf_pub.get_subscription_count():
+            return  # poses for no viewer cost the lockstep time (a replay has none)
         positions = dict(zip(s.joint_names, s.position, strict=True))
         surface = Transform(self.prefix + "ladle", self.prefix + HM_SURFACE,
                             *hm_surface_transform(self.plant, s.tilt, self.model.free_surface_level))

@@ -1,0 +1,176 @@
+"""pour_controller_node: a target flow (crane/pour_target) held by the tilt -> crane/hoist_cmd.
+
+Subscribes ``crane/pour_target`` (``PourTarget``: rate, total, enable), ``twin/pour`` (the
+tilt, the HM held and the flow, the charge's weighed mass), ``twin/flow_estimate`` when the
+estimator runs (its c and its filtered HM are used then: c identified while pouring) and
+``diagnostics`` (a twin node saying ERROR is an alarm). Every ``tick_period`` the controller
+(:class:`~ladle_twin_ros.core.pour_control.PourController`) asks for the next tilt; the aux
+hoist and trolley commands that make it (the pin's kinematics,
+:func:`~ladle_twin_ros.core.kinematics.commands_from_tilt`) go out on ``crane/hoist_cmd``.
+Commands are sent only while it tilts the ladle (approach, pour, tilt back) and one zero
+command when it stops, so a crane under manual control is not driven. On disable, a target
+that is not a number, an alarm or the twin's pour state older than ``stale_after`` it tilts
+back and says why on /diagnostics. A new charge (twin/pour's charge_id) starts a new pour.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from ladle_twin_msgs.msg import FlowEstimate, HoistCommand, PourState, PourTarget
+
+from ladle_twin_ros.core.kinematics import commands_from_tilt
+from ladle_twin_ros.core.pour_control import ControlOutput, ControlState, PourController
+from ladle_twin_ros.core.pour_control import PourTarget as Target
+from ladle_twin_ros.nodes.common import (
+    ERROR,
+    LATEST_QOS,
+    STREAM_QOS,
+    WARN,
+    TwinNode,
+    run_node,
+    stamp_seconds,
+    to_stamp,
+)
+from ladle_twin_ros.params import PourControllerParams
+from ladle_twin_ros.topics import (
+    DIAGNOSTICS_TOPIC,
+    FLOW_ESTIMATE_TOPIC,
+    HOIST_TOPIC,
+    POUR_CONTROLLER_NODE,
+    POUR_TARGET_TOPIC,
+    POUR_TOPIC,
+    TWIN_NODES,
+)
+
+MOVING = (ControlState.APPROACH, ControlState.POURING, ControlState.STOPPING)
+
+
+class PourControllerNode(TwinNode[PourControllerParams]):
+    def __init__(self) -> None:
+        super().__init__(POUR_CONTROLLER_NODE, PourControllerParams)
+        self.c_default = self.params.coefficient(self.plant.flow_resistance_coefficient)
+        self.pub = self.create_publisher(HoistCommand, HOIST_TOPIC, STREAM_QOS)
+        self.create_subscription(PourTarget, POUR_TARGET_TOPIC, self.on_target, STREAM_QOS)
+        self.create_subscription(PourState, POUR_TOPIC, self.on_pour, LATEST_QOS)
+        self.create_subscription(FlowEstimate, FLOW_ESTIMATE_TOPIC, self.on_estimate, LATEST_QOS)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self.on_diagnostics, 50)
+        self.expect_input(POUR_TOPIC)
+        self.target: Target | None = None
+        self.pour: PourState | None = None
+        self.pour_heard = -math.inf  # wall time of the last twin/pour
+        self.estimate: FlowEstimate | None = None
+        self.errors: dict[str, str] = {}  # twin node -> its ERROR message
+        self.controller: PourController | None = None
+        self.charge_id = -1
+        self.next_charge: tuple[int, float] | None = None  # (charge_id, weighed kg) waiting to start
+        self.last: ControlOutput | None = None
+        self.last_end = ""  # how the last pour ended ("aborted: disabled")
+        self.create_timer(self.params.tick_period, self.tick)
+
+    def on_target(self, msg: PourTarget) -> None:
+        self.got_input(POUR_TARGET_TOPIC)
+        self.target = Target(float(msg.rate), float(msg.total), bool(msg.enable))
+
+    def on_pour(self, msg: PourState) -> None:
+        t = self.receive(POUR_TOPIC, msg.header.stamp)
+        if t is None:
+            return
+        self.accept(POUR_TOPIC, t)
+        self.pour, self.pour_heard = msg, time.monotonic()
+        if msg.charge_id != self.charge_id and msg.initial_mass > 0.0:
+            # a new charge: a controller of its own, from its weighed mass; one that is moving the
+            # ladle (tilting it back) finishes first, or the crane would keep its last command
+            self.next_charge = (msg.charge_id, msg.initial_mass)
+            if self.controller is None or self.controller.state not in MOVING:
+                self._next_controller()
+
+    def _next_controller(self) -> None:
+        if self.next_charge is None:
+            return
+        self.charge_id, initial = self.next_charge
+        self.next_charge = None
+        self.controller = PourController(self.plant, initial, self.c_default, self.params.settings(),
+                                         self.params.tick_period)
+
+    def on_estimate(self, msg: FlowEstimate) -> None:
+        self.heard(FLOW_ESTIMATE_TOPIC)
+        self.estimate = msg if msg.charge_id == self.charge_id else None
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            node = status.name.rpartition("/")[2]
+            if node in TWIN_NODES:
+                level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+                if level == ERROR:
+                    self.errors[node] = status.message
+                else:
+                    self.errors.pop(node, None)
+
+    def tick(self) -> None:
+        controller, pour = self.controller, self.pour
+        if controller is None or pour is None:
+            return
+        now = stamp_seconds(self.get_clock().now().to_msg())
+        # the values are of their stamps (the crane model trails the clock); a twin that fell
+        # silent is seen by the wall time since its last pour state arrived
+        stamp = stamp_seconds(pour.header.stamp)
+        measured_at = min(stamp, now - (time.monotonic() - self.pour_heard))
+        hm, hm_at, c = pour.remaining_mass, measured_at, self.c_default
+        if self.estimate is not None and math.isfinite(self.estimate.flow_resistance_coefficient):
+            hm, c = self.estimate.remaining_mass, self.estimate.flow_resistance_coefficient
+            hm_at = min(stamp_seconds(self.estimate.header.stamp), measured_at)
+        alarm = "; ".join(f"{n} ERROR ({m})" for n, m in sorted(self.errors.items()))
+        before = controller.state
+        out = controller.step(now, pour.tilt_angle, measured_at, hm, hm_at, c, self.target,
+                              measured_rate=pour.mass_flow_rate, alarm=alarm)
+        self.last = out
+        if out.state in MOVING:
+            self.send(now, out.base, out.tilt)
+        elif before in MOVING:
+            self.send(now, out.tilt, out.tilt)  # stopped: the drives still
+        if out.state != before and out.reason:
+            said = f"pour {self.charge_id}: {out.state.value} ({out.reason})"
+            if out.state == ControlState.ABORTED:  # rclpy: one severity per call site
+                self.get_logger().warning(said)
+            else:
+                self.get_logger().info(said)
+        if out.state in (ControlState.DONE, ControlState.ABORTED):
+            self.last_end = f"{out.state.value}: {out.reason}"
+        if out.state not in MOVING:
+            self._next_controller()
+
+    def send(self, now: float, start: float, goal: float) -> None:
+        dt = self.params.tick_period
+        commands = commands_from_tilt(np.array([now, now + dt]), np.array([start, goal]), self.plant)
+        msg = HoistCommand()
+        to_stamp(now, msg.header.stamp)
+        msg.header.frame_id = "crane"
+        msg.main_hoist_rpm, msg.main_trolley_speed = 0.0, 0.0
+        msg.aux_hoist_rpm = float(commands.aux_hoist_rpm[0])
+        msg.aux_trolley_speed = float(commands.aux_trolley_speed[0])
+        self.pub.publish(msg)
+
+    def health(self) -> tuple[int, str, dict[str, str]]:
+        level, _, values = super().health()
+        out = self.last
+        if out is None:
+            return level, "waiting for a weighed charge (twin/pour)", values
+        values.update({"state": out.state.value, "charge_id": str(self.charge_id),
+                       "rate_asked": f"{out.rate:.1f}", "poured": f"{out.poured:.1f}",
+                       "reference": f"{out.reference:.1f}", "reason": out.reason, "last_end": self.last_end})
+        if out.state == ControlState.ABORTED or (out.state == ControlState.STOPPING and
+                                                 not out.reason.startswith("the total")):
+            return max(level, WARN), f"{out.state.value}: {out.reason}", values
+        return level, out.state.value, values
+
+
+def main() -> int:
+    return run_node(PourControllerNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """Latency from a PLC tag change to the HMI variable update, against a bare OPC UA round trip.
 
 One run, the same tag writes for both: an asyncua server stands for the crane PLC and changes
-the main-hoist load-cell tag at 20 Hz (N updates, default 1200). Measured per update, from the
+both load-cell tags at 20 Hz, one SourceTimestamp per sample (N updates, default 1200). Measured per update, from the
 write to the client's data-change notification:
   - shadow chain: PLC -> plc_bridge_node (OPC UA client) -> crane/load_cells over DDS ->
     hmi_server_node -> OPC UA client of Crane1.MainHoistLoad; split per hop by the HMI value's
@@ -33,6 +33,7 @@ from asyncua import Client, ua
 from asyncua.server.server import Server
 
 from ladle_twin_ros.launcher import Launcher
+from ladle_twin_ros.opcua.hmi_server import utc_datetime
 from ladle_twin_ros.resources import config_path
 
 RATE_HZ = 20.0
@@ -129,9 +130,12 @@ async def main(n: int, folder: Path, client_ms: float, plc_ms: float) -> None:
                     await asyncio.sleep(next_due - now)
                 k += 1
                 written[k] = time.time()
-                await main.write_value(400.0 + k * 1e-3)
-                if k == 1:
-                    await aux.write_value(30.0)
+                # both load cells of one PLC sample, one SourceTimestamp (as a PLC stamps a cycle)
+                stamp = utc_datetime(written[k])
+                await main.write_value(ua.DataValue(ua.Variant(400.0 + k * 1e-3, ua.VariantType.Double),
+                                                    SourceTimestamp=stamp))
+                await aux.write_value(ua.DataValue(ua.Variant(30.0 + k * 1e-6, ua.VariantType.Double),
+                                                   SourceTimestamp=stamp))
                 next_due += period
                 if started is None:
                     if chain.at:

@@ -5,6 +5,8 @@
 # Relative paths are relative to this file's folder.
 endpoint: opc.tcp://127.0.0.1:4850/ladle_twin/hmi   # loopback; a plant network address only on purpose
 crane: ChargingCrane1          # the object under Objects holding this crane's variables
+# or, one server for several cranes (each its own `ladle-twin run --namespace`; docs/deployment.md):
+# cranes: [{name: ChargingCrane1, namespace: /crane1}, {name: ChargingCrane2, namespace: /crane2}]
 application_uri: urn:ladle-twin:hmi-server   # must match the server certificate's subjectAltName URI
 namespace_uri: urn:ladle-twin:hmi
 security:

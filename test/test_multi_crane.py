@@ -21,14 +21,14 @@ import numpy as np
 import pytest
 import websockets
 import yaml
-from asyncua import Client
+from helpers.hmi_client import connect_trusted
 from helpers.ports import free_port
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import typestore
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.opcua.certs import CLIENT_URI, make_trial_certificates
+from ladle_twin_ros.opcua.certs import make_trial_certificates
 from ladle_twin_ros.opcua.hmi_server import hmi_config_from_dict
 from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.resources import config_path
@@ -54,22 +54,6 @@ class _Recorder:
         crane, _, name = str(node.nodeid.Identifier).partition(".")
         stamp = data.monitored_item.Value.SourceTimestamp
         self.samples.setdefault((crane, name), []).append((stamp.timestamp(), val))
-
-
-async def _hmi_client(endpoint: str, certs: Any, deadline: float) -> Client:
-    while True:
-        client = Client(endpoint, timeout=5.0)
-        client.application_uri = CLIENT_URI
-        try:
-            await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{certs.client_certificate},"
-                                             f"{certs.client_private_key}")
-            await client.load_client_certificate(str(certs.client_certificate))
-            await client.load_private_key(str(certs.client_private_key))
-            await client.connect()
-            return client
-        except (OSError, TimeoutError):
-            assert time.time() < deadline, "the HMI server did not come up"
-            await asyncio.sleep(0.5)
 
 
 async def _foxglove_pours(url: str, namespaces: dict[str, str], deadline: float) -> dict[str, list[bytes]]:
@@ -154,7 +138,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
     end = max(spec.knots_s[-1] for spec in CHARGES.values())
 
     async def watch() -> dict[str, list[bytes]]:
-        client = await _hmi_client(hmi_endpoint, certs, epoch + 30)
+        client = await connect_trusted(hmi_endpoint, certs, epoch + 30)
         try:
             idx = await client.get_namespace_index("urn:ladle-twin:hmi")
             sub = await client.create_subscription(50, recorder)

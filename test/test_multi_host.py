@@ -197,12 +197,21 @@ def _split_replay(net: Network, bag: Path, tmp_path: Path, env: dict[str, str], 
     return out
 
 
-def test_a_graph_split_over_three_hosts_equals_the_single_host_run(network: Network, tmp_path: Path) -> None:
-    bag = write_charge(SPEC, load_plant(), tmp_path)
-    single = tmp_path / "single"
+@pytest.fixture(scope="module")
+def single_host(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The charge's bag, and its replay on this host alone (the graph's usual way)."""
+    folder = tmp_path_factory.mktemp("single")
+    bag = write_charge(SPEC, load_plant(), folder)
+    single = folder / "single"
     done = subprocess.run([*CLI, "replay", str(bag), "--fast", *STEP, "--record", str(single)],
                           capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stdout + done.stderr
+    return bag, single
+
+
+def test_a_graph_split_over_three_hosts_equals_the_single_host_run(network: Network, single_host: tuple[Path, Path],
+                                                                    tmp_path: Path) -> None:
+    bag, single = single_host
     discovery = network.discovery
     # the network is what it claims: multicast crosses the switch, or it does not
     assert network.multicast_reaches("a", "b") == (network.discovery == "multicast")

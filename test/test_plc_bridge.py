@@ -181,3 +181,23 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
         for proc in (sim, bridge):
             proc.terminate()
             proc.wait(timeout=10)
+
+
+def test_a_sample_split_over_two_publish_responses_is_one_message() -> None:
+    """A PLC sample's tags may come in two publish responses: the bridge's end-of-batch flush
+    holds a sample that is not complete yet, for ``held`` s, rather than send the new main load
+    with the old aux load; a complete one goes out at once."""
+    now = [0.0]
+    asm = MessageAssembler(load_plc_config(config_path("plc_reference.yaml")).tags, clock=lambda: now[0])
+    main, aux = "ns=2;s=Crane.MainHoist.Load_t", "ns=2;s=Crane.AuxHoist.Load_t"
+    assert asm.update(main, 400.0, 1.0) == [] and asm.update(aux, 12.0, 1.0) != []  # complete: at once
+    assert asm.update(main, 399.0, 1.1) == []
+    now[0] = 0.005
+    assert asm.flush(held=0.015) == []  # the aux tag of that sample may still come
+    sent = asm.update(aux, 11.0, 1.1)
+    assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], s.source_time) for s in sent] == [
+        (399000.0, 11000.0, 1.1)]
+    assert asm.update(main, 398.0, 1.2) == []  # the aux load held this time
+    now[0] = 0.030
+    assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"]) for s in asm.flush(held=0.015)] == [
+        (398000.0, 11000.0)]

@@ -21,7 +21,7 @@ from ladle_twin_ros.resources import config_path
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 PLANT = Path(__file__).parent / "helpers" / "pour_bench_plant.py"
 RATE = 5000.0
-POUR_S = 12.0  # s of pouring before the helper disables the target
+POUR_S = 9.0  # s of pouring before the helper disables the target
 TILT_RATE_DEG_S = 6.0
 
 
@@ -57,7 +57,7 @@ def test_the_controller_holds_the_rate_and_tilts_back_on_disable(tmp_path: Path)
     rate = np.array([p["rate"] for p in pours])
     tilt = np.array([p["tilt"] for p in pours])
     start = t[states.index("pouring")]
-    steady = (t > start + 5.0) & (t < start + POUR_S) & (np.array(states) == "pouring")
+    steady = (t > start + 4.0) & (t < start + POUR_S) & (np.array(states) == "pouring")
     mean = float(np.mean(rate[steady]))
     print(f"pouring at {mean:.0f} kg/s (target {RATE:.0f}) over {np.count_nonzero(steady)} pour states; "
           f"tilt at most {math.degrees(tilt.max()):.1f} deg, back to {math.degrees(tilt[-1]):.2f} deg")

@@ -20,11 +20,12 @@ import numpy as np
 import pytest
 import yaml
 from asyncua import Client
+from helpers.hmi_client import connect_trusted
 from helpers.ports import free_port
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.opcua.certs import CLIENT_URI, make_trial_certificates
+from ladle_twin_ros.opcua.certs import make_trial_certificates
 from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
@@ -106,20 +107,7 @@ class _Chain:
             _stop(self.sim, graph)
 
     async def connect(self) -> Client:
-        end = self.epoch + 60.0  # the HMI server is up well before the charge starts
-        while True:
-            client = Client(self.hmi_endpoint, timeout=5.0)
-            client.application_uri = CLIENT_URI
-            try:  # the secure setup itself asks the server for its endpoints
-                await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{self.certs.client_certificate},"
-                                                 f"{self.certs.client_private_key}")
-                await client.load_client_certificate(str(self.certs.client_certificate))
-                await client.load_private_key(str(self.certs.client_private_key))
-                await client.connect()
-                return client
-            except (OSError, TimeoutError):
-                assert time.time() < end, "the HMI server did not come up"
-                await asyncio.sleep(0.5)
+        return await connect_trusted(self.hmi_endpoint, self.certs, self.epoch + 60.0)  # up before the charge
 
     async def mean_error_at_the_end(self, client: Client, idx: int, deadline: float) -> float:
         """MeanWeightError once the HMI shows the pour's end (less 1 s: angle-mode output trails the

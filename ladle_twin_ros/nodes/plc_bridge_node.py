@@ -84,9 +84,9 @@ class _Handoff:
     are all in (after the data changes of one publish response: asyncua runs each in a task of
     its own, all ready before the wake-up queued behind them), so a sample is not split."""
 
-    def __init__(self, wake: GuardCondition) -> None:
+    def __init__(self, wake: GuardCondition, hold: float) -> None:
         self.queue: queue.Queue[_Update] = queue.Queue()
-        self._wake = wake
+        self._wake, self.hold = wake, hold
         self._pending = False
 
     def put(self, update: _Update) -> None:
@@ -98,6 +98,8 @@ class _Handoff:
     def _fire(self) -> None:
         self._pending = False
         self._wake.trigger()
+        # once more after ``hold``: a sample not all of whose tags changed goes out then
+        asyncio.get_running_loop().call_later(self.hold, self._wake.trigger)
 
 
 class _Handler:
@@ -138,7 +140,9 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         logging.getLogger("asyncua").setLevel(logging.CRITICAL)
         # The OPC UA thread hands updates over and wakes the executor at once (no polling timer
         # on the way: a PLC tag reaches DDS as soon as its notification arrived).
-        self.updates = _Handoff(self.create_guard_condition(self.drain))
+        # the tags of one PLC sample come within a publishing interval of each other
+        self.hold = self.config.publishing_interval_ms / 1000.0 + 0.005
+        self.updates = _Handoff(self.create_guard_condition(self.drain), self.hold)
         self._opcua = LoopThread("opcua-client")
         self._opcua.start()
         self._client = self._opcua.submit(self._client_loop())
@@ -185,7 +189,8 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
             try:
                 item = self.updates.queue.get_nowait()
             except queue.Empty:
-                for sample in self.assembler.flush():  # the batch is over
+                # samples whose tags stopped coming (half the hold: the late wake-up is on time)
+                for sample in self.assembler.flush(self.hold / 2):
                     self.publish(sample)
                 return
             if isinstance(item, _Connected):

@@ -8,6 +8,8 @@ A message is only emitted once every one of its fields has been received since t
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, cast, get_args
@@ -180,16 +182,20 @@ class MessageAssembler:
     """Collects tag values into complete input messages, one per PLC sample.
 
     The tags of one message change one by one (one OPC UA data change each), so a message
-    is held until its sample is over: a tag of it arrives with another SourceTimestamp, or
-    one of its tags changes a second time, or the caller :meth:`flush` es after a batch.
+    is held until its sample is over: every field of it changed, or a tag of it arrives with
+    another SourceTimestamp, or one of its tags changes a second time, or the caller
+    :meth:`flush` es it after a while with no more of its tags (the tags of one PLC sample may
+    come in two publish responses).
     Publishing on every single change would send, e.g., a load cell message with the new
     main hoist and the old aux hoist value at the new stamp.
     """
 
-    def __init__(self, tags: tuple[TagSpec, ...]) -> None:
+    def __init__(self, tags: tuple[TagSpec, ...], clock: Callable[[], float] = time.monotonic) -> None:
         self.by_node = {t.node_id: t for t in tags}
+        self.clock = clock
         self._values: dict[str, dict[str, float]] = {}
-        self._pending: dict[str, tuple[float | None, set[str]]] = {}  # message -> (stamp, fields changed)
+        # message -> (stamp, fields changed, when its first field came)
+        self._pending: dict[str, tuple[float | None, set[str], float]] = {}
 
     def reset(self) -> None:
         """Forget every value (after a reconnection nothing old may be re-sent)."""
@@ -211,15 +217,21 @@ class MessageAssembler:
         if pending is not None and (pending[0] != source_time or tag.field in pending[1]):
             closed = self._close(tag.message)
         self._values.setdefault(tag.message, {})[tag.field] = value
-        self._pending.setdefault(tag.message, (source_time, set()))[1].add(tag.field)
+        fields = self._pending.setdefault(tag.message, (source_time, set(), self.clock()))[1]
+        fields.add(tag.field)
+        if len(fields) == len(MESSAGE_FIELDS[tag.message]):  # every field of it changed: complete
+            closed += self._close(tag.message)
         return closed
 
-    def flush(self) -> list[PlcSample]:
-        """Close every held sample (the end of a batch of data changes)."""
-        return [sample for message in list(self._pending) for sample in self._close(message)]
+    def flush(self, held: float = 0.0) -> list[PlcSample]:
+        """Close the samples held for at least ``held`` s (0: all; the end of a batch of data
+        changes): a sample whose tags did not all change is complete once none came for a while."""
+        now = self.clock()
+        return [sample for message, (_, _, since) in list(self._pending.items()) if now - since >= held
+                for sample in self._close(message)]
 
     def _close(self, message: str) -> list[PlcSample]:
-        source_time, _ = self._pending.pop(message)
+        source_time, _, _ = self._pending.pop(message)
         fields = self._values.get(message, {})
         if len(fields) < len(MESSAGE_FIELDS[message]):
             return []  # not every field known yet (just connected)

@@ -217,9 +217,9 @@ class BagPlayer(Node):
         self.sent[topic] = self.sent.get(topic, 0) + 1
 
     def publish_clock(self, t: float) -> None:
-        """A /clock tick at ``t``, never before the last one: the pacing's float arithmetic can put a
-        tick 1e-15 s behind the message it waited for, which the nodes would count as their clock
-        going back (another player's sign)."""
+        """A /clock tick at ``t``, never before the last one (a guard: the pacing mixes the wall
+        clock with the bag's log times, and the nodes count a clock going back as the sign of
+        another player)."""
         self.clock_now = max(t, self.clock_now)
         msg = Clock()
         to_stamp(self.clock_now, msg.clock)

@@ -37,6 +37,8 @@ def twin_params(args: argparse.Namespace) -> TwinParams:
     ``--params`` file (default config/twin.yaml) with the command line's changes, all checked."""
     params = load_twin_params(params_file(args), "--params file")
     changes = [("crane_model_node", "--time-step", "time_step", getattr(args, "time_step", None)),
+               ("crane_model_node", "--runway-position", "runway_position",
+                getattr(args, "runway_position", None)),
                ("flow_node", "--mode", "mode", getattr(args, "mode", None)),
                ("flow_node", "--c", "flow_resistance_coefficient", getattr(args, "c", None)),
                ("flow_node", "--dt", "integration_step", getattr(args, "dt", None)),

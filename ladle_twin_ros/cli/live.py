@@ -409,15 +409,12 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
 def cmd_run(args: argparse.Namespace) -> int:
     args.estimate_c = args.estimate_c or args.adapt_c  # the flow follows the estimator's c
     params = check_graph_config(args)
+    if args.namespace not in ("", "/") and not params.crane_model_node.frame_prefix:
+        # several cranes in one TF tree (a melt shop's Foxglove or RViz): each its own frames
+        params = params.with_values("crane_model_node", frame_prefix=args.namespace.strip("/") + "/")
     overrides = params.overrides()
     nodes: tuple[str, ...] = (args.nodes if args.nodes is not None
                               else (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES)
-    crane = overrides.setdefault("crane_model_node", {})
-    if args.namespace not in ("", "/") and not params.crane_model_node.frame_prefix:
-        # several cranes in one TF tree (a melt shop's Foxglove or RViz): each its own frames
-        crane["frame_prefix"] = args.namespace.strip("/") + "/"
-    if args.runway_position is not None:
-        crane["runway_position"] = repr(float(args.runway_position))
     if args.plc_config:
         from ladle_twin_ros.opcua.plc_tags import load_plc_config  # noqa: PLC0415 - asyncua, only with a PLC
 
@@ -431,7 +428,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise InputError("run: --nodes '' starts none of the twin's nodes; give --plc-config, --hmi-config "
                          "or --foxglove for this host")
     launcher = Launcher(params_file(args), namespace=args.namespace, use_sim_time=args.use_sim_time,
-                        overrides={k: v for k, v in overrides.items() if v}, nodes=nodes,
+                        overrides=overrides, nodes=nodes,
                         log_dir=Path(args.log_dir) if args.log_dir else None)
     return _run_until_stopped(launcher, "run")
 

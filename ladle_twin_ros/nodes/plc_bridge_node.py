@@ -139,8 +139,8 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         # own log of the same events is tracebacks and session details
         logging.getLogger("asyncua").setLevel(logging.CRITICAL)
         # The OPC UA thread hands updates over and wakes the executor at once (no polling timer
-        # on the way: a PLC tag reaches DDS as soon as its notification arrived).
-        # the tags of one PLC sample come within a publishing interval of each other
+        # on the way: a PLC tag reaches DDS as soon as its notification arrived); the tags of one
+        # PLC sample come within a publishing interval of each other
         self.hold = self.config.publishing_interval_ms / 1000.0 + 0.005
         self.updates = _Handoff(self.create_guard_condition(self.drain), self.hold)
         self._opcua = LoopThread("opcua-client")

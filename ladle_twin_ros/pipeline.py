@@ -33,18 +33,27 @@ from ladle_twin_ros.io.charge import ChargeRecord, FloatArray
 from ladle_twin_ros.params import DEFAULTS, FlowParams, TwinParams
 
 
-def initial_hm_from_cells(record: ChargeRecord, plant: Plant,
-                          window: float = DEFAULTS.flow_node.weigh_window) -> float:
-    """The charge's HM mass: median of the load cells over the record's first ``window`` s, or
-    over the first later window that can be a full ladle, as the flow node weighs
-    (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`). Raises ValueError when none can."""
+def weigh_cells(record: ChargeRecord, plant: Plant,
+                window: float = DEFAULTS.flow_node.weigh_window) -> tuple[float, float]:
+    """The charge's HM mass and the stamp its weighing began: the median of the load cells over
+    the record's first ``window`` s, or over the first later window that can be a full ladle, as
+    the flow node weighs (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`). Raises
+    InputError when none can."""
+    capacity = charge_capacity(plant)
+    weigher = ChargeWeigher(window, capacity, plant.charge_limits.weigh_spread * capacity)
     try:
-        capacity = charge_capacity(plant)
-        weigher = ChargeWeigher(window, capacity, plant.charge_limits.weigh_spread * capacity)
-        return weigher.weigh(record.cells_time, record.measured_hm(plant))
+        mass = weigher.weigh(record.cells_time, record.measured_hm(plant))
     except ValueError as exc:
         raise InputError(f"the load cells' first {window:g} s {exc}, nor any later {window:g} s: not a full "
                          "ladle of this plant (check the bag, and --plant)") from None
+    assert weigher.start is not None
+    return mass, weigher.start
+
+
+def initial_hm_from_cells(record: ChargeRecord, plant: Plant,
+                          window: float = DEFAULTS.flow_node.weigh_window) -> float:
+    """The charge's HM mass, weighed (:func:`weigh_cells`)."""
+    return weigh_cells(record, plant, window)[0]
 
 
 def check_charge(record: ChargeRecord, plant: Plant, flow: FlowParams) -> None:
@@ -75,7 +84,8 @@ def initial_hm(record: ChargeRecord, plant: Plant, flow: FlowParams, given: floa
 def split_charges(record: ChargeRecord, plant: Plant,
                   weigh_window: float = DEFAULTS.flow_node.weigh_window) -> list[tuple[Charge, ChargeRecord]]:
     """The charges of a record (a shift, or one charge), each with its samples from the ladle
-    hooked to the ladle set down or the next one hooked (:class:`~ladle_twin_ros.core.charges.
+    hooked to the set-down's fall, the ladle set down or the next one hooked (what the twin
+    compares; :class:`~ladle_twin_ros.core.charges.
     ChargeTracker` over the load cells and the tilt, in stamp order, with the plant's thresholds
     and the flow's ``weigh_window``)."""
     limits = charge_limits(plant, weigh_window)
@@ -95,6 +105,8 @@ def split_charges(record: ChargeRecord, plant: Plant,
         assert charge.ended_at is not None
         # the last charge keeps the stream's last sample
         stop = charge.ended_at if charge.end_reason != "the stream ended" else math.inf
+        if charge.setting_down_at is not None:
+            stop = charge.setting_down_at
         out.append((charge, record.between(charge.hooked_at, stop)))
     return out
 
@@ -154,6 +166,8 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParam
     if record.hoist_time.size < 2:
         raise InputError("the record has no hoist commands (crane/hoist_cmd) for hoist mode")
     m0 = initial_hm(record, plant, params.flow_node, initial_hm_mass)
+    # as the live flow: the crane's tilts from the weighing on (not those of a lift before it)
+    since = weigh_cells(record, plant, params.flow_node.weigh_window)[1]
     joint_state_period = params.crane_model_node.publish_period
     friction_period = params.friction_node.publish_period
     hm_feedback_every = params.flow_node.publish_every
@@ -176,7 +190,7 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParam
                 model.set_command(DriveCommand(*(float(v) for v in record.hoist[k_cmd])))
                 k_cmd += 1
             tilt = model.tilt()
-            states, reason = flow.add_sample(t0 + t, tilt)
+            states, reason = flow.add_sample(t0 + t, tilt) if t0 + t >= since else ([], None)
             if reason:
                 raise InputError(f"crane model tilt {tilt:.4f} rad at t={t:.2f} s refused by the flow: "
                                  f"{reason}")

@@ -381,8 +381,8 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
     # does; header stamps are passed on untouched, so stamps out of order reach the nodes as such.
     msgs = [(item.stamp_ns * 1e-9, topic, to_rclpy(topic, item)) for topic, item in inputs]
     node = BagPlayer(record, namespace)
-    # readers of each input in the graph: the crane; the flow and the comparator; the flow
-    needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 2 + estimator,
+    # readers of each input in the graph: the crane; the crane, the flow and the comparator; the flow
+    needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 3 + estimator,
               ANGLE_TOPIC: (1 if mode == "angle" else 0) + estimator}
     graph = _Graph(node, poll, graph_ready_timeout, needed)
     result = ReplayResult()
@@ -496,7 +496,10 @@ def _play_fast(node: BagPlayer, msgs: list[tuple[float, str, Any]], timing: _Tim
         node.publish_clock(clock)
         if progress is not None:
             progress(clock - t_first)
-        weighing_over = any(span.answers_from < clock - SLICE for span in spans)
+        # hoist mode: the flow answers the crane's joint states once a charge is weighed, until
+        # its set-down (the slice that brings the set-down's fall ends that)
+        weighing_over = any(span.answers_from < clock - SLICE
+                            and (timing.mode == "angle" or clock < span.answered_until) for span in spans)
         # hoist mode: the flow has integrated up to the newest joint state (>= clock - crane
         # trail) and published at most one publish period before that
         # angle mode: the flow integrates a tilt once the load cells reached its stamp (the

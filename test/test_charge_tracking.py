@@ -20,7 +20,8 @@ from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
-from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle, split_charges
+from ladle_twin_ros.params import DEFAULTS
+from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle, replay_hoist, split_charges
 from ladle_twin_ros.resources import bag_path
 from ladle_twin_ros.synthetic import SHIFT_1, ChargeSpec, ShiftSpec, write_charge, write_shift
 
@@ -96,8 +97,8 @@ def test_each_charge_of_a_spliced_record_replays_as_its_own_bag() -> None:
 
 def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path: Path) -> None:
     """charge_1..3 back to back in one bag written by the independent MCAP writer: `replay
-    --offline --json` finds three charges, each as its own bag's replay within 0.05 %; what does
-    not follow several charges yet refuses the bag in one line."""
+    --offline --json` finds three charges, each as its own bag's replay within 0.05 %; `calibrate
+    --json` recovers each one's c."""
     names = ("charge_1", "charge_2", "charge_3")
     shift, offsets = write_foreign_shift([bag_path(n) for n in names], tmp_path / "shift.mcap")
     out = subprocess.run([*CLI, "replay", str(shift), "--offline", "--json"], capture_output=True, text=True,
@@ -115,10 +116,6 @@ def test_replay_offline_of_a_shift_bag_gives_each_charge_as_its_own_bag(tmp_path
     text = subprocess.run([*CLI, "replay", str(shift), "--offline"], capture_output=True, text=True,
                           timeout=120, check=False).stdout
     assert "3 charges" in text and text.count("  charge ") == 3 and "shift: mean error %" in text
-    # the live graph's crane model would carry one ladle's tilt into the next: refused in one line
-    live = subprocess.run([*CLI, "replay", str(shift), "--mode", "hoist", "--fast"], capture_output=True,
-                          text=True, timeout=120, check=False)
-    assert live.returncode == 2 and live.stderr.count("\n") == 1 and "holds 3 charges" in live.stderr
     cal = subprocess.run([*CLI, "calibrate", str(shift), "--json"], capture_output=True, text=True, timeout=300,
                          check=False)
     assert cal.returncode == 0, cal.stderr
@@ -299,3 +296,32 @@ def test_a_shift_at_rate_10_follows_each_charge_on_the_wall_clock(tmp_path: Path
         assert not (row["incomplete"] or row["inputs_missing"] or row["node_restarted"])
     reasons = [s.end_reason for s in _recorded(out, "twin/charges")]
     assert reasons == [off["end_reason"] for off in offline] == ["a new ladle came", "set down"]
+
+
+def test_a_shift_in_hoist_mode_gives_each_ladle_a_crane_of_its_own(tmp_path: Path) -> None:
+    """Hoist mode through the DDS graph: the crane model starts a fresh crane at each new ladle
+    (here one spliced in at 88 deg), as the offline pipeline replays each charge on its own: each
+    charge's errors equal the offline ones within 0.05 %, and each equals its own bag's offline
+    hoist-mode replay within 0.05 %; the set-down's fall is compared with nothing."""
+    bag = write_shift(RATE_SHIFT, PLANT, tmp_path)
+    hoist = ["--mode", "hoist", "--time-step", "0.005"]
+    offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", *hoist, "--json"],
+                                        capture_output=True, text=True, timeout=120, check=True).stdout)["charges"]
+    live = subprocess.run([*CLI, "replay", str(bag), "--fast", *hoist, "--json", "--namespace",
+                           f"/hoist_{uuid.uuid4().hex[:8]}", "--bag-namespace", "/"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert live.returncode == 0, live.stderr[-3000:]
+    rows = json.loads(live.stdout)["charges"]
+    assert [r["end_reason"] for r in rows] == [o["end_reason"] for o in offline] == ["a new ladle came", "set down"]
+    params = DEFAULTS.with_values("crane_model_node", time_step=0.005)
+    for spec, row, off in zip(RATE_SHIFT.charges, rows, offline, strict=True):
+        assert row["summary"] == "twin/charges" and not (row["incomplete"] or row["node_restarted"])
+        assert row["initial_hm_kg"] == pytest.approx(off["initial_hm_kg"], rel=1e-9)
+        for key in ("error_percent", "error_percent_first75"):
+            assert row[key] == pytest.approx(off[key], abs=0.05), (key, row, off)
+        assert row["poured_hm_kg"] == pytest.approx(off["poured_hm_kg"], rel=0.005)
+        ((_, alone),) = split_charges(read_charge(write_charge(spec, PLANT, tmp_path)), PLANT)
+        own = replay_hoist(alone, PLANT, 0.32, params)
+        assert off["error_percent"] == pytest.approx(own.error.error_percent, abs=0.05)
+        assert off["error_percent_first75"] == pytest.approx(own.error.error_percent_first75, abs=0.05)
+        assert 0.0 < off["error_percent"] < 3.0  # not a set-down's errors of up to 100 % a sample

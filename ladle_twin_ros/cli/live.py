@@ -80,10 +80,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
     plant = plant_of(args)
     charges = checked_charges(record, bag, plant, params.flow_node)
     several = len(charges) > 1
-    if several and args.mode == "hoist" and not args.offline:
-        raise InputError(f"{bag} holds {len(charges)} charges: the live graph follows several in angle "
-                         "mode; in hoist mode its crane model would carry one ladle's tilt into the next "
-                         "(`replay --offline --mode hoist` replays each charge on a crane of its own)")
     if not several and (not args.offline or args.record):
         check_charge(record, plant, params.flow_node)  # they play the whole bag, not just its charge
     if not args.offline:
@@ -292,7 +288,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
     the hooks) its last comparison."""
     bag = Path(args.bag)
     several = len(charges) > 1
-    spans = [c.span(params.flow_node.weigh_window) for c, _ in charges if c is not None] if several else None
+    spans = [c.span(params.flow_node.weigh_window) for c, _ in charges if c is not None] or None
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise InputError(f"--rate must be > 0, got {args.rate}")
     out = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only

@@ -4,7 +4,7 @@ A charging crane picks up a full ladle, weighs it upright, pours, tilts back, se
 ladle down (hooks only on the load cells) and picks up the next. :class:`ChargeTracker` follows
 that from the samples alone:
 
-    NO_LADLE -> HOOKED -> WEIGHED -> POURING -> RETURNED -> NO_LADLE (set down)
+    NO_LADLE -> HOOKED -> WEIGHED -> POURING -> RETURNED -> SETTING_DOWN -> NO_LADLE (set down)
 
 - **hooked**: the hooks carry more than ``ladle_present`` of an empty ladle beyond their own mass;
 - **weighed**: the median of the first ``weigh_window`` s upright (tilt below ``upright_tilt``,
@@ -13,6 +13,9 @@ that from the samples alone:
   flow's rule);
 - **pouring**: the hot metal fell ``pour_drop`` of the charge below it;
 - **returned**: upright again, after the pour tilted it out of upright;
+- **setting down**: returned, and the hot metal fell ``pour_drop`` of the charge below the least
+  the pour left: upright, nothing pours, so the ladle's weight is leaving the hooks (it rests on
+  the floor or the car). Its samples weigh no hot metal and are compared with nothing;
 - **set down**: the ladle's mass left the hooks. A charge that began to pour is finished here;
   a ladle lifted and set down without a pour yields no charge.
 
@@ -48,6 +51,7 @@ class ChargePhase(Enum):
     WEIGHED = "weighed"
     POURING = "pouring"
     RETURNED = "returned"
+    SETTING_DOWN = "setting down"
 
 
 def charge_limits(plant: Plant, weigh_window: float) -> ChargeLimits:
@@ -64,6 +68,7 @@ class Charge:
     weighed_at: float | None = None  # s, the first sample of the weighing window
     initial_hm_mass: float | None = None  # kg, weighed
     pour_started_at: float | None = None  # s
+    setting_down_at: float | None = None  # s, the first sample of the set-down's fall
     ended_at: float | None = None  # s
     incomplete: bool = False  # the stream ended mid-pour
     input_gap: float = 0.0  # s, the longest stretch without load cells during the charge
@@ -81,7 +86,8 @@ class Charge:
         weighed = self.weighed_at if self.weighed_at is not None else self.hooked_at
         ended = self.ended_at is not None and self.end_reason != "the stream ended"
         end = self.ended_at if ended and self.ended_at is not None else math.inf
-        return ChargeSpan(self.hooked_at, weighed + weigh_window, end)
+        compared = self.setting_down_at if self.setting_down_at is not None else math.inf
+        return ChargeSpan(self.hooked_at, weighed + weigh_window, end, compared)
 
 
 class ChargeTracker:
@@ -102,6 +108,7 @@ class ChargeTracker:
         self._weigher = self._new_weigher()
         self._last_hm = math.nan
         self._low_hm = math.inf  # the least HM since the pour began (a rise above it: a new ladle)
+        self._returned_hm = math.inf  # the least HM of the pour, when the ladle was upright again
         self._tilted = False  # tilted out of upright since the pour began
         self._tilts: list[tuple[float, float]] = []  # recent tilt samples, by stamp
 
@@ -133,6 +140,7 @@ class ChargeTracker:
                     self._tilted = True
                 elif self._tilted:
                     self.phase = ChargePhase.RETURNED
+                    self._returned_hm = self._low_hm
 
     def add_cells(self, time: float, hm_mass: float) -> list[Charge]:
         """A load cell sample (the HM it weighs: gross payload less the empty ladle); returns the
@@ -150,7 +158,7 @@ class ChargeTracker:
                 self._hook(time)
         elif not on_hooks:
             finished += self._end(time, "set down")
-        elif self.phase in (ChargePhase.POURING, ChargePhase.RETURNED) and \
+        elif self.phase in (ChargePhase.POURING, ChargePhase.RETURNED, ChargePhase.SETTING_DOWN) and \
                 hm_mass > self._low_hm + self.limits.new_ladle_rise * self.capacity:
             finished += self._end(time, "a new ladle came")
             self._hook(time)
@@ -165,8 +173,13 @@ class ChargeTracker:
                 self.phase = ChargePhase.POURING
                 self._low_hm = hm_mass
                 self._tilted = not self._upright()
-        elif self.phase in (ChargePhase.POURING, ChargePhase.RETURNED):
+        elif self.phase in (ChargePhase.POURING, ChargePhase.RETURNED, ChargePhase.SETTING_DOWN):
             self._low_hm = min(self._low_hm, hm_mass)
+            assert self.current.initial_hm_mass is not None
+            if self.phase == ChargePhase.RETURNED and \
+                    hm_mass < self._returned_hm - self.limits.pour_drop * self.current.initial_hm_mass:
+                self.phase = ChargePhase.SETTING_DOWN
+                self.current.setting_down_at = time
         return finished
 
     def finish(self, time: float) -> list[Charge]:
@@ -176,9 +189,13 @@ class ChargeTracker:
     # --- internals ------------------------------------------------------------------------
     def _upright_at(self, time: float) -> bool:
         """Upright at ``time`` by the last tilt sample stamped at or before it: the streams reach a
-        node in no set order (a backlog of tilts may run ahead of the load cells)."""
+        node in no set order (a backlog of tilts may run ahead of the load cells). A ladle is
+        hooked upright: a tilt from before its hook is the last ladle's (spliced at full tilt, or
+        the crane model's old ladle until it has the new one)."""
         k = bisect_right(self._tilts, (time, math.inf))
-        return k == 0 or abs(self._tilts[k - 1][1]) < self.limits.upright_tilt
+        if k == 0 or (self.current is not None and self._tilts[k - 1][0] <= self.current.hooked_at):
+            return True
+        return abs(self._tilts[k - 1][1]) < self.limits.upright_tilt
 
     def _upright(self) -> bool:
         # no tilt heard yet counts as upright: a ladle is hooked upright, and the load cells of a
@@ -193,7 +210,7 @@ class ChargeTracker:
         self.current = Charge(self._next_id, time)
         self.phase = ChargePhase.HOOKED
         self._weigher = self._new_weigher()
-        self._low_hm = math.inf
+        self._low_hm = self._returned_hm = math.inf
 
     def _weigh(self, time: float, hm_mass: float) -> None:
         """The median of the first ``weigh_window`` s upright, as the flow weighs a charge
@@ -229,14 +246,21 @@ class ChargeTracker:
 @dataclass(frozen=True)
 class ChargeSpan:
     """A charge in stamp time, as a lockstep player waits on it: its ladle hooked, the flow's
-    first answer due (weighed + the weighing window), its end (set down or the next ladle)."""
+    first answer due (weighed + the weighing window), its end (set down or the next ladle), and
+    the set-down's fall, from which nothing is compared."""
 
     hooked: float
     answers_from: float
     end: float = math.inf
+    setting_down: float = math.inf
+
+    @property
+    def answered_until(self) -> float:
+        """The twin answers the charge's inputs until its set-down's fall (or its end)."""
+        return min(self.end, self.setting_down)
 
     def holds(self, t: float) -> bool:
-        return self.hooked <= t < self.end
+        return self.hooked <= t < self.answered_until
 
     def answers(self, t: float) -> bool:
-        return self.answers_from < t < self.end
+        return self.answers_from < t < self.answered_until

@@ -122,7 +122,10 @@ def compare_curves(
     c: float,
 ) -> ChargeError:
     """Batch form of :class:`WeightComparator`: the simulated curve sampled at the measurements."""
-    inside = (measured_time >= sim_time[0]) & (measured_time <= sim_time[-1])
+    # the ends with a float's tolerance: a curve ending on a sample's stamp covers it, whatever
+    # rounding its steps from a large stamp took
+    tol = 1e-9 * max(1.0, abs(float(sim_time[-1])))
+    inside = (measured_time >= sim_time[0] - tol) & (measured_time <= sim_time[-1] + tol)
     if not np.any(inside):
         raise InputError("measured and simulated curves do not overlap in time")
     comp = WeightComparator(initial_hm_mass, empty_ladle_mass)

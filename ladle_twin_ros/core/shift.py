@@ -146,18 +146,19 @@ class ShiftLog:
             self._restarted = True
 
     def add_cells(self, time: float, hm_mass: float) -> tuple[bool, list[ChargeSummary]]:
-        """A finite load cell sample (the HM it weighs, kg): whether a ladle is on the hooks
-        (only then is it compared), and the summaries due."""
+        """A finite load cell sample (the HM it weighs, kg): whether it weighs the ladle's hot metal
+        (a ladle on the hooks, not being set down: only then is it compared), and the summaries due."""
         before = self.tracker.current
         self.tracker.add_cells(time, hm_mass)
         now = self.tracker.current
         if before is not None and now is not before:  # the ladle left the hooks, or the next came
             self._end(time, "set down" if now is None else "a new ladle came")
             self._ladle = ChargeSamples()
-        if now is not None and len(self._ladle) < MAX_CHARGE_SAMPLES:
+        weighs_hm = now is not None and self.phase != ChargePhase.SETTING_DOWN
+        if weighs_hm and len(self._ladle) < MAX_CHARGE_SAMPLES:
             self._ladle.cells_time.append(time)
             self._ladle.cells_hm.append(hm_mass)
-        return now is not None, self._due(time)
+        return weighs_hm, self._due(time)
 
     def add_pour(self, time: float, charge_id: int, tilt: float, initial_hm_mass: float,
                  poured_hm_mass: float, c: float, resumed: bool = False) -> tuple[bool, list[ChargeSummary]]:

@@ -1,7 +1,11 @@
 """crane_model_node: steps the PyBullet crane on the hoist commands; publishes twin/joint_states.
 
 Subscribes ``crane/hoist_cmd`` (held between updates), ``twin/friction`` (the
-Coulomb/Stribeck terms for Eq. 1) and ``twin/pour`` (HM left -> ladle mass).
+Coulomb/Stribeck terms for Eq. 1), ``twin/pour`` (HM left -> ladle mass) and
+``crane/load_cells``: a crane's day brings ladle after ladle, and the model's ladle never
+leaves its hooks, so each new ladle (:class:`~ladle_twin_ros.core.charges.ChargeTracker`, the
+flow's rule) gets a fresh crane, upright, from its hook on, as the offline pipeline replays each
+charge on a crane of its own.
 The model is advanced to each command's stamp before the command is applied, so
 commands act at the times the PLC stamped them. A timer also advances it to the
 node clock minus ``command_latency``: time goes on while the PLC is silent, but a
@@ -18,15 +22,18 @@ from typing import Any
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TransformStamped
-from ladle_twin_msgs.msg import HoistCommand, JointFriction, PourState
+from ladle_twin_msgs.msg import HoistCommand, JointFriction, LoadCells, PourState
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
+from ladle_twin_ros.core.charges import Charge, ChargeTracker
+from ladle_twin_ros.core.comparison import measured_hm_mass
 from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
 from ladle_twin_ros.core.crane_urdf import HM_SURFACE, crane_urdf, hm_surface_transform
 from ladle_twin_ros.core.friction import FrictionTerms
+from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.link_poses import (
     IDENTITY,
     Transform,
@@ -49,6 +56,7 @@ from ladle_twin_ros.nodes.common import (
 )
 from ladle_twin_ros.params import CraneModelParams
 from ladle_twin_ros.topics import (
+    CELLS_TOPIC,
     FRICTION_TOPIC,
     HOIST_TOPIC,
     JOINT_STATES_TOPIC,
@@ -82,6 +90,12 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         static = [_transform(t, Time()) for t in (root, *fixed_transforms(self.urdf_joints))]
         self.static_pub = self.create_publisher(TFMessage, TF_STATIC_TOPIC, LATCHED_QOS)
         self.static_pub.publish(TFMessage(transforms=static))  # stamp 0: valid at any time
+        # before the commands': a load cell sample and the commands of the same moment are taken
+        # cell first, so a new ladle's crane starts at its hook, not at a command after it
+        self.ladles = ChargeTracker(self.plant.ladle.empty_mass, charge_capacity(self.plant),
+                                    self.plant.charge_limits)
+        self.ladle: Charge | None = None  # the ladle on the model's hooks
+        self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.create_subscription(HoistCommand, HOIST_TOPIC, self.on_command, STREAM_QOS)
         # only the newest friction terms and HM count: a backlog costs one callback, not one each
         self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, LATEST_QOS)
@@ -152,6 +166,37 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             self.clamped += 1
             self.reject("clamped_command", f"beyond the drive limits: {', '.join(result.clamped)}")
 
+    def on_cells(self, msg: LoadCells) -> None:
+        if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
+            return  # no ladle to tell from it (the flow and the comparator report such samples)
+        t = stamp_seconds(msg.header.stamp)
+        self.ladles.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
+        ladle = self.ladles.current
+        if ladle is not None and ladle is not self.ladle:
+            self.ladle = ladle
+            self._fresh_crane(ladle.hooked_at)
+
+    def _fresh_crane(self, hooked_at: float) -> None:
+        """A new ladle on the hooks at ``hooked_at``: the crane as built, upright, holding the
+        drives' command, from then on (or from the model's time, if it is past that already)."""
+        if self.origin is None:
+            self.origin = hooked_at
+        elif hooked_at - (self.origin + self.model.state_time) > MAX_CATCH_UP:
+            # a stamp far ahead of the model (a PLC clock glitch) moves no clock: the crane starts now
+            hooked_at = self.origin + self.model.state_time
+        else:
+            self.advance_to(hooked_at)  # the last ladle up to the new one's hook
+        start = max(hooked_at, self.origin + self.model.state_time)
+        command = self.model.command
+        self.model.close()
+        self.model = CraneModel(self.plant, time_step=self.params.time_step)
+        self.model.set_command(command)
+        self.origin, self.next_publish = start, 0.0
+        if self.lost_state_at is not None:
+            self.get_logger().info(f"a new ladle hooked at t = {hooked_at:.1f} s: a fresh crane, so the "
+                                   "state lost at the restart no longer matters")
+            self.lost_state_at = None
+
     def on_friction(self, msg: JointFriction) -> None:
         try:
             terms = [FrictionTerms(msg.normal_force[i], msg.coulomb_torque[i], msg.stribeck_torque[i],
@@ -162,6 +207,8 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             self.reject("bad_friction_terms", str(exc))
 
     def on_pour(self, msg: PourState) -> None:
+        if self.origin is not None and stamp_seconds(msg.header.stamp) < self.origin:
+            return  # the last ladle's
         try:
             self.model.set_hm_mass(msg.remaining_mass)
         except ValueError as exc:
@@ -189,6 +236,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         msg.velocity = list(s.velocity)
         msg.effort = list(s.effort)
         self.pub.publish(msg)
+        self.ladles.add_tilt(self.origin + s.time, s.tilt)
         if not self.tf_pub.get_subscription_count():
             return  # poses for no viewer cost the lockstep time (a replay has none)
         positions = dict(zip(s.joint_names, s.position, strict=True))

@@ -183,7 +183,8 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
     shift = [
         Variable("ChargeId", "count", description="the charge of the day on the hooks (twin/pour charge_id)"),
         Variable("ChargeCount", "count", description="charges finished since the start (twin/charges)"),
-        Variable("ChargeState", "text", description="no ladle, ladle hooked, weighed, pouring, returned"),
+        Variable("ChargeState", "text",
+                 description="no ladle, ladle hooked, weighed, pouring, returned, setting down"),
         Variable("LastCharge/ChargeId", "count", description="the last finished charge"),
         Variable("LastCharge/InitialMass", "analog", "kg", 0.0, mass_high, "its hot metal, weighed"),
         Variable("LastCharge/PouredMass", "analog", "kg", 0.0, mass_high, "hot metal the twin poured"),

@@ -145,3 +145,24 @@ def test_a_ladle_being_lifted_onto_the_hooks_is_weighed_once_steady() -> None:
         with_ramp.add_tilt(t, tilt)
         with_ramp.add_cells(t, hm)
     assert with_ramp.charges and with_ramp.charges[0].initial_hm_mass < 300000.0
+
+
+def test_the_set_downs_fall_is_seen_before_the_hooks_are_empty() -> None:
+    # returned upright with 2 t left, then the ladle's weight leaves the hooks over 4 s: its samples
+    # weigh no hot metal (the HM they give falls to -EMPTY), from the first that fell past 2 % of
+    # the charge below what the pour left
+    left = 2000.0
+    poured = [(t, max(hm, left), tilt) for t, hm, tilt in pour(5.0, 330000.0)]
+    fall = [(65.0 + t, left - (left + EMPTY) * t / 4.0, 0.0) for t in np.arange(0.0, 4.0, DT)]
+    tracker = _run(hooks_only(0.0, 5.0) + poured + fall + hooks_only(69.0, 5.0))
+    (charge,) = tracker.charges
+    first_past = next(t for t, hm, _ in fall if hm < left - 0.02 * 330000.0)
+    assert charge.setting_down_at == pytest.approx(first_past)
+    assert charge.ended_at is not None and charge.setting_down_at < charge.ended_at
+    span = charge.span(5.0)
+    assert span.holds(64.9) and not span.holds(first_past) and span.end == charge.ended_at
+    # upright with its hot metal swaying (±1.5 t) is no set-down
+    sway = [(65.0 + t, left + 1500.0 * math.sin(2.0 * t), 0.0) for t in np.arange(0.0, 30.0, DT)]
+    still = _run(hooks_only(0.0, 5.0) + poured + sway, finish=False)
+    assert still.phase == ChargePhase.RETURNED and still.current is not None
+    assert still.current.setting_down_at is None

@@ -145,3 +145,19 @@ def test_gaps_nan_free_and_a_restart_are_flagged() -> None:
     assert first.restarted  # the node restarted during the charge
     assert not (second.inputs_missing or second.restarted)
     assert second.longest_input_gap == pytest.approx(0.1, abs=0.01)
+
+
+def test_the_set_downs_fall_is_compared_with_nothing() -> None:
+    """The ladle's weight leaving the hooks (upright, returned) weighs no hot metal: from the first
+    sample that fell past 2 % of the charge below what the pour left it is not compared, and the
+    summary's means are the pour's (the twin's 1 % bias; the fall would add errors up to 100 %)."""
+    left = 2000.0
+    poured = [(t, max(hm, left), tilt) for t, hm, tilt in pour(5.0, 330000.0)]
+    fall = [(65.0 + 0.1 * k, left - (left + EMPTY) * k / 40.0, 0.0) for k in range(40)]
+    day = hooks_only(0.0, 5.0) + poured + fall + hooks_only(69.0, 10.0)
+    _, (summary,), means = _drive(day)
+    first_past = next(k for k, (_, hm, _) in enumerate(fall) if hm < left - 0.02 * 330000.0)
+    started = next(k for k, (_, hm, _) in enumerate(poured) if hm < 0.98 * 330000.0)
+    assert summary.end_reason == "set down" and summary.end > fall[first_past][0]  # ends when the hooks are free
+    assert summary.sample_count == len(poured) - started + first_past
+    assert summary.mean_error_percent == pytest.approx(means[1]) and summary.mean_error_percent < 1.0

@@ -170,14 +170,14 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
         mine = offline[crane]
         m0 = mine.initial_hm_mass
         # the HMI's object of this crane: its own charge, weighed, poured and compared as offline.
-        # Weighed live over the PLC path at rate 4 it came out up to 0.24 % off the offline
-        # weighing in 2 of 4 runs (load-cell samples the OPC UA hops do not all carry: as in
-        # test_shadow_e2e, 0.5 %); the two charges differ by 4 %, so a crossover still shows.
+        # Weighed over the PLC path at rate 4 exactly as offline: every load-cell sample arrives
+        # (each tag's queued values, paired by their SourceTimestamp)
         initial = [v for _, v in recorder.samples[crane, "InitialMass"] if math.isfinite(v)]
-        assert initial and all(v == pytest.approx(m0, rel=0.005) for v in initial), (crane, set(initial), m0)
+        assert initial and all(v == pytest.approx(m0, rel=1e-6) for v in initial), (crane, set(initial), m0)
         poured = [(t - epoch, v) for t, v in recorder.samples[crane, "PouredMass"] if math.isfinite(v)]
         worst = max(abs(v - float(np.interp(t, mine.curve.time, mine.curve.poured_mass))) for t, v in poured)
-        print(f"{crane}: {len(poured)} PouredMass samples, worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % "
+        print(f"{crane}: weighed {100 * max(abs(v / m0 - 1.0) for v in initial):.3f} % off offline; "
+              f"{len(poured)} PouredMass samples, worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % "
               f"of its charge; MeanWeightError {final[crane]['mean_error']:.2f} % (its offline "
               f"{mine.error.error_percent:.2f} %)")
         assert max(v for _, v in poured) > 0.95 * m0 and worst <= 0.01 * m0

@@ -71,6 +71,21 @@ def test_assembler_sends_one_message_per_plc_sample() -> None:
     assert [s.fields["main_hoist_kg"] for s in asm.flush()] == [388000.0]
 
 
+def test_samples_queued_in_one_publish_response_pair_by_their_stamps() -> None:
+    """A publish response lists each monitored item's queued values together (the asyncua server,
+    and any server with a queue size > 1, when two PLC samples fell in one publishing interval):
+    main t1, main t2, aux t1, aux t2 are the samples t1 and t2, in order, never main t2 with aux t1."""
+    asm = MessageAssembler(load_plc_config(config_path("plc_reference.yaml")).tags)
+    main, aux = "ns=2;s=Crane.MainHoist.Load_t", "ns=2;s=Crane.AuxHoist.Load_t"
+    sent = asm.update(main, 400.0, 1.0) + asm.update(aux, 12.0, 1.0)
+    batch = [(main, 399.0, 1.1), (main, 398.0, 1.2), (main, 397.0, 1.3), (aux, 11.0, 1.1), (aux, 10.0, 1.3)]
+    for node, value, stamp in batch:  # the aux load held at 1.2: that sample keeps its last value
+        sent += asm.update(node, value, stamp)
+    sent += asm.flush()
+    assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], s.source_time) for s in sent] == [
+        (400000.0, 12000.0, 1.0), (399000.0, 11000.0, 1.1), (398000.0, 11000.0, 1.2), (397000.0, 10000.0, 1.3)]
+
+
 def test_bad_plc_configs() -> None:
     tree = _reference_tree()
     tree["tags"] = [t for t in tree["tags"] if t["field"] != "aux_hoist_kg"]
@@ -90,6 +105,10 @@ def test_bad_plc_configs() -> None:
         with pytest.raises(ValueError, match=f"{key} must be in"):
             plc_config_from_dict(tree)
     assert plc_config_from_dict(_reference_tree()).publishing_interval_ms == 10.0
+    for value in (0, 1.5, "10", True, 10_001):
+        with pytest.raises(ValueError, match="queue_size must be an integer"):
+            plc_config_from_dict({**_reference_tree(), "queue_size": value})
+    assert plc_config_from_dict(_reference_tree()).queue_size == 10
 
 
 def test_a_password_never_travels_in_plain_text_unless_configured(tmp_path: Path) -> None:

@@ -242,7 +242,7 @@ def test_plc_sim_rate_4_carries_crane_time_charge_after_charge(tmp_path: Path) -
     # the second round: a charge of its own, weighed again and compared from its own start
     # ChargeId: the third ladle once weighed (its summary of charge 2 may come first)
     assert final["ChargeCount"] >= 2 and final["LastCharge.ChargeId"] >= 2 and final["ChargeId"] >= 2
-    assert final["LastCharge.InitialMass"] == pytest.approx(m0, rel=0.005)
+    assert final["LastCharge.InitialMass"] == pytest.approx(m0, rel=1e-6)  # every sample carried
     assert abs(final["LastCharge.MeanWeightError"] - chain.offline.error.error_percent) < 1.0
     assert abs(final["LastCharge.OptimumC"] - C) < 0.1 and final["LastCharge.Incomplete"] is False
     assert final["ChargeState"] in ("ladle hooked", "weighed", "pouring", "returned")

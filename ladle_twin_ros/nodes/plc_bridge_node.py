@@ -162,6 +162,7 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
                 # first (a tag that never changes is sent once, right after subscribing)
                 self.updates.put(_Connected())
                 await sub.subscribe_data_change([client.get_node(n) for n in node_ids],
+                                                queuesize=self.config.queue_size,
                                                 sampling_interval=ua.Duration(self.config.sampling_interval_ms))
                 backoff = self.config.reconnect_min_s
                 while not self._stop.is_set():

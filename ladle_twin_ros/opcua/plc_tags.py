@@ -93,6 +93,9 @@ class PlcConfig:
     # PLC does, or on change); a PLC revises both to what it supports
     publishing_interval_ms: float = 10.0
     sampling_interval_ms: float = 0.0
+    # values a PLC keeps per tag between two publishes: a PLC that samples faster than it
+    # publishes (or a publish that is late) sends every sample, not only the newest
+    queue_size: int = 10
 
 
 def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig:
@@ -122,6 +125,7 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
             trusted_servers=config_file_path(base, security.get("trusted_servers")),
             publishing_interval_ms=float(tree.get("publishing_interval_ms", 10.0)),
             sampling_interval_ms=float(tree.get("sampling_interval_ms", 0.0)),
+            queue_size=tree.get("queue_size", 10),
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise InputError(f"PLC config: missing or malformed key {exc}") from exc
@@ -144,6 +148,10 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
         value = getattr(config, name)
         if not (math.isfinite(value) and 0.0 <= value <= 60_000.0):
             raise InputError(f"PLC config: {name} must be in [0, 60000] ms, got {value!r}")
+    if not (isinstance(config.queue_size, int) and not isinstance(config.queue_size, bool)
+            and 1 <= config.queue_size <= 10_000):
+        raise InputError(f"PLC config: queue_size must be an integer in [1, 10000], "
+                         f"got {config.queue_size!r}")
     if config.timestamps not in get_args(Timestamps):
         raise InputError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
     seen: dict[tuple[str, str], str] = {}
@@ -181,11 +189,14 @@ class PlcSample:
 class MessageAssembler:
     """Collects tag values into complete input messages, one per PLC sample.
 
-    The tags of one message change one by one (one OPC UA data change each), so a message
-    is held until its sample is over: every field of it changed, or a tag of it arrives with
-    another SourceTimestamp, or one of its tags changes a second time, or the caller
+    The tags of one message change one by one (one OPC UA data change each), and a publish
+    response lists a monitored item's queued values together (main t1, main t2, aux t1, aux t2
+    when two samples fell in one publishing interval): values are grouped by their
+    SourceTimestamp, and a sample goes out once every field of it came, or when the caller
     :meth:`flush` es it after a while with no more of its tags (the tags of one PLC sample may
-    come in two publish responses).
+    come in two publish responses; a tag that did not change sends nothing, and keeps its value).
+    Samples go out in stamp order: one that is complete sends the older ones first. Without
+    SourceTimestamps a tag changing again starts the next sample.
     Publishing on every single change would send, e.g., a load cell message with the new
     main hoist and the old aux hoist value at the new stamp.
     """
@@ -193,9 +204,9 @@ class MessageAssembler:
     def __init__(self, tags: tuple[TagSpec, ...], clock: Callable[[], float] = time.monotonic) -> None:
         self.by_node = {t.node_id: t for t in tags}
         self.clock = clock
-        self._values: dict[str, dict[str, float]] = {}
-        # message -> (stamp, fields changed, when its first field came)
-        self._pending: dict[str, tuple[float | None, set[str], float]] = {}
+        self._values: dict[str, dict[str, float]] = {}  # message -> the fields as last sent
+        # message -> its open samples by stamp: (the fields that came, when the first came)
+        self._pending: dict[str, dict[float | None, tuple[dict[str, float], float]]] = {}
 
     def reset(self) -> None:
         """Forget every value (after a reconnection nothing old may be re-sent)."""
@@ -203,7 +214,7 @@ class MessageAssembler:
         self._pending.clear()
 
     def update(self, node_id: str, raw: Any, source_time: float | None = None) -> list[PlcSample]:
-        """Apply one tag update; the samples it closes (the message's previous one, if complete).
+        """Apply one tag update; the samples it closes (its own, if complete, and older ones).
 
         Raises :class:`BadTagValueError` for a bad value or an unknown tag; the last good value of
         that field is kept.
@@ -212,27 +223,37 @@ class MessageAssembler:
         if tag is None:
             raise BadTagValueError("unknown_tag", node_id)
         value = tag.convert(raw)
+        pending = self._pending.setdefault(tag.message, {})
         closed = []
-        pending = self._pending.get(tag.message)
-        if pending is not None and (pending[0] != source_time or tag.field in pending[1]):
-            closed = self._close(tag.message)
-        self._values.setdefault(tag.message, {})[tag.field] = value
-        fields = self._pending.setdefault(tag.message, (source_time, set(), self.clock()))[1]
-        fields.add(tag.field)
-        if len(fields) == len(MESSAGE_FIELDS[tag.message]):  # every field of it changed: complete
-            closed += self._close(tag.message)
+        if source_time is None and None in pending and tag.field in pending[None][0]:
+            closed = self._close(tag.message, None)
+        fields = pending.setdefault(source_time, ({}, self.clock()))[0]
+        fields[tag.field] = value
+        if len(fields) == len(MESSAGE_FIELDS[tag.message]):  # every field of it came: complete
+            closed += self._close(tag.message, source_time)
         return closed
 
     def flush(self, held: float = 0.0) -> list[PlcSample]:
         """Close the samples held for at least ``held`` s (0: all; the end of a batch of data
         changes): a sample whose tags did not all change is complete once none came for a while."""
         now = self.clock()
-        return [sample for message, (_, _, since) in list(self._pending.items()) if now - since >= held
-                for sample in self._close(message)]
+        closed = []
+        for message, pending in list(self._pending.items()):
+            due = [stamp for stamp, (_, since) in pending.items() if now - since >= held]
+            for stamp in due:
+                if stamp in pending:  # not closed with a newer one yet
+                    closed += self._close(message, stamp)
+        return closed
 
-    def _close(self, message: str) -> list[PlcSample]:
-        source_time, _, _ = self._pending.pop(message)
-        fields = self._values.get(message, {})
-        if len(fields) < len(MESSAGE_FIELDS[message]):
-            return []  # not every field known yet (just connected)
-        return [PlcSample(message, dict(fields), source_time)]
+    def _close(self, message: str, source_time: float | None) -> list[PlcSample]:
+        """Send the sample stamped ``source_time`` and the older ones still open, oldest first,
+        each with the fields it lacks as the sample before it had them."""
+        pending = self._pending[message]
+        older = sorted(t for t in pending if t is not None and source_time is not None and t < source_time)
+        out = []
+        for stamp in (*older, source_time):
+            fields = self._values.setdefault(message, {})
+            fields.update(pending.pop(stamp)[0])
+            if len(fields) == len(MESSAGE_FIELDS[message]):  # not every field known yet: just connected
+                out.append(PlcSample(message, dict(fields), stamp))
+        return out

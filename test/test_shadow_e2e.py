@@ -170,9 +170,14 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
 
     async def during(client: Client, idx: int) -> None:
         await _until(lambda: time.time() > wall(OUTAGE[0]), wall(OUTAGE[0]) + 5, "mid-pour")
+        killed = time.time()
         chain.sim.send_signal(signal.SIGTERM)
         chain.sim.wait(timeout=10)
-        await _until(lambda: level_now() == STALE, wall(OUTAGE[1]), "the bridge to report STALE")
+        stopped = time.time() - killed
+        # the PLC stays away until the bridge said so (the outage may then run past its 5 s)
+        await _until(lambda: level_now() == STALE, wall(OUTAGE[1]) + 10, "the bridge to report STALE")
+        print(f"plc-sim stopped {stopped:.2f} s after SIGTERM, the HMI showed the bridge STALE after "
+              f"{time.time() - killed:.2f} s")
         bridge_levels.append((time.time() - epoch, STALE))
         await _until(lambda: time.time() > wall(OUTAGE[1]), wall(OUTAGE[1]) + 5, "the outage's end")
         chain.sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

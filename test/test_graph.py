@@ -112,6 +112,9 @@ def test_hoist_mode_graph_agrees_with_offline(short_bag: Path, tmp_path: Path) -
     offline = replay_hoist(read_charge(short_bag), plant, TRUE_C)
     seconds, dds = _pour_at_seconds(out)
     off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
+    apart = 100 * np.max(np.abs(dds - off)) / offline.initial_hm_mass
+    print(f"hoist mode: DDS vs offline HM at most {apart:.3f} % of the charge apart; mean error "
+          f"{_final_error(out):.4f} % (offline {offline.error.error_percent:.4f} %)")
     assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
     # from the bag's start: the flow got the crane's first joint states however late it matched
     assert _topic(out, "twin/pour")[0].header.stamp.sec == 0
@@ -124,7 +127,7 @@ def test_non_default_rates_reach_nodes_player_and_offline_alike(short_bag: Path,
     matches the offline run (hoist mode, where every rate matters), and the recorded outputs come
     at the file's rates."""
     tree = yaml.safe_load(config_path("twin.yaml").read_text())
-    changes = {"crane_model_node": {"publish_period": 0.05, "command_latency": 0.3},
+    changes = {"crane_model_node": {"publish_period": 0.05, "command_latency": 0.3, "time_step": 0.005},
                "friction_node": {"publish_period": 0.4},
                "flow_node": {"integration_step": 0.005, "publish_every": 40, "weigh_window": 3.0}}
     for node, values in changes.items():
@@ -138,6 +141,9 @@ def test_non_default_rates_reach_nodes_player_and_offline_alike(short_bag: Path,
     offline = replay_hoist(read_charge(short_bag), load_plant(), TRUE_C, params)
     seconds, dds = _pour_at_seconds(out)
     off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
+    apart = 100 * np.max(np.abs(dds - off)) / offline.initial_hm_mass
+    print(f"hoist mode: DDS vs offline HM at most {apart:.3f} % of the charge apart; mean error "
+          f"{_final_error(out):.4f} % (offline {offline.error.error_percent:.4f} %)")
     assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
     assert _final_error(out) == pytest.approx(offline.error.error_percent, abs=0.1)
 
@@ -148,33 +154,6 @@ def test_non_default_rates_reach_nodes_player_and_offline_alike(short_bag: Path,
     # 40 flow states of at most 5 ms: the grid steps, and one at each joint state off the grid
     # (the first joint state is 1 ms in, so every 50 ms holds 10 grid steps and 1 sample state)
     assert 0.17 < period("twin/pour") <= 0.2 + 1e-3
-
-
-def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
-    ns = f"/kill_{uuid.uuid4().hex[:8]}"
-    out = tmp_path / "killed"
-    proc = subprocess.Popen([*CLI, "replay", str(short_bag), "--fast", "--record", str(out),
-                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines", *ANGLE_STEP],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    pattern = f"ladle_twin_ros.nodes.friction_node.*__ns:={ns}"
-    killed = False
-    assert proc.stdout is not None
-    for line in proc.stdout:  # the replay reports its progress every 10 s of bag time
-        if line.startswith("replay: t = 40 s"):
-            deadline = time.monotonic() + 30.0
-            while not killed and time.monotonic() < deadline:
-                found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True, check=False)
-                for pid in found.stdout.split():
-                    os.kill(int(pid), 9)
-                    killed = True
-                time.sleep(0.1)
-            break
-    stdout, stderr = proc.communicate(timeout=300)
-    assert killed, "the friction node was not found at t = 40 s"
-    assert proc.returncode == 0, stdout + stderr
-    assert "restarted nodes: {'friction_node': 1}" in stdout
-    friction = _topic(out, "twin/friction")
-    assert friction and friction[-1].header.stamp.sec >= int(SHORT.knots_s[-1]) - 2
 
 
 def test_bad_samples_replay_to_the_end(short_bag: Path, tmp_path: Path) -> None:

@@ -271,8 +271,8 @@ RATE_SHIFT = ShiftSpec("rate_shift", 9, (
     hooks_only_s=(0.0, 6.0))
 
 
-def test_a_shift_at_rate_10_follows_each_charge_on_the_wall_clock(tmp_path: Path) -> None:
-    """--rate plays by the wall clock (no lockstep): the shift takes about a tenth of its bag
+def test_a_shift_at_rate_20_follows_each_charge_on_the_wall_clock(tmp_path: Path) -> None:
+    """--rate plays by the wall clock (no lockstep): the shift takes about a twentieth of its bag
     time, and each charge's summary, recorded and in --json, equals the offline result (angle
     mode does not depend on the pace)."""
     bag = write_shift(RATE_SHIFT, PLANT, tmp_path)
@@ -280,13 +280,13 @@ def test_a_shift_at_rate_10_follows_each_charge_on_the_wall_clock(tmp_path: Path
                                         text=True, timeout=120, check=True).stdout)["charges"]
     out = tmp_path / "rate"
     ns = f"/rate_{uuid.uuid4().hex[:8]}"
-    proc = subprocess.run([*CLI, "replay", str(bag), "--rate", "10", "--json", "--record", str(out),
+    proc = subprocess.run([*CLI, "replay", str(bag), "--rate", "20", "--json", "--record", str(out),
                            "--namespace", ns, "--bag-namespace", "/"], capture_output=True, text=True,
                           timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = next(x for x in proc.stderr.splitlines() if "through the DDS graph" in x)
     sim, wall = (float(x.split(" s")[0]) for x in line.split("replayed ")[1].split(" in "))
-    assert sim > 160 and sim / 10 < wall < sim / 10 + 10, line
+    assert sim > 160 and sim / 20 < wall < sim / 20 + 10, line
     rows = json.loads(proc.stdout)["charges"]
     assert [r["charge_id"] for r in rows] == [1, 2] and all(r["summary"] == "twin/charges" for r in rows), rows
     for row, off in zip(rows, offline, strict=True):

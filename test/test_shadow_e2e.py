@@ -202,12 +202,12 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
     assert [lvl for _, lvl in bridge_levels] == [STALE, OK], bridge_levels
 
 
-def test_plc_sim_rate_4_carries_crane_time_charge_after_charge(tmp_path: Path) -> None:
-    """plc-sim --rate 4 --loop plays a 50 s charge in 12.5 s of wall time, stamped in crane time,
+def test_plc_sim_rate_6_carries_crane_time_charge_after_charge(tmp_path: Path) -> None:
+    """plc-sim --rate 6 --loop plays a 50 s charge in 8.3 s of wall time, stamped in crane time,
     round after round (an empty ladle at 88 deg, then the next full one upright): the twin pours
     and compares as at rate 1 (the offline replay), no pour-rate alarm rises, and the HMI counts
     the finished charges, the second one's summary as good as the first."""
-    rate = 4.0
+    rate = 6.0
     chain = _Chain(tmp_path, rate=rate, loop=True, spec=LOOP_SPEC)
     recorder = _Recorder()
     final: dict[str, Any] = {}
@@ -235,7 +235,7 @@ def test_plc_sim_rate_4_carries_crane_time_charge_after_charge(tmp_path: Path) -
     m0 = chain.offline.initial_hm_mass
     worst, t = chain.poured_vs_offline(recorder)
     rates = [v for _, v, _ in recorder.samples["PourRate"] if math.isfinite(v)]
-    print(f"rate 4: the {end:.0f} s charge shadowed in {final['wall_done']:.1f} s of wall time; HMI poured mass vs "
+    print(f"rate {rate:g}: the {end:.0f} s charge shadowed in {final['wall_done']:.1f} s of wall time; HMI poured mass vs "
           f"offline worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % of the charge over {t.size} samples; "
           f"MeanWeightError {final['mean_error']:.2f} % (offline {chain.offline.error.error_percent:.2f} %); "
           f"max PourRate {max(rates):.0f} kg/s; after two rounds {final}")

@@ -156,6 +156,33 @@ def test_non_default_rates_reach_nodes_player_and_offline_alike(short_bag: Path,
     assert 0.17 < period("twin/pour") <= 0.2 + 1e-3
 
 
+def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
+    ns = f"/kill_{uuid.uuid4().hex[:8]}"
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([*CLI, "replay", str(short_bag), "--fast", "--record", str(out),
+                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines", *ANGLE_STEP],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pattern = f"ladle_twin_ros.nodes.friction_node.*__ns:={ns}"
+    killed = False
+    assert proc.stdout is not None
+    for line in proc.stdout:  # the replay reports its progress every 10 s of bag time
+        if line.startswith("replay: t = 40 s"):
+            deadline = time.monotonic() + 30.0
+            while not killed and time.monotonic() < deadline:
+                found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True, check=False)
+                for pid in found.stdout.split():
+                    os.kill(int(pid), 9)
+                    killed = True
+                time.sleep(0.1)
+            break
+    stdout, stderr = proc.communicate(timeout=300)
+    assert killed, "the friction node was not found at t = 40 s"
+    assert proc.returncode == 0, stdout + stderr
+    assert "restarted nodes: {'friction_node': 1}" in stdout
+    friction = _topic(out, "twin/friction")
+    assert friction and friction[-1].header.stamp.sec >= int(SHORT.knots_s[-1]) - 2
+
+
 def test_bad_samples_replay_to_the_end(short_bag: Path, tmp_path: Path) -> None:
     bad = tmp_path / "bad"
     write_damaged(short_bag, bad, gap_s=(30.0, 35.0), nan_angle_every=30, inf_cell_every=97,

@@ -11,6 +11,7 @@ import itertools
 import os
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -38,52 +39,48 @@ def _topic(recorded: Path, topic: str) -> list:
     return [m.message for m in read_messages(recorded, names)]
 
 
-def _replay_killing(bag: Path, out: Path, kills: list[tuple[str, str]], *extra: str) -> subprocess.CompletedProcess[str]:
-    """Replay, SIGKILL each node of ``kills`` once the output line (a replay's progress, "replay:
-    t = 20 s") named with it came, let the launcher restart it."""
+def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float = 0.0,
+                    at_line: str = "of its own") -> subprocess.CompletedProcess[str]:
+    """Replay, SIGKILL ``node`` ``after`` s of wall time past the output line ``at_line`` (a
+    fast replay's progress, "replay: t = 20 s"), let the launcher restart it."""
     ns = f"/rs_{uuid.uuid4().hex[:8]}"
     proc = subprocess.Popen([*CLI, "replay", str(bag), "--record", str(out), "--namespace", ns,
                              "--bag-namespace", "/", "--progress", "lines", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     assert proc.stdout is not None
-    for node, at_line in kills:
-        for line in proc.stdout:
-            if at_line in line:
-                break
-        else:
-            stdout, stderr = proc.communicate(timeout=60)
-            pytest.fail(f"the replay ended before {at_line!r} (rc {proc.returncode}):\n{stdout}\n{stderr}")
-        found = subprocess.run(["pgrep", "-f", f"ladle_twin_ros.nodes.{node}.*__ns:={ns}"], capture_output=True,
-                               text=True, check=False).stdout.split()
-        assert found, f"{node} not running"
-        for pid in found:
-            os.kill(int(pid), 9)
+    for line in proc.stdout:
+        if at_line in line:
+            break
+    else:
+        stdout, stderr = proc.communicate(timeout=60)
+        pytest.fail(f"the replay ended before {at_line!r} (rc {proc.returncode}):\n{stdout}\n{stderr}")
+    time.sleep(after)
+    found = subprocess.run(["pgrep", "-f", f"ladle_twin_ros.nodes.{node}.*__ns:={ns}"], capture_output=True,
+                           text=True, check=False).stdout.split()
+    assert found, f"{node} not running"
+    for pid in found:
+        os.kill(int(pid), 9)
     stdout, stderr = proc.communicate(timeout=300)
     return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
 
 
-def test_flow_comparator_and_friction_nodes_killed_mid_pour_go_on(bag: Path, tmp_path: Path) -> None:
-    """One --rate 8 replay, three nodes SIGKILLed in turn. The flow (at 30 s of bag, a third of
-    the pour): the same charge, at most the checkpoint period poured again, the curve within 1 % of
-    the charge of the offline replay. The comparator (at 50 s): its running means go on, at most
-    that period's samples counted again. The friction node (at 70 s, it holds no state): its terms
-    go on to the end. The mean error as offline."""
+def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
+    """Killed at 30 s of bag (a third of the pour) of a --rate 8 replay: the same charge, at most the
+    checkpoint period poured again, the curve within 1 % of the charge of the offline replay, the
+    mean error as offline."""
     out = tmp_path / "rec"
-    kills = [("flow_node", "replay: t = 30 s"), ("comparator_node", "replay: t = 50 s"),
-             ("friction_node", "replay: t = 70 s")]
-    proc = _replay_killing(bag, out, kills, "--rate", "8")
+    proc = _replay_killing(bag, out, "flow_node", "--rate", "8", at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    restarted = next(line for line in proc.stdout.splitlines() if "restarted nodes:" in line)
-    assert all(f"'{node}': 1" in restarted for node, _ in kills), restarted
+    assert "restarted nodes: {'flow_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)
     m0 = offline.initial_hm_mass
     pours = _topic(out, "twin/pour")
     t = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pours])
     poured = np.array([p.poured_mass for p in pours])
     assert all(p.initial_mass == pytest.approx(m0, rel=1e-9) for p in pours)  # not weighed again
-    # The flow goes on from its last checkpoint (every CHECKPOINT_PERIOD of wall time): what it
-    # poured after that and before its death is poured again, from there, once: at --rate 8 at
-    # most that period's bag time, and the flow of it.
+    # It goes on from its last checkpoint (every CHECKPOINT_PERIOD of wall time): what it poured
+    # after that and before its death is poured again, from there, once: at --rate 8 at most
+    # that period's bag time, and the flow of it.
     back = [a - b for a, b in itertools.pairwise(t) if b <= a]
     drops = [a - b for a, b in itertools.pairwise(poured) if b < a - 1e-6]
     assert len(back) <= 1 and sum(back) <= CHECKPOINT_PERIOD * 8 + 0.2, back
@@ -96,27 +93,36 @@ def test_flow_comparator_and_friction_nodes_killed_mid_pour_go_on(bag: Path, tmp
           f"= {100 * worst / m0:.2f} % of the charge")
     assert worst <= 0.01 * m0
     assert poured[-1] > 0.99 * m0
-    # The comparator goes on from its checkpoint: what it compared after that and before its
-    # death is compared no more, at most that period's load cells (10 Hz at --rate 8); it never
-    # starts over, and the load cells of the seconds it was down are lost (volatile input).
+    last = _topic(out, "twin/weight_comparison")[-1]
+    assert last.mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.3)
+
+
+def test_comparator_keeps_its_running_means(bag: Path, tmp_path: Path) -> None:
+    out = tmp_path / "rec"
+    proc = _replay_killing(bag, out, "comparator_node", "--rate", "8", at_line="replay: t = 30 s")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "restarted nodes: {'comparator_node': 1}" in proc.stdout
+    offline = replay_angle(read_charge(bag), load_plant(), 0.32)
     comparisons = _topic(out, "twin/weight_comparison")
     counts = [c.sample_count for c in comparisons]
+    # It goes on from its last checkpoint (saved every CHECKPOINT_PERIOD of wall time): what it
+    # compared after that and before its death is compared no more, at most that period's load
+    # cells (10 Hz at --rate 8); it never starts over.
     drops = [a - b for a, b in itertools.pairwise(counts) if b < a]
     assert len(drops) <= 1 and sum(drops) <= CHECKPOINT_PERIOD * 8 * 10 + 2, ("the running mean started over",
                                                                            drops)
     last = comparisons[-1]
     print(f"comparator restarted: {last.sample_count} samples (offline {offline.error.samples}), mean "
           f"{last.mean_error_percent:.3f} % (offline {offline.error.error_percent:.3f} %)")
+    # the running means go on; the load cells of the seconds it was down are lost (volatile input)
     assert 0.6 * offline.error.samples <= last.sample_count < offline.error.samples
-    assert last.mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.3)
-    friction = _topic(out, "twin/friction")
-    assert friction and friction[-1].header.stamp.sec >= int(SPEC.knots_s[-1]) - 2
+    assert last.mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.1)
 
 
 def test_a_crane_model_restart_invalidates_a_hoist_mode_result(bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "rec"
-    proc = _replay_killing(bag, out, [("crane_model_node", "replay: t = 20 s")], "--fast", "--mode", "hoist",
-                           "--time-step", "0.005")
+    proc = _replay_killing(bag, out, "crane_model_node", "--fast", "--mode", "hoist", "--time-step", "0.005",
+                           at_line="replay: t = 20 s")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "restarted mid-replay and lost its state" in proc.stderr, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stderr

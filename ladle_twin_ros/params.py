@@ -87,9 +87,7 @@ class FlowParams(NodeParams):
         super().check()
         if self.mode not in ("angle", "hoist"):
             raise InputError(f"mode must be 'angle' or 'hoist', got {self.mode!r}")
-        c = self.flow_resistance_coefficient
-        if not (math.isfinite(c) and c <= 1.0):
-            raise InputError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
+        _check_coefficient(self.flow_resistance_coefficient)
         if not math.isfinite(self.initial_hm_mass):
             raise InputError(f"initial_hm_mass must be finite, got {self.initial_hm_mass!r}")
         _positive(self, "weigh_window")
@@ -104,7 +102,7 @@ class FlowParams(NodeParams):
         return self.integration_step * self.publish_every
 
     def coefficient(self, plant_c: float) -> float:
-        return self.flow_resistance_coefficient if self.flow_resistance_coefficient > 0.0 else plant_c
+        return _coefficient(self.flow_resistance_coefficient, plant_c)
 
 
 @dataclass(frozen=True)
@@ -124,25 +122,26 @@ class EstimatorParams(NodeParams):
 
     def check(self) -> None:
         super().check()
-        c = self.flow_resistance_coefficient
-        if not (math.isfinite(c) and c <= 1.0):
-            raise InputError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
+        _check_coefficient(self.flow_resistance_coefficient)
         _positive(self, "weigh_window")
         if self.publish_every < 1:
             raise InputError(f"publish_every must be >= 1, got {self.publish_every!r}")
 
     def coefficient(self, plant_c: float) -> float:
-        return self.flow_resistance_coefficient if self.flow_resistance_coefficient > 0.0 else plant_c
+        return _coefficient(self.flow_resistance_coefficient, plant_c)
+
+
+_CONTROL = ControllerSettings()  # the controller's defaults, its node's too
 
 
 @dataclass(frozen=True)
 class PourControllerParams(NodeParams):
     """pour_controller_node: a target flow held by the tilt (core.pour_control)."""
 
-    max_pour_rate: float = 3000.0  # kg/s never asked for; the flow held above it: tilt back
-    ramp_s: float = 10.0  # s from the flow's start to the target rate
-    gain: float = 0.2  # 1/s: kg/s of correction per kg of poured-mass error
-    stale_after: float = 1.0  # s of wall time without the twin's pour state: tilt back
+    max_pour_rate: float = _CONTROL.max_pour_rate  # kg/s never asked for; the flow held above it: tilt back
+    ramp_s: float = _CONTROL.ramp_s  # s from the flow's start to the target rate
+    gain: float = _CONTROL.gain  # 1/s: kg/s of correction per kg of poured-mass error
+    stale_after: float = _CONTROL.stale_after  # s of wall time without the twin's pour state: tilt back
     tick_period: float = 0.1  # s between hoist commands
     # c when no online estimate comes (twin/flow_estimate); <= 0: the plant's
     flow_resistance_coefficient: float = -1.0
@@ -151,15 +150,13 @@ class PourControllerParams(NodeParams):
         super().check()
         self.settings()
         _positive(self, "tick_period")
-        c = self.flow_resistance_coefficient
-        if not (math.isfinite(c) and c <= 1.0):
-            raise InputError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
+        _check_coefficient(self.flow_resistance_coefficient)
 
     def settings(self) -> ControllerSettings:
         return ControllerSettings(self.max_pour_rate, self.ramp_s, self.gain, self.stale_after)
 
     def coefficient(self, plant_c: float) -> float:
-        return self.flow_resistance_coefficient if self.flow_resistance_coefficient > 0.0 else plant_c
+        return _coefficient(self.flow_resistance_coefficient, plant_c)
 
 
 @dataclass(frozen=True)
@@ -220,6 +217,16 @@ class TwinParams:
 
 DEFAULTS = TwinParams()  # the shipped config/twin.yaml holds these
 P = TypeVar("P", bound=NodeParams)
+
+
+def _check_coefficient(c: float) -> None:
+    """A node's flow_resistance_coefficient: in (0, 1], or <= 0 for the plant's."""
+    if not (math.isfinite(c) and c <= 1.0):
+        raise InputError(f"flow_resistance_coefficient must be in (0, 1] (<= 0: the plant's), got {c!r}")
+
+
+def _coefficient(c: float, plant_c: float) -> float:
+    return c if c > 0.0 else plant_c
 
 
 def _positive(params: NodeParams, name: str) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 
 from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimator
-from ladle_twin_ros.core.kinematics import commands_from_tilt
+from ladle_twin_ros.core.kinematics import aux_command_for_step
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour_control import (
@@ -159,9 +159,8 @@ def try_closed_loop(plant: Plant, hm_mass: float, controller_c: float, plant_c: 
                 stopped = min(stopped, t)
             if out.state in (ControlState.DONE, ControlState.ABORTED):
                 break
-            commands = commands_from_tilt(np.array([t, t + dt]), np.array([out.base, out.tilt]), plant)
-            model.set_command(DriveCommand(0.0, float(commands.aux_hoist_rpm[0]), 0.0,
-                                           float(commands.aux_trolley_speed[0])))
+            aux_rpm, aux_trolley = aux_command_for_step(t, out.base, out.tilt, dt, plant)
+            model.set_command(DriveCommand(0.0, aux_rpm, 0.0, aux_trolley))
             model.set_hm_mass(true_hm)
             model.update_friction_from_loads()
             model.run_for(dt)

@@ -78,3 +78,12 @@ def commands_from_tilt(time: FloatArray, tilt: FloatArray, plant: Plant) -> Comm
     trolley = np.clip(trolley, -crane.max_trolley_speed, crane.max_trolley_speed)
     zeros = np.zeros_like(t)
     return CommandSeries(t, zeros, rpm, zeros.copy(), trolley, clamped)
+
+
+def aux_command_for_step(now: float, start: float, goal: float, dt: float,
+                         plant: Plant) -> tuple[float, float]:
+    """(aux hoist rpm, aux trolley m/s) that take the tilt from ``start`` to ``goal`` over
+    ``[now, now + dt]`` (:func:`commands_from_tilt` over one step); the main hoist and trolley
+    stay still. A pour controller's command for its next tick."""
+    commands = commands_from_tilt(np.array([now, now + dt]), np.array([start, goal]), plant)
+    return float(commands.aux_hoist_rpm[0]), float(commands.aux_trolley_speed[0])

@@ -18,11 +18,10 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from ladle_twin_msgs.msg import FlowEstimate, HoistCommand, PourState, PourTarget
 
-from ladle_twin_ros.core.kinematics import commands_from_tilt
+from ladle_twin_ros.core.kinematics import aux_command_for_step
 from ladle_twin_ros.core.pour_control import ControlOutput, ControlState, PourController
 from ladle_twin_ros.core.pour_control import PourTarget as Target
 from ladle_twin_ros.nodes.common import (
@@ -144,14 +143,12 @@ class PourControllerNode(TwinNode[PourControllerParams]):
             self._next_controller()
 
     def send(self, now: float, start: float, goal: float) -> None:
-        dt = self.params.tick_period
-        commands = commands_from_tilt(np.array([now, now + dt]), np.array([start, goal]), self.plant)
         msg = HoistCommand()
         to_stamp(now, msg.header.stamp)
         msg.header.frame_id = "crane"
         msg.main_hoist_rpm, msg.main_trolley_speed = 0.0, 0.0
-        msg.aux_hoist_rpm = float(commands.aux_hoist_rpm[0])
-        msg.aux_trolley_speed = float(commands.aux_trolley_speed[0])
+        dt = self.params.tick_period
+        msg.aux_hoist_rpm, msg.aux_trolley_speed = aux_command_for_step(now, start, goal, dt, self.plant)
         self.pub.publish(msg)
 
     def health(self) -> tuple[int, str, dict[str, str]]:

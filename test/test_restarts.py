@@ -126,6 +126,8 @@ def test_a_crane_model_restart_invalidates_a_hoist_mode_result(bag: Path, tmp_pa
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "restarted mid-replay and lost its state" in proc.stderr, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stderr
-    errors = [s for a in _topic(out, "diagnostics") for s in a.status
-              if s.name == "ladle_twin/crane_model_node" and s.level == 2 and "restarted" in s.message]
+    crane = [s for a in _topic(out, "diagnostics") for s in a.status if s.name == "ladle_twin/crane_model_node"]
+    errors = [s for s in crane if s.level == 2 and "restarted" in s.message]
     assert errors, "the restarted crane model did not report ERROR"
+    # for the rest of the run: the ladle it met on restarting is no new one (its state is lost)
+    assert crane[-1].level == 2 and "restarted" in crane[-1].message, crane[-1]

@@ -95,6 +95,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self.ladles = ChargeTracker(self.plant.ladle.empty_mass, charge_capacity(self.plant),
                                     self.plant.charge_limits)
         self.ladle: Charge | None = None  # the ladle on the model's hooks
+        self.cells_heard = False
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.create_subscription(HoistCommand, HOIST_TOPIC, self.on_command, STREAM_QOS)
         # only the newest friction terms and HM count: a backlog costs one callback, not one each
@@ -170,18 +171,23 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             return  # no ladle to tell from it (the flow and the comparator report such samples)
         t = stamp_seconds(msg.header.stamp)
+        heard_before, self.cells_heard = self.cells_heard, True
         self.ladles.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
         ladle = self.ladles.current
         if ladle is not None and ladle is not self.ladle:
             self.ladle = ladle
-            self._fresh_crane(ladle.hooked_at)
+            # a ladle on the hooks from the first sample heard is the one the model started with
+            # (a run begun, or this node restarted, mid-charge): no new ladle, nothing to restore
+            if heard_before:
+                self._fresh_crane(ladle.hooked_at)
 
     def _fresh_crane(self, hooked_at: float) -> None:
         """A new ladle on the hooks at ``hooked_at``: the crane as built, upright, holding the
         drives' command, from then on (or from the model's time, if it is past that already)."""
-        if self.origin is None:
+        if self.origin is None:  # the model has not stepped: it is the crane as built
             self.origin = hooked_at
-        elif hooked_at - (self.origin + self.model.state_time) > MAX_CATCH_UP:
+            return
+        if hooked_at - (self.origin + self.model.state_time) > MAX_CATCH_UP:
             # a stamp far ahead of the model (a PLC clock glitch) moves no clock: the crane starts now
             hooked_at = self.origin + self.model.state_time
         else:

@@ -302,8 +302,9 @@ def test_a_shift_in_hoist_mode_gives_each_ladle_a_crane_of_its_own(tmp_path: Pat
     """Hoist mode through the DDS graph: the crane model starts a fresh crane at each new ladle
     (here one spliced in at 88 deg), as the offline pipeline replays each charge on its own: each
     charge's errors equal the offline ones within 0.05 %, and each equals its own bag's offline
-    hoist-mode replay within 0.05 %; the set-down's fall is compared with nothing."""
-    bag = write_shift(RATE_SHIFT, PLANT, tmp_path)
+    hoist-mode replay within 0.05 %; the set-down's fall is compared with nothing. The bag as the
+    independent MCAP writer writes it (resolved names)."""
+    bag = write_foreign_copy(write_shift(RATE_SHIFT, PLANT, tmp_path), tmp_path / "hoist_shift.mcap")
     hoist = ["--mode", "hoist", "--time-step", "0.005"]
     offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", *hoist, "--json"],
                                         capture_output=True, text=True, timeout=120, check=True).stdout)["charges"]

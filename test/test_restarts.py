@@ -21,7 +21,7 @@ import pytest
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.nodes.common import CHECKPOINT_PERIOD
+from ladle_twin_ros.nodes.common import CHECKPOINT_PERIOD, stamp_seconds
 from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
@@ -75,19 +75,24 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)
     m0 = offline.initial_hm_mass
     pours = _topic(out, "twin/pour")
-    t = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pours])
+    t = np.array([stamp_seconds(p.header.stamp) for p in pours])
     poured = np.array([p.poured_mass for p in pours])
     assert all(p.initial_mass == pytest.approx(m0, rel=1e-9) for p in pours)  # not weighed again
     # It goes on from its last checkpoint (every CHECKPOINT_PERIOD of wall time): what it poured
     # after that and before its death is poured again, from there, once: at --rate 8 at most
-    # that period's bag time, and the flow of it.
-    back = [a - b for a, b in itertools.pairwise(t) if b <= a]
-    drops = [a - b for a, b in itertools.pairwise(poured) if b < a - 1e-6]
-    assert len(back) <= 1 and sum(back) <= CHECKPOINT_PERIOD * 8 + 0.2, back
-    assert len(drops) <= 1 and sum(drops) <= 0.005 * m0, drops
+    # that period's bag time, and the flow of it. The bag holds both processes' states by stamp,
+    # so over the stamps poured twice they interleave: each process's own curve never goes back.
+    first, again = ([p for p in pours if p.resumed == r] for r in (False, True))
+    assert first and again
+    for states in (first, again):
+        assert all(stamp_seconds(b.header.stamp) > stamp_seconds(a.header.stamp) and
+                   b.poured_mass >= a.poured_mass - 1e-6 for a, b in itertools.pairwise(states))
     resumed = [float(kv.value) for a in _topic(out, "diagnostics") for s in a.status
                if s.name == "ladle_twin/flow_node" for kv in s.values if kv.key == "resumed_from_checkpoint_at"]
     assert resumed and SPEC.knots_s[1] < resumed[0] < SPEC.knots_s[-1] - 10, resumed  # mid-pour
+    t_first, t_again = (stamp_seconds(p.header.stamp) for p in (first[-1], again[0]))
+    assert resumed[0] < t_again and t_first - t_again <= CHECKPOINT_PERIOD * 8 + 0.2, (resumed, t_first, t_again)
+    assert first[-1].poured_mass - again[0].poured_mass <= 0.005 * m0
     worst = float(np.max(np.abs(poured - np.interp(t, offline.curve.time, offline.curve.poured_mass))))
     print(f"flow restarted: resumed at t = {resumed[0]:.1f} s; worst poured mass off offline {worst / 1e3:.2f} t "
           f"= {100 * worst / m0:.2f} % of the charge")

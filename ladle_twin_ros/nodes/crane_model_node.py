@@ -5,7 +5,9 @@ Coulomb/Stribeck terms for Eq. 1), ``twin/pour`` (HM left -> ladle mass) and
 ``crane/load_cells``: a crane's day brings ladle after ladle, and the model's ladle never
 leaves its hooks, so each new ladle (:class:`~ladle_twin_ros.core.charges.ChargeTracker`, the
 flow's rule) gets a fresh crane, upright, from its hook on, as the offline pipeline replays each
-charge on a crane of its own.
+charge on a crane of its own. The fresh crane is built when the model steps to the hook, not
+when the hook's sample arrives: DDS delivers the topics independently, so commands stamped just
+before the hook may still be on their way.
 The model is advanced to each command's stamp before the command is applied, so
 commands act at the times the PLC stamped them. A timer also advances it to the
 node clock minus ``command_latency``: time goes on while the PLC is silent, but a
@@ -96,6 +98,10 @@ class CraneModelNode(TwinNode[CraneModelParams]):
                                     self.plant.charge_limits)
         self.ladle: Charge | None = None  # the ladle on the model's hooks
         self.cells_heard = False
+        # a new ladle's hook, taken when the model steps to it: stepping there at once would run
+        # ahead of the clock's trail, and commands stamped just before the hook would come late
+        self.next_hook: float | None = None
+        self.hm_mass_heard: tuple[float, float] | None = None  # (stamp, kg) of the last pour state
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.create_subscription(HoistCommand, HOIST_TOPIC, self.on_command, STREAM_QOS)
         # only the newest friction terms and HM count: a backlog costs one callback, not one each
@@ -126,6 +132,9 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def advance_to(self, t: float) -> None:
+        if self.next_hook is not None and t >= self.next_hook:
+            hook, self.next_hook = self.next_hook, None
+            self._fresh_crane(hook)
         if self.origin is None:
             self.origin = t
         target = t - self.origin
@@ -168,6 +177,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             self.reject("clamped_command", f"beyond the drive limits: {', '.join(result.clamped)}")
 
     def on_cells(self, msg: LoadCells) -> None:
+        self.heard(CELLS_TOPIC)
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             return  # no ladle to tell from it (the flow and the comparator report such samples)
         t = stamp_seconds(msg.header.stamp)
@@ -178,8 +188,13 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             self.ladle = ladle
             # a ladle on the hooks from the first sample heard is the one the model started with
             # (a run begun, or this node restarted, mid-charge): no new ladle, nothing to restore
-            if heard_before:
+            if not heard_before:
+                return
+            model_at = None if self.origin is None else self.origin + self.model.state_time
+            if model_at is None or ladle.hooked_at <= model_at or ladle.hooked_at - model_at > MAX_CATCH_UP:
                 self._fresh_crane(ladle.hooked_at)
+            else:
+                self.next_hook = ladle.hooked_at
 
     def _fresh_crane(self, hooked_at: float) -> None:
         """A new ladle on the hooks at ``hooked_at``: the crane as built, upright, holding the
@@ -198,6 +213,8 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self.model = CraneModel(self.plant, time_step=self.params.time_step)
         self.model.set_command(command)
         self.origin, self.next_publish = start, 0.0
+        if self.hm_mass_heard is not None and self.hm_mass_heard[0] >= start:
+            self.model.set_hm_mass(self.hm_mass_heard[1])  # the new ladle's, heard before its hook
         if self.lost_state_at is not None:
             self.get_logger().info(f"a new ladle hooked at t = {hooked_at:.1f} s: a fresh crane, so the "
                                    "state lost at the restart no longer matters")
@@ -213,12 +230,15 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             self.reject("bad_friction_terms", str(exc))
 
     def on_pour(self, msg: PourState) -> None:
-        if self.origin is not None and stamp_seconds(msg.header.stamp) < self.origin:
+        t = stamp_seconds(msg.header.stamp)
+        if self.origin is not None and t < self.origin:
             return  # the last ladle's
         try:
             self.model.set_hm_mass(msg.remaining_mass)
         except ValueError as exc:
             self.reject("bad_pour_state", str(exc))
+            return
+        self.hm_mass_heard = (t, msg.remaining_mass)
 
     def on_timer(self) -> None:
         self._tick(self._now())

@@ -92,6 +92,10 @@ MESSAGE_CLASSES: dict[str, type] = {
 # (what it did after it, before its death, is done again from there)
 CHECKPOINT_PERIOD = 0.2
 
+# s of wall time a node that follows the load cells waits for them to reach a sample's stamp, at
+# most (a new ladle there changes what the sample means); then it goes on without them
+CELLS_WAIT = 1.0
+
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 

@@ -5,9 +5,10 @@ Coulomb/Stribeck terms for Eq. 1), ``twin/pour`` (HM left -> ladle mass) and
 ``crane/load_cells``: a crane's day brings ladle after ladle, and the model's ladle never
 leaves its hooks, so each new ladle (:class:`~ladle_twin_ros.core.charges.ChargeTracker`, the
 flow's rule) gets a fresh crane, upright, from its hook on, as the offline pipeline replays each
-charge on a crane of its own. The fresh crane is built when the model steps to the hook, not
-when the hook's sample arrives: DDS delivers the topics independently, so commands stamped just
-before the hook may still be on their way.
+charge on a crane of its own. DDS delivers the topics independently, so the ladle's hook can
+reach the node after commands stamped past it, or before commands stamped just ahead of it: a
+command waits until the load cells (or the clock's trail) reach its stamp, at most ``CELLS_WAIT``
+of wall time, and the fresh crane is built when the model steps to the hook.
 The model is advanced to each command's stamp before the command is applied, so
 commands act at the times the PLC stamped them. A timer also advances it to the
 node clock minus ``command_latency``: time goes on while the PLC is silent, but a
@@ -44,6 +45,7 @@ from ladle_twin_ros.core.link_poses import (
     urdf_joints,
 )
 from ladle_twin_ros.nodes.common import (
+    CELLS_WAIT,
     ERROR,
     LATCHED_QOS,
     LATEST_QOS,
@@ -98,10 +100,15 @@ class CraneModelNode(TwinNode[CraneModelParams]):
                                     self.plant.charge_limits)
         self.ladle: Charge | None = None  # the ladle on the model's hooks
         self.cells_heard = False
-        # a new ladle's hook, taken when the model steps to it: stepping there at once would run
-        # ahead of the clock's trail, and commands stamped just before the hook would come late
+        # a new ladle's hook, taken when the model steps to it: stepping there at once would make
+        # commands stamped just before it, still on their way, late
         self.next_hook: float | None = None
         self.hm_mass_heard: tuple[float, float] | None = None  # (stamp, kg) of the last pour state
+        self.cells_until = -math.inf  # the newest load cell stamp heard
+        self.cells_heard_wall = -math.inf  # when (wall time)
+        self.queued: list[tuple[float, DriveCommand]] = []  # commands ahead of the load cells
+        self.wanted = -math.inf  # the clock's time less the trail: where the model is to be
+        self.create_timer(CELLS_WAIT / 4, self._cells_late, clock=self.wall_clock)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.create_subscription(HoistCommand, HOIST_TOPIC, self.on_command, STREAM_QOS)
         # only the newest friction terms and HM count: a backlog costs one callback, not one each
@@ -170,11 +177,30 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         if self.origin is not None and t - self.origin < self.model.state_time - self.model.dt:
             late = self.model.state_time - (t - self.origin)
             self.reject("late_command", f"command {late:.3f} s older than the model; applied now")
-        self.advance_to(t)
-        result = self.model.set_command(command)
-        if result.clamped:
-            self.clamped += 1
-            self.reject("clamped_command", f"beyond the drive limits: {', '.join(result.clamped)}")
+        self.queued.append((t, command))  # stamps never go back (receive)
+        self._run()
+
+    def _run(self) -> None:
+        """Step the model to the clock's time less its trail, and through each queued command
+        (applied at its stamp) as far as the load cells have come: a new ladle there gets a fresh
+        crane from its hook, and only they tell. The clock's time is not held: what has not come
+        by then is late anyway (``command_latency``)."""
+        fresh = time.monotonic() - self.cells_heard_wall <= CELLS_WAIT
+        limit = max(self.cells_until, self.wanted) if fresh else math.inf
+        while self.queued and self.queued[0][0] <= limit:
+            t, command = self.queued.pop(0)
+            self.advance_to(t)
+            result = self.model.set_command(command)
+            if result.clamped:
+                self.clamped += 1
+                self.reject("clamped_command", f"beyond the drive limits: {', '.join(result.clamped)}")
+        if math.isfinite(self.wanted):
+            self.advance_to(self.wanted)
+
+    def _cells_late(self) -> None:
+        """Load cells late or lost (a PLC outage): go on without them."""
+        if self.queued and time.monotonic() - self.cells_heard_wall > CELLS_WAIT:
+            self._run()
 
     def on_cells(self, msg: LoadCells) -> None:
         self.heard(CELLS_TOPIC)
@@ -182,19 +208,19 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             return  # no ladle to tell from it (the flow and the comparator report such samples)
         t = stamp_seconds(msg.header.stamp)
         heard_before, self.cells_heard = self.cells_heard, True
+        self.cells_until, self.cells_heard_wall = max(self.cells_until, t), time.monotonic()
         self.ladles.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
         ladle = self.ladles.current
-        if ladle is not None and ladle is not self.ladle:
-            self.ladle = ladle
-            # a ladle on the hooks from the first sample heard is the one the model started with
-            # (a run begun, or this node restarted, mid-charge): no new ladle, nothing to restore
-            if not heard_before:
-                return
+        # a ladle on the hooks from the first sample heard is the one the model started with (a
+        # run begun, or this node restarted, mid-charge): no new ladle, nothing to restore
+        if ladle is not None and ladle is not self.ladle and heard_before:
             model_at = None if self.origin is None else self.origin + self.model.state_time
             if model_at is None or ladle.hooked_at <= model_at or ladle.hooked_at - model_at > MAX_CATCH_UP:
                 self._fresh_crane(ladle.hooked_at)
             else:
                 self.next_hook = ladle.hooked_at
+        self.ladle = ladle if ladle is not None else self.ladle
+        self._run()  # the commands that waited for these load cells
 
     def _fresh_crane(self, hooked_at: float) -> None:
         """A new ladle on the hooks at ``hooked_at``: the crane as built, upright, holding the
@@ -249,7 +275,8 @@ class CraneModelNode(TwinNode[CraneModelParams]):
     def _tick(self, now: float) -> None:
         if self.origin is None:
             self.origin = now  # model time 0 is the first time seen, not that minus the trail
-        self.advance_to(now - self.command_latency)
+        self.wanted = now - self.command_latency
+        self._run()
 
     def publish(self) -> None:
         assert self.origin is not None

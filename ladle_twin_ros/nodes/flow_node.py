@@ -25,6 +25,7 @@ from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheck
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.nodes.common import (
+    CELLS_WAIT,
     CHECKPOINT_PERIOD,
     LATEST_QOS,
     OK,
@@ -47,7 +48,6 @@ from ladle_twin_ros.topics import (
 )
 
 PENDING_WITHOUT_LADLE = 50  # tilt samples kept while no ladle is hooked (the next one's start)
-CELLS_WAIT = 1.0  # s of wall time a tilt waits for the load cells to reach its stamp, at most
 
 
 class FlowNode(TwinNode[FlowParams]):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import signal
@@ -250,3 +251,30 @@ def test_the_plant_deployment_options_are_checked_before_nodes_start() -> None:
     for args, message in cases.items():
         proc = _run(*args)
         assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, (args, proc.stderr)
+
+
+def test_a_replay_domain_takes_the_shipped_fast_dds_discovery_profile_unless_one_is_set(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """isolate(): the replay's own domain, localhost discovery, and the shipped Fast DDS profile
+    (an announcement every 0.5 s: its graph is up in about 1 s, not 3.5 s); a profile the
+    environment names is left alone."""
+    import argparse
+    import xml.etree.ElementTree as ET
+
+    from ladle_twin_ros.cli.live import FASTDDS_PROFILE_VARIABLES, isolate
+
+    args = argparse.Namespace(shared_domain=False, domain_id=17)
+    for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", *FASTDDS_PROFILE_VARIABLES):
+        monkeypatch.delenv(name, raising=False)
+    assert "ROS domain 17 of its own" in isolate(args)
+    assert (os.environ["ROS_DOMAIN_ID"], os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]) == ("17", "LOCALHOST")
+    profile = Path(os.environ[FASTDDS_PROFILE_VARIABLES[0]])
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    lease = ET.parse(profile).getroot().find(".//f:participant[@is_default_profile='true']//f:leaseAnnouncement", ns)
+    assert lease is not None
+    assert int(lease.findtext("f:sec", "0", ns)) + int(lease.findtext("f:nanosec", "0", ns)) * 1e-9 == pytest.approx(0.5)
+    monkeypatch.delenv(FASTDDS_PROFILE_VARIABLES[0])
+    monkeypatch.setenv(FASTDDS_PROFILE_VARIABLES[1], "/etc/plant/fastdds.xml")
+    isolate(args)
+    assert FASTDDS_PROFILE_VARIABLES[0] not in os.environ
+    assert os.environ[FASTDDS_PROFILE_VARIABLES[1]] == "/etc/plant/fastdds.xml"

@@ -49,6 +49,7 @@ from ladle_twin_ros.pipeline import (
     replay_angle,
     replay_hoist,
 )
+from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.topics import ESTIMATOR_NODE, POUR_CONTROLLER_NODE
 
 if TYPE_CHECKING:  # rclpy is loaded for the live graph only
@@ -246,6 +247,10 @@ def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result:
             "summary": "the bag ended with the ladle on the hooks: the graph's last outputs of it"}
 
 
+# Fast DDS 2.x (Jazzy) reads the first, 3.x the second; other RMWs neither
+FASTDDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+REPLAY_FASTDDS_PROFILE = "fastdds_replay.xml"  # in config/: a discovery announcement every 0.5 s
+
 def isolate(args: argparse.Namespace) -> str:
     """Put this process and the nodes it starts in the replay's own ROS domain, discovered on
     this host only, so no other graph can mix into the result (nor this replay's inputs reach a
@@ -256,6 +261,8 @@ def isolate(args: argparse.Namespace) -> str:
         int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if not any(os.environ.get(v) for v in FASTDDS_PROFILE_VARIABLES):  # the user's own Fast DDS profile wins
+        os.environ[FASTDDS_PROFILE_VARIABLES[0]] = str(config_path(REPLAY_FASTDDS_PROFILE))
     return f"in ROS domain {domain} of its own, this host only (ROS_DOMAIN_ID={domain} to watch it)"
 
 

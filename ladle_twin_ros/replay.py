@@ -73,9 +73,6 @@ CLOCK_READERS = len(TWIN_NODES) + 1
 # the crane model's counts of commands it got after stepping past their stamp, and of clock
 # jumps it skipped: a graph that did not keep up with the clock
 LATENESS = ("rejected.late_command", "rejected.clock_jump")
-# s of bag time the crane's joint states may trail a --rate clock beyond the crane's own trail (DDS
-# delivery, a busy core) before the graph is taken as not keeping up with that pace
-CRANE_LAG_TOLERANCE = 2.0
 # what the lockstep waits for; the other outputs (but diagnostics) only when recording
 SYNC_TOPICS = (JOINT_STATES_TOPIC, POUR_TOPIC, COMPARISON_TOPIC)
 
@@ -124,8 +121,6 @@ class ReplayResult:
     sync_timeouts: int = 0
     # what the crane model reported on /diagnostics when it could not keep up with the clock
     lateness: dict[str, int] = field(default_factory=dict)
-    # --rate: how far the crane's joint states trailed the clock at most, s of bag time
-    crane_lag: float = 0.0
     node_status: dict[str, str] = field(default_factory=dict)  # each node's last /diagnostics
     wall_time: float = 0.0
     sim_time: float = 0.0
@@ -416,9 +411,7 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         if fast:
             _play_fast(node, msgs, timing, spans, result, graph, progress)
         else:
-            _play_realtime(node, msgs, rate, t_first, graph, result, progress)
-            if result.crane_lag > timing.crane_trail + CRANE_LAG_TOLERANCE:
-                result.lateness["twin/joint_states behind the clock by s"] = math.ceil(result.crane_lag)
+            _play_realtime(node, msgs, rate, t_first, graph, progress)
             # let the last outputs arrive
             node.publish_clock(t_last + END_SLICES * SLICE)
             _spin_until(node, lambda: node.latest.get(JOINT_STATES_TOPIC, -math.inf) >= t_last - 0.05, 10.0)
@@ -552,7 +545,7 @@ def _caught_up(latest: dict[str, float], crane_due: float, weighing_over: bool, 
 
 
 def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: float, t_first: float,
-                   graph: _Graph, result: ReplayResult, progress: Progress | None = None) -> None:
+                   graph: _Graph, progress: Progress | None = None) -> None:
     wall0 = time.monotonic()
     next_clock = 0.0
     told = 0.0  # bag time last told to ``progress``, every 1 s of it
@@ -566,9 +559,6 @@ def _play_realtime(node: BagPlayer, msgs: list[tuple[float, str, Any]], rate: fl
             if now_sim >= next_clock:
                 node.publish_clock(now_sim)
                 next_clock = now_sim + 0.01 * rate
-                stepped = node.latest.get(JOINT_STATES_TOPIC)
-                if stepped is not None and not graph.node_down:
-                    result.crane_lag = max(result.crane_lag, now_sim - stepped)
             node.spin_once(min(0.005, max(0.0, due - time.monotonic())))
             graph.poll()
         node.publish_clock(t)

@@ -18,7 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.nodes.common import STREAM_QOS, TWIN_QOS, stamp_seconds, to_stamp
+from ladle_twin_ros.nodes.common import CELLS_WAIT, STREAM_QOS, TWIN_QOS, stamp_seconds, to_stamp
 from ladle_twin_ros.topics import CELLS_TOPIC, HOIST_TOPIC, JOINT_STATES_TOPIC
 
 PLANT = load_plant()
@@ -119,16 +119,18 @@ def test_a_new_ladle_hooked_ahead_of_the_clock_leaves_earlier_commands_on_time(f
 
 def test_a_command_past_the_hook_that_comes_first_does_not_take_the_old_crane_past_it(feed: CraneFeed) -> None:
     """A command stamped after the next ladle's hook arrives before the hook's load cells: the
-    model waits for them, so the old crane (its main hoist running) stops at the hook and the new
-    ladle's crane starts there, as built. Stepped past the hook at once, the old crane's joints
-    would stand for the new ladle's until the cells came."""
+    model waits for them (a command more than 0.9 of the cells' period past the newest), so the
+    old crane (its main hoist running) stops at the hook and the new ladle's crane starts there,
+    as built. Stepped past the hook at once, the old crane's joints would stand for the new
+    ladle's until the cells came."""
     feed.clock(10.0)
     feed.cells(10.0, HOOKS)
     feed.command(10.0, main_hoist_rpm=100.0)  # the old crane runs its main hoist
-    feed.cells(12.0, HOOKS)
+    for t in (11.9, 12.0, 12.1, 12.2):  # the PLC's cycle: a load cell sample every 0.1 s
+        feed.cells(t, HOOKS)
     feed.clock(12.0)
     feed.joints_until(11.7)
-    feed.command(12.5)  # stamped after the hook, here first
+    feed.command(12.5)  # stamped after the next hook, here first
     feed.cells(12.3, FULL)  # the new ladle, hooked at 12.3 s
     feed.cells(13.0, FULL)
     feed.clock(13.0)
@@ -142,3 +144,18 @@ def test_a_command_past_the_hook_that_comes_first_does_not_take_the_old_crane_pa
     assert old and abs(old[-1][hoist] - as_built[hoist]) > 1.0, (old[-1], as_built)  # the old crane ran
     assert new[hoist] == pytest.approx(as_built[hoist], abs=0.03), (new, as_built)  # the new one is as built
     assert "rejected.late_command" not in feed.report, feed.report
+
+
+def test_load_cells_sparser_than_the_commands_hold_none_of_them(feed: CraneFeed) -> None:
+    """Load cells once a second, commands at 10 Hz: a new ladle can only show in the next sample,
+    a second on, so a command between two samples is applied as it comes, not after CELLS_WAIT
+    (a --fast replay would wait that long at every slice)."""
+    feed.clock(10.0)
+    for t in (10.0, 11.0, 12.0):
+        feed.cells(t, FULL)
+    feed.clock(12.0)
+    feed.joints_until(11.7)
+    feed.command(12.5)
+    came = time.monotonic()
+    feed.joints_until(12.4)
+    assert time.monotonic() - came < 0.8 * CELLS_WAIT

@@ -7,8 +7,9 @@ leaves its hooks, so each new ladle (:class:`~ladle_twin_ros.core.charges.Charge
 flow's rule) gets a fresh crane, upright, from its hook on, as the offline pipeline replays each
 charge on a crane of its own. DDS delivers the topics independently, so the ladle's hook can
 reach the node after commands stamped past it, or before commands stamped just ahead of it: a
-command waits until the load cells (or the clock's trail) reach its stamp, at most ``CELLS_WAIT``
-of wall time, and the fresh crane is built when the model steps to the hook.
+command stamped past where the next load cell sample is due waits for it (or for the clock's
+trail), at most ``CELLS_WAIT`` of wall time, and the fresh crane is built when the model steps to
+the hook.
 The model is advanced to each command's stamp before the command is applied, so
 commands act at the times the PLC stamped them. A timer also advances it to the
 node clock minus ``command_latency``: time goes on while the PLC is silent, but a
@@ -19,8 +20,10 @@ its own stamp. Under ``use_sim_time`` this runs in lockstep with ``/clock``.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
+from collections import deque
 from typing import Any
 
 from builtin_interfaces.msg import Time
@@ -72,6 +75,8 @@ from ladle_twin_ros.topics import (
 )
 
 MAX_CATCH_UP = 10.0  # s of model time stepped at once before the node reports it is lagging
+CELLS_PERIOD_SAMPLES = 10  # load cell stamps the period is taken from (the least step between them)
+NEXT_CELLS_MARGIN = 0.9  # of that period: how far past the newest load cells a command is applied
 
 
 class CraneModelNode(TwinNode[CraneModelParams]):
@@ -105,6 +110,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self.next_hook: float | None = None
         self.hm_mass_heard: tuple[float, float] | None = None  # (stamp, kg) of the last pour state
         self.cells_until = -math.inf  # the newest load cell stamp heard
+        self.cells_stamps: deque[float] = deque(maxlen=CELLS_PERIOD_SAMPLES)  # the newest ones
         self.cells_heard_wall = -math.inf  # when (wall time)
         self.queued: list[tuple[float, DriveCommand]] = []  # commands ahead of the load cells
         self.wanted = -math.inf  # the clock's time less the trail: where the model is to be
@@ -186,7 +192,10 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         crane from its hook, and only they tell. The clock's time is not held: what has not come
         by then is late anyway (``command_latency``)."""
         fresh = time.monotonic() - self.cells_heard_wall <= CELLS_WAIT
-        limit = max(self.cells_until, self.wanted) if fresh else math.inf
+        # a new ladle shows first in the next load cell sample, one period on: what is stamped
+        # before that is the old crane's (load cells sparser than the commands hold none of them)
+        period = min((b - a for a, b in itertools.pairwise(self.cells_stamps)), default=0.0)
+        limit = max(self.cells_until + NEXT_CELLS_MARGIN * period, self.wanted) if fresh else math.inf
         while self.queued and self.queued[0][0] <= limit:
             t, command = self.queued.pop(0)
             self.advance_to(t)
@@ -208,7 +217,10 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             return  # no ladle to tell from it (the flow and the comparator report such samples)
         t = stamp_seconds(msg.header.stamp)
         heard_before, self.cells_heard = self.cells_heard, True
-        self.cells_until, self.cells_heard_wall = max(self.cells_until, t), time.monotonic()
+        if t > self.cells_until:
+            self.cells_until = t
+            self.cells_stamps.append(t)
+        self.cells_heard_wall = time.monotonic()
         self.ladles.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
         ladle = self.ladles.current
         # a ladle on the hooks from the first sample heard is the one the model started with (a

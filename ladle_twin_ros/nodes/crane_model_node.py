@@ -104,14 +104,15 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self.ladles = ChargeTracker(self.plant.ladle.empty_mass, charge_capacity(self.plant),
                                     self.plant.charge_limits)
         self.ladle: Charge | None = None  # the ladle on the model's hooks
-        self.cells_heard = False
         # a new ladle's hook, taken when the model steps to it: stepping there at once would make
         # commands stamped just before it, still on their way, late
         self.next_hook: float | None = None
         self.hm_mass_heard: tuple[float, float] | None = None  # (stamp, kg) of the last pour state
-        self.cells_until = -math.inf  # the newest load cell stamp heard
         self.cells_stamps: deque[float] = deque(maxlen=CELLS_PERIOD_SAMPLES)  # the newest ones
-        self.cells_heard_wall = -math.inf  # when (wall time)
+        # a new ladle shows first in the next load cell sample, one period on: what is stamped
+        # before that is the old crane's (load cells sparser than the commands hold few of them)
+        self.cells_cover = -math.inf
+        self.cells_heard_wall = -math.inf  # when the last came (wall time)
         self.queued: list[tuple[float, DriveCommand]] = []  # commands ahead of the load cells
         self.wanted = -math.inf  # the clock's time less the trail: where the model is to be
         self.create_timer(CELLS_WAIT / 4, self._cells_late, clock=self.wall_clock)
@@ -192,10 +193,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         crane from its hook, and only they tell. The clock's time is not held: what has not come
         by then is late anyway (``command_latency``)."""
         fresh = time.monotonic() - self.cells_heard_wall <= CELLS_WAIT
-        # a new ladle shows first in the next load cell sample, one period on: what is stamped
-        # before that is the old crane's (load cells sparser than the commands hold none of them)
-        period = min((b - a for a, b in itertools.pairwise(self.cells_stamps)), default=0.0)
-        limit = max(self.cells_until + NEXT_CELLS_MARGIN * period, self.wanted) if fresh else math.inf
+        limit = max(self.cells_cover, self.wanted) if fresh else math.inf
         while self.queued and self.queued[0][0] <= limit:
             t, command = self.queued.pop(0)
             self.advance_to(t)
@@ -216,11 +214,12 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
             return  # no ladle to tell from it (the flow and the comparator report such samples)
         t = stamp_seconds(msg.header.stamp)
-        heard_before, self.cells_heard = self.cells_heard, True
-        if t > self.cells_until:
-            self.cells_until = t
-            self.cells_stamps.append(t)
+        heard_before = math.isfinite(self.cells_heard_wall)
         self.cells_heard_wall = time.monotonic()
+        if not self.cells_stamps or t > self.cells_stamps[-1]:
+            self.cells_stamps.append(t)
+            period = min((b - a for a, b in itertools.pairwise(self.cells_stamps)), default=0.0)
+            self.cells_cover = t + NEXT_CELLS_MARGIN * period
         self.ladles.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant))
         ladle = self.ladles.current
         # a ladle on the hooks from the first sample heard is the one the model started with (a

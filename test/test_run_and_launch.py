@@ -43,12 +43,20 @@ def test_run_reports_health_and_stops_on_sigterm() -> None:
     node.create_subscription(DiagnosticArray, f"{ns}/diagnostics", on_diag, 50)
     durability: dict[str, set[DurabilityPolicy]] = {}
     late: list[JointState] = []
+    early: list[JointState] = []
+    node.create_subscription(JointState, f"{ns}/twin/joint_states", early.append, 50)
     try:
         deadline = time.monotonic() + 90
         while len(seen) < 4 and time.monotonic() < deadline and proc.poll() is None:
             rclpy.spin_once(node, timeout_sec=0.1)
         # The twin's outputs are transient-local: a reader that joins late first gets what the
-        # writer kept (the crane has been publishing on its wall-clock timer since it started).
+        # writer kept. The crane publishes on its wall-clock timer from its first tick, which on a
+        # loaded machine can be just before its first diagnostics: join once it has published for 1 s.
+        def published_for() -> float:
+            return stamp_seconds(early[-1].header.stamp) - stamp_seconds(early[0].header.stamp) if early else 0.0
+
+        while published_for() < 1.0 and time.monotonic() < deadline and proc.poll() is None:
+            rclpy.spin_once(node, timeout_sec=0.1)
         joined = node.get_clock().now().nanoseconds * 1e-9
         node.create_subscription(JointState, f"{ns}/twin/joint_states", late.append, TWIN_QOS)
         while (len(durability) < len(TWIN_OUTPUTS) or not late) and time.monotonic() < deadline:

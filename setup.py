@@ -8,7 +8,7 @@ from setuptools import find_packages, setup
 PACKAGE = "ladle_twin_ros"
 
 
-def _tree_data_files(folder):
+def _tree_data_files(folder: str) -> list[tuple[str, list[str]]]:
     """data_files entries keeping the sub-folders (each sample bag is a folder)."""
     entries = []
     for root, _dirs, files in os.walk(folder):

@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 import yaml
-from asyncua import Client, ua
+from asyncua import ua
+from asyncua.client.client import Client
 from asyncua.server.server import Server
 
 from ladle_twin_ros.launcher import Launcher
@@ -57,9 +58,9 @@ class _Arrivals:
     def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
         if isinstance(val, float) and math.isfinite(val):
             value = data.monitored_item.Value
-            stamps = [t.timestamp() if t is not None else math.nan
-                      for t in (value.SourceTimestamp, value.ServerTimestamp)]
-            self.at.setdefault(self.to_key(val), (time.time(), *stamps))
+            source, server = (t.timestamp() if t is not None else math.nan
+                              for t in (value.SourceTimestamp, value.ServerTimestamp))
+            self.at.setdefault(self.to_key(val), (time.time(), source, server))
 
 
 def _summary(name: str, latencies: np.ndarray) -> str:

@@ -35,11 +35,14 @@ CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 def soak_shift(charges: int) -> ShiftSpec:
     """``charges`` charges of about 300 s each: c 0.25-0.40, HM 318-336 t, each tilted back and set
     down with 20 s of empty hooks after it, but every fifth, which the next ladle follows at once."""
-    specs, gaps = [], []
+    specs: list[ChargeSpec] = []
+    gaps: list[float] = []
     for k in range(charges):
         spliced = k % 5 == 4 and k < charges - 1
         c = 0.25 + 0.05 * (k % 4)
         mass = 318000.0 + 2000.0 * (k % 10)
+        knots: tuple[float, ...]
+        degs: tuple[float, ...]
         if spliced:
             knots, degs = (0, 10, 40, 280), (0, 0, 19, 89)
         else:

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import uuid
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -29,7 +30,7 @@ PLANT = load_plant()
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 
 
-def _recorded(bag: Path, topic: str) -> list:
+def _recorded(bag: Path, topic: str) -> list[Any]:
     return [m.message for m in read_messages(bag, {t for t in bag_topics(bag) if t.endswith(topic)})]
 
 
@@ -70,7 +71,7 @@ def test_two_charges_spliced_back_to_back() -> None:
     # cut in the middle of the second pour: that one is incomplete
     cut = [e for e in _events(first) + _events(second, offset) if e[0] < offset + 120.0]
     assert [c.incomplete for c in _track(cut).charges] == [False, True]
-    assert np.isfinite(charges[0].ended_at)
+    assert charges[0].ended_at is not None and np.isfinite(charges[0].ended_at)
 
 
 def _spliced(first: ChargeRecord, second: ChargeRecord, offset: float) -> ChargeRecord:
@@ -187,7 +188,7 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
     assert live.returncode == 0, live.stdout + live.stderr
     rows = json.loads(live.stdout)["charges"]  # stdout holds the JSON only
 
-    def topic(name: str) -> list:
+    def topic(name: str) -> list[Any]:
         return _recorded(out, name)
     comparisons = topic("twin/weight_comparison")
     pours = topic("twin/pour")

@@ -16,12 +16,12 @@ from pathlib import Path
 from typing import Any
 
 import websockets
+from helpers.foxglove_ws import SUBPROTOCOL, decode, store
 from helpers.ports import free_port
 
 from ladle_twin_ros.core.crane_urdf import HM_SURFACE, crane_urdf
 from ladle_twin_ros.core.link_poses import moving_transforms, quat_mul, rotate, urdf_joints, world_poses
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.bag import typestore
 from ladle_twin_ros.io.foxglove_view import twin_layout
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.topics import MESSAGE_TYPES, VIEW_TYPES
@@ -34,15 +34,15 @@ MESSAGE_DATA = 0x01  # server -> client binary opcode
 async def _connect(url: str, deadline: float) -> Any:
     while True:  # the node needs a moment to start listening
         try:
-            return await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
+            return await websockets.connect(url, subprotocols=[SUBPROTOCOL])
         except OSError:
             assert time.monotonic() < deadline, "the Foxglove server did not come up"
             await asyncio.sleep(0.2)
 
 
-async def _receive_pour(url: str, topic: str, deadline: float) -> tuple[dict, list[bytes]]:
+async def _receive_pour(url: str, topic: str, deadline: float) -> tuple[dict[str, Any], list[bytes]]:
     ws = await _connect(url, deadline)
-    channel: dict | None = None
+    channel: dict[str, Any] | None = None
     payloads: list[bytes] = []
     async with ws:
         while len(payloads) < 5:
@@ -82,8 +82,7 @@ def test_foxglove_client_receives_twin_pour() -> None:
     assert channel["encoding"] == "cdr"
     assert channel["schemaName"] == "ladle_twin_msgs/msg/PourState"
     assert channel["schemaEncoding"] == "ros2msg" and "float64 poured_mass" in channel["schema"]
-    store = typestore()
-    messages = [store.deserialize_cdr(p, "ladle_twin_msgs/msg/PourState") for p in payloads]
+    messages = [decode(p, "ladle_twin_msgs/msg/PourState") for p in payloads]
     assert all(m.flow_resistance_coefficient == 0.32 for m in messages)
     poured = [m.poured_mass for m in messages]
     assert poured == sorted(poured) and poured[0] >= 1000.0  # the helper's numbered samples, in order
@@ -99,10 +98,9 @@ def test_shipped_layout_is_generated() -> None:
                  'status[:]{name==\\"ladle_twin/comparator_node\\"}'):
         assert path in text
     # every plotted path is a field of its topic's message
-    store = typestore()
     for path in re.findall(r'"value": "(/[^"]+)"', text):
         topic, _, name = path[1:].partition(".")
-        assert name.split("[")[0] in store.types[MESSAGE_TYPES[topic]].__dataclass_fields__, path
+        assert name.split("[")[0] in {f[0] for f in store().get_msgdef(MESSAGE_TYPES[topic]).fields}, path
 
 
 async def _view(url: str, ns: str, deadline: float) -> dict[str, list[tuple[int, bytes]]]:
@@ -110,7 +108,7 @@ async def _view(url: str, ns: str, deadline: float) -> dict[str, list[tuple[int,
     messages of each (log time ns, CDR), until /robot_description came and 20 of /tf."""
     ws = await _connect(url, deadline)
     wanted = [f"{ns}/{t}" for t in (*VIEW_TYPES, "twin/joint_states")]
-    channels: dict[str, dict] = {}
+    channels: dict[str, dict[str, Any]] = {}
     got: dict[str, list[tuple[int, bytes]]] = {t: [] for t in wanted}
     by_subscription: dict[int, str] = {}
     async with ws:
@@ -152,20 +150,19 @@ def test_foxglove_draws_the_crane_from_its_urdf_and_tf() -> None:
         for proc in nodes:
             proc.terminate()
             proc.wait(timeout=10)
-    store = typestore()
-    urdf = store.deserialize_cdr(got[f"{ns}/robot_description"][0][1], "std_msgs/msg/String").data
+    urdf = decode(got[f"{ns}/robot_description"][0][1], "std_msgs/msg/String").data
     assert urdf == crane_urdf(load_plant(), display=True)
     joints = urdf_joints(urdf)
-    (static,) = [store.deserialize_cdr(raw, "tf2_msgs/msg/TFMessage") for _, raw in got[f"{ns}/tf_static"]][:1]
+    (static,) = [decode(raw, "tf2_msgs/msg/TFMessage") for _, raw in got[f"{ns}/tf_static"]][:1]
     assert {(t.header.frame_id, t.child_frame_id) for t in static.transforms} == {
         ("world", "bridge"), *((j.parent, j.child) for j in joints if j.kind == "fixed")}
     states = {}
     for _, raw in got[f"{ns}/twin/joint_states"]:
-        js = store.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
+        js = decode(raw, "sensor_msgs/msg/JointState")
         states[(js.header.stamp.sec, js.header.stamp.nanosec)] = dict(zip(js.name, js.position, strict=True))
     compared = 0
     for _, raw in got[f"{ns}/tf"]:
-        tf = store.deserialize_cdr(raw, "tf2_msgs/msg/TFMessage")
+        tf = decode(raw, "tf2_msgs/msg/TFMessage")
         stamp = (tf.transforms[0].header.stamp.sec, tf.transforms[0].header.stamp.nanosec)
         if stamp not in states:
             continue

@@ -14,6 +14,7 @@ import sys
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -54,7 +55,7 @@ def _replay(bag: Path, out: Path, *extra: str, timeout: float = 300.0) -> subpro
     return proc
 
 
-def _topic(bag: Path, topic: str) -> list:
+def _topic(bag: Path, topic: str) -> list[Any]:
     """A recorded topic by its name relative to the replay's namespace (recorded resolved)."""
     names = [name for name in bag_topics(bag) if name.endswith("/" + topic)]
     assert len(names) == 1, (topic, bag_topics(bag))

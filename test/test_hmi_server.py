@@ -14,7 +14,10 @@ from typing import Any
 
 import pytest
 import yaml
-from asyncua import Client, ua
+from asyncua import ua
+from asyncua.client.client import Client
+from asyncua.ua.object_ids import ObjectIds
+from asyncua.ua.uaerrors import UaError, UaStatusCodeError
 from helpers.ports import free_port
 
 from ladle_twin_ros.core.plant import load_plant
@@ -56,8 +59,13 @@ async def _secure_client(endpoint: str, cert: Path, key: Path, identity: bool = 
     await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{cert},{key}")
     if identity:
         await client.load_client_certificate(str(cert))
-        await client.load_private_key(str(key))
+        await client.load_private_key(key)
     return client
+
+
+def _identifier(node_id: ua.NodeId | None) -> object:
+    assert node_id is not None
+    return node_id.Identifier
 
 
 def _serve(tree: dict[str, Any], check: Any) -> None:
@@ -81,11 +89,11 @@ def test_trusted_client_reads_values_with_units_ranges_and_stamps(certs: TrialCe
             idx = await client.get_namespace_index("urn:ladle-twin:hmi")
             poured = client.get_node(f"ns={idx};s=Crane1.PouredMass")
             value = await poured.read_data_value()
-            assert value.Value.Value == 123456.0
+            assert value.Value is not None and value.Value.Value == 123456.0
             assert value.SourceTimestamp is not None and value.SourceTimestamp.timestamp() == 1000.25
             # a real AnalogItemType with the standard (ns=0) properties, as SCADA clients browse
-            assert (await poured.read_type_definition()).Identifier == ua.ObjectIds.AnalogItemType
-            assert (await poured.read_data_type()).Identifier == ua.ObjectIds.Double
+            assert _identifier(await poured.read_type_definition()) == ObjectIds.AnalogItemType
+            assert (await poured.read_data_type()).Identifier == ObjectIds.Double
             assert await poured.read_value_rank() == ua.ValueRank.Scalar
             units = await (await poured.get_child("0:EngineeringUnits")).read_value()
             assert units.DisplayName.Text == "kg" and units.UnitId == unit_information("kg").UnitId
@@ -94,7 +102,7 @@ def test_trusted_client_reads_values_with_units_ranges_and_stamps(certs: TrialCe
             tilt_units = await client.get_node(f"ns={idx};s=Crane1.TiltAngle").get_child("0:EngineeringUnits")
             assert (await tilt_units.read_value()).DisplayName.Text == "°"
             pouring = client.get_node(f"ns={idx};s=Crane1.Pouring")
-            assert (await pouring.read_type_definition()).Identifier == ua.ObjectIds.BaseDataVariableType
+            assert _identifier(await pouring.read_type_definition()) == ObjectIds.BaseDataVariableType
             assert (await pouring.read_description()).Text == "liquid stands above the pouring lip"
             assert await client.get_node(f"ns={idx};s=Crane1.Alarms.PourRateHigh").read_value() is True
             assert await client.get_node(f"ns={idx};s=Crane1.Health.flow_nodeLevel").read_value() == 1
@@ -103,7 +111,7 @@ def test_trusted_client_reads_values_with_units_ranges_and_stamps(certs: TrialCe
             assert measured != measured
             assert await client.get_node(f"ns={idx};s=Crane1.Health.crane_model_nodeLevel").read_value() == 3
             # HMI clients read; they do not write the twin's values
-            with pytest.raises(ua.UaStatusCodeError):
+            with pytest.raises(UaStatusCodeError):
                 await poured.write_value(ua.DataValue(ua.Variant(0.0, ua.VariantType.Double)))
     _serve(_config(certs), check)
 
@@ -115,16 +123,16 @@ def test_anonymous_and_untrusted_clients_are_refused(certs: TrialCertificates, t
         # a trusted secure channel, but an anonymous session
         anonymous = await _secure_client(endpoint, certs.client_certificate, certs.client_private_key,
                                          identity=False)
-        with pytest.raises(ua.UaStatusCodeError, match="BadIdentityTokenRejected"):
+        with pytest.raises(UaStatusCodeError, match="BadIdentityTokenRejected"):
             async with anonymous:
                 pass
         # Basic256Sha256 with a certificate the server does not trust
         untrusted = await _secure_client(endpoint, rogue_cert, rogue_key)
-        with pytest.raises(ua.UaStatusCodeError, match="BadCertificateUntrusted"):
+        with pytest.raises(UaStatusCodeError, match="BadCertificateUntrusted"):
             async with untrusted:
                 pass
         # no security at all: the server offers no such endpoint
-        with pytest.raises(ua.UaError, match="No matching endpoints"):
+        with pytest.raises(UaError, match="No matching endpoints"):
             async with Client(endpoint, timeout=5.0):
                 pass
     _serve(_config(certs), check)

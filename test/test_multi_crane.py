@@ -21,12 +21,12 @@ import numpy as np
 import pytest
 import websockets
 import yaml
+from helpers.foxglove_ws import SUBPROTOCOL, decode
 from helpers.hmi_client import connect_trusted
 from helpers.ports import free_port
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.bag import typestore
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.opcua.certs import make_trial_certificates
 from ladle_twin_ros.opcua.hmi_server import hmi_config_from_dict
@@ -60,7 +60,7 @@ async def _foxglove_pours(url: str, namespaces: dict[str, str], deadline: float)
     """Each crane's twin/pour and /tf from the one Foxglove server, until 5 of each came."""
     while True:
         try:
-            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
+            ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL])
             break
         except OSError:
             assert time.time() < deadline, "the Foxglove server did not come up"
@@ -154,6 +154,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                         break
                     assert time.time() < deadline, f"{crane}: the HMI never showed the pour's end ({value})"
                     await asyncio.sleep(0.2)
+                assert value.Value is not None
                 final[crane] = {"mean_error": float(value.Value.Value)}
             return pours
         finally:
@@ -165,7 +166,6 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
     serve_out.close()
     assert serve.returncode == 0, (tmp_path / "serve.out").read_text()
 
-    store = typestore()
     for crane in CHARGES:
         mine = offline[crane]
         m0 = mine.initial_hm_mass
@@ -185,10 +185,10 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
         assert {v for _, v in recorder.samples[crane, "ChargeId"]} <= {0, 1}
         # Foxglove: this crane's pour states (its weighed mass) and its own TF frames
         ns = namespaces[crane]
-        states = [store.deserialize_cdr(p, "ladle_twin_msgs/msg/PourState") for p in pours[f"{ns}/twin/pour"]]
+        states = [decode(p, "ladle_twin_msgs/msg/PourState") for p in pours[f"{ns}/twin/pour"]]
         assert all(s.initial_mass == pytest.approx(m0, rel=1e-6) for s in states if s.initial_mass > 0)
         frames = {t.child_frame_id for p in pours[f"{ns}/tf"]
-                  for t in store.deserialize_cdr(p, "tf2_msgs/msg/TFMessage").transforms}
+                  for t in decode(p, "tf2_msgs/msg/TFMessage").transforms}
         assert frames and all(f.startswith(ns.strip("/") + "/") for f in frames), frames
     # the two charges really differ: had one crane's values reached the other, they would show
     a, b = (offline[c].initial_hm_mass for c in CHARGES)
@@ -204,7 +204,7 @@ def test_the_hmi_config_names_each_crane_once(tmp_path: Path) -> None:
     assert [(c.name, c.namespace) for c in config.cranes] == [("Crane1", "/crane1"), ("Crane2", "/crane2")]
     assert [(c.name, c.namespace) for c in hmi_config_from_dict({**base, "crane": "Crane1"}).cranes] == \
         [("Crane1", "")]
-    bad = {
+    bad: dict[str, tuple[dict[str, Any], str]] = {
         "both": ({"crane": "A", "cranes": [{"name": "B", "namespace": "/b"}]}, "not both"),
         "same name": ({"cranes": [{"name": "A", "namespace": "/a"}, {"name": "A", "namespace": "/b"}]},
                       "distinct names; A"),

@@ -20,6 +20,7 @@ import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -159,7 +160,7 @@ def _dds_env(net: Network, domain: int) -> dict[str, str]:
     return env
 
 
-def _recorded(recorded: Path, topic: str) -> list:
+def _recorded(recorded: Path, topic: str) -> list[Any]:
     (name,) = [t for t in bag_topics(recorded) if t.endswith("/" + topic)]
     return [m.message for m in read_messages(recorded, {name})]
 

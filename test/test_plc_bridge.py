@@ -7,7 +7,9 @@ import subprocess
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 import rclpy
@@ -26,8 +28,9 @@ from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 
 
-def _reference_tree() -> dict:
-    return yaml.safe_load(config_path("plc_reference.yaml").read_text())
+def _reference_tree() -> dict[str, Any]:
+    tree: dict[str, Any] = yaml.safe_load(config_path("plc_reference.yaml").read_text())
+    return tree
 
 
 def test_assembler_waits_for_every_field_and_drops_bad_values() -> None:
@@ -86,6 +89,34 @@ def test_samples_queued_in_one_publish_response_pair_by_their_stamps() -> None:
         (400000.0, 12000.0, 1.0), (399000.0, 11000.0, 1.1), (398000.0, 11000.0, 1.2), (397000.0, 10000.0, 1.3)]
 
 
+def test_a_plc_stamping_each_tag_when_it_reads_it_still_gives_one_message_per_sample() -> None:
+    """Main at t, aux at t + 2 ms (a PLC that stamps each tag as it reads it): within the PLC
+    config's sample_window_ms they are one sample, stamped t, whatever order they come in and
+    with two samples queued in one publish response; with no window each tag would be a sample
+    of its own, the first pairing the new main load with the old aux."""
+    main, aux = "ns=2;s=Crane.MainHoist.Load_t", "ns=2;s=Crane.AuxHoist.Load_t"
+    config = load_plc_config(config_path("plc_reference.yaml"))
+    assert config.sample_window_ms == 5.0
+
+    def assembled(window: float, updates: list[tuple[str, float, float]]) -> list[tuple[float, float, float]]:
+        asm = MessageAssembler(config.tags, window=window)
+        sent = [s for node, value, stamp in updates for s in asm.update(node, value, stamp)] + asm.flush()
+        return [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], round(s.source_time or math.nan, 6))
+                for s in sent]
+
+    skewed = [(main, 400.0, 1.0), (aux, 12.0, 1.002),  # one at a time
+              (main, 399.0, 1.1), (main, 398.0, 1.2), (aux, 11.0, 1.102), (aux, 10.0, 1.202),  # queued
+              (aux, 9.0, 1.302), (main, 397.0, 1.3)]  # aux first
+    expected = [(400000.0, 12000.0, 1.0), (399000.0, 11000.0, 1.1), (398000.0, 10000.0, 1.2),
+                (397000.0, 9000.0, 1.3)]
+    assert assembled(0.005, skewed) == expected
+    split = assembled(0.0, skewed)
+    assert len(split) > len(expected) and (399000.0, 12000.0, 1.1) in split
+    # two samples 2 ms apart, queued: a tag joins the nearest sample that lacks its field
+    close = [(main, 400.0, 1.0), (main, 399.0, 1.002), (aux, 12.0, 1.0), (aux, 11.0, 1.002)]
+    assert assembled(0.005, close) == [(400000.0, 12000.0, 1.0), (399000.0, 11000.0, 1.002)]
+
+
 def test_bad_plc_configs() -> None:
     tree = _reference_tree()
     tree["tags"] = [t for t in tree["tags"] if t["field"] != "aux_hoist_kg"]
@@ -105,9 +136,12 @@ def test_bad_plc_configs() -> None:
         with pytest.raises(ValueError, match=f"{key} must be in"):
             plc_config_from_dict(tree)
     assert plc_config_from_dict(_reference_tree()).publishing_interval_ms == 10.0
-    for value in (0, 1.5, "10", True, 10_001):
+    for window in (-1.0, math.nan, 1001.0):
+        with pytest.raises(ValueError, match="sample_window_ms must be in"):
+            plc_config_from_dict({**_reference_tree(), "sample_window_ms": window})
+    for size in (0, 1.5, "10", True, 10_001):
         with pytest.raises(ValueError, match="queue_size must be an integer"):
-            plc_config_from_dict({**_reference_tree(), "queue_size": value})
+            plc_config_from_dict({**_reference_tree(), "queue_size": size})
     assert plc_config_from_dict(_reference_tree()).queue_size == 10
 
 
@@ -152,7 +186,8 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
     plc_file = tmp_path / "plc.yaml"
     plc_file.write_text(yaml.safe_dump(tree))
     ns = f"/plc_{uuid.uuid4().hex[:8]}"
-    sim_cmd = [*CLI, "plc-sim", str(bag), "--plc-config", str(plc_file), "--rate", "2"]
+    # the PLC stamps the aux load 3 ms after the main one, as a PLC stamping each tag as it reads it
+    sim_cmd = [*CLI, "plc-sim", str(bag), "--plc-config", str(plc_file), "--rate", "2", "--tag-skew-ms", "3"]
     sim = subprocess.Popen(sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     bridge = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.plc_bridge_node", "--ros-args",
                                "-p", f"plc_config:={plc_file}", "-r", f"__ns:={ns}"],
@@ -165,10 +200,13 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
     node.create_subscription(LoadCells, f"{ns}/crane/load_cells", lambda m: cells.append((time.monotonic(), m)), 100)
     node.create_subscription(HoistCommand, f"{ns}/crane/hoist_cmd", lambda m: hoist.append((time.monotonic(), m)),
                              100)
-    node.create_subscription(DiagnosticArray, f"{ns}/diagnostics",
-                             lambda m: levels.append((time.monotonic(), m.status[0].level[0])), 10)
 
-    def spin_until(done, timeout: float) -> bool:
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        levels.append((time.monotonic(), msg.status[0].level[0]))
+
+    node.create_subscription(DiagnosticArray, f"{ns}/diagnostics", on_diagnostics, 10)
+
+    def spin_until(done: Callable[[], object], timeout: float) -> bool:
         end = time.monotonic() + timeout
         while not done() and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
@@ -176,9 +214,11 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
 
     try:
         assert spin_until(lambda: len(cells) > 20 and len(hoist) > 20, 60), "no data from the bridge"
-        # values are the bag's, converted back through the tag map (t -> kg, mm/s -> m/s)
-        known = {round(v, 6) for v in record.main_hoist_kg}
-        assert sum(round(m.main_hoist_kg, 6) in known for _, m in cells) >= 0.9 * len(cells)
+        # values are the bag's, converted back through the tag map (t -> kg, mm/s -> m/s), each
+        # message one sample of the bag: its main and aux loads together, never a new main with an old aux
+        known = {(round(m, 3), round(a, 3)) for m, a in zip(record.main_hoist_kg, record.aux_hoist_kg, strict=True)}
+        paired = [(round(m.main_hoist_kg, 3), round(m.aux_hoist_kg, 3)) in known for _, m in cells]
+        assert all(paired), f"{len(paired) - sum(paired)} of {len(paired)} messages not a sample of the bag"
         assert all(abs(m.aux_trolley_speed) < 1.0 for _, m in hoist)
         # the PLC goes away for a while
         sim.terminate()

@@ -55,7 +55,7 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
                         tmp_path_factory.mktemp("bag"))
 
 
-def _serve(trial: Path, bag: Path, check: Callable[[PlcConfig], Awaitable[None]], **sim: Any) -> None:
+def _serve(trial: Path, bag: Path, check: Callable[[PlcConfig], Awaitable[object]], **sim: Any) -> None:
     """Run a secure plc-sim (its security changed by ``sim``) and ``check(bridge config)``."""
     bridge = replace(load_plc_config(trial / "plc.yaml"), endpoint=f"opc.tcp://127.0.0.1:{free_port()}/plc")
     security = replace(load_server_security(trial / "plc_sim.yaml", "plc-sim security"), **sim)
@@ -85,7 +85,7 @@ async def _read_load(config: PlcConfig) -> float:
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:  # the bag's first sample is written a moment after start
             value = await client.get_node(LOAD_TAG).read_data_value(raise_on_bad_status=False)
-            if value.StatusCode is not None and value.StatusCode.is_good():
+            if value.StatusCode is not None and value.StatusCode.is_good() and value.Value is not None:
                 return float(value.Value.Value)
             await asyncio.sleep(0.1)
         raise AssertionError("no load cell value from the secure plc-sim")
@@ -140,7 +140,7 @@ def test_no_plain_text_password_unless_configured(trial: Path, bag: Path) -> Non
         original = connect_plc.__globals__["_PlcClient"].server_policy
 
         def unencrypted_token(self: Any, token_type: ua.UserTokenType) -> ua.UserTokenPolicy:
-            policy = original(self, token_type)
+            policy: ua.UserTokenPolicy = original(self, token_type)
             policy.SecurityPolicyUri = "http://opcfoundation.org/UA/SecurityPolicy#None"
             return policy
         with pytest.MonkeyPatch.context() as patch:
@@ -181,8 +181,11 @@ def test_bridge_node_over_a_secure_plc_and_its_error_on_a_wrong_password(trial: 
     cells: list[LoadCells] = []
     bad_status: list[tuple[int, str]] = []
     node.create_subscription(LoadCells, f"{ns['good']}/crane/load_cells", cells.append, 100)
-    node.create_subscription(DiagnosticArray, f"{ns['bad']}/diagnostics",
-                             lambda m: bad_status.append((m.status[0].level[0], m.status[0].message)), 10)
+
+    def on_bad(msg: DiagnosticArray) -> None:
+        bad_status.append((msg.status[0].level[0], msg.status[0].message))
+
+    node.create_subscription(DiagnosticArray, f"{ns['bad']}/diagnostics", on_bad, 10)
     try:
         deadline = time.monotonic() + 60
         while (len(cells) < 10 or not any(lvl == 2 for lvl, _ in bad_status)) and time.monotonic() < deadline:

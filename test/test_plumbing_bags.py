@@ -6,6 +6,7 @@ import json
 import logging
 import struct
 from pathlib import Path
+from typing import Any
 
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -69,7 +70,7 @@ def test_rosbags_cdr_equals_rclpy_cdr() -> None:
     msg.poured_mass = 12345.5
     msg.pouring = True
     raw = serialize_message(msg)
-    decoded = typestore().deserialize_cdr(raw, msgtype("PourState"))
+    decoded: Any = typestore().deserialize_cdr(raw, msgtype("PourState"))
     assert decoded.tilt_angle == 0.7 and decoded.poured_mass == 12345.5 and decoded.pouring
     again = typestore().serialize_cdr(decoded, msgtype("PourState"))
     assert deserialize_message(bytes(again), PourState) == msg

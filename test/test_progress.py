@@ -56,9 +56,10 @@ def test_nothing_in_a_pipe_plain_lines_when_asked() -> None:
         told.update(t)
     assert lines.getvalue().splitlines() == ["replay: t = 10 s", "replay: t = 20 s", "replay: t = 30 s",
                                              "replay: t = 40 s"]
-    off = Progress("replay", 45.0, "s", "off", terminal=_Terminal())
+    term = _Terminal()
+    off = Progress("replay", 45.0, "s", "off", terminal=term)
     off.update(20.0)
-    assert off.terminal.getvalue() == ""  # type: ignore[attr-defined]
+    assert term.getvalue() == ""
 
 
 def test_eta_text() -> None:

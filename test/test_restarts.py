@@ -14,6 +14,7 @@ import sys
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -34,7 +35,7 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_charge(SPEC, load_plant(), tmp_path_factory.mktemp("restart"))
 
 
-def _topic(recorded: Path, topic: str) -> list:
+def _topic(recorded: Path, topic: str) -> list[Any]:
     names = {n for n in bag_topics(recorded) if n.endswith("/" + topic)}
     return [m.message for m in read_messages(recorded, names)]
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from asyncua import Client
+from asyncua.client.client import Client
 from helpers.hmi_client import connect_trusted
 from helpers.ports import free_port
 
@@ -182,7 +182,9 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
         await _until(lambda: time.time() > wall(OUTAGE[1]), wall(OUTAGE[1]) + 5, "the outage's end")
         chain.sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         await _until(lambda: level_now() in (OK, WARN), wall(OUTAGE[1]) + 20, "the bridge to reconnect")
-        bridge_levels.append((time.time() - epoch, level_now()))
+        level = level_now()
+        assert level is not None
+        bridge_levels.append((time.time() - epoch, level))
         final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall(E2E_SPEC.knots_s[-1]) + 30)
 
     chain.shadow(recorder, ("PouredMass", "MeasuredHmMass", "Health.plc_bridge_nodeLevel"), during)

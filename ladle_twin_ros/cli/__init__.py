@@ -137,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--endpoint", help="opc.tcp URL to listen on (default: the config's endpoint)")
     sim.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
     sim.add_argument("--loop", action="store_true", help="start over at the end of the bag")
+    sim.add_argument("--tag-skew-ms", type=float, default=0.0,
+                     help="stamp the k-th tag of a message k times this after the first, as a PLC that "
+                          "stamps each tag when it reads it (default 0: one stamp per sample)")
     _namespace_arg(sim)
     sim.add_argument("--security", help="YAML with a security: mapping for the server (policies, "
                                         "certificate, users; see `ladle-twin plc-certs`); default: open")

@@ -35,6 +35,8 @@ def cmd_plc_sim(args: argparse.Namespace) -> int:
                              else config_path("plc_reference.yaml"))
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise InputError(f"--rate must be > 0, got {args.rate}")
+    if not 0.0 <= args.tag_skew_ms <= 1000.0:
+        raise InputError(f"--tag-skew-ms must be in [0, 1000], got {args.tag_skew_ms}")
 
     security = None
     if args.security:
@@ -42,7 +44,7 @@ def cmd_plc_sim(args: argparse.Namespace) -> int:
         security = load_server_security(Path(args.security), "plc-sim security",
                                         "`ladle-twin plc-certs DIR` makes a self-signed set for trials")
     # the whole bag is read before the server starts: a bad bag fails here, in one line
-    events = tag_events(read_charge(Path(args.bag), args.namespace), config)
+    events = tag_events(read_charge(Path(args.bag), args.namespace), config, args.tag_skew_ms / 1000.0)
     # the bag starts a moment from now, once the server is up
     epoch = args.epoch if args.epoch is not None else time.time() + 2.0
     policies = ", ".join(security.policies) if security else "None, anonymous"

@@ -333,7 +333,7 @@ class BagWriter:
         if self._rosbags is not None:
             self._rosbags.close()
             return
-        self._mcap.finish()  # type: ignore[no-untyped-call]
+        self._mcap.finish()
         self._file.close()
         (self._path / "metadata.yaml").write_text(yaml.safe_dump(self._metadata(), sort_keys=False),
                                                   encoding="utf-8")

@@ -127,7 +127,7 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         super().__init__("plc_bridge_node", PlcBridgeParams)
         path = self.params.plc_config or str(config_path("plc_reference.yaml"))
         self.config = load_plc_config(Path(path))
-        self.assembler = MessageAssembler(self.config.tags)
+        self.assembler = MessageAssembler(self.config.tags, window=self.config.sample_window_ms / 1000.0)
         topics = {MESSAGE_TOPICS[t.message] for t in self.config.tags}
         self.pubs = {t: self.create_publisher(MESSAGE_CLASSES[t], t, STREAM_QOS) for t in topics}
         self.connected = False

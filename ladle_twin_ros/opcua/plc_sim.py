@@ -32,8 +32,11 @@ NAMESPACE_URI = "urn:ladle-twin:plc-sim"
 _STRING_NODE = re.compile(r"^ns=(\d+);s=(.+)$")
 
 
-def tag_events(record: ChargeRecord, config: PlcConfig) -> list[tuple[float, str, float]]:
-    """(time from the first sample in s, node id, raw value), in time order."""
+def tag_events(record: ChargeRecord, config: PlcConfig,
+               tag_skew: float = 0.0) -> list[tuple[float, str, float]]:
+    """(time from the first sample in s, node id, raw value), in time order. ``tag_skew`` (s): the
+    k-th field of a message is sampled (and stamped) k * ``tag_skew`` after the first, as a PLC
+    that stamps each tag when it reads it."""
     by_field = {(t.message, t.field): t for t in config.tags}
     columns: dict[str, tuple[Any, tuple[Any, ...]]] = {
         "hoist_cmd": (record.hoist_time, tuple(record.hoist.T)),
@@ -42,11 +45,11 @@ def tag_events(record: ChargeRecord, config: PlcConfig) -> list[tuple[float, str
     }
     events: list[tuple[float, str, float]] = []
     for message, (times, values) in columns.items():
-        for name, series in zip(MESSAGE_FIELDS[message], values, strict=True):
+        for k, (name, series) in enumerate(zip(MESSAGE_FIELDS[message], values, strict=True)):
             tag = by_field.get((message, name))
             if tag is None:
                 continue
-            events += [(float(t), tag.node_id, tag.raw_for(float(v)))
+            events += [(float(t) + k * tag_skew, tag.node_id, tag.raw_for(float(v)))
                        for t, v in zip(times, series, strict=True)]
     if not events:
         raise InputError("none of the bag's inputs has a tag in the PLC config")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, cast, get_args
 
-from ladle_twin_ros.core.validation import InputError, yaml_mapping
+from ladle_twin_ros.core.validation import InputError, non_negative, yaml_mapping
 from ladle_twin_ros.opcua.security import check_security_paths, config_file_path
 from ladle_twin_ros.topics import INPUT_FIELDS, INPUT_TOPICS
 
@@ -96,6 +96,10 @@ class PlcConfig:
     # values a PLC keeps per tag between two publishes: a PLC that samples faster than it
     # publishes (or a publish that is late) sends every sample, not only the newest
     queue_size: int = 10
+    # tags of one message whose SourceTimestamps lie this close are one PLC sample: a PLC that
+    # stamps each tag as it samples it spreads one cycle over a few ms (0: equal stamps only).
+    # Keep it below half the PLC's sample period.
+    sample_window_ms: float = 5.0
 
 
 def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig:
@@ -126,6 +130,7 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
             publishing_interval_ms=float(tree.get("publishing_interval_ms", 10.0)),
             sampling_interval_ms=float(tree.get("sampling_interval_ms", 0.0)),
             queue_size=tree.get("queue_size", 10),
+            sample_window_ms=float(tree.get("sample_window_ms", 5.0)),
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise InputError(f"PLC config: missing or malformed key {exc}") from exc
@@ -144,10 +149,11 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
         empty = "the bridge would trust no PLC; copy the PLC's certificate there"
         check_security_paths("PLC config", files, ("trusted_servers", config.trusted_servers, empty),
                              "`ladle-twin plc-certs DIR` makes a self-signed set for trials")
-    for name in ("publishing_interval_ms", "sampling_interval_ms"):
+    for name, most in (("publishing_interval_ms", 60_000), ("sampling_interval_ms", 60_000),
+                       ("sample_window_ms", 1000)):
         value = getattr(config, name)
-        if not (math.isfinite(value) and 0.0 <= value <= 60_000.0):
-            raise InputError(f"PLC config: {name} must be in [0, 60000] ms, got {value!r}")
+        if not (math.isfinite(value) and 0.0 <= value <= most):
+            raise InputError(f"PLC config: {name} must be in [0, {most}] ms, got {value!r}")
     if not (isinstance(config.queue_size, int) and not isinstance(config.queue_size, bool)
             and 1 <= config.queue_size <= 10_000):
         raise InputError(f"PLC config: queue_size must be an integer in [1, 10000], "
@@ -196,14 +202,19 @@ class MessageAssembler:
     :meth:`flush` es it after a while with no more of its tags (the tags of one PLC sample may
     come in two publish responses; a tag that did not change sends nothing, and keeps its value).
     Samples go out in stamp order: one that is complete sends the older ones first. Without
-    SourceTimestamps a tag changing again starts the next sample.
+    SourceTimestamps a tag changing again starts the next sample. A PLC that stamps each tag as
+    it samples it gives one cycle's tags stamps a little apart: a tag joins the open sample
+    stamped within ``window`` s of it that lacks its field, and the sample takes the earliest
+    stamp of its tags.
     Publishing on every single change would send, e.g., a load cell message with the new
     main hoist and the old aux hoist value at the new stamp.
     """
 
-    def __init__(self, tags: tuple[TagSpec, ...], clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, tags: tuple[TagSpec, ...], clock: Callable[[], float] = time.monotonic,
+                 window: float = 0.0) -> None:
         self.by_node = {t.node_id: t for t in tags}
         self.clock = clock
+        self.window = non_negative("window", window)
         self._values: dict[str, dict[str, float]] = {}  # message -> the fields as last sent
         # message -> its open samples by stamp: (the fields that came, when the first came)
         self._pending: dict[str, dict[float | None, tuple[dict[str, float], float]]] = {}
@@ -227,11 +238,27 @@ class MessageAssembler:
         closed = []
         if source_time is None and None in pending and tag.field in pending[None][0]:
             closed = self._close(tag.message, None)
+        if source_time is not None and self.window > 0.0:
+            source_time = self._sample_of(pending, tag.field, source_time)
         fields = pending.setdefault(source_time, ({}, self.clock()))[0]
         fields[tag.field] = value
         if len(fields) == len(MESSAGE_FIELDS[tag.message]):  # every field of it came: complete
             closed += self._close(tag.message, source_time)
         return closed
+
+    def _sample_of(self, pending: dict[float | None, tuple[dict[str, float], float]], field: str,
+                   stamp: float) -> float:
+        """The stamp of the open sample a tag stamped ``stamp`` belongs to (re-stamped to the
+        earlier of the two), or ``stamp`` for a sample of its own."""
+        near = [t for t, (fields, _) in pending.items()
+                if t is not None and abs(t - stamp) <= self.window and field not in fields]
+        if not near:
+            return stamp
+        joined = min(near, key=lambda t: abs(t - stamp))
+        if stamp < joined and stamp not in pending:
+            pending[stamp] = pending.pop(joined)
+            return stamp
+        return joined
 
     def flush(self, held: float = 0.0) -> list[PlcSample]:
         """Close the samples held for at least ``held`` s (0: all; the end of a batch of data

@@ -32,7 +32,7 @@ def test_a_day_of_exchanges() -> None:
     first, second = tracker.charges
     assert first.initial_hm_mass == pytest.approx(330000.0) and second.initial_hm_mass == pytest.approx(310000.0)
     assert first.hooked_at == pytest.approx(5.0) and first.weighed_at == pytest.approx(5.0)
-    assert 10.0 < first.pour_started_at - 5.0 < 12.0  # 2 % of the charge gone: 0.8 s into the pour
+    assert first.pour_started_at is not None and 10.0 < first.pour_started_at - 5.0 < 12.0  # 2 % of the charge gone: 0.8 s into the pour
     assert first.ended_at == pytest.approx(65.0) and first.end_reason == "set down"
     assert not first.incomplete and not second.incomplete
     assert tracker.phase == ChargePhase.NO_LADLE and tracker.current is None
@@ -144,7 +144,9 @@ def test_a_ladle_being_lifted_onto_the_hooks_is_weighed_once_steady() -> None:
     for t, hm, tilt in day:  # a band no ramp exceeds: the ramp's median would be taken for the charge
         with_ramp.add_tilt(t, tilt)
         with_ramp.add_cells(t, hm)
-    assert with_ramp.charges and with_ramp.charges[0].initial_hm_mass < 300000.0
+    ramp_charge = with_ramp.charges[0] if with_ramp.charges else None
+    assert ramp_charge is not None and ramp_charge.initial_hm_mass is not None
+    assert ramp_charge.initial_hm_mass < 300000.0
 
 
 def test_the_set_downs_fall_is_seen_before_the_hooks_are_empty() -> None:
@@ -158,7 +160,8 @@ def test_the_set_downs_fall_is_seen_before_the_hooks_are_empty() -> None:
     (charge,) = tracker.charges
     first_past = next(t for t, hm, _ in fall if hm < left - 0.02 * 330000.0)
     assert charge.setting_down_at == pytest.approx(first_past)
-    assert charge.ended_at is not None and charge.setting_down_at < charge.ended_at
+    assert charge.ended_at is not None and charge.setting_down_at is not None
+    assert charge.setting_down_at < charge.ended_at
     span = charge.span(5.0)
     assert span.holds(64.9) and not span.holds(first_past) and span.end == charge.ended_at
     # upright with its hot metal swaying (±1.5 t) is no set-down

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowModel, flow_rate, lip_chord
+from ladle_twin_ros.core.flow import AngleDrivenFlow, FlowModel, FlowState, flow_rate, lip_chord
 from ladle_twin_ros.core.ladle_geometry import LadleTables, tables_for
 from ladle_twin_ros.core.plant import Plant
 
@@ -103,10 +103,10 @@ def test_a_streaming_flow_pours_on_at_a_new_c(plant: Plant) -> None:
     tables, lad = tables_for(plant), plant.ladle
     v0 = 300000.0 / plant.hm_density
 
-    def pour(switch_at: float | None) -> list:
+    def pour(switch_at: float | None) -> list[FlowState]:
         flow = AngleDrivenFlow(tables, 0.3, v0, lad.lip_radius, plant.gravity, plant.crane.min_tilt,
                                plant.crane.max_tilt)
-        states = []
+        states: list[FlowState] = []
         for k in range(0, 61):
             t = 2.0 * k
             if switch_at is not None and t == switch_at:

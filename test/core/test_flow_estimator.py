@@ -12,7 +12,13 @@ import numpy as np
 import pytest
 
 from ladle_twin_ros.core.charges import charge_limits
-from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimator, ShiftEstimator
+from ladle_twin_ros.core.flow_estimator import (
+    EstimatorOutput,
+    EstimatorSettings,
+    FlowEstimate,
+    FlowEstimator,
+    ShiftEstimator,
+)
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
@@ -58,7 +64,7 @@ def test_a_drifting_c_is_followed(tmp_path: Path, plant: Plant) -> None:
 
 
 def _feed(est: FlowEstimator, rec: ChargeRecord, plant: Plant,
-          cells: list[tuple[float, float]] | None = None) -> list:
+          cells: list[tuple[float, float]] | None = None) -> list[FlowEstimate]:
     """Tilts and load cells as they arrive: by stamp, but each load cell sample in its list's
     order (one stamped out of order arrives where the list has it)."""
     measured = rec.measured_hm(plant)
@@ -143,7 +149,7 @@ def test_the_estimates_depend_on_the_samples_not_on_how_the_streams_interleave(
     cells += [(t + offset, m) for t, m in zip(second.cells_time.tolist(), second.measured_hm(plant).tolist(),
                                               strict=True)]
 
-    def run(lead: float, upto: float = math.inf) -> list:
+    def run(lead: float, upto: float = math.inf) -> list[EstimatorOutput]:
         shift = ShiftEstimator(tables_for(plant), plant, charge_limits(plant, 5.0), predict_every=7)
         events = sorted([(t - lead, 0, t, a) for t, a in tilts if t < upto]
                         + [(t, 1, t, m) for t, m in cells if t < upto])

@@ -21,7 +21,7 @@ def test_upright_full_ladle(plant: Plant, geometry: LadleGeometry) -> None:
     assert loads.main_hook_force == pytest.approx(per_hook)
     assert loads.boom_force == pytest.approx(per_hook + g * plant.crane.main_hook_mass / 2)
     _f1, _f2, f3, f4 = loads.joint_normal_forces
-    assert (f3, f4) == (pytest.approx(0.0, abs=1e-6), pytest.approx(g * plant.crane.aux_hook_mass))
+    assert f3 == pytest.approx(0.0, abs=1e-6) and f4 == pytest.approx(g * plant.crane.aux_hook_mass)
 
 
 @pytest.mark.parametrize("deg", [10.0, 35.0, 55.0, 80.0])

@@ -23,7 +23,8 @@ from ladle_twin_ros.resources import config_path
 
 
 def _shipped() -> dict[str, Any]:
-    return yaml.safe_load(config_path("twin.yaml").read_text())
+    tree: dict[str, Any] = yaml.safe_load(config_path("twin.yaml").read_text())
+    return tree
 
 
 def test_shipped_file_holds_every_parameter_at_its_default() -> None:

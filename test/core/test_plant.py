@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -14,8 +15,9 @@ from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.resources import config_path
 
 
-def _tree() -> dict:
-    return yaml.safe_load(Path(config_path("reference_plant.yaml")).read_text())
+def _tree() -> dict[str, Any]:
+    tree: dict[str, Any] = yaml.safe_load(Path(config_path("reference_plant.yaml")).read_text())
+    return tree
 
 
 def test_paper_values(plant: Plant) -> None:

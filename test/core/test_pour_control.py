@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import pytest
 
@@ -90,7 +91,7 @@ def _pouring(plant: Plant) -> tuple[_Ladle, PourController]:
     ("alarm", PourTarget(2500.0, 0.0, True), {"alarm": "comparator_node ERROR"}, "alarm: comparator_node ERROR"),
     ("flow too high", PourTarget(2500.0, 0.0, True), {"measured_rate": 3500.0}, "stayed above 3000"),
 ])
-def test_it_tilts_back_and_says_why(plant: Plant, case: str, target: PourTarget | None, kwargs: dict,
+def test_it_tilts_back_and_says_why(plant: Plant, case: str, target: PourTarget | None, kwargs: dict[str, Any],
                                     reason: str) -> None:
     ladle, controller = _pouring(plant)
     tilt = ladle.tilt

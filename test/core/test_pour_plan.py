@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -100,6 +101,6 @@ def test_what_cannot_be_met_is_said(plant: Plant) -> None:
     ({"total": 0.0}, "total"), ({"profile": ((1.0, 100.0), (2.0, 200.0))}, "start at 0"),
     ({"profile": ((0.0, 100.0), (0.0, 200.0))}, "increase"), ({"profile": ((0.0, math.nan), (1.0, 1.0))}, "finite"),
 ])
-def test_bad_targets_are_refused(kwargs: dict, message: str) -> None:
+def test_bad_targets_are_refused(kwargs: dict[str, Any], message: str) -> None:
     with pytest.raises(InputError, match=message):
         FlowTarget(**kwargs)

@@ -86,8 +86,8 @@ def test_a_day_of_exchanges_gives_a_summary_per_charge() -> None:
     assert not (first.incomplete or first.inputs_missing or first.restarted)
     assert log.finished == 2 and log.phase == ChargePhase.NO_LADLE
     # the fit got each charge's own samples: from its hook to its end
-    assert [(s.cells_time[0], s.initial_hm_mass) for s in fit.given] == [
-        (pytest.approx(5.0), 330000.0), (pytest.approx(85.0), 310000.0)]
+    assert [s.cells_time[0] for s in fit.given] == pytest.approx([5.0, 85.0])
+    assert [s.initial_hm_mass for s in fit.given] == [330000.0, 310000.0]
     assert all(s.cells_time[-1] < 65.0 for s in fit.given[:1])
 
 
@@ -121,7 +121,7 @@ def test_abrupt_splice_and_a_stream_ending_mid_pour() -> None:
     day = pour(0.0, 330000.0, back_to=math.radians(100.0)) + pour(60.0, 320000.0)[:250]
     _, summaries, _ = _drive(day)
     first, second = summaries
-    assert (first.end_reason, first.end) == ("a new ladle came", pytest.approx(60.0))
+    assert first.end_reason == "a new ladle came" and first.end == pytest.approx(60.0)
     assert not first.incomplete
     assert second.end_reason == "the stream ended" and second.incomplete
     assert second.poured_hm_mass < 0.5 * 320000.0

@@ -6,7 +6,7 @@ from __future__ import annotations
 import asyncio
 import time
 
-from asyncua import Client
+from asyncua.client.client import Client
 
 from ladle_twin_ros.opcua.certs import CLIENT_URI, TrialCertificates
 
@@ -20,7 +20,7 @@ async def connect_trusted(endpoint: str, certs: TrialCertificates, deadline: flo
             await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{certs.client_certificate},"
                                              f"{certs.client_private_key}")
             await client.load_client_certificate(str(certs.client_certificate))
-            await client.load_private_key(str(certs.client_private_key))
+            await client.load_private_key(certs.client_private_key)
             await client.connect()
             return client
         except (OSError, TimeoutError):

@@ -10,6 +10,7 @@ import time
 import rclpy
 from ladle_twin_msgs.msg import PourState
 from rclpy.executors import ExternalShutdownException
+from rclpy.utilities import ok, try_shutdown
 
 
 def main() -> int:
@@ -20,7 +21,7 @@ def main() -> int:
     end = time.monotonic() + deadline_s
     seq = 0
     try:
-        while time.monotonic() < end and rclpy.ok():
+        while time.monotonic() < end and ok():
             if pub.get_subscription_count() > 0:
                 msg = PourState()
                 msg.header.frame_id = "ladle"
@@ -35,7 +36,7 @@ def main() -> int:
         pass
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     return 0
 
 

@@ -17,6 +17,8 @@ MSG_SRCS   := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/pa
 TF2_SRCS   := $(wildcard msg_defs/tf2_msgs/msg/*.msg) msg_defs/tf2_msgs/CMakeLists.txt \
               msg_defs/tf2_msgs/package.xml msg_defs/tf2_msgs/setup.py msg_defs/interface_wheel.py
 TF2_STAMP  := $(VENV)/.stamp-tf2-msgs
+JS_DIR     := $(VENV)/opcua_js
+JS_STAMP   := $(JS_DIR)/.stamp
 
 .PHONY: help setup demo test lint typecheck unit bench clean distclean lock
 
@@ -54,6 +56,14 @@ $(PKG_STAMP): $(MSGS_STAMP) $(TF2_STAMP) setup.py setup.cfg package.xml
 	$(PIP) install -q --no-build-isolation --no-deps -e .
 	@touch $@
 
+# node-opcua, the OPC UA stack of another vendor the interop tests talk to (pinned by its lock);
+# without npm those tests skip, saying why
+$(JS_STAMP): test/opcua_js/package.json test/opcua_js/package-lock.json | $(PY)
+	@if command -v npm >/dev/null; then \
+	  mkdir -p $(JS_DIR) && cp test/opcua_js/package.json test/opcua_js/package-lock.json $(JS_DIR)/ && \
+	  npm ci --prefix $(JS_DIR) --no-audit --no-fund --loglevel=error && touch $@; \
+	else echo "npm not found: the node-opcua interop tests will skip"; fi
+
 demo: $(PKG_STAMP)
 	$(VENV)/bin/ladle-twin demo --out $(OUT)
 
@@ -61,7 +71,7 @@ lint: $(PKG_STAMP)
 	$(VENV)/bin/ruff check ladle_twin_ros test bench tools launch setup.py msg_defs
 	$(VENV)/bin/mypy
 
-test: lint
+test: lint $(JS_STAMP)
 	$(VENV)/bin/python -m pytest
 
 unit: $(PKG_STAMP)

@@ -1,7 +1,9 @@
-"""The HMI server with a client of another OPC UA stack: node-opcua (JavaScript), as SCADA and
-HMI products bring their own stacks. Basic256Sha256 SignAndEncrypt with an X509 user identity,
-browse, values with units and ranges, the refused write, a subscription; an untrusted
-certificate refused. node-opcua is installed by ``make test`` into .venv/opcua_js."""
+"""The twin's OPC UA ends with peers of another stack, node-opcua (JavaScript), as PLCs, SCADA
+and HMI products bring their own: the HMI server with a node-opcua client (Basic256Sha256
+SignAndEncrypt with an X509 user identity, browse, values with units and ranges, the refused
+write, a subscription; an untrusted certificate refused), and plc_bridge_node with a node-opcua
+crane PLC that stamps each tag as it reads it. node-opcua is installed by ``make test`` into
+.venv/opcua_js."""
 
 from __future__ import annotations
 
@@ -9,15 +11,25 @@ import asyncio
 import json
 import os
 import shutil
+import subprocess
+import sys
+import time
+import uuid
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
+import rclpy
+import yaml
 from cryptography import x509
 from cryptography.hazmat.primitives.serialization import Encoding
 from helpers.ports import free_port
+from ladle_twin_msgs.msg import LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.nodes.common import stamp_seconds
 from ladle_twin_ros.opcua.certs import (
     CLIENT_URI,
     TrialCertificates,
@@ -31,9 +43,14 @@ from ladle_twin_ros.opcua.hmi_server import (
     hmi_variables,
     unit_information,
 )
+from ladle_twin_ros.opcua.plc_sim import tag_events
+from ladle_twin_ros.opcua.plc_tags import plc_config_from_dict
+from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIENT_JS = ROOT / "test" / "opcua_js" / "hmi_client.js"
+PLC_JS = ROOT / "test" / "opcua_js" / "plc_server.js"
 NODE_MODULES = ROOT / ".venv" / "opcua_js" / "node_modules"
 NODE = shutil.which("node")
 pytestmark = pytest.mark.skipif(NODE is None or not NODE_MODULES.is_dir(),
@@ -116,3 +133,60 @@ def test_a_node_opcua_client_with_an_untrusted_certificate_is_refused(tmp_path: 
     code, out, stderr = _serve(_config(certs), rogue_cert, rogue_key, tmp_path / "pki")
     assert code != 0 and out is None, out
     assert "BadCertificateUntrusted" in stderr, stderr[-3000:]
+
+
+def test_the_bridge_reads_every_sample_of_a_node_opcua_plc(tmp_path: Path) -> None:
+    """A node-opcua PLC (its tags in ns=1, publishing every 50 ms at the least; each aux load
+    stamped 4 ms after its main load and written 30 ms after it, so the two often come in two
+    publish responses) plays 8 s of a charge at rate 2: every load-cell message the bridge sends
+    is one of the bag's samples at its own stamp (to the PLC's 1 ms), none lost from the first
+    on, never the new main load with the old aux load."""
+    record = read_charge(write_charge(ChargeSpec("interop", 31, 0.3, 331500.0, (0, 5, 60), (0, 0, 25)),
+                                      load_plant(), tmp_path))
+    tree = yaml.safe_load(config_path("plc_reference.yaml").read_text())
+    port = free_port()
+    tree["endpoint"] = f"opc.tcp://127.0.0.1:{port}/plc"
+    for tag in tree["tags"]:  # node-opcua's own namespace is ns=1
+        tag["node_id"] = tag["node_id"].replace("ns=2;", "ns=1;")
+    (tmp_path / "plc.yaml").write_text(yaml.safe_dump(tree))
+    config = plc_config_from_dict(tree)
+    aux = next(t["node_id"] for t in tree["tags"] if t["field"] == "aux_hoist_kg")
+    events = [(t, node.partition(";s=")[2], raw, 0.03 if node == aux else 0.0)
+              for t, node, raw in tag_events(record, config, tag_skew=0.004) if t < 8.0]
+    (tmp_path / "events.json").write_text(json.dumps(events))
+    start = min(float(record.cells_time[0]), float(record.angle_time[0]), float(record.hoist_time[0]))
+    epoch = round(time.time() + 4.0, 3)  # the bridge connects meanwhile; the samples before it did are not asked for
+    plc = subprocess.Popen([NODE or "node", str(PLC_JS), str(port), str(tmp_path / "events.json"), f"{epoch:.3f}",
+                            "2", str(tmp_path / "plc_pki"), "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True, env={**os.environ, "NODE_PATH": str(NODE_MODULES)})
+    ns = f"/interop_{uuid.uuid4().hex[:8]}"
+    bridge = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.plc_bridge_node", "--ros-args",
+                               "-p", f"plc_config:={tmp_path / 'plc.yaml'}", "-r", f"__ns:={ns}"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    node = rclpy.create_node("interop_listener")
+    cells: list[LoadCells] = []
+    node.create_subscription(LoadCells, f"{ns}/crane/load_cells", cells.append, 500)
+    last = epoch + max(t for t, *_ in events)
+    try:
+        deadline = time.monotonic() + 60
+        while not (cells and stamp_seconds(cells[-1].header.stamp) >= last - 0.2) and time.monotonic() < deadline \
+                and plc.poll() is None:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for proc in (bridge, plc):
+            proc.terminate()
+        _, bridge_err = bridge.communicate(timeout=10)
+        _, plc_err = plc.communicate(timeout=10)
+    assert cells, f"no load cells from the bridge: {plc_err[-2000:]} {bridge_err[-2000:]}"
+    bag_t = np.array([stamp_seconds(m.header.stamp) - epoch + start for m in cells])
+    k = np.searchsorted(record.cells_time, bag_t - 0.0015)
+    off = [(round(float(t), 4), m.main_hoist_kg, m.aux_hoist_kg)
+           for t, m, j in zip(bag_t, cells, k, strict=True) if abs(record.cells_time[j] - t) >= 0.0015]
+    assert not off, f"messages stamped off the bag's samples (bag time, main, aux): {off}"
+    assert [m.main_hoist_kg for m in cells] == pytest.approx(record.main_hoist_kg[k].tolist(), rel=1e-9)
+    assert [m.aux_hoist_kg for m in cells] == pytest.approx(record.aux_hoist_kg[k].tolist(), rel=1e-9)
+    assert k.tolist() == list(range(k[0], k[-1] + 1)), "samples lost or repeated"
+    print(f"{len(cells)} load-cell samples from the node-opcua PLC, the first {bag_t[0] - start:.1f} s into the bag")

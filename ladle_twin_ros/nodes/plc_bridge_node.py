@@ -67,7 +67,7 @@ class _BadStatus:
 
 @dataclass(frozen=True)
 class _Connected:
-    pass
+    publishing_interval: float  # s, as the PLC revised it
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,12 @@ class _Lost:
 
 
 _Update = _TagValue | _BadStatus | _Connected | _Lost
+
+
+def _hold(publishing_interval: float) -> float:
+    """How long (s) a sample not all of whose tags came waits for the rest: its other tags may
+    come in the next publish response, which a PLC's timer sends a little late."""
+    return max(1.5 * publishing_interval, publishing_interval + 0.005)
 
 
 class _Handoff:
@@ -141,8 +147,8 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         # The OPC UA thread hands updates over and wakes the executor at once (no polling timer
         # on the way: a PLC tag reaches DDS as soon as its notification arrived); the tags of one
         # PLC sample come within a publishing interval of each other
-        self.hold = self.config.publishing_interval_ms / 1000.0 + 0.005
-        self.updates = _Handoff(self.create_guard_condition(self.drain), self.hold)
+        self.publishing_interval = self.config.publishing_interval_ms / 1000.0
+        self.updates = _Handoff(self.create_guard_condition(self.drain), _hold(self.publishing_interval))
         self._opcua = LoopThread("opcua-client")
         self._opcua.start()
         self._client = self._opcua.submit(self._client_loop())
@@ -158,9 +164,14 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
                 client = await connect_plc(self.config)
                 sub = await client.create_subscription(self.config.publishing_interval_ms,
                                                        _Handler(self.updates))
+                # A PLC revises the interval to what it supports (node-opcua: 50 ms at least), and
+                # asyncua puts the revised one in the parameters. The tags of one sample may come
+                # one publish apart: a partial sample is held that long, not the interval asked for.
+                revised = sub.parameters.RequestedPublishingInterval / 1000.0
+                self.updates.hold = _hold(revised)
                 # queued before the first data change, so the ROS thread forgets the old values
                 # first (a tag that never changes is sent once, right after subscribing)
-                self.updates.put(_Connected())
+                self.updates.put(_Connected(revised))
                 await sub.subscribe_data_change([client.get_node(n) for n in node_ids],
                                                 queuesize=self.config.queue_size,
                                                 sampling_interval=ua.Duration(self.config.sampling_interval_ms))
@@ -190,8 +201,13 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
             try:
                 item = self.updates.queue.get_nowait()
             except queue.Empty:
-                # samples whose tags stopped coming (half the hold: the late wake-up is on time)
-                for sample in self.assembler.flush(self.hold / 2):
+                # Samples whose other tags did not come within the hold. Not much less than the
+                # hold: this runs on every wake-up, and one from a publish response the PLC sent
+                # early would cut a sample whose other tags are on their way (at half the hold, a
+                # node-opcua PLC's samples were split in about 1 run of 10). A little less: the
+                # wake-up after the hold must find it due, though this thread took the sample's
+                # first tag a moment after it arrived.
+                for sample in self.assembler.flush(0.9 * _hold(self.publishing_interval)):
                     self.publish(sample)
                 return
             if isinstance(item, _Connected):
@@ -199,7 +215,11 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
                 self.refused = False
                 self.connects += 1
                 self.assembler.reset()
-                self.get_logger().info(f"connected to the PLC at {self.config.endpoint}")
+                self.publishing_interval = item.publishing_interval
+                interval_ms = 1000 * item.publishing_interval
+                revised = (f"; it revised the publishing interval to {interval_ms:g} ms"
+                           if abs(interval_ms - self.config.publishing_interval_ms) > 1e-6 else "")
+                self.get_logger().info(f"connected to the PLC at {self.config.endpoint}{revised}")
             elif isinstance(item, _BadStatus):
                 self.reject("bad_status", item.detail)
             elif isinstance(item, _Lost):
@@ -238,7 +258,8 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         self.pubs[topic].publish(msg)
 
     def health(self) -> tuple[int, str, dict[str, str]]:
-        values = {"endpoint": self.config.endpoint, "connects": str(self.connects)}
+        values = {"endpoint": self.config.endpoint, "connects": str(self.connects),
+                  "publishing_interval_ms": f"{1000 * self.publishing_interval:g}"}
         if self.refused:
             return ERROR, f"PLC refused the connection: {self.last_error}", values
         if not self.connected:

@@ -32,6 +32,8 @@ from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.nodes.common import stamp_seconds
 from ladle_twin_ros.opcua.certs import (
     CLIENT_URI,
+    PLC_BRIDGE_URI,
+    PLC_SIM_URI,
     TrialCertificates,
     make_trial_certificates,
     write_certificate_pair,
@@ -136,16 +138,25 @@ def test_a_node_opcua_client_with_an_untrusted_certificate_is_refused(tmp_path: 
 
 
 def test_the_bridge_reads_every_sample_of_a_node_opcua_plc(tmp_path: Path) -> None:
-    """A node-opcua PLC (its tags in ns=1, publishing every 50 ms at the least; each aux load
-    stamped 4 ms after its main load and written 30 ms after it, so the two often come in two
-    publish responses) plays 8 s of a charge at rate 2: every load-cell message the bridge sends
-    is one of the bag's samples at its own stamp (to the PLC's 1 ms), none lost from the first
-    on, never the new main load with the old aux load."""
+    """A node-opcua PLC (Basic256Sha256 SignAndEncrypt with a user and password, its tags in
+    ns=1, publishing every 50 ms at the least; each aux load stamped 4 ms after its main load and
+    written 30 ms after it, so the two often come in two publish responses) plays 8 s of a
+    charge at rate 2: every load-cell message the bridge sends is one of the bag's samples at its
+    own stamp (to the PLC's 1 ms), none lost from the first on, never the new main load with the
+    old aux load."""
     record = read_charge(write_charge(ChargeSpec("interop", 31, 0.3, 331500.0, (0, 5, 60), (0, 0, 25)),
                                       load_plant(), tmp_path))
+    certs = make_trial_certificates(tmp_path / "certs", "localhost", ("plc", PLC_SIM_URI),
+                                    ("plc_bridge", PLC_BRIDGE_URI))
+    trusted = tmp_path / "plc_pki" / "trusted" / "certs"  # node-opcua's store of the clients it trusts
+    trusted.mkdir(parents=True)
+    shutil.copy(certs.client_certificate, trusted)
     tree = yaml.safe_load(config_path("plc_reference.yaml").read_text())
     port = free_port()
     tree["endpoint"] = f"opc.tcp://127.0.0.1:{port}/plc"
+    tree["security"].update(policy="Basic256Sha256", mode="SignAndEncrypt", username="operator",
+                            password="not-the-default", certificate=str(certs.client_certificate),
+                            private_key=str(certs.client_private_key), trusted_servers=str(certs.trusted_servers))
     for tag in tree["tags"]:  # node-opcua's own namespace is ns=1
         tag["node_id"] = tag["node_id"].replace("ns=2;", "ns=1;")
     (tmp_path / "plc.yaml").write_text(yaml.safe_dump(tree))
@@ -157,7 +168,9 @@ def test_the_bridge_reads_every_sample_of_a_node_opcua_plc(tmp_path: Path) -> No
     start = min(float(record.cells_time[0]), float(record.angle_time[0]), float(record.hoist_time[0]))
     epoch = round(time.time() + 4.0, 3)  # the bridge connects meanwhile; the samples before it did are not asked for
     plc = subprocess.Popen([NODE or "node", str(PLC_JS), str(port), str(tmp_path / "events.json"), f"{epoch:.3f}",
-                            "2", str(tmp_path / "plc_pki"), "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            "2", str(tmp_path / "plc_pki"), "2", str(_pem(certs.server_certificate)),
+                            str(certs.server_private_key), PLC_SIM_URI, "operator", "not-the-default"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True, env={**os.environ, "NODE_PATH": str(NODE_MODULES)})
     ns = f"/interop_{uuid.uuid4().hex[:8]}"
     bridge = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.plc_bridge_node", "--ros-args",

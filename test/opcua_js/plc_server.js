@@ -2,9 +2,11 @@
 // tags of a JSON file of events [[t_s, "Tag.Name", raw, lag_s], ...] as Double variables
 // ns=1;s=Tag.Name (node-opcua's own namespace), and writes each at epoch + t / rate + lag (Unix
 // time) with SourceTimestamp epoch + t (crane time), as the PLC samples it: a tag with a lag
-// reaches the server after the others of its sample. Security None, anonymous.
-// Prints "started" once listening and "done" after the last event, then serves `hold_s` more.
-//   node plc_server.js PORT EVENTS_JSON EPOCH RATE PKI_DIR HOLD_S
+// reaches the server after the others of its sample. Security Basic256Sha256 SignAndEncrypt with
+// the PLC's certificate and key (PEM), the clients trusted whose certificates are in
+// PKI_DIR/trusted/certs, one user. Prints "started" once listening and "done" after the last
+// event, then serves `hold_s` more.
+//   node plc_server.js PORT EVENTS_JSON EPOCH RATE PKI_DIR HOLD_S CERT_PEM KEY_PEM APP_URI USER PASSWORD
 "use strict";
 const fs = require("fs");
 const { OPCUAServer } = require("node-opcua-server");
@@ -14,12 +16,16 @@ const { OPCUACertificateManager } = require("node-opcua-certificate-manager");
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, Math.max(ms, 0)));
 
 async function main() {
-  const [port, eventsFile, epochS, rate, pkiDir, holdS] = process.argv.slice(2);
+  const [port, eventsFile, epochS, rate, pkiDir, holdS, certFile, keyFile, applicationUri, user, password] =
+    process.argv.slice(2);
   const events = JSON.parse(fs.readFileSync(eventsFile, "utf8"));
   const serverCertificateManager = new OPCUACertificateManager({ rootFolder: pkiDir });
   const server = new OPCUAServer({
-    port: Number(port), resourcePath: "/plc", serverCertificateManager,
-    securityPolicies: [SecurityPolicy.None], securityModes: [MessageSecurityMode.None], allowAnonymous: true,
+    port: Number(port), resourcePath: "/plc", serverInfo: { applicationUri }, serverCertificateManager,
+    certificateFile: certFile,
+    privateKeyFile: keyFile, securityPolicies: [SecurityPolicy.Basic256Sha256],
+    securityModes: [MessageSecurityMode.SignAndEncrypt], allowAnonymous: false,
+    userManager: { isValidUser: (name, pass) => name === user && pass === password },
   });
   await server.initialize();
   const addressSpace = server.engine.addressSpace;

@@ -16,6 +16,7 @@ import pytest
 import yaml
 from asyncua import ua
 from asyncua.client.client import Client
+from asyncua.ua.attribute_ids import AttributeIds
 from asyncua.ua.object_ids import ObjectIds
 from asyncua.ua.uaerrors import UaError, UaStatusCodeError
 from helpers.ports import free_port
@@ -27,6 +28,7 @@ from ladle_twin_ros.opcua.certs import (
     make_trial_certificates,
     write_certificate_pair,
 )
+from ladle_twin_ros.opcua.deadband import deadband_exceeded
 from ladle_twin_ros.opcua.hmi_server import (
     HmiServer,
     estimate_values,
@@ -114,6 +116,38 @@ def test_trusted_client_reads_values_with_units_ranges_and_stamps(certs: TrialCe
             with pytest.raises(UaStatusCodeError):
                 await poured.write_value(ua.DataValue(ua.Variant(0.0, ua.VariantType.Double)))
     _serve(_config(certs), check)
+
+
+def test_a_deadband_an_item_cannot_have_is_refused(certs: TrialCertificates) -> None:
+    """Percent of an EURange a variable has not, a negative or a > 100 % deadband: the monitored
+    item is refused with the standard's status; an item's values are compared with the last one
+    reported (:mod:`ladle_twin_ros.opcua.deadband`; a node-opcua client shows it in
+    test_opcua_interop.py)."""
+    async def check(server: HmiServer, endpoint: str) -> None:
+        client = await _secure_client(endpoint, certs.client_certificate, certs.client_private_key)
+        async with client:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            sub = await client.create_subscription(20, None)
+
+            async def created(name: str, kind: int, value: float) -> str:
+                params = ua.MonitoringParameters(ClientHandle=1, SamplingInterval=0.0, QueueSize=10,
+                                                 Filter=ua.DataChangeFilter(ua.DataChangeTrigger.StatusValue,
+                                                                            kind, value))
+                request = ua.MonitoredItemCreateRequest(
+                    ItemToMonitor=ua.ReadValueId(NodeId=ua.NodeId.from_string(f"ns={idx};s=Crane1.{name}"),
+                                                 AttributeId=AttributeIds.Value),
+                    MonitoringMode=ua.MonitoringMode.Reporting, RequestedParameters=params)
+                (result,) = await sub.create_monitored_items([request])
+                return result.name if isinstance(result, ua.StatusCode) else "Good"
+            assert await created("PouredMass", 2, 1.0) == "Good"  # an AnalogItem: EURange
+            assert await created("ChargeState", 2, 1.0) == "BadMonitoredItemFilterUnsupported"  # text, no EURange
+            assert await created("PouredMass", 1, -1.0) == "BadDeadbandFilterInvalid"
+            assert await created("PouredMass", 2, 150.0) == "BadDeadbandFilterInvalid"
+            assert await created("PouredMass", 7, 1.0) == "BadMonitoredItemFilterUnsupported"
+    _serve(_config(certs), check)
+    assert deadband_exceeded(1, 0.6, 20.0, 20.5, None) is False and deadband_exceeded(1, 0.6, 20.0, 21.0, None)
+    assert deadband_exceeded(2, 1.0, 20.0, 21.5, 143.0) and not deadband_exceeded(2, 1.0, 20.0, 21.4, 143.0)
+    assert deadband_exceeded(1, 0.6, math.nan, 20.0, None) and not deadband_exceeded(1, 0.6, math.nan, math.nan, None)
 
 
 def test_anonymous_and_untrusted_clients_are_refused(certs: TrialCertificates, tmp_path: Path) -> None:

@@ -67,14 +67,15 @@ def _pem(der_certificate: Path) -> Path:
     return pem
 
 
-async def _run_client(endpoint: str, cert: Path, key: Path, pki: Path, server: HmiServer,
-                      stamp0: float) -> tuple[int, dict[str, Any] | None, str]:
-    """node-opcua's run against ``endpoint``: once it says it subscribed, the TILTS are written
-    0.05 s apart (stamped ``stamp0`` + k); its exit code, its JSON result and its stderr."""
+async def _run_client(endpoint: str, cert: Path, key: Path, pki: Path, server: HmiServer, stamp0: float,
+                      until: float, deadband: tuple[int, float]) -> tuple[int, dict[str, Any] | None, str]:
+    """node-opcua's run against ``endpoint``: once it says it subscribed (with ``deadband``), the
+    TILTS are written 0.05 s apart (stamped ``stamp0`` + k); its exit code, its JSON result and
+    its stderr once it got ``until``."""
     proc = await asyncio.create_subprocess_exec(
         NODE or "node", str(CLIENT_JS), endpoint, CLIENT_URI, str(_pem(cert)), str(key), str(pki), "Crane1",
-        "TiltAngle", str(TILTS[-1]), "30", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
-        env={**os.environ, "NODE_PATH": str(NODE_MODULES)})
+        "TiltAngle", str(until), "30", *map(str, deadband), stdout=asyncio.subprocess.PIPE,
+        stderr=asyncio.subprocess.PIPE, env={**os.environ, "NODE_PATH": str(NODE_MODULES)})
     assert proc.stdout is not None and proc.stderr is not None
     result = None
     async with asyncio.timeout(60):
@@ -98,14 +99,15 @@ def _config(certs: TrialCertificates) -> HmiConfig:
                      "trusted_clients": str(certs.trusted_clients)}})
 
 
-def _serve(config: HmiConfig, cert: Path, key: Path, pki: Path) -> tuple[int, dict[str, Any] | None, str]:
+def _serve(config: HmiConfig, cert: Path, key: Path, pki: Path, until: float = TILTS[-1],
+           deadband: tuple[int, float] = (0, 0.0)) -> tuple[int, dict[str, Any] | None, str]:
     """The HMI server of ``config`` with a few values written, and node-opcua's run against it."""
     async def main() -> tuple[int, dict[str, Any] | None, str]:
         server = HmiServer(config, hmi_variables(load_plant(), config.limits))
         await server.start()
         try:
             await server.write({"PouredMass": 123456.0, "TiltAngle": 1.5}, stamp=1000.25)
-            return await _run_client(config.endpoint, cert, key, pki, server, 2000.0)
+            return await _run_client(config.endpoint, cert, key, pki, server, 2000.0, until, deadband)
         finally:
             await server.stop()
     return asyncio.run(main())
@@ -127,6 +129,24 @@ def test_a_node_opcua_client_browses_reads_and_subscribes(tmp_path: Path) -> Non
     changes = out["changes"]
     # every value written after the client subscribed, in order, with the twin's stamps
     assert [c for c in changes if c[0] >= 2000.0] == [[2000.0 + k, t] for k, t in enumerate(TILTS)], changes
+
+
+def test_a_node_opcua_clients_deadbands_are_the_standards(tmp_path: Path) -> None:
+    """SCADA subscribes to analog values with deadbands. OPC UA Part 4 7.22.2: a value goes out
+    when it differs from the last one *reported* by more than the deadband, so a tilt moving
+    0.5 deg per sample under a 0.6 deg deadband is reported every other sample (asyncua's own
+    rule compared it with the previous sample: never); Part 8 7.2: a percent deadband is that
+    share of the EURange (asyncua reported every change)."""
+    certs = make_trial_certificates(tmp_path / "certs")
+    config = _config(certs)
+    tilt = next(v for v in hmi_variables(load_plant(), config.limits) if v.path == "TiltAngle")
+    band = 1.2 / (tilt.high - tilt.low) * 100.0  # % of the EURange: 1.2 deg
+    for deadband, until, expected in (((1, 0.6), 24.0, [20.0, 21.0, 22.0, 23.0, 24.0]),
+                                      ((2, band), 24.5, [20.0, 21.5, 23.0, 24.5])):
+        code, out, stderr = _serve(config, certs.client_certificate, certs.client_private_key,
+                                   tmp_path / "pki", until, deadband)
+        assert code == 0 and out is not None, stderr[-3000:]
+        assert [v for t, v in out["changes"] if t >= 2000.0] == expected, (deadband, out["changes"])
 
 
 def test_a_node_opcua_client_with_an_untrusted_certificate_is_refused(tmp_path: Path) -> None:

@@ -41,6 +41,7 @@ from asyncua.ua.object_ids import ObjectIds
 from ladle_twin_ros.core.alarms import AlarmLimits
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
+from ladle_twin_ros.opcua.deadband import use_conformant_deadbands
 from ladle_twin_ros.opcua.security import ServerSecurity, secure_server, server_security_from_dict
 from ladle_twin_ros.topics import TWIN_NODES, normalize_namespace
 
@@ -303,6 +304,7 @@ class HmiServer:
     async def start(self) -> None:
         cfg = self.config
         server = self.server
+        use_conformant_deadbands()  # SCADA clients subscribe to analog values with deadbands
         await server.init()
         server.set_endpoint(cfg.endpoint)
         server.set_server_name(f"ladle_twin HMI ({', '.join(c.name for c in cfg.cranes)})")

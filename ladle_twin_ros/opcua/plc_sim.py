@@ -24,6 +24,7 @@ from asyncua.ua.status_codes import StatusCodes
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.opcua.certs import application_uri
+from ladle_twin_ros.opcua.deadband import use_conformant_deadbands
 from ladle_twin_ros.opcua.hmi_server import utc_datetime
 from ladle_twin_ros.opcua.plc_tags import MESSAGE_FIELDS, PlcConfig
 from ladle_twin_ros.opcua.security import ServerSecurity, secure_server
@@ -67,6 +68,7 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
     the same ``epoch`` skips what fell due while it was away, as a real crane would have moved
     on. Looping, each round starts 1 s of crane time after the last. After the last sample the
     server stays up ``hold`` s. ``security`` defaults to an open server (None, anonymous)."""
+    use_conformant_deadbands()
     server = Server()
     await server.init()
     server.set_endpoint(endpoint or config.endpoint)

@@ -1,14 +1,16 @@
 // An HMI client of another OPC UA stack (node-opcua) for test/test_opcua_interop.py: connects to
 // the twin's HMI server over Basic256Sha256 SignAndEncrypt with an X509 user identity, browses
 // the crane's object, reads a value with its units and range, tries a write, then subscribes to
-// one variable: prints "subscribed" once its first value came, and the result as one JSON line
-// once the value `until` came (or after `deadline_s`).
-//   node hmi_client.js ENDPOINT CLIENT_URI CERT_PEM KEY_PEM PKI_DIR CRANE VARIABLE UNTIL DEADLINE_S
+// one variable (with a deadband: type 1 absolute, 2 percent of its EURange; 0 none): prints
+// "subscribed" once its first value came, and the result as one JSON line once the value `until`
+// came (or after `deadline_s`).
+//   node hmi_client.js ENDPOINT CLIENT_URI CERT_PEM KEY_PEM PKI_DIR CRANE VARIABLE UNTIL DEADLINE_S \
+//        [DEADBAND_TYPE DEADBAND_VALUE]
 "use strict";
 const fs = require("fs");
 const {
   OPCUAClient, MessageSecurityMode, SecurityPolicy, AttributeIds, UserTokenType, DataType, TimestampsToReturn,
-  ClientSubscription, ClientMonitoredItem,
+  ClientSubscription, ClientMonitoredItem, DataChangeFilter, DataChangeTrigger,
 } = require("node-opcua-client");
 const { OPCUACertificateManager } = require("node-opcua-certificate-manager");
 const { convertPEMtoDER, readCertificatePEM } = require("node-opcua-crypto");
@@ -16,7 +18,8 @@ const { convertPEMtoDER, readCertificatePEM } = require("node-opcua-crypto");
 const seconds = (date) => (date ? date.getTime() / 1000 : null);
 
 async function main() {
-  const [endpoint, clientUri, certFile, keyFile, pkiDir, crane, variable, until, deadlineS] = process.argv.slice(2);
+  const [endpoint, clientUri, certFile, keyFile, pkiDir, crane, variable, until, deadlineS, deadbandType = "0",
+    deadbandValue = "0"] = process.argv.slice(2);
   // the server's certificate is checked by the secure channel's handshake; this trial client
   // takes it on first use
   const manager = new OPCUACertificateManager({ rootFolder: pkiDir, automaticallyAcceptUnknownCertificate: true });
@@ -53,8 +56,10 @@ async function main() {
         value: { value: { dataType: DataType.Double, value: 0.0 } } })).name;
       const subscription = ClientSubscription.create(session, { requestedPublishingInterval: 50,
         requestedMaxKeepAliveCount: 20, requestedLifetimeCount: 200, publishingEnabled: true });
+      const filter = Number(deadbandType) === 0 ? null : new DataChangeFilter({
+        trigger: DataChangeTrigger.StatusValue, deadbandType: Number(deadbandType), deadbandValue: Number(deadbandValue) });
       const item = ClientMonitoredItem.create(subscription, { nodeId: id(variable), attributeId: AttributeIds.Value },
-        { samplingInterval: 0, queueSize: 100, discardOldest: true }, TimestampsToReturn.Both);
+        { samplingInterval: 0, queueSize: 100, discardOldest: true, filter }, TimestampsToReturn.Both);
       out.changes = [];
       await new Promise((resolve) => {
         const timer = setTimeout(resolve, 1000 * Number(deadlineS));

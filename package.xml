@@ -40,6 +40,10 @@
   <test_depend>python3-pytest-timeout</test_depend>
   <test_depend>python3-websockets</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
+  <!-- the interop tests' OPC UA peers of another stack (node-opcua from npm, test/opcua_js);
+       they skip without it -->
+  <test_depend>nodejs</test_depend>
+  <test_depend>npm</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -67,22 +67,23 @@ def _pem(der_certificate: Path) -> Path:
     return pem
 
 
-async def _run_client(endpoint: str, cert: Path, key: Path, pki: Path, server: HmiServer, stamp0: float,
-                      until: float, deadband: tuple[int, float]) -> tuple[int, dict[str, Any] | None, str]:
-    """node-opcua's run against ``endpoint``: once it says it subscribed (with ``deadband``), the
-    TILTS are written 0.05 s apart (stamped ``stamp0`` + k); its exit code, its JSON result and
-    its stderr once it got ``until``."""
+async def _run_client(endpoint: str, cert: Path, key: Path, pki: Path, server: HmiServer,
+                      deadbands: list[tuple[int, float]]) -> tuple[int, dict[str, Any] | None, str]:
+    """node-opcua's run against ``endpoint`` (TiltAngle watched unfiltered and with each of
+    ``deadbands``): once it says it subscribed, the TILTS are written 0.05 s apart (stamped
+    2000 + k s); its exit code, its JSON result and its stderr."""
     proc = await asyncio.create_subprocess_exec(
         NODE or "node", str(CLIENT_JS), endpoint, CLIENT_URI, str(_pem(cert)), str(key), str(pki), "Crane1",
-        "TiltAngle", str(until), "30", *map(str, deadband), stdout=asyncio.subprocess.PIPE,
-        stderr=asyncio.subprocess.PIPE, env={**os.environ, "NODE_PATH": str(NODE_MODULES)})
+        "TiltAngle", str(TILTS[-1]), "30", *(f"{kind}:{value!r}" for kind, value in deadbands),
+        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
+        env={**os.environ, "NODE_PATH": str(NODE_MODULES)})
     assert proc.stdout is not None and proc.stderr is not None
     result = None
     async with asyncio.timeout(60):
         while line := (await proc.stdout.readline()).decode():
             if line.strip() == "subscribed":
                 for k, tilt in enumerate(TILTS):
-                    await server.write({"TiltAngle": tilt}, stamp=stamp0 + k)
+                    await server.write({"TiltAngle": tilt}, stamp=2000.0 + k)
                     await asyncio.sleep(0.05)
             elif line.startswith("{"):
                 result = json.loads(line)
@@ -99,26 +100,35 @@ def _config(certs: TrialCertificates) -> HmiConfig:
                      "trusted_clients": str(certs.trusted_clients)}})
 
 
-def _serve(config: HmiConfig, cert: Path, key: Path, pki: Path, until: float = TILTS[-1],
-           deadband: tuple[int, float] = (0, 0.0)) -> tuple[int, dict[str, Any] | None, str]:
+def _serve(config: HmiConfig, cert: Path, key: Path, pki: Path,
+           deadbands: list[tuple[int, float]] | None = None) -> tuple[int, dict[str, Any] | None, str]:
     """The HMI server of ``config`` with a few values written, and node-opcua's run against it."""
     async def main() -> tuple[int, dict[str, Any] | None, str]:
         server = HmiServer(config, hmi_variables(load_plant(), config.limits))
         await server.start()
         try:
             await server.write({"PouredMass": 123456.0, "TiltAngle": 1.5}, stamp=1000.25)
-            return await _run_client(config.endpoint, cert, key, pki, server, 2000.0, until, deadband)
+            return await _run_client(config.endpoint, cert, key, pki, server, deadbands or [])
         finally:
             await server.stop()
     return asyncio.run(main())
 
 
-def test_a_node_opcua_client_browses_reads_and_subscribes(tmp_path: Path) -> None:
+def test_a_node_opcua_client_browses_reads_and_subscribes_with_the_standards_deadbands(tmp_path: Path) -> None:
+    """Browse, a value with its units and range, the refused write, and TiltAngle watched three
+    ways. SCADA subscribes to analog values with deadbands. OPC UA Part 4 7.22.2: a value goes
+    out when it differs from the last one *reported* by more than the deadband, so a tilt moving
+    0.5 deg per sample under a 0.6 deg deadband is reported every other sample (asyncua's own
+    rule compared it with the previous sample: never); Part 8 7.2: a percent deadband is that
+    share of the EURange (asyncua reported every change)."""
     certs = make_trial_certificates(tmp_path / "certs")
     config = _config(certs)
-    code, out, stderr = _serve(config, certs.client_certificate, certs.client_private_key, tmp_path / "pki")
-    assert code == 0 and out is not None, stderr[-3000:]
     variables = hmi_variables(load_plant(), config.limits)
+    tilt = next(v for v in variables if v.path == "TiltAngle")
+    band = 1.2 / (tilt.high - tilt.low) * 100.0  # % of the EURange: 1.2 deg
+    code, out, stderr = _serve(config, certs.client_certificate, certs.client_private_key, tmp_path / "pki",
+                               [(1, 0.6), (2, band)])
+    assert code == 0 and out is not None, stderr[-3000:]
     assert out["children"] == sorted({v.path.split("/")[0] for v in variables})
     assert out["poured"] == {"value": 123456.0, "status": "Good", "type": "Double", "source_time": 1000.25}
     poured = next(v for v in variables if v.path == "PouredMass")
@@ -126,27 +136,11 @@ def test_a_node_opcua_client_browses_reads_and_subscribes(tmp_path: Path) -> Non
     units = out["EngineeringUnits"]
     assert units["unitId"] == unit_information("kg").UnitId and units["displayName"]["text"] == "kg"
     assert out["write_status"] == "BadUserAccessDenied"  # HMI clients read; they do not write the twin
-    changes = out["changes"]
+    unfiltered, absolute, percent = ([c for c in item if c[0] >= 2000.0] for item in out["changes"])
     # every value written after the client subscribed, in order, with the twin's stamps
-    assert [c for c in changes if c[0] >= 2000.0] == [[2000.0 + k, t] for k, t in enumerate(TILTS)], changes
-
-
-def test_a_node_opcua_clients_deadbands_are_the_standards(tmp_path: Path) -> None:
-    """SCADA subscribes to analog values with deadbands. OPC UA Part 4 7.22.2: a value goes out
-    when it differs from the last one *reported* by more than the deadband, so a tilt moving
-    0.5 deg per sample under a 0.6 deg deadband is reported every other sample (asyncua's own
-    rule compared it with the previous sample: never); Part 8 7.2: a percent deadband is that
-    share of the EURange (asyncua reported every change)."""
-    certs = make_trial_certificates(tmp_path / "certs")
-    config = _config(certs)
-    tilt = next(v for v in hmi_variables(load_plant(), config.limits) if v.path == "TiltAngle")
-    band = 1.2 / (tilt.high - tilt.low) * 100.0  # % of the EURange: 1.2 deg
-    for deadband, until, expected in (((1, 0.6), 24.0, [20.0, 21.0, 22.0, 23.0, 24.0]),
-                                      ((2, band), 24.5, [20.0, 21.5, 23.0, 24.5])):
-        code, out, stderr = _serve(config, certs.client_certificate, certs.client_private_key,
-                                   tmp_path / "pki", until, deadband)
-        assert code == 0 and out is not None, stderr[-3000:]
-        assert [v for t, v in out["changes"] if t >= 2000.0] == expected, (deadband, out["changes"])
+    assert unfiltered == [[2000.0 + k, t] for k, t in enumerate(TILTS)], out["changes"]
+    assert [v for _, v in absolute] == [20.0, 21.0, 22.0, 23.0, 24.0], out["changes"]
+    assert [v for _, v in percent] == [20.0, 21.5, 23.0, 24.5], out["changes"]
 
 
 def test_a_node_opcua_client_with_an_untrusted_certificate_is_refused(tmp_path: Path) -> None:

@@ -1,11 +1,11 @@
 // An HMI client of another OPC UA stack (node-opcua) for test/test_opcua_interop.py: connects to
 // the twin's HMI server over Basic256Sha256 SignAndEncrypt with an X509 user identity, browses
 // the crane's object, reads a value with its units and range, tries a write, then subscribes to
-// one variable (with a deadband: type 1 absolute, 2 percent of its EURange; 0 none): prints
-// "subscribed" once its first value came, and the result as one JSON line once the value `until`
-// came (or after `deadline_s`).
-//   node hmi_client.js ENDPOINT CLIENT_URI CERT_PEM KEY_PEM PKI_DIR CRANE VARIABLE UNTIL DEADLINE_S \
-//        [DEADBAND_TYPE DEADBAND_VALUE]
+// one variable: a monitored item without a filter and one per DEADBAND ("type:value", type 1
+// absolute, 2 percent of its EURange). Prints "subscribed" once each item's first value came,
+// and the result as one JSON line (each item's changes) once the unfiltered one got `until`
+// (or after `deadline_s`).
+//   node hmi_client.js ENDPOINT CLIENT_URI CERT_PEM KEY_PEM PKI_DIR CRANE VARIABLE UNTIL DEADLINE_S [DEADBAND...]
 "use strict";
 const fs = require("fs");
 const {
@@ -18,8 +18,8 @@ const { convertPEMtoDER, readCertificatePEM } = require("node-opcua-crypto");
 const seconds = (date) => (date ? date.getTime() / 1000 : null);
 
 async function main() {
-  const [endpoint, clientUri, certFile, keyFile, pkiDir, crane, variable, until, deadlineS, deadbandType = "0",
-    deadbandValue = "0"] = process.argv.slice(2);
+  const [endpoint, clientUri, certFile, keyFile, pkiDir, crane, variable, until, deadlineS, ...deadbands] =
+    process.argv.slice(2);
   // the server's certificate is checked by the secure channel's handshake; this trial client
   // takes it on first use
   const manager = new OPCUACertificateManager({ rootFolder: pkiDir, automaticallyAcceptUnknownCertificate: true });
@@ -56,17 +56,24 @@ async function main() {
         value: { value: { dataType: DataType.Double, value: 0.0 } } })).name;
       const subscription = ClientSubscription.create(session, { requestedPublishingInterval: 50,
         requestedMaxKeepAliveCount: 20, requestedLifetimeCount: 200, publishingEnabled: true });
-      const filter = Number(deadbandType) === 0 ? null : new DataChangeFilter({
-        trigger: DataChangeTrigger.StatusValue, deadbandType: Number(deadbandType), deadbandValue: Number(deadbandValue) });
-      const item = ClientMonitoredItem.create(subscription, { nodeId: id(variable), attributeId: AttributeIds.Value },
-        { samplingInterval: 0, queueSize: 100, discardOldest: true, filter }, TimestampsToReturn.Both);
-      out.changes = [];
+      const filters = [null, ...deadbands.map((d) => {
+        const [type, value] = d.split(":").map(Number);
+        return new DataChangeFilter({ trigger: DataChangeTrigger.StatusValue, deadbandType: type, deadbandValue: value });
+      })];
+      out.changes = filters.map(() => []);
       await new Promise((resolve) => {
         const timer = setTimeout(resolve, 1000 * Number(deadlineS));
-        item.on("changed", (dv) => {
-          if (out.changes.length === 0) process.stdout.write("subscribed\n");
-          out.changes.push([seconds(dv.sourceTimestamp), dv.value.value]);
-          if (dv.value.value === Number(until)) { clearTimeout(timer); resolve(); }
+        filters.forEach((filter, k) => {
+          const item = ClientMonitoredItem.create(subscription, { nodeId: id(variable), attributeId: AttributeIds.Value },
+            { samplingInterval: 0, queueSize: 100, discardOldest: true, filter }, TimestampsToReturn.Both);
+          item.on("changed", (dv) => {
+            out.changes[k].push([seconds(dv.sourceTimestamp), dv.value.value]);
+            if (out.changes[k].length === 1 && out.changes.every((c) => c.length > 0)) {
+              process.stdout.write("subscribed\n");
+            }
+            // the filtered items' last changes may be in the same publish response: a moment for them
+            if (k === 0 && dv.value.value === Number(until)) { clearTimeout(timer); setTimeout(resolve, 200); }
+          });
         });
       });
       await subscription.terminate();

@@ -98,8 +98,9 @@ def _check(proc: subprocess.CompletedProcess[str], what: str) -> None:
 
 
 def _run_batch(commands: list[list[str]]) -> list[subprocess.CompletedProcess[str]]:
-    """The offline commands in one process (helpers/cli_batch.py): each its own exit code and
-    streams, as from a process of its own, without paying the imports each time."""
+    """Commands that end on their own (offline ones, and live ones refused before they start
+    anything) in one process (helpers/cli_batch.py): each its own exit code and streams, as from
+    a process of its own, without paying the imports each time."""
     batch = [sys.executable, str(Path(__file__).parents[1] / "helpers" / "cli_batch.py"), json.dumps(commands)]
     try:
         proc = subprocess.run(batch, capture_output=True, text=True, timeout=DEADLINE * len(commands), check=False)
@@ -117,14 +118,27 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
         pytest.fail(f"ladle-twin {' '.join(args)} hung past {DEADLINE:.0f} s")
 
 
-@pytest.mark.parametrize("family", sorted([*CHANGES, "empty", "one_message", "cut_0.05", "cut_0.5", "cut_0.97",
-                                           "random_bytes", "zero_length", "empty_dir", "missing"]))
-def test_bad_bags(bad_bags: dict[str, Path], tmp_path: Path, family: str) -> None:
-    bag = str(bad_bags[family])
-    commands = [["replay", bag, "--offline"], ["calibrate", bag, "--json"],
-                ["report", bag, "--out", str(tmp_path / "out")]]
-    for args, proc in zip(commands, _run_batch(commands), strict=True):
-        _check(proc, f"{family}: {args[0]}")
+BAD_BAG_FAMILIES = sorted([*CHANGES, "empty", "one_message", "cut_0.05", "cut_0.5", "cut_0.97", "random_bytes",
+                           "zero_length", "empty_dir", "missing"])
+
+
+@pytest.fixture(scope="module")
+def offline_runs(bad_bags: dict[str, Path],
+                 tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[subprocess.CompletedProcess[str]]]:
+    """replay --offline, calibrate --json and report of every bad bag, in one process (the
+    imports cost more than the commands)."""
+    out = tmp_path_factory.mktemp("reports")
+    commands = {family: [["replay", str(bad_bags[family]), "--offline"], ["calibrate", str(bad_bags[family]), "--json"],
+                         ["report", str(bad_bags[family]), "--out", str(out / family)]]
+                for family in BAD_BAG_FAMILIES}
+    runs = iter(_run_batch([args for family in BAD_BAG_FAMILIES for args in commands[family]]))
+    return {family: [next(runs) for _ in commands[family]] for family in BAD_BAG_FAMILIES}
+
+
+@pytest.mark.parametrize("family", BAD_BAG_FAMILIES)
+def test_bad_bags(offline_runs: dict[str, list[subprocess.CompletedProcess[str]]], family: str) -> None:
+    for proc in offline_runs[family]:
+        _check(proc, f"{family}: {proc.args[0]}")
 
 
 @pytest.mark.parametrize("family", ["angles_1e9", "cells_negative", "empty", "cut_0.05", "random_bytes",
@@ -153,9 +167,9 @@ def test_bad_configs(tmp_path: Path, family: str) -> None:
     path = tmp_path / "config.yaml"
     path.write_text(BAD_YAML.get(family, text or ""), encoding="utf-8")
     bag = str(Path(config_path("twin.yaml")).parents[1] / "bags" / "charge_1")
-    for args in (("--plant", str(path), "replay", bag, "--offline"), ("--plant", str(path), "calibrate", bag),
-                 ("--plant", str(path), "replay", bag, "--fast"), ("replay", bag, "--fast", "--params", str(path)),
-                 ("--plant", str(path), "run"), ("plc-sim", bag, "--plc-config", str(path))):
-        proc = _run(*args)
+    commands = [["--plant", str(path), "replay", bag, "--offline"], ["--plant", str(path), "calibrate", bag],
+                ["--plant", str(path), "replay", bag, "--fast"], ["replay", bag, "--fast", "--params", str(path)],
+                ["--plant", str(path), "run"], ["plc-sim", bag, "--plc-config", str(path)]]
+    for args, proc in zip(commands, _run_batch(commands), strict=True):
         _check(proc, f"{family}: {' '.join(args[:3])}")
         assert proc.returncode == 2, f"{family}: {args} accepted a bad config"

@@ -29,7 +29,7 @@ from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.opcua.certs import make_trial_certificates
-from ladle_twin_ros.opcua.hmi_server import hmi_config_from_dict
+from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, hmi_config_from_dict
 from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
@@ -37,7 +37,9 @@ from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 C = 0.32  # both twins' c; the charges were poured at other c, each its own
 RATE = 4.0
-START_DELAY = 10.0  # s from now until both PLCs start playing (the graphs come up meanwhile)
+# s from the PLCs' start until they play (the bridges, up and retrying every 1 s at most, connect
+# meanwhile); they start once the HMI has heard every node of both twins
+START_DELAY = 5.0
 # different masses, c and timing: a value of one crane on the other's object would show
 CHARGES = {"Crane1": ChargeSpec("mc_charge_1", 41, 0.29, 331500.0, (0, 5, 15, 50), (0, 0, 30, 88)),
            "Crane2": ChargeSpec("mc_charge_2", 42, 0.37, 318000.0, (0, 8, 20, 56), (0, 0, 26, 88))}
@@ -111,9 +113,9 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                                 trusted_clients=str(certs.trusted_clients))
     (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(hmi_tree))
     fox_port = free_port()
-    epoch = time.time() + START_DELAY
     procs: list[subprocess.Popen[bytes]] = []
     offline = {}
+    plc_sims = []
     for name, spec in CHARGES.items():
         bag = write_charge(spec, plant, tmp_path / name)
         offline[name] = replay_angle(read_charge(bag), plant, C)
@@ -122,9 +124,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                    reconnect_max_s=1.0)
         plc_file = tmp_path / f"{name}_plc.yaml"
         plc_file.write_text(yaml.safe_dump(plc))
-        procs.append(subprocess.Popen([*CLI, "plc-sim", str(bag), "--plc-config", str(plc_file), "--epoch",
-                                       f"{epoch:.6f}", "--rate", str(RATE)],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        plc_sims.append([*CLI, "plc-sim", str(bag), "--plc-config", str(plc_file), "--rate", str(RATE)])
         procs.append(subprocess.Popen([*CLI, "run", "--plc-config", str(plc_file), "--c", str(C), "--namespace",
                                        namespaces[name], "--log-dir", str(tmp_path / f"{name}_logs")],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
@@ -137,10 +137,25 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
     final: dict[str, dict[str, float]] = {}
     end = max(spec.knots_s[-1] for spec in CHARGES.values())
 
+    epoch = math.nan  # Unix time the PLCs start playing
+
     async def watch() -> dict[str, list[bytes]]:
-        client = await connect_trusted(hmi_endpoint, certs, epoch + 30)
+        nonlocal epoch
+        client = await connect_trusted(hmi_endpoint, certs, time.time() + 90)
         try:
             idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            # Two twins, a server and their nodes start on two cores: the PLCs play once every
+            # node has been heard from (a bag played into a graph still starting would be
+            # weighed from a later sample than offline)
+            messages = [client.get_node(f"ns={idx};s={crane}.Health.{n}Message") for crane in CHARGES
+                        for n in HEALTH_NODES]
+            deadline = time.time() + 90
+            while "not heard from yet" in [await m.read_value() for m in messages]:
+                assert time.time() < deadline, "the twins' nodes did not all report"
+                await asyncio.sleep(0.2)
+            epoch = time.time() + START_DELAY
+            procs.extend(subprocess.Popen([*cmd, "--epoch", f"{epoch:.6f}"], stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.DEVNULL) for cmd in plc_sims)
             sub = await client.create_subscription(50, recorder)
             await sub.subscribe_data_change([client.get_node(f"ns={idx};s={crane}.{n}")
                                              for crane in CHARGES for n in names])

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import rclpy
 import yaml
@@ -216,8 +217,9 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
         assert spin_until(lambda: len(cells) > 20 and len(hoist) > 20, 60), "no data from the bridge"
         # values are the bag's, converted back through the tag map (t -> kg, mm/s -> m/s), each
         # message one sample of the bag: its main and aux loads together, never a new main with an old aux
-        known = {(round(m, 3), round(a, 3)) for m, a in zip(record.main_hoist_kg, record.aux_hoist_kg, strict=True)}
-        paired = [(round(m.main_hoist_kg, 3), round(m.aux_hoist_kg, 3)) in known for _, m in cells]
+        # (within 1 mg: t -> kg through the tag map is not bit-exact, and rounding would cut at a boundary)
+        paired = [bool(np.any((np.abs(record.main_hoist_kg - m.main_hoist_kg) < 1e-6)
+                              & (np.abs(record.aux_hoist_kg - m.aux_hoist_kg) < 1e-6))) for _, m in cells]
         assert all(paired), f"{len(paired) - sum(paired)} of {len(paired)} messages not a sample of the bag"
         assert all(abs(m.aux_trolley_speed) < 1.0 for _, m in hoist)
         # the PLC goes away for a while

@@ -71,8 +71,9 @@ lint: $(PKG_STAMP)
 	$(VENV)/bin/ruff check ladle_twin_ros test bench tools launch setup.py msg_defs
 	$(VENV)/bin/mypy
 
+# two workers (the machine's cores), a test file to each at a time: its module fixtures run once
 test: lint $(JS_STAMP)
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n 2 --dist loadscope
 
 unit: $(PKG_STAMP)
 	$(VENV)/bin/python -m pytest -m "not slow"

@@ -17,7 +17,7 @@ angle_source: video       # LadleAngle.source for angles read from the PLC
 timestamps: source       # source: the PLC's SourceTimestamp (clocks synchronised, e.g. NTP/PTP); receive: on arrival
 publishing_interval_ms: 10  # the longest a tag change waits in the PLC before it is sent (docs/performance.md)
 sampling_interval_ms: 0   # how often the PLC samples each tag; 0: as fast as it can, or on change
-queue_size: 10            # values per tag the PLC keeps between two publishes (1: only the newest)
+queue_size: 100           # values per tag the PLC keeps between two publishes (1: only the newest)
 sample_window_ms: 5       # tags of one message stamped this close are one PLC sample (0: equal stamps only)
 reconnect_min_s: 0.5      # back-off after a lost connection doubles up to reconnect_max_s
 reconnect_max_s: 10.0

@@ -1,19 +1,22 @@
-"""Shared fixtures: a private ROS domain per test run so parallel runs do not cross-talk; every
-test outside test/core is marked ``slow`` (processes, DDS, servers): ``pytest -m "not slow"``
-runs the pure core in seconds."""
+"""Shared fixtures: a private ROS domain per test process so parallel runs (and pytest-xdist's
+workers) do not cross-talk; every test outside test/core is marked ``slow`` (processes, DDS,
+servers): ``pytest -m "not slow"`` runs the pure core in seconds."""
 
 from __future__ import annotations
 
 import os
-import random
 
 import pytest
+
+from ladle_twin_ros.cli.live import claim_domain
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _ros_domain() -> None:
-    # Domain ids 0..101 are valid with Fast DDS default ports; keep clear of 0 (the default).
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(20, 99)))
+    # Each test process claims a domain no other process of this host holds (the replays' own
+    # flock), so two workers, or two suites, never share one; the default 0 is never taken.
+    if "ROS_DOMAIN_ID" not in os.environ:
+        os.environ["ROS_DOMAIN_ID"] = str(claim_domain(0))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 

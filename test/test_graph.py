@@ -21,6 +21,7 @@ import pytest
 import yaml
 from helpers.corrupt import write_damaged
 
+from ladle_twin_ros.cli.live import claim_domain
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
@@ -253,7 +254,7 @@ def test_replays_sharing_a_domain_refuse_to_mix(short_bag: Path, tmp_path: Path)
     """Forced into one domain, a replay that sees another graph on its topics refuses (exit 1,
     one line); none reports a mixed result as success."""
     other = write_charge(OTHER, load_plant(), tmp_path)
-    domain = str(int(os.environ.get("ROS_DOMAIN_ID", "0")) % 100 + 1)
+    domain = str(claim_domain(int(os.environ["ROS_DOMAIN_ID"])))  # no other test's, held till exit
     runs = _two_replays([short_bag, other], "--domain-id", domain)
     refused = [p for p in runs if p.returncode == 1]
     assert refused, [(p.returncode, p.stdout[-300:]) for p in runs]

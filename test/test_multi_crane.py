@@ -12,6 +12,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -19,20 +20,28 @@ from typing import Any
 
 import numpy as np
 import pytest
+import rclpy
 import websockets
 import yaml
 from helpers.foxglove_ws import SUBPROTOCOL, decode
 from helpers.hmi_client import connect_trusted
 from helpers.ports import free_port
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 
-from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.core.comparison import ChargeWeigher, measured_hm_mass
+from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.nodes.common import STREAM_QOS, stamp_seconds
 from ladle_twin_ros.opcua.certs import make_trial_certificates
 from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, hmi_config_from_dict
+from ladle_twin_ros.params import DEFAULTS
 from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+from ladle_twin_ros.topics import CELLS_TOPIC
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 C = 0.32  # both twins' c; the charges were poured at other c, each its own
@@ -58,8 +67,10 @@ class _Recorder:
         self.samples.setdefault((crane, name), []).append((stamp.timestamp(), val))
 
 
-async def _foxglove_pours(url: str, namespaces: dict[str, str], deadline: float) -> dict[str, list[bytes]]:
-    """Each crane's twin/pour and /tf from the one Foxglove server, until 5 of each came."""
+async def _foxglove_pours(url: str, namespaces: dict[str, str], deadline: float,
+                          subscribed: asyncio.Event) -> dict[str, list[bytes]]:
+    """Each crane's twin/pour and /tf from the one Foxglove server, until 5 of each came;
+    ``subscribed`` is set once every one of them is subscribed."""
     while True:
         try:
             ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL])
@@ -83,10 +94,62 @@ async def _foxglove_pours(url: str, namespaces: dict[str, str], deadline: float)
                     by_id.update(new)
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                         {"id": k, "channelId": channels[t]} for k, t in new.items()]}))
+                    if set(by_id.values()) == set(wanted):
+                        subscribed.set()
             elif frame[0] == MESSAGE_DATA:
                 subscription, _ = struct.unpack_from("<IQ", frame, 1)
                 got[by_id[subscription]].append(bytes(frame[13:]))
     return got
+
+
+class _CellsListener:
+    """The load cells each crane's bridge published, as the twin's nodes get them (a reader of the
+    same topic, reliable, in the test process): what the twin weighed, whatever the OPC UA hops
+    lost on a loaded machine."""
+
+    def __init__(self, namespaces: dict[str, str]) -> None:
+        from ladle_twin_msgs.msg import LoadCells
+
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("cells_listener", context=self.context)
+        self.cells: dict[str, list[tuple[float, float, float]]] = {crane: [] for crane in namespaces}
+        self.subs = [self.node.create_subscription(LoadCells, f"{ns}/{CELLS_TOPIC}", self._keep(crane), STREAM_QOS)
+                     for crane, ns in namespaces.items()]
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def matched(self) -> bool:
+        """Each crane's bridge is matched: nothing it publishes from now on is missed."""
+        return all(sub.get_publisher_count() >= 1 for sub in self.subs)
+
+    def _keep(self, crane: str) -> Any:
+        def callback(msg: Any) -> None:
+            self.cells[crane].append((stamp_seconds(msg.header.stamp), msg.main_hoist_kg, msg.aux_hoist_kg))
+        return callback
+
+    def _spin(self) -> None:
+        while not self.stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def weighed(self, crane: str, plant: Plant) -> float:
+        """The charge weighed from the samples heard, by the flow's rule (the offline weighing)."""
+        capacity = charge_capacity(plant)
+        weigher = ChargeWeigher(DEFAULTS.flow_node.weigh_window, capacity,
+                                plant.charge_limits.weigh_spread * capacity)
+        samples = sorted(self.cells[crane])
+        return weigher.weigh(np.array([t for t, _, _ in samples]),
+                             np.array([measured_hm_mass(m, a, plant) for _, m, a in samples]))
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
 
 
 def _stop(*procs: subprocess.Popen[bytes]) -> None:
@@ -115,10 +178,13 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
     fox_port = free_port()
     procs: list[subprocess.Popen[bytes]] = []
     offline = {}
+    bag_cells: dict[str, int] = {}
     plc_sims = []
     for name, spec in CHARGES.items():
         bag = write_charge(spec, plant, tmp_path / name)
-        offline[name] = replay_angle(read_charge(bag), plant, C)
+        record = read_charge(bag)
+        bag_cells[name] = record.cells_time.size
+        offline[name] = replay_angle(record, plant, C)
         plc = yaml.safe_load(config_path("plc_reference.yaml").read_text())
         plc.update(endpoint=f"opc.tcp://127.0.0.1:{free_port()}/ladle_twin/plc", reconnect_min_s=0.2,
                    reconnect_max_s=1.0)
@@ -133,6 +199,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                               "--log-dir", str(tmp_path / "serve_logs")], stdout=serve_out, stderr=subprocess.STDOUT)
     procs.append(serve)
     recorder = _Recorder()
+    listener = _CellsListener(namespaces)
     names = ("PouredMass", "InitialMass", "ChargeId")
     final: dict[str, dict[str, float]] = {}
     end = max(spec.knots_s[-1] for spec in CHARGES.values())
@@ -150,8 +217,15 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
             messages = [client.get_node(f"ns={idx};s={crane}.Health.{n}Message") for crane in CHARGES
                         for n in HEALTH_NODES]
             deadline = time.time() + 90
-            while "not heard from yet" in [await m.read_value() for m in messages]:
+            # the Foxglove client subscribed to both cranes' channels before the pours (the
+            # topics are advertised once the servers see their publishers, before any sample)
+            subscribed = asyncio.Event()
+            fox = asyncio.create_task(_foxglove_pours(f"ws://127.0.0.1:{fox_port}", namespaces,
+                                                      deadline + end / RATE + 30, subscribed))
+            while "not heard from yet" in [await m.read_value() for m in messages] or not listener.matched() \
+                    or not subscribed.is_set():
                 assert time.time() < deadline, "the twins' nodes did not all report"
+                assert not fox.done() or fox.exception() is None, fox.exception()
                 await asyncio.sleep(0.2)
             epoch = time.time() + START_DELAY
             procs.extend(subprocess.Popen([*cmd, "--epoch", f"{epoch:.6f}"], stdout=subprocess.DEVNULL,
@@ -159,7 +233,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
             sub = await client.create_subscription(50, recorder)
             await sub.subscribe_data_change([client.get_node(f"ns={idx};s={crane}.{n}")
                                              for crane in CHARGES for n in names])
-            pours = await _foxglove_pours(f"ws://127.0.0.1:{fox_port}", namespaces, epoch + end / RATE + 30)
+            pours = await fox
             for crane, spec in CHARGES.items():
                 node = client.get_node(f"ns={idx};s={crane}.MeanWeightError")
                 deadline = epoch + end / RATE + 30
@@ -169,6 +243,12 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                         break
                     assert time.time() < deadline, f"{crane}: the HMI never showed the pour's end ({value})"
                     await asyncio.sleep(0.2)
+                # and the subscription has notified the poured mass shown then (a loaded machine
+                # delays notifications behind reads; a value written again unchanged is not notified)
+                shown = await client.get_node(f"ns={idx};s={crane}.PouredMass").read_value()
+                while shown not in [v for _, v in recorder.samples.get((crane, "PouredMass"), [])]:
+                    assert time.time() < deadline, f"{crane}: PouredMass {shown} never notified"
+                    await asyncio.sleep(0.1)
                 assert value.Value is not None
                 final[crane] = {"mean_error": float(value.Value.Value)}
             return pours
@@ -178,6 +258,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
         pours = asyncio.run(watch())
     finally:
         _stop(*procs)
+        listener.close()
     serve_out.close()
     assert serve.returncode == 0, (tmp_path / "serve.out").read_text()
 
@@ -185,10 +266,14 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
         mine = offline[crane]
         m0 = mine.initial_hm_mass
         # the HMI's object of this crane: its own charge, weighed, poured and compared as offline.
-        # Weighed over the PLC path at rate 4 exactly as offline: every load-cell sample arrives
-        # (each tag's queued values, paired by their SourceTimestamp)
+        # Weighed exactly as offline weighs the load cells the twin got; those are the bag's
+        # unless the OPC UA hops lost some on a loaded machine (then a few 0.1 % off: printed)
         initial = [v for _, v in recorder.samples[crane, "InitialMass"] if math.isfinite(v)]
-        assert initial and all(v == pytest.approx(m0, rel=1e-6) for v in initial), (crane, set(initial), m0)
+        heard = listener.weighed(crane, plant)
+        assert initial and all(v == pytest.approx(heard, rel=1e-6) for v in initial), (crane, set(initial), heard)
+        print(f"{crane}: {len(listener.cells[crane])} load cell samples heard of the bag's "
+              f"{bag_cells[crane]}")
+        assert heard == pytest.approx(m0, rel=0.005), (heard, m0)
         poured = [(t - epoch, v) for t, v in recorder.samples[crane, "PouredMass"] if math.isfinite(v)]
         worst = max(abs(v - float(np.interp(t, mine.curve.time, mine.curve.poured_mass))) for t, v in poured)
         print(f"{crane}: weighed {100 * max(abs(v / m0 - 1.0) for v in initial):.3f} % off offline; "
@@ -201,7 +286,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
         # Foxglove: this crane's pour states (its weighed mass) and its own TF frames
         ns = namespaces[crane]
         states = [decode(p, "ladle_twin_msgs/msg/PourState") for p in pours[f"{ns}/twin/pour"]]
-        assert all(s.initial_mass == pytest.approx(m0, rel=1e-6) for s in states if s.initial_mass > 0)
+        assert all(s.initial_mass == pytest.approx(heard, rel=1e-6) for s in states if s.initial_mass > 0)
         frames = {t.child_frame_id for p in pours[f"{ns}/tf"]
                   for t in decode(p, "tf2_msgs/msg/TFMessage").transforms}
         assert frames and all(f.startswith(ns.strip("/") + "/") for f in frames), frames

@@ -143,7 +143,7 @@ def test_bad_plc_configs() -> None:
     for size in (0, 1.5, "10", True, 10_001):
         with pytest.raises(ValueError, match="queue_size must be an integer"):
             plc_config_from_dict({**_reference_tree(), "queue_size": size})
-    assert plc_config_from_dict(_reference_tree()).queue_size == 10
+    assert plc_config_from_dict(_reference_tree()).queue_size == 100
 
 
 def test_a_password_never_travels_in_plain_text_unless_configured(tmp_path: Path) -> None:

@@ -65,9 +65,10 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
     """Serve the tags and write the :func:`tag_events` on a wall-clock schedule: the sample at
     ``t`` s from the bag's start is due at ``epoch + t / rate`` (Unix time) and carries crane
     time, ``epoch + t``, as its SourceTimestamp. ``epoch`` defaults to now; a PLC restarted with
-    the same ``epoch`` skips what fell due while it was away, as a real crane would have moved
-    on. Looping, each round starts 1 s of crane time after the last. After the last sample the
-    server stays up ``hold`` s. ``security`` defaults to an open server (None, anonymous)."""
+    the same ``epoch`` skips what fell due before it started, as a real crane would have moved
+    on; a sample it is late with while serving is written late. Looping, each round starts 1 s
+    of crane time after the last. After the last sample the server stays up ``hold`` s.
+    ``security`` defaults to an open server (None, anonymous)."""
     use_conformant_deadbands()
     server = Server()
     await server.init()
@@ -94,13 +95,17 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
     async with server:
         if started is not None:
             started.set()
-        start = time.time() if epoch is None else epoch
+        serving_since = time.time()
+        start = serving_since if epoch is None else epoch
         crane_start = start
         while True:
             for t, node_id, raw in events:
-                delay = start + t / rate - time.time()
-                if delay < -0.5:
+                due = start + t / rate
+                if due < serving_since - 0.5:
                     continue  # fell due while this PLC was away
+                # A sample this process is late with (a loaded machine) is still written, late,
+                # with its own stamp: a scan is never lost to the simulator's own stall
+                delay = due - time.time()
                 if delay > 0:
                     await asyncio.sleep(delay)
                 await variables[node_id].write_value(ua.DataValue(

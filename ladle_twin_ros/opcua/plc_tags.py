@@ -65,6 +65,7 @@ SecurityPolicy = Literal["None", "Basic256Sha256"]
 SecurityMode = Literal["SignAndEncrypt", "Sign"]
 Timestamps = Literal["source", "receive"]
 SECURITY_MODES = get_args(SecurityMode)
+DEFAULT_QUEUE_SIZE = 100  # values per tag between two publishes (PlcConfig.queue_size)
 
 
 @dataclass(frozen=True)
@@ -94,8 +95,10 @@ class PlcConfig:
     publishing_interval_ms: float = 10.0
     sampling_interval_ms: float = 0.0
     # values a PLC keeps per tag between two publishes: a PLC that samples faster than it
-    # publishes (or a publish that is late) sends every sample, not only the newest
-    queue_size: int = 10
+    # publishes (or a publish that is late) sends every sample, not only the newest: 100 holds
+    # 10 s of a 10 Hz tag (measured: with 10, a bridge stalled > 0.25 s on a loaded machine lost
+    # load cells of a plc-sim at --rate 4, and weighed 0.25 % off)
+    queue_size: int = DEFAULT_QUEUE_SIZE
     # tags of one message whose SourceTimestamps lie this close are one PLC sample: a PLC that
     # stamps each tag as it samples it spreads one cycle over a few ms (0: equal stamps only).
     # Keep it below half the PLC's sample period.
@@ -129,7 +132,7 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
             trusted_servers=config_file_path(base, security.get("trusted_servers")),
             publishing_interval_ms=float(tree.get("publishing_interval_ms", 10.0)),
             sampling_interval_ms=float(tree.get("sampling_interval_ms", 0.0)),
-            queue_size=tree.get("queue_size", 10),
+            queue_size=tree.get("queue_size", DEFAULT_QUEUE_SIZE),
             sample_window_ms=float(tree.get("sample_window_ms", 5.0)),
         )
     except (KeyError, TypeError, AttributeError) as exc:

@@ -10,7 +10,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ladle_twin_ros.core.calibration import ChargeCalibration, calibrate_charge, mean_c
+from ladle_twin_ros.core.calibration import (
+    ChargeCalibration,
+    OfflineResult,
+    angle_pour,
+    calibrate_charge,
+    mean_c,
+)
 from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
 from ladle_twin_ros.core.comparison import (
     ChargeError,
@@ -27,9 +33,8 @@ from ladle_twin_ros.core.flow_estimator import (
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
-from ladle_twin_ros.core.shift import ChargeSamples
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.charge import ChargeRecord, FloatArray
+from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.params import DEFAULTS, FlowParams, TwinParams
 
 
@@ -121,37 +126,12 @@ def charge_times(charge: Charge | None, part: ChargeRecord) -> tuple[float, floa
     return float(start), float(end)
 
 
-@dataclass(frozen=True)
-class OfflineResult:
-    curve: PourCurve
-    error: ChargeError
-    initial_hm_mass: float
-
-
 def replay_angle(record: ChargeRecord, plant: Plant, c: float, flow: FlowParams = DEFAULTS.flow_node,
                  initial_hm_mass: float | None = None) -> OfflineResult:
     """Drive the flow model with the record's tilt samples; compare with its load cells."""
     m0 = initial_hm(record, plant, flow, initial_hm_mass)
-    return _angle_pour(record.angle_time, record.angle, record.cells_time, record.measured_hm(plant), m0,
-                       plant, c, flow)
-
-
-def _angle_pour(angle_time: FloatArray, angle: FloatArray, cells_time: FloatArray, cells_hm: FloatArray,
-                m0: float, plant: Plant, c: float, flow: FlowParams) -> OfflineResult:
-    samples = clean_angle_samples(angle_time, angle, plant.crane.min_tilt, plant.crane.max_tilt)
-    curve = simulate_angle_pour(tables_for(plant), samples, c, m0, plant.hm_density, plant.ladle.lip_radius,
-                                plant.gravity, dt=flow.integration_step)
-    error = compare_curves(cells_time, cells_hm, curve.time, curve.hm_mass, m0, plant.ladle.empty_mass, c)
-    return OfflineResult(curve, error, m0)
-
-
-def fit_charge(samples: ChargeSamples, plant: Plant,
-               flow: FlowParams = DEFAULTS.flow_node) -> ChargeCalibration:
-    """:func:`calibrate_record` over a finished charge's samples as the comparator kept them."""
-    angle_time, angle = np.array(samples.tilt_time), np.array(samples.tilt)
-    cells_time, cells_hm = np.array(samples.cells_time), np.array(samples.cells_hm)
-    return calibrate_charge(lambda c: _angle_pour(angle_time, angle, cells_time, cells_hm,
-                                                  samples.initial_hm_mass, plant, c, flow).error)
+    return angle_pour(record.angle_time, record.angle, record.cells_time, record.measured_hm(plant), m0,
+                      plant, c, flow.integration_step)
 
 
 def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParams = DEFAULTS,

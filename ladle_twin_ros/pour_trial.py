@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ladle_twin_ros.core.calibration import OfflineResult
 from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings, FlowEstimator
 from ladle_twin_ros.core.kinematics import aux_command_for_step
@@ -26,7 +27,7 @@ from ladle_twin_ros.core.pour_plan import FlowTarget, PourPlan, plan_pour, rms_r
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.params import DEFAULTS, TwinParams
-from ladle_twin_ros.pipeline import OfflineResult, replay_hoist
+from ladle_twin_ros.pipeline import replay_hoist
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 

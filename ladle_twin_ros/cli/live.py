@@ -27,6 +27,7 @@ from ladle_twin_ros.cli.common import (
     plant_of,
 )
 from ladle_twin_ros.cli.progress import Progress
+from ladle_twin_ros.core.calibration import OfflineResult
 from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
 from ladle_twin_ros.core.plant import Plant
@@ -39,7 +40,6 @@ from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.pipeline import (
     POURED_MARKS,
     EstimationResult,
-    OfflineResult,
     calibrate_record,
     charge_times,
     check_charge,

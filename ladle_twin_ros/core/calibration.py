@@ -6,11 +6,38 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-from ladle_twin_ros.core.comparison import ChargeError
+from ladle_twin_ros.core.comparison import ChargeError, compare_curves
+from ladle_twin_ros.core.ladle_geometry import tables_for
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
+from ladle_twin_ros.core.shift import ChargeSamples
 from ladle_twin_ros.core.validation import InputError
 
 PAPER_SWEEP = tuple(round(1.0 - 0.1 * k, 1) for k in range(9))  # 1.0 ... 0.2
+
+
+@dataclass(frozen=True)
+class OfflineResult:
+    """The twin's pour of one charge and its error against the load cells."""
+
+    curve: PourCurve
+    error: ChargeError
+    initial_hm_mass: float
+
+
+def angle_pour(angle_time: NDArray[np.float64], angle: NDArray[np.float64], cells_time: NDArray[np.float64],
+               cells_hm: NDArray[np.float64], initial_hm_mass: float, plant: Plant, c: float,
+               integration_step: float) -> OfflineResult:
+    """The flow (Eq. 11-15) driven by the tilt samples from ``initial_hm_mass`` kg, compared with
+    the load cells (the HM they weigh, kg): the paper's Sect. 4.3 angle-driven validation."""
+    samples = clean_angle_samples(angle_time, angle, plant.crane.min_tilt, plant.crane.max_tilt)
+    curve = simulate_angle_pour(tables_for(plant), samples, c, initial_hm_mass, plant.hm_density,
+                                plant.ladle.lip_radius, plant.gravity, dt=integration_step)
+    error = compare_curves(cells_time, cells_hm, curve.time, curve.hm_mass, initial_hm_mass,
+                           plant.ladle.empty_mass, c)
+    return OfflineResult(curve, error, initial_hm_mass)
 
 
 @dataclass(frozen=True)
@@ -49,3 +76,12 @@ def mean_c(calibrations: Sequence[ChargeCalibration]) -> float:
     if not calibrations:
         raise InputError("calibrations: need at least one charge")
     return float(np.mean([cal.optimum.c for cal in calibrations]))
+
+
+def fit_charge(samples: ChargeSamples, plant: Plant, integration_step: float) -> ChargeCalibration:
+    """:func:`calibrate_charge` of the angle-driven pour over a finished charge's samples (as the
+    comparator keeps them), integrated at ``integration_step`` s."""
+    angle_time, angle = np.array(samples.tilt_time), np.array(samples.tilt)
+    cells_time, cells_hm = np.array(samples.cells_time), np.array(samples.cells_hm)
+    return calibrate_charge(lambda c: angle_pour(angle_time, angle, cells_time, cells_hm,
+                                                 samples.initial_hm_mass, plant, c, integration_step).error)

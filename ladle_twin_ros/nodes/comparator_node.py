@@ -7,7 +7,7 @@ with the twin interpolated at that stamp; only while a ladle is on the hooks. Ea
 charge (``PourState.charge_id``) has its own running means; when its ladle has left
 the hooks (:class:`~ladle_twin_ros.core.shift.ShiftLog`) its summary goes out, with
 the c that fits it best (angle-driven calibration over its tilts and load cells,
-:func:`~ladle_twin_ros.pipeline.fit_charge`, ~0.7 s of CPU: on a thread of its own, so the
+:func:`~ladle_twin_ros.core.calibration.fit_charge`, ~0.7 s of CPU: on a thread of its own, so the
 comparisons go on meanwhile; summaries go out in order).
 """
 
@@ -20,6 +20,7 @@ from typing import Any
 
 from ladle_twin_msgs.msg import ChargeSummary, LoadCells, PourState, WeightComparison
 
+from ladle_twin_ros.core.calibration import fit_charge
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.shift import ChargeSamples, ShiftLog
@@ -35,8 +36,7 @@ from ladle_twin_ros.nodes.common import (
     run_node,
     to_stamp,
 )
-from ladle_twin_ros.params import ComparatorParams
-from ladle_twin_ros.pipeline import fit_charge
+from ladle_twin_ros.params import DEFAULTS, ComparatorParams
 from ladle_twin_ros.topics import (
     CELLS_TOPIC,
     CHARGES_TOPIC,
@@ -73,7 +73,8 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             self.shift.mark_restarted()
 
     def _fit(self, samples: ChargeSamples) -> float:
-        return fit_charge(samples, self.plant).optimum.c
+        # the offline calibration's step: a summary's optimum c is the one `calibrate` gives
+        return fit_charge(samples, self.plant, DEFAULTS.flow_node.integration_step).optimum.c
 
     def _resume(self, saved: dict[str, Any] | None) -> bool:
         """A restart mid-pour goes on with the previous process's running means."""

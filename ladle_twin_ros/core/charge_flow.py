@@ -1,0 +1,200 @@
+"""The pouring flow over a crane's day: each charge's tilts integrated (Eq. 11-15) from its weighing.
+
+The rules of the flow node, without rclpy, so that the orderings the streams reach it in can be
+tested as plain calls:
+
+- the charge lifecycle (:class:`~ladle_twin_ros.core.charges.ChargeTracker`) tells each new
+  ladle; its flow starts once it is weighed (or from a given mass), with the configured c;
+- a tilt is integrated once the load cells have reached its stamp: a new ladle there (a splice)
+  ends this charge first, so its tilt is the next charge's. Load cells late or missing hold back
+  the newest tilt only, until the caller gives up waiting (:meth:`ChargeFlow.drain` with
+  ``wait_for_cells=False``);
+- in hoist mode the crane's tilts from before the weighing are skipped (a restarted node gets the
+  crane's kept history); resumed from a checkpoint, those up to it are integrated already;
+- every ``publish_every``-th state is an output; in angle mode each sample's last one as well
+  (the newest the twin knows, and what a lockstep player waits for).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
+from ladle_twin_ros.core.comparison import measured_hm_mass
+from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheckpoint, FlowState
+from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
+from ladle_twin_ros.core.plant import Plant
+
+PENDING_WITHOUT_LADLE = 50  # tilt samples kept while no ladle is hooked (the next one's start)
+
+
+@dataclass(frozen=True)
+class FlowSettings:
+    """The flow node's parameters the rules depend on."""
+
+    mode: Literal["angle", "hoist"]
+    c: float  # the charge's c until an estimate replaces it
+    integration_step: float  # s
+    publish_every: int  # states between two outputs (hoist mode)
+    initial_hm_mass: float = 0.0  # kg; > 0: given, not weighed
+    weigh_window: float = 5.0  # s of load cells a charge is weighed over
+
+
+@dataclass(frozen=True)
+class PourOutput:
+    """One state to publish, with what the charge's message carries beside it."""
+
+    state: FlowState
+    charge_id: int
+    initial_hm_mass: float  # kg
+    c: float
+    resumed: bool  # the charge goes on from a restarted process's checkpoint
+
+
+class ChargeFlow:
+    """Feed it load cells and tilts as they come (:meth:`add_cells`, :meth:`add_tilt`); each call
+    returns the states to publish. :attr:`rejections` and :attr:`notes` collect what the caller
+    reports (a rejected sample's reason and detail; a line for the info log) until it takes them."""
+
+    def __init__(self, plant: Plant, settings: FlowSettings) -> None:
+        self.plant, self.settings = plant, settings
+        self.tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant),
+                                     charge_limits(plant, settings.weigh_window))
+        self.charge: Charge | None = None  # the charge being integrated (its ladle on the hooks)
+        self.charge_id = 0  # its number (0: none yet)
+        self.initial: float | None = None  # its HM at its start, once weighed (kg)
+        self.c = settings.c
+        self.flow: AngleDrivenFlow | None = None
+        self.pending: list[tuple[float, float]] = []  # (stamp, tilt) not integrated yet
+        self.cells_until = -math.inf  # the newest load cell stamp heard
+        self.waiting: float | None = None  # the stamp of the tilt held back for the load cells
+        self.count = 0  # states of this charge
+        self.skipped_before_weighing = 0
+        self.resumed_at: float | None = None
+        self.integrated = False  # something was integrated since the caller last saved
+        self.rejections: list[tuple[str, str]] = []
+        self.notes: list[str] = []
+
+    # --- inputs -----------------------------------------------------------------------------
+    def add_cells(self, time: float, main_hoist_kg: float, aux_hoist_kg: float) -> list[PourOutput]:
+        if not (math.isfinite(main_hoist_kg) and math.isfinite(aux_hoist_kg)):
+            self.rejections.append(("non_finite_load_cells", "NaN/inf load cell value"))
+            return []
+        refused = len(self.tracker.refused)
+        self.tracker.add_cells(time, measured_hm_mass(main_hoist_kg, aux_hoist_kg, self.plant))
+        self.cells_until = max(self.cells_until, time)
+        if len(self.tracker.refused) > refused:
+            why = f"{self.tracker.refused[-1]}; weighing again from here"
+            self.rejections.append(("implausible_charge", why))
+        out = self._follow_charge()
+        return out + self.drain()
+
+    def add_tilt(self, time: float, tilt: float) -> list[PourOutput]:
+        self.tracker.add_tilt(time, tilt)
+        self.pending.append((time, tilt))
+        if self.tracker.current is None:
+            del self.pending[:-PENDING_WITHOUT_LADLE]  # between ladles: kept only for the next hook
+        out = self._follow_charge()
+        return out + self.drain()
+
+    def set_estimate(self, charge_id: int, pouring: bool, c: float) -> None:
+        """The newest estimate of this charge's c, while it pours (the estimator's)."""
+        if charge_id == self.charge_id and pouring and self.flow is not None:
+            self.c = c
+            self.flow.set_c(c)
+
+    # --- restarts ---------------------------------------------------------------------------
+    def checkpoint(self) -> dict[str, Any] | None:
+        """What a restarted process needs to go on with the charge (None: nothing poured yet)."""
+        charge = self.tracker.current
+        if self.flow is None or charge is None or self.initial is None:
+            return None
+        saved = self.flow.checkpoint()
+        if saved is None:
+            return None
+        return {"initial": self.initial, "flow": asdict(saved), "charge": asdict(charge)}
+
+    def resume(self, saved: dict[str, Any]) -> str:
+        """Go on from a previous process's :meth:`checkpoint`: the same charge, the same poured
+        mass; tilts older than it are skipped. Returns the line to warn with; raises KeyError,
+        TypeError or ValueError when the checkpoint is unusable (nothing changed then)."""
+        checkpoint = FlowCheckpoint(**saved["flow"])
+        charge = Charge(**saved["charge"])
+        initial = float(saved["initial"])
+        flow = self._new_flow(initial)
+        flow.resume(checkpoint)
+        self.initial, self.flow = initial, flow
+        held = initial - checkpoint.poured_volume * self.plant.hm_density
+        self.tracker.resume(charge, held)
+        self.charge, self.charge_id = charge, charge.charge_id
+        self.resumed_at = checkpoint.time
+        return (f"restarted mid-pour: resumed charge {charge.charge_id} from the checkpoint at t = "
+                f"{checkpoint.time:.2f} s ({checkpoint.poured_volume * self.plant.hm_density / 1e3:.1f} t of "
+                f"{initial / 1e3:.1f} t poured); tilts missed while down are interpolated")
+
+    # --- the rules --------------------------------------------------------------------------
+    def _new_flow(self, initial: float) -> AngleDrivenFlow:
+        crane, lad = self.plant.crane, self.plant.ladle
+        return AngleDrivenFlow(tables_for(self.plant), self.c, initial / self.plant.hm_density,
+                               lad.lip_radius, self.plant.gravity, crane.min_tilt, crane.max_tilt,
+                               self.settings.integration_step)
+
+    def _follow_charge(self) -> list[PourOutput]:
+        """Start the flow of a newly hooked ladle; take its weighed mass once the tracker has it."""
+        charge = self.tracker.current
+        if charge is None:
+            return []
+        # a new ladle (a lift without a pour gives its number to the next ladle: by identity)
+        if charge is not self.charge:
+            self.charge, self.charge_id = charge, charge.charge_id
+            self.initial, self.flow, self.count, self.resumed_at = None, None, 0, None
+            self.c = self.settings.c
+            # tilts of the ladle before belong to its charge, not to this one
+            self.pending = [p for p in self.pending if p[0] >= charge.hooked_at - STAMP_TOLERANCE]
+            if charge.charge_id > 1:
+                self.notes.append(f"charge {charge.charge_id}: a ladle hooked at t = "
+                                  f"{charge.hooked_at:.1f} s")
+        if self.initial is None and self.settings.initial_hm_mass > 0:  # given: not weighed
+            self.initial = self.settings.initial_hm_mass
+            return self.drain()
+        if self.initial is None and charge.initial_hm_mass is not None:
+            self.initial = charge.initial_hm_mass
+            self.notes.append(f"charge {charge.charge_id} weighed from the load cells: "
+                              f"{charge.initial_hm_mass / 1e3:.1f} t")
+            return self.drain()
+        return []
+
+    def drain(self, wait_for_cells: bool = True) -> list[PourOutput]:
+        """Integrate the pending tilts the rules allow; ``wait_for_cells`` False: the newest too,
+        though the load cells have not reached it (they are late or lost)."""
+        charge = self.tracker.current
+        if self.initial is None or charge is None or charge is not self.charge:
+            return []  # not weighed yet, or the ladle is set down
+        if self.flow is None:
+            self.flow = self._new_flow(self.initial)
+        since = charge.weighed_at if self.settings.mode == "hoist" else None
+        wait = wait_for_cells and bool(self.pending) and self.pending[-1][0] > self.cells_until
+        held = [self.pending.pop()] if wait else []
+        self.waiting = held[0][0] if held else None
+        self.integrated |= bool(self.pending)
+        out: list[PourOutput] = []
+        for t, tilt in self.pending:
+            if since is not None and t < since:
+                self.skipped_before_weighing += 1
+                continue
+            if self.resumed_at is not None and t <= self.resumed_at:
+                continue
+            states, reason = self.flow.add_sample(t, tilt)
+            if reason:
+                self.rejections.append((reason, f"tilt sample t={t:.3f} s, {tilt!r} rad"))
+                continue
+            for k, state in enumerate(states):
+                self.count += 1
+                last_of_sample = self.settings.mode == "angle" and k == len(states) - 1
+                if self.count % self.settings.publish_every == 0 or last_of_sample:
+                    out.append(PourOutput(state, self.charge_id, self.initial, self.c,
+                                          self.resumed_at is not None))
+        self.pending = held
+        return out

@@ -24,7 +24,7 @@ from ladle_twin_ros.core.pour_control import (
     PourTarget,
 )
 from ladle_twin_ros.core.pour_plan import FlowTarget, PourPlan, plan_pour, rms_rate_error_percent
-from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.core.validation import InputError, finite_or_none
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.params import DEFAULTS, TwinParams
 from ladle_twin_ros.pipeline import replay_hoist
@@ -55,18 +55,14 @@ class PourTrial:
     def report(self) -> dict[str, object]:
         """``pour-plan --json``'s keys."""
         total = self.target.total
-        return {"rms_rate_error_percent": _finite_or_none(self.rms_rate_error_percent),
+        return {"rms_rate_error_percent": finite_or_none(self.rms_rate_error_percent),
                 "max_rate_kg_s": self.max_rate, "poured_kg": self.poured,
                 "total_error_percent": (100.0 * (self.poured - total) / total) if total else None,
                 "duration_s": float(self.plan.time[-1]), "flow_start_s": self.plan.flow_start,
-                "steady_s": list(self.plan.steady), "planned_rms_rate_error_percent": _finite_or_none(
+                "steady_s": list(self.plan.steady), "planned_rms_rate_error_percent": finite_or_none(
                     rms_rate_error_percent(self.plan.time, self.plan.planned_rate, self.target,
                                            self.plan.flow_start, self.plan.steady)),
                 "unmet": list(self.plan.unmet), "bag": str(self.bag)}
-
-
-def _finite_or_none(value: float) -> float | None:
-    return value if math.isfinite(value) else None
 
 
 def try_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, out: Path,

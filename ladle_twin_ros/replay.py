@@ -28,16 +28,17 @@ from rosgraph_msgs.msg import Clock
 
 from ladle_twin_ros.core.charges import ChargeSpan
 from ladle_twin_ros.core.shift import SUMMARY_HOLD
-from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp
+from ladle_twin_ros.io.bag import BagError, BagMessage, BagWriter, cdr_header_stamp, stamp_seconds
 from ladle_twin_ros.io.charge import input_values, message_stamp
 from ladle_twin_ros.launcher import GraphError
 from ladle_twin_ros.nodes.common import (
     LATEST_QOS,
+    LEVEL_NAMES,
     MESSAGE_CLASSES,
     SHIFT_QOS,
     STREAM_QOS,
     TWIN_QOS,
-    stamp_seconds,
+    status_level,
     to_stamp,
 )
 from ladle_twin_ros.params import TwinParams
@@ -45,6 +46,7 @@ from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
     CELLS_TOPIC,
     CHARGES_TOPIC,
+    CLOCK_TOPIC,
     COMPARISON_TOPIC,
     DIAGNOSTICS_TOPIC,
     ESTIMATOR_NODE,
@@ -57,12 +59,12 @@ from ladle_twin_ros.topics import (
     OUTPUT_TOPICS,
     POUR_TOPIC,
     TWIN_NODES,
+    diagnostics_name,
 )
 
 Poll = Callable[[], bool]  # the launcher's check: True when a node died (the player waits for it)
 Progress = Callable[[float], None]  # told the bag time played, every 1 s of it
 SLICE = 1.0  # s of bag time per fast-mode clock step
-LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}  # diagnostic_msgs levels
 ALONE_CHECK_PERIOD = 0.1  # s of wall time between checks that no other graph shares the topics
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
@@ -131,7 +133,7 @@ class BagPlayer(Node):
         super().__init__("ladle_twin_player", namespace=namespace or "/")
         clock_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.VOLATILE)
-        self.clock_pub = self.create_publisher(Clock, "/clock", clock_qos)
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, clock_qos)
         self.clock_now = -math.inf  # the last tick sent
         self.pubs = {topic: self.create_publisher(MESSAGE_CLASSES[topic], topic, STREAM_QOS)
                      for topic in INPUT_TOPICS}
@@ -189,7 +191,7 @@ class BagPlayer(Node):
             elif topic == DIAGNOSTICS_TOPIC:
                 array = deserialize_message(raw, typ)
                 for status in array.status:
-                    level = LEVELS.get(status.level[0], str(status.level[0]))
+                    level = LEVEL_NAMES.get(status_level(status), str(status_level(status)))
                     self.node_status[status.name] = f"{level}: {status.message}"
                     heard = {kv.key.removeprefix("received."): int(kv.value) for kv in status.values
                              if kv.key.startswith("received.")}
@@ -247,7 +249,7 @@ class _Graph:
         self.died = False
         # what this replay's own graph has: one writer of /clock and each input (the player),
         # ``readers`` readers of each input, one writer of each twin output
-        self._player_topics = ["/clock", *(node.resolve_topic_name(t) for t in INPUT_TOPICS)]
+        self._player_topics = [CLOCK_TOPIC, *(node.resolve_topic_name(t) for t in INPUT_TOPICS)]
         self._readers = {node.resolve_topic_name(t): n for t, n in readers.items()}
         self._outputs = [node.resolve_topic_name(t) for t in SYNC_TOPICS]
         self._next_check = 0.0
@@ -289,10 +291,10 @@ class _Graph:
         a writer): the inputs are volatile, so one sent before its reader matched would be lost,
         and this player's writers can see a new reader before that reader sees them."""
         new = self._readers_now() - known
-        names = {name for topic, name, _ in new if topic == "/clock"}
+        names = {name for topic, name, _ in new if topic == CLOCK_TOPIC}
         readers = bool(names) and all(any(t == topic and n == name for t, n, _ in new)
                                       for topic, name, _ in known if name in names)
-        reports = [self.node.matched.get(f"ladle_twin/{name}", (-math.inf, [])) for name in names]
+        reports = [self.node.matched.get(diagnostics_name(name), (-math.inf, [])) for name in names]
         return readers and all(heard > since and min(counts, default=1) >= 1 for heard, counts in reports)
 
     def poll(self) -> None:
@@ -329,7 +331,7 @@ def _check_inputs_own(node: BagPlayer, end: float) -> None:
     """Raise GraphError when another graph's player reached this replay's nodes (e.g. before
     either saw the other: it fed this graph's nodes while they started, then quit). Waits for
     each node's report stamped at the replay's end (diagnostics come once a second)."""
-    names = [f"ladle_twin/{n}" for n in TWIN_NODES]
+    names = [diagnostics_name(n) for n in TWIN_NODES]
 
     def reported() -> bool:
         return all(node.heard.get(n, (-math.inf, {}))[0] >= end - 1e-6 for n in names)
@@ -423,7 +425,7 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         graph.check_alone(strict=not graph.died, now=True)
         _check_inputs_own(node, t_last + END_SLICES * SLICE if fast else t_last)
         if estimator:  # it answers no lockstep: wait until it has taken every load cell sample
-            name = f"ladle_twin/{ESTIMATOR_NODE}"
+            name = diagnostics_name(ESTIMATOR_NODE)
             _spin_until(node, lambda: node.heard.get(name, (0.0, {}))[1].get(CELLS_TOPIC, 0)
                         >= node.sent.get(CELLS_TOPIC, 0), SYNC_TIMEOUT)
             _spin_until(node, lambda: False, 0.3)  # its last estimates on their way

@@ -31,6 +31,8 @@ COMPARISON_TOPIC = "twin/weight_comparison"  # comparator_node
 CHARGES_TOPIC = "twin/charges"  # comparator_node: one summary per finished charge
 FLOW_ESTIMATE_TOPIC = "twin/flow_estimate"  # estimator_node (optional): c online, predictions
 DIAGNOSTICS_TOPIC = "diagnostics"  # every node
+DIAGNOSTICS_PREFIX = "ladle_twin/"  # a node's DiagnosticStatus is named ladle_twin/<node name>
+CLOCK_TOPIC = "/clock"  # absolute: one clock per ROS domain, whatever a crane's namespace
 OUTPUT_TOPICS = (POUR_TOPIC, COMPARISON_TOPIC, CHARGES_TOPIC, JOINT_STATES_TOPIC, FRICTION_TOPIC,
                  FLOW_ESTIMATE_TOPIC, DIAGNOSTICS_TOPIC)
 MESSAGE_TYPES: dict[str, str] = {
@@ -59,8 +61,11 @@ VIEW_TYPES: dict[str, str] = {
 }
 LATCHED_TOPICS = (TF_STATIC_TOPIC, ROBOT_DESCRIPTION_TOPIC)
 # the twin's four nodes (ladle-twin run/replay, launch/twin.launch.py), and the plant-facing ones
-TWIN_NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
-PLANT_NODES = ("plc_bridge_node", "hmi_server_node", "foxglove_node")
+CRANE_MODEL_NODE, FRICTION_NODE, FLOW_NODE, COMPARATOR_NODE = (
+    "crane_model_node", "friction_node", "flow_node", "comparator_node")
+PLC_BRIDGE_NODE, HMI_SERVER_NODE, FOXGLOVE_NODE = "plc_bridge_node", "hmi_server_node", "foxglove_node"
+TWIN_NODES = (CRANE_MODEL_NODE, FRICTION_NODE, FLOW_NODE, COMPARATOR_NODE)
+PLANT_NODES = (PLC_BRIDGE_NODE, HMI_SERVER_NODE, FOXGLOVE_NODE)
 ESTIMATOR_NODE = "estimator_node"  # started with --estimate-c
 POUR_CONTROLLER_NODE = "pour_controller_node"  # started with --pour-control
 # the contract's fields of each input message (header aside): what a bag's definition must have
@@ -139,3 +144,8 @@ def charge_summary_fields(summary: ChargeSummary) -> tuple[SummaryValues, dict[s
         "node_restarted": s.restarted,
     }
     return values, {"start": s.start, "end": s.end, "pour_start": s.pour_start}
+
+
+def diagnostics_name(node: str) -> str:
+    """The name of ``node``'s DiagnosticStatus on /diagnostics."""
+    return DIAGNOSTICS_PREFIX + node

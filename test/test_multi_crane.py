@@ -29,16 +29,14 @@ from helpers.ports import free_port
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from ladle_twin_ros.core.comparison import ChargeWeigher, measured_hm_mass
-from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.nodes.common import STREAM_QOS, stamp_seconds
+from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.io.charge import ChargeRecord, read_charge
+from ladle_twin_ros.nodes.common import STREAM_QOS
 from ladle_twin_ros.opcua.certs import make_trial_certificates
 from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, hmi_config_from_dict
-from ladle_twin_ros.params import DEFAULTS
-from ladle_twin_ros.pipeline import replay_angle
+from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.topics import CELLS_TOPIC
@@ -83,9 +81,10 @@ async def _foxglove_pours(url: str, namespaces: dict[str, str], deadline: float,
     by_id: dict[int, str] = {}
     async with ws:
         while not all(len(v) >= 5 for v in got.values()):
-            remaining = deadline - time.time()
-            assert remaining > 0, {t: len(v) for t, v in got.items()}
-            frame = await asyncio.wait_for(ws.recv(), remaining)
+            try:  # at the deadline, say which channels starved
+                frame = await asyncio.wait_for(ws.recv(), max(deadline - time.time(), 0.0))
+            except TimeoutError:
+                pytest.fail(f"Foxglove messages by channel at the deadline: { {t: len(v) for t, v in got.items()} }")
             if isinstance(frame, str):
                 op = json.loads(frame)
                 if op.get("op") == "advertise":
@@ -136,13 +135,10 @@ class _CellsListener:
             self.executor.spin_once(timeout_sec=0.05)
 
     def weighed(self, crane: str, plant: Plant) -> float:
-        """The charge weighed from the samples heard, by the flow's rule (the offline weighing)."""
-        capacity = charge_capacity(plant)
-        weigher = ChargeWeigher(DEFAULTS.flow_node.weigh_window, capacity,
-                                plant.charge_limits.weigh_spread * capacity)
-        samples = sorted(self.cells[crane])
-        return weigher.weigh(np.array([t for t, _, _ in samples]),
-                             np.array([measured_hm_mass(m, a, plant) for _, m, a in samples]))
+        """The charge weighed from the samples heard, as offline weighs a bag's."""
+        t, main, aux = (np.array(column, dtype=float) for column in zip(*sorted(self.cells[crane]), strict=True))
+        none = np.zeros(0)
+        return initial_hm_from_cells(ChargeRecord(none, none, t, main, aux, none, np.zeros((0, 4))), plant)
 
     def close(self) -> None:
         self.stop.set()

@@ -13,7 +13,13 @@ from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.params import FlowParams, TwinParams, load_twin_params
 from ladle_twin_ros.pipeline import check_charge, split_charges
 from ladle_twin_ros.resources import config_path, share_dir
-from ladle_twin_ros.topics import ESTIMATOR_NODE, POUR_CONTROLLER_NODE, TWIN_NODES
+from ladle_twin_ros.topics import (
+    CRANE_MODEL_NODE,
+    ESTIMATOR_NODE,
+    FLOW_NODE,
+    POUR_CONTROLLER_NODE,
+    TWIN_NODES,
+)
 
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -36,13 +42,13 @@ def twin_params(args: argparse.Namespace) -> TwinParams:
     """The nodes' parameters, for the nodes, the offline pipeline and the player alike: the
     ``--params`` file (default config/twin.yaml) with the command line's changes, all checked."""
     params = load_twin_params(params_file(args), "--params file")
-    changes = [("crane_model_node", "--time-step", "time_step", getattr(args, "time_step", None)),
-               ("crane_model_node", "--runway-position", "runway_position",
+    changes = [(CRANE_MODEL_NODE, "--time-step", "time_step", getattr(args, "time_step", None)),
+               (CRANE_MODEL_NODE, "--runway-position", "runway_position",
                 getattr(args, "runway_position", None)),
-               ("flow_node", "--mode", "mode", getattr(args, "mode", None)),
-               ("flow_node", "--c", "flow_resistance_coefficient", getattr(args, "c", None)),
-               ("flow_node", "--dt", "integration_step", getattr(args, "dt", None)),
-               ("flow_node", "--adapt-c", "adapt_c", True if getattr(args, "adapt_c", False) else None)]
+               (FLOW_NODE, "--mode", "mode", getattr(args, "mode", None)),
+               (FLOW_NODE, "--c", "flow_resistance_coefficient", getattr(args, "c", None)),
+               (FLOW_NODE, "--dt", "integration_step", getattr(args, "dt", None)),
+               (FLOW_NODE, "--adapt-c", "adapt_c", True if getattr(args, "adapt_c", False) else None)]
     if args.plant:
         plant_file = str(Path(args.plant).resolve())
         changes += [(node, "--plant", "plant_file", plant_file)

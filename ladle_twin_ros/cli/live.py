@@ -14,7 +14,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,8 +31,8 @@ from ladle_twin_ros.core.calibration import OfflineResult
 from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.bag import BagMessage
+from ladle_twin_ros.core.validation import InputError, finite_or_none
+from ladle_twin_ros.io.bag import BagMessage, stamp_seconds
 from ladle_twin_ros.io.charge import ChargeRecord, charge_record, check_replayable, read_inputs
 from ladle_twin_ros.io.outputs import ReplayedCharge, write_offline_outputs
 from ladle_twin_ros.launcher import NODES, GraphError, Launcher
@@ -50,7 +50,16 @@ from ladle_twin_ros.pipeline import (
     replay_hoist,
 )
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.topics import ESTIMATOR_NODE, POUR_CONTROLLER_NODE
+from ladle_twin_ros.topics import (
+    COMPARATOR_NODE,
+    CRANE_MODEL_NODE,
+    ESTIMATOR_NODE,
+    FOXGLOVE_NODE,
+    HMI_SERVER_NODE,
+    PLC_BRIDGE_NODE,
+    POUR_CONTROLLER_NODE,
+    diagnostics_name,
+)
 
 if TYPE_CHECKING:  # rclpy is loaded for the live graph only
     from ladle_twin_msgs.msg import ChargeSummary
@@ -182,7 +191,7 @@ def _estimate_json(est: EstimationResult) -> dict[str, object]:
     last = est.estimates[-1]
     return {"c_estimate_at": _marks_json(est.c_estimate_at), "c_estimate_final": last.c,
             "c_estimate_sigma_final": last.c_sigma, "tilt_offset_deg": math.degrees(last.tilt_offset),
-            "prediction_error_percent_30s": _finite_or_none(est.prediction_error_percent_30s),
+            "prediction_error_percent_30s": finite_or_none(est.prediction_error_percent_30s),
             "error_percent_adaptive": est.adaptive.error.error_percent}
 
 
@@ -194,10 +203,6 @@ def _estimate_line(est: EstimationResult) -> str:
             f"the estimate {est.adaptive.error.error_percent:.2f} %")
 
 
-def _finite_or_none(value: float) -> float | None:
-    return value if math.isfinite(value) else None
-
-
 def _live_estimate_json(cid: int, part: ChargeRecord, result: ReplayResult,
                         plant: Plant) -> dict[str, object]:
     """``--estimate-c`` live: from the graph's twin/flow_estimate of the charge (c at 25/50/75 %
@@ -206,16 +211,16 @@ def _live_estimate_json(cid: int, part: ChargeRecord, result: ReplayResult,
     if not got:
         return {"c_estimate_at": {}, "c_estimate_final": None, "prediction_error_percent_30s": None}
     marks = poured_marks([(e.poured_fraction, e.flow_resistance_coefficient) for e in got])
-    predicted = [(_seconds(e.header.stamp), e.remaining_mass_in_30s) for e in got if e.pouring]
+    predicted = [(stamp_seconds(e.header.stamp), e.remaining_mass_in_30s) for e in got if e.pouring]
     return {"c_estimate_at": _marks_json(marks), "c_estimate_final": got[-1].flow_resistance_coefficient,
             "c_estimate_sigma_final": got[-1].flow_resistance_coefficient_sigma,
-            "prediction_error_percent_30s": _finite_or_none(
+            "prediction_error_percent_30s": finite_or_none(
                 prediction_error_percent(predicted, part, plant, got[-1].initial_mass))}
 
 
 def _summary_json(s: ChargeSummary) -> dict[str, object]:
     """One charge of ``replay --json`` (live) from the graph's summary on twin/charges."""
-    return {"charge_id": s.charge_id, "start_s": _seconds(s.start), "end_s": _seconds(s.end),
+    return {"charge_id": s.charge_id, "start_s": stamp_seconds(s.start), "end_s": stamp_seconds(s.end),
             "initial_hm_kg": s.initial_mass, "poured_hm_kg": s.poured_mass,
             "error_percent": s.mean_error_percent, "error_percent_first75": s.mean_error_percent_first75,
             "c": s.flow_resistance_coefficient,
@@ -223,10 +228,6 @@ def _summary_json(s: ChargeSummary) -> dict[str, object]:
                           if math.isfinite(s.optimum_flow_resistance_coefficient) else None),
             "incomplete": s.incomplete, "inputs_missing": s.inputs_missing,
             "node_restarted": s.node_restarted, "end_reason": s.end_reason, "summary": "twin/charges"}
-
-
-def _seconds(stamp: Any) -> float:
-    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
 
 
 def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result: ReplayResult,
@@ -357,7 +358,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
     if args.record:
         print(f"  recorded: {result.outputs}", file=out)
     if result.last_comparison is None:
-        said = result.node_status.get("ladle_twin/comparator_node", "no diagnostics heard")
+        said = result.node_status.get(diagnostics_name(COMPARATOR_NODE), "no diagnostics heard")
         print(f"error: the graph produced no weight comparison (comparator_node: {said})", file=sys.stderr)
         return EXIT_FAILED
     rows: list[dict[str, object]] = []
@@ -395,7 +396,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
     restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits} if launcher else {}
     if restarts:
         print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)", file=out)
-    if args.mode == "hoist" and "crane_model_node" in restarts:
+    if args.mode == "hoist" and CRANE_MODEL_NODE in restarts:
         print("error: the crane model restarted mid-replay and lost its state (it starts over upright): "
               "this hoist-mode result is not valid", file=sys.stderr)
         return EXIT_FAILED
@@ -414,7 +415,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     params = check_graph_config(args)
     if args.namespace not in ("", "/") and not params.crane_model_node.frame_prefix:
         # several cranes in one TF tree (a melt shop's Foxglove or RViz): each its own frames
-        params = params.with_values("crane_model_node", frame_prefix=args.namespace.strip("/") + "/")
+        params = params.with_values(CRANE_MODEL_NODE, frame_prefix=args.namespace.strip("/") + "/")
     overrides = params.overrides()
     nodes: tuple[str, ...] = (args.nodes if args.nodes is not None
                               else (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES)
@@ -422,8 +423,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         from ladle_twin_ros.opcua.plc_tags import load_plc_config  # noqa: PLC0415 - asyncua, only with a PLC
 
         load_plc_config(Path(args.plc_config))  # a bad config fails here, before any node starts
-        nodes = (*nodes, "plc_bridge_node")
-        overrides["plc_bridge_node"] = {"plc_config": str(Path(args.plc_config).resolve())}
+        nodes = (*nodes, PLC_BRIDGE_NODE)
+        overrides[PLC_BRIDGE_NODE] = {"plc_config": str(Path(args.plc_config).resolve())}
     if args.pour_control:
         nodes = (*nodes, POUR_CONTROLLER_NODE)
     nodes = (*nodes, *_plant_servers(args, overrides))
@@ -456,12 +457,12 @@ def _plant_servers(args: argparse.Namespace, overrides: dict[str, dict[str, str]
         from ladle_twin_ros.opcua.hmi_server import load_hmi_config  # noqa: PLC0415 - asyncua, only with an HMI
 
         config = load_hmi_config(Path(args.hmi_config))
-        nodes = (*nodes, "hmi_server_node")
-        overrides["hmi_server_node"] = {"hmi_config": str(Path(args.hmi_config).resolve())}
+        nodes = (*nodes, HMI_SERVER_NODE)
+        overrides[HMI_SERVER_NODE] = {"hmi_config": str(Path(args.hmi_config).resolve())}
         cranes = cranes or ",".join(c.namespace for c in config.cranes if c.namespace)
     if args.foxglove is not None:
-        nodes = (*nodes, "foxglove_node")
-        overrides["foxglove_node"] = {"port": str(args.foxglove), **({"cranes": cranes} if cranes else {})}
+        nodes = (*nodes, FOXGLOVE_NODE)
+        overrides[FOXGLOVE_NODE] = {"port": str(args.foxglove), **({"cranes": cranes} if cranes else {})}
     return nodes
 
 

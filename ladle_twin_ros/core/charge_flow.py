@@ -9,6 +9,8 @@ tested as plain calls:
   ends this charge first, so its tilt is the next charge's. Load cells late or missing hold back
   the newest tilt only, until the caller gives up waiting (:meth:`ChargeFlow.drain` with
   ``wait_for_cells=False``);
+- a tilt stamped before the ladle on the hooks was hooked is the last ladle's (the tilts trailing
+  the load cells past a splice): never this charge's;
 - in hoist mode the crane's tilts from before the weighing are skipped (a restarted node gets the
   crane's kept history); resumed from a checkpoint, those up to it are integrated already;
 - every ``publish_every``-th state is an output; in angle mode each sample's last one as well
@@ -181,6 +183,10 @@ class ChargeFlow:
         self.integrated |= bool(self.pending)
         out: list[PourOutput] = []
         for t, tilt in self.pending:
+            if t < charge.hooked_at - STAMP_TOLERANCE:  # trailing the load cells past a new hook
+                why = f"tilt sample t={t:.3f} s: charge {charge.charge_id} hooked at {charge.hooked_at:.3f} s"
+                self.rejections.append(("tilt_of_the_last_ladle", why))
+                continue
             if since is not None and t < since:
                 self.skipped_before_weighing += 1
                 continue

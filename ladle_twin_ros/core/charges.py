@@ -135,7 +135,10 @@ class ChargeTracker:
             self._tilt = tilt
             insort(self._tilts, (time, tilt))
             del self._tilts[:-TILT_HISTORY]
-            if self.phase == ChargePhase.POURING:
+            # a tilt stamped before the pour began (a backlog trailing the load cells: the last
+            # ladle's full tilt, this one's upright weighing) says nothing of its return
+            pour_start = self.current.pour_started_at if self.current is not None else None
+            if self.phase == ChargePhase.POURING and pour_start is not None and time >= pour_start:
                 if not self._upright():
                     self._tilted = True
                 elif self._tilted:
@@ -172,7 +175,7 @@ class ChargeTracker:
                 self.current.pour_started_at = time
                 self.phase = ChargePhase.POURING
                 self._low_hm = hm_mass
-                self._tilted = not self._upright()
+                self._tilted = not self._upright_at(time)
         elif self.phase in (ChargePhase.POURING, ChargePhase.RETURNED, ChargePhase.SETTING_DOWN):
             self._low_hm = min(self._low_hm, hm_mass)
             assert self.current.initial_hm_mass is not None

@@ -234,6 +234,7 @@ class TrailingComparator:
     def __init__(self, empty_ladle_mass: float) -> None:
         self.empty = positive("empty_ladle_mass", empty_ladle_mass)
         self._cells: list[tuple[float, float]] = []
+        self._next: list[tuple[float, float]] = []  # the next charge's, kept for it
         self._twin: list[tuple[float, float]] = []
         self.comparator: WeightComparator | None = None
         self.dropped_before_twin = 0
@@ -259,11 +260,17 @@ class TrailingComparator:
             return None
         return self.comparator.update(meas, sim)
 
-    def add_cell(self, time: float, measured_hm: float) -> list[tuple[float, ComparisonSample]]:
-        """Queue a sample; compared at once if the twin already covers it. Raises ValueError for a
-        sample that cannot be compared (a gross mass <= 0: no ladle on these load cells)."""
+    def add_cell(self, time: float, measured_hm: float,
+                 next_charge: bool = False) -> list[tuple[float, ComparisonSample]]:
+        """Queue a sample; compared at once if the twin already covers it. ``next_charge``: the
+        sample is of a ladle after this charge's (its twin, trailing, still sends this one's):
+        kept for :meth:`next_charge`, never compared with this charge's twin. Raises ValueError
+        for a sample that cannot be compared (a gross mass <= 0: no ladle on these load cells)."""
         if not measured_hm + self.empty > 0.0:
             raise InputError(f"measured gross mass {measured_hm + self.empty:.0f} kg is not > 0")
+        if next_charge:
+            self._next.append((time, measured_hm))
+            return []
         if self._twin:
             sample = self._compare(time, measured_hm)
             if sample is not None:
@@ -294,9 +301,9 @@ class TrailingComparator:
 
     def next_charge(self) -> TrailingComparator:
         """A comparator for the next charge: fresh means; the load cells still waiting for this
-        charge's twin (stamped after its last output) are the next charge's."""
+        charge's twin (stamped after its last output) and those kept for it are the next charge's."""
         nxt = TrailingComparator(self.empty)
-        nxt._cells = list(self._cells)
+        nxt._cells = [*self._cells, *self._next]
         return nxt
 
     def snapshot(self) -> dict[str, Any] | None:
@@ -304,9 +311,10 @@ class TrailingComparator:
         twin's first output)."""
         if self.comparator is None:
             return None
-        return {**self.comparator.snapshot(), "cells": list(self._cells)}
+        return {**self.comparator.snapshot(), "cells": list(self._cells), "next": list(self._next)}
 
     def restore(self, snapshot: dict[str, Any]) -> None:
         """Go on with the running means of a :meth:`snapshot` (a node restarted mid-pour)."""
         self.comparator = WeightComparator.restored(snapshot, self.empty)
         self._cells = [(float(t), float(m)) for t, m in snapshot["cells"]]
+        self._next = [(float(t), float(m)) for t, m in snapshot.get("next", [])]

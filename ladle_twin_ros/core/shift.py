@@ -4,11 +4,13 @@
 :class:`~ladle_twin_ros.core.charges.ChargeTracker`) and the ladle on the hooks (a tracker of its
 own over the same load cells and the twin's tilt, with the same thresholds). A charge is over
 when its ladle left the hooks (set down) or the next ladle came; its summary waits ``hold`` s of
-load cell stamps after that, so the twin's outputs still on their way for it (the flow trails
-the measurements) are in. The summary holds the weighed and poured HM, the comparator's means
-(Table 3), the c poured with, the c that fits the charge best (an angle-driven fit over the
-charge's tilts and load cells: injected, or left to the caller, :meth:`ChargeSummary.fitted`) and
-flags. A charge whose measured HM never fell (a ladle
+load cell stamps after that (or until the twin begins its next charge), so the twin's outputs
+still on their way for it (the flow trails the measurements) are in; those that trail by more
+(a loaded machine) come after the summary, and are refused as over (:meth:`ShiftLog.is_over`),
+not taken for a new charge. The summary holds the weighed and poured
+HM, the comparator's means (Table 3), the c poured with, the c that fits the charge best (an
+angle-driven fit over the charge's tilts and load cells: injected, or left to the caller,
+:meth:`ChargeSummary.fitted`) and flags. A charge whose measured HM never fell (a ladle
 lifted and set down) has no summary, as it is no charge.
 """
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -25,6 +28,7 @@ from ladle_twin_ros.core.validation import InputError, positive
 
 SUMMARY_HOLD = 3.0  # s of load cell stamps after a charge's end before its summary goes out
 MAX_CHARGE_SAMPLES = 200_000  # tilts + load cells kept per charge (~2.7 h at 10 Hz each)
+OVER_KEPT = 4  # finished charges remembered, to tell the twin's late outputs of them
 
 
 @dataclass
@@ -130,8 +134,18 @@ class ShiftLog:
         self.open: _Charge | None = None  # the charge being compared
         self._closing: list[_Charge] = []  # over, waiting for ``hold``
         self._ladle = ChargeSamples()  # the samples of the ladle on the hooks, since it was hooked
+        # (charge id, weighed HM) of the charges whose summary was given: a late output of the
+        # twin for one of those is no new charge
+        self._over: deque[tuple[int, float]] = deque(maxlen=OVER_KEPT)
         self._restarted = False
         self.finished = 0  # summaries given
+
+    @property
+    def comparing(self) -> bool:
+        """The twin's charge of the ladle on the hooks is open: a load cell sample is compared
+        with it. False between the ladle's end and the twin's next charge (the twin trailing: its
+        outputs of the last charge may still come, and are no match for the new ladle's)."""
+        return self.open is not None
 
     @property
     def phase(self) -> ChargePhase:
@@ -189,6 +203,14 @@ class ShiftLog:
             charge.samples.tilt.append(tilt)
         return new, due
 
+    def is_over(self, time: float, charge_id: int, initial_hm_mass: float) -> bool:
+        """A twin/pour sample of a charge that is over: its summary was given (the sample came
+        later than that), or it is stamped past the end the load cells saw (the twin went on
+        without them). Not to be compared, and no new charge."""
+        past_end = any(k.belongs(charge_id, initial_hm_mass) and k.end is not None and time > k.end
+                       for k in self._closing)
+        return past_end or (charge_id, initial_hm_mass) in self._over
+
     def add_comparison(self, time: float, sample: ComparisonSample) -> None:
         """The comparator's sample of the charge being compared (the newest to begin)."""
         charge = self.open if self.open is not None else (self._closing[-1] if self._closing else None)
@@ -224,10 +246,11 @@ class ShiftLog:
         return [s for k in due if (s := self._summary(k)) is not None]
 
     def _summary(self, k: _Charge) -> ChargeSummary | None:
+        assert k.end is not None
+        self._over.append((k.charge_id, k.initial))
         last = k.last
         if last is None or not last.pouring_started:
             return None  # lifted and set down without a pour: no charge
-        assert k.end is not None
         gap = k.samples.longest_gap()
         self.finished += 1
         summary = ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, k.end_reason, k.initial, k.poured,

@@ -19,6 +19,11 @@ def finite(name: str, value: float) -> float:
     return v
 
 
+def finite_or_none(value: float) -> float | None:
+    """``value``, or None where it is NaN or infinite (JSON has no NaN)."""
+    return value if math.isfinite(value) else None
+
+
 def positive(name: str, value: float) -> float:
     v = finite(name, value)
     if v <= 0.0:

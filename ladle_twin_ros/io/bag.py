@@ -93,6 +93,11 @@ def typestore() -> Typestore:
     return _new_store()
 
 
+def stamp_seconds(stamp: Any) -> float:
+    """Seconds of a builtin_interfaces/Time (rclpy's or a decoded bag message's)."""
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
 def split_stamp(time_s: float) -> tuple[int, int]:
     """(sec, nanosec) of a builtin_interfaces/Time for ``time_s`` seconds."""
     sec = math.floor(time_s)

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from ladle_twin_ros.core.comparison import measured_hm_mass
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.io.bag import BagError, BagMessage, bag_topics, read_messages
+from ladle_twin_ros.io.bag import BagError, BagMessage, bag_topics, read_messages, stamp_seconds
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
     CELLS_TOPIC,
@@ -115,7 +115,7 @@ def message_stamp(item: BagMessage) -> float:
     header = getattr(item.message, "header", None)
     if header is None or (header.stamp.sec == 0 and header.stamp.nanosec == 0):
         return item.stamp_ns * 1e-9
-    return float(header.stamp.sec) + float(header.stamp.nanosec) * 1e-9
+    return stamp_seconds(header.stamp)
 
 
 def read_charge(path: Path, namespace: str = "") -> ChargeRecord:

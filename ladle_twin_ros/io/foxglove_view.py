@@ -10,6 +10,7 @@ import json
 import foxglove.layouts as fl
 
 from ladle_twin_ros.io.bag import typestore
+from ladle_twin_ros.topics import COMPARATOR_NODE, diagnostics_name
 
 
 def message_definition(typename: str) -> bytes:
@@ -26,6 +27,7 @@ def _plot(title: str, series: list[tuple[str, str]]) -> fl.SplitItem:
 def twin_layout() -> str:
     """The Foxglove layout (JSON), for the topics as served without a namespace."""
     joints = ("joint 1", "joint 2", "joint 3", "joint 4")
+    comparator = diagnostics_name(COMPARATOR_NODE)
     layout = fl.Layout(content=fl.SplitContainer(direction="column", items=[
         fl.SplitItem(content=fl.SplitContainer(direction="row", items=[
             # the crane from its URDF on /robot_description, posed by /tf (crane_model_node)
@@ -62,7 +64,7 @@ def twin_layout() -> str:
             # charge_phase, last_charge, charges_finished: the comparator's own report
             fl.SplitItem(content=fl.RawMessagesPanel(
                 title="Charge state (comparator_node)",
-                config=fl.RawMessagesConfig(topic_path='/diagnostics.status[:]{name=="ladle_twin/comparator_node"}',
+                config=fl.RawMessagesConfig(topic_path=f'/diagnostics.status[:]{{name=="{comparator}"}}',
                                             default_expanded=True))),
         ])),
     ]))

@@ -40,7 +40,7 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.comparison import measured_hm_mass
 from ladle_twin_ros.core.plant import Plant, load_plant
-from ladle_twin_ros.io.bag import split_stamp
+from ladle_twin_ros.io.bag import split_stamp, stamp_seconds
 from ladle_twin_ros.io.checkpoint import Checkpoints
 from ladle_twin_ros.nodes import LAUNCHER_PID_ENV
 from ladle_twin_ros.params import P, node_params
@@ -57,6 +57,7 @@ from ladle_twin_ros.topics import (
     JOINT_STATES_TOPIC,
     POUR_TARGET_TOPIC,
     POUR_TOPIC,
+    diagnostics_name,
 )
 
 # Reliable and deep: a fast replay must not drop samples between nodes.
@@ -92,16 +93,23 @@ MESSAGE_CLASSES: dict[str, type] = {
 # (what it did after it, before its death, is done again from there)
 CHECKPOINT_PERIOD = 0.2
 
-# s of wall time a node that follows the load cells waits for them to reach a sample's stamp, at
-# most (a new ladle there changes what the sample means); then it goes on without them
+# s of wall time without load cells after which a node that follows them (a new ladle there
+# changes what a sample stamped past them means) takes them as lost and goes on without them
 CELLS_WAIT = 1.0
 
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
 
 
-def stamp_seconds(stamp: Any) -> float:
-    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+def status_level(status: Any) -> int:
+    """A DiagnosticStatus's level as an int (rclpy gives one-byte ``bytes``)."""
+    return status.level[0] if isinstance(status.level, bytes) else int(status.level)
+
+
+def status_node(status: Any) -> str:
+    """The node a DiagnosticStatus of the twin reports on (``ladle_twin/flow_node`` -> ``flow_node``)."""
+    return str(status.name).rpartition("/")[2]
 
 
 def to_stamp(seconds: float, msg_stamp: Any) -> Any:
@@ -226,7 +234,7 @@ class TwinNode(Node, Generic[P]):
         if level == OK and now - self._last_reject <= self.params.reject_warn_hold:
             level = WARN
             message = f"dropped bad samples in the last {self.params.reject_warn_hold:.0f} s; {message}"
-        status = DiagnosticStatus(level=bytes([level]), name=f"ladle_twin/{self.get_name()}",
+        status = DiagnosticStatus(level=bytes([level]), name=diagnostics_name(self.get_name()),
                                   message=message, hardware_id=self.get_namespace())
         # writers each input reader has matched: a lockstep player waits for them after a restart
         # (its own writers can see a new reader before that reader sees them)

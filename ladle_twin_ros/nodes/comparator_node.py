@@ -40,6 +40,7 @@ from ladle_twin_ros.params import DEFAULTS, ComparatorParams
 from ladle_twin_ros.topics import (
     CELLS_TOPIC,
     CHARGES_TOPIC,
+    COMPARATOR_NODE,
     COMPARISON_TOPIC,
     POUR_TOPIC,
     charge_summary_fields,
@@ -50,7 +51,7 @@ FIT_POLL_PERIOD = 0.05  # s of wall time between looks for finished fits
 
 class ComparatorNode(TwinNode[ComparatorParams]):
     def __init__(self) -> None:
-        super().__init__("comparator_node", ComparatorParams)
+        super().__init__(COMPARATOR_NODE, ComparatorParams)
         self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
         self.pub = self.create_publisher(WeightComparison, COMPARISON_TOPIC, TWIN_QOS)
         self.charges_pub = self.create_publisher(ChargeSummary, CHARGES_TOPIC, SHIFT_QOS)
@@ -99,7 +100,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         on_hooks, summaries = self.shift.add_cells(t, measured)
         self._fit_summaries(summaries)
         if on_hooks:  # hooks only (a ladle set down): nothing to compare, and nothing wrong
-            self._publish(self.trailing.add_cell(t, measured))
+            self._publish(self.trailing.add_cell(t, measured, next_charge=not self.shift.comparing))
 
     def on_pour(self, msg: PourState) -> None:
         t = self.receive(POUR_TOPIC, msg.header.stamp)
@@ -109,6 +110,10 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             self.reject("bad_pour_state", f"remaining={msg.remaining_mass}, initial={msg.initial_mass}")
             return
         self.accept(POUR_TOPIC, t)
+        if self.shift.is_over(t, msg.charge_id, msg.initial_mass):
+            self.reject("pour_state_of_a_finished_charge", f"twin/pour of charge {msg.charge_id} at t = "
+                        f"{t:.2f} s: its ladle left the hooks before it, or its summary went out")
+            return
         new, summaries = self.shift.add_pour(t, msg.charge_id, msg.tilt_angle, msg.initial_mass,
                                              msg.poured_mass, msg.flow_resistance_coefficient, msg.resumed)
         self._fit_summaries(summaries)

@@ -47,6 +47,7 @@ from ladle_twin_ros.core.link_poses import (
     moving_transforms,
     urdf_joints,
 )
+from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
     CELLS_WAIT,
     ERROR,
@@ -58,12 +59,13 @@ from ladle_twin_ros.nodes.common import (
     WARN,
     TwinNode,
     run_node,
-    stamp_seconds,
     to_stamp,
 )
 from ladle_twin_ros.params import CraneModelParams
 from ladle_twin_ros.topics import (
     CELLS_TOPIC,
+    CLOCK_TOPIC,
+    CRANE_MODEL_NODE,
     FRICTION_TOPIC,
     HOIST_TOPIC,
     JOINT_STATES_TOPIC,
@@ -81,7 +83,7 @@ NEXT_CELLS_MARGIN = 0.9  # of that period: how far past the newest load cells a 
 
 class CraneModelNode(TwinNode[CraneModelParams]):
     def __init__(self) -> None:
-        super().__init__("crane_model_node", CraneModelParams)
+        super().__init__(CRANE_MODEL_NODE, CraneModelParams)
         self.model = CraneModel(self.plant, time_step=self.params.time_step)
         self.publish_period = self.params.publish_period
         self.command_latency = self.params.command_latency
@@ -138,7 +140,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             # /clock as a subscription created after the command subscription: the executor
             # then takes queued commands before the tick that would step past them (a sim-time
             # timer would run first, whatever was queued).
-            self.create_subscription(Clock, "/clock", self.on_clock, 10)
+            self.create_subscription(Clock, CLOCK_TOPIC, self.on_clock, 10)
         else:
             self.create_timer(self.publish_period, self.on_timer)
 

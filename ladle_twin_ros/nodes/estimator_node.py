@@ -22,12 +22,12 @@ from ladle_twin_ros.core.flow_estimator import EstimatorOutput, EstimatorSetting
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.nodes.common import OK, STREAM_QOS, TWIN_QOS, WARN, TwinNode, run_node, to_stamp
 from ladle_twin_ros.params import EstimatorParams
-from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, FLOW_ESTIMATE_TOPIC
+from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, ESTIMATOR_NODE, FLOW_ESTIMATE_TOPIC
 
 
 class EstimatorNode(TwinNode[EstimatorParams]):
     def __init__(self) -> None:
-        super().__init__("estimator_node", EstimatorParams)
+        super().__init__(ESTIMATOR_NODE, EstimatorParams)
         p = self.params
         settings = EstimatorSettings(c0=p.coefficient(self.plant.flow_resistance_coefficient),
                                      offset=p.estimate_tilt_offset)

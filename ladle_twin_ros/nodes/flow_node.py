@@ -11,6 +11,7 @@ pipeline's).
 
 from __future__ import annotations
 
+import math
 import time
 
 from ladle_twin_msgs.msg import FlowEstimate, LadleAngle, LoadCells, PourState
@@ -18,6 +19,7 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.charge_flow import ChargeFlow, FlowSettings, PourOutput
 from ladle_twin_ros.core.kinematics import tilt_angle
+from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
     CELLS_WAIT,
     CHECKPOINT_PERIOD,
@@ -28,7 +30,6 @@ from ladle_twin_ros.nodes.common import (
     WARN,
     TwinNode,
     run_node,
-    stamp_seconds,
     to_stamp,
 )
 from ladle_twin_ros.params import FlowParams
@@ -36,6 +37,7 @@ from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
     CELLS_TOPIC,
     FLOW_ESTIMATE_TOPIC,
+    FLOW_NODE,
     JOINT_STATES_TOPIC,
     POUR_TOPIC,
     pour_state_fields,
@@ -44,13 +46,13 @@ from ladle_twin_ros.topics import (
 
 class FlowNode(TwinNode[FlowParams]):
     def __init__(self) -> None:
-        super().__init__("flow_node", FlowParams)
+        super().__init__(FLOW_NODE, FlowParams)
         self.mode = self.params.mode
         settings = FlowSettings(self.mode, self.params.coefficient(self.plant.flow_resistance_coefficient),
                                 self.params.integration_step, self.params.publish_every,
                                 self.params.initial_hm_mass, self.params.weigh_window)
         self.flow = ChargeFlow(self.plant, settings)  # the crane's day, charge by charge
-        self.held: tuple[float, float] | None = None  # (stamp, wall time) of the tilt waiting for load cells
+        self.cells_heard_wall = -math.inf  # when the last load cell sample came (wall time)
         self.create_timer(CELLS_WAIT / 4, self._cells_late, clock=self.wall_clock)
         self.pub = self.create_publisher(PourState, POUR_TOPIC, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
@@ -73,10 +75,10 @@ class FlowNode(TwinNode[FlowParams]):
             except (KeyError, TypeError, ValueError) as exc:
                 self.get_logger().error(f"checkpoint {self.checkpoints.path} unusable ({exc}): "
                                         "starting clean")
-        self._report()
 
     def on_cells(self, msg: LoadCells) -> None:
         self.heard(CELLS_TOPIC)
+        self.cells_heard_wall = time.monotonic()
         self._out(self.flow.add_cells(stamp_seconds(msg.header.stamp), msg.main_hoist_kg, msg.aux_hoist_kg))
 
     def on_estimate(self, msg: FlowEstimate) -> None:
@@ -96,8 +98,10 @@ class FlowNode(TwinNode[FlowParams]):
         self._out(self.flow.add_tilt(stamp_seconds(msg.header.stamp), tilt))
 
     def _cells_late(self) -> None:
-        """Load cells late or lost (a PLC outage, a restarted reader): integrate the waiting tilt."""
-        if self.held is not None and time.monotonic() - self.held[1] > CELLS_WAIT:
+        """Load cells lost (a PLC outage, a restarted reader: none heard for CELLS_WAIT): integrate
+        the waiting tilt. Load cells that come but trail the tilts (a loaded machine) are waited
+        for: a tilt past a new ladle's hook is the next charge's, and only they tell."""
+        if self.flow.waiting is not None and time.monotonic() - self.cells_heard_wall > CELLS_WAIT:
             self._out(self.flow.drain(wait_for_cells=False))
 
     def _out(self, outputs: list[PourOutput]) -> None:
@@ -105,11 +109,6 @@ class FlowNode(TwinNode[FlowParams]):
         for output in outputs:
             self.publish(output)
         self._report()
-        waiting = self.flow.waiting
-        if waiting is None:
-            self.held = None
-        elif self.held is None or self.held[0] != waiting:
-            self.held = (waiting, time.monotonic())
         # saved after what was integrated (a call with nothing new must not use up the period)
         if self.flow.integrated and self.checkpoint_due(CHECKPOINT_PERIOD):
             self.flow.integrated = False

@@ -27,7 +27,14 @@ from ladle_twin_ros.io.bag import cdr_header_stamp
 from ladle_twin_ros.io.foxglove_view import message_definition
 from ladle_twin_ros.nodes.common import LATCHED_QOS, OK, SHIFT_QOS, TwinNode, run_node
 from ladle_twin_ros.params import FoxgloveParams
-from ladle_twin_ros.topics import CHARGES_TOPIC, LATCHED_TOPICS, MESSAGE_TYPES, VIEW_TYPES, resolve_topic
+from ladle_twin_ros.topics import (
+    CHARGES_TOPIC,
+    FOXGLOVE_NODE,
+    LATCHED_TOPICS,
+    MESSAGE_TYPES,
+    VIEW_TYPES,
+    resolve_topic,
+)
 
 # A viewer: best effort, keeps up with the newest rather than holding the twin back.
 VIEW_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -54,7 +61,7 @@ class Relatch(ServerListener):
 
 class FoxgloveNode(TwinNode[FoxgloveParams]):
     def __init__(self) -> None:
-        super().__init__("foxglove_node", FoxgloveParams)
+        super().__init__(FOXGLOVE_NODE, FoxgloveParams)
         host, port = self.params.host, self.params.port
         self.forwarded = 0
         self.channels: dict[str, foxglove.Channel] = {}

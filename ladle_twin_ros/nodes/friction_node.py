@@ -18,12 +18,12 @@ from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.nodes.common import LATEST_QOS, TWIN_QOS, WARN, TwinNode, run_node
 from ladle_twin_ros.params import FrictionParams
-from ladle_twin_ros.topics import FRICTION_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC
+from ladle_twin_ros.topics import FRICTION_NODE, FRICTION_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC
 
 
 class FrictionNode(TwinNode[FrictionParams]):
     def __init__(self) -> None:
-        super().__init__("friction_node", FrictionParams)
+        super().__init__(FRICTION_NODE, FrictionParams)
         self.estimator = FrictionEstimator(self.plant)
         self.names = [j.name for j in self.plant.joints]
         self.pub = self.create_publisher(JointFriction, FRICTION_TOPIC, TWIN_QOS)

@@ -32,6 +32,7 @@ from ladle_twin_ros.core.alarms import HeldLimit
 from ladle_twin_ros.core.charges import ChargeTracker
 from ladle_twin_ros.core.comparison import measured_hm_mass
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
     ERROR,
     OK,
@@ -40,7 +41,8 @@ from ladle_twin_ros.nodes.common import (
     STREAM_QOS,
     TwinNode,
     run_node,
-    stamp_seconds,
+    status_level,
+    status_node,
 )
 from ladle_twin_ros.opcua.hmi_server import (
     HEALTH_NODES,
@@ -60,6 +62,7 @@ from ladle_twin_ros.topics import (
     DIAGNOSTICS_TOPIC,
     FLOW_ESTIMATE_TOPIC,
     FRICTION_TOPIC,
+    HMI_SERVER_NODE,
     POUR_TOPIC,
     resolve_topic,
 )
@@ -179,10 +182,10 @@ class CraneFeed:
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         values: dict[str, Any] = {}
         for status in msg.status:
-            node = status.name.rpartition("/")[2]
+            node = status_node(status)
             if node not in HEALTH_NODES:
                 continue
-            level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+            level = status_level(status)
             self.node_levels[node] = level
             self.node_heard[node] = time.monotonic()
             values[f"Health/{node}Level"] = level
@@ -216,7 +219,7 @@ class CraneFeed:
 
 class HmiServerNode(TwinNode[HmiServerParams]):
     def __init__(self) -> None:
-        super().__init__("hmi_server_node", HmiServerParams)
+        super().__init__(HMI_SERVER_NODE, HmiServerParams)
         path = self.params.hmi_config or str(config_path("hmi_reference.yaml"))
         self.config = load_hmi_config(Path(path))
         self.server = HmiServer(self.config, hmi_variables(self.plant, self.config.limits))

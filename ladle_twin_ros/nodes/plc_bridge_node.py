@@ -51,6 +51,7 @@ from ladle_twin_ros.opcua.plc_tags import (
 )
 from ladle_twin_ros.params import PlcBridgeParams
 from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.topics import PLC_BRIDGE_NODE
 
 
 @dataclass(frozen=True)
@@ -130,7 +131,7 @@ class _Handler:
 
 class PlcBridgeNode(TwinNode[PlcBridgeParams]):
     def __init__(self) -> None:
-        super().__init__("plc_bridge_node", PlcBridgeParams)
+        super().__init__(PLC_BRIDGE_NODE, PlcBridgeParams)
         path = self.params.plc_config or str(config_path("plc_reference.yaml"))
         self.config = load_plc_config(Path(path))
         self.assembler = MessageAssembler(self.config.tags, window=self.config.sample_window_ms / 1000.0)

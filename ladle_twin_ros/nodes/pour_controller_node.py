@@ -24,6 +24,7 @@ from ladle_twin_msgs.msg import FlowEstimate, HoistCommand, PourState, PourTarge
 from ladle_twin_ros.core.kinematics import aux_command_for_step
 from ladle_twin_ros.core.pour_control import ControlOutput, ControlState, PourController
 from ladle_twin_ros.core.pour_control import PourTarget as Target
+from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
     ERROR,
     LATEST_QOS,
@@ -31,7 +32,8 @@ from ladle_twin_ros.nodes.common import (
     WARN,
     TwinNode,
     run_node,
-    stamp_seconds,
+    status_level,
+    status_node,
     to_stamp,
 )
 from ladle_twin_ros.params import PourControllerParams
@@ -101,9 +103,9 @@ class PourControllerNode(TwinNode[PourControllerParams]):
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            node = status.name.rpartition("/")[2]
+            node = status_node(status)
             if node in TWIN_NODES:
-                level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+                level = status_level(status)
                 if level == ERROR:
                     self.errors[node] = status.message
                 else:

@@ -43,7 +43,7 @@ from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
 from ladle_twin_ros.opcua.deadband import use_conformant_deadbands
 from ladle_twin_ros.opcua.security import ServerSecurity, secure_server, server_security_from_dict
-from ladle_twin_ros.topics import TWIN_NODES, normalize_namespace
+from ladle_twin_ros.topics import PLC_BRIDGE_NODE, TWIN_NODES, normalize_namespace
 
 # UNECE Rec. 20 codes, as OPC UA Part 8 (5.6.3) asks for EUInformation.
 UNITS = {
@@ -56,7 +56,7 @@ UNITS = {
     "s": ("SEC", "s", "second"),
 }
 UNECE_NAMESPACE = "http://www.opcfoundation.org/UA/units/un/cefact"
-HEALTH_NODES = (*TWIN_NODES, "plc_bridge_node")  # whose /diagnostics the HMI shows
+HEALTH_NODES = (*TWIN_NODES, PLC_BRIDGE_NODE)  # whose /diagnostics the HMI shows
 VARIANT_TYPES = {"analog": ua.VariantType.Double, "bool": ua.VariantType.Boolean,
                  "level": ua.VariantType.Int32, "text": ua.VariantType.String, "count": ua.VariantType.UInt32}
 DATA_TYPES = {"analog": ObjectIds.Double, "bool": ObjectIds.Boolean, "level": ObjectIds.Int32,

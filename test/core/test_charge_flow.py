@@ -168,3 +168,18 @@ def test_an_estimate_sets_c_only_for_its_own_pouring_charge(plant: Plant) -> Non
     flow.set_estimate(1, True, 0.4)
     out = _feed(flow, [x for x in tilts if x[0] > 30.0], [x for x in cells if x[0] > 30.0], cells_first=True)
     assert out and all(o.c == 0.4 for o in out)
+
+
+def test_tilts_trailing_past_a_splice_are_not_the_new_ladles(plant: Plant) -> None:
+    """The tilts trail the load cells (a loaded machine): the last ladle's tilts at full tilt come
+    after the new ladle was hooked and weighed. They are not integrated into the new charge."""
+    tilts, cells = _charge(plant)
+    tilts2, cells2 = _charge(plant, start=121.0)
+    flow = ChargeFlow(plant, _settings())
+    out = _feed(flow, [x for x in tilts if x[0] <= 80.0], cells, cells_first=True)
+    out += _feed(flow, [], cells2[:100], cells_first=True)  # the new ladle hooked and weighed
+    assert flow.charge_id == 2 and flow.initial is not None
+    out += _feed(flow, [x for x in tilts if x[0] > 80.0] + tilts2, [], cells_first=True)
+    second = [o for o in out if o.charge_id == 2]
+    assert second and min(o.state.time for o in second) >= 121.0
+    assert "tilt_of_the_last_ladle" in {r for r, _ in flow.rejections}

@@ -5,10 +5,11 @@ twin 1 % off the measurements, the comparator's running means)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import pytest
-from helpers.days import CAPACITY, EMPTY, Day, hooks_only, pour
+from helpers.days import CAPACITY, DT, EMPTY, Day, hooks_only, pour
 
 from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.comparison import WeightComparator
@@ -161,3 +162,58 @@ def test_the_set_downs_fall_is_compared_with_nothing() -> None:
     assert summary.end_reason == "set down" and summary.end > fall[first_past][0]  # ends when the hooks are free
     assert summary.sample_count == len(poured) - started + first_past
     assert summary.mean_error_percent == pytest.approx(means[1]) and summary.mean_error_percent < 1.0
+
+
+def _lagged(day: Day, lag: Callable[[float], float], answer_until: float = math.inf
+            ) -> tuple[ShiftLog, list[ChargeSummary], int]:
+    """Feed a day with the twin's pour state of stamp t (and the comparison it makes) reaching the
+    log ``lag(t)`` s of stamps behind the load cells, as on a loaded machine; the twin answers
+    nothing stamped after ``answer_until`` (its flow node down). Returns the log, its summaries
+    and the pour states it told as over."""
+    log = ShiftLog(EMPTY, CAPACITY, ChargeLimits(), _Fit())
+    flow = ChargeTracker(EMPTY, CAPACITY)
+    pours: list[tuple[float, int, float, float, float, bool]] = []  # as the flow published them
+    summaries: list[ChargeSummary] = []
+    comparators: dict[int, WeightComparator] = {}
+    late = 0
+    for t, hm, tilt in day:
+        flow.add_tilt(t, tilt)
+        flow.add_cells(t, hm)
+        on_hooks, due = log.add_cells(t, hm)
+        summaries += due
+        charge = flow.current
+        if charge is not None and charge.initial_hm_mass is not None and t <= answer_until:
+            simulated = max(hm, 0.0) * (1.0 + TWIN_BIAS)
+            pours.append((t, charge.charge_id, tilt, charge.initial_hm_mass, simulated, on_hooks))
+        while pours and pours[0][0] + lag(pours[0][0]) <= t:  # what reaches the comparator by now
+            stamp, cid, th, m0, simulated, compared = pours.pop(0)
+            if log.is_over(stamp, cid, m0):
+                late += 1
+                continue
+            summaries += log.add_pour(stamp, cid, th, m0, m0 - simulated, 0.3)[1]
+            comparator = comparators.setdefault(cid, WeightComparator(m0, EMPTY))
+            if compared:  # the load cell of that stamp, compared now that the twin covers it
+                measured = simulated / (1.0 + TWIN_BIAS)
+                log.add_comparison(stamp, comparator.update(measured, simulated))
+    summaries += log.finish(day[-1][0])
+    return log, summaries, late
+
+
+def test_the_twin_trailing_past_the_hold_gives_each_charge_once() -> None:
+    """The twin's pour states trail the load cells by more than the hold (a loaded machine, a
+    replay by the wall clock), across a splice whose last ladle stands at full tilt: one summary
+    per charge, the second as with the twin in step; the first charge's late states are refused
+    as over, not taken for a new charge restarting its means."""
+    day = pour(0.0, 330000.0, back_to=math.radians(100.0)) + pour(60.0, 320000.0) + hooks_only(120.0, 10.0)
+    _, in_step, late_in_step = _lagged(day, lambda t: 0.0)
+    lag = SUMMARY_HOLD + 5.0
+    log, summaries, late = _lagged(day, lambda t: lag)
+    assert [(s.charge_id, s.end_reason) for s in summaries] == [(1, "a new ladle came"), (2, "set down")]
+    assert late_in_step == 0 and late > 0
+    assert log.is_over(59.0, 1, 330000.0) and log.is_over(61.0, 1, 330000.0)
+    assert not log.is_over(59.0, 1, 310000.0)  # the same number after a lift: another weighing
+    # the new ladle's pour is compared as such (not as returned from the last one's full tilt):
+    # all but its states later than the hold, which its summary went out without
+    got, want = summaries[1], in_step[1]
+    assert got.poured_hm_mass == want.poured_hm_mass
+    assert 0 <= want.sample_count - got.sample_count <= round((lag - SUMMARY_HOLD) / DT) + 1

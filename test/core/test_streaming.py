@@ -153,3 +153,19 @@ def test_trailing_comparator_restored_from_a_snapshot_goes_on_as_if_never_stoppe
         before += [s.mean_error_percent for _, s in second.add_twin(float(twin_t[k]), float(twin[k]), 300e3)]
     after = feed(second, range(500, cells_t.size))
     np.testing.assert_allclose(np.array(before + after), np.array(expected), rtol=1e-12, equal_nan=True)
+
+
+def test_the_next_ladles_samples_wait_for_the_next_charge() -> None:
+    """The twin trails the load cells past a splice (a loaded machine): the new ladle's samples
+    come while the twin still sends the last charge, which covers their stamps. Kept for the next
+    charge, they are never compared with the last one's twin."""
+    comp = TrailingComparator(138.6e3)
+    for k in range(50):  # the last charge: 1 % off, its twin covering 0 .. 4.9 s
+        comp.add_twin(0.1 * k, 100e3, 300e3)
+    (_, first), = comp.add_cell(1.0, 101e3)
+    new_ladle = comp.add_cell(4.0, 330e3, next_charge=True)  # a full ladle, stamped within the twin
+    assert new_ladle == [] and first.sample_count == 1
+    assert comp.snapshot() is not None and comp.snapshot()["next"] == [(4.0, 330e3)]  # type: ignore[index]
+    nxt = comp.next_charge()
+    got = nxt.add_twin(4.0, 333e3, 330e3)  # the next charge's twin covers it: compared now
+    assert [(t, s.measured_hm, s.simulated_hm) for t, s in got] == [(4.0, 330e3, 333e3)]

@@ -229,7 +229,12 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
             sub = await client.create_subscription(50, recorder)
             await sub.subscribe_data_change([client.get_node(f"ns={idx};s={crane}.{n}")
                                              for crane in CHARGES for n in names])
-            pours = await fox
+            try:
+                pours = await fox
+            except BaseException as exc:  # whether the twins poured at all, as the HMI saw it
+                seen = {k: (len(v), max((x for _, x in v if math.isfinite(x)), default=None))
+                        for k, v in recorder.samples.items()}
+                raise AssertionError(f"{exc}; the HMI's (samples, largest value) then: {seen}") from exc
             for crane, spec in CHARGES.items():
                 node = client.get_node(f"ns={idx};s={crane}.MeanWeightError")
                 deadline = epoch + end / RATE + 30

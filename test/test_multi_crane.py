@@ -200,8 +200,8 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
     final: dict[str, dict[str, float]] = {}
     end = max(spec.knots_s[-1] for spec in CHARGES.values())
 
-    epoch = math.nan  # Unix time the PLCs start playing
-
+    epoch = math.nan  # Unix time the last PLC starts playing
+    epochs: dict[str, float] = {}  # each crane's PLC's
     async def watch() -> dict[str, list[bytes]]:
         nonlocal epoch
         client = await connect_trusted(hmi_endpoint, certs, time.time() + 90)
@@ -223,9 +223,17 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                 assert time.time() < deadline, "the twins' nodes did not all report"
                 assert not fox.done() or fox.exception() is None, fox.exception()
                 await asyncio.sleep(0.2)
-            epoch = time.time() + START_DELAY
-            procs.extend(subprocess.Popen([*cmd, "--epoch", f"{epoch:.6f}"], stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.DEVNULL) for cmd in plc_sims)
+            # each PLC plays START_DELAY s after its server is up (a PLC started late on a loaded
+            # machine would otherwise skip the samples due before it: the twin would never weigh)
+            sims = [subprocess.Popen([*cmd, "--start-in", str(START_DELAY)], stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL, text=True) for cmd in plc_sims]
+            procs.extend(sims)  # type: ignore[arg-type]
+            for crane, sim in zip(CHARGES, sims, strict=True):
+                assert sim.stdout is not None
+                line = sim.stdout.readline()
+                assert "bag start at Unix time" in line, line
+                epochs[crane] = float(line.split("bag start at Unix time ")[1].split()[0])
+            epoch = max(epochs.values())
             sub = await client.create_subscription(50, recorder)
             await sub.subscribe_data_change([client.get_node(f"ns={idx};s={crane}.{n}")
                                              for crane in CHARGES for n in names])
@@ -240,7 +248,8 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                 deadline = epoch + end / RATE + 30
                 while True:  # the crane's mean error once its pour's end is shown
                     value = await node.read_data_value()
-                    if value.SourceTimestamp and value.SourceTimestamp.timestamp() - epoch >= spec.knots_s[-1] - 1:
+                    if value.SourceTimestamp and \
+                            value.SourceTimestamp.timestamp() - epochs[crane] >= spec.knots_s[-1] - 1:
                         break
                     assert time.time() < deadline, f"{crane}: the HMI never showed the pour's end ({value})"
                     await asyncio.sleep(0.2)
@@ -275,7 +284,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
         print(f"{crane}: {len(listener.cells[crane])} load cell samples heard of the bag's "
               f"{bag_cells[crane]}")
         assert heard == pytest.approx(m0, rel=0.005), (heard, m0)
-        poured = [(t - epoch, v) for t, v in recorder.samples[crane, "PouredMass"] if math.isfinite(v)]
+        poured = [(t - epochs[crane], v) for t, v in recorder.samples[crane, "PouredMass"] if math.isfinite(v)]
         worst = max(abs(v - float(np.interp(t, mine.curve.time, mine.curve.poured_mass))) for t, v in poured)
         print(f"{crane}: weighed {100 * max(abs(v / m0 - 1.0) for v in initial):.3f} % off offline; "
               f"{len(poured)} PouredMass samples, worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % "

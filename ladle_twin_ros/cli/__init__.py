@@ -144,8 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--security", help="YAML with a security: mapping for the server (policies, "
                                         "certificate, users; see `ladle-twin plc-certs`); default: open")
     sim.add_argument("--epoch", type=float, default=None,
-                     help="Unix time of the bag's start (default: now); give the first run's epoch to "
-                          "resume after a restart where the crane would be by now")
+                     help="Unix time of the bag's start (default: --start-in s after the server is up); "
+                          "give the first run's epoch to resume after a restart where the crane is by now")
+    sim.add_argument("--start-in", type=float, default=2.0, metavar="S",
+                     help="without --epoch: s between the server being up and the bag's start (default 2)")
     sim.set_defaults(func=_command("opcua", "cmd_plc_sim"))
 
     plan = sub.add_parser("pour-plan", help="plan the tilt for a target flow and try it on the twin (hoist "

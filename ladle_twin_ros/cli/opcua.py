@@ -7,7 +7,6 @@ import asyncio
 import contextlib
 import math
 import secrets
-import time
 from pathlib import Path
 
 import yaml
@@ -45,15 +44,16 @@ def cmd_plc_sim(args: argparse.Namespace) -> int:
                                         "`ladle-twin plc-certs DIR` makes a self-signed set for trials")
     # the whole bag is read before the server starts: a bad bag fails here, in one line
     events = tag_events(read_charge(Path(args.bag), args.namespace), config, args.tag_skew_ms / 1000.0)
-    # the bag starts a moment from now, once the server is up
-    epoch = args.epoch if args.epoch is not None else time.time() + 2.0
     policies = ", ".join(security.policies) if security else "None, anonymous"
-    print(f"plc-sim: serving {args.bag} as OPC UA tags at {args.endpoint or config.endpoint} "
-          f"({policies}; rate {args.rate:g}{', looping' if args.loop else ''}); bag start at Unix time "
-          f"{epoch:.3f} (--epoch {epoch:.3f} resumes there after a restart)", flush=True)
+
+    def announce(epoch: float) -> None:  # once the server is up: the bag starts --start-in s later
+        print(f"plc-sim: serving {args.bag} as OPC UA tags at {args.endpoint or config.endpoint} "
+              f"({policies}; rate {args.rate:g}{', looping' if args.loop else ''}); bag start at Unix time "
+              f"{epoch:.3f} (--epoch {epoch:.3f} resumes there after a restart)", flush=True)
+
     with contextlib.suppress(KeyboardInterrupt):
-        asyncio.run(run_plc_sim(events, config, args.endpoint, args.rate, args.loop, epoch=epoch,
-                                security=security))
+        asyncio.run(run_plc_sim(events, config, args.endpoint, args.rate, args.loop, epoch=args.epoch,
+                                security=security, start_in=args.start_in, announce=announce))
     print("plc-sim: done", flush=True)
     return 0
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import re
 import time
+from collections.abc import Callable
 from typing import Any
 
 from asyncua import ua
@@ -61,10 +62,12 @@ def tag_events(record: ChargeRecord, config: PlcConfig,
 async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig, endpoint: str | None = None,
                       rate: float = 1.0, loop: bool = False, started: asyncio.Event | None = None,
                       epoch: float | None = None, hold: float = 5.0,
-                      security: ServerSecurity | None = None) -> None:
+                      security: ServerSecurity | None = None, start_in: float = 0.0,
+                      announce: Callable[[float], None] | None = None) -> None:
     """Serve the tags and write the :func:`tag_events` on a wall-clock schedule: the sample at
     ``t`` s from the bag's start is due at ``epoch + t / rate`` (Unix time) and carries crane
-    time, ``epoch + t``, as its SourceTimestamp. ``epoch`` defaults to now; a PLC restarted with
+    time, ``epoch + t``, as its SourceTimestamp. ``epoch`` defaults to ``start_in`` s after the
+    server is up (``announce`` is told the epoch then); a PLC restarted with
     the same ``epoch`` skips what fell due before it started, as a real crane would have moved
     on; a sample it is late with while serving is written late. Looping, each round starts 1 s
     of crane time after the last. After the last sample the server stays up ``hold`` s.
@@ -96,7 +99,9 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
         if started is not None:
             started.set()
         serving_since = time.time()
-        start = serving_since if epoch is None else epoch
+        start = serving_since + start_in if epoch is None else epoch
+        if announce is not None:
+            announce(start)
         crane_start = start
         while True:
             for t, node_id, raw in events:

@@ -33,7 +33,7 @@ from asyncua import ua
 from asyncua.client.client import Client
 from asyncua.server.server import Server
 
-from ladle_twin_ros.launcher import Launcher
+from ladle_twin_ros.graph.launcher import Launcher
 from ladle_twin_ros.opcua.hmi_server import utc_datetime
 from ladle_twin_ros.resources import config_path
 

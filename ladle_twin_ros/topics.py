@@ -32,6 +32,12 @@ CHARGES_TOPIC = "twin/charges"  # comparator_node: one summary per finished char
 FLOW_ESTIMATE_TOPIC = "twin/flow_estimate"  # estimator_node (optional): c online, predictions
 DIAGNOSTICS_TOPIC = "diagnostics"  # every node
 DIAGNOSTICS_PREFIX = "ladle_twin/"  # a node's DiagnosticStatus is named ladle_twin/<node name>
+# keys of its values that a replay's player reads (graph/reports.py)
+REJECTED_KEY = "rejected."  # + a reason: bad samples dropped
+RECEIVED_KEY = "received."  # + an input topic: samples heard
+MATCHED_KEY = "matched."  # + a resolved input topic: writers its reader matches now
+WRITERS_KEY = "writers."  # + an input topic: the most writers its reader matched at once
+CLOCK_BACK_KEY = "clock_back"  # times the node's clock went back
 CLOCK_TOPIC = "/clock"  # absolute: one clock per ROS domain, whatever a crane's namespace
 OUTPUT_TOPICS = (POUR_TOPIC, COMPARISON_TOPIC, CHARGES_TOPIC, JOINT_STATES_TOPIC, FRICTION_TOPIC,
                  FLOW_ESTIMATE_TOPIC, DIAGNOSTICS_TOPIC)

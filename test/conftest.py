@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from ladle_twin_ros.cli.live import claim_domain
+from ladle_twin_ros.graph.domains import claim_domain
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -258,15 +258,13 @@ def test_a_replay_domain_takes_the_shipped_fast_dds_discovery_profile_unless_one
     """isolate(): the replay's own domain, localhost discovery, and the shipped Fast DDS profile
     (an announcement every 0.5 s: its graph is up in about 1 s, not 3.5 s); a profile the
     environment names is left alone."""
-    import argparse
     import xml.etree.ElementTree as ET
 
-    from ladle_twin_ros.cli.live import FASTDDS_PROFILE_VARIABLES, isolate
+    from ladle_twin_ros.graph.domains import FASTDDS_PROFILE_VARIABLES, isolate
 
-    args = argparse.Namespace(shared_domain=False, domain_id=17)
     for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", *FASTDDS_PROFILE_VARIABLES):
         monkeypatch.delenv(name, raising=False)
-    assert "ROS domain 17 of its own" in isolate(args)
+    assert "ROS domain 17 of its own" in isolate(17)
     assert (os.environ["ROS_DOMAIN_ID"], os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]) == ("17", "LOCALHOST")
     profile = Path(os.environ[FASTDDS_PROFILE_VARIABLES[0]])
     ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
@@ -275,6 +273,6 @@ def test_a_replay_domain_takes_the_shipped_fast_dds_discovery_profile_unless_one
     assert int(lease.findtext("f:sec", "0", ns)) + int(lease.findtext("f:nanosec", "0", ns)) * 1e-9 == pytest.approx(0.5)
     monkeypatch.delenv(FASTDDS_PROFILE_VARIABLES[0])
     monkeypatch.setenv(FASTDDS_PROFILE_VARIABLES[1], "/etc/plant/fastdds.xml")
-    isolate(args)
+    isolate(17)
     assert FASTDDS_PROFILE_VARIABLES[0] not in os.environ
     assert os.environ[FASTDDS_PROFILE_VARIABLES[1]] == "/etc/plant/fastdds.xml"

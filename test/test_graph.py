@@ -21,8 +21,8 @@ import pytest
 import yaml
 from helpers.corrupt import write_damaged
 
-from ladle_twin_ros.cli.live import claim_domain
 from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.graph.domains import claim_domain
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.params import load_twin_params

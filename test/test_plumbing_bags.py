@@ -143,7 +143,7 @@ def test_an_input_definition_missing_a_contract_field_is_one_clear_error() -> No
     complete = BagMessage("/crane/ladle_angle", "other_msgs/msg/Tilt", 1_000_000_000,
                           SimpleNamespace(header=SimpleNamespace(stamp=stamp, frame_id="x"), angle=0.5, source="video"))
     assert input_values("crane/ladle_angle", complete) == (0.5,)
-    from ladle_twin_ros.replay import to_rclpy
+    from ladle_twin_ros.graph.player import to_rclpy
 
     with pytest.raises(BagError, match="has no field 'source'"):
         to_rclpy("crane/ladle_angle", foreign)

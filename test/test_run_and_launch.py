@@ -19,8 +19,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy
 from sensor_msgs.msg import JointState
 
+from ladle_twin_ros.graph.launcher import MAX_RESTARTS, NODES, Launcher
 from ladle_twin_ros.io.bag import stamp_seconds
-from ladle_twin_ros.launcher import MAX_RESTARTS, NODES, Launcher
 from ladle_twin_ros.nodes.common import TWIN_QOS
 from ladle_twin_ros.resources import config_path
 

@@ -32,9 +32,9 @@ from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 C = 0.30
-START_DELAY = 8.0  # s from now until the PLC's bag starts (the graph comes up meanwhile)
-OUTAGE_RATE = 4.0  # plc-sim --rate of the outage test
-OUTAGE = (40.0, 60.0)  # bag time the PLC is away: 5 s of wall time at OUTAGE_RATE
+START_DELAY = 8.0  # s from the PLC's server up until its bag starts (the graph comes up meanwhile)
+OUTAGE_RATE = 2.0  # plc-sim --rate of the outage test (time after it to reconnect on a loaded machine)
+OUTAGE = (40.0, 60.0)  # bag time the PLC is away: 10 s of wall time at OUTAGE_RATE
 STALE, WARN, OK = 3, 1, 0
 
 
@@ -77,9 +77,9 @@ class _Chain:
                         reconnect_max_s=1.0)
         (tmp_path / "plc.yaml").write_text(yaml.safe_dump(plc_tree))
         ns = f"/e2e_{uuid.uuid4().hex[:8]}"
-        self.epoch = time.time() + START_DELAY
+        self.epoch = math.nan  # Unix time of the bag's start: the PLC says it once it is up
         self.sim_cmd = [*CLI, "plc-sim", str(self.bag), "--plc-config", str(tmp_path / "plc.yaml"),
-                        "--epoch", f"{self.epoch:.6f}", "--rate", str(rate), *(["--loop"] if loop else [])]
+                        "--rate", str(rate), *(["--loop"] if loop else [])]
         self.graph_cmd = [*CLI, "run", "--plc-config", str(tmp_path / "plc.yaml"), "--hmi-config",
                           str(tmp_path / "hmi.yaml"), "--c", str(C), "--namespace", ns, "--log-dir",
                           str(tmp_path / "logs")]
@@ -90,7 +90,14 @@ class _Chain:
         """Start the graph and plc-sim, subscribe the HMI's ``names`` into ``recorder``, run
         ``during(client, namespace index)``, then stop everything (``self.sim`` may be replaced)."""
         graph = subprocess.Popen(self.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        self.sim = subprocess.Popen(self.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        # the bag starts START_DELAY s after the PLC's server is up (started late on a loaded
+        # machine, a PLC given a fixed epoch would skip the samples due before it)
+        self.sim = subprocess.Popen([*self.sim_cmd, "--start-in", str(START_DELAY)], stdout=subprocess.PIPE,
+                                    stderr=subprocess.DEVNULL, text=True)
+        assert self.sim.stdout is not None
+        line = self.sim.stdout.readline()
+        assert "bag start at Unix time" in line, line
+        self.epoch = float(line.split("bag start at Unix time ")[1].split()[0])
 
         async def watch() -> None:
             client = await self.connect()
@@ -147,7 +154,7 @@ async def _newest_after(client: Client, node: Any, bag_time: float, chain: _Chai
         await asyncio.sleep(0.2)
 
 
-def _stop(*procs: subprocess.Popen[bytes]) -> None:
+def _stop(*procs: subprocess.Popen[Any]) -> None:
     for proc in procs:
         proc.send_signal(signal.SIGTERM)
     for proc in procs:
@@ -156,10 +163,9 @@ def _stop(*procs: subprocess.Popen[bytes]) -> None:
 
 def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Path) -> None:
     chain = _Chain(tmp_path, rate=OUTAGE_RATE)
-    epoch = chain.epoch
 
     def wall(bag_time: float) -> float:
-        return epoch + bag_time / OUTAGE_RATE
+        return chain.epoch + bag_time / OUTAGE_RATE  # chain.epoch: known once the PLC is up
     recorder = _Recorder()
     bridge_levels: list[tuple[float, int]] = []  # (bag time seen, level)
     final: dict[str, float] = {}
@@ -178,27 +184,34 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
         await _until(lambda: level_now() == STALE, wall(OUTAGE[1]) + 10, "the bridge to report STALE")
         print(f"plc-sim stopped {stopped:.2f} s after SIGTERM, the HMI showed the bridge STALE after "
               f"{time.time() - killed:.2f} s")
-        bridge_levels.append((time.time() - epoch, STALE))
+        bridge_levels.append((time.time() - chain.epoch, STALE))
         await _until(lambda: time.time() > wall(OUTAGE[1]), wall(OUTAGE[1]) + 5, "the outage's end")
-        chain.sim = subprocess.Popen(chain.sim_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        await _until(lambda: level_now() in (OK, WARN), wall(OUTAGE[1]) + 20, "the bridge to reconnect")
+        chain.sim = subprocess.Popen([*chain.sim_cmd, "--epoch", f"{chain.epoch:.6f}"], stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL, text=True)
+        assert chain.sim.stdout is not None
+        # the bridge retries every reconnect_max_s (1 s) at most: reconnected within seconds of
+        # the PLC serving again (which a loaded machine may take a while to start)
+        serving = await asyncio.wait_for(asyncio.to_thread(chain.sim.stdout.readline), 90)
+        assert "serving" in serving, serving
+        served = time.time()
+        await _until(lambda: level_now() in (OK, WARN), served + 15, f"the bridge to reconnect (PLC serving at {served:.3f}; levels {recorder.samples.get('Health.plc_bridge_nodeLevel')})")
         level = level_now()
         assert level is not None
-        bridge_levels.append((time.time() - epoch, level))
+        bridge_levels.append((time.time() - chain.epoch, level))
         final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall(E2E_SPEC.knots_s[-1]) + 30)
 
     chain.shadow(recorder, ("PouredMass", "MeasuredHmMass", "Health.plc_bridge_nodeLevel"), during)
 
     m0 = chain.offline.initial_hm_mass
     worst, t = chain.poured_vs_offline(recorder)
-    print(f"rate {OUTAGE_RATE:g} with a 5 s PLC outage: HMI poured mass vs offline worst {worst / 1e3:.2f} t = "
+    print(f"rate {OUTAGE_RATE:g} with a {(OUTAGE[1] - OUTAGE[0]) / OUTAGE_RATE:g} s PLC outage: HMI poured mass vs offline worst {worst / 1e3:.2f} t = "
           f"{100 * worst / m0:.2f} % of the charge over {t.size} samples; MeanWeightError "
           f"{final['mean_error']:.2f} % (offline {chain.offline.error.error_percent:.2f} %)")
     assert worst <= 0.01 * m0, f"HMI poured mass off the offline replay by {worst / 1e3:.2f} t"
     assert abs(final["mean_error"] - chain.offline.error.error_percent) < 1.0
     assert any(t < OUTAGE[0]) and any(t > OUTAGE[1] + 5)  # before and after the outage
     # nothing invented while the PLC was away: no load-cell-based value stamped inside the gap
-    cells_t = np.array([s[0] - epoch for s in recorder.samples["MeasuredHmMass"] if math.isfinite(s[1])])
+    cells_t = np.array([s[0] - chain.epoch for s in recorder.samples["MeasuredHmMass"] if math.isfinite(s[1])])
     assert not np.any((cells_t > OUTAGE[0] + 0.5) & (cells_t < OUTAGE[1] - 0.5))
     assert np.any(cells_t > OUTAGE[1] + 5)
     assert [lvl for _, lvl in bridge_levels] == [STALE, OK], bridge_levels

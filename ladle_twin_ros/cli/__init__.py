@@ -17,11 +17,12 @@ import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from ladle_twin_ros.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, MAX_DOMAIN_ID
+from ladle_twin_ros.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED
 from ladle_twin_ros.cli.progress import MODES
 from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.graph import GraphError
+from ladle_twin_ros.graph.domains import MAX_DOMAIN_ID
 from ladle_twin_ros.io.bag import BagError
-from ladle_twin_ros.launcher import GraphError
 from ladle_twin_ros.topics import ESTIMATOR_NODE, TWIN_NODES, normalize_namespace
 
 

@@ -24,7 +24,6 @@ from ladle_twin_ros.topics import (
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # as a shell reports a process stopped by SIGINT
-MAX_DOMAIN_ID = 101  # the largest ROS domain id Fast DDS's default port mapping allows on Linux
 
 
 def plant_of(args: argparse.Namespace) -> Plant:

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import fcntl
 import json
 import math
 import os
-import random
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,7 +17,6 @@ import numpy as np
 
 from ladle_twin_ros.cli.common import (
     EXIT_FAILED,
-    MAX_DOMAIN_ID,
     check_graph_config,
     checked_charges,
     params_file,
@@ -32,10 +28,11 @@ from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite_or_none
+from ladle_twin_ros.graph.domains import isolate
+from ladle_twin_ros.graph.launcher import NODES, Launcher
 from ladle_twin_ros.io.bag import BagMessage, stamp_seconds
 from ladle_twin_ros.io.charge import ChargeRecord, charge_record, check_replayable, read_inputs
 from ladle_twin_ros.io.outputs import ReplayedCharge, write_offline_outputs
-from ladle_twin_ros.launcher import NODES, GraphError, Launcher
 from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.pipeline import (
     POURED_MARKS,
@@ -49,7 +46,6 @@ from ladle_twin_ros.pipeline import (
     replay_angle,
     replay_hoist,
 )
-from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.topics import (
     COMPARATOR_NODE,
     CRANE_MODEL_NODE,
@@ -64,7 +60,7 @@ from ladle_twin_ros.topics import (
 if TYPE_CHECKING:  # rclpy is loaded for the live graph only
     from ladle_twin_msgs.msg import ChargeSummary
 
-    from ladle_twin_ros.replay import ReplayResult
+    from ladle_twin_ros.graph.replay import ReplayResult
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -248,47 +244,6 @@ def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result:
             "summary": "the bag ended with the ladle on the hooks: the graph's last outputs of it"}
 
 
-# Fast DDS 2.x (Jazzy) reads the first, 3.x the second; other RMWs neither
-FASTDDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-REPLAY_FASTDDS_PROFILE = "fastdds_replay.xml"  # in config/: a discovery announcement every 0.5 s
-
-def isolate(args: argparse.Namespace) -> str:
-    """Put this process and the nodes it starts in the replay's own ROS domain, discovered on
-    this host only, so no other graph can mix into the result (nor this replay's inputs reach a
-    live twin); ``--shared-domain`` keeps the environment's. Returns how, for the log."""
-    if args.shared_domain:
-        return f"in the environment's ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}"
-    domain = args.domain_id if args.domain_id is not None else claim_domain(
-        int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    if not any(os.environ.get(v) for v in FASTDDS_PROFILE_VARIABLES):  # the user's own Fast DDS profile wins
-        os.environ[FASTDDS_PROFILE_VARIABLES[0]] = str(config_path(REPLAY_FASTDDS_PROFILE))
-    return f"in ROS domain {domain} of its own, this host only (ROS_DOMAIN_ID={domain} to watch it)"
-
-
-_claimed: list[object] = []  # the open lock file of this process's domain, held until it exits
-
-
-def claim_domain(current: int) -> int:
-    """A random ROS domain (not ``current``) that no other replay on this host holds: each holds
-    an flock on ``<tmp>/ladle_twin_domains/<id>.lock`` while it runs, released when it exits."""
-    folder = Path(tempfile.gettempdir()) / "ladle_twin_domains"
-    folder.mkdir(exist_ok=True)
-    candidates = [d for d in range(1, MAX_DOMAIN_ID + 1) if d != current]
-    random.SystemRandom().shuffle(candidates)
-    for domain in candidates:
-        lock = (folder / f"{domain}.lock").open("w")
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            lock.close()
-            continue
-        _claimed.append(lock)
-        return domain
-    raise GraphError(f"all ROS domains 1-{MAX_DOMAIN_ID} are held by other replays on this host")
-
-
 def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,
                 charges: list[tuple[Charge | None, ChargeRecord]], plant: Plant) -> int:
     """The bag through the DDS graph; one line per charge (or ``--json``) from the graph's
@@ -307,7 +262,9 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         params_file(args), namespace=args.namespace, use_sim_time=True, overrides=params.overrides(),
         nodes=nodes, log_dir=Path(args.log_dir) if args.log_dir else None)
     domain = os.environ.get("ROS_DOMAIN_ID", "0")
-    where = f"into the running graph in ROS domain {domain}" if launcher is None else isolate(args)
+    where = (f"into the running graph in ROS domain {domain}" if launcher is None
+             else f"in the environment's ROS domain {domain}" if args.shared_domain
+             else isolate(args.domain_id))
     print(f"replay: {bag} {where}", file=out, flush=True)
     if launcher is not None:
         launcher.start()  # the nodes start up while this process loads rclpy and the player
@@ -316,7 +273,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
         from rclpy.utilities import try_shutdown  # noqa: PLC0415
 
-        from ladle_twin_ros.replay import replay  # noqa: PLC0415
+        from ladle_twin_ros.graph.replay import replay  # noqa: PLC0415
 
         # Ctrl-C is taken at the player's next poll, not wherever Python is: a KeyboardInterrupt
         # raised inside an rclpy call (taking a message) surfaces as a pybind11 TypeError

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
-from ladle_twin_ros.core.comparison import measured_hm_mass
+from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheckpoint, FlowState
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
 from ladle_twin_ros.core.plant import Plant
@@ -81,11 +81,12 @@ class ChargeFlow:
 
     # --- inputs -----------------------------------------------------------------------------
     def add_cells(self, time: float, main_hoist_kg: float, aux_hoist_kg: float) -> list[PourOutput]:
-        if not (math.isfinite(main_hoist_kg) and math.isfinite(aux_hoist_kg)):
+        hm_mass = weighed_hm_mass(main_hoist_kg, aux_hoist_kg, self.plant)
+        if hm_mass is None:
             self.rejections.append(("non_finite_load_cells", "NaN/inf load cell value"))
             return []
         refused = len(self.tracker.refused)
-        self.tracker.add_cells(time, measured_hm_mass(main_hoist_kg, aux_hoist_kg, self.plant))
+        self.tracker.add_cells(time, hm_mass)
         self.cells_until = max(self.cells_until, time)
         if len(self.tracker.refused) > refused:
             why = f"{self.tracker.refused[-1]}; weighing again from here"

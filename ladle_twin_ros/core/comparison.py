@@ -30,6 +30,14 @@ def measured_hm_mass(main_hoist_kg: float, aux_hoist_kg: float, plant: Plant) ->
     return main_hoist_kg + aux_hoist_kg - tare
 
 
+def weighed_hm_mass(main_hoist_kg: float, aux_hoist_kg: float, plant: Plant) -> float | None:
+    """:func:`measured_hm_mass` of a load cell sample as it comes: None when a cell reads NaN/inf
+    (a sample that weighs nothing, for the caller to report or skip)."""
+    if not (math.isfinite(main_hoist_kg) and math.isfinite(aux_hoist_kg)):
+        return None
+    return measured_hm_mass(main_hoist_kg, aux_hoist_kg, plant)
+
+
 def error_percent(measured_hm: float, simulated_hm: float, empty_ladle_mass: float) -> float:
     """|measured - simulated| / measured * 100, both gross (HM + empty ladle)."""
     gross = finite("measured_hm", measured_hm) + positive("empty_ladle_mass", empty_ladle_mass)

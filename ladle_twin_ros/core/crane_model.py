@@ -67,6 +67,11 @@ class DriveCommand:
     main_trolley_speed: float = 0.0
     aux_trolley_speed: float = 0.0
 
+    @property
+    def is_finite(self) -> bool:
+        return all(math.isfinite(v) for v in (self.main_hoist_rpm, self.aux_hoist_rpm,
+                                              self.main_trolley_speed, self.aux_trolley_speed))
+
 
 @dataclass(frozen=True)
 class CommandResult:
@@ -188,9 +193,7 @@ class CraneModel:
     def set_command(self, command: DriveCommand) -> CommandResult:
         """Hold ``command`` until the next one. NaN/inf -> rejected, last good command kept;
         beyond the drive limits -> clamped, and the clamped fields are reported."""
-        values = (command.main_hoist_rpm, command.aux_hoist_rpm, command.main_trolley_speed,
-                  command.aux_trolley_speed)
-        if not all(math.isfinite(v) for v in values):
+        if not command.is_finite:
             return CommandResult(False, reason="non-finite value in the command; last good command held")
         crane = self.plant.crane
         clamped: list[str] = []

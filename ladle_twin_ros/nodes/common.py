@@ -31,6 +31,7 @@ from ladle_twin_msgs.msg import (
 from rclpy.clock import Clock, JumpThreshold, TimeJump
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -38,7 +39,7 @@ from rclpy.utilities import ok as rclpy_ok
 from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 
-from ladle_twin_ros.core.comparison import measured_hm_mass
+from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import split_stamp, stamp_seconds
 from ladle_twin_ros.io.checkpoint import Checkpoints
@@ -48,6 +49,7 @@ from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
     CELLS_TOPIC,
     CHARGES_TOPIC,
+    CLOCK_BACK_KEY,
     COMPARISON_TOPIC,
     DIAGNOSTICS_TOPIC,
     FLOW_ESTIMATE_TOPIC,
@@ -55,8 +57,12 @@ from ladle_twin_ros.topics import (
     HOIST_TOPIC,
     INPUT_TOPICS,
     JOINT_STATES_TOPIC,
+    MATCHED_KEY,
     POUR_TARGET_TOPIC,
     POUR_TOPIC,
+    RECEIVED_KEY,
+    REJECTED_KEY,
+    WRITERS_KEY,
     diagnostics_name,
 )
 
@@ -133,6 +139,9 @@ class TwinNode(Node, Generic[P]):
         self._next_checkpoint = 0.0
         self.rejected: Counter[str] = Counter()
         self.received: Counter[str] = Counter()  # input samples heard, by topic
+        # the most writers each input reader matched at once: a replay's player is the only one,
+        # so a second is another graph's (kept: one that came and went between two reports shows)
+        self.writers_most: Counter[str] = Counter()
         # A replay's /clock never goes back; a second player's does (another graph in the
         # domain): counted for /diagnostics (``clock_back``), the replay refuses the result.
         self.clock_back = 0
@@ -168,6 +177,17 @@ class TwinNode(Node, Generic[P]):
         self.clock_back += 1
         self.get_logger().warning(f"the clock went back {-jump.delta.nanoseconds * 1e-9:.9f} s to "
                                   f"{self.get_clock().now().nanoseconds * 1e-9:.6f} s (#{self.clock_back})")
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Any, qos_profile: Any,
+                            **kwargs: Any) -> Any:
+        """rclpy's, and on an input topic the writers its reader matches are counted."""
+        if topic in INPUT_TOPICS and "event_callbacks" not in kwargs:
+            kwargs["event_callbacks"] = SubscriptionEventCallbacks(
+                matched=functools.partial(self._writers_matched, topic))
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+    def _writers_matched(self, topic: str, info: QoSSubscriptionMatchedInfo) -> None:
+        self.writers_most[topic] = max(self.writers_most[topic], info.current_count)
 
     def expect_input(self, topic: str) -> None:
         """Watch ``topic`` for staleness (no sample within ``stale_timeout`` of wall time)."""
@@ -205,11 +225,12 @@ class TwinNode(Node, Generic[P]):
         t = self.receive(CELLS_TOPIC, msg.header.stamp)
         if t is None:
             return None
-        if not (math.isfinite(msg.main_hoist_kg) and math.isfinite(msg.aux_hoist_kg)):
+        hm_mass = weighed_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
+        if hm_mass is None:
             self.reject("non_finite_load_cells", "NaN/inf load cell value")
             return None
         self.accept(CELLS_TOPIC, t)
-        return t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.plant)
+        return t, hm_mass
 
     def reject(self, kind: str, detail: str) -> None:
         """Drop a bad sample: count it, log the first of each kind (then every 100th)."""
@@ -238,11 +259,12 @@ class TwinNode(Node, Generic[P]):
                                   message=message, hardware_id=self.get_namespace())
         # writers each input reader has matched: a lockstep player waits for them after a restart
         # (its own writers can see a new reader before that reader sees them)
-        matched = {f"matched.{sub.topic_name}": str(sub.get_publisher_count()) for sub in self.subscriptions
+        matched = {MATCHED_KEY + sub.topic_name: str(sub.get_publisher_count()) for sub in self.subscriptions
                    if any(sub.topic_name.endswith("/" + t) for t in INPUT_TOPICS)}
-        pairs = {**{f"rejected.{k}": str(v) for k, v in sorted(self.rejected.items())},
-                 **{f"received.{k}": str(v) for k, v in sorted(self.received.items())}, **matched,
-                 "clock_back": str(self.clock_back), **values}
+        pairs = {**{REJECTED_KEY + k: str(v) for k, v in sorted(self.rejected.items())},
+                 **{RECEIVED_KEY + k: str(v) for k, v in sorted(self.received.items())}, **matched,
+                 **{WRITERS_KEY + k: str(v) for k, v in sorted(self.writers_most.items())},
+                 CLOCK_BACK_KEY: str(self.clock_back), **values}
         status.values = [KeyValue(key=k, value=v) for k, v in pairs.items()]
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()

@@ -22,11 +22,6 @@ HEALTHY_RUN = 60.0  # s
 BACKOFF_FIRST, BACKOFF_MAX = 0.5, 10.0  # s before a restart, doubling with each one in a row
 
 
-class GraphError(Exception):
-    """The node graph cannot give a valid result (it did not come up, a node could not stay up,
-    another graph shares its topics)."""
-
-
 @dataclass
 class NodeProcess:
     name: str

@@ -1,0 +1,243 @@
+"""The crane model shadowing a plant: the PyBullet crane stepped on the PLC's commands, ladle by ladle.
+
+The rules of the crane model node, without rclpy, so that the orderings the streams reach it in
+can be tested as plain calls:
+
+- the model is advanced to each command's stamp before the command is applied, so commands act
+  at the times the PLC stamped them; a command older than the model is applied at once, and said;
+- the streams come independently, so a command stamped past where the next load cell sample is
+  due waits for it (or for the clock's trail, :meth:`ShadowCrane.tick`), at most ``cells_wait``
+  of wall time: a new ladle shows first in the load cells, and a command after its hook belongs
+  to its fresh crane;
+- a crane's day brings ladle after ladle and the model's ladle never leaves its hooks, so each new
+  ladle (:class:`~ladle_twin_ros.core.charges.ChargeTracker`) gets a fresh crane, upright, holding
+  the drives' command, from its hook on, as the offline pipeline replays each charge on a crane of
+  its own. The fresh crane is built when the model steps to the hook: building it at once would
+  make commands stamped just before the hook, still on their way, late;
+- a clock that runs more than ``MAX_CATCH_UP`` ahead of the model (a PLC clock glitch, a paused
+  replay) is skipped, not stepped;
+- a ladle on the hooks from the first load cell sample is the one the model started with (a run
+  begun, or the node restarted, mid-charge): no new ladle;
+- a model restarted mid-run has lost the crane's state (rope lengths, angles, drive targets):
+  it says so until the next ladle's fresh crane makes that state irrelevant.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from ladle_twin_ros.core.charges import Charge, ChargeTracker
+from ladle_twin_ros.core.comparison import weighed_hm_mass
+from ladle_twin_ros.core.crane_model import CraneModel, CraneState, DriveCommand
+from ladle_twin_ros.core.friction import FrictionTerms
+from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.validation import InputError
+
+MAX_CATCH_UP = 10.0  # s of model time stepped at once; beyond, the model skips ahead
+CELLS_PERIOD_SAMPLES = 10  # load cell stamps the period is taken from (the least step between them)
+NEXT_CELLS_MARGIN = 0.9  # of that period: how far past the newest load cells a command is applied
+
+
+@dataclass(frozen=True)
+class ModelSample:
+    """One state of the model to publish, at clock time ``time``."""
+
+    time: float  # s, the clock's (model time + origin)
+    state: CraneState
+    free_surface_level: float | None  # the HM's level then (None: no HM)
+
+
+class ShadowCrane:
+    """Feed it what the plant says as it comes (:meth:`add_command`, :meth:`add_cells`,
+    :meth:`tick`, ...); each call returns the model's states due for publishing on the way.
+    ``wall`` arguments are a monotonic wall clock (s): the only rule that needs one is how long a
+    command waits for load cells. :attr:`rejections` and :attr:`notes` collect what the caller
+    reports (a rejected input's reason and detail; a line for the info log)."""
+
+    def __init__(self, plant: Plant, time_step: float, publish_period: float, cells_wait: float,
+                 lost_state_at: float | None = None) -> None:
+        self.plant, self.time_step = plant, time_step
+        self.publish_period, self.cells_wait = publish_period, cells_wait
+        self.model = CraneModel(plant, time_step=time_step)
+        self.ladles = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), plant.charge_limits)
+        self.ladle: Charge | None = None  # the ladle on the model's hooks
+        self.next_hook: float | None = None  # a new ladle's hook, taken when the model steps to it
+        self.hm_mass_heard: tuple[float, float] | None = None  # (stamp, kg) of the last pour state
+        self.cells_stamps: deque[float] = deque(maxlen=CELLS_PERIOD_SAMPLES)  # the newest ones
+        # a new ladle shows first in the next load cell sample, one period on: what is stamped
+        # before that is the old crane's (load cells sparser than the commands hold few of them)
+        self.cells_cover = -math.inf
+        self.cells_heard_wall = -math.inf
+        self.queued: list[tuple[float, DriveCommand]] = []  # commands ahead of the load cells
+        self.wanted = -math.inf  # the clock's time less the trail: where the model is to be
+        self.origin: float | None = None  # clock time of model time 0
+        self.next_publish = 0.0  # model time
+        self.lost_state_at = lost_state_at
+        self.lag = 0.0  # wall time per model second of the last advance
+        self.clamped = 0
+        self.rejections: list[tuple[str, str]] = []
+        self.notes: list[str] = []
+        self._out: list[ModelSample] = []
+
+    @property
+    def model_time(self) -> float | None:
+        """Where the model is, on the clock (None: it has not started)."""
+        return None if self.origin is None else self.origin + self.model.state_time
+
+    def close(self) -> None:
+        self.model.close()
+
+    # --- inputs -----------------------------------------------------------------------------
+    def add_command(self, t: float, command: DriveCommand, wall: float) -> list[ModelSample]:
+        """A hoist command stamped ``t`` (stamps never go back: the caller drops those)."""
+        if not command.is_finite:
+            self._reject("non_finite_command", "NaN/inf in hoist_cmd; last good command held")
+            return []
+        if self.origin is not None and t - self.origin < self.model.state_time - self.model.dt:
+            late = self.model.state_time - (t - self.origin)
+            self._reject("late_command", f"command {late:.3f} s older than the model; applied now")
+        self.queued.append((t, command))
+        self._run(wall)
+        return self._take()
+
+    def add_cells(self, t: float, main_hoist_kg: float, aux_hoist_kg: float,
+                  wall: float) -> list[ModelSample]:
+        """A load cell sample: a new ladle there gets a fresh crane; the commands that waited for
+        it are applied. NaN/inf tells no ladle (the flow and the comparator report such samples)."""
+        hm_mass = weighed_hm_mass(main_hoist_kg, aux_hoist_kg, self.plant)
+        if hm_mass is None:
+            return []
+        heard_before = math.isfinite(self.cells_heard_wall)
+        self.cells_heard_wall = wall
+        if not self.cells_stamps or t > self.cells_stamps[-1]:
+            self.cells_stamps.append(t)
+            period = min((b - a for a, b in itertools.pairwise(self.cells_stamps)), default=0.0)
+            self.cells_cover = t + NEXT_CELLS_MARGIN * period
+        self.ladles.add_cells(t, hm_mass)
+        ladle = self.ladles.current
+        if ladle is not None and ladle is not self.ladle and heard_before:
+            model_at = self.model_time
+            if model_at is None or ladle.hooked_at <= model_at or ladle.hooked_at - model_at > MAX_CATCH_UP:
+                self._fresh_crane(ladle.hooked_at)
+            else:
+                self.next_hook = ladle.hooked_at
+        self.ladle = ladle if ladle is not None else self.ladle
+        self._run(wall)
+        return self._take()
+
+    def tick(self, now: float, command_latency: float, wall: float) -> list[ModelSample]:
+        """The clock says ``now``: the model goes on to ``now - command_latency`` (time goes on
+        while the PLC is silent; a command late by less than the trail is still applied at its
+        own stamp)."""
+        if self.origin is None:
+            self.origin = now  # model time 0 is the first time seen, not that minus the trail
+        self.wanted = now - command_latency
+        self._run(wall)
+        return self._take()
+
+    def cells_late(self, wall: float) -> list[ModelSample]:
+        """Load cells late or lost (a PLC outage): the queued commands go on without them."""
+        if self.queued and wall - self.cells_heard_wall > self.cells_wait:
+            self._run(wall)
+        return self._take()
+
+    def set_friction_terms(self, terms: Sequence[FrictionTerms]) -> None:
+        try:
+            self.model.set_friction_terms(terms)
+        except InputError as exc:
+            self._reject("bad_friction_terms", str(exc))
+
+    def add_pour(self, t: float, remaining_mass: float) -> None:
+        """The flow's HM left in the ladle, stamped ``t``: the model's ladle mass."""
+        if self.origin is not None and t < self.origin:
+            return  # the last ladle's
+        try:
+            self.model.set_hm_mass(remaining_mass)
+        except InputError as exc:
+            self._reject("bad_pour_state", str(exc))
+            return
+        self.hm_mass_heard = (t, remaining_mass)
+
+    # --- the rules --------------------------------------------------------------------------
+    def _run(self, wall: float) -> None:
+        """Step the model to the clock's time less its trail, and through each queued command
+        (applied at its stamp) as far as the load cells have come. The clock's time is not held:
+        what has not come by then is late anyway."""
+        fresh = wall - self.cells_heard_wall <= self.cells_wait
+        limit = max(self.cells_cover, self.wanted) if fresh else math.inf
+        while self.queued and self.queued[0][0] <= limit:
+            t, command = self.queued.pop(0)
+            self._advance_to(t)
+            result = self.model.set_command(command)
+            if result.clamped:
+                self.clamped += 1
+                self._reject("clamped_command", f"beyond the drive limits: {', '.join(result.clamped)}")
+        if math.isfinite(self.wanted):
+            self._advance_to(self.wanted)
+
+    def _advance_to(self, t: float) -> None:
+        if self.next_hook is not None and t >= self.next_hook:
+            hook, self.next_hook = self.next_hook, None
+            self._fresh_crane(hook)
+        if self.origin is None:
+            self.origin = t
+        target = t - self.origin
+        behind = target - self.model.state_time
+        if behind <= 0.0:
+            return
+        if behind > MAX_CATCH_UP:
+            self._reject("clock_jump", f"clock ran {behind:.1f} s ahead of the model; skipping ahead")
+            self.model.skip_to(target - MAX_CATCH_UP)
+        started = time.perf_counter()
+        while self.model.state_time < target - 1e-9:
+            chunk = min(target, self.next_publish) - self.model.state_time
+            self.model.run_for(max(chunk, self.model.dt))
+            if self.model.state_time >= self.next_publish - 1e-9:
+                self._emit()
+                self.next_publish += self.publish_period
+        self.lag = (time.perf_counter() - started) / behind
+
+    def _emit(self) -> None:
+        assert self.origin is not None
+        s = self.model.state()
+        self.ladles.add_tilt(self.origin + s.time, s.tilt)
+        self._out.append(ModelSample(self.origin + s.time, s, self.model.free_surface_level))
+
+    def _reject(self, kind: str, detail: str) -> None:
+        self.rejections.append((kind, detail))
+
+    def _take(self) -> list[ModelSample]:
+        out, self._out = self._out, []
+        return out
+
+    def _fresh_crane(self, hooked_at: float) -> None:
+        """A new ladle on the hooks at ``hooked_at``: the crane as built, upright, holding the
+        drives' command, from then on (or from the model's time, if it is past that already)."""
+        model_at = self.model_time
+        if model_at is None:  # the model has not stepped: it is the crane as built
+            self.origin = hooked_at
+            return
+        if hooked_at - model_at > MAX_CATCH_UP:
+            hooked_at = model_at  # a stamp far ahead of the model moves no clock: the crane starts now
+        else:
+            self._advance_to(hooked_at)  # the last ladle up to the new one's hook
+        at = self.model_time
+        assert at is not None
+        start = max(hooked_at, at)
+        command = self.model.command
+        self.model.close()
+        self.model = CraneModel(self.plant, time_step=self.time_step)
+        self.model.set_command(command)
+        self.origin, self.next_publish = start, 0.0
+        if self.hm_mass_heard is not None and self.hm_mass_heard[0] >= start:
+            self.model.set_hm_mass(self.hm_mass_heard[1])  # the new ladle's, heard before its hook
+        if self.lost_state_at is not None:
+            self.notes.append(f"a new ladle hooked at t = {hooked_at:.1f} s: a fresh crane, so the "
+                              "state lost at the restart no longer matters")
+            self.lost_state_at = None

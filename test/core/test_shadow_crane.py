@@ -1,0 +1,192 @@
+"""The crane model's rules as plain calls, fed in the orders the DDS graph can deliver the streams
+(test/test_crane_model_node.py sends some of them through a real node)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import pytest
+
+from ladle_twin_ros.core.crane_model import DriveCommand
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.core.shadow_crane import MAX_CATCH_UP, ModelSample, ShadowCrane
+
+PLANT = load_plant()
+HOOKS = PLANT.crane.main_hook_mass, PLANT.crane.aux_hook_mass
+LADLE = PLANT.ladle.empty_mass + 300e3
+FULL = HOOKS[0] + 0.6 * LADLE, HOOKS[1] + 0.4 * LADLE
+WAIT = 1.0  # s of wall time a command waits for load cells
+HOIST = 1  # main hoist rope, m: 100 rpm moves it about 0.8 m/s
+RUN = DriveCommand(main_hoist_rpm=100.0)
+STOP = DriveCommand()
+
+
+@pytest.fixture
+def crane() -> Iterator[ShadowCrane]:
+    shadow = ShadowCrane(PLANT, time_step=0.005, publish_period=0.1, cells_wait=WAIT)
+    try:
+        yield shadow
+    finally:
+        shadow.close()
+
+
+def _kinds(crane: ShadowCrane) -> list[str]:
+    return [kind for kind, _ in crane.rejections]
+
+
+def _lost_state_at(crane: ShadowCrane) -> float | None:
+    return crane.lost_state_at  # read anew each time (mypy would narrow the attribute)
+
+
+def _stamps(samples: list[ModelSample]) -> list[float]:
+    return [s.time for s in samples]
+
+
+def test_a_command_acts_at_its_stamp_not_when_it_comes(crane: ShadowCrane) -> None:
+    crane.tick(10.0, 0.0, wall=0.0)
+    crane.add_command(10.0, RUN, wall=0.0)
+    out = crane.tick(12.0, 0.2, wall=0.0)  # the model trails the clock by 0.2 s
+    assert crane.model_time == pytest.approx(11.8)
+    assert _stamps(out) == sorted(_stamps(out)) and out[-1].time == pytest.approx(11.8)
+    out += crane.add_command(11.9, STOP, wall=0.0)  # late by less than the trail
+    out += crane.tick(13.0, 0.2, wall=0.0)
+    assert "late_command" not in _kinds(crane)
+    # the hoist ran from 10.0 s to 11.9 s (1.9 s at about 0.8 m/s), then stood
+    moved = out[-1].state.position[HOIST] - out[0].state.position[HOIST]
+    assert moved == pytest.approx(-PLANT.crane.rope_speed(100.0) * (11.9 - out[0].time), rel=0.05)
+    assert crane.model.command == STOP
+
+
+def test_a_command_older_than_the_model_is_applied_at_once_and_said(crane: ShadowCrane) -> None:
+    crane.tick(10.0, 0.0, wall=0.0)
+    crane.tick(12.0, 0.0, wall=0.0)
+    crane.add_command(11.0, RUN, wall=0.0)
+    assert _kinds(crane) == ["late_command"]
+    assert crane.model.command == RUN
+
+
+def test_nan_is_rejected_and_the_last_good_command_held(crane: ShadowCrane) -> None:
+    crane.tick(10.0, 0.0, wall=0.0)
+    crane.add_command(10.0, RUN, wall=0.0)
+    crane.add_command(10.5, DriveCommand(main_hoist_rpm=math.nan), wall=0.0)
+    crane.tick(11.0, 0.0, wall=0.0)
+    assert _kinds(crane) == ["non_finite_command"]
+    assert crane.model.command == RUN
+    assert crane.add_cells(11.0, math.nan, HOOKS[1], wall=0.0) == []  # weighs nothing, tells no ladle
+    assert crane.ladles.current is None
+
+
+def test_a_command_beyond_the_drive_limits_is_clamped_and_counted(crane: ShadowCrane) -> None:
+    crane.tick(10.0, 0.0, wall=0.0)
+    crane.add_command(10.0, DriveCommand(main_hoist_rpm=1e4), wall=0.0)
+    assert _kinds(crane) == ["clamped_command"] and crane.clamped == 1
+    assert crane.model.command.main_hoist_rpm == PLANT.crane.max_hoist_rpm
+
+
+def test_a_new_ladle_hooked_ahead_of_the_model_leaves_earlier_commands_on_time(crane: ShadowCrane) -> None:
+    """The hook's sample comes before a command stamped 0.1 s earlier: the fresh crane is built
+    when the model steps to the hook, so the command still acts at its stamp (not "late")."""
+    crane.tick(10.0, 0.2, wall=0.0)
+    crane.add_cells(10.0, *HOOKS, wall=0.0)
+    crane.add_command(10.0, STOP, wall=0.0)
+    out = crane.tick(12.0, 0.2, wall=0.0)
+    out += crane.add_cells(12.0, *FULL, wall=0.0)  # a ladle, 0.2 s ahead of the model
+    assert crane.next_hook == pytest.approx(12.0)
+    out += crane.add_command(11.9, RUN, wall=0.0)
+    out += crane.tick(13.0, 0.2, wall=0.0)
+    assert "late_command" not in _kinds(crane)
+    assert _stamps(out) == sorted(_stamps(out))
+    assert crane.origin == pytest.approx(12.0) and crane.next_hook is None  # the fresh crane's
+    assert crane.model.command == RUN  # held across the new ladle
+
+
+def test_a_command_past_the_hook_that_comes_first_waits_for_the_load_cells(crane: ShadowCrane) -> None:
+    """A command stamped after the next ladle's hook arrives before the hook's load cells: it
+    waits for them (it is more than 0.9 of the cells' period past the newest), so the old crane
+    stops at the hook and the new ladle's crane starts there, as built."""
+    as_built = crane.model.state().position[HOIST]
+    crane.tick(10.0, 0.0, wall=0.0)
+    crane.add_cells(10.0, *HOOKS, wall=0.0)
+    crane.add_command(10.0, RUN, wall=0.0)  # the old crane runs its main hoist
+    out: list[ModelSample] = []
+    for t in (11.9, 12.0, 12.1, 12.2):  # a load cell sample every 0.1 s
+        out += crane.add_cells(t, *HOOKS, wall=0.0)
+    out += crane.tick(12.0, 0.2, wall=0.0)
+    out += crane.add_command(12.5, STOP, wall=0.1)  # stamped after the next hook, here first
+    assert [t for t, _ in crane.queued] == [12.5]  # held for the load cells
+    out += crane.add_cells(12.3, *FULL, wall=0.2)  # the new ladle, hooked at 12.3 s
+    out += crane.add_cells(13.0, *FULL, wall=0.3)
+    out += crane.tick(13.0, 0.2, wall=0.3)
+    assert not crane.queued and "late_command" not in _kinds(crane)
+    assert _stamps(out) == sorted(_stamps(out))
+    old = [s.state.position[HOIST] for s in out if 12.0 < s.time <= 12.3]
+    new = next(s.state.position[HOIST] for s in out if s.time > 12.3)
+    assert old and abs(old[-1] - as_built) > 1.0  # the old crane ran
+    assert new == pytest.approx(as_built, abs=0.03)  # the new one is as built, then stopped
+
+
+def test_load_cells_sparser_than_the_commands_hold_none_of_them(crane: ShadowCrane) -> None:
+    """Load cells once a second, commands at 10 Hz: a new ladle can only show in the next sample,
+    so a command between two samples is applied as it comes."""
+    crane.tick(10.0, 0.0, wall=0.0)
+    for t in (10.0, 11.0, 12.0):
+        crane.add_cells(t, *FULL, wall=0.0)
+    crane.tick(12.0, 0.0, wall=0.0)
+    crane.add_command(12.5, RUN, wall=0.0)
+    assert not crane.queued and crane.model_time == pytest.approx(12.5)
+
+
+def test_commands_go_on_without_load_cells_that_stopped(crane: ShadowCrane) -> None:
+    """An outage of the load cells holds a command past them for ``cells_wait`` of wall time,
+    then lets it through; with no load cells heard in that long, commands are not held at all."""
+    crane.tick(10.0, 0.0, wall=0.0)
+    for t in (10.0, 10.1, 10.2):
+        crane.add_cells(t, *FULL, wall=0.0)
+    crane.add_command(11.0, RUN, wall=0.1)
+    assert crane.queued
+    assert crane.cells_late(wall=0.5) == [] and crane.queued  # still within the wait
+    out = crane.cells_late(wall=1.5)
+    assert not crane.queued and out and crane.model.command == RUN
+    crane.add_command(12.0, STOP, wall=1.6)
+    assert not crane.queued and crane.model_time == pytest.approx(12.0)
+
+
+def test_a_clock_far_ahead_of_the_model_is_skipped_not_stepped(crane: ShadowCrane) -> None:
+    crane.tick(10.0, 0.0, wall=0.0)
+    crane.tick(10.5, 0.0, wall=0.0)
+    out = crane.tick(10.5 + 3 * MAX_CATCH_UP, 0.0, wall=0.0)
+    assert _kinds(crane) == ["clock_jump"]
+    assert crane.model_time == pytest.approx(10.5 + 3 * MAX_CATCH_UP)
+    assert out[0].time >= 10.5 + 2 * MAX_CATCH_UP - 0.2  # only the last MAX_CATCH_UP was stepped
+
+
+def test_a_ladle_on_the_hooks_from_the_first_sample_is_the_models_own() -> None:
+    """Started, or restarted, mid-charge: the ladle heard first is the one the model holds; a
+    restarted model says its state was lost until the next ladle's fresh crane."""
+    crane = ShadowCrane(PLANT, time_step=0.005, publish_period=0.1, cells_wait=WAIT, lost_state_at=50.0)
+    try:
+        crane.tick(60.0, 0.0, wall=0.0)
+        crane.add_cells(60.0, *FULL, wall=0.0)
+        crane.add_cells(61.0, *FULL, wall=0.0)
+        crane.tick(62.0, 0.0, wall=0.0)
+        assert crane.origin == pytest.approx(60.0) and _lost_state_at(crane) == 50.0
+        for t in (62.0, 63.0):  # set down, then the next ladle
+            crane.add_cells(t, *HOOKS, wall=0.0)
+        for t in (64.0, 65.0):
+            crane.add_cells(t, *FULL, wall=0.0)
+        crane.tick(66.0, 0.0, wall=0.0)
+        assert crane.ladles.current is not None and crane.origin == pytest.approx(crane.ladles.current.hooked_at)
+        assert _lost_state_at(crane) is None and len(crane.notes) == 1
+    finally:
+        crane.close()
+
+
+def test_the_last_ladles_pour_state_does_not_fill_the_new_one(crane: ShadowCrane) -> None:
+    crane.tick(10.0, 0.0, wall=0.0)
+    crane.add_pour(10.0, 100e3)
+    assert crane.model.state().hm_mass == pytest.approx(100e3)
+    crane.add_pour(9.0, 250e3)  # stamped before the model's start: the last ladle's
+    assert crane.model.state().hm_mass == pytest.approx(100e3)
+    crane.add_pour(10.5, -1.0)
+    assert _kinds(crane) == ["bad_pour_state"]

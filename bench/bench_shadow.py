@@ -69,7 +69,7 @@ def _summary(name: str, latencies: np.ndarray) -> str:
             f"max {ms.max():7.2f} ms over {ms.size} updates")
 
 
-async def main(n: int, folder: Path, client_ms: float, plc_ms: float) -> None:
+async def main(n: int, folder: Path, client_ms: float, plc_ms: float) -> None:  # noqa: PLR0915 (one scenario, start to end)
     plc_endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/bench/plc"
     hmi_endpoint = f"opc.tcp://127.0.0.1:{_free_port()}/bench/hmi"
     plc_tree = yaml.safe_load(config_path("plc_reference.yaml").read_text())

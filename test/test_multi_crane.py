@@ -159,7 +159,7 @@ def _stop(*procs: subprocess.Popen[bytes]) -> None:
             proc.kill()
 
 
-def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> None:
+def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> None:  # noqa: PLR0915 (one scenario, start to end)
     plant = load_plant()
     run_id = uuid.uuid4().hex[:6]
     namespaces = {name: f"/mc{run_id}_{name.lower()}" for name in CHARGES}

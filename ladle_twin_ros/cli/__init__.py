@@ -39,7 +39,22 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--plant", help="plant YAML (default: the shipped reference_plant.yaml)")
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_demo(sub)
+    _add_replay(sub)
+    _add_run(sub)
+    _add_serve(sub)
+    _add_hmi_certs(sub)
+    _add_plc_certs(sub)
+    _add_plc_sim(sub)
+    _add_pour_plan(sub)
+    _offline_command(sub, "calibrate", "fit c per charge and over the set (Tables 3-4)").add_argument(
+        "--json", action="store_true")
+    _offline_command(sub, "report", "Fig. 14 style PNGs and a markdown table").add_argument(
+        "--out", default="out")
+    return parser
 
+
+def _add_demo(sub: Any) -> None:
     demo = sub.add_parser("demo", help="the main job on the shipped sample bags: DDS replay, "
                                        "calibration, report")
     demo.add_argument("--out", default="out", help="folder for the report (default: out)")
@@ -47,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     _progress_arg(demo)
     demo.set_defaults(func=_command("offline", "cmd_demo"))
 
+
+def _add_replay(sub: Any) -> None:
     replay = sub.add_parser("replay", help="replay a charge bag through the twin")
     replay.add_argument("bag")
     replay.add_argument("--offline", action="store_true", help="in-process deterministic pipeline")
@@ -87,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
     _progress_arg(replay)
     replay.set_defaults(func=_command("live", "cmd_replay"))
 
+
+def _add_run(sub: Any) -> None:
     run = sub.add_parser("run", help="start the twin's nodes for live shadowing (+ PLC, HMI, Foxglove)")
     run.add_argument("--mode", choices=("hoist", "angle"), default="angle")
     run.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
@@ -111,6 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     _graph_args(run)
     run.set_defaults(func=_command("live", "cmd_run"))
 
+
+def _add_serve(sub: Any) -> None:
     serve = sub.add_parser("serve", help="the HMI OPC UA server and/or Foxglove alone, for several cranes "
                                          "(each its own `ladle-twin run --namespace`)")
     _server_args(serve)
@@ -120,11 +141,15 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
     serve.set_defaults(func=_command("live", "cmd_serve"))
 
+
+def _add_hmi_certs(sub: Any) -> None:
     certs = sub.add_parser("hmi-certs", help="self-signed certificates and an HMI config for trials")
     certs.add_argument("dir", help="folder to write them to")
     certs.add_argument("--host", default="localhost", help="DNS name in the certificates (default localhost)")
     certs.set_defaults(func=_command("opcua", "cmd_hmi_certs"))
 
+
+def _add_plc_certs(sub: Any) -> None:
     plc_certs = sub.add_parser("plc-certs", help="self-signed certificates, a secure plc-sim and a bridge "
                                                  "config for trials")
     plc_certs.add_argument("dir", help="folder to write them to")
@@ -132,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
                            help="DNS name in the certificates (default localhost)")
     plc_certs.set_defaults(func=_command("opcua", "cmd_plc_certs"))
 
+
+def _add_plc_sim(sub: Any) -> None:
     sim = sub.add_parser("plc-sim", help="an OPC UA server playing a bag's inputs as crane PLC tags")
     sim.add_argument("bag")
     sim.add_argument("--plc-config", help="tag map YAML (default: config/plc_reference.yaml)")
@@ -151,6 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="without --epoch: s between the server being up and the bag's start (default 2)")
     sim.set_defaults(func=_command("opcua", "cmd_plc_sim"))
 
+
+def _add_pour_plan(sub: Any) -> None:
     plan = sub.add_parser("pour-plan", help="plan the tilt for a target flow and try it on the twin (hoist "
                                             "mode): target vs twin flow")
     plan.add_argument("--target-rate", type=float, required=True, metavar="KG_S", help="steady flow, kg/s")
@@ -169,12 +198,6 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--plot", help="PNG: target and twin flow, tilt, hoist and trolley commands")
     _params_arg(plan)
     plan.set_defaults(func=_command("control", "cmd_pour_plan"))
-
-    _offline_command(sub, "calibrate", "fit c per charge and over the set (Tables 3-4)").add_argument(
-        "--json", action="store_true")
-    _offline_command(sub, "report", "Fig. 14 style PNGs and a markdown table").add_argument(
-        "--out", default="out")
-    return parser
 
 
 def _offline_command(sub: Any, name: str, text: str) -> argparse.ArgumentParser:

@@ -11,7 +11,7 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
@@ -66,6 +66,24 @@ if TYPE_CHECKING:  # rclpy is loaded for the live graph only
 def cmd_replay(args: argparse.Namespace) -> int:
     bag = Path(args.bag)
     args.estimate_c = args.estimate_c or args.adapt_c  # the flow follows the estimator's c
+    _check_replay_args(args)
+    params = check_graph_config(args)
+    bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
+    # the whole bag is read and checked before anything runs (before any node starts, live)
+    inputs = read_inputs(bag, bag_ns)
+    record = charge_record(inputs, bag, bag_ns)
+    check_replayable(record, args.mode, bag, bag_ns)
+    plant = plant_of(args)
+    charges = checked_charges(record, bag, plant, params.flow_node)
+    if len(charges) == 1 and (not args.offline or args.record):
+        check_charge(record, plant, params.flow_node)  # they play the whole bag, not just its charge
+    if not args.offline:
+        return replay_live(args, inputs, params, charges, plant)
+    return _replay_offline(args, record, params, charges, plant)
+
+
+def _check_replay_args(args: argparse.Namespace) -> None:
+    """Options that contradict each other, refused in one line before the bag is read."""
     if args.record and Path(args.record).exists():
         raise InputError(f"--record {args.record} exists: give a new path (a bag is never overwritten)")
     if args.offline and args.mode == "angle" and args.time_step is not None:
@@ -77,19 +95,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if given:
             raise InputError(f"--attach plays into a running graph: {', '.join(given)} would not reach its "
                              "nodes (give them to its `ladle-twin run`)")
-    params = check_graph_config(args)
-    bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
-    # the whole bag is read and checked before anything runs (before any node starts, live)
-    inputs = read_inputs(bag, bag_ns)
-    record = charge_record(inputs, bag, bag_ns)
-    check_replayable(record, args.mode, bag, bag_ns)
-    plant = plant_of(args)
-    charges = checked_charges(record, bag, plant, params.flow_node)
-    several = len(charges) > 1
-    if not several and (not args.offline or args.record):
-        check_charge(record, plant, params.flow_node)  # they play the whole bag, not just its charge
-    if not args.offline:
-        return replay_live(args, inputs, params, charges, plant)
+
+
+def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: TwinParams,
+                    charges: list[tuple[Charge | None, ChargeRecord]], plant: Plant) -> int:
+    """``replay --offline``: each charge through the in-process pipeline."""
     c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
     rows = []
     shown = Progress("replay", len(charges), "charges", args.progress,
@@ -113,6 +123,18 @@ def cmd_replay(args: argparse.Namespace) -> int:
                  for k, ((charge, part, res), est) in enumerate(zip(rows, estimates, strict=True), 1)]
         print(json.dumps({"charges": table}, indent=2))
         return 0
+    _print_offline(args, rows, c)
+    for k, est in enumerate(estimates, 1):
+        if est is not None:
+            print(f"  {f'charge {k}: ' if len(rows) > 1 else ''}{_estimate_line(est)}")
+    dropped = {**record.rejected, **{k: v for _, _, r in rows for k, v in r.curve.rejected.items()}}
+    if dropped:
+        print(f"  dropped samples: {dropped}")
+    return 0
+
+
+def _print_offline(args: argparse.Namespace, rows: list[tuple[Charge | None, ChargeRecord, OfflineResult]],
+                   c: float) -> None:
     if len(rows) == 1:
         res = rows[0][2]
         print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load cells)")
@@ -130,13 +152,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
         means = [float(np.mean([r.error.error_percent for _, _, r in rows])),
                  float(np.mean([r.error.error_percent_first75 for _, _, r in rows]))]
         print(f"  shift: mean error % {means[0]:.2f}, first 75 % {means[1]:.2f}")
-    for k, est in enumerate(estimates, 1):
-        if est is not None:
-            print(f"  {f'charge {k}: ' if len(rows) > 1 else ''}{_estimate_line(est)}")
-    dropped = {**record.rejected, **{k: v for _, _, r in rows for k, v in r.curve.rejected.items()}}
-    if dropped:
-        print(f"  dropped samples: {dropped}")
-    return 0
 
 
 def _replayed(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineResult, plant: Plant,
@@ -161,14 +176,29 @@ def _charge_json(k: int, charge: Charge | None, part: ChargeRecord, res: Offline
     """One charge of ``replay --offline --json``: where it is, what was poured, its errors, and
     the c that fits it best."""
     start, end = charge_times(charge, part)
-    return {"charge_id": charge.charge_id if charge else k, "start_s": start, "end_s": end,
-            "initial_hm_kg": res.initial_hm_mass, "poured_hm_kg": float(res.curve.poured_mass[-1]),
-            "error_percent": res.error.error_percent,
-            "error_percent_first75": res.error.error_percent_first75, "c": res.curve.c,
-            "optimum_c": _optimum_c(part, plant, params),
-            "incomplete": bool(charge.incomplete) if charge else False,
-            "inputs_missing": bool(charge.inputs_missing(plant.charge_limits)) if charge else False,
-            "end_reason": charge.end_reason if charge else "the stream ended"}
+    return _row(charge.charge_id if charge else k, start, end, res.initial_hm_mass,
+                float(res.curve.poured_mass[-1]), res.error.error_percent, res.error.error_percent_first75,
+                res.curve.c, _optimum_c(part, plant, params), bool(charge and charge.incomplete),
+                bool(charge and charge.inputs_missing(plant.charge_limits)),
+                charge.end_reason if charge else "the stream ended")
+
+
+def _row(charge_id: int, start: float, end: float, initial: float, poured: float, error: float,
+         first75: float, c: float, optimum_c: float | None, incomplete: bool, inputs_missing: bool,
+         end_reason: str, node_restarted: bool | None = None,
+         summary: str | None = None) -> dict[str, object]:
+    """One charge of ``replay --json``, in the same keys whether offline or from the live graph
+    (which adds whether a node restarted and where the row comes from)."""
+    row: dict[str, object] = {
+        "charge_id": charge_id, "start_s": start, "end_s": end, "initial_hm_kg": initial,
+        "poured_hm_kg": poured, "error_percent": error, "error_percent_first75": first75, "c": c,
+        "optimum_c": optimum_c, "incomplete": incomplete, "inputs_missing": inputs_missing}
+    if node_restarted is not None:
+        row["node_restarted"] = node_restarted
+    row["end_reason"] = end_reason
+    if summary is not None:
+        row["summary"] = summary
+    return row
 
 
 def _estimator_settings(params: TwinParams, plant: Plant) -> EstimatorSettings:
@@ -216,14 +246,10 @@ def _live_estimate_json(cid: int, part: ChargeRecord, result: ReplayResult,
 
 def _summary_json(s: ChargeSummary) -> dict[str, object]:
     """One charge of ``replay --json`` (live) from the graph's summary on twin/charges."""
-    return {"charge_id": s.charge_id, "start_s": stamp_seconds(s.start), "end_s": stamp_seconds(s.end),
-            "initial_hm_kg": s.initial_mass, "poured_hm_kg": s.poured_mass,
-            "error_percent": s.mean_error_percent, "error_percent_first75": s.mean_error_percent_first75,
-            "c": s.flow_resistance_coefficient,
-            "optimum_c": (s.optimum_flow_resistance_coefficient
-                          if math.isfinite(s.optimum_flow_resistance_coefficient) else None),
-            "incomplete": s.incomplete, "inputs_missing": s.inputs_missing,
-            "node_restarted": s.node_restarted, "end_reason": s.end_reason, "summary": "twin/charges"}
+    return _row(s.charge_id, stamp_seconds(s.start), stamp_seconds(s.end), s.initial_mass, s.poured_mass,
+                s.mean_error_percent, s.mean_error_percent_first75, s.flow_resistance_coefficient,
+                finite_or_none(s.optimum_flow_resistance_coefficient), s.incomplete, s.inputs_missing,
+                s.end_reason, s.node_restarted, "twin/charges")
 
 
 def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result: ReplayResult,
@@ -235,13 +261,11 @@ def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result:
     if cmp is None or pour is None:
         return None
     start, end = charge_times(charge, part)
-    return {"charge_id": cid, "start_s": start, "end_s": end, "initial_hm_kg": pour.initial_mass,
-            "poured_hm_kg": pour.poured_mass, "error_percent": cmp.mean_error_percent,
-            "error_percent_first75": cmp.mean_error_percent_first75, "c": pour.flow_resistance_coefficient,
-            "optimum_c": _optimum_c(part, plant, params),
-            "incomplete": bool(charge.incomplete) if charge else False, "inputs_missing": False,
-            "node_restarted": bool(pour.resumed), "end_reason": "the stream ended",
-            "summary": "the bag ended with the ladle on the hooks: the graph's last outputs of it"}
+    return _row(cid, start, end, pour.initial_mass, pour.poured_mass, cmp.mean_error_percent,
+                cmp.mean_error_percent_first75, pour.flow_resistance_coefficient,
+                _optimum_c(part, plant, params),
+                bool(charge and charge.incomplete), False, "the stream ended", bool(pour.resumed),
+                "the bag ended with the ladle on the hooks: the graph's last outputs of it")
 
 
 def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,
@@ -250,8 +274,6 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
     outputs: its summaries on twin/charges, and for a charge the bag ends on (its ladle still on
     the hooks) its last comparison."""
     bag = Path(args.bag)
-    several = len(charges) > 1
-    spans = [c.span(params.flow_node.weigh_window) for c, _ in charges if c is not None] or None
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise InputError(f"--rate must be > 0, got {args.rate}")
     out = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only
@@ -269,44 +291,7 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
     if launcher is not None:
         launcher.start()  # the nodes start up while this process loads rclpy and the player
     try:
-        import rclpy  # noqa: PLC0415 - the player only: `run` starts nodes without rclpy here
-        from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
-        from rclpy.utilities import try_shutdown  # noqa: PLC0415
-
-        from ladle_twin_ros.graph.replay import replay  # noqa: PLC0415
-
-        # Ctrl-C is taken at the player's next poll, not wherever Python is: a KeyboardInterrupt
-        # raised inside an rclpy call (taking a message) surfaces as a pybind11 TypeError
-        interrupted: list[int] = []
-        previous = signal.signal(signal.SIGINT, lambda signum, _frame: interrupted.append(signum))
-
-        def poll() -> bool:
-            if interrupted:
-                raise KeyboardInterrupt
-            events = launcher.poll() if launcher is not None else []
-            for event in events:
-                print(f"launcher: {event}", file=sys.stderr)
-            return bool(events)  # a node died: the player waits for it to rejoin
-
-        stamps = [item.stamp_ns * 1e-9 for _, item in inputs]
-        t_first = min(stamps)
-        shown = Progress("replay", max(stamps) - t_first, "s of bag", args.progress, line="t = {done:.0f} s",
-                         line_every=10.0, lines_to=out)
-        starts = [c.hooked_at for c, _ in charges if c is not None] if several else []
-
-        def progress(t: float) -> None:
-            k = sum(start <= t_first + t for start in starts)
-            shown.update(t, f"charge {k} of {len(charges)}" if k else "")
-
-        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # SIGINT is the handler's above
-        try:
-            result = replay(inputs, params, fast=args.fast, rate=args.rate,
-                            record=Path(args.record) if args.record else None, namespace=args.namespace,
-                            poll=poll, progress=progress, charges=spans, estimator=args.estimate_c)
-        finally:
-            shown.close()
-            signal.signal(signal.SIGINT, previous)
-            try_shutdown()
+        result = _play(args, inputs, params, charges, launcher, out)
     finally:
         if launcher is not None:
             launcher.stop()
@@ -318,6 +303,66 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         said = result.node_status.get(diagnostics_name(COMPARATOR_NODE), "no diagnostics heard")
         print(f"error: the graph produced no weight comparison (comparator_node: {said})", file=sys.stderr)
         return EXIT_FAILED
+    rows = _live_rows(args, result, params, charges, plant)
+    if rows is None:
+        return EXIT_FAILED
+    if args.json:
+        print(json.dumps({"charges": rows}, indent=2))
+    _print_live_rows(rows, result, len(charges) > 1, out)
+    return _live_verdict(args, launcher, result, out)
+
+
+def _play(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,
+          charges: list[tuple[Charge | None, ChargeRecord]], launcher: Launcher | None,
+          out: TextIO) -> ReplayResult:
+    """The bag through the graph (rclpy loaded here only), with the launcher's restarts and the
+    progress shown."""
+    spans = [c.span(params.flow_node.weigh_window) for c, _ in charges if c is not None] or None
+    import rclpy  # noqa: PLC0415 - the player only: `run` starts nodes without rclpy here
+    from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
+    from rclpy.utilities import try_shutdown  # noqa: PLC0415
+
+    from ladle_twin_ros.graph.replay import replay  # noqa: PLC0415
+
+    # Ctrl-C is taken at the player's next poll, not wherever Python is: a KeyboardInterrupt
+    # raised inside an rclpy call (taking a message) surfaces as a pybind11 TypeError
+    interrupted: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, _frame: interrupted.append(signum))
+
+    def poll() -> bool:
+        if interrupted:
+            raise KeyboardInterrupt
+        events = launcher.poll() if launcher is not None else []
+        for event in events:
+            print(f"launcher: {event}", file=sys.stderr)
+        return bool(events)  # a node died: the player waits for it to rejoin
+
+    stamps = [item.stamp_ns * 1e-9 for _, item in inputs]
+    t_first = min(stamps)
+    shown = Progress("replay", max(stamps) - t_first, "s of bag", args.progress, line="t = {done:.0f} s",
+                     line_every=10.0, lines_to=out)
+    starts = [c.hooked_at for c, _ in charges if c is not None] if len(charges) > 1 else []
+
+    def progress(t: float) -> None:
+        k = sum(start <= t_first + t for start in starts)
+        shown.update(t, f"charge {k} of {len(charges)}" if k else "")
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # SIGINT is the handler's above
+    try:
+        result = replay(inputs, params, fast=args.fast, rate=args.rate,
+                        record=Path(args.record) if args.record else None, namespace=args.namespace,
+                        poll=poll, progress=progress, charges=spans, estimator=args.estimate_c)
+    finally:
+        shown.close()
+        signal.signal(signal.SIGINT, previous)
+        try_shutdown()
+    return result
+
+
+def _live_rows(args: argparse.Namespace, result: ReplayResult, params: TwinParams,
+               charges: list[tuple[Charge | None, ChargeRecord]],
+               plant: Plant) -> list[dict[str, object]] | None:
+    """One row per charge from the graph's outputs (None, said: a charge the graph never compared)."""
     rows: list[dict[str, object]] = []
     for k, (charge, part) in enumerate(charges, 1):
         summary = result.summaries.get(charge.charge_id if charge else k)
@@ -326,14 +371,16 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         if row is None:
             print(f"error: the graph compared {len(result.comparisons)} of the bag's {len(charges)} charges "
                   f"(none of charge {charge.charge_id if charge else k})", file=sys.stderr)
-            return EXIT_FAILED
+            return None
         if args.estimate_c:
             row.update(_live_estimate_json(int(row["charge_id"]), part, result, plant))  # type: ignore[call-overload]
         if args.adapt_c:  # the graph's twin followed the estimate: its error is the adaptive one
             row["error_percent_adaptive"] = row["error_percent"]
         rows.append(row)
-    if args.json:
-        print(json.dumps({"charges": rows}, indent=2))
+    return rows
+
+
+def _print_live_rows(rows: list[dict[str, object]], result: ReplayResult, several: bool, out: TextIO) -> None:
     for row in rows:
         cmp = result.comparisons.get(int(row["charge_id"]))  # type: ignore[call-overload]
         samples = f" ({cmp.sample_count} load cell samples)" if cmp is not None else ""
@@ -350,6 +397,12 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
             print(f"  {name}online c {at} at 25/50/75 % poured, last {row['c_estimate_final']:.3f}; HM "
                   f"predicted 30 s ahead off by {row['prediction_error_percent_30s'] or math.nan:.2f} % of "
                   "the charge", file=out)
+
+
+def _live_verdict(args: argparse.Namespace, launcher: Launcher | None, result: ReplayResult,
+                  out: TextIO) -> int:
+    """Exit 1, said, when the result is not valid: a hoist-mode crane that lost its state, a
+    graph that did not keep up."""
     restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits} if launcher else {}
     if restarts:
         print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)", file=out)

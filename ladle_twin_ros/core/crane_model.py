@@ -277,7 +277,7 @@ class CraneModel:
         for name in (MAIN_HOIST, AUX_HOIST):
             self._target[name] = min(max(self._target[name], crane.min_rope_length), crane.max_rope_length)
 
-    def step(self, steps: int = 1) -> None:
+    def step(self, steps: int = 1) -> None:  # noqa: PLR0915 (a loop unrolled by hand, see below)
         """Advance ``steps`` fixed steps with friction in the loop (Eq. 1 at every step).
 
         The loop is written out by hand (no helper calls): it runs 1000 times per

@@ -117,6 +117,21 @@ class PourController:
         self._now, self._tilt_time = time, tilt_time
         poured = self.initial - hm_mass if math.isfinite(hm_mass) else math.nan
         stop = self._why_stop(time, tilt_time, hm_time, tilt, hm_mass, c, target, measured_rate, alarm)
+        idle = self._follow_lifecycle(stop, target, tilt, poured)
+        if idle is not None:
+            return idle
+        if self.state == ControlState.STOPPING:
+            goal = self._toward(tilt, 0.0, dt)
+            if goal <= 1e-6 and tilt <= math.radians(0.5):
+                done = self.reason.startswith("the total")
+                self.state = ControlState.DONE if done else ControlState.ABORTED
+            return self._out(goal, 0.0, poured)
+        assert target is not None
+        return self._pour(time, tilt, hm_mass, hm_time, c, target, dt, poured)
+
+    def _follow_lifecycle(self, stop: str, target: PourTarget | None, tilt: float,
+                          poured: float) -> ControlOutput | None:
+        """A stop, a re-arm or a new pour's start; the output when there is nothing to do."""
         if stop and self.state in (ControlState.APPROACH, ControlState.POURING):
             self.state, self.reason = ControlState.STOPPING, stop
         ended = self.state in (ControlState.DONE, ControlState.ABORTED)
@@ -131,13 +146,12 @@ class PourController:
             else:  # nothing to do: the crane is left where it is (no command goes out)
                 self.goal = self.base = tilt if math.isfinite(tilt) else self.goal
                 return self._out(self.goal, 0.0, poured)
-        if self.state == ControlState.STOPPING:
-            goal = self._toward(tilt, 0.0, dt)
-            if goal <= 1e-6 and tilt <= math.radians(0.5):
-                done = self.reason.startswith("the total")
-                self.state = ControlState.DONE if done else ControlState.ABORTED
-            return self._out(goal, 0.0, poured)
-        assert target is not None
+        return None
+
+    def _pour(self, time: float, tilt: float, hm_mass: float, hm_time: float, c: float, target: PourTarget,
+              dt: float, poured: float) -> ControlOutput:
+        """Approach the lip, then the tilt that pours the target rate (with feedback on the poured
+        mass), until the total is reached."""
         self.inverse.c = c
         rho = self.plant.hm_density
         volume = hm_mass / rho

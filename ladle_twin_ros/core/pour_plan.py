@@ -171,6 +171,39 @@ def _bisect(f: Callable[[float], float], lo: float, hi: float, tol: float = 1e-7
     return 0.5 * (lo + hi)
 
 
+class _Trajectory:
+    """The plan as it is stepped: the flow model along the tilt, one sample per ``dt``."""
+
+    def __init__(self, flow: FlowModel, plant: Plant, dt: float, hm_mass: float) -> None:
+        self.flow, self.plant, self.dt, self.rho = flow, plant, dt, plant.hm_density
+        self.times, self.tilts, self.wanted, self.rates, self.masses = [0.0], [0.0], [0.0], [0.0], [hm_mass]
+        self.limited: list[float] = []  # times the tilt rate limit held the tilt back
+
+    @property
+    def t(self) -> float:
+        return self.times[-1]
+
+    @property
+    def theta(self) -> float:
+        return self.tilts[-1]
+
+    def advance(self, theta: float, want: float) -> None:
+        t = self.t + self.dt
+        state = self.flow.step(t, theta)
+        self.times.append(t)
+        self.tilts.append(theta)
+        self.wanted.append(want)
+        self.rates.append(state.flow_rate * self.rho)
+        self.masses.append(state.volume * self.rho)
+
+    def tilt_to(self, goal: float, until: float = math.inf) -> None:
+        """To ``goal`` at the drives' pace, pouring no target (or until ``until`` s)."""
+        while abs(goal - self.theta) > 1e-9 and self.t < until:
+            step = tilt_step(self.theta, goal, self.dt, self.plant)
+            theta = min(goal, self.theta + step) if goal > self.theta else max(goal, self.theta - step)
+            self.advance(theta, 0.0)
+
+
 def plan_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, dt: float = STEP,
               max_duration: float = 900.0) -> PourPlan:
     """The tilt, rates and commands that pour ``target`` from a ladle holding ``hm_mass`` kg
@@ -187,34 +220,47 @@ def plan_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, dt: fl
         unmet.append(f"the total {total / 1e3:.1f} t is more than the charge's {hm_mass / 1e3:.1f} t: "
                      "the ladle is emptied")
         total, whole = hm_mass, True
-    flow = FlowModel(tables, c, hm_mass / rho, plant.ladle.lip_radius, plant.gravity)
-    times, tilts, wanted, rates, masses = [0.0], [0.0], [0.0], [0.0], [hm_mass]
-    t, theta = 0.0, 0.0
-    flow_start = tilt_back = math.nan
-    rate_short: float | None = None  # when the lip first could not give the rate
-    limited: list[float] = []  # times the tilt rate limit held the tilt back
+    traj = _Trajectory(FlowModel(tables, c, hm_mass / rho, plant.ladle.lip_radius, plant.gravity), plant, dt,
+                       hm_mass)
+    traj.tilt_to(inv.lip_angle(hm_mass / rho, 0.0))  # up to the lip at the drives' pace
+    flow_start = traj.t
+    rate_short = _pour_target(traj, inv, target, total, whole, hm_mass, max_duration, unmet)
+    tilt_back = traj.t
+    if whole:  # tip out: to the limit, held until it is empty (or the time is up)
+        traj.tilt_to(inv.theta_max, until=max_duration)
+        while traj.flow.state.volume * rho > 1e-4 * hm_mass and traj.t < max_duration:
+            traj.advance(traj.theta, 0.0)
+    traj.tilt_to(0.0)  # back upright at the drives' pace
+    for _ in range(round(HOLD_S / dt)):
+        traj.advance(0.0, 0.0)
+    time, tilt, held = np.array(traj.times), np.array(traj.tilts), np.array(traj.masses)
+    commands = commands_from_tilt(time, tilt, plant)
+    if commands.clamped:
+        unmet.append(f"{commands.clamped} command samples beyond the drive limits (clamped)")
+    # a whole charge's last EMPTY_SHARE: its flow dies away as the ladle empties, whatever the tilt
+    ending = float(time[np.argmax(held <= EMPTY_SHARE * hm_mass)]) if whole else tilt_back
+    steady = (flow_start + target.steady_from, min(tilt_back, ending))
+    if rate_short is None:
+        unmet.extend(_shortfall(traj, steady, flow_start, hm_mass))
+    return PourPlan(time, tilt, np.array(traj.wanted), np.array(traj.rates), held, commands, flow_start,
+                    steady, tilt_back, tuple(unmet))
 
-    def advance(new_theta: float, want: float) -> None:
-        nonlocal t, theta
-        t += dt
-        theta = new_theta
-        state = flow.step(t, theta)
-        times.append(t)
-        tilts.append(theta)
-        wanted.append(want)
-        rates.append(state.flow_rate * rho)
-        masses.append(state.volume * rho)
 
-    # up to the lip at the drives' pace
-    lip = inv.lip_angle(hm_mass / rho, 0.0)
-    while theta < lip - 1e-9:
-        advance(min(lip, theta + tilt_step(theta, lip, dt, plant)), 0.0)
-    flow_start = t
-    while t < max_duration:
-        volume = flow.state.volume
+def _pour_target(traj: _Trajectory, inv: FlowInverse, target: FlowTarget, total: float, whole: bool,
+                 hm_mass: float, max_duration: float, unmet: list[str]) -> float | None:
+    """From the lip on, the tilt that pours the target's rate at each step's end, until the total
+    (tilting back from then pours the rest) or the ladle is empty; what it could not do goes to
+    ``unmet``. Returns when the lip first could not give the rate (None: it always could)."""
+    plant, dt, rho = traj.plant, traj.dt, traj.rho
+    flow_start = traj.t
+    rate_short: float | None = None
+    while traj.t < max_duration:
+        t, theta = traj.t, traj.theta
+        volume = traj.flow.state.volume
         poured = hm_mass - volume * rho
-        near = total - poured < 60.0 * max(wanted[-1], 1.0)  # within a minute of flow of the total
-        if not whole and near and poured + tilt_back_pour(tables, c, plant, volume, theta, dt) * rho >= total:
+        near = total - poured < 60.0 * max(traj.wanted[-1], 1.0)  # within a minute of flow of the total
+        if not whole and near and \
+                poured + tilt_back_pour(inv.tables, inv.c, plant, volume, theta, dt) * rho >= total:
             break
         want = target.at(t + dt - flow_start)
         left = volume * rho
@@ -238,42 +284,31 @@ def plan_pour(plant: Plant, hm_mass: float, c: float, target: FlowTarget, dt: fl
         step = tilt_step(theta, goal, dt, plant)
         if abs(goal - theta) > step:
             goal = theta + math.copysign(step, goal - theta)
-            limited.append(t + dt)
-        advance(goal, want)
+            traj.limited.append(t + dt)
+        traj.advance(goal, want)
     else:
         unmet.append(f"not done within {max_duration:.0f} s")
-    tilt_back = t
-    if whole:  # tip out: to the limit, held until it is empty (or the time is up)
-        while theta < inv.theta_max - 1e-9 and t < max_duration:
-            advance(min(inv.theta_max, theta + tilt_step(theta, inv.theta_max, dt, plant)), 0.0)
-        while flow.state.volume * rho > 1e-4 * hm_mass and t < max_duration:
-            advance(theta, 0.0)
-    while theta > 1e-9:  # back upright at the drives' pace
-        advance(max(0.0, theta - tilt_step(theta, 0.0, dt, plant)), 0.0)
-    for _ in range(round(HOLD_S / dt)):
-        advance(0.0, 0.0)
-    time, tilt, held = np.array(times), np.array(tilts), np.array(masses)
-    commands = commands_from_tilt(time, tilt, plant)
-    if commands.clamped:
-        unmet.append(f"{commands.clamped} command samples beyond the drive limits (clamped)")
-    # a whole charge's last EMPTY_SHARE: its flow dies away as the ladle empties, whatever the tilt
-    ending = float(time[np.argmax(held <= EMPTY_SHARE * hm_mass)]) if whole else tilt_back
-    steady = (flow_start + target.steady_from, min(tilt_back, ending))
-    worst = _rate_short(time, np.array(wanted), np.array(rates), steady)
-    if worst is not None and rate_short is None:
-        at, short = worst
-        k = int(np.searchsorted(time, at))
-        if any(abs(x - at) < 1.5 * dt for x in limited):
-            limit = math.degrees(plant.crane.max_tilt_rate)
-            why = f"the tilt rate limit ({limit:.1f} deg/s, or the drives') held it back"
-        elif held[k] <= NEARLY_EMPTY * hm_mass:
-            why = f"the ladle nearly empty ({held[k] / 1e3:.1f} t left)"
-        else:
-            why = "a rate too high for the lip"
-        unmet.append(f"the planned rate falls {100 * short:.1f} % short of the target at "
-                     f"{at - flow_start:.0f} s of pouring: {why}")
-    return PourPlan(time, tilt, np.array(wanted), np.array(rates), held, commands, flow_start, steady,
-                    tilt_back, tuple(unmet))
+    return rate_short
+
+
+def _shortfall(traj: _Trajectory, steady: tuple[float, float], flow_start: float,
+               hm_mass: float) -> list[str]:
+    """Where the steady part's planned rate falls short of the target, and why, in words."""
+    time, held = np.array(traj.times), np.array(traj.masses)
+    worst = _rate_short(time, np.array(traj.wanted), np.array(traj.rates), steady)
+    if worst is None:
+        return []
+    at, short = worst
+    k = int(np.searchsorted(time, at))
+    if any(abs(x - at) < 1.5 * traj.dt for x in traj.limited):
+        limit = math.degrees(traj.plant.crane.max_tilt_rate)
+        why = f"the tilt rate limit ({limit:.1f} deg/s, or the drives') held it back"
+    elif held[k] <= NEARLY_EMPTY * hm_mass:
+        why = f"the ladle nearly empty ({held[k] / 1e3:.1f} t left)"
+    else:
+        why = "a rate too high for the lip"
+    return [f"the planned rate falls {100 * short:.1f} % short of the target at {at - flow_start:.0f} s of "
+            f"pouring: {why}"]
 
 
 def tilt_back_pour(tables: LadleTables, c: float, plant: Plant, volume: float, theta: float,

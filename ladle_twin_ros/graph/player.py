@@ -13,7 +13,6 @@ from typing import Any
 from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, PourState, WeightComparison
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
@@ -27,6 +26,7 @@ from ladle_twin_ros.nodes.common import (
     SHIFT_QOS,
     STREAM_QOS,
     TWIN_QOS,
+    WRITER_QOS,
     status_level,
     to_stamp,
 )
@@ -68,11 +68,9 @@ def to_rclpy(topic: str, item: BagMessage) -> Any:
 class BagPlayer(Node):
     def __init__(self, record: Path | None, namespace: str = "") -> None:
         super().__init__(PLAYER_NODE, namespace=namespace or "/")
-        clock_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.VOLATILE)
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, clock_qos)
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, WRITER_QOS[CLOCK_TOPIC])
         self.clock_now = -math.inf  # the last tick sent
-        self.pubs = {topic: self.create_publisher(MESSAGE_CLASSES[topic], topic, STREAM_QOS)
+        self.pubs = {topic: self.create_publisher(MESSAGE_CLASSES[topic], topic, WRITER_QOS[topic])
                      for topic in INPUT_TOPICS}
         self.writer = BagWriter(record) if record is not None else None
         self.latest: dict[str, float] = {}  # the newest stamp heard on each output

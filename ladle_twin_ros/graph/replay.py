@@ -144,17 +144,22 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         result.wall_time = time.monotonic() - wall0
         result.sim_time = t_last - t_first
     finally:
-        result.outputs = dict(node.counts)
-        result.lateness = dict(node.reports.lateness)
-        result.node_status = dict(node.reports.status)
-        result.last_comparison = node.last_comparison
-        result.comparisons = dict(node.comparisons)
-        result.pours = dict(node.pours)
-        result.summaries = dict(node.summaries)
-        result.estimates = dict(node.estimates)
+        _take_outputs(node, result)
         node.close()
         node.destroy_node()
     return result
+
+
+def _take_outputs(node: BagPlayer, result: ReplayResult) -> None:
+    """What the player heard of the twin's outputs, into ``result`` (also when the replay failed)."""
+    result.outputs = dict(node.counts)
+    result.lateness = dict(node.reports.lateness)
+    result.node_status = dict(node.reports.status)
+    result.last_comparison = node.last_comparison
+    result.comparisons = dict(node.comparisons)
+    result.pours = dict(node.pours)
+    result.summaries = dict(node.summaries)
+    result.estimates = dict(node.estimates)
 
 
 def _play_fast(node: BagPlayer, msgs: list[_Input], lockstep: Lockstep, result: ReplayResult,

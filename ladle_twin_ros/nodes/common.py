@@ -50,6 +50,7 @@ from ladle_twin_ros.topics import (
     CELLS_TOPIC,
     CHARGES_TOPIC,
     CLOCK_BACK_KEY,
+    CLOCK_TOPIC,
     COMPARISON_TOPIC,
     DIAGNOSTICS_TOPIC,
     FLOW_ESTIMATE_TOPIC,
@@ -62,6 +63,9 @@ from ladle_twin_ros.topics import (
     POUR_TOPIC,
     RECEIVED_KEY,
     REJECTED_KEY,
+    ROBOT_DESCRIPTION_TOPIC,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
     WRITERS_KEY,
     diagnostics_name,
 )
@@ -86,6 +90,18 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, histor
 # For a subscriber of a twin output that only ever uses the newest sample.
 LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# /diagnostics, /tf and a player's /clock, as ROS 2 tools write them: reliable, volatile, a short history
+STATUS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# The QoS each topic is written with, written once: the nodes' writers take it (TwinNode.writer),
+# and docs/topics.md's QoS table is made from it (test/test_docs.py)
+WRITER_QOS: dict[str, QoSProfile] = {
+    **{topic: STREAM_QOS for topic in (*INPUT_TOPICS, POUR_TARGET_TOPIC)},
+    **{topic: TWIN_QOS for topic in (JOINT_STATES_TOPIC, FRICTION_TOPIC, POUR_TOPIC, COMPARISON_TOPIC,
+                                     FLOW_ESTIMATE_TOPIC)},
+    CHARGES_TOPIC: SHIFT_QOS, DIAGNOSTICS_TOPIC: STATUS_QOS, TF_TOPIC: STATUS_QOS, CLOCK_TOPIC: STATUS_QOS,
+    TF_STATIC_TOPIC: LATCHED_QOS, ROBOT_DESCRIPTION_TOPIC: LATCHED_QOS,
+}
 
 # the rclpy message class of each topic of the contract (ladle_twin_ros.topics.MESSAGE_TYPES)
 MESSAGE_CLASSES: dict[str, type] = {
@@ -151,7 +167,7 @@ class TwinNode(Node, Generic[P]):
         self._last_reject = -math.inf
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._diag_pub = self.writer(DIAGNOSTICS_TOPIC)
         # on the wall clock: a node says how it is while a replay's /clock waits (after a restart)
         self.create_timer(self.params.diagnostics_period, self._publish_diagnostics, clock=self.wall_clock)
 
@@ -185,6 +201,10 @@ class TwinNode(Node, Generic[P]):
             kwargs["event_callbacks"] = SubscriptionEventCallbacks(
                 matched=functools.partial(self._writers_matched, topic))
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+    def writer(self, topic: str, msg_type: type | None = None) -> Any:
+        """A publisher of ``topic`` with the contract's type and QoS (:data:`WRITER_QOS`)."""
+        return self.create_publisher(msg_type or MESSAGE_CLASSES[topic], topic, WRITER_QOS[topic])
 
     def _writers_matched(self, topic: str, info: QoSSubscriptionMatchedInfo) -> None:
         self.writers_most[topic] = max(self.writers_most[topic], info.current_count)

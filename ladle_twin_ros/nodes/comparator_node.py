@@ -28,7 +28,6 @@ from ladle_twin_ros.core.shift import ChargeSummary as Summary
 from ladle_twin_ros.nodes.common import (
     CHECKPOINT_PERIOD,
     OK,
-    SHIFT_QOS,
     STREAM_QOS,
     TWIN_QOS,
     WARN,
@@ -53,8 +52,8 @@ class ComparatorNode(TwinNode[ComparatorParams]):
     def __init__(self) -> None:
         super().__init__(COMPARATOR_NODE, ComparatorParams)
         self.trailing = TrailingComparator(self.plant.ladle.empty_mass)
-        self.pub = self.create_publisher(WeightComparison, COMPARISON_TOPIC, TWIN_QOS)
-        self.charges_pub = self.create_publisher(ChargeSummary, CHARGES_TOPIC, SHIFT_QOS)
+        self.pub = self.writer(COMPARISON_TOPIC)
+        self.charges_pub = self.writer(CHARGES_TOPIC)
         # fitted here, off the executor (_fit_summaries)
         self.shift = ShiftLog(self.plant.ladle.empty_mass, charge_capacity(self.plant),
                               self.plant.charge_limits)

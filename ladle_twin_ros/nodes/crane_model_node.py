@@ -39,11 +39,9 @@ from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
     CELLS_WAIT,
     ERROR,
-    LATCHED_QOS,
     LATEST_QOS,
     OK,
     STREAM_QOS,
-    TWIN_QOS,
     WARN,
     TwinNode,
     run_node,
@@ -78,19 +76,19 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             self.get_logger().error(f"restarted mid-run: the crane's state at t = {lost_state_at:.2f} s "
                                     "is lost; the model starts over upright (hoist-mode results from here "
                                     "are not valid)")
-        self.pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, TWIN_QOS)
+        self.pub = self.writer(JOINT_STATES_TOPIC)
         # the crane drawn from its URDF (a viewer's 3D panel, RViz): its links' poses with every
         # joint state, from the same joint positions
         self.prefix = self.params.frame_prefix
         urdf = crane_urdf(self.plant, display=True, frame_prefix=self.prefix)
         self.urdf_joints = urdf_joints(urdf)
-        self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, 10)
-        self.description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC, LATCHED_QOS)
+        self.tf_pub = self.writer(TF_TOPIC, TFMessage)
+        self.description_pub = self.writer(ROBOT_DESCRIPTION_TOPIC, String)
         self.description_pub.publish(String(data=urdf))
         bridge_at = (0.0, self.params.runway_position, 0.0)
         root = Transform(WORLD_FRAME, self.prefix + self.crane.model.urdf_root, bridge_at, IDENTITY)
         static = [_transform(t, Time()) for t in (root, *fixed_transforms(self.urdf_joints))]
-        self.static_pub = self.create_publisher(TFMessage, TF_STATIC_TOPIC, LATCHED_QOS)
+        self.static_pub = self.writer(TF_STATIC_TOPIC, TFMessage)
         self.static_pub.publish(TFMessage(transforms=static))  # stamp 0: valid at any time
         self.create_timer(CELLS_WAIT / 4, self._cells_late, clock=self.wall_clock)
         # before the commands': a load cell sample and the commands of the same moment are taken

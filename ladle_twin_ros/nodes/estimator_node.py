@@ -20,7 +20,7 @@ from ladle_twin_msgs.msg import FlowEstimate, LadleAngle, LoadCells
 from ladle_twin_ros.core.charges import charge_limits
 from ladle_twin_ros.core.flow_estimator import EstimatorOutput, EstimatorSettings, ShiftEstimator
 from ladle_twin_ros.core.ladle_geometry import tables_for
-from ladle_twin_ros.nodes.common import OK, STREAM_QOS, TWIN_QOS, WARN, TwinNode, run_node, to_stamp
+from ladle_twin_ros.nodes.common import OK, STREAM_QOS, WARN, TwinNode, run_node, to_stamp
 from ladle_twin_ros.params import EstimatorParams
 from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, ESTIMATOR_NODE, FLOW_ESTIMATE_TOPIC
 
@@ -33,7 +33,7 @@ class EstimatorNode(TwinNode[EstimatorParams]):
                                      offset=p.estimate_tilt_offset)
         limits = charge_limits(self.plant, p.weigh_window)
         self.shift = ShiftEstimator(tables_for(self.plant), self.plant, limits, settings, p.publish_every)
-        self.pub = self.create_publisher(FlowEstimate, FLOW_ESTIMATE_TOPIC, TWIN_QOS)
+        self.pub = self.writer(FLOW_ESTIMATE_TOPIC)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.create_subscription(LadleAngle, ANGLE_TOPIC, self.on_angle, STREAM_QOS)
         self.expect_input(CELLS_TOPIC)

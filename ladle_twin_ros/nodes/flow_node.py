@@ -54,7 +54,7 @@ class FlowNode(TwinNode[FlowParams]):
         self.flow = ChargeFlow(self.plant, settings)  # the crane's day, charge by charge
         self.cells_heard_wall = -math.inf  # when the last load cell sample came (wall time)
         self.create_timer(CELLS_WAIT / 4, self._cells_late, clock=self.wall_clock)
-        self.pub = self.create_publisher(PourState, POUR_TOPIC, TWIN_QOS)
+        self.pub = self.writer(POUR_TOPIC)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         if self.mode == "angle":
             self.create_subscription(LadleAngle, ANGLE_TOPIC, self.on_angle, STREAM_QOS)

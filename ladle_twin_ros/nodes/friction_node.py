@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from ladle_twin_ros.core.friction import FrictionEstimator
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.nodes.common import LATEST_QOS, TWIN_QOS, WARN, TwinNode, run_node
+from ladle_twin_ros.nodes.common import LATEST_QOS, WARN, TwinNode, run_node
 from ladle_twin_ros.params import FrictionParams
 from ladle_twin_ros.topics import FRICTION_NODE, FRICTION_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC
 
@@ -26,7 +26,7 @@ class FrictionNode(TwinNode[FrictionParams]):
         super().__init__(FRICTION_NODE, FrictionParams)
         self.estimator = FrictionEstimator(self.plant)
         self.names = [j.name for j in self.plant.joints]
-        self.pub = self.create_publisher(JointFriction, FRICTION_TOPIC, TWIN_QOS)
+        self.pub = self.writer(FRICTION_TOPIC)
         # Only the newest joint state and HM are used (at each publish): keep one, so a burst of
         # them (fast replay) costs one callback, not one each.
         self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joints, LATEST_QOS)

@@ -35,7 +35,6 @@ from ladle_twin_ros.nodes.common import (
     MESSAGE_CLASSES,
     OK,
     STALE,
-    STREAM_QOS,
     TwinNode,
     run_node,
     to_stamp,
@@ -136,7 +135,7 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         self.config = load_plc_config(Path(path))
         self.assembler = MessageAssembler(self.config.tags, window=self.config.sample_window_ms / 1000.0)
         topics = {MESSAGE_TOPICS[t.message] for t in self.config.tags}
-        self.pubs = {t: self.create_publisher(MESSAGE_CLASSES[t], t, STREAM_QOS) for t in topics}
+        self.pubs = {t: self.writer(t) for t in topics}
         self.connected = False
         self.connects = 0
         self.last_error = ""

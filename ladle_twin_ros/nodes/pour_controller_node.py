@@ -54,7 +54,7 @@ class PourControllerNode(TwinNode[PourControllerParams]):
     def __init__(self) -> None:
         super().__init__(POUR_CONTROLLER_NODE, PourControllerParams)
         self.c_default = self.params.coefficient(self.plant.flow_resistance_coefficient)
-        self.pub = self.create_publisher(HoistCommand, HOIST_TOPIC, STREAM_QOS)
+        self.pub = self.writer(HOIST_TOPIC)
         self.create_subscription(PourTarget, POUR_TARGET_TOPIC, self.on_target, STREAM_QOS)
         self.create_subscription(PourState, POUR_TOPIC, self.on_pour, LATEST_QOS)
         self.create_subscription(FlowEstimate, FLOW_ESTIMATE_TOPIC, self.on_estimate, LATEST_QOS)

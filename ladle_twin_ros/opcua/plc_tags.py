@@ -137,6 +137,13 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise InputError(f"PLC config: missing or malformed key {exc}") from exc
+    _check_session(config)
+    _check_tags(tags)
+    return config
+
+
+def _check_session(config: PlcConfig) -> None:
+    """The endpoint's security, intervals and queue: each refused in one line."""
     if config.security_policy not in get_args(SecurityPolicy):
         raise InputError("PLC config: security.policy must be None or Basic256Sha256, "
                          f"got {config.security_policy!r}")
@@ -163,6 +170,10 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
                          f"got {config.queue_size!r}")
     if config.timestamps not in get_args(Timestamps):
         raise InputError(f"PLC config: timestamps must be source or receive, got {config.timestamps!r}")
+
+
+def _check_tags(tags: tuple[TagSpec, ...]) -> None:
+    """Each tag a field of a message, once; each message with every field."""
     seen: dict[tuple[str, str], str] = {}
     for tag in tags:
         if tag.message not in MESSAGE_FIELDS:
@@ -179,7 +190,6 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
         missing = set(MESSAGE_FIELDS[message]) - {f for (m, f) in seen if m == message}
         if missing:
             raise InputError(f"PLC config: {message} lacks tags for {sorted(missing)}")
-    return config
 
 
 def load_plc_config(path: Path) -> PlcConfig:

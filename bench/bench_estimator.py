@@ -22,9 +22,9 @@ from pathlib import Path
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
-from ladle_twin_ros.pipeline import POURED_MARKS, estimate_charge, replay_angle
+from ladle_twin_ros.offline.pipeline import POURED_MARKS, estimate_charge, replay_angle
+from ladle_twin_ros.offline.synthetic import SAMPLE_CHARGES, ChargeSpec, write_charge
 from ladle_twin_ros.resources import bag_path
-from ladle_twin_ros.synthetic import SAMPLE_CHARGES, ChargeSpec, write_charge
 
 LIMITS = {0.25: 0.05, 0.5: 0.03, 0.75: 0.03}
 KNOTS = ((0, 10, 40, 250), (0, 0, 19, 88))

@@ -21,7 +21,7 @@ from pathlib import Path
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.core.pour_control import ControllerSettings, PourTarget
 from ladle_twin_ros.core.pour_plan import FlowTarget
-from ladle_twin_ros.pour_trial import try_closed_loop, try_pour
+from ladle_twin_ros.offline.pour_trial import try_closed_loop, try_pour
 
 CHARGE, RATE, TOTAL = 331500.0, 2500.0, 250000.0
 RMS_TARGET, TOTAL_TARGET = 3.0, 0.5  # %

@@ -23,8 +23,8 @@ from pathlib import Path
 from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.offline.pipeline import replay_angle, replay_hoist
 from ladle_twin_ros.params import DEFAULTS
-from ladle_twin_ros.pipeline import replay_angle, replay_hoist
 from ladle_twin_ros.resources import bag_path
 
 RATIO_TARGET = 1.5

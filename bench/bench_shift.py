@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.synthetic import ChargeSpec, ShiftSpec, write_shift
+from ladle_twin_ros.offline.synthetic import ChargeSpec, ShiftSpec, write_shift
 from ladle_twin_ros.topics import TWIN_NODES
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]

@@ -21,10 +21,10 @@ from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
+from ladle_twin_ros.offline.pipeline import initial_hm_from_cells, replay_angle, replay_hoist, split_charges
+from ladle_twin_ros.offline.synthetic import SHIFT_1, ChargeSpec, ShiftSpec, write_charge, write_shift
 from ladle_twin_ros.params import DEFAULTS
-from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle, replay_hoist, split_charges
 from ladle_twin_ros.resources import bag_path
-from ladle_twin_ros.synthetic import SHIFT_1, ChargeSpec, ShiftSpec, write_charge, write_shift
 
 PLANT = load_plant()
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]

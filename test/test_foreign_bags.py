@@ -19,8 +19,8 @@ from rosbags.convert import convert
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import BagWriter, bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
-from ladle_twin_ros.pipeline import replay_angle
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+from ladle_twin_ros.offline.pipeline import replay_angle
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 SPEC = ChargeSpec("foreign_charge", 31, 0.33, 329000.0, (0, 5, 18, 70), (0, 0, 24, 88))

@@ -25,10 +25,10 @@ from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.graph.domains import claim_domain
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.offline.pipeline import estimate_charge, replay_angle, replay_hoist
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.params import load_twin_params
-from ladle_twin_ros.pipeline import estimate_charge, replay_angle, replay_hoist
 from ladle_twin_ros.resources import bag_path, config_path
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 TRUE_C = 0.35

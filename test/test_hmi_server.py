@@ -262,3 +262,22 @@ def test_the_online_estimate_reads_with_its_units(certs: TrialCertificates) -> N
             in30 = await client.get_node(f"ns={idx};s=Crane1.Estimate.RemainingMassIn30s").read_value()
             assert in30 == 150000.0
     _serve(_config(certs), check)
+
+
+def test_every_value_a_crane_view_writes_is_a_variable_of_the_hmi() -> None:
+    """core.hmi_view names the HMI's variables and levels as hmi_variables and the nodes do."""
+    from ladle_twin_ros.core.alarms import AlarmLimits
+    from ladle_twin_ros.core.hmi_view import ERROR_LEVEL, STALE_LEVEL, CraneView
+    from ladle_twin_ros.nodes.common import ERROR, STALE
+
+    assert (ERROR_LEVEL, STALE_LEVEL) == (ERROR, STALE)
+    plant = load_plant()
+    limits = AlarmLimits(5000.0, 5.0, 2.0, 3.0)
+    view = CraneView(plant, limits)
+    written = {**view.pour(1.0, 0.5, 100.0, 1e3, 299e3, 300e3, True, 1, 0.0),
+               **view.comparison(1.0, 3e5, 3e5, 0.1, 0.1, 0.1, 0.0),
+               **view.summary(1, 0.0, 3e5, 3e5, 0.1, 0.1, 0.3, False),
+               **view.cells(1.0, 2e5, 2e5), **view.health([("flow_node", 0, "running")], 0.0),
+               **view.check_stale(100.0)}
+    names = {v.path for v in hmi_variables(plant, limits)}
+    assert set(written) - names == set()

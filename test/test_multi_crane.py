@@ -34,11 +34,11 @@ from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
 from ladle_twin_ros.nodes.common import STREAM_QOS
+from ladle_twin_ros.offline.pipeline import initial_hm_from_cells, replay_angle
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import make_trial_certificates
 from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, hmi_config_from_dict
-from ladle_twin_ros.pipeline import initial_hm_from_cells, replay_angle
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.topics import CELLS_TOPIC
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]

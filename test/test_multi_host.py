@@ -27,7 +27,7 @@ import pytest
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 SPEC = ChargeSpec("host_charge", 17, 0.33, 329000.0, (0, 5, 15, 60), (0, 0, 24, 88))

@@ -30,6 +30,7 @@ from ladle_twin_msgs.msg import LoadCells
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import (
     CLIENT_URI,
     PLC_BRIDGE_URI,
@@ -48,7 +49,6 @@ from ladle_twin_ros.opcua.hmi_server import (
 from ladle_twin_ros.opcua.plc_sim import tag_events
 from ladle_twin_ros.opcua.plc_tags import plc_config_from_dict
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIENT_JS = ROOT / "test" / "opcua_js" / "hmi_client.js"

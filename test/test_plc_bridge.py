@@ -21,10 +21,11 @@ from ladle_twin_msgs.msg import HoistCommand, LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import PLC_BRIDGE_URI, write_certificate_pair
+from ladle_twin_ros.opcua.plc_client import Backoff
 from ladle_twin_ros.opcua.plc_tags import MessageAssembler, PlcSample, load_plc_config, plc_config_from_dict
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 
@@ -262,3 +263,18 @@ def test_a_sample_split_over_two_publish_responses_is_one_message() -> None:
     now[0] = 0.030
     assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"]) for s in asm.flush(held=0.015)] == [
         (398000.0, 11000.0)]
+
+
+def test_backoff_an_outage_doubles_the_wait_to_the_most_and_a_session_starts_it_over() -> None:
+    backoff = Backoff(0.5, 10.0)
+    assert [backoff.failed(False) for _ in range(7)] == [0.5, 1.0, 2.0, 4.0, 8.0, 10.0, 10.0]
+    backoff.connected()
+    assert backoff.failed(False) == 0.5
+
+
+def test_backoff_a_refused_certificate_or_password_waits_the_most_at_once() -> None:
+    backoff = Backoff(0.5, 10.0)
+    assert backoff.failed(True) == 10.0
+    assert backoff.failed(False) == pytest.approx(10.0)  # until a session comes up
+    backoff.connected()
+    assert backoff.failed(False) == 0.5

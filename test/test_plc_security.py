@@ -27,12 +27,12 @@ from ladle_twin_msgs.msg import LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import PLC_BRIDGE_URI, write_certificate_pair
 from ladle_twin_ros.opcua.plc_client import PlcConnectError, connect_plc
 from ladle_twin_ros.opcua.plc_sim import run_plc_sim, tag_events
 from ladle_twin_ros.opcua.plc_tags import PlcConfig, load_plc_config
 from ladle_twin_ros.opcua.security import load_server_security
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 LOAD_TAG = "ns=2;s=Crane.MainHoist.Load_t"

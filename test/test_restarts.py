@@ -23,8 +23,8 @@ from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages, stamp_seconds
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.nodes.common import CHECKPOINT_PERIOD
-from ladle_twin_ros.pipeline import replay_angle
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
+from ladle_twin_ros.offline.pipeline import replay_angle
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 SPEC = ChargeSpec("restart_charge", 11, 0.32, 331500.0, (0, 5, 20, 100), (0, 0, 24, 88))
@@ -97,7 +97,10 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
     # bag time and one tilt interval
     again_at_most = CHECKPOINT_PERIOD * 8 + SPEC.angle_period_s + 0.2
     assert resumed[0] < t_again and t_first - t_again <= again_at_most, (resumed, t_first, t_again)
-    assert first[-1].poured_mass - again[0].poured_mass <= 0.005 * m0
+    # poured again: what the charge pours between those stamps (offline), not counted twice
+    again_poured = first[-1].poured_mass - again[0].poured_mass
+    between = float(np.diff(np.interp([t_again, t_first], offline.curve.time, offline.curve.poured_mass))[0])
+    assert again_poured == pytest.approx(between, abs=0.005 * m0), (again_poured, between)
     worst = float(np.max(np.abs(poured - np.interp(t, offline.curve.time, offline.curve.poured_mass))))
     print(f"flow restarted: resumed at t = {resumed[0]:.1f} s; worst poured mass off offline {worst / 1e3:.2f} t "
           f"= {100 * worst / m0:.2f} % of the charge")

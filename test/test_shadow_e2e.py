@@ -25,10 +25,10 @@ from helpers.ports import free_port
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.offline.pipeline import replay_angle
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import make_trial_certificates
-from ladle_twin_ros.pipeline import replay_angle
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 C = 0.30

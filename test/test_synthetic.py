@@ -16,8 +16,8 @@ import pytest
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import BagWriter, bag_topics, read_messages
+from ladle_twin_ros.offline.synthetic import SAMPLE_CHARGES, SHIFT_1, write_charge, write_shift
 from ladle_twin_ros.resources import bag_path
-from ladle_twin_ros.synthetic import SAMPLE_CHARGES, SHIFT_1, write_charge, write_shift
 
 REL = 1e-9
 

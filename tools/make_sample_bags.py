@@ -1,7 +1,7 @@
 """Regenerate the shipped sample bags (three charges and a shift): python tools/make_sample_bags.py [OUT_DIR].
 
 Deterministic (seeded) synthetic charges of the reference plant; see
-ladle_twin_ros/synthetic.py for what goes into them.
+ladle_twin_ros/offline/synthetic.py for what goes into them.
 """
 
 import shutil
@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.synthetic import SAMPLE_CHARGES, SHIFT_1, write_charge, write_shift
+from ladle_twin_ros.offline.synthetic import SAMPLE_CHARGES, SHIFT_1, write_charge, write_shift
 
 
 def main() -> None:

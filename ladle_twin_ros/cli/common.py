@@ -10,8 +10,8 @@ from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord
+from ladle_twin_ros.offline.pipeline import check_charge, split_charges
 from ladle_twin_ros.params import FlowParams, TwinParams, load_twin_params
-from ladle_twin_ros.pipeline import check_charge, split_charges
 from ladle_twin_ros.resources import config_path, share_dir
 from ladle_twin_ros.topics import (
     CRANE_MODEL_NODE,

@@ -13,8 +13,8 @@ import numpy as np
 from ladle_twin_ros.cli.common import params_file, plant_of
 from ladle_twin_ros.core.pour_plan import FlowTarget
 from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.offline.pour_trial import PourTrial, try_pour
 from ladle_twin_ros.params import load_twin_params
-from ladle_twin_ros.pour_trial import PourTrial, try_pour
 
 
 def read_profile(path: Path) -> tuple[tuple[float, float], ...]:

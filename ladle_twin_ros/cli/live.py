@@ -33,8 +33,7 @@ from ladle_twin_ros.graph.launcher import NODES, Launcher
 from ladle_twin_ros.io.bag import BagMessage, stamp_seconds
 from ladle_twin_ros.io.charge import ChargeRecord, charge_record, check_replayable, read_inputs
 from ladle_twin_ros.io.outputs import ReplayedCharge, write_offline_outputs
-from ladle_twin_ros.params import TwinParams
-from ladle_twin_ros.pipeline import (
+from ladle_twin_ros.offline.pipeline import (
     POURED_MARKS,
     EstimationResult,
     calibrate_record,
@@ -46,6 +45,7 @@ from ladle_twin_ros.pipeline import (
     replay_angle,
     replay_hoist,
 )
+from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.topics import (
     COMPARATOR_NODE,
     CRANE_MODEL_NODE,

@@ -16,9 +16,9 @@ from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord, check_replayable, read_charge
+from ladle_twin_ros.offline.pipeline import calibrate_set, charge_times, initial_hm, replay_angle
+from ladle_twin_ros.offline.report import ReportCharge, charge_names, write_report
 from ladle_twin_ros.params import FlowParams
-from ladle_twin_ros.pipeline import calibrate_set, charge_times, initial_hm, replay_angle
-from ladle_twin_ros.report import ReportCharge, charge_names, write_report
 
 
 def bag_charges(bags: list[Path], namespace: str, plant: Plant,

@@ -15,6 +15,7 @@ import math
 import re
 from dataclasses import dataclass
 
+from ladle_twin_ros.core.kinematics import aux_pin_offset
 from ladle_twin_ros.core.link_poses import Quat, Vec3, axis_angle
 from ladle_twin_ros.core.plant import Plant
 
@@ -61,9 +62,8 @@ def hm_link_mass(plant: Plant, mass: float, com_height: float) -> LinkMass:
 
 def aux_pin_in_ladle(plant: Plant) -> tuple[float, float, float]:
     """Aux pin position in the ladle link frame (origin on the trunnion axis)."""
-    lad = plant.ladle
-    return (-lad.aux_pin_distance * math.sin(lad.aux_pin_angle), 0.0,
-            -lad.aux_pin_distance * math.cos(lad.aux_pin_angle))
+    x, z = aux_pin_offset(0.0, plant)
+    return float(x), 0.0, float(z)
 
 
 def _inertial(m: LinkMass) -> str:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import enum
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from ladle_twin_ros.core.ladle_geometry import tables_for
@@ -229,3 +230,57 @@ class PourController:
 
     def _out(self, goal: float, rate: float, poured: float) -> ControlOutput:
         return ControlOutput(goal, rate, self.state, self.reason, poured, self.reference, self.base)
+
+
+MOVING = (ControlState.APPROACH, ControlState.POURING, ControlState.STOPPING)  # it drives the crane
+
+
+@dataclass(frozen=True)
+class TwinReading:
+    """What the twin says, as a controller steps on it."""
+
+    tilt_time: float  # s: when the tilt was so
+    hm_mass: float  # kg held
+    hm_time: float  # s: when it was so
+    c: float
+
+
+def twin_reading(now: float, silent_for: float, pour_stamp: float, remaining_mass: float, c_default: float,
+                 estimate: tuple[float, float, float] | None = None) -> TwinReading:
+    """The twin's values of their stamps (the crane model trails the clock); one that fell silent
+    is seen by the wall time since its last pour state came (``silent_for`` s), so its values age.
+    With an online estimate (stamp, HM held, c) whose c is finite, its filtered HM and its c
+    (identified while pouring) are used."""
+    measured_at = min(pour_stamp, now - silent_for)
+    if estimate is not None and math.isfinite(estimate[2]):
+        return TwinReading(measured_at, estimate[1], min(estimate[0], measured_at), estimate[2])
+    return TwinReading(measured_at, remaining_mass, measured_at, c_default)
+
+
+class ChargePours:
+    """A controller per charge: a newly weighed charge gets one of its own, once the last one no
+    longer moves the ladle (tilting it back), or the crane would keep its last command.
+    ``make(initial_hm_mass)`` builds one."""
+
+    def __init__(self, make: Callable[[float], PourController]) -> None:
+        self.make = make
+        self.controller: PourController | None = None
+        self.charge_id = -1
+        self._next: tuple[int, float] | None = None  # (charge_id, weighed kg) waiting to start
+
+    def charge_seen(self, charge_id: int, initial_hm_mass: float) -> None:
+        """A pour state of charge ``charge_id`` (weighed: ``initial_hm_mass`` > 0)."""
+        if charge_id != self.charge_id and initial_hm_mass > 0.0:
+            self._next = (charge_id, initial_hm_mass)
+            if self.controller is None or self.controller.state not in MOVING:
+                self._start_next()
+
+    def stepped(self, out: ControlOutput) -> None:
+        """After a step: a controller done with the crane hands over to the next charge's."""
+        if out.state not in MOVING:
+            self._start_next()
+
+    def _start_next(self) -> None:
+        if self._next is not None:
+            (self.charge_id, initial), self._next = self._next, None
+            self.controller = self.make(initial)

@@ -4,11 +4,11 @@ Subscribes ``twin/pour``, ``twin/weight_comparison``, ``twin/charges``, ``twin/f
 ``twin/flow_estimate``, ``crane/load_cells`` and ``diagnostics`` of each crane of its config
 (the twin nodes of this namespace for ``crane:``; of each crane's namespace for ``cranes:``)
 and keeps that crane's object of :mod:`ladle_twin_ros.opcua.hmi_server` up to date, each
-value stamped (SourceTimestamp) with its message's stamp. ChargeState follows the
-ladle with the lifecycle's own tracker (load cells and the twin's tilt). Alarm flags use
-:class:`~ladle_twin_ros.core.alarms.HeldLimit` on the messages' time. The
-server (asyncua) runs on its own asyncio thread; the config (``hmi_config``,
-example config/hmi_reference.yaml) sets endpoint, security and limits.
+value stamped (SourceTimestamp) with its message's stamp. What each crane's object shows (alarm
+flags, ChargeState, the count of finished charges, node health and staleness) is
+:class:`~ladle_twin_ros.core.hmi_view.CraneView`'s. The server (asyncua) runs on its own
+asyncio thread; the config (``hmi_config``, example config/hmi_reference.yaml) sets endpoint,
+security and limits.
 """
 
 from __future__ import annotations
@@ -28,16 +28,11 @@ from ladle_twin_msgs.msg import (
     WeightComparison,
 )
 
-from ladle_twin_ros.core.alarms import HeldLimit
-from ladle_twin_ros.core.charges import ChargeTracker
-from ladle_twin_ros.core.comparison import measured_hm_mass
-from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.core.hmi_view import CraneView
 from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
-    ERROR,
     OK,
     SHIFT_QOS,
-    STALE,
     STREAM_QOS,
     TwinNode,
     run_node,
@@ -67,24 +62,13 @@ from ladle_twin_ros.topics import (
     resolve_topic,
 )
 
-DIAGNOSTICS_SILENT = 5.0  # s of wall time without a node's diagnostics -> its Health says STALE
-
 
 class CraneFeed:
-    """One crane object of the server, kept up to date from the twin graph in its namespace: the
-    crane's own alarms, charge tracker and node health (nothing is shared between cranes)."""
+    """One crane object of the server, kept up to date from the twin graph in its namespace."""
 
     def __init__(self, node: HmiServerNode, crane: HmiCrane) -> None:
         self.node, self.name = node, crane.name
-        plant, limits = node.plant, node.config.limits
-        self.pour_rate_alarm = HeldLimit(limits.max_pour_rate, limits.hold_time)
-        self.error_alarm = HeldLimit(limits.max_weight_error_percent, limits.hold_time)
-        self.node_levels: dict[str, int] = {}
-        self.node_heard: dict[str, float] = {}
-        self.last_output: float | None = None
-        self.tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), plant.charge_limits)
-        self.charge_state = ""
-        self.finished: set[tuple[int, int, int]] = set()  # (charge_id, start) of each summary heard
+        self.view = CraneView(node.plant, node.config.limits)
 
         def topic(name: str) -> str:  # the node's own namespace (relative) or the crane's
             return resolve_topic(name, crane.namespace) if crane.namespace else name
@@ -110,50 +94,31 @@ class CraneFeed:
         if t is None or not self.node.finite(kind, values):
             return None
         self.node.accept(topic, t)
-        self.last_output = time.monotonic()
         return t
 
     def on_pour(self, msg: PourState) -> None:
-        values = {"TiltAngle": math.degrees(msg.tilt_angle), "PourRate": msg.mass_flow_rate,
-                  "PouredMass": msg.poured_mass, "RemainingMass": msg.remaining_mass,
-                  "InitialMass": msg.initial_mass}
+        values = {"tilt": msg.tilt_angle, "rate": msg.mass_flow_rate, "poured": msg.poured_mass,
+                  "remaining": msg.remaining_mass, "initial": msg.initial_mass}
         t = self._twin_output(self.pour_topic, msg.header.stamp, "bad_pour_state", values)
-        if t is None:
-            return
-        self.pour_rate_alarm.update(t, msg.mass_flow_rate)
-        self.tracker.add_tilt(t, msg.tilt_angle)
-        self._write({**values, "Pouring": bool(msg.pouring), "ChargeId": msg.charge_id,
-                     **self._charge_state(), **self.alarm_values()}, t)
+        if t is not None:
+            self._write(self.view.pour(t, **values, pouring=bool(msg.pouring), charge_id=msg.charge_id,
+                                       wall=time.monotonic()), t)
 
     def on_comparison(self, msg: WeightComparison) -> None:
-        values = {"MeasuredHmMass": msg.measured_hm_mass, "SimulatedHmMass": msg.simulated_hm_mass,
-                  "WeightError": msg.error_percent}
+        values = {"measured": msg.measured_hm_mass, "simulated": msg.simulated_hm_mass,
+                  "error_percent": msg.error_percent}
         t = self._twin_output(self.comparison_topic, msg.header.stamp, "bad_weight_comparison", values)
-        if t is None:
-            return
-        self.error_alarm.update(t, msg.error_percent)
-        # the means are NaN until the pour has started: passed on as NaN ("no value yet")
-        means = {"MeanWeightError": msg.mean_error_percent,
-                 "MeanWeightErrorFirst75": msg.mean_error_percent_first75}
-        self._write({**values, **means, **self.alarm_values()}, t)
-
-    def _charge_state(self) -> dict[str, str]:
-        """ChargeState when it changed (clients are notified of changes only)."""
-        state = self.tracker.phase.value
-        if state == self.charge_state:
-            return {}
-        self.charge_state = state
-        return {"ChargeState": state}
+        if t is not None:
+            self._write(self.view.comparison(t, **values, mean_percent=msg.mean_error_percent,
+                                             mean_first75_percent=msg.mean_error_percent_first75,
+                                             wall=time.monotonic()), t)
 
     def on_charge(self, msg: ChargeSummary) -> None:
         """A finished charge (kept by twin/charges: a restarted HMI hears the shift again)."""
-        self.finished.add((msg.charge_id, msg.start.sec, msg.start.nanosec))
-        self._write({"ChargeCount": len(self.finished), "LastCharge/ChargeId": msg.charge_id,
-                     "LastCharge/InitialMass": msg.initial_mass, "LastCharge/PouredMass": msg.poured_mass,
-                     "LastCharge/MeanWeightError": msg.mean_error_percent,
-                     "LastCharge/MeanWeightErrorFirst75": msg.mean_error_percent_first75,
-                     "LastCharge/OptimumC": msg.optimum_flow_resistance_coefficient,
-                     "LastCharge/Incomplete": bool(msg.incomplete)}, stamp_seconds(msg.header.stamp))
+        self._write(self.view.summary(msg.charge_id, stamp_seconds(msg.start), msg.initial_mass,
+                                      msg.poured_mass, msg.mean_error_percent, msg.mean_error_percent_first75,
+                                      msg.optimum_flow_resistance_coefficient, bool(msg.incomplete)),
+                    stamp_seconds(msg.header.stamp))
 
     def on_estimate(self, msg: FlowEstimate) -> None:
         """estimator_node's estimate (with --estimate-c); time_to_empty may be inf ("never")."""
@@ -173,48 +138,19 @@ class CraneFeed:
             self._write(values, stamp_seconds(msg.header.stamp))
 
     def on_cells(self, msg: LoadCells) -> None:
-        values = {"MainHoistLoad": msg.main_hoist_kg, "AuxHoistLoad": msg.aux_hoist_kg}
-        if self.node.finite("non_finite_load_cells", values):
+        if self.node.finite("non_finite_load_cells", {"main": msg.main_hoist_kg, "aux": msg.aux_hoist_kg}):
             t = stamp_seconds(msg.header.stamp)
-            self.tracker.add_cells(t, measured_hm_mass(msg.main_hoist_kg, msg.aux_hoist_kg, self.node.plant))
-            self._write({**values, **self._charge_state()}, t)
+            self._write(self.view.cells(t, msg.main_hoist_kg, msg.aux_hoist_kg), t)
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
-        values: dict[str, Any] = {}
-        for status in msg.status:
-            node = status_node(status)
-            if node not in HEALTH_NODES:
-                continue
-            level = status_level(status)
-            self.node_levels[node] = level
-            self.node_heard[node] = time.monotonic()
-            values[f"Health/{node}Level"] = level
-            values[f"Health/{node}Message"] = status.message
+        statuses = [(status_node(s), status_level(s), s.message) for s in msg.status
+                    if status_node(s) in HEALTH_NODES]
+        values = self.view.health(statuses, time.monotonic())
         if values:
-            self._write({**values, **self.alarm_values()}, None)
+            self._write(values, None)
 
     def check_stale(self) -> None:
-        now = time.monotonic()
-        values: dict[str, Any] = {}
-        for node, heard in self.node_heard.items():
-            if now - heard > DIAGNOSTICS_SILENT and self.node_levels.get(node) != STALE:
-                self.node_levels[node] = STALE
-                values[f"Health/{node}Level"] = STALE
-                values[f"Health/{node}Message"] = f"no diagnostics for {now - heard:.0f} s"
-        # every second, so InputsStale rises even when nothing else arrives (clients are only
-        # notified of changes)
-        self._write({**values, **self.alarm_values()}, None)
-
-    def alarm_values(self) -> dict[str, bool]:
-        now = time.monotonic()
-        stale_after = self.node.config.limits.stale_after
-        stale_output = self.last_output is None or now - self.last_output > stale_after
-        return {
-            "Alarms/PourRateHigh": self.pour_rate_alarm.active,
-            "Alarms/WeightErrorHigh": self.error_alarm.active,
-            "Alarms/InputsStale": stale_output or STALE in self.node_levels.values(),
-            "Alarms/TwinFault": ERROR in self.node_levels.values(),
-        }
+        self._write(self.view.check_stale(time.monotonic()), None)
 
 
 class HmiServerNode(TwinNode[HmiServerParams]):
@@ -256,7 +192,8 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         values = {"endpoint": self.config.endpoint, "writes": str(self.writes)}
         for feed in self.feeds:
             prefix = f"{feed.name}." if len(self.feeds) > 1 else ""
-            values.update({prefix + k.partition("/")[2]: str(v) for k, v in feed.alarm_values().items()})
+            alarms = feed.view.alarm_values(time.monotonic())
+            values.update({prefix + k.partition("/")[2]: str(v) for k, v in alarms.items()})
         return OK, "serving", values
 
     def destroy_node(self) -> None:

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from asyncua import ua
 from asyncua.ua.status_codes import StatusCodes
 from rclpy.guard_condition import GuardCondition
 
@@ -40,7 +39,7 @@ from ladle_twin_ros.nodes.common import (
     to_stamp,
 )
 from ladle_twin_ros.opcua.loop_thread import LoopThread
-from ladle_twin_ros.opcua.plc_client import PlcConnectError, connect_plc
+from ladle_twin_ros.opcua.plc_client import PlcConnected, PlcLost, follow_plc
 from ladle_twin_ros.opcua.plc_tags import (
     MESSAGE_TOPICS,
     BadTagValueError,
@@ -65,18 +64,7 @@ class _BadStatus:
     detail: str  # e.g. "ns=2;s=Crane.MainHoist.Load_t: status BadSensorFailure"
 
 
-@dataclass(frozen=True)
-class _Connected:
-    publishing_interval: float  # s, as the PLC revised it
-
-
-@dataclass(frozen=True)
-class _Lost:
-    reason: str
-    permanent: bool  # a certificate or credentials refused: waiting will not help
-
-
-_Update = _TagValue | _BadStatus | _Connected | _Lost
+_Update = _TagValue | _BadStatus | PlcConnected | PlcLost
 
 
 def _hold(publishing_interval: float) -> float:
@@ -151,49 +139,16 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         self.updates = _Handoff(self.create_guard_condition(self.drain), _hold(self.publishing_interval))
         self._opcua = LoopThread("opcua-client")
         self._opcua.start()
-        self._client = self._opcua.submit(self._client_loop())
+        self._client = self._opcua.submit(follow_plc(self.config, list(self.assembler.by_node),
+                                                     _Handler(self.updates), self._report, self._stop))
 
-    # --- OPC UA side (asyncio thread) -----------------------------------------------------
-
-    async def _client_loop(self) -> None:
-        backoff = self.config.reconnect_min_s
-        node_ids = list(self.assembler.by_node)
-        while not self._stop.is_set():
-            client = None
-            try:
-                client = await connect_plc(self.config)
-                sub = await client.create_subscription(self.config.publishing_interval_ms,
-                                                       _Handler(self.updates))
-                # A PLC revises the interval to what it supports (node-opcua: 50 ms at least), and
-                # asyncua puts the revised one in the parameters. The tags of one sample may come
-                # one publish apart: a partial sample is held that long, not the interval asked for.
-                revised = sub.parameters.RequestedPublishingInterval / 1000.0
-                self.updates.hold = _hold(revised)
-                # queued before the first data change, so the ROS thread forgets the old values
-                # first (a tag that never changes is sent once, right after subscribing)
-                self.updates.put(_Connected(revised))
-                await sub.subscribe_data_change([client.get_node(n) for n in node_ids],
-                                                queuesize=self.config.queue_size,
-                                                sampling_interval=ua.Duration(self.config.sampling_interval_ms))
-                backoff = self.config.reconnect_min_s
-                while not self._stop.is_set():
-                    await asyncio.sleep(0.5)
-                    await client.check_connection()
-            except PlcConnectError as exc:
-                # a certificate or credentials will not change by retrying fast
-                self.updates.put(_Lost(str(exc), exc.permanent))
-                if exc.permanent:
-                    backoff = self.config.reconnect_max_s
-            except Exception as exc:  # any failure of the remote PLC: report it, back off, retry
-                self.updates.put(_Lost(f"{type(exc).__name__}: {exc}", False))
-            finally:
-                if client is not None:
-                    with contextlib.suppress(Exception):  # the connection may already be gone
-                        await client.disconnect()
-            if self._stop.is_set():
-                break
-            await asyncio.sleep(backoff)
-            backoff = min(2 * backoff, self.config.reconnect_max_s)
+    def _report(self, event: PlcConnected | PlcLost) -> None:
+        """The session's start or loss, from the OPC UA thread: queued with the data changes."""
+        if isinstance(event, PlcConnected):
+            # the tags of one sample may come one publish apart: a partial sample is held that
+            # long (the interval the PLC revised to), not the interval asked for
+            self.updates.hold = _hold(event.publishing_interval)
+        self.updates.put(event)
 
     # --- ROS side (executor thread) ---------------------------------------------------------
     def drain(self) -> None:
@@ -210,7 +165,7 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
                 for sample in self.assembler.flush(0.9 * _hold(self.publishing_interval)):
                     self.publish(sample)
                 return
-            if isinstance(item, _Connected):
+            if isinstance(item, PlcConnected):
                 self.connected = True
                 self.refused = False
                 self.connects += 1
@@ -222,7 +177,7 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
                 self.get_logger().info(f"connected to the PLC at {self.config.endpoint}{revised}")
             elif isinstance(item, _BadStatus):
                 self.reject("bad_status", item.detail)
-            elif isinstance(item, _Lost):
+            elif isinstance(item, PlcLost):
                 self.refused = item.permanent
                 if self.refused and item.reason != self.last_error:
                     self.get_logger().error(f"PLC connection refused: {item.reason}")

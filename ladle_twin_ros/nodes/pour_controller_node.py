@@ -22,7 +22,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ladle_twin_msgs.msg import FlowEstimate, HoistCommand, PourState, PourTarget
 
 from ladle_twin_ros.core.kinematics import aux_command_for_step
-from ladle_twin_ros.core.pour_control import ControlOutput, ControlState, PourController
+from ladle_twin_ros.core.pour_control import (
+    MOVING,
+    ChargePours,
+    ControlOutput,
+    ControlState,
+    PourController,
+    twin_reading,
+)
 from ladle_twin_ros.core.pour_control import PourTarget as Target
 from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
@@ -47,8 +54,6 @@ from ladle_twin_ros.topics import (
     TWIN_NODES,
 )
 
-MOVING = (ControlState.APPROACH, ControlState.POURING, ControlState.STOPPING)
-
 
 class PourControllerNode(TwinNode[PourControllerParams]):
     def __init__(self) -> None:
@@ -65,9 +70,8 @@ class PourControllerNode(TwinNode[PourControllerParams]):
         self.pour_heard = -math.inf  # wall time of the last twin/pour
         self.estimate: FlowEstimate | None = None
         self.errors: dict[str, str] = {}  # twin node -> its ERROR message
-        self.controller: PourController | None = None
-        self.charge_id = -1
-        self.next_charge: tuple[int, float] | None = None  # (charge_id, weighed kg) waiting to start
+        plant, c, settings, tick = self.plant, self.c_default, self.params.settings(), self.params.tick_period
+        self.pours = ChargePours(lambda initial: PourController(plant, initial, c, settings, tick))
         self.last: ControlOutput | None = None
         self.last_end = ""  # how the last pour ended ("aborted: disabled")
         self.create_timer(self.params.tick_period, self.tick)
@@ -82,24 +86,11 @@ class PourControllerNode(TwinNode[PourControllerParams]):
             return
         self.accept(POUR_TOPIC, t)
         self.pour, self.pour_heard = msg, time.monotonic()
-        if msg.charge_id != self.charge_id and msg.initial_mass > 0.0:
-            # a new charge: a controller of its own, from its weighed mass; one that is moving the
-            # ladle (tilting it back) finishes first, or the crane would keep its last command
-            self.next_charge = (msg.charge_id, msg.initial_mass)
-            if self.controller is None or self.controller.state not in MOVING:
-                self._next_controller()
-
-    def _next_controller(self) -> None:
-        if self.next_charge is None:
-            return
-        self.charge_id, initial = self.next_charge
-        self.next_charge = None
-        self.controller = PourController(self.plant, initial, self.c_default, self.params.settings(),
-                                         self.params.tick_period)
+        self.pours.charge_seen(msg.charge_id, msg.initial_mass)
 
     def on_estimate(self, msg: FlowEstimate) -> None:
         self.heard(FLOW_ESTIMATE_TOPIC)
-        self.estimate = msg if msg.charge_id == self.charge_id else None
+        self.estimate = msg if msg.charge_id == self.pours.charge_id else None
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -112,37 +103,32 @@ class PourControllerNode(TwinNode[PourControllerParams]):
                     self.errors.pop(node, None)
 
     def tick(self) -> None:
-        controller, pour = self.controller, self.pour
+        controller, pour, est = self.pours.controller, self.pour, self.estimate
         if controller is None or pour is None:
             return
         now = stamp_seconds(self.get_clock().now().to_msg())
-        # the values are of their stamps (the crane model trails the clock); a twin that fell
-        # silent is seen by the wall time since its last pour state arrived
-        stamp = stamp_seconds(pour.header.stamp)
-        measured_at = min(stamp, now - (time.monotonic() - self.pour_heard))
-        hm, hm_at, c = pour.remaining_mass, measured_at, self.c_default
-        if self.estimate is not None and math.isfinite(self.estimate.flow_resistance_coefficient):
-            hm, c = self.estimate.remaining_mass, self.estimate.flow_resistance_coefficient
-            hm_at = min(stamp_seconds(self.estimate.header.stamp), measured_at)
+        reading = twin_reading(now, time.monotonic() - self.pour_heard, stamp_seconds(pour.header.stamp),
+                               pour.remaining_mass, self.c_default,
+                               None if est is None else (stamp_seconds(est.header.stamp), est.remaining_mass,
+                                                         est.flow_resistance_coefficient))
         alarm = "; ".join(f"{n} ERROR ({m})" for n, m in sorted(self.errors.items()))
         before = controller.state
-        out = controller.step(now, pour.tilt_angle, measured_at, hm, hm_at, c, self.target,
-                              measured_rate=pour.mass_flow_rate, alarm=alarm)
+        out = controller.step(now, pour.tilt_angle, reading.tilt_time, reading.hm_mass, reading.hm_time,
+                              reading.c, self.target, measured_rate=pour.mass_flow_rate, alarm=alarm)
         self.last = out
         if out.state in MOVING:
             self.send(now, out.base, out.tilt)
         elif before in MOVING:
             self.send(now, out.tilt, out.tilt)  # stopped: the drives still
         if out.state != before and out.reason:
-            said = f"pour {self.charge_id}: {out.state.value} ({out.reason})"
+            said = f"pour {self.pours.charge_id}: {out.state.value} ({out.reason})"
             if out.state == ControlState.ABORTED:  # rclpy: one severity per call site
                 self.get_logger().warning(said)
             else:
                 self.get_logger().info(said)
         if out.state in (ControlState.DONE, ControlState.ABORTED):
             self.last_end = f"{out.state.value}: {out.reason}"
-        if out.state not in MOVING:
-            self._next_controller()
+        self.pours.stepped(out)
 
     def send(self, now: float, start: float, goal: float) -> None:
         msg = HoistCommand()
@@ -158,7 +144,7 @@ class PourControllerNode(TwinNode[PourControllerParams]):
         out = self.last
         if out is None:
             return level, "waiting for a weighed charge (twin/pour)", values
-        values.update({"state": out.state.value, "charge_id": str(self.charge_id),
+        values.update({"state": out.state.value, "charge_id": str(self.pours.charge_id),
                        "rate_asked": f"{out.rate:.1f}", "poured": f"{out.poured:.1f}",
                        "reference": f"{out.reference:.1f}", "reason": out.reason, "last_end": self.last_end})
         if out.state == ControlState.ABORTED or (out.state == ControlState.STOPPING and

@@ -7,14 +7,20 @@ bridge's application URI is the one in its own certificate. A password is never 
 text (a None channel, or a Sign channel whose user token policy does not encrypt it) unless
 ``security.allow_plaintext_password`` is true.
 
-Failures come as :class:`PlcConnectError`: one line saying what to do, and whether it is
+:func:`follow_plc` keeps a session up, reconnecting after a :class:`Backoff`. Failures come as
+:class:`PlcConnectError`: one line saying what to do, and whether it is
 ``permanent`` (a certificate, credentials or security setting that will not change by
 waiting) or an outage (the PLC away, which retrying cures).
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import hashlib
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from asyncua import ua
@@ -131,3 +137,71 @@ async def connect_plc(config: PlcConfig, timeout: float = 2.0) -> Client:
     except (OSError, TimeoutError, UaError, ConnectionError) as exc:
         raise PlcConnectError(f"{type(exc).__name__}: {exc or 'no answer'}", False) from None
     return client
+
+
+class Backoff:
+    """How long the bridge waits before its next attempt: ``least`` s after a session that came
+    up, doubling with each failure to ``most``; a refusal on certificates or credentials waits
+    ``most`` at once (retrying fast will not change them)."""
+
+    def __init__(self, least: float, most: float) -> None:
+        self.least, self.most = least, most
+        self.next = least
+
+    def connected(self) -> None:
+        self.next = self.least
+
+    def failed(self, permanent: bool) -> float:
+        """The wait after a failure (and the next one doubles)."""
+        wait = self.most if permanent else self.next
+        self.next = min(2 * wait, self.most)
+        return wait
+
+
+@dataclass(frozen=True)
+class PlcConnected:
+    publishing_interval: float  # s, as the PLC revised it
+
+
+@dataclass(frozen=True)
+class PlcLost:
+    reason: str
+    permanent: bool  # a certificate or credentials refused: waiting will not help
+
+
+async def follow_plc(config: PlcConfig, node_ids: list[str], handler: Any,
+                     report: Callable[[PlcConnected | PlcLost], None], stop: threading.Event) -> None:
+    """Keep a session with the PLC until ``stop``: connect, subscribe ``node_ids`` (their data
+    changes go to ``handler``, asyncua's subscription handler), check the connection every
+    0.5 s, and after any failure report it and try again after the :class:`Backoff`. Each
+    session's start is reported before its first data change (so the caller forgets the old
+    values first: a tag that never changes is sent once, right after subscribing)."""
+    backoff = Backoff(config.reconnect_min_s, config.reconnect_max_s)
+    while not stop.is_set():
+        client = None
+        permanent = False
+        try:
+            client = await connect_plc(config)
+            sub = await client.create_subscription(config.publishing_interval_ms, handler)
+            # A PLC revises the interval to what it supports (node-opcua: 50 ms at least), and
+            # asyncua puts the revised one in the parameters
+            report(PlcConnected(sub.parameters.RequestedPublishingInterval / 1000.0))
+            await sub.subscribe_data_change([client.get_node(n) for n in node_ids],
+                                            queuesize=config.queue_size,
+                                            sampling_interval=ua.Duration(config.sampling_interval_ms))
+            backoff.connected()
+            while not stop.is_set():
+                await asyncio.sleep(0.5)
+                await client.check_connection()
+        except PlcConnectError as exc:
+            permanent = exc.permanent
+            report(PlcLost(str(exc), exc.permanent))
+        except Exception as exc:  # any failure of the remote PLC: report it, back off, retry
+            report(PlcLost(f"{type(exc).__name__}: {exc}", False))
+        finally:
+            if client is not None:
+                with contextlib.suppress(Exception):  # the connection may already be gone
+                    await client.disconnect()
+        if stop.is_set():
+            break
+        await asyncio.sleep(backoff.failed(permanent))

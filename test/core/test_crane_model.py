@@ -143,3 +143,28 @@ def test_joint_names_are_the_contract(plant: Plant) -> None:
         names = model.joint_names
     assert names[:4] == ("main_trolley", "main_hoist", AUX_TROLLEY, AUX_HOIST)
     assert names[4:] == tuple(j.name for j in plant.joints)
+
+
+@STEPS
+def test_the_stepped_friction_torques_are_eq_1(plant: Plant, time_step: float) -> None:
+    """CraneModel.step writes Eq. 1 out by hand for speed: each joint's torque it applied is
+    -friction.brown_mcphee_torque at the joint's velocity when the step began (at 5 ms: for the
+    joints outside the stick band, where a velocity motor holds the others)."""
+    from ladle_twin_ros.core.friction import brown_mcphee_torque
+
+    t = np.arange(0.0, 12.0, 0.5)
+    tilt = np.radians(np.interp(t, [0, 2, 12], [0, 0, 20]))
+    with CraneModel(plant, time_step=time_step) as model:
+        _drive(model, plant, t, tilt)
+        checked = 0
+        for _ in range(20):
+            before = model.state().velocity[4:]
+            model.step(1)
+            after = model.state()
+            for v, torque, terms in zip(before, after.effort[4:], after.friction_terms, strict=True):
+                if time_step > 1e-3 and abs(v) < terms.velocity_tolerance:
+                    continue
+                expected = -brown_mcphee_torque(v, terms.coulomb, terms.stribeck, terms.velocity_tolerance)
+                assert torque == pytest.approx(expected, rel=1e-12, abs=1e-9)
+                checked += 1
+        assert checked > 20

@@ -22,9 +22,9 @@ from ladle_twin_ros.core.flow_estimator import (
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
+from ladle_twin_ros.offline.pipeline import estimate_charge, initial_hm, replay_angle
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.params import DEFAULTS
-from ladle_twin_ros.pipeline import estimate_charge, initial_hm, replay_angle
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 KNOTS = ((0, 10, 35, 200), (0, 0, 19, 88))
 

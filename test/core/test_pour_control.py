@@ -140,3 +140,42 @@ def test_after_a_stop_only_a_new_enable_starts_a_pour(plant: Plant) -> None:
     ladle.run(controller, PourTarget(2500.0, 0.0, False), 1.0, 0.32)  # disarmed
     log = ladle.run(controller, PourTarget(2500.0, 0.0, True), 20.0, 0.32)
     assert log[-1][1].state == ControlState.POURING and ladle.tilt > 0.3
+
+
+def test_the_twin_reading_ages_with_a_silent_twin_and_takes_a_finite_estimate() -> None:
+    from ladle_twin_ros.core.pour_control import twin_reading
+
+    fresh = twin_reading(now=100.0, silent_for=0.1, pour_stamp=99.7, remaining_mass=2e5, c_default=0.32)
+    assert (fresh.tilt_time, fresh.hm_mass, fresh.hm_time, fresh.c) == (99.7, 2e5, 99.7, 0.32)
+    silent = twin_reading(now=100.0, silent_for=5.0, pour_stamp=99.7, remaining_mass=2e5, c_default=0.32)
+    assert silent.tilt_time == 95.0  # aged by the wall time since it last spoke
+    estimated = twin_reading(100.0, 0.1, 99.7, 2e5, 0.32, estimate=(99.5, 1.9e5, 0.35))
+    assert (estimated.hm_mass, estimated.hm_time, estimated.c) == (1.9e5, 99.5, 0.35)
+    nan = twin_reading(100.0, 0.1, 99.7, 2e5, 0.32, estimate=(99.5, 1.9e5, math.nan))
+    assert (nan.hm_mass, nan.c) == (2e5, 0.32)
+
+
+def test_a_new_charge_waits_for_the_last_ones_tilt_back(plant: Plant) -> None:
+    from ladle_twin_ros.core.pour_control import ChargePours, ControlState
+
+    made: list[float] = []
+
+    def make(initial: float) -> PourController:
+        made.append(initial)
+        return PourController(plant, initial, 0.32, ControllerSettings(), 0.1)
+
+    pours = ChargePours(make)
+    pours.charge_seen(1, 0.0)  # not weighed yet
+    assert made == []
+    pours.charge_seen(1, 3e5)
+    assert pours.charge_id == 1 and made == [3e5]
+    first = pours.controller
+    assert first is not None
+    first.state = ControlState.STOPPING  # tilting back
+    pours.charge_seen(2, 2.9e5)
+    assert pours.controller is first and pours.charge_id == 1
+    pours.stepped(first.step(1.0, 0.2, 1.0, 1e5, 1.0, 0.32, None))
+    assert pours.controller is first  # still tilting back
+    first.state = ControlState.DONE
+    pours.stepped(first.step(1.1, 0.0, 1.1, 1e5, 1.1, 0.32, None))
+    assert pours.charge_id == 2 and made == [3e5, 2.9e5]

@@ -18,8 +18,8 @@ from helpers.foreign_bag import write_foreign_copy
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import BagWriter
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 DEADLINE = 120.0  # s per command: past it, the command hangs

@@ -17,8 +17,8 @@ import numpy as np
 from ladle_twin_ros.core.calibration import ChargeCalibration
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord
+from ladle_twin_ros.offline.pipeline import SetCalibration, calibrate_set, replay_angle
 from ladle_twin_ros.params import DEFAULTS, FlowParams
-from ladle_twin_ros.pipeline import SetCalibration, calibrate_set, replay_angle
 
 FIG14_C = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2)
 

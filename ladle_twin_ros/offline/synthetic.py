@@ -151,7 +151,7 @@ def write_charge(spec: ChargeSpec, plant: Plant, folder: Path, namespace: str = 
     idx = np.minimum(idx, truth.time.size - 1)
     (folder / f"{spec.name}.truth.json").write_text(json.dumps({
         "spec": asdict(spec),
-        "note": "ground truth of a synthetic charge (ladle_twin_ros.synthetic)",
+        "note": "ground truth of a synthetic charge (ladle_twin_ros.offline.synthetic)",
         "true_c": spec.c,
         "hm_mass_kg": spec.hm_mass,
         **({"offset_s": spec.lift_s} if spec.lift_s else {}),  # where the knots' t = 0 lies in the bag
@@ -210,8 +210,8 @@ def write_shift(spec: ShiftSpec, plant: Plant, folder: Path, namespace: str = ""
         t = end + hooks_only + period
     path = _write(folder, spec.name, events, namespace)
     (folder / f"{spec.name}.truth.json").write_text(json.dumps({
-        "note": "ground truth of a synthetic shift (ladle_twin_ros.synthetic.write_shift); each charge is "
-                "the samples write_charge makes for it, offset_s later",
+        "note": "ground truth of a synthetic shift (ladle_twin_ros.offline.synthetic.write_shift); each "
+                "charge is the samples write_charge makes for it, offset_s later",
         "charges": truth, "spec": asdict(spec)}, indent=1) + "\n")
     return path
 

@@ -26,9 +26,9 @@ from ladle_twin_ros.core.pour_control import (
 from ladle_twin_ros.core.pour_plan import FlowTarget, PourPlan, plan_pour, rms_rate_error_percent
 from ladle_twin_ros.core.validation import InputError, finite_or_none
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.offline.pipeline import replay_hoist
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.params import DEFAULTS, TwinParams
-from ladle_twin_ros.pipeline import replay_hoist
-from ladle_twin_ros.synthetic import ChargeSpec, write_charge
 
 
 @dataclass(frozen=True)

@@ -80,6 +80,8 @@ INPUT_FIELDS: dict[str, tuple[str, ...]] = {
     CELLS_TOPIC: ("main_hoist_kg", "aux_hoist_kg"),
     ANGLE_TOPIC: ("angle", "source"),
 }
+# their numbers (the angle's ``source`` is a string)
+NUMERIC_FIELDS = {topic: tuple(f for f in fields if f != "source") for topic, fields in INPUT_FIELDS.items()}
 
 # rcl's rules for a name token: a letter or '_' first, then letters, digits, '_'
 _TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")

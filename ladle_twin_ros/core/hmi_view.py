@@ -70,7 +70,7 @@ class CraneView:
                 "LastCharge/OptimumC": optimum_c, "LastCharge/Incomplete": incomplete}
 
     def cells(self, t: float, main_hoist_kg: float, aux_hoist_kg: float) -> dict[str, Any]:
-        """A load cell sample (finite: the caller drops others)."""
+        """A load cell sample (one with a NaN/inf cell tells no ladle)."""
         hm_mass = weighed_hm_mass(main_hoist_kg, aux_hoist_kg, self.plant)
         if hm_mass is not None:
             self.tracker.add_cells(t, hm_mass)

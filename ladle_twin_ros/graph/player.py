@@ -40,6 +40,7 @@ from ladle_twin_ros.topics import (
     INPUT_TOPICS,
     JOINT_STATES_TOPIC,
     MESSAGE_TYPES,
+    NUMERIC_FIELDS,
     OUTPUT_TOPICS,
     POUR_TOPIC,
 )
@@ -54,8 +55,7 @@ def to_rclpy(topic: str, item: BagMessage) -> Any:
     fields) into the rclpy type."""
     msg = MESSAGE_CLASSES[topic]()
     src = item.message
-    numeric = [name for name in INPUT_FIELDS[topic] if name != "source"]
-    for name, value in zip(numeric, input_values(topic, item), strict=True):
+    for name, value in zip(NUMERIC_FIELDS[topic], input_values(topic, item), strict=True):
         setattr(msg, name, value)
     if "source" in INPUT_FIELDS[topic]:
         msg.source = str(src.source)

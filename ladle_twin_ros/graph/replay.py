@@ -26,7 +26,6 @@ from ladle_twin_ros.graph.guard import GraphGuard, Poll
 from ladle_twin_ros.graph.lockstep import SLICE, Lockstep, Timing
 from ladle_twin_ros.graph.player import BagPlayer, to_rclpy
 from ladle_twin_ros.io.bag import BagError, BagMessage, stamp_seconds
-from ladle_twin_ros.io.charge import input_values
 from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
@@ -36,6 +35,7 @@ from ladle_twin_ros.topics import (
     FLOW_ESTIMATE_TOPIC,
     HOIST_TOPIC,
     JOINT_STATES_TOPIC,
+    NUMERIC_FIELDS,
     TWIN_NODES,
     diagnostics_name,
 )
@@ -58,9 +58,9 @@ class _Input:
 
     @classmethod
     def of(cls, topic: str, item: BagMessage) -> _Input:
-        msg = to_rclpy(topic, item)
+        msg = to_rclpy(topic, item)  # the contract's numeric fields, copied from the bag's message
         return cls(item.stamp_ns * 1e-9, topic, msg, stamp_seconds(msg.header.stamp),
-                   all(math.isfinite(v) for v in input_values(topic, item)))
+                   all(math.isfinite(getattr(msg, name)) for name in NUMERIC_FIELDS[topic]))
 
 
 @dataclass

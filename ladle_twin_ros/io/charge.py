@@ -19,6 +19,7 @@ from ladle_twin_ros.topics import (
     HOIST_TOPIC,
     INPUT_FIELDS,
     INPUT_TOPICS,
+    NUMERIC_FIELDS,
     normalize_namespace,
     resolve_topic,
 )
@@ -107,7 +108,7 @@ def input_values(topic: str, item: BagMessage) -> tuple[float, ...]:
     if missing:
         raise BagError(f"{item.topic}: the bag's {item.msgtype} has no field {', '.join(map(repr, missing))} "
                        f"of {topic} {INPUT_FIELDS[topic]}")
-    return tuple(float(getattr(item.message, name)) for name in INPUT_FIELDS[topic] if name != "source")
+    return tuple(float(getattr(item.message, name)) for name in NUMERIC_FIELDS[topic])
 
 
 def message_stamp(item: BagMessage) -> float:

@@ -13,7 +13,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import fields
 from pathlib import Path
-from typing import Any, Generic
+from typing import Any, Generic, Protocol
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -139,6 +139,13 @@ def to_stamp(seconds: float, msg_stamp: Any) -> Any:
     return msg_stamp
 
 
+class CoreReports(Protocol):
+    """A core object of rules (ChargeFlow, ShadowCrane) that collects what its node reports."""
+
+    rejections: list[tuple[str, str]]  # (reason, detail) of each input it refused
+    notes: list[str]  # lines for the info log
+
+
 class TwinNode(Node, Generic[P]):
     """Base of the twin's nodes: typed parameters, counts and logs bad input once per kind,
     publishes health."""
@@ -251,6 +258,15 @@ class TwinNode(Node, Generic[P]):
             return None
         self.accept(CELLS_TOPIC, t)
         return t, hm_mass
+
+    def report(self, rules: CoreReports) -> None:
+        """Count the rejections a core object collected and log its notes (then it forgets them)."""
+        for kind, detail in rules.rejections:
+            self.reject(kind, detail)
+        for line in rules.notes:
+            self.get_logger().info(line)
+        rules.rejections.clear()
+        rules.notes.clear()
 
     def reject(self, kind: str, detail: str) -> None:
         """Drop a bad sample: count it, log the first of each kind (then every 100th)."""

@@ -134,11 +134,11 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             self.reject("bad_friction_terms", str(exc))
             return
         self.crane.set_friction_terms(terms)
-        self._report()
+        self.report(self.crane)
 
     def on_pour(self, msg: PourState) -> None:
         self.crane.add_pour(stamp_seconds(msg.header.stamp), msg.remaining_mass)
-        self._report()
+        self.report(self.crane)
 
     def on_timer(self) -> None:
         self._tick(self.get_clock().now().nanoseconds * 1e-9)
@@ -149,17 +149,10 @@ class CraneModelNode(TwinNode[CraneModelParams]):
     def _tick(self, now: float) -> None:
         self._publish(self.crane.tick(now, self.params.command_latency, time.monotonic()))
 
-    def _report(self) -> None:
-        for kind, detail in self.crane.rejections:
-            self.reject(kind, detail)
-        for line in self.crane.notes:
-            self.get_logger().info(line)
-        self.crane.rejections.clear()
-        self.crane.notes.clear()
-
     def _publish(self, samples: list[ModelSample]) -> None:
-        self._report()
-        viewed = self.tf_pub.get_subscription_count() > 0  # poses for no viewer cost the lockstep time
+        self.report(self.crane)
+        # poses for no viewer cost the lockstep time; asked only when there are states to publish
+        viewed = bool(samples) and self.tf_pub.get_subscription_count() > 0
         for sample in samples:
             s = sample.state
             msg = JointState()

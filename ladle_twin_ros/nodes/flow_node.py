@@ -108,21 +108,13 @@ class FlowNode(TwinNode[FlowParams]):
         """Publish what the rules gave, report what they refused, save the charge when due."""
         for output in outputs:
             self.publish(output)
-        self._report()
+        self.report(self.flow)
         # saved after what was integrated (a call with nothing new must not use up the period)
         if self.flow.integrated and self.checkpoint_due(CHECKPOINT_PERIOD):
             self.flow.integrated = False
             saved = self.flow.checkpoint()
             if saved is not None:
                 self.checkpoints.save(saved)
-
-    def _report(self) -> None:
-        for reason, detail in self.flow.rejections:
-            self.reject(reason, detail)
-        for note in self.flow.notes:
-            self.get_logger().info(note)
-        self.flow.rejections.clear()
-        self.flow.notes.clear()
 
     def publish(self, out: PourOutput) -> None:
         s = out.state

@@ -138,7 +138,8 @@ class CraneFeed:
             self._write(values, stamp_seconds(msg.header.stamp))
 
     def on_cells(self, msg: LoadCells) -> None:
-        if self.node.finite("non_finite_load_cells", {"main": msg.main_hoist_kg, "aux": msg.aux_hoist_kg}):
+        if self.node.finite("non_finite_load_cells", {"MainHoistLoad": msg.main_hoist_kg,
+                                                        "AuxHoistLoad": msg.aux_hoist_kg}):
             t = stamp_seconds(msg.header.stamp)
             self._write(self.view.cells(t, msg.main_hoist_kg, msg.aux_hoist_kg), t)
 

@@ -16,13 +16,13 @@ from typing import Any, Literal, cast, get_args
 
 from ladle_twin_ros.core.validation import InputError, non_negative, yaml_mapping
 from ladle_twin_ros.opcua.security import check_security_paths, config_file_path
-from ladle_twin_ros.topics import INPUT_FIELDS, INPUT_TOPICS
+from ladle_twin_ros.topics import INPUT_TOPICS, NUMERIC_FIELDS
 
 # the PLC config's message names (the input topics' last part) -> the fields tags may fill (an
 # angle's source is the config's angle_source, not a tag)
 MESSAGE_TOPICS: dict[str, str] = {topic.rpartition("/")[2]: topic for topic in INPUT_TOPICS}
 MESSAGE_FIELDS: dict[str, tuple[str, ...]] = {
-    name: tuple(f for f in INPUT_FIELDS[topic] if f != "source") for name, topic in MESSAGE_TOPICS.items()}
+    name: NUMERIC_FIELDS[topic] for name, topic in MESSAGE_TOPICS.items()}
 
 
 class BadTagValueError(ValueError):

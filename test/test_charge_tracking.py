@@ -287,7 +287,9 @@ def test_a_shift_at_rate_20_follows_each_charge_on_the_wall_clock(tmp_path: Path
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = next(x for x in proc.stderr.splitlines() if "through the DDS graph" in x)
     sim, wall = (float(x.split(" s")[0]) for x in line.split("replayed ")[1].split(" in "))
-    assert sim > 160 and sim / 20 < wall < sim / 20 + 10, line
+    # never ahead of the clock; behind it (a loaded machine) only when it says so
+    assert sim > 160 and sim / 20 < wall, line
+    assert wall < sim / 20 + 10 or "could not keep that pace" in proc.stderr, proc.stderr[-2000:]
     rows = json.loads(proc.stdout)["charges"]
     assert [r["charge_id"] for r in rows] == [1, 2] and all(r["summary"] == "twin/charges" for r in rows), rows
     for row, off in zip(rows, offline, strict=True):

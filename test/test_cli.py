@@ -180,23 +180,29 @@ def test_report_names_bags_of_the_same_name_apart(tmp_path: Path) -> None:
     assert (out / "site_a_charge_fig14.png").is_file() and (out / "site_b_charge_fig14.png").is_file()
 
 
-def test_ctrl_c_during_a_recorded_fast_replay(tmp_path: Path) -> None:
-    """Ctrl-C is a normal stop: exit 130, one line, no traceback, the bag so far readable."""
+@pytest.mark.parametrize(("sig", "code", "said"), [(signal.SIGINT, 130, "interrupted"),
+                                                   (signal.SIGTERM, 143, "stopped (SIGTERM)")])
+def test_a_stop_during_a_recorded_fast_replay(tmp_path: Path, sig: int, code: int, said: str) -> None:
+    """Ctrl-C, and SIGTERM (what systemd, docker and `timeout` send), are normal stops: exit 130
+    / 143 as a shell reports them, one line, no traceback, the bag so far readable, and the
+    graph's nodes gone when the command is."""
     out = tmp_path / "rec"
+    ns = f"/int_{uuid.uuid4().hex[:8]}"
     proc = subprocess.Popen([*CLI, "replay", str(bag_path("charge_1")), "--fast", "--record", str(out),
-                             "--namespace", f"/int_{uuid.uuid4().hex[:8]}", "--bag-namespace", "/",
-                             "--progress", "lines"],
+                             "--namespace", ns, "--bag-namespace", "/", "--progress", "lines"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     for line in proc.stdout:
         if line.startswith("replay: t = 20 s"):
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(sig)
             break
     stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 130, (stdout, stderr)
-    assert "Traceback" not in stderr and "interrupted" in stderr, stderr
+    assert proc.returncode == code, (stdout, stderr)
+    assert "Traceback" not in stderr and f"ladle-twin replay: {said}" in stderr, stderr
+    left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False).stdout
+    assert not left.strip(), f"nodes outlived the replay: {left}"
     pours = [m for m in read_messages(out) if m.topic.endswith("/twin/pour")]
-    assert pours, "nothing recorded before the interrupt"
+    assert pours, "nothing recorded before the stop"
 
 
 def test_demo_end_to_end(tmp_path: Path) -> None:

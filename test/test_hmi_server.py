@@ -19,6 +19,7 @@ from asyncua.client.client import Client
 from asyncua.ua.attribute_ids import AttributeIds
 from asyncua.ua.object_ids import ObjectIds
 from asyncua.ua.uaerrors import UaError, UaStatusCodeError
+from helpers.hmi_client import patient_client
 from helpers.ports import free_port
 
 from ladle_twin_ros.core.plant import load_plant
@@ -56,7 +57,7 @@ def _config(certs: TrialCertificates, **security: Any) -> dict[str, Any]:
 
 
 async def _secure_client(endpoint: str, cert: Path, key: Path, identity: bool = True) -> Client:
-    client = Client(endpoint, timeout=5.0)
+    client = patient_client(endpoint)
     client.application_uri = CLIENT_URI
     await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{cert},{key}")
     if identity:
@@ -167,7 +168,7 @@ def test_anonymous_and_untrusted_clients_are_refused(certs: TrialCertificates, t
                 pass
         # no security at all: the server offers no such endpoint
         with pytest.raises(UaError, match="No matching endpoints"):
-            async with Client(endpoint, timeout=5.0):
+            async with patient_client(endpoint):
                 pass
     _serve(_config(certs), check)
 
@@ -175,7 +176,7 @@ def test_anonymous_and_untrusted_clients_are_refused(certs: TrialCertificates, t
 def test_anonymous_and_none_only_when_configured(certs: TrialCertificates) -> None:
     async def check(server: HmiServer, endpoint: str) -> None:
         await server.write({"RemainingMass": 200000.0})
-        async with Client(endpoint, timeout=5.0) as client:
+        async with patient_client(endpoint) as client:
             idx = await client.get_namespace_index("urn:ladle-twin:hmi")
             assert await client.get_node(f"ns={idx};s=Crane1.RemainingMass").read_value() == 200000.0
     tree = _config(certs, policies=["None"], allow_anonymous=True)
@@ -224,7 +225,7 @@ def test_node_raises_inputs_stale_when_the_twin_is_silent(tmp_path: Path) -> Non
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             try:
-                async with Client(endpoint, timeout=5.0) as client:
+                async with patient_client(endpoint) as client:
                     idx = await client.get_namespace_index("urn:ladle-twin:hmi")
                     stale = client.get_node(f"ns={idx};s=Crane1.Alarms.InputsStale")
                     while time.monotonic() < deadline:

@@ -246,23 +246,32 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
 
 
 def test_a_sample_split_over_two_publish_responses_is_one_message() -> None:
-    """A PLC sample's tags may come in two publish responses: the bridge's end-of-batch flush
-    holds a sample that is not complete yet, for ``held`` s, rather than send the new main load
-    with the old aux load; a complete one goes out at once."""
+    """A PLC sample's tags may come in two publish responses: a sample not complete at the end
+    of its response waits for the next one's end, however long that takes on the clock, rather
+    than send the new main load with the old aux load; a complete one goes out at once; one whose
+    other tag did not change goes out at the end of the next response, or, when none comes (a
+    quiet PLC), once the caller flushes it after ``held`` s."""
     now = [0.0]
     asm = MessageAssembler(load_plc_config(config_path("plc_reference.yaml")).tags, clock=lambda: now[0])
     main, aux = "ns=2;s=Crane.MainHoist.Load_t", "ns=2;s=Crane.AuxHoist.Load_t"
     assert asm.update(main, 400.0, 1.0) == [] and asm.update(aux, 12.0, 1.0) != []  # complete: at once
+    assert asm.end_batch() == []
     assert asm.update(main, 399.0, 1.1) == []
-    now[0] = 0.005
-    assert asm.flush(held=0.015) == []  # the aux tag of that sample may still come
+    assert asm.end_batch() == []  # the aux tag of that sample may come in the next response
+    now[0] = 5.0  # a loaded machine: the next response seconds later
     sent = asm.update(aux, 11.0, 1.1)
     assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], s.source_time) for s in sent] == [
         (399000.0, 11000.0, 1.1)]
-    assert asm.update(main, 398.0, 1.2) == []  # the aux load held this time
-    now[0] = 0.030
-    assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"]) for s in asm.flush(held=0.015)] == [
-        (398000.0, 11000.0)]
+    assert asm.update(main, 398.0, 1.2) == []  # the aux load unchanged this time
+    assert asm.end_batch() == []
+    assert asm.update(main, 397.0, 1.3) == []
+    assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], s.source_time) for s in asm.end_batch()] == [
+        (398000.0, 11000.0, 1.2)]  # a whole response without it: it did not change
+    now[0] = 5.01
+    assert asm.flush(held=0.1) == []  # 1.3 s: the PLC may still send its aux load
+    now[0] = 5.2
+    assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"]) for s in asm.flush(held=0.1)] == [
+        (397000.0, 11000.0)]
 
 
 def test_backoff_an_outage_doubles_the_wait_to_the_most_and_a_session_starts_it_over() -> None:

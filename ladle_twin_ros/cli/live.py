@@ -62,6 +62,8 @@ if TYPE_CHECKING:  # rclpy is loaded for the live graph only
 
     from ladle_twin_ros.graph.replay import ReplayResult
 
+BEHIND_NOTE = 1.0  # s of wall time a replay by the clock fell behind its rate: said
+
 
 def cmd_replay(args: argparse.Namespace) -> int:
     bag = Path(args.bag)
@@ -297,6 +299,9 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
             launcher.stop()
     print(f"{bag}: replayed {result.sim_time:.1f} s of bag in {result.wall_time:.1f} s through the DDS graph "
           f"(mode {args.mode}{', fast' if args.fast else f', rate {args.rate:g}'})", file=out)
+    if result.behind > BEHIND_NOTE:
+        print(f"  note: the player fell up to {result.behind:.1f} s behind --rate {args.rate:g} (this "
+              "machine could not keep that pace): the bag played in order, slower", file=out)
     if args.record:
         print(f"  recorded: {result.outputs}", file=out)
     if result.last_comparison is None:

@@ -3,11 +3,15 @@
 :class:`ShiftLog` follows the twin's charges (``PourState.charge_id``: the flow node's
 :class:`~ladle_twin_ros.core.charges.ChargeTracker`) and the ladle on the hooks (a tracker of its
 own over the same load cells and the twin's tilt, with the same thresholds). A charge is over
-when its ladle left the hooks (set down) or the next ladle came; its summary waits ``hold`` s of
-load cell stamps after that (or until the twin begins its next charge), so the twin's outputs
-still on their way for it (the flow trails the measurements) are in; those that trail by more
-(a loaded machine) come after the summary, and are refused as over (:meth:`ShiftLog.is_over`),
-not taken for a new charge. The summary holds the weighed and poured
+when its ladle left the hooks (set down) or the next ladle came; its summary waits until the
+comparator compared its last weighed load cell sample, the twin went past its end
+(:meth:`ShiftLog.passed`) or began its next charge, or sent nothing of it for ``twin_idle`` s of
+load cell stamps after its end: the twin's outputs still on their way for it (the flow trails
+the measurements, by seconds of stamps on a loaded machine or a replay by the wall clock) are in,
+however late. The twin's outputs after that are refused as over (:meth:`ShiftLog.is_over`), not
+taken for a new charge. A twin that stopped more than ``max_gap`` before the last weighed
+sample gets the summary of what was compared, its end reason saying so. The
+summary holds the weighed and poured
 HM, the comparator's means (Table 3), the c poured with, the c that fits the charge best (an
 angle-driven fit over the charge's tilts and load cells: injected, or left to the caller,
 :meth:`ChargeSummary.fitted`) and flags. A charge whose measured HM never fell (a ladle
@@ -26,7 +30,7 @@ from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.comparison import ComparisonSample
 from ladle_twin_ros.core.validation import InputError, positive
 
-SUMMARY_HOLD = 3.0  # s of load cell stamps after a charge's end before its summary goes out
+TWIN_IDLE = 5.0  # s of load cell stamps without a twin output of an ended charge: it sends no more
 MAX_CHARGE_SAMPLES = 200_000  # tilts + load cells kept per charge (~2.7 h at 10 Hz each)
 OVER_KEPT = 4  # finished charges remembered, to tell the twin's late outputs of them
 
@@ -110,6 +114,10 @@ class _Charge:
     poured: float = 0.0
     pour_start: float = math.nan
     last: ComparisonSample | None = None
+    compared_to: float = -math.inf  # stamp of the newest load cell sample compared
+    weighed_to: float = -math.inf  # stamp of the ladle's last load cell sample weighing its HM
+    twin_passed: bool = False  # a twin output stamped after the end came: nothing more to compare
+    twin_heard: float = -math.inf  # the newest load cell stamp when its newest twin output came
     end: float | None = None
     end_reason: str = ""
     incomplete: bool = False
@@ -126,14 +134,16 @@ class ShiftLog:
     for the caller's :meth:`ChargeSummary.fitted` (the node fits off its executor)."""
 
     def __init__(self, empty_ladle_mass: float, capacity: float, limits: ChargeLimits,
-                 fit: FitC | None = None, hold: float = SUMMARY_HOLD) -> None:
+                 fit: FitC | None = None, twin_idle: float = TWIN_IDLE) -> None:
         self.tracker = ChargeTracker(empty_ladle_mass, capacity, limits)
         self.limits = limits
         self.fit = fit
-        self.hold = positive("hold", hold)
+        self.twin_idle = positive("twin_idle", twin_idle)
         self.open: _Charge | None = None  # the charge being compared
-        self._closing: list[_Charge] = []  # over, waiting for ``hold``
+        self._closing: list[_Charge] = []  # over, waiting for the twin's last outputs of it
         self._ladle = ChargeSamples()  # the samples of the ladle on the hooks, since it was hooked
+        self._weighed_to = -math.inf  # the stamp of its newest sample weighing its HM
+        self._cells_to = -math.inf  # the newest load cell stamp
         # (charge id, weighed HM) of the charges whose summary was given: a late output of the
         # twin for one of those is no new charge
         self._over: deque[tuple[int, float]] = deque(maxlen=OVER_KEPT)
@@ -163,15 +173,18 @@ class ShiftLog:
         """A finite load cell sample (the HM it weighs, kg): whether it weighs the ladle's hot metal
         (a ladle on the hooks, not being set down: only then is it compared), and the summaries due."""
         before = self.tracker.current
+        self._cells_to = time
         self.tracker.add_cells(time, hm_mass)
         now = self.tracker.current
         if before is not None and now is not before:  # the ladle left the hooks, or the next came
             self._end(time, "set down" if now is None else "a new ladle came")
-            self._ladle = ChargeSamples()
+            self._ladle, self._weighed_to = ChargeSamples(), -math.inf
         weighs_hm = now is not None and self.phase != ChargePhase.SETTING_DOWN
-        if weighs_hm and len(self._ladle) < MAX_CHARGE_SAMPLES:
-            self._ladle.cells_time.append(time)
-            self._ladle.cells_hm.append(hm_mass)
+        if weighs_hm:
+            self._weighed_to = time
+            if len(self._ladle) < MAX_CHARGE_SAMPLES:
+                self._ladle.cells_time.append(time)
+                self._ladle.cells_hm.append(hm_mass)
         return weighs_hm, self._due(time)
 
     def add_pour(self, time: float, charge_id: int, tilt: float, initial_hm_mass: float,
@@ -196,6 +209,7 @@ class ShiftLog:
             self._ladle.initial_hm_mass = initial_hm_mass
             self._restarted = False
         self.tracker.add_tilt(time, tilt)
+        charge.twin_heard = self._cells_to
         charge.poured = poured_hm_mass
         charge.restarted = charge.restarted or resumed
         if len(charge.samples) < MAX_CHARGE_SAMPLES:
@@ -211,14 +225,25 @@ class ShiftLog:
                        for k in self._closing)
         return past_end or (charge_id, initial_hm_mass) in self._over
 
-    def add_comparison(self, time: float, sample: ComparisonSample) -> None:
-        """The comparator's sample of the charge being compared (the newest to begin)."""
+    def passed(self, time: float, charge_id: int, initial_hm_mass: float) -> list[ChargeSummary]:
+        """A twin/pour sample :meth:`is_over` said is over: the twin went past that charge's end,
+        and nothing more of it will be compared. The summaries due."""
+        for k in self._closing:
+            if k.belongs(charge_id, initial_hm_mass) and k.end is not None and time > k.end:
+                k.twin_passed = True
+        return self._due(-math.inf)
+
+    def add_comparison(self, time: float, sample: ComparisonSample) -> list[ChargeSummary]:
+        """The comparator's sample (of the load cell sample stamped ``time``) of the charge being
+        compared (the newest to begin). The summaries due."""
         charge = self.open if self.open is not None else (self._closing[-1] if self._closing else None)
         if charge is None:
-            return
+            return []
         charge.last = sample
+        charge.compared_to = max(charge.compared_to, time)
         if sample.pouring_started and math.isnan(charge.pour_start):
             charge.pour_start = time
+        return self._due(-math.inf)
 
     def finish(self, time: float) -> list[ChargeSummary]:
         """The stream ended: the charge on the hooks ends here, incomplete if its ladle was not
@@ -237,11 +262,24 @@ class ShiftLog:
     def _end(self, time: float, reason: str) -> None:
         if self.open is not None:
             self.open.end, self.open.end_reason = time, reason
+            self.open.weighed_to = self._weighed_to
             self._closing.append(self.open)
             self.open = None
 
     def _due(self, time: float) -> list[ChargeSummary]:
-        due = [k for k in self._closing if k.end is not None and time >= k.end + self.hold]
+        """The summaries due by load cell stamp ``time`` (-inf: by the comparisons alone)."""
+        due = []
+        for k in self._closing:
+            assert k.end is not None
+            if k.twin_passed or k.compared_to >= k.weighed_to:
+                due.append(k)
+            # the twin idle since the end: a tilt stream sparser than the load cells (a deadband)
+            # leaves the last few uncompared; a twin that stopped mid-pour, more than a gap
+            elif time >= max(k.end, k.twin_heard) + self.twin_idle:
+                if k.weighed_to - k.compared_to > self.limits.max_gap:
+                    k.end_reason += (f"; the twin's outputs of it stopped (compared to t = "
+                                     f"{k.compared_to:.1f} s, weighed to {k.weighed_to:.1f} s)")
+                due.append(k)
         self._closing = [k for k in self._closing if k not in due]
         return [s for k in due if (s := self._summary(k)) is not None]
 

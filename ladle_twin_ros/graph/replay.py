@@ -20,7 +20,7 @@ from typing import Any
 from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, PourState, WeightComparison
 
 from ladle_twin_ros.core.charges import ChargeSpan
-from ladle_twin_ros.core.shift import SUMMARY_HOLD
+from ladle_twin_ros.core.shift import TWIN_IDLE
 from ladle_twin_ros.graph import GraphError
 from ladle_twin_ros.graph.guard import GraphGuard, Poll
 from ladle_twin_ros.graph.lockstep import SLICE, Lockstep, Timing
@@ -77,6 +77,7 @@ class ReplayResult:
     node_status: dict[str, str] = field(default_factory=dict)  # each node's last /diagnostics
     wall_time: float = 0.0
     sim_time: float = 0.0
+    behind: float = 0.0  # s of wall time the player fell behind ``rate`` at most (a slow machine)
 
 
 def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bool, rate: float,
@@ -125,13 +126,14 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
         if fast:
             _play_fast(node, msgs, Lockstep(timing, spans), result, guard, progress)
         else:
-            _play_realtime(node, msgs, rate, guard, progress)
+            result.behind = _play_realtime(node, msgs, rate, guard, progress)
             # let the last outputs arrive
             node.publish_clock(t_last + END_SLICES * SLICE)
             node.spin_until(lambda: node.latest.get(JOINT_STATES_TOPIC, -math.inf) >= t_last - 0.05, 10.0)
             node.spin_until(lambda: False, 0.5)
-        # the summaries of the charges that ended (set down) with time to spare in the bag
-        ended = sum(span.end + SUMMARY_HOLD <= t_last for span in spans)
+        # the summaries of the charges that ended (set down) with time to spare in the bag: due by
+        # then though the twin's outputs stopped short of their last load cells (a sparse tilt)
+        ended = sum(span.end + TWIN_IDLE + 1.0 <= t_last for span in spans)
         node.spin_until(lambda: len(node.summaries) >= ended, SYNC_TIMEOUT)
         # a graph that appeared near the end would have mixed into the last outputs
         guard.check_alone(strict=not guard.died, now=True)
@@ -211,8 +213,11 @@ def _play_fast(node: BagPlayer, msgs: list[_Input], lockstep: Lockstep, result: 
 
 
 def _play_realtime(node: BagPlayer, msgs: list[_Input], rate: float, guard: GraphGuard,
-                   progress: Progress | None = None) -> None:
+                   progress: Progress | None = None) -> float:
+    """Play by the wall clock at ``rate``; returns how far (s of wall time) it fell behind at most
+    (then it sends as fast as it can, in order)."""
     wall0 = time.monotonic()
+    behind = 0.0
     t_first = msgs[0].log_time
     next_clock = 0.0
     told = 0.0  # bag time last told to ``progress``, every 1 s of it
@@ -229,5 +234,7 @@ def _play_realtime(node: BagPlayer, msgs: list[_Input], rate: float, guard: Grap
                 next_clock = now_sim + 0.01 * rate
             node.spin_once(min(0.005, max(0.0, due - time.monotonic())))
             guard.poll()
+        behind = max(behind, time.monotonic() - due)
         node.publish_clock(t)
         node.publish_input(item.topic, item.msg)
+    return behind

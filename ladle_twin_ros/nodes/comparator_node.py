@@ -5,7 +5,8 @@ Subscribes ``twin/pour`` and ``crane/load_cells``. A load cell sample is compare
 once the twin's output covers its stamp (the flow may trail the measurements),
 with the twin interpolated at that stamp; only while a ladle is on the hooks. Each
 charge (``PourState.charge_id``) has its own running means; when its ladle has left
-the hooks (:class:`~ladle_twin_ros.core.shift.ShiftLog`) its summary goes out, with
+the hooks and the twin's outputs of it are compared (:class:`~ladle_twin_ros.core.shift.ShiftLog`)
+its summary goes out, with
 the c that fits it best (angle-driven calibration over its tilts and load cells,
 :func:`~ladle_twin_ros.core.calibration.fit_charge`, ~0.7 s of CPU: on a thread of its own, so the
 comparisons go on meanwhile; summaries go out in order).
@@ -110,6 +111,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             return
         self.accept(POUR_TOPIC, t)
         if self.shift.is_over(t, msg.charge_id, msg.initial_mass):
+            self._fit_summaries(self.shift.passed(t, msg.charge_id, msg.initial_mass))
             self.reject("pour_state_of_a_finished_charge", f"twin/pour of charge {msg.charge_id} at t = "
                         f"{t:.2f} s: its ladle left the hooks before it, or its summary went out")
             return
@@ -143,7 +145,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             out.pouring_started = sample.pouring_started
             self.pub.publish(out)
             self.latest = out
-            self.shift.add_comparison(stamp, sample)
+            self._fit_summaries(self.shift.add_comparison(stamp, sample))
         if samples and self.checkpoint_due(CHECKPOINT_PERIOD):
             snapshot = self.trailing.snapshot()
             if snapshot is not None:

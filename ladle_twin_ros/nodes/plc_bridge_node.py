@@ -51,6 +51,8 @@ from ladle_twin_ros.params import PlcBridgeParams
 from ladle_twin_ros.resources import config_path
 from ladle_twin_ros.topics import PLC_BRIDGE_NODE
 
+HOLD_AT_LEAST = 0.1  # s a partial sample waits for the rest when no publish response follows it
+
 
 @dataclass(frozen=True)
 class _TagValue:
@@ -64,19 +66,26 @@ class _BadStatus:
     detail: str  # e.g. "ns=2;s=Crane.MainHoist.Load_t: status BadSensorFailure"
 
 
-_Update = _TagValue | _BadStatus | PlcConnected | PlcLost
+@dataclass(frozen=True)
+class _BatchEnd:
+    """The data changes of one publish response are all queued before it."""
+
+
+_Update = _TagValue | _BadStatus | PlcConnected | PlcLost | _BatchEnd
 
 
 def _hold(publishing_interval: float) -> float:
-    """How long (s) a sample not all of whose tags came waits for the rest: its other tags may
-    come in the next publish response, which a PLC's timer sends a little late."""
-    return max(1.5 * publishing_interval, publishing_interval + 0.005)
+    """How long (s of wall time) a sample not all of whose tags came waits for the rest when no
+    publish response comes after it (nothing else on the PLC changed). With responses coming,
+    the next one's end closes it (:meth:`MessageAssembler.end_batch`): no wall time decides then,
+    however loaded the machine."""
+    return max(4.0 * publishing_interval, HOLD_AT_LEAST)
 
 
 class _Handoff:
-    """The OPC UA thread's updates for the ROS thread: queued, and the executor woken once they
-    are all in (after the data changes of one publish response: asyncua runs each in a task of
-    its own, all ready before the wake-up queued behind them), so a sample is not split."""
+    """The OPC UA thread's updates for the ROS thread: queued, each publish response's data
+    changes followed by a :class:`_BatchEnd` (asyncua runs each data change in a task of its own,
+    all ready before the callback queued behind them), and the executor woken then."""
 
     def __init__(self, wake: GuardCondition, hold: float) -> None:
         self.queue: queue.Queue[_Update] = queue.Queue()
@@ -91,6 +100,7 @@ class _Handoff:
 
     def _fire(self) -> None:
         self._pending = False
+        self.queue.put(_BatchEnd())
         self._wake.trigger()
         # once more after ``hold``: a sample not all of whose tags changed goes out then
         asyncio.get_running_loop().call_later(self.hold, self._wake.trigger)
@@ -156,38 +166,19 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
             try:
                 item = self.updates.queue.get_nowait()
             except queue.Empty:
-                # Samples whose other tags did not come within the hold. Not much less than the
-                # hold: this runs on every wake-up, and one from a publish response the PLC sent
-                # early would cut a sample whose other tags are on their way (at half the hold, a
-                # node-opcua PLC's samples were split in about 1 run of 10). A little less: the
+                # samples whose other tags did not come within the hold (a little less: the
                 # wake-up after the hold must find it due, though this thread took the sample's
-                # first tag a moment after it arrived.
-                for sample in self.assembler.flush(0.9 * _hold(self.publishing_interval)):
-                    self.publish(sample)
+                # first tag a moment after it arrived)
+                self.publish_all(self.assembler.flush(0.9 * _hold(self.publishing_interval)))
                 return
-            if isinstance(item, PlcConnected):
-                self.connected = True
-                self.refused = False
-                self.connects += 1
-                self.assembler.reset()
-                self.publishing_interval = item.publishing_interval
-                interval_ms = 1000 * item.publishing_interval
-                revised = (f"; it revised the publishing interval to {interval_ms:g} ms"
-                           if abs(interval_ms - self.config.publishing_interval_ms) > 1e-6 else "")
-                self.get_logger().info(f"connected to the PLC at {self.config.endpoint}{revised}")
+            if isinstance(item, _BatchEnd):
+                self.publish_all(self.assembler.end_batch())
+            elif isinstance(item, PlcConnected):
+                self._connected(item)
+            elif isinstance(item, PlcLost):
+                self._lost(item)
             elif isinstance(item, _BadStatus):
                 self.reject("bad_status", item.detail)
-            elif isinstance(item, PlcLost):
-                self.refused = item.permanent
-                if self.refused and item.reason != self.last_error:
-                    self.get_logger().error(f"PLC connection refused: {item.reason}")
-                elif not self.refused and (self.connected or self.connects == 0):
-                    self.get_logger().warning(f"PLC connection lost or refused ({item.reason}); retrying")
-                self.connected = False
-                self.last_error = item.reason
-                for sample in self.assembler.flush():  # what arrived before the loss stands
-                    self.publish(sample)
-                self.assembler.reset()
             else:
                 try:
                     closed = self.assembler.update(item.node_id, item.value, item.source_time)
@@ -195,8 +186,33 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
                     self.reject(exc.kind, exc.detail)
                     continue
                 self.got_input("plc")
-                for sample in closed:
-                    self.publish(sample)
+                self.publish_all(closed)
+
+    def _connected(self, event: PlcConnected) -> None:
+        self.connected = True
+        self.refused = False
+        self.connects += 1
+        self.assembler.reset()
+        self.publishing_interval = event.publishing_interval
+        interval_ms = 1000 * event.publishing_interval
+        revised = (f"; it revised the publishing interval to {interval_ms:g} ms"
+                   if abs(interval_ms - self.config.publishing_interval_ms) > 1e-6 else "")
+        self.get_logger().info(f"connected to the PLC at {self.config.endpoint}{revised}")
+
+    def _lost(self, event: PlcLost) -> None:
+        self.refused = event.permanent
+        if self.refused and event.reason != self.last_error:
+            self.get_logger().error(f"PLC connection refused: {event.reason}")
+        elif not self.refused and (self.connected or self.connects == 0):
+            self.get_logger().warning(f"PLC connection lost or refused ({event.reason}); retrying")
+        self.connected = False
+        self.last_error = event.reason
+        self.publish_all(self.assembler.flush())  # what arrived before the loss stands
+        self.assembler.reset()
+
+    def publish_all(self, samples: list[PlcSample]) -> None:
+        for sample in samples:
+            self.publish(sample)
 
     def publish(self, sample: PlcSample) -> None:
         topic = MESSAGE_TOPICS[sample.message]

@@ -76,7 +76,10 @@ class _ServerTrust:
 
 class _PlcClient(Client):
     def __init__(self, endpoint: str, timeout: float, allow_plaintext_password: bool) -> None:
-        super().__init__(endpoint, timeout=timeout)
+        # asyncua probes the server's state every watchdog interval and drops the session when
+        # one answer takes longer than that interval (1 s by default): a PLC busy for a second
+        # is not gone, so the probe waits as long as any request
+        super().__init__(endpoint, timeout=timeout, watchdog_intervall=timeout)
         self.allow_plaintext_password = allow_plaintext_password
 
     async def activate_session(self, username: str | None = None, password: str | None = None,

@@ -205,15 +205,24 @@ class PlcSample:
     source_time: float | None
 
 
+@dataclass
+class _OpenSample:
+    fields: dict[str, float]  # those that came
+    since: float  # the clock when the first came
+    batches: int = 0  # publish responses it stayed open over
+
+
 class MessageAssembler:
     """Collects tag values into complete input messages, one per PLC sample.
 
     The tags of one message change one by one (one OPC UA data change each), and a publish
     response lists a monitored item's queued values together (main t1, main t2, aux t1, aux t2
     when two samples fell in one publishing interval): values are grouped by their
-    SourceTimestamp, and a sample goes out once every field of it came, or when the caller
-    :meth:`flush` es it after a while with no more of its tags (the tags of one PLC sample may
-    come in two publish responses; a tag that did not change sends nothing, and keeps its value).
+    SourceTimestamp, and a sample goes out once every field of it came, or once a whole publish
+    response after the one it began in brought none of its missing tags (:meth:`end_batch`: the
+    tags of one PLC sample may come in two responses; a tag that did not change sends nothing,
+    and keeps its value), or when the caller :meth:`flush` es it after a while (no response
+    came: nothing on the PLC changed).
     Samples go out in stamp order: one that is complete sends the older ones first. Without
     SourceTimestamps a tag changing again starts the next sample. A PLC that stamps each tag as
     it samples it gives one cycle's tags stamps a little apart: a tag joins the open sample
@@ -229,8 +238,7 @@ class MessageAssembler:
         self.clock = clock
         self.window = non_negative("window", window)
         self._values: dict[str, dict[str, float]] = {}  # message -> the fields as last sent
-        # message -> its open samples by stamp: (the fields that came, when the first came)
-        self._pending: dict[str, dict[float | None, tuple[dict[str, float], float]]] = {}
+        self._pending: dict[str, dict[float | None, _OpenSample]] = {}  # message -> its open samples by stamp
 
     def reset(self) -> None:
         """Forget every value (after a reconnection nothing old may be re-sent)."""
@@ -249,22 +257,22 @@ class MessageAssembler:
         value = tag.convert(raw)
         pending = self._pending.setdefault(tag.message, {})
         closed = []
-        if source_time is None and None in pending and tag.field in pending[None][0]:
+        if source_time is None and None in pending and tag.field in pending[None].fields:
             closed = self._close(tag.message, None)
         if source_time is not None and self.window > 0.0:
             source_time = self._sample_of(pending, tag.field, source_time)
-        fields = pending.setdefault(source_time, ({}, self.clock()))[0]
+        fields = pending.setdefault(source_time, _OpenSample({}, self.clock())).fields
         fields[tag.field] = value
         if len(fields) == len(MESSAGE_FIELDS[tag.message]):  # every field of it came: complete
             closed += self._close(tag.message, source_time)
         return closed
 
-    def _sample_of(self, pending: dict[float | None, tuple[dict[str, float], float]], field: str,
+    def _sample_of(self, pending: dict[float | None, _OpenSample], field: str,
                    stamp: float) -> float:
         """The stamp of the open sample a tag stamped ``stamp`` belongs to (re-stamped to the
         earlier of the two), or ``stamp`` for a sample of its own."""
-        near = [t for t, (fields, _) in pending.items()
-                if t is not None and abs(t - stamp) <= self.window and field not in fields]
+        near = [t for t, sample in pending.items()
+                if t is not None and abs(t - stamp) <= self.window and field not in sample.fields]
         if not near:
             return stamp
         joined = min(near, key=lambda t: abs(t - stamp))
@@ -273,14 +281,25 @@ class MessageAssembler:
             return stamp
         return joined
 
+    def end_batch(self) -> list[PlcSample]:
+        """The data changes of one publish response are all in: close the samples that stayed
+        open over a whole response after the one they began in (their missing tags did not
+        change)."""
+        for pending in self._pending.values():
+            for sample in pending.values():
+                sample.batches += 1
+        return self._close_where(lambda sample: sample.batches >= 2)
+
     def flush(self, held: float = 0.0) -> list[PlcSample]:
-        """Close the samples held for at least ``held`` s (0: all; the end of a batch of data
-        changes): a sample whose tags did not all change is complete once none came for a while."""
+        """Close the samples held for at least ``held`` s of the clock (0: all): a sample whose
+        tags did not all change, when no publish response came after it."""
         now = self.clock()
+        return self._close_where(lambda sample: now - sample.since >= held)
+
+    def _close_where(self, due: Callable[[_OpenSample], bool]) -> list[PlcSample]:
         closed = []
         for message, pending in list(self._pending.items()):
-            due = [stamp for stamp, (_, since) in pending.items() if now - since >= held]
-            for stamp in due:
+            for stamp in [t for t, sample in pending.items() if due(sample)]:
                 if stamp in pending:  # not closed with a newer one yet
                     closed += self._close(message, stamp)
         return closed
@@ -293,7 +312,7 @@ class MessageAssembler:
         out = []
         for stamp in (*older, source_time):
             fields = self._values.setdefault(message, {})
-            fields.update(pending.pop(stamp)[0])
+            fields.update(pending.pop(stamp).fields)
             if len(fields) == len(MESSAGE_FIELDS[message]):  # not every field known yet: just connected
                 out.append(PlcSample(message, dict(fields), stamp))
         return out

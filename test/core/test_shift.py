@@ -9,11 +9,11 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import pytest
-from helpers.days import CAPACITY, DT, EMPTY, Day, hooks_only, pour
+from helpers.days import CAPACITY, EMPTY, Day, hooks_only, pour
 
 from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.comparison import WeightComparator
-from ladle_twin_ros.core.shift import SUMMARY_HOLD, ChargeSamples, ChargeSummary, ShiftLog
+from ladle_twin_ros.core.shift import TWIN_IDLE, ChargeSamples, ChargeSummary, ShiftLog
 from ladle_twin_ros.core.validation import InputError
 
 TWIN_BIAS = 0.01  # the twin holds 1 % more HM than the load cells weigh
@@ -62,7 +62,7 @@ def _drive(day: Day, fit: _Fit | None = None, finish: bool = True, restart_at: f
         assert comparator is not None
         if on_hooks:
             sample = comparator.update(hm, simulated)
-            log.add_comparison(t, sample)
+            summaries += log.add_comparison(t, sample)
             means[charge.charge_id] = sample.mean_error_percent
     if finish:
         summaries += log.finish(day[-1][0])
@@ -109,12 +109,38 @@ def test_a_summary_the_caller_fits_holds_its_own_samples() -> None:
     assert math.isnan(failed.optimum_c) and "never falls" in failed.fit_failure
 
 
-def test_a_summary_waits_for_the_hold_after_the_set_down() -> None:
-    day = pour(0.0, 330000.0) + hooks_only(60.0, SUMMARY_HOLD - 0.5)
-    _, summaries, _ = _drive(day, finish=False)
-    assert summaries == []  # the twin's last outputs may still be on their way
-    _, summaries, _ = _drive(day + hooks_only(60.0 + SUMMARY_HOLD - 0.5, 1.0), finish=False)
-    assert [s.charge_id for s in summaries] == [1]
+def test_a_summary_goes_out_once_the_twin_compared_the_charge() -> None:
+    """With the twin in step the summary goes out at the set-down; with the twin 20 s of stamps
+    behind (a loaded machine) once its last comparison came, not before; with the twin silent
+    after t = 40 s (its flow node down), once it was idle for ``TWIN_IDLE`` s past the end,
+    saying so."""
+    day = pour(0.0, 330000.0) + hooks_only(60.0, 15.0)
+    at_set_down = _drive(day[:601], finish=False)[1]  # 600 samples of the ladle, then the hooks
+    assert [s.end for s in at_set_down] == pytest.approx([60.0])
+    _, waiting, _ = _lagged(day, lambda t: 20.0, finish=False)
+    assert waiting == []  # 15 s of hooks after the set down: the twin's outputs until 60 s not all in
+    _, (late,), _ = _lagged(day + hooks_only(75.0, 5.0), lambda t: 20.0, finish=False)
+    assert late.mean_error_percent == pytest.approx(at_set_down[0].mean_error_percent)
+    assert late.sample_count == at_set_down[0].sample_count and late.end_reason == "set down"
+    long_day = pour(0.0, 330000.0) + hooks_only(60.0, TWIN_IDLE + 1.0)
+    _, waiting, _ = _lagged(long_day[:-12], lambda t: 0.0, answer_until=40.0, finish=False)
+    assert waiting == []
+    _, (silent,), _ = _lagged(long_day, lambda t: 0.0, answer_until=40.0, finish=False)
+    assert silent.end_reason.startswith("set down; the twin's outputs of it stopped (compared to t = 40.0 s")
+    assert silent.sample_count < late.sample_count
+
+
+def test_a_twin_slower_than_the_load_cells_is_waited_for_until_it_is_idle() -> None:
+    """Tilts (and so the twin's outputs) every 0.7 s (a deadband), load cells ten times a second:
+    the last weighed samples after the twin's last output before the set-down (59.5 s) are never
+    compared; the summary goes out once the twin sent nothing for ``TWIN_IDLE`` s past the end,
+    with nothing to flag (the uncompared stretch is shorter than a gap)."""
+    day = pour(0.0, 330000.0) + hooks_only(60.0, TWIN_IDLE + 1.0)
+    _, waiting, _ = _lagged(day[:-12], lambda t: 0.0, every=7, finish=False)
+    assert waiting == []
+    _, (summary,), _ = _lagged(day, lambda t: 0.0, every=7, finish=False)
+    assert summary.end_reason == "set down" and summary.end == pytest.approx(60.0)
+    assert summary.sample_count == 596 - 109  # stamps 10.9 s (2 % poured) to 59.5 s
 
 
 def test_abrupt_splice_and_a_stream_ending_mid_pour() -> None:
@@ -164,56 +190,59 @@ def test_the_set_downs_fall_is_compared_with_nothing() -> None:
     assert summary.mean_error_percent == pytest.approx(means[1]) and summary.mean_error_percent < 1.0
 
 
-def _lagged(day: Day, lag: Callable[[float], float], answer_until: float = math.inf
-            ) -> tuple[ShiftLog, list[ChargeSummary], int]:
-    """Feed a day with the twin's pour state of stamp t (and the comparison it makes) reaching the
-    log ``lag(t)`` s of stamps behind the load cells, as on a loaded machine; the twin answers
-    nothing stamped after ``answer_until`` (its flow node down). Returns the log, its summaries
-    and the pour states it told as over."""
+def _lagged(day: Day, lag: Callable[[float], float], answer_until: float = math.inf, every: int = 1,
+            finish: bool = True) -> tuple[ShiftLog, list[ChargeSummary], int]:
+    """Feed a day with the twin's pour state of stamp t (and the comparisons it makes) reaching
+    the log ``lag(t)`` s of stamps behind the load cells, as on a loaded machine; the twin answers
+    nothing stamped after ``answer_until`` (its flow node down), and only at every ``every``-th
+    sample (a slower tilt). Returns the log, its summaries and the pour states it told as over."""
     log = ShiftLog(EMPTY, CAPACITY, ChargeLimits(), _Fit())
     flow = ChargeTracker(EMPTY, CAPACITY)
-    pours: list[tuple[float, int, float, float, float, bool]] = []  # as the flow published them
+    pours: list[tuple[float, int, float, float, float]] = []  # as the flow published them
+    cells: list[tuple[float, float]] = []  # weighing HM, waiting for the twin to cover them
     summaries: list[ChargeSummary] = []
     comparators: dict[int, WeightComparator] = {}
     late = 0
-    for t, hm, tilt in day:
+    for k, (t, hm, tilt) in enumerate(day):
         flow.add_tilt(t, tilt)
         flow.add_cells(t, hm)
         on_hooks, due = log.add_cells(t, hm)
         summaries += due
+        if on_hooks:
+            cells.append((t, hm))
         charge = flow.current
-        if charge is not None and charge.initial_hm_mass is not None and t <= answer_until:
-            simulated = max(hm, 0.0) * (1.0 + TWIN_BIAS)
-            pours.append((t, charge.charge_id, tilt, charge.initial_hm_mass, simulated, on_hooks))
+        if charge is not None and charge.initial_hm_mass is not None and t <= answer_until and k % every == 0:
+            pours.append((t, charge.charge_id, tilt, charge.initial_hm_mass, max(hm, 0.0) * (1.0 + TWIN_BIAS)))
         while pours and pours[0][0] + lag(pours[0][0]) <= t:  # what reaches the comparator by now
-            stamp, cid, th, m0, simulated, compared = pours.pop(0)
+            stamp, cid, th, m0, simulated = pours.pop(0)
             if log.is_over(stamp, cid, m0):
                 late += 1
+                summaries += log.passed(stamp, cid, m0)
                 continue
             summaries += log.add_pour(stamp, cid, th, m0, m0 - simulated, 0.3)[1]
             comparator = comparators.setdefault(cid, WeightComparator(m0, EMPTY))
-            if compared:  # the load cell of that stamp, compared now that the twin covers it
-                measured = simulated / (1.0 + TWIN_BIAS)
-                log.add_comparison(stamp, comparator.update(measured, simulated))
-    summaries += log.finish(day[-1][0])
+            while cells and cells[0][0] <= stamp:  # the load cells the twin covers now
+                cell_t, measured = cells.pop(0)
+                summaries += log.add_comparison(cell_t, comparator.update(measured, measured * (1.0 + TWIN_BIAS)))
+    if finish:
+        summaries += log.finish(day[-1][0])
     return log, summaries, late
 
 
-def test_the_twin_trailing_past_the_hold_gives_each_charge_once() -> None:
-    """The twin's pour states trail the load cells by more than the hold (a loaded machine, a
-    replay by the wall clock), across a splice whose last ladle stands at full tilt: one summary
-    per charge, the second as with the twin in step; the first charge's late states are refused
-    as over, not taken for a new charge restarting its means."""
+def test_the_twin_trailing_by_seconds_gives_each_charge_once_and_whole() -> None:
+    """The twin's pour states trail the load cells by 8 s of stamps (a loaded machine, a replay by
+    the wall clock), across a splice whose last ladle stands at full tilt: one summary per charge,
+    each as with the twin in step; the first charge's late states are refused as over, not taken
+    for a new charge restarting its means."""
     day = pour(0.0, 330000.0, back_to=math.radians(100.0)) + pour(60.0, 320000.0) + hooks_only(120.0, 10.0)
     _, in_step, late_in_step = _lagged(day, lambda t: 0.0)
-    lag = SUMMARY_HOLD + 5.0
-    log, summaries, late = _lagged(day, lambda t: lag)
+    log, summaries, late = _lagged(day, lambda t: 8.0)
     assert [(s.charge_id, s.end_reason) for s in summaries] == [(1, "a new ladle came"), (2, "set down")]
-    assert late_in_step == 0 and late > 0
+    assert late_in_step == late == 0  # every state of the first charge waited for
     assert log.is_over(59.0, 1, 330000.0) and log.is_over(61.0, 1, 330000.0)
     assert not log.is_over(59.0, 1, 310000.0)  # the same number after a lift: another weighing
-    # the new ladle's pour is compared as such (not as returned from the last one's full tilt):
-    # all but its states later than the hold, which its summary went out without
-    got, want = summaries[1], in_step[1]
-    assert got.poured_hm_mass == want.poured_hm_mass
-    assert 0 <= want.sample_count - got.sample_count <= round((lag - SUMMARY_HOLD) / DT) + 1
+    # the new ladle's pour is compared as such (not as returned from the last one's full tilt),
+    # and each charge's summary waited for all its comparisons
+    for got, want in zip(summaries, in_step, strict=True):
+        assert got.poured_hm_mass == want.poured_hm_mass and got.sample_count == want.sample_count
+        assert got.mean_error_percent == pytest.approx(want.mean_error_percent)

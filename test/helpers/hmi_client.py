@@ -11,10 +11,17 @@ from asyncua.client.client import Client
 from ladle_twin_ros.opcua.certs import CLIENT_URI, TrialCertificates
 
 
+def patient_client(endpoint: str) -> Client:
+    """A client whose requests and liveness probe wait 5 s (asyncua's probe reads the server's
+    state every second and drops the session when one answer takes over a second: on a loaded
+    machine the server's answer does)."""
+    return Client(endpoint, timeout=5.0, watchdog_intervall=5.0)
+
+
 async def connect_trusted(endpoint: str, certs: TrialCertificates, deadline: float) -> Client:
     """Connected by ``deadline`` (Unix time), or an AssertionError."""
     while True:
-        client = Client(endpoint, timeout=5.0)
+        client = patient_client(endpoint)
         client.application_uri = CLIENT_URI
         try:  # the secure setup itself asks the server for its endpoints
             await client.set_security_string(f"Basic256Sha256,SignAndEncrypt,{certs.client_certificate},"

@@ -20,7 +20,8 @@ sampling_interval_ms: 0   # how often the PLC samples each tag; 0: as fast as it
 queue_size: 100           # values per tag the PLC keeps between two publishes (1: only the newest)
 sample_window_ms: 5       # tags of one message stamped this close are one PLC sample (0: equal stamps only)
 reconnect_min_s: 0.5      # back-off after a lost connection doubles up to reconnect_max_s
-reconnect_max_s: 10.0
+reconnect_max_s: 1.0       # the PLC cannot say when it returns: never wait long
+reconnect_refused_s: 10.0  # after a refused certificate or password
 tags:
   - {node_id: "ns=2;s=Crane.MainHoist.DrumSpeed", message: hoist_cmd, field: main_hoist_rpm, min: -1000, max: 1000}
   - {node_id: "ns=2;s=Crane.AuxHoist.DrumSpeed", message: hoist_cmd, field: aux_hoist_rpm, min: -1000, max: 1000}

@@ -8,6 +8,7 @@ import os
 import re
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import uuid
@@ -15,10 +16,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 from helpers.corrupt import write_damaged, write_modified
+from rosbags.rosbag2 import Reader
 
 from ladle_twin_ros.io.bag import read_messages
-from ladle_twin_ros.resources import bag_path
+from ladle_twin_ros.opcua.certs import make_trial_certificates
+from ladle_twin_ros.resources import bag_path, config_path
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 
@@ -201,6 +205,8 @@ def test_a_stop_during_a_recorded_fast_replay(tmp_path: Path, sig: int, code: in
     assert "Traceback" not in stderr and f"ladle-twin replay: {said}" in stderr, stderr
     left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False).stdout
     assert not left.strip(), f"nodes outlived the replay: {left}"
+    with Reader(out) as bag:  # closed: rosbags opens it as it is, no salvage
+        assert bag.message_count > 0
     pours = [m for m in read_messages(out) if m.topic.endswith("/twin/pour")]
     assert pours, "nothing recorded before the stop"
 
@@ -282,3 +288,70 @@ def test_a_replay_domain_takes_the_shipped_fast_dds_discovery_profile_unless_one
     isolate(17)
     assert FASTDDS_PROFILE_VARIABLES[0] not in os.environ
     assert os.environ[FASTDDS_PROFILE_VARIABLES[1]] == "/etc/plant/fastdds.xml"
+
+
+# --- a port in use is a configuration error: one line, exit 2, at once -----------------------
+
+@pytest.fixture
+def taken_port() -> Any:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        yield sock.getsockname()[1]
+
+
+def test_a_plc_sim_on_a_port_in_use_says_so_in_one_line(tmp_path: Path, taken_port: int) -> None:
+    plc = yaml.safe_load(config_path("plc_reference.yaml").read_text())
+    plc["endpoint"] = f"opc.tcp://127.0.0.1:{taken_port}/ladle_twin/plc"
+    (tmp_path / "plc.yaml").write_text(yaml.safe_dump(plc))
+    proc = _run("plc-sim", str(bag_path("charge_1")), "--plc-config", str(tmp_path / "plc.yaml"))
+    _one_line_exit_2(proc, rf"{taken_port}.*address already in use.*set another endpoint")
+    assert "serving" not in proc.stdout
+
+
+@pytest.mark.parametrize("server", ["hmi", "foxglove"])
+def test_a_server_node_on_a_port_in_use_stops_the_twin_at_once(tmp_path: Path, taken_port: int,
+                                                               server: str) -> None:
+    """The HMI's or Foxglove's port held by another program: the node says so in one line, is not
+    restarted (no restart frees a port), and `serve` ends at once with exit 2 and that line."""
+    if server == "hmi":
+        certs = make_trial_certificates(tmp_path / "certs")
+        hmi = yaml.safe_load(config_path("hmi_reference.yaml").read_text())
+        hmi["endpoint"] = f"opc.tcp://127.0.0.1:{taken_port}/ladle_twin/hmi"
+        hmi["security"].update(certificate=str(certs.server_certificate), private_key=str(certs.server_private_key),
+                               trusted_clients=str(certs.trusted_clients))
+        (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(hmi))
+        args = ["--hmi-config", str(tmp_path / "hmi.yaml")]
+    else:
+        args = ["--foxglove", str(taken_port)]
+    logs = tmp_path / "logs"
+    proc = subprocess.run([*CLI, "serve", *args, "--log-dir", str(logs)], capture_output=True, text=True,
+                          timeout=60, check=False)
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr + "".join(f.read_text() for f in logs.iterdir())
+    error = proc.stderr.strip().splitlines()[-1]
+    assert error.startswith("error: ladle-twin serve: ") and str(taken_port) in error and "in use" in error, error
+    assert "restarting" not in proc.stderr, proc.stderr
+
+
+def test_a_salvaged_half_charge_is_flagged_in_every_output(tmp_path: Path) -> None:
+    """A recording cut at half its bytes (a crash mid-pour): salvaged with a warning, and every
+    command that reads it says the charge is incomplete: calibrate (text and --json), report, and
+    the offline replay (text and --json); a whole charge says nothing of the kind."""
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    data = next(bag_path("charge_1").glob("*.mcap")).read_bytes()
+    (cut / "cut.mcap").write_bytes(data[: len(data) // 2])
+    text = _run("calibrate", str(cut))
+    assert text.returncode == 0, text.stderr
+    assert "incomplete: the record ends mid-pour" in text.stdout, text.stdout
+    assert "incomplete" not in _run("calibrate", str(bag_path("charge_2"))).stdout
+    calibrated = json.loads(_run("calibrate", str(cut), "--json").stdout)["bags"][str(cut)]
+    assert calibrated["incomplete"] is True and calibrated["charges"][0]["incomplete"] is True
+    offline = _run("replay", str(cut), "--offline")
+    assert offline.returncode == 0 and "incomplete: the record ends mid-pour" in offline.stdout, offline.stdout
+    rows = json.loads(_run("replay", str(cut), "--offline", "--json").stdout)
+    assert rows["valid"] is True and rows["charges"][0]["incomplete"] is True
+    out = tmp_path / "report"
+    assert _run("report", str(cut), "--out", str(out)).returncode == 0
+    assert "incomplete: the record ends mid-pour" in (out / "report.md").read_text()

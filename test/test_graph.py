@@ -298,11 +298,14 @@ def test_a_replay_too_fast_for_the_graph_is_not_a_result(short_bag: Path) -> Non
     0.4 %, exit 0): the replay now says so and exits 1."""
     ns = f"/late_{uuid.uuid4().hex[:8]}"
     proc = subprocess.run([*CLI, "replay", str(short_bag), "--rate", "30", "--mode", "hoist", "--time-step",
-                           "0.005", "--namespace", ns, "--bag-namespace", "/"], capture_output=True, text=True,
-                          timeout=300, check=False)
+                           "0.005", "--namespace", ns, "--bag-namespace", "/", "--json"], capture_output=True,
+                          text=True, timeout=300, check=False)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "did not keep up with the clock" in proc.stderr and "this result is not valid" in proc.stderr
     assert "Traceback" not in proc.stderr
+    result = json.loads(proc.stdout)  # the numbers come with what they are worth
+    assert result["valid"] is False and "did not keep up with the clock" in result["invalid_because"][0]
+    assert result["charges"]
 
 
 HIGH_C = ChargeSpec("high_c_charge", 12, 0.42, 326000.0, (0, 5, 20, 90), (0, 0, 20, 88))

@@ -20,6 +20,7 @@ from helpers.ports import free_port
 from ladle_twin_msgs.msg import HoistCommand, LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import PLC_BRIDGE_URI, write_certificate_pair
@@ -246,11 +247,11 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
 
 
 def test_a_sample_split_over_two_publish_responses_is_one_message() -> None:
-    """A PLC sample's tags may come in two publish responses: a sample not complete at the end
-    of its response waits for the next one's end, however long that takes on the clock, rather
-    than send the new main load with the old aux load; a complete one goes out at once; one whose
-    other tag did not change goes out at the end of the next response, or, when none comes (a
-    quiet PLC), once the caller flushes it after ``held`` s."""
+    """A PLC sample's tags may come in two publish responses, or more: a sample not complete at
+    the end of its response waits, however long that takes on the clock, rather than send the
+    new main load with the old aux load; a complete one goes out at once; one whose other tag did
+    not change goes out at the end of the response that brought its message's next sample, or,
+    when none comes (a quiet PLC), once the caller flushes it after ``held`` s."""
     now = [0.0]
     asm = MessageAssembler(load_plc_config(config_path("plc_reference.yaml")).tags, clock=lambda: now[0])
     main, aux = "ns=2;s=Crane.MainHoist.Load_t", "ns=2;s=Crane.AuxHoist.Load_t"
@@ -258,6 +259,7 @@ def test_a_sample_split_over_two_publish_responses_is_one_message() -> None:
     assert asm.end_batch() == []
     assert asm.update(main, 399.0, 1.1) == []
     assert asm.end_batch() == []  # the aux tag of that sample may come in the next response
+    assert asm.end_batch() == []  # or later (a PLC that writes its tags apart, and is late)
     now[0] = 5.0  # a loaded machine: the next response seconds later
     sent = asm.update(aux, 11.0, 1.1)
     assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], s.source_time) for s in sent] == [
@@ -266,7 +268,7 @@ def test_a_sample_split_over_two_publish_responses_is_one_message() -> None:
     assert asm.end_batch() == []
     assert asm.update(main, 397.0, 1.3) == []
     assert [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], s.source_time) for s in asm.end_batch()] == [
-        (398000.0, 11000.0, 1.2)]  # a whole response without it: it did not change
+        (398000.0, 11000.0, 1.2)]  # its next sample began: the aux load did not change
     now[0] = 5.01
     assert asm.flush(held=0.1) == []  # 1.3 s: the PLC may still send its aux load
     now[0] = 5.2
@@ -275,15 +277,29 @@ def test_a_sample_split_over_two_publish_responses_is_one_message() -> None:
 
 
 def test_backoff_an_outage_doubles_the_wait_to_the_most_and_a_session_starts_it_over() -> None:
-    backoff = Backoff(0.5, 10.0)
-    assert [backoff.failed(False) for _ in range(7)] == [0.5, 1.0, 2.0, 4.0, 8.0, 10.0, 10.0]
+    backoff = Backoff(0.25, 1.0, 10.0)
+    assert [backoff.failed(False) for _ in range(5)] == [0.25, 0.5, 1.0, 1.0, 1.0]
     backoff.connected()
-    assert backoff.failed(False) == 0.5
+    assert backoff.failed(False) == 0.25
 
 
-def test_backoff_a_refused_certificate_or_password_waits_the_most_at_once() -> None:
-    backoff = Backoff(0.5, 10.0)
+def test_backoff_a_refused_certificate_or_password_waits_longer() -> None:
+    backoff = Backoff(0.5, 1.0, 10.0)
     assert backoff.failed(True) == 10.0
-    assert backoff.failed(False) == pytest.approx(10.0)  # until a session comes up
+    assert backoff.failed(False) == 0.5  # the PLC away instead: quick again
     backoff.connected()
     assert backoff.failed(False) == 0.5
+
+
+def test_the_default_back_off_finds_a_returning_plc_within_two_seconds() -> None:
+    """The bridge cannot know when the PLC returns: whatever the outage, its next attempt comes
+    within ``reconnect_max_s`` (1 s by default) of the return."""
+    config = load_plc_config(config_path("plc_reference.yaml"))
+    backoff = Backoff(config.reconnect_min_s, config.reconnect_max_s, config.reconnect_refused_s)
+    assert max(backoff.failed(False) for _ in range(100)) <= 1.0
+    for bad, message in ((0.0, "reconnect_min_s must be in"), (math.nan, "reconnect_min_s must be in"),
+                         (5.0, "reconnect_max_s .* is below reconnect_min_s")):
+        tree = yaml.safe_load(config_path("plc_reference.yaml").read_text())
+        tree["reconnect_min_s"] = bad
+        with pytest.raises(InputError, match=message):
+            plc_config_from_dict(tree, config_path("plc_reference.yaml").parent)

@@ -197,6 +197,7 @@ def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Pa
         await _until(lambda: level_now() in (OK, WARN), served + 15, f"the bridge to reconnect (PLC serving at {served:.3f}; levels {recorder.samples.get('Health.plc_bridge_nodeLevel')})")
         level = level_now()
         assert level is not None
+        print(f"the HMI showed the bridge reconnected {time.time() - served:.2f} s after the PLC served again")
         bridge_levels.append((time.time() - chain.epoch, level))
         final["mean_error"] = await chain.mean_error_at_the_end(client, idx, wall(E2E_SPEC.knots_s[-1]) + 30)
 

@@ -9,15 +9,24 @@ bag that is not a bag, bad arguments, bad config), 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import logging
 import math
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from ladle_twin_ros.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED
+from ladle_twin_ros.cli.common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    Terminated,
+    stop_signal,
+)
 from ladle_twin_ros.cli.progress import MODES
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.graph import GraphError
@@ -281,6 +290,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     logging.basicConfig(format="warning: %(message)s", level=logging.WARNING)
     args = build_parser().parse_args(argv)
+
+    def terminate(signum: int, _frame: object) -> None:
+        raise stop_signal(signum)
+
+    signal.signal(signal.SIGTERM, terminate)  # commands with a graph take it at their next poll
     try:
         result: int = args.func(args)
     except (BagError, InputError, FileNotFoundError) as exc:
@@ -295,6 +309,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GraphError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAILED
+    except OSError as exc:  # the machine's part: a port in use (configuration), a disk full, ...
+        if exc.errno == errno.EADDRINUSE:
+            print(f"error: ladle-twin {args.command}: {exc.strerror} (another program holds the port: "
+                  "set another endpoint)", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(f"error: ladle-twin {args.command}: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except Terminated:
+        print(f"ladle-twin {args.command}: stopped (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:  # Ctrl-C is a normal way to stop; what was recorded is closed
         print(f"ladle-twin {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

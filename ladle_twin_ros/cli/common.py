@@ -4,6 +4,7 @@ the sample bags, the exit codes."""
 from __future__ import annotations
 
 import argparse
+import signal
 from pathlib import Path
 
 from ladle_twin_ros.core.charges import Charge
@@ -24,6 +25,17 @@ from ladle_twin_ros.topics import (
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # as a shell reports a process stopped by SIGINT
+EXIT_TERMINATED = 143  # ... by SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (systemd, docker, ``timeout``): a stop like Ctrl-C's, unwinding the command so that
+    what it recorded is closed and the nodes it started are stopped."""
+
+
+def stop_signal(signum: int) -> KeyboardInterrupt:
+    """The exception a stop signal raises in a command."""
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
 def plant_of(args: argparse.Namespace) -> Plant:

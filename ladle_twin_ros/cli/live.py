@@ -16,15 +16,17 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 
 from ladle_twin_ros.cli.common import (
+    EXIT_BAD_INPUT,
     EXIT_FAILED,
     check_graph_config,
     checked_charges,
     params_file,
     plant_of,
+    stop_signal,
 )
 from ladle_twin_ros.cli.progress import Progress
 from ladle_twin_ros.core.calibration import OfflineResult
-from ladle_twin_ros.core.charges import Charge
+from ladle_twin_ros.core.charges import INCOMPLETE, Charge
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite_or_none
@@ -123,7 +125,7 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
         table = [{**_charge_json(k, charge, part, res, plant, params),
                   **(_estimate_json(est) if est is not None else {})}
                  for k, ((charge, part, res), est) in enumerate(zip(rows, estimates, strict=True), 1)]
-        print(json.dumps({"charges": table}, indent=2))
+        print(json.dumps({"valid": True, "invalid_because": [], "charges": table}, indent=2))
         return 0
     _print_offline(args, rows, c)
     for k, est in enumerate(estimates, 1):
@@ -138,15 +140,17 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
 def _print_offline(args: argparse.Namespace, rows: list[tuple[Charge | None, ChargeRecord, OfflineResult]],
                    c: float) -> None:
     if len(rows) == 1:
-        res = rows[0][2]
-        print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load cells)")
+        charge, _, res = rows[0]
+        flag = f" [{INCOMPLETE}]" if charge is not None and charge.incomplete else ""
+        print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load "
+              f"cells){flag}")
         print(f"  error % over the pour: {res.error.error_percent:.2f}  "
               f"first 75 %: {res.error.error_percent_first75:.2f}  ({res.error.samples} load cell samples)")
     else:
         print(f"{args.bag}: {len(rows)} charges, c = {c:.3f}")
         for charge, part, res in rows:
             assert charge is not None
-            flag = ", incomplete" if charge.incomplete else ""
+            flag = f", {INCOMPLETE}" if charge.incomplete else ""
             span = f"t {part.cells_time[0]:.1f}-{part.cells_time[-1]:.1f} s{flag}"
             print(f"  charge {charge.charge_id} ({span}): "
                   f"initial HM {res.initial_hm_mass / 1e3:.1f} t, error % {res.error.error_percent:.2f}, "
@@ -306,15 +310,24 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         print(f"  recorded: {result.outputs}", file=out)
     if result.last_comparison is None:
         said = result.node_status.get(diagnostics_name(COMPARATOR_NODE), "no diagnostics heard")
-        print(f"error: the graph produced no weight comparison (comparator_node: {said})", file=sys.stderr)
-        return EXIT_FAILED
-    rows = _live_rows(args, result, params, charges, plant)
-    if rows is None:
-        return EXIT_FAILED
+        return _invalid(args, [f"the graph produced no weight comparison (comparator_node: {said})"], [])
+    rows, missing = _live_rows(args, result, params, charges, plant)
+    if missing:
+        return _invalid(args, [missing], rows)
+    problems = _live_problems(args, launcher, result, out)
     if args.json:
-        print(json.dumps({"charges": rows}, indent=2))
+        print(json.dumps({"valid": not problems, "invalid_because": problems, "charges": rows}, indent=2))
     _print_live_rows(rows, result, len(charges) > 1, out)
-    return _live_verdict(args, launcher, result, out)
+    return _invalid(args, problems, None) if problems else 0
+
+
+def _invalid(args: argparse.Namespace, problems: list[str], rows: list[dict[str, object]] | None) -> int:
+    """Exit 1, each reason said in a line; with ``rows``, ``--json`` says so too (None: it did)."""
+    if args.json and rows is not None:
+        print(json.dumps({"valid": False, "invalid_because": problems, "charges": rows}, indent=2))
+    for why in problems:
+        print(f"error: {why}: this result is not valid", file=sys.stderr)
+    return EXIT_FAILED
 
 
 def _play(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,
@@ -329,14 +342,15 @@ def _play(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params
 
     from ladle_twin_ros.graph.replay import replay  # noqa: PLC0415
 
-    # Ctrl-C is taken at the player's next poll, not wherever Python is: a KeyboardInterrupt
-    # raised inside an rclpy call (taking a message) surfaces as a pybind11 TypeError
+    # Ctrl-C and SIGTERM are taken at the player's next poll, not wherever Python is: a
+    # KeyboardInterrupt raised inside an rclpy call (taking a message) surfaces as a pybind11 TypeError
     interrupted: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, _frame: interrupted.append(signum))
+    previous = {sig: signal.signal(sig, lambda signum, _frame: interrupted.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def poll() -> bool:
         if interrupted:
-            raise KeyboardInterrupt
+            raise stop_signal(interrupted[0])
         events = launcher.poll() if launcher is not None else []
         for event in events:
             print(f"launcher: {event}", file=sys.stderr)
@@ -359,30 +373,31 @@ def _play(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params
                         poll=poll, progress=progress, charges=spans, estimator=args.estimate_c)
     finally:
         shown.close()
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         try_shutdown()
     return result
 
 
 def _live_rows(args: argparse.Namespace, result: ReplayResult, params: TwinParams,
                charges: list[tuple[Charge | None, ChargeRecord]],
-               plant: Plant) -> list[dict[str, object]] | None:
-    """One row per charge from the graph's outputs (None, said: a charge the graph never compared)."""
+               plant: Plant) -> tuple[list[dict[str, object]], str]:
+    """One row per charge from the graph's outputs, up to a charge the graph never compared (and
+    then what is missing)."""
     rows: list[dict[str, object]] = []
     for k, (charge, part) in enumerate(charges, 1):
         summary = result.summaries.get(charge.charge_id if charge else k)
         row = (_summary_json(summary) if summary is not None
                else _open_charge_json(k, charge, part, result, plant, params))
         if row is None:
-            print(f"error: the graph compared {len(result.comparisons)} of the bag's {len(charges)} charges "
-                  f"(none of charge {charge.charge_id if charge else k})", file=sys.stderr)
-            return None
+            return rows, (f"the graph compared {len(result.comparisons)} of the bag's {len(charges)} "
+                          f"charges (none of charge {charge.charge_id if charge else k})")
         if args.estimate_c:
             row.update(_live_estimate_json(int(row["charge_id"]), part, result, plant))  # type: ignore[call-overload]
         if args.adapt_c:  # the graph's twin followed the estimate: its error is the adaptive one
             row["error_percent_adaptive"] = row["error_percent"]
         rows.append(row)
-    return rows
+    return rows, ""
 
 
 def _print_live_rows(rows: list[dict[str, object]], result: ReplayResult, several: bool, out: TextIO) -> None:
@@ -404,25 +419,24 @@ def _print_live_rows(rows: list[dict[str, object]], result: ReplayResult, severa
                   "the charge", file=out)
 
 
-def _live_verdict(args: argparse.Namespace, launcher: Launcher | None, result: ReplayResult,
-                  out: TextIO) -> int:
-    """Exit 1, said, when the result is not valid: a hoist-mode crane that lost its state, a
-    graph that did not keep up."""
+def _live_problems(args: argparse.Namespace, launcher: Launcher | None, result: ReplayResult,
+                   out: TextIO) -> list[str]:
+    """Why the result is not valid (none: it is): a hoist-mode crane that lost its state, a graph
+    that did not keep up."""
     restarts = {n.name: len(n.exits) for n in launcher.nodes.values() if n.exits} if launcher else {}
     if restarts:
         print(f"  restarted nodes: {restarts} (flow and comparator resume from their checkpoints)", file=out)
+    problems = []
     if args.mode == "hoist" and CRANE_MODEL_NODE in restarts:
-        print("error: the crane model restarted mid-replay and lost its state (it starts over upright): "
-              "this hoist-mode result is not valid", file=sys.stderr)
-        return EXIT_FAILED
+        problems.append("the crane model restarted mid-replay and lost its state (in hoist mode it starts "
+                        "over upright)")
     late = {k: v for k, v in result.lateness.items() if v}
     if result.sync_timeouts or (args.mode == "hoist" and late):
         why = (f"did not answer within 30 s {result.sync_timeouts} times" if result.sync_timeouts else
                f"did not keep up with the clock ({', '.join(f'{k} {v}' for k, v in late.items())})")
         pace = "" if args.fast else f" at --rate {args.rate:g}; try a lower rate or --fast"
-        print(f"error: the graph {why}{pace}: this result is not valid", file=sys.stderr)
-        return EXIT_FAILED
-    return 0
+        problems.append(f"the graph {why}{pace}")
+    return problems
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -499,6 +513,10 @@ def _run_until_stopped(launcher: Launcher, command: str) -> int:
             time.sleep(0.2)
     finally:
         launcher.stop()
+    if launcher.misconfigured:
+        print(f"error: ladle-twin {command}: {'; '.join(launcher.failed.values())}", file=sys.stderr,
+              flush=True)
+        return EXIT_BAD_INPUT
     if launcher.failed:
         print(f"error: ladle-twin {command}: {'; '.join(launcher.failed.values())} (see the node's log)",
               file=sys.stderr, flush=True)

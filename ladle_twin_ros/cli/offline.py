@@ -12,7 +12,7 @@ from ladle_twin_ros.cli import build_parser
 from ladle_twin_ros.cli.common import checked_charges, plant_of, sample_bags, twin_params
 from ladle_twin_ros.cli.live import cmd_replay
 from ladle_twin_ros.cli.progress import Mode, Progress
-from ladle_twin_ros.core.charges import Charge
+from ladle_twin_ros.core.charges import INCOMPLETE, Charge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord, check_replayable, read_charge
@@ -66,6 +66,7 @@ def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams,
             "sweep": {f"{e.c:.1f}": e.error_percent for e in cal.sweep},
             "error_percent_at_mean_c": at_mean.error_percent,
             "error_percent_first75_at_mean_c": at_mean.error_percent_first75,
+            "incomplete": bool(charge and charge.incomplete),
         }
         per_bag.setdefault(str(bag), {"charges": []})["charges"].append(row)  # type: ignore[attr-defined]
     for entry in per_bag.values():
@@ -88,7 +89,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             name = bag if len(entry["charges"]) == 1 else f"{bag} charge {r['charge_id']}"
             print(f"  {name}: c={r['best_c']:.1f} {r['error_percent']:.2f} %, optimum c={r['optimum_c']:.3f} "
                   f"{r['optimum_error_percent']:.2f} %, first-75 % {r['error_percent_first75']:.2f} %, "
-                  f"at mean c {r['error_percent_at_mean_c']:.2f} %")
+                  f"at mean c {r['error_percent_at_mean_c']:.2f} %"
+                  + (f" [{INCOMPLETE}: its c fits part of a pour]" if r["incomplete"] else ""))
     print(f"mean c = {result['mean_c']:.3f}")
     return 0
 

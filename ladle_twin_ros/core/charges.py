@@ -43,6 +43,7 @@ from ladle_twin_ros.core.validation import positive
 __all__ = ["Charge", "ChargeLimits", "ChargePhase", "ChargeSpan", "ChargeTracker", "charge_limits"]
 
 TILT_HISTORY = 256  # tilt samples kept to tell whether the ladle was upright at a load cell's stamp
+INCOMPLETE = "incomplete: the record ends mid-pour"  # how every output flags Charge.incomplete
 
 
 class ChargePhase(Enum):

@@ -44,7 +44,7 @@ from ladle_twin_ros.core.friction import (
     FrictionTerms,
     check_time_step,
 )
-from ladle_twin_ros.core.kinematics import tilt_angle
+from ladle_twin_ros.core.kinematics import aux_pin_offset, tilt_angle
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.link_poses import root_link, urdf_joints
 from ladle_twin_ros.core.plant import Plant
@@ -409,14 +409,13 @@ class CraneModel:
 
     def _loop_error(self, q: dict[str, float]) -> float:
         """Aux pin from the main chain vs from the aux chain, from joint positions (m)."""
-        crane, lad = self.plant.crane, self.plant.ladle
+        crane = self.plant.crane
         j1, j2, _j3, j4 = self.friction_joints
         a, b = crane.main_hook_length, crane.aux_hook_length
         tx = q[MAIN_TROLLEY] - a * math.sin(q[j1])
         tz = crane.boom_height - q[MAIN_HOIST] - a * math.cos(q[j1])
-        phi = q[j1] + q[j2]
-        px = tx - lad.aux_pin_distance * math.sin(lad.aux_pin_angle + phi)
-        pz = tz - lad.aux_pin_distance * math.cos(lad.aux_pin_angle + phi)
+        pin_x, pin_z = aux_pin_offset(q[j1] + q[j2], self.plant)
+        px, pz = tx + float(pin_x), tz + float(pin_z)
         ax = q[AUX_TROLLEY] - b * math.sin(q[j4])
         az = crane.boom_height - q[AUX_HOIST] - b * math.cos(q[j4])
         return math.hypot(px - ax, pz - az)

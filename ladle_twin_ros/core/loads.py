@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ladle_twin_ros.core.kinematics import aux_pin_offset
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite, non_negative
@@ -79,7 +80,7 @@ class LoadModel:
         moment_ladle = lad.empty_mass * g * (h_trun - lad.empty_com_height) * s
         # Eq. 5, Eq. 8
         moment = moment_hm + moment_ladle
-        arm = lad.aux_pin_distance * math.sin(tilt + lad.aux_pin_angle)
+        arm = -float(aux_pin_offset(tilt, p)[0])  # the aux pin's lever about the trunnion
         if arm <= 1e-9:
             raise InputError(f"tilt={math.degrees(tilt):.2f} deg puts the aux pin above the trunnion")
         aux = moment / arm

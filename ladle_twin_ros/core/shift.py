@@ -245,6 +245,12 @@ class ShiftLog:
             charge.pour_start = time
         return self._due(-math.inf)
 
+    def inputs_stopped(self) -> list[ChargeSummary]:
+        """Neither load cells nor the twin's outputs came for a while (the caller's clock: a
+        replay's end, the PLC away): the twin sends nothing more of the charges that ended, so
+        their summaries are due with what was compared. The charge on the hooks stays open."""
+        return self._due(math.inf)
+
     def finish(self, time: float) -> list[ChargeSummary]:
         """The stream ended: the charge on the hooks ends here, incomplete if its ladle was not
         poured out (the measured HM above ``pour_drop`` of the charge)."""
@@ -275,7 +281,7 @@ class ShiftLog:
                 due.append(k)
             # the twin idle since the end: a tilt stream sparser than the load cells (a deadband)
             # leaves the last few uncompared; a twin that stopped mid-pour, more than a gap
-            elif time >= max(k.end, k.twin_heard) + self.twin_idle:
+            elif time >= max(k.end, k.twin_heard) + self.twin_idle:  # inf: the inputs stopped
                 if k.weighed_to - k.compared_to > self.limits.max_gap:
                     k.end_reason += (f"; the twin's outputs of it stopped (compared to t = "
                                      f"{k.compared_to:.1f} s, weighed to {k.weighed_to:.1f} s)")

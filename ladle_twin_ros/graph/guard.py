@@ -66,10 +66,10 @@ class GraphGuard:
     def refuse_mixed(self) -> None:
         """Raise GraphError when the nodes' reports show what only another graph's player
         explains (:meth:`NodeReports.foreign`), so the result would mix the two."""
-        foreign = self.node.reports.foreign(self.node.sent)
+        foreign = self.node.reports.foreign(self.node.sent, outputs=not self.died)
         if foreign:
             raise GraphError(f"another graph shares this replay's topics in ROS domain {self._domain}: this "
-                             f"replay's nodes heard a player that is not this one ({'; '.join(foreign)}), so "
+                             f"replay's nodes heard a graph that is not this one ({'; '.join(foreign)}), so "
                              f"the result would mix the two. {REMEDY}")
 
     def check_inputs_own(self, end: float) -> None:

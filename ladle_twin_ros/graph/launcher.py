@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ladle_twin_ros.nodes import LAUNCHER_PID_ENV
+from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, RESTARTED_ENV
 from ladle_twin_ros.topics import TWIN_NODES
 
 NODES = TWIN_NODES  # started by default
@@ -51,6 +51,7 @@ class Launcher:
         self.state_dir = Path(tempfile.mkdtemp(prefix="ladle_twin_state_"))
         self.restarts = 0  # restarts done, over all nodes and the whole run
         self.failed: dict[str, str] = {}  # nodes given up on -> why
+        self.misconfigured = False  # one of them cannot run with its configuration
         self.nodes: dict[str, NodeProcess] = {}
         for name in nodes:
             argv = [sys.executable, "-m", f"ladle_twin_ros.nodes.{name}", "--ros-args",
@@ -71,7 +72,12 @@ class Launcher:
         node.started, node.due = time.monotonic(), None
         node.process = subprocess.Popen(node.argv, stdout=out, stderr=subprocess.STDOUT if out else None,
                                         start_new_session=True,
-                                        env={**os.environ, LAUNCHER_PID_ENV: str(os.getpid())})
+                                        env={**os.environ, LAUNCHER_PID_ENV: str(os.getpid()),
+                                             RESTARTED_ENV: "1" if node.exits else "0",
+                                             CONFIG_ERROR_ENV: str(self._config_error_file(node))})
+
+    def _config_error_file(self, node: NodeProcess) -> Path:
+        return self.state_dir / f"{node.name}.config_error"
 
     def start(self) -> None:
         for node in self.nodes.values():
@@ -95,6 +101,13 @@ class Launcher:
                 continue
             code = node.process.returncode
             node.exits.append(code)
+            if code == EXIT_CONFIG:  # no restart would help
+                why = self._config_error_file(node)
+                reason = why.read_text() if why.is_file() else "cannot run with its configuration"
+                self.failed[node.name] = f"{node.name}: {reason}"
+                self.misconfigured = True
+                events.append(self.failed[node.name])
+                continue
             if now - node.started >= HEALTHY_RUN:
                 node.restarts = 0
             if node.restarts >= MAX_RESTARTS:

@@ -20,7 +20,6 @@ from typing import Any
 from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, PourState, WeightComparison
 
 from ladle_twin_ros.core.charges import ChargeSpan
-from ladle_twin_ros.core.shift import TWIN_IDLE
 from ladle_twin_ros.graph import GraphError
 from ladle_twin_ros.graph.guard import GraphGuard, Poll
 from ladle_twin_ros.graph.lockstep import SLICE, Lockstep, Timing
@@ -44,6 +43,7 @@ Progress = Callable[[float], None]  # told the bag time played, every 1 s of it
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
 END_SLICES = 2  # clock steps played past the bag's last message
+END_MARGIN = 1.0  # s: a charge set down this long before the bag's last stamp has its summary
 # /clock readers of the replayed graph: the nodes' sim-time sources and the crane's tick
 CLOCK_READERS = len(TWIN_NODES) + 1
 
@@ -131,9 +131,9 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
             node.publish_clock(t_last + END_SLICES * SLICE)
             node.spin_until(lambda: node.latest.get(JOINT_STATES_TOPIC, -math.inf) >= t_last - 0.05, 10.0)
             node.spin_until(lambda: False, 0.5)
-        # the summaries of the charges that ended (set down) with time to spare in the bag: due by
-        # then though the twin's outputs stopped short of their last load cells (a sparse tilt)
-        ended = sum(span.end + TWIN_IDLE + 1.0 <= t_last for span in spans)
+        # the summaries of the charges that ended (set down) in the bag: those the twin's outputs
+        # did not reach to the end of (a sparse tilt) once the comparator hears nothing more
+        ended = sum(span.end + END_MARGIN <= t_last for span in spans)
         node.spin_until(lambda: len(node.summaries) >= ended, SYNC_TIMEOUT)
         # a graph that appeared near the end would have mixed into the last outputs
         guard.check_alone(strict=not guard.died, now=True)

@@ -60,16 +60,18 @@ class NodeReports:
         """The node reported at ``stamp`` or after (its clock)."""
         return self.heard.get(name, (-math.inf, {}))[0] >= stamp - 1e-6
 
-    def foreign(self, sent: Mapping[str, int]) -> list[str]:
+    def foreign(self, sent: Mapping[str, int], outputs: bool = False) -> list[str]:
         """What only another graph's player explains, in words (empty: nothing): a node heard
         more input samples than this player ``sent``, an input reader matched a second writer,
-        or a clock went back (this player's /clock never does)."""
+        or a clock went back (this player's /clock never does); ``outputs``: a reader of another
+        node's output matched a second writer too (another graph's node: only before any node
+        restarted, whose old endpoint lingers until its lease runs out)."""
         out = [f"{_node(name)} heard {count} on {topic} (sent {sent.get(topic, 0)})"
                for name, heard in self.heard_most.items() for topic, count in heard.items()
                if topic in INPUT_TOPICS and count > sent.get(topic, 0)]
         out += [f"{_node(name)} matched {count} writers on {topic}"
                 for name, writers in self.writers_most.items() for topic, count in writers.items()
-                if topic in INPUT_TOPICS and count > 1]
+                if (outputs or topic in INPUT_TOPICS) and count > 1]
         out += [f"the clock of {_node(name)} went back {n} times" for name, n in self.clock_back.items() if n]
         return out
 

@@ -43,7 +43,7 @@ from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.io.bag import split_stamp, stamp_seconds
 from ladle_twin_ros.io.checkpoint import Checkpoints
-from ladle_twin_ros.nodes import LAUNCHER_PID_ENV
+from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, NodeConfigError
 from ladle_twin_ros.params import P, node_params
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
@@ -327,7 +327,13 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     try:
-        node = factory()
+        try:
+            node = factory()
+        except NodeConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            if CONFIG_ERROR_ENV in os.environ:
+                Path(os.environ[CONFIG_ERROR_ENV]).write_text(str(exc))
+            return EXIT_CONFIG
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -15,6 +15,8 @@ comparisons go on meanwhile; summaries go out in order).
 from __future__ import annotations
 
 import math
+import os
+import time
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
@@ -26,6 +28,7 @@ from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.shift import ChargeSamples, ShiftLog
 from ladle_twin_ros.core.shift import ChargeSummary as Summary
+from ladle_twin_ros.nodes import RESTARTED_ENV
 from ladle_twin_ros.nodes.common import (
     CHECKPOINT_PERIOD,
     OK,
@@ -47,6 +50,9 @@ from ladle_twin_ros.topics import (
 )
 
 FIT_POLL_PERIOD = 0.05  # s of wall time between looks for finished fits
+# s of wall time without load cells or twin outputs: the stream stopped (a replay's end, the PLC
+# away), and the charges that ended get their summaries (ShiftLog.inputs_stopped)
+INPUTS_STOPPED = 2.0
 
 
 class ComparatorNode(TwinNode[ComparatorParams]):
@@ -62,6 +68,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self._fitter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="charge_fit")
         self._fitting: deque[Future[Summary]] = deque()
         self.create_timer(FIT_POLL_PERIOD, self._publish_fitted, clock=self.wall_clock)
+        self._input_wall = time.monotonic()
         self.create_subscription(PourState, POUR_TOPIC, self.on_pour, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.expect_input(CELLS_TOPIC)
@@ -70,7 +77,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self.charge_id = 0  # the charge being compared (twin/pour's charge_id)
         self.resumed = self._resume(self.checkpoints.load())
         self.resumed_charge = self.charge_id if self.resumed else None  # its running means go on
-        if self.resumed:
+        if self.resumed or os.environ.get(RESTARTED_ENV) == "1":  # restarted before its first checkpoint
             self.shift.mark_restarted()
 
     def _fit(self, samples: ChargeSamples) -> float:
@@ -93,6 +100,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         return True
 
     def on_cells(self, msg: LoadCells) -> None:
+        self._input_wall = time.monotonic()
         sample = self.receive_cells(msg)
         if sample is None:
             return
@@ -103,6 +111,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             self._publish(self.trailing.add_cell(t, measured, next_charge=not self.shift.comparing))
 
     def on_pour(self, msg: PourState) -> None:
+        self._input_wall = time.monotonic()
         t = self.receive(POUR_TOPIC, msg.header.stamp)
         if t is None:
             return
@@ -156,6 +165,8 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             self._fitting.append(self._fitter.submit(s.fitted, self._fit))
 
     def _publish_fitted(self) -> None:
+        if time.monotonic() - self._input_wall > INPUTS_STOPPED:
+            self._fit_summaries(self.shift.inputs_stopped())
         while self._fitting and self._fitting[0].done():
             self._publish_summary(self._fitting.popleft().result())
 

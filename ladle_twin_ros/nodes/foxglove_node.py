@@ -25,6 +25,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ladle_twin_ros.io.bag import cdr_header_stamp
 from ladle_twin_ros.io.foxglove_view import message_definition
+from ladle_twin_ros.nodes import NodeConfigError
 from ladle_twin_ros.nodes.common import LATCHED_QOS, OK, SHIFT_QOS, TwinNode, run_node
 from ladle_twin_ros.params import FoxgloveParams
 from ladle_twin_ros.topics import (
@@ -77,7 +78,13 @@ class FoxgloveNode(TwinNode[FoxgloveParams]):
             callback = self._forwarder(full, stamped=topic in MESSAGE_TYPES, latched=latched)
             self.create_subscription(message_class(typename), full, callback, qos, raw=True)
         name = "ladle_twin " + ", ".join(cranes) if len(cranes) > 1 else f"ladle_twin{cranes[0].rstrip('/')}"
-        self.server = foxglove.start_server(name=name, host=host, port=port, server_listener=self.relatch)
+        try:
+            self.server = foxglove.start_server(name=name, host=host, port=port, server_listener=self.relatch)
+        except RuntimeError as exc:
+            if "Address already in use" not in str(exc):  # foxglove-sdk says no more than that
+                raise
+            raise NodeConfigError(f"the Foxglove WebSocket server cannot listen on {host}:{port}: the port "
+                                  "is in use (another server holds it: set another port)") from None
         self.get_logger().info(f"Foxglove WebSocket server on ws://{host}:{self.server.port} "
                                f"({len(self.channels)} channels)")
 

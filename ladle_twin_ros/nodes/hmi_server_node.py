@@ -13,6 +13,7 @@ security and limits.
 
 from __future__ import annotations
 
+import errno
 import math
 import time
 from pathlib import Path
@@ -30,6 +31,7 @@ from ladle_twin_msgs.msg import (
 
 from ladle_twin_ros.core.hmi_view import CraneView
 from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.nodes import NodeConfigError
 from ladle_twin_ros.nodes.common import (
     OK,
     SHIFT_QOS,
@@ -166,6 +168,10 @@ class HmiServerNode(TwinNode[HmiServerParams]):
             self._opcua.start(self.server.start)
         except Exception as exc:
             self._opcua.stop()
+            if isinstance(exc, OSError) and exc.errno == errno.EADDRINUSE:
+                raise NodeConfigError(f"the HMI OPC UA server cannot listen on {self.config.endpoint}: the "
+                                      f"port is in use (another server holds it: set another endpoint in "
+                                      f"{path})") from None
             raise RuntimeError(f"HMI OPC UA server did not start on {self.config.endpoint}: {exc}") from exc
         cranes = ", ".join(f"{c.name} ({c.namespace or self.get_namespace()})" for c in self.config.cranes)
         self.get_logger().info(f"HMI OPC UA server on {self.config.endpoint} for {cranes} "

@@ -22,6 +22,7 @@ import datetime
 import logging
 import queue
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -138,6 +139,9 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
         self.connects = 0
         self.last_error = ""
         self.refused = False  # the last attempt failed on certificates or credentials
+        self.data_at: float | None = None  # monotonic time of the last tag value
+        self.outage_from: float | None = None  # the last tag value before the PLC went away
+        self.last_outage: float | None = None  # s without data of the last outage that ended
         self._stop = threading.Event()
         # the bridge says in one line what went wrong with the PLC (log, /diagnostics); asyncua's
         # own log of the same events is tracebacks and session details
@@ -186,6 +190,9 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
                     self.reject(exc.kind, exc.detail)
                     continue
                 self.got_input("plc")
+                self.data_at = time.monotonic()
+                if self.outage_from is not None:
+                    self.last_outage, self.outage_from = self.data_at - self.outage_from, None
                 self.publish_all(closed)
 
     def _connected(self, event: PlcConnected) -> None:
@@ -205,6 +212,8 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
             self.get_logger().error(f"PLC connection refused: {event.reason}")
         elif not self.refused and (self.connected or self.connects == 0):
             self.get_logger().warning(f"PLC connection lost or refused ({event.reason}); retrying")
+        if self.outage_from is None:
+            self.outage_from = self.data_at if self.data_at is not None else time.monotonic()
         self.connected = False
         self.last_error = event.reason
         self.publish_all(self.assembler.flush())  # what arrived before the loss stands
@@ -231,6 +240,10 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
     def health(self) -> tuple[int, str, dict[str, str]]:
         values = {"endpoint": self.config.endpoint, "connects": str(self.connects),
                   "publishing_interval_ms": f"{1000 * self.publishing_interval:g}"}
+        if self.outage_from is not None:
+            values["without_data_s"] = f"{time.monotonic() - self.outage_from:.1f}"
+        if self.last_outage is not None:
+            values["last_outage_s"] = f"{self.last_outage:.1f}"
         if self.refused:
             return ERROR, f"PLC refused the connection: {self.last_error}", values
         if not self.connected:

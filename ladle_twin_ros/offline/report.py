@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ladle_twin_ros.core.calibration import ChargeCalibration
+from ladle_twin_ros.core.charges import INCOMPLETE
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.offline.pipeline import SetCalibration, calibrate_set, replay_angle
@@ -42,6 +43,7 @@ class ChargeReport:
     calibration: ChargeCalibration
     error_at_mean_c: float
     error_first75_at_mean_c: float
+    incomplete: bool = False  # the record ends mid-pour: its c fits part of a pour
 
 
 def plot_charge(name: str, record: ChargeRecord, plant: Plant, out: Path,
@@ -98,7 +100,8 @@ def set_table(reports: list[ChargeReport], mean_c: float) -> Table:
                          "first-75 % error %", f"error % at mean c = {mean_c:.2f}", "first-75 % at mean c"))
     for r in reports:
         cal = r.calibration
-        table.rows.append((r.name, f"{cal.best_sweep.c:.1f}", f"{cal.best_sweep.error_percent:.2f}",
+        name = r.name + (f" ({INCOMPLETE})" if r.incomplete else "")
+        table.rows.append((name, f"{cal.best_sweep.c:.1f}", f"{cal.best_sweep.error_percent:.2f}",
                            f"{cal.optimum.c:.3f}", f"{cal.optimum.error_percent:.2f}",
                            f"{cal.best_sweep.error_percent_first75:.2f}", f"{r.error_at_mean_c:.2f}",
                            f"{r.error_first75_at_mean_c:.2f}"))
@@ -247,6 +250,7 @@ def write_report(charges: list[ReportCharge], plant: Plant, out: Path, flow: Flo
     the charges in all) and what it does."""
     out.mkdir(parents=True, exist_ok=True)
     records = {ch.name: ch.record for ch in charges}
+    incomplete = {ch.name: ch.incomplete for ch in charges}
 
     def told(done: int, doing: str) -> None:
         if each is not None:
@@ -259,11 +263,12 @@ def write_report(charges: list[ReportCharge], plant: Plant, out: Path, flow: Flo
     for name, rec in records.items():
         at_mean = result.at_mean_c[name]
         reports.append(ChargeReport(name, result.charges[name], at_mean.error_percent,
-                                    at_mean.error_percent_first75))
+                                    at_mean.error_percent_first75, incomplete[name]))
         written.append(plot_charge(name, rec, plant, out, flow))
         optimum = result.charges[name].optimum
         caption = (f"{name}: mean error {at_mean.error_percent:.2f} % at the set's c = {result.mean_c:.2f}, "
-                   f"{optimum.error_percent:.2f} % at its own optimum c = {optimum.c:.3f}")
+                   f"{optimum.error_percent:.2f} % at its own optimum c = {optimum.c:.3f}"
+                   + (f" ({INCOMPLETE}: its c fits part of a pour)" if incomplete[name] else ""))
         figures.append((name, plot_charge_panels(name, rec, plant, result.charges[name], out, flow), caption))
         written.append(figures[-1][1])
         told(len(records) + len(figures), "drawing")

@@ -42,7 +42,12 @@ from ladle_twin_ros.core.alarms import AlarmLimits
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
 from ladle_twin_ros.opcua.deadband import use_conformant_deadbands
-from ladle_twin_ros.opcua.security import ServerSecurity, secure_server, server_security_from_dict
+from ladle_twin_ros.opcua.security import (
+    ServerSecurity,
+    secure_server,
+    server_security_from_dict,
+    start_server,
+)
 from ladle_twin_ros.topics import PLC_BRIDGE_NODE, TWIN_NODES, normalize_namespace
 
 # UNECE Rec. 20 codes, as OPC UA Part 8 (5.6.3) asks for EUInformation.
@@ -321,7 +326,7 @@ class HmiServer:
                 node_id = _node_id(f"{crane}.{var.path.replace('/', '.')}", idx)
                 self._nodes[crane, var.path] = await _add_variable(folders[parent_path], var, node_id,
                                                                    ua.QualifiedName(name, idx))
-        await server.start()
+        await start_server(server)
 
     async def write(self, values: dict[str, Any], stamp: float | None = None,
                     crane: str | None = None) -> None:

@@ -145,10 +145,10 @@ async def connect_plc(config: PlcConfig, timeout: float = 2.0) -> Client:
 class Backoff:
     """How long the bridge waits before its next attempt: ``least`` s after a session that came
     up, doubling with each failure to ``most``; a refusal on certificates or credentials waits
-    ``most`` at once (retrying fast will not change them)."""
+    ``refused`` (retrying fast will not change them, and would fill the PLC's audit log)."""
 
-    def __init__(self, least: float, most: float) -> None:
-        self.least, self.most = least, most
+    def __init__(self, least: float, most: float, refused: float) -> None:
+        self.least, self.most, self.refused = least, most, refused
         self.next = least
 
     def connected(self) -> None:
@@ -156,7 +156,9 @@ class Backoff:
 
     def failed(self, permanent: bool) -> float:
         """The wait after a failure (and the next one doubles)."""
-        wait = self.most if permanent else self.next
+        if permanent:
+            return self.refused
+        wait = self.next
         self.next = min(2 * wait, self.most)
         return wait
 
@@ -179,7 +181,7 @@ async def follow_plc(config: PlcConfig, node_ids: list[str], handler: Any,
     0.5 s, and after any failure report it and try again after the :class:`Backoff`. Each
     session's start is reported before its first data change (so the caller forgets the old
     values first: a tag that never changes is sent once, right after subscribing)."""
-    backoff = Backoff(config.reconnect_min_s, config.reconnect_max_s)
+    backoff = Backoff(config.reconnect_min_s, config.reconnect_max_s, config.reconnect_refused_s)
     while not stop.is_set():
         client = None
         permanent = False

@@ -28,7 +28,7 @@ from ladle_twin_ros.opcua.certs import application_uri
 from ladle_twin_ros.opcua.deadband import use_conformant_deadbands
 from ladle_twin_ros.opcua.hmi_server import utc_datetime
 from ladle_twin_ros.opcua.plc_tags import MESSAGE_FIELDS, PlcConfig
-from ladle_twin_ros.opcua.security import ServerSecurity, secure_server
+from ladle_twin_ros.opcua.security import ServerSecurity, secure_server, start_server
 
 NAMESPACE_URI = "urn:ladle-twin:plc-sim"
 _STRING_NODE = re.compile(r"^ns=(\d+);s=(.+)$")
@@ -95,7 +95,8 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
         await variable.write_value(ua.DataValue(StatusCode=waiting))
         variables[tag.node_id] = variable
     duration = events[-1][0]
-    async with server:
+    await start_server(server)
+    try:
         if started is not None:
             started.set()
         serving_since = time.time()
@@ -122,3 +123,5 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
         # a PLC does not vanish with its last sample: serve the last values a while, so clients
         # get that sample too, and see the end of data rather than a lost connection
         await asyncio.sleep(hold)
+    finally:
+        await server.stop()

@@ -78,8 +78,11 @@ class PlcConfig:
     private_key: Path | None
     angle_source: str
     tags: tuple[TagSpec, ...]
+    # back-off between attempts while the PLC is away: it cannot know when the PLC returns, so
+    # it never waits long; a refused certificate or password waits reconnect_refused_s
     reconnect_min_s: float = 0.5
-    reconnect_max_s: float = 10.0
+    reconnect_max_s: float = 1.0
+    reconnect_refused_s: float = 10.0
     # "source": stamp messages with the PLC's SourceTimestamp (when it sampled; needs the PLC's
     # clock synchronised with the twin's), "receive": with the bridge's clock on arrival
     timestamps: Timestamps = "source"
@@ -124,8 +127,9 @@ def plc_config_from_dict(tree: dict[str, Any], base: Path = Path()) -> PlcConfig
             private_key=config_file_path(base, security.get("private_key")),
             angle_source=str(tree.get("angle_source", "plc")),
             tags=tags,
-            reconnect_min_s=float(tree.get("reconnect_min_s", 0.5)),
-            reconnect_max_s=float(tree.get("reconnect_max_s", 10.0)),
+            reconnect_min_s=float(tree.get("reconnect_min_s", PlcConfig.reconnect_min_s)),
+            reconnect_max_s=float(tree.get("reconnect_max_s", PlcConfig.reconnect_max_s)),
+            reconnect_refused_s=float(tree.get("reconnect_refused_s", PlcConfig.reconnect_refused_s)),
             timestamps=cast(Timestamps, str(tree.get("timestamps", "source"))),
             allow_plaintext_password=security.get("allow_plaintext_password", False) is True,
             security_mode=cast(SecurityMode, str(security.get("mode", "SignAndEncrypt"))),
@@ -164,6 +168,13 @@ def _check_session(config: PlcConfig) -> None:
         value = getattr(config, name)
         if not (math.isfinite(value) and 0.0 <= value <= most):
             raise InputError(f"PLC config: {name} must be in [0, {most}] ms, got {value!r}")
+    for name in ("reconnect_min_s", "reconnect_max_s", "reconnect_refused_s"):
+        value = getattr(config, name)
+        if not (math.isfinite(value) and 0.05 <= value <= 3600.0):
+            raise InputError(f"PLC config: {name} must be in [0.05, 3600] s, got {value!r}")
+    if config.reconnect_max_s < config.reconnect_min_s:
+        raise InputError(f"PLC config: reconnect_max_s ({config.reconnect_max_s:g}) is below reconnect_min_s "
+                         f"({config.reconnect_min_s:g})")
     if not (isinstance(config.queue_size, int) and not isinstance(config.queue_size, bool)
             and 1 <= config.queue_size <= 10_000):
         raise InputError(f"PLC config: queue_size must be an integer in [1, 10000], "
@@ -210,6 +221,7 @@ class _OpenSample:
     fields: dict[str, float]  # those that came
     since: float  # the clock when the first came
     batches: int = 0  # publish responses it stayed open over
+    superseded: bool = False  # a tag of its message stamped later came
 
 
 class MessageAssembler:
@@ -218,11 +230,12 @@ class MessageAssembler:
     The tags of one message change one by one (one OPC UA data change each), and a publish
     response lists a monitored item's queued values together (main t1, main t2, aux t1, aux t2
     when two samples fell in one publishing interval): values are grouped by their
-    SourceTimestamp, and a sample goes out once every field of it came, or once a whole publish
-    response after the one it began in brought none of its missing tags (:meth:`end_batch`: the
-    tags of one PLC sample may come in two responses; a tag that did not change sends nothing,
-    and keeps its value), or when the caller :meth:`flush` es it after a while (no response
-    came: nothing on the PLC changed).
+    SourceTimestamp, and a sample goes out once every field of it came, or at the end of the
+    publish response (:meth:`end_batch`) that brought a tag of the same message stamped later
+    (the PLC's next sample of it began: the tags of one sample may come in two responses, or
+    more on a PLC that writes them apart; a tag that did not change sends nothing, and keeps its
+    value), or when the caller :meth:`flush` es it after a while (nothing newer came: the PLC
+    quiet). Without SourceTimestamps, a whole response after the one it began in is the sign.
     Samples go out in stamp order: one that is complete sends the older ones first. Without
     SourceTimestamps a tag changing again starts the next sample. A PLC that stamps each tag as
     it samples it gives one cycle's tags stamps a little apart: a tag joins the open sample
@@ -263,6 +276,10 @@ class MessageAssembler:
             source_time = self._sample_of(pending, tag.field, source_time)
         fields = pending.setdefault(source_time, _OpenSample({}, self.clock())).fields
         fields[tag.field] = value
+        if source_time is not None:
+            for stamp, sample in pending.items():
+                if stamp is not None and source_time > stamp + self.window:
+                    sample.superseded = True
         if len(fields) == len(MESSAGE_FIELDS[tag.message]):  # every field of it came: complete
             closed += self._close(tag.message, source_time)
         return closed
@@ -282,24 +299,25 @@ class MessageAssembler:
         return joined
 
     def end_batch(self) -> list[PlcSample]:
-        """The data changes of one publish response are all in: close the samples that stayed
-        open over a whole response after the one they began in (their missing tags did not
-        change)."""
+        """The data changes of one publish response are all in: close the samples a later one of
+        their message followed (their missing tags did not change), and those without a stamp that
+        stayed open over a whole response after the one they began in."""
         for pending in self._pending.values():
             for sample in pending.values():
                 sample.batches += 1
-        return self._close_where(lambda sample: sample.batches >= 2)
+        return self._close_where(lambda stamp, sample: sample.superseded if stamp is not None
+                                 else sample.batches >= 2)
 
     def flush(self, held: float = 0.0) -> list[PlcSample]:
         """Close the samples held for at least ``held`` s of the clock (0: all): a sample whose
         tags did not all change, when no publish response came after it."""
         now = self.clock()
-        return self._close_where(lambda sample: now - sample.since >= held)
+        return self._close_where(lambda _, sample: now - sample.since >= held)
 
-    def _close_where(self, due: Callable[[_OpenSample], bool]) -> list[PlcSample]:
+    def _close_where(self, due: Callable[[float | None, _OpenSample], bool]) -> list[PlcSample]:
         closed = []
         for message, pending in list(self._pending.items()):
-            for stamp in [t for t, sample in pending.items() if due(sample)]:
+            for stamp in [t for t, sample in pending.items() if due(t, sample)]:
                 if stamp in pending:  # not closed with a newer one yet
                     closed += self._close(message, stamp)
         return closed

@@ -12,6 +12,7 @@ key, the folder of client certificates it trusts, and who may open a session:
 from __future__ import annotations
 
 import hmac
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -163,3 +164,15 @@ async def secure_server(server: Server, security: ServerSecurity) -> None:
         for path in sorted(p for p in security.trusted_clients.iterdir() if p.is_file()):
             trusted.append(uacrypto.der_from_x509(await uacrypto.load_certificate(path)))  # type: ignore[no-untyped-call]
     server.iserver.set_user_manager(_Users(security, trusted))
+
+
+async def start_server(server: Server) -> None:
+    """``server.start()``; a port in use raises OSError (EADDRINUSE) for the caller to say in
+    one line, without asyncua's logged traceback of it."""
+    log = logging.getLogger("asyncua.server.server")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        await server.start()
+    finally:
+        log.setLevel(level)

@@ -140,6 +140,10 @@ def test_a_twin_slower_than_the_load_cells_is_waited_for_until_it_is_idle() -> N
     assert waiting == []
     _, (summary,), _ = _lagged(day, lambda t: 0.0, every=7, finish=False)
     assert summary.end_reason == "set down" and summary.end == pytest.approx(60.0)
+    # the stream stops before that (a replay's end): due once the caller says nothing comes
+    log, waiting, _ = _lagged(day[:-12], lambda t: 0.0, every=7, finish=False)
+    (stopped,) = log.inputs_stopped()
+    assert stopped == summary and log.inputs_stopped() == []
     assert summary.sample_count == 596 - 109  # stamps 10.9 s (2 % poured) to 59.5 s
 
 

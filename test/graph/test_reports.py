@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from ladle_twin_ros.graph.reports import NodeReports
-from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC
+from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, POUR_TOPIC
 
 FLOW = "ladle_twin/flow_node"
 CRANE = "ladle_twin/crane_model_node"
+COMPARATOR = "ladle_twin/comparator_node"
 
 
 def test_a_graph_of_its_own_shows_nothing_foreign() -> None:
@@ -39,3 +40,10 @@ def test_another_graphs_node_of_the_same_name_does_not_hide_the_evidence() -> No
     reports.add(FLOW, "OK", "running", {"clock_back": "0", "rejected.late_command": "1"}, stamp=5.5, wall=1.5)
     assert reports.foreign({}) == ["the clock of flow_node went back 3 times"]
     assert reports.lateness == {f"{FLOW}:rejected.late_command": 4}
+
+
+def test_a_second_writer_of_an_output_is_another_graphs_node_unless_one_restarted() -> None:
+    reports = NodeReports()
+    reports.add(COMPARATOR, "OK", "running", {f"writers.{POUR_TOPIC}": "2"}, stamp=5.0, wall=1.0)
+    assert reports.foreign({}) == []  # a restarted flow's old endpoint lingers a while
+    assert reports.foreign({}, outputs=True) == [f"comparator_node matched 2 writers on {POUR_TOPIC}"]

@@ -120,8 +120,13 @@ def unusable(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         if topic.endswith("ladle_angle"):
             msg.angle = math.nan
 
+    def degrees(topic: str, msg: Any) -> None:
+        if topic.endswith("ladle_angle"):
+            msg.angle = math.degrees(msg.angle)
+
     return {name: write_modified(src, folder / name, change) for name, change in
-            (("negative_cells", negative_cells), ("huge_angles", huge_angles), ("nan_angles", nan_angles))}
+            (("negative_cells", negative_cells), ("huge_angles", huge_angles), ("nan_angles", nan_angles),
+             ("degrees", degrees))}
 
 
 @pytest.mark.parametrize("pace", ["--offline", "--fast"])
@@ -132,7 +137,13 @@ def test_unusable_bags_are_refused_up_front(unusable: dict[str, Path], pace: str
     _one_line_exit_2(_run("replay", str(unusable["nan_angles"]), pace),
                      r"angle mode needs at least 2 usable samples on /crane/ladle_angle, the bag has 0 "
                      r"\(dropped: \{'crane/ladle_angle:non_finite': 151\}\)")
-    _one_line_exit_2(_run("replay", str(unusable["huge_angles"]), pace), r"tilt_out_of_range': 151")
+    _one_line_exit_2(_run("replay", str(unusable["huge_angles"]), pace),
+                     r"151 of 151 tilt samples \(crane/ladle_angle\) lie outside the crane's range .* up to 1e\+09 "
+                     r"rad: check")
+    # a tilt recorded in degrees: said as such, not blamed on the load cells ("never falls")
+    for command in (["replay", str(unusable["degrees"]), pace], ["calibrate", str(unusable["degrees"])]):
+        _one_line_exit_2(_run(*command), r"145 of 151 tilt samples .* up to 88\.\d+ rad \(in degrees\? the "
+                         r"contract is radians, REP-103\)")
 
 
 def test_bad_configs_are_refused_before_nodes_start(tmp_path: Path) -> None:
@@ -355,3 +366,25 @@ def test_a_salvaged_half_charge_is_flagged_in_every_output(tmp_path: Path) -> No
     out = tmp_path / "report"
     assert _run("report", str(cut), "--out", str(out)).returncode == 0
     assert "incomplete: the record ends mid-pour" in (out / "report.md").read_text()
+
+
+def test_a_disk_full_while_recording_is_one_line(tmp_path: Path) -> None:
+    """The recording's disk fills up mid-replay (a 300 kB tmpfs the test mounts): one line naming
+    the cause, exit 1, no traceback, the nodes stopped."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)], capture_output=True,
+                      check=False).returncode != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    try:
+        ns = f"/full_{uuid.uuid4().hex[:8]}"
+        proc = subprocess.run([*CLI, "replay", str(bag_path("charge_1")), "--fast", "--record", str(disk / "rec"),
+                               "--namespace", ns, "--bag-namespace", "/"], capture_output=True, text=True,
+                              timeout=300, check=False)
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
+    assert proc.returncode == 1, (proc.stdout, proc.stderr)
+    errors = [line for line in proc.stderr.splitlines() if not line.startswith(("[", "pybullet build"))]
+    assert errors == ["error: ladle-twin replay: [Errno 28] No space left on device"], proc.stderr
+    left = subprocess.run(["pgrep", "-f", f"__ns:={ns}"], capture_output=True, text=True, check=False).stdout
+    assert not left.strip(), f"nodes outlived the replay: {left}"

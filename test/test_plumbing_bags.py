@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import struct
 from pathlib import Path
 from typing import Any
@@ -119,7 +120,7 @@ def test_a_cut_recording_is_read_to_its_last_complete_chunk(tmp_path: Path,
     with caplog.at_level(logging.WARNING):
         got = list(read_messages(cut))
     assert "no metadata.yaml" in caplog.text and "truncated MCAP" in caplog.text
-    assert "bytes (the chunk being written) are lost" in caplog.text
+    assert re.search(r"the last \d+ bytes \(a chunk cut off while it was written\) are lost", caplog.text)
     # everything before the cut, nothing after it, each message intact
     assert 0.5 * len(want) < len(got) < 2 / 3 * len(want)
     assert [(m.topic, m.stamp_ns) for m in got] == [(m.topic, m.stamp_ns) for m in want[: len(got)]]
@@ -149,3 +150,29 @@ def test_an_input_definition_missing_a_contract_field_is_one_clear_error() -> No
         to_rclpy("crane/ladle_angle", foreign)
     live = to_rclpy("crane/ladle_angle", complete)
     assert (live.angle, live.source, live.header.stamp.sec, live.header.frame_id) == (0.5, "video", 1, "x")
+
+
+def test_a_recording_cut_between_two_chunks_says_what_is_lost(tmp_path: Path,
+                                                              caplog: pytest.LogCaptureFixture) -> None:
+    """Cut right after a complete chunk (the crash came before the next was written): no bytes
+    of the file are lost, and the warning says that the writer's unwritten rest is, not "the
+    last 0 bytes"."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    whole = tmp_path / "whole"
+    _copy(bag_path("charge_1"), whole)
+    data = (whole / "whole.mcap").read_bytes()
+    ends = []
+    with (whole / "whole.mcap").open("rb") as stream:
+        for record in StreamReader(stream, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                ends.append(stream.tell())
+    assert len(ends) >= 3
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / "cut.mcap").write_bytes(data[: ends[1]])
+    with caplog.at_level(logging.WARNING):
+        got = list(read_messages(cut))
+    assert got and "it ends after a complete record: what its writer had not written yet is lost" in caplog.text
+    assert "the last 0 bytes" not in caplog.text

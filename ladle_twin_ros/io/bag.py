@@ -205,9 +205,10 @@ def _salvage(file: Path) -> _Salvaged:
                 raise BagError(f"{file}: truncated MCAP ({cause}) without one complete chunk: "
                                "nothing to read") from exc
             lost = file.stat().st_size - good_until
+            what = (f"the last {lost} bytes (a chunk cut off while it was written) are lost" if lost > 0 else
+                    "it ends after a complete record: what its writer had not written yet is lost")
             _warn_once(f"{file}: truncated MCAP ({cause}): read {len(messages)} messages from its "
-                        f"complete chunks, up to {max(m[2] for m in messages) * 1e-9:.1f} s; the last "
-                        f"{lost} bytes (the chunk being written) are lost")
+                       f"complete chunks, up to {max(m[2] for m in messages) * 1e-9:.1f} s; {what}")
     messages.sort(key=lambda m: m[2])
     types = {schemas[c.schema_id].name: schemas[c.schema_id].data.decode("utf-8") for c in channels.values()}
     return _Salvaged({c.topic: schemas[c.schema_id].name for c in channels.values()}, types, messages)

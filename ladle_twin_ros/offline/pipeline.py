@@ -36,6 +36,10 @@ from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_an
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.params import DEFAULTS, FlowParams, TwinParams
+from ladle_twin_ros.topics import ANGLE_TOPIC
+
+# a bag's tilts outside the crane's range, at most (a few bad samples are dropped and counted)
+TILTS_OUTSIDE_ALLOWED = 0.1
 
 
 def weigh_cells(record: ChargeRecord, plant: Plant,
@@ -74,7 +78,22 @@ def check_charge(record: ChargeRecord, plant: Plant, flow: FlowParams) -> None:
                          f"t = {record.cells_time[k]:.1f} s: {gross[k]:.0f} kg): no ladle on these hooks, or "
                          "the cells are not this plant's (check the bag, and --plant)")
     if flow.mode == "angle":
+        _check_tilt_range(record, plant)
         clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt, plant.crane.max_tilt)
+
+
+def _check_tilt_range(record: ChargeRecord, plant: Plant) -> None:
+    """Most tilts inside the crane's range: a tilt recorded in another unit (degrees) is refused
+    as that, not later as a pour the load cells never show."""
+    tilt = record.angle[np.isfinite(record.angle)]
+    lo, hi = plant.crane.min_tilt, plant.crane.max_tilt
+    outside = int(np.sum((tilt < lo) | (tilt > hi)))
+    if outside > TILTS_OUTSIDE_ALLOWED * max(tilt.size, 1):
+        most = float(np.max(np.abs(tilt)))
+        unit = " (in degrees? the contract is radians, REP-103)" if 2.0 * math.pi < most <= 360.0 else ""
+        raise InputError(f"{outside} of {tilt.size} tilt samples ({ANGLE_TOPIC}) lie outside the crane's "
+                         f"range [{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg, up to "
+                         f"{np.max(tilt):.4g} rad{unit}: check the bag's tilt, and --plant")
 
 
 def initial_hm(record: ChargeRecord, plant: Plant, flow: FlowParams, given: float | None = None) -> float:

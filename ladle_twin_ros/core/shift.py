@@ -6,7 +6,8 @@ own over the same load cells and the twin's tilt, with the same thresholds). A c
 when its ladle left the hooks (set down) or the next ladle came; its summary waits until the
 comparator compared its last weighed load cell sample, the twin went past its end
 (:meth:`ShiftLog.passed`) or began its next charge, or sent nothing of it for ``twin_idle`` s of
-load cell stamps after its end: the twin's outputs still on their way for it (the flow trails
+load cell stamps after its end, or nothing came at all (:meth:`ShiftLog.inputs_stopped`, the
+caller's wall clock: a replay's end): the twin's outputs still on their way for it (the flow trails
 the measurements, by seconds of stamps on a loaded machine or a replay by the wall clock) are in,
 however late. The twin's outputs after that are refused as over (:meth:`ShiftLog.is_over`), not
 taken for a new charge. A twin that stopped more than ``max_gap`` before the last weighed
@@ -273,7 +274,8 @@ class ShiftLog:
             self.open = None
 
     def _due(self, time: float) -> list[ChargeSummary]:
-        """The summaries due by load cell stamp ``time`` (-inf: by the comparisons alone)."""
+        """The summaries due by load cell stamp ``time`` (-inf: by the comparisons alone; inf: all
+        that ended, the inputs stopped)."""
         due = []
         for k in self._closing:
             assert k.end is not None

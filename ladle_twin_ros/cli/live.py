@@ -10,6 +10,7 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
@@ -125,7 +126,7 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
         table = [{**_charge_json(k, charge, part, res, plant, params),
                   **(_estimate_json(est) if est is not None else {})}
                  for k, ((charge, part, res), est) in enumerate(zip(rows, estimates, strict=True), 1)]
-        print(json.dumps({"valid": True, "invalid_because": [], "charges": table}, indent=2))
+        print(_result_json([], table))
         return 0
     _print_offline(args, rows, c)
     for k, est in enumerate(estimates, 1):
@@ -310,24 +311,30 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
         print(f"  recorded: {result.outputs}", file=out)
     if result.last_comparison is None:
         said = result.node_status.get(diagnostics_name(COMPARATOR_NODE), "no diagnostics heard")
-        return _invalid(args, [f"the graph produced no weight comparison (comparator_node: {said})"], [])
+        return _verdict(args, [f"the graph produced no weight comparison (comparator_node: {said})"], [])
     rows, missing = _live_rows(args, result, params, charges, plant)
     if missing:
-        return _invalid(args, [missing], rows)
-    problems = _live_problems(args, launcher, result, out)
+        return _verdict(args, [missing], rows)
+    return _verdict(args, _live_problems(args, launcher, result, out), rows,
+                    lambda: _print_live_rows(rows, result, len(charges) > 1, out))
+
+
+def _result_json(problems: list[str], rows: list[dict[str, object]]) -> str:
+    """``replay --json``: the charges' rows and whether they are a valid result, and why not."""
+    return json.dumps({"valid": not problems, "invalid_because": problems, "charges": rows}, indent=2)
+
+
+def _verdict(args: argparse.Namespace, problems: list[str], rows: list[dict[str, object]],
+             show: Callable[[], None] | None = None) -> int:
+    """The rows (``--json``, then ``show`` them as text), each reason the result is not valid in a
+    line; exit 1 with any."""
     if args.json:
-        print(json.dumps({"valid": not problems, "invalid_because": problems, "charges": rows}, indent=2))
-    _print_live_rows(rows, result, len(charges) > 1, out)
-    return _invalid(args, problems, None) if problems else 0
-
-
-def _invalid(args: argparse.Namespace, problems: list[str], rows: list[dict[str, object]] | None) -> int:
-    """Exit 1, each reason said in a line; with ``rows``, ``--json`` says so too (None: it did)."""
-    if args.json and rows is not None:
-        print(json.dumps({"valid": False, "invalid_because": problems, "charges": rows}, indent=2))
+        print(_result_json(problems, rows))
+    if show is not None:
+        show()
     for why in problems:
         print(f"error: {why}: this result is not valid", file=sys.stderr)
-    return EXIT_FAILED
+    return EXIT_FAILED if problems else 0
 
 
 def _play(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,

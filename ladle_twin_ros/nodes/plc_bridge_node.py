@@ -159,8 +159,8 @@ class PlcBridgeNode(TwinNode[PlcBridgeParams]):
     def _report(self, event: PlcConnected | PlcLost) -> None:
         """The session's start or loss, from the OPC UA thread: queued with the data changes."""
         if isinstance(event, PlcConnected):
-            # the tags of one sample may come one publish apart: a partial sample is held that
-            # long (the interval the PLC revised to), not the interval asked for
+            # a partial sample that no publish response follows is held some intervals of the
+            # one the PLC revised to, not of the one asked for
             self.updates.hold = _hold(event.publishing_interval)
         self.updates.put(event)
 

@@ -73,7 +73,7 @@ lint: $(PKG_STAMP)
 
 # two workers (the machine's cores), a test file to each at a time: its module fixtures run once
 test: lint $(JS_STAMP)
-	$(VENV)/bin/python -m pytest -n 2 --dist loadscope
+	$(VENV)/bin/python -m pytest -n 2 --dist worksteal
 
 unit: $(PKG_STAMP)
 	$(VENV)/bin/python -m pytest -m "not slow"

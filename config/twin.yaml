@@ -11,11 +11,14 @@ crane_model_node:
     command_latency: 0.2      # s the model trails the clock, so late commands still act at their stamps
     frame_prefix: ""          # before each TF frame and URDF link ("crane1/": cranes sharing one TF tree)
     runway_position: 0.0      # m, where the bridge stands along the runway (world y) in that tree
+    # mode, weigh_window: flow_node's unless set here (then the same): in hoist mode the model
+    # steps on from a weighed charge's state only with the flow's and the friction's answers to it
     stale_timeout: 5.0
 friction_node:
   ros__parameters:
     plant_file: ""
-    publish_period: 0.2       # s, twin/friction (the terms change slowly with tilt and HM)
+    publish_period: 0.2       # s, twin/friction in angle mode (the terms change slowly with tilt and HM)
+    # mode: flow_node's unless set here (then the same): in hoist mode each pour state is answered
     stale_timeout: 5.0
 flow_node:
   ros__parameters:
@@ -25,7 +28,7 @@ flow_node:
     initial_hm_mass: -1.0     # kg; <= 0: weigh the charge from the load cells (median over weigh_window)
     weigh_window: 5.0         # s
     integration_step: 0.01    # s
-    publish_every: 10         # publish every 10th integration step (10 Hz) and each sample's end
+    publish_every: 10         # publish every 10th integration step (10 Hz) and each tilt sample's last
     adapt_c: false            # true: follow estimator_node's c during the pour (--adapt-c)
     stale_timeout: 5.0
 comparator_node:

@@ -50,10 +50,16 @@ class CraneModelParams(NodeParams):
     # bridge this far along the runway (world y, m)
     frame_prefix: str = ""
     runway_position: float = 0.0
+    # flow_node's (FOLLOWS): in hoist mode the model steps on from a state of a weighed charge only
+    # with the flow's HM and the friction estimator's terms for it (core.shadow_crane)
+    mode: Mode = "angle"
+    weigh_window: float = 5.0  # s
 
     def check(self) -> None:
         super().check()
         check_time_step(self.time_step)
+        _check_mode(self.mode)
+        _positive(self, "weigh_window")
         _positive(self, "publish_period")
         if not (math.isfinite(self.command_latency) and self.command_latency >= 0.0):
             raise InputError(f"command_latency must be >= 0 s, got {self.command_latency!r}")
@@ -66,11 +72,13 @@ class CraneModelParams(NodeParams):
 
 @dataclass(frozen=True)
 class FrictionParams(NodeParams):
-    publish_period: float = 0.2  # s, twin/friction (the terms change slowly with tilt and HM)
+    publish_period: float = 0.2  # s, twin/friction in angle mode (the terms change slowly with tilt and HM)
+    mode: Mode = "angle"  # flow_node's (FOLLOWS): in hoist mode it answers each pour state instead
 
     def check(self) -> None:
         super().check()
         _positive(self, "publish_period")
+        _check_mode(self.mode)
 
 
 @dataclass(frozen=True)
@@ -80,13 +88,12 @@ class FlowParams(NodeParams):
     initial_hm_mass: float = -1.0  # kg; <= 0: weigh the charge from the load cells
     weigh_window: float = 5.0  # s of load cells at the charge's start whose median is its HM mass
     integration_step: float = 0.01  # s
-    publish_every: int = 10  # publish every n-th integration step (and, in angle mode, each sample's end)
+    publish_every: int = 10  # publish every n-th integration step and each tilt sample's last
     adapt_c: bool = False  # follow estimator_node's c (twin/flow_estimate) during the pour
 
     def check(self) -> None:
         super().check()
-        if self.mode not in ("angle", "hoist"):
-            raise InputError(f"mode must be 'angle' or 'hoist', got {self.mode!r}")
+        _check_mode(self.mode)
         _check_coefficient(self.flow_resistance_coefficient)
         if not math.isfinite(self.initial_hm_mass):
             raise InputError(f"initial_hm_mass must be finite, got {self.initial_hm_mass!r}")
@@ -98,7 +105,7 @@ class FlowParams(NodeParams):
 
     @property
     def publish_period(self) -> float:
-        """s of pour between twin/pour messages (hoist mode)."""
+        """s of pour between twin/pour messages at most (hoist mode: also one per crane state)."""
         return self.integration_step * self.publish_every
 
     def coefficient(self, plant_c: float) -> float:
@@ -198,10 +205,14 @@ class TwinParams:
     pour_controller_node: PourControllerParams = PourControllerParams()
 
     def with_values(self, node: str, **values: Any) -> TwinParams:
-        """A copy with ``values`` set on ``node`` (checked)."""
+        """A copy with ``values`` set on ``node`` (checked), and on the nodes that follow it in them."""
         current = getattr(self, node)
         changed = node_params(type(current), {**dataclasses.asdict(current), **values}, node)
-        return dataclasses.replace(self, **{node: changed})
+        out = dataclasses.replace(self, **{node: changed})
+        for (follower, name), leader in FOLLOWS.items():
+            if leader == node and name in values:
+                out = out.with_values(follower, **{name: values[name]})
+        return out
 
     def overrides(self) -> dict[str, dict[str, str]]:
         """What differs from the defaults, per node, as ``-p name:=value`` strings."""
@@ -216,7 +227,18 @@ class TwinParams:
 
 
 DEFAULTS = TwinParams()  # the shipped config/twin.yaml holds these
+# parameters a node takes from another, as both run by one rule on the same charge: (node, name)
+# -> the node it follows. From a params file: the leader's unless given (then it must be the same).
+FOLLOWS = {("estimator_node", "weigh_window"): "flow_node",  # both weigh the charge
+           ("crane_model_node", "weigh_window"): "flow_node",  # it knows when the flow answers it
+           ("crane_model_node", "mode"): "flow_node",  # hoist: it waits for the flow's answers
+           ("friction_node", "mode"): "flow_node"}  # hoist: it answers the flow's pour states
 P = TypeVar("P", bound=NodeParams)
+
+
+def _check_mode(mode: str) -> None:
+    if mode not in ("angle", "hoist"):
+        raise InputError(f"mode must be 'angle' or 'hoist', got {mode!r}")
 
 
 def _check_coefficient(c: float) -> None:
@@ -280,14 +302,14 @@ def twin_params_from_dict(tree: dict[str, Any], where: str = "params") -> TwinPa
         except ValueError as exc:
             raise InputError(f"{where}: {exc}") from None
     params = TwinParams(**values)
-    # the estimator weighs a charge as the flow does: it takes the flow's window unless it has its own
-    flow_window = params.flow_node.weigh_window
-    given = tree.get("estimator_node", {}).get("ros__parameters", {})
-    if "weigh_window" not in given:
-        params = params.with_values("estimator_node", weigh_window=flow_window)
-    elif params.estimator_node.weigh_window != flow_window:
-        raise InputError(f"{where}: estimator_node's weigh_window ({params.estimator_node.weigh_window}) "
-                         f"must be flow_node's ({flow_window}): both weigh the same charge")
+    for (follower, name), leader in FOLLOWS.items():
+        value = getattr(getattr(params, leader), name)
+        if name not in tree.get(follower, {}).get("ros__parameters", {}):
+            params = dataclasses.replace(params, **{follower: dataclasses.replace(getattr(params, follower),
+                                                                                  **{name: value})})
+        elif getattr(getattr(params, follower), name) != value:
+            raise InputError(f"{where}: {follower}'s {name} ({getattr(getattr(params, follower), name)}) "
+                             f"must be {leader}'s ({value}): it runs by the same rule")
     return params
 
 

@@ -150,6 +150,7 @@ def charge_summary_fields(summary: ChargeSummary) -> tuple[SummaryValues, dict[s
         "incomplete": s.incomplete,
         "inputs_missing": s.inputs_missing,
         "node_restarted": s.restarted,
+        "joined_mid_charge": s.joined,
     }
     return values, {"start": s.start, "end": s.end, "pour_start": s.pour_start}
 

@@ -12,6 +12,7 @@ in a TF tree shared with other cranes (docs/deployment.md). Respawns a node that
 """
 
 import os
+from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -20,6 +21,8 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+
+from ladle_twin_ros.params import FOLLOWS, load_twin_params
 
 NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
 # optional node -> (its launch argument, the node parameter it sets)
@@ -36,11 +39,16 @@ def generate_launch_description() -> LaunchDescription:
     namespace = LaunchConfiguration("namespace")
     mode = LaunchConfiguration("mode")
     twin_nodes = LaunchConfiguration("twin_nodes")
+    flow = load_twin_params(Path(params)).flow_node
     nodes = []
     for name in NODES:
         overrides = {"use_sim_time": use_sim_time}
         if name == "flow_node":
             overrides["mode"] = mode
+        # what a node takes from the flow's parameters (it runs by the same rule on the same charge)
+        for (follower, parameter), leader in FOLLOWS.items():
+            if follower == name and leader == "flow_node":
+                overrides[parameter] = mode if parameter == "mode" else getattr(flow, parameter)
         if name == "crane_model_node":
             # typed: an empty prefix must stay a string, not YAML's null
             overrides["frame_prefix"] = ParameterValue(LaunchConfiguration("frame_prefix"), value_type=str)

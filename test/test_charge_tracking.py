@@ -303,9 +303,8 @@ def test_a_shift_at_rate_20_follows_each_charge_on_the_wall_clock(tmp_path: Path
 
 def test_a_shift_in_hoist_mode_gives_each_ladle_a_crane_of_its_own(tmp_path: Path) -> None:
     """Hoist mode through the DDS graph: the crane model starts a fresh crane at each new ladle
-    (here one spliced in at 88 deg), as the offline pipeline replays each charge on its own: each
-    charge's errors equal the offline ones within 0.05 %, and each equals its own bag's offline
-    hoist-mode replay within 0.05 %; the set-down's fall is compared with nothing. The bag as the
+    (here one spliced in at 88 deg): each charge's errors equal the offline ones within 1e-6
+    points, and each equals its own bag's offline hoist-mode replay within 0.05 %; the set-down's fall is compared with nothing. The bag as the
     independent MCAP writer writes it (resolved names)."""
     bag = write_foreign_copy(write_shift(RATE_SHIFT, PLANT, tmp_path), tmp_path / "hoist_shift.mcap")
     hoist = ["--mode", "hoist", "--time-step", "0.005"]
@@ -321,11 +320,51 @@ def test_a_shift_in_hoist_mode_gives_each_ladle_a_crane_of_its_own(tmp_path: Pat
     for spec, row, off in zip(RATE_SHIFT.charges, rows, offline, strict=True):
         assert row["summary"] == "twin/charges" and not (row["incomplete"] or row["node_restarted"])
         assert row["initial_hm_kg"] == pytest.approx(off["initial_hm_kg"], rel=1e-9)
-        for key in ("error_percent", "error_percent_first75"):
-            assert row[key] == pytest.approx(off[key], abs=0.05), (key, row, off)
-        assert row["poured_hm_kg"] == pytest.approx(off["poured_hm_kg"], rel=0.005)
+        for key in ("error_percent", "error_percent_first75"):  # the graph's run is the offline one
+            assert row[key] == pytest.approx(off[key], abs=1e-6), (key, row, off)
+        assert row["poured_hm_kg"] == pytest.approx(off["poured_hm_kg"], abs=1e-6 * off["initial_hm_kg"])
         ((_, alone),) = split_charges(read_charge(write_charge(spec, PLANT, tmp_path)), PLANT)
         own = replay_hoist(alone, PLANT, 0.32, params)
         assert off["error_percent"] == pytest.approx(own.error.error_percent, abs=0.05)
         assert off["error_percent_first75"] == pytest.approx(own.error.error_percent_first75, abs=0.05)
         assert 0.0 < off["error_percent"] < 3.0  # not a set-down's errors of up to 100 % a sample
+
+
+JOIN_SPEC = ChargeSpec("join", 41, 0.32, 330000.0, (0, 5, 20, 80), (0, 0, 30, 88))
+
+
+@pytest.mark.parametrize("poured", [0.1, 0.9])
+def test_the_dds_graph_joins_a_charge_mid_pour(poured: float, tmp_path: Path) -> None:
+    """A recording begun at 10 or 90 % of a pour (50 %: through the OPC UA chain, test_shadow_e2e.py), the next ladle spliced in after it (as `ros2 bag
+    record` started late writes a crane's day): the twin weighs the ladle where it stands, follows
+    the rest of the pour and flags the charge in every output (`replay --json` live and offline,
+    twin/charges), its errors those of what it saw, the graph's equal to the offline run's; the
+    next charge is weighed upright, clean."""
+    full = write_charge(JOIN_SPEC, PLANT, tmp_path)
+    whole = replay_angle(read_charge(full), PLANT, 0.32)
+    join = float(np.interp(poured, whole.curve.poured_mass / whole.initial_hm_mass, whole.curve.time))
+    two, _ = write_foreign_shift([full, full], tmp_path / "two.mcap")
+    bag = write_foreign_copy(two, tmp_path / "joined.mcap", start_s=join)
+    offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", "--json", "--c", "0.32"],
+                                        capture_output=True, text=True, timeout=120, check=True).stdout)
+    out = tmp_path / "rec"
+    live = subprocess.run([*CLI, "replay", str(bag), "--fast", "--time-step", "0.005", "--c", "0.32", "--json",
+                           "--record", str(out), "--namespace", f"/j_{uuid.uuid4().hex[:8]}",
+                           "--bag-namespace", "/"], capture_output=True, text=True, timeout=300, check=False)
+    assert live.returncode == 0, live.stdout + live.stderr[-3000:]
+    (row, clean), (off, off_clean) = json.loads(live.stdout)["charges"], offline["charges"]
+    assert row["joined_mid_charge"] and off["joined_mid_charge"] and row["summary"] == "twin/charges"
+    assert not (clean["joined_mid_charge"] or off_clean["joined_mid_charge"])
+    assert clean["initial_hm_kg"] == pytest.approx(whole.initial_hm_mass, rel=1e-9)
+    assert clean["error_percent"] == pytest.approx(whole.error.error_percent, abs=0.05)
+    assert not (row["incomplete"] or row["inputs_missing"] or row["node_restarted"])
+    left = float(np.interp(row["start_s"], whole.curve.time, whole.curve.hm_mass))
+    assert row["initial_hm_kg"] < left  # the HM left when it was weighed, after the recording began
+    assert row["initial_hm_kg"] == pytest.approx(off["initial_hm_kg"], rel=1e-9)
+    for key in ("error_percent", "error_percent_first75"):
+        assert row[key] == pytest.approx(off[key], abs=0.05), (key, row, off)
+    assert row["error_percent"] < 2.0, row  # what it saw, not a charge it joined late
+    summary = _recorded(out, "twin/charges")[0]
+    assert summary.joined_mid_charge and summary.initial_mass == pytest.approx(row["initial_hm_kg"])
+    assert [p.joined_mid_charge for p in _recorded(out, "twin/pour") if p.charge_id == 1] == \
+        [True] * sum(p.charge_id == 1 for p in _recorded(out, "twin/pour"))

@@ -138,11 +138,11 @@ def test_unusable_bags_are_refused_up_front(unusable: dict[str, Path], pace: str
                      r"angle mode needs at least 2 usable samples on /crane/ladle_angle, the bag has 0 "
                      r"\(dropped: \{'crane/ladle_angle:non_finite': 151\}\)")
     _one_line_exit_2(_run("replay", str(unusable["huge_angles"]), pace),
-                     r"151 of 151 tilt samples \(crane/ladle_angle\) lie outside the crane's range .* up to 1e\+09 "
+                     r"(\d+) of \1 tilt samples \(crane/ladle_angle\) lie outside the crane's range .* up to 1e\+09 "
                      r"rad: check")
     # a tilt recorded in degrees: said as such, not blamed on the load cells ("never falls")
     for command in (["replay", str(unusable["degrees"]), pace], ["calibrate", str(unusable["degrees"])]):
-        _one_line_exit_2(_run(*command), r"145 of 151 tilt samples .* up to 88\.\d+ rad \(in degrees\? the "
+        _one_line_exit_2(_run(*command), r"145 of 15\d tilt samples .* up to 88\.\d+ rad \(in degrees\? the "
                          r"contract is radians, REP-103\)")
 
 

@@ -104,23 +104,55 @@ def _pour_at_seconds(recorded: Path) -> tuple[np.ndarray, np.ndarray]:
     return seconds, np.interp(seconds, t, [p.remaining_mass for p in pour])
 
 
-def test_hoist_mode_graph_agrees_with_offline(short_bag: Path, tmp_path: Path) -> None:
-    """The PyBullet crane drives the flow; DDS and in-process runs stay within 0.5 % of the charge."""
-    plant = load_plant()
-    out = tmp_path / "hoist"
-    proc = _replay(short_bag, out, "--mode", "hoist", "--c", str(TRUE_C))
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "late_command" not in proc.stderr  # every command acted at its own stamp
-    offline = replay_hoist(read_charge(short_bag), plant, TRUE_C)
-    seconds, dds = _pour_at_seconds(out)
-    off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
-    apart = 100 * np.max(np.abs(dds - off)) / offline.initial_hm_mass
-    print(f"hoist mode: DDS vs offline HM at most {apart:.3f} % of the charge apart; mean error "
-          f"{_final_error(out):.4f} % (offline {offline.error.error_percent:.4f} %)")
-    assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
+def _pours(recorded: Path) -> tuple[np.ndarray, np.ndarray]:
+    pour = _topic(recorded, "twin/pour")
+    return (np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in pour]),
+            np.array([p.remaining_mass for p in pour]))
+
+
+def _assert_same_pour(recorded: Path, time: np.ndarray, hm: np.ndarray, initial: float, what: str,
+                      until: float) -> None:
+    """The recorded pour is ``time``/``hm`` within 1e-6 of the charge (not bit for bit: another
+    machine's libm may round otherwise), up to ``until`` (the last load cell sample: how far past
+    it a replay's last outputs reach before the player stops is the machine's)."""
+    t, remaining = _pours(recorded)
+    t, remaining, hm = t[t <= until], remaining[t <= until], hm[time <= until]
+    time = time[time <= until]
+    assert t.size == time.size and np.max(np.abs(t - time)) < 1e-6, (what, t.size, time.size)
+    apart = float(np.max(np.abs(remaining - hm))) / initial
+    print(f"hoist mode: {what} at most {apart:.2e} of the charge apart")
+    assert apart < 1e-6, what
+
+
+BRIEF = ChargeSpec("brief_charge", 8, TRUE_C, 331500.0, (0, 5, 15, 45), (0, 0, 25, 88))
+
+
+def test_hoist_mode_replays_repeat_and_equal_the_offline_run(tmp_path: Path) -> None:
+    """The PyBullet crane drives the flow and takes back its HM and the friction terms, each
+    answering one of its states: three DDS replays (beside the rest of the suite) give the same
+    pour, mean error and poured mass, and those of the in-process run."""
+    short_bag = write_charge(BRIEF, load_plant(), tmp_path)
+    step = ("--time-step", "0.005")
+    outs = [tmp_path / f"hoist_{k}" for k in range(3)]
+    results = []
+    for out in outs:
+        proc = _replay(short_bag, out, "--mode", "hoist", "--c", str(TRUE_C), *step, "--json")
+        assert proc.returncode == 0, proc.stdout + proc.stderr[-3000:]
+        assert "late_command" not in proc.stderr and "answer_late" not in proc.stderr  # all in the lockstep
+        results.append((proc.stdout, proc.stderr))
+    params = load_twin_params(config_path("twin.yaml")).with_values("crane_model_node", time_step=0.005)
+    offline = replay_hoist(read_charge(short_bag), load_plant(), TRUE_C, params)
+    m0, cells_end = offline.initial_hm_mass, float(read_charge(short_bag).cells_time[-1])
+    first_t, first_hm = _pours(outs[0])
+    for k, out in enumerate(outs[1:], 2):
+        _assert_same_pour(out, first_t, first_hm, m0, f"DDS replay {k} vs 1", cells_end)
+    _assert_same_pour(outs[0], offline.curve.time, offline.curve.hm_mass, m0, "DDS vs offline", cells_end)
+    rows = [json.loads(stdout)["charges"][0] for stdout, _ in results]
+    for row in rows:
+        assert row["error_percent"] == pytest.approx(offline.error.error_percent, abs=1e-6)
+        assert row["poured_hm_kg"] == pytest.approx(offline.curve.poured_mass[-1], abs=1e-6 * m0)
     # from the bag's start: the flow got the crane's first joint states however late it matched
-    assert _topic(out, "twin/pour")[0].header.stamp.sec == 0
-    assert _final_error(out) == pytest.approx(offline.error.error_percent, abs=0.1)
+    assert first_t[0] == pytest.approx(0.0, abs=0.11)
 
 
 def test_non_default_rates_reach_nodes_player_and_offline_alike(short_bag: Path, tmp_path: Path) -> None:
@@ -141,21 +173,16 @@ def test_non_default_rates_reach_nodes_player_and_offline_alike(short_bag: Path,
     proc = _replay(short_bag, out, "--mode", "hoist", "--c", str(TRUE_C), "--params", str(custom))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     offline = replay_hoist(read_charge(short_bag), load_plant(), TRUE_C, params)
-    seconds, dds = _pour_at_seconds(out)
-    off = np.interp(seconds, offline.curve.time, offline.curve.hm_mass)
-    apart = 100 * np.max(np.abs(dds - off)) / offline.initial_hm_mass
-    print(f"hoist mode: DDS vs offline HM at most {apart:.3f} % of the charge apart; mean error "
-          f"{_final_error(out):.4f} % (offline {offline.error.error_percent:.4f} %)")
-    assert np.max(np.abs(dds - off)) < 0.005 * offline.initial_hm_mass
-    assert _final_error(out) == pytest.approx(offline.error.error_percent, abs=0.1)
+    _assert_same_pour(out, offline.curve.time, offline.curve.hm_mass, offline.initial_hm_mass, "DDS vs offline",
+                      float(read_charge(short_bag).cells_time[-1]))
+    assert _final_error(out) == pytest.approx(offline.error.error_percent, abs=1e-6)
 
     def period(topic: str) -> float:
         stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in _topic(out, topic)]
         return float(np.median(np.diff(stamps)))
     assert period("twin/joint_states") == pytest.approx(0.05, abs=1e-3)
-    # 40 flow states of at most 5 ms: the grid steps, and one at each joint state off the grid
-    # (the first joint state is 1 ms in, so every 50 ms holds 10 grid steps and 1 sample state)
-    assert 0.17 < period("twin/pour") <= 0.2 + 1e-3
+    # the flow answers each crane state (every 40th grid step falls between them)
+    assert period("twin/pour") == pytest.approx(0.05, abs=1e-3)
 
 
 def test_killed_node_is_restarted(short_bag: Path, tmp_path: Path) -> None:
@@ -293,13 +320,26 @@ def test_a_killed_recorder_leaves_a_readable_bag(tmp_path: Path) -> None:
         time.sleep(0.2)
 
 
-def test_a_replay_too_fast_for_the_graph_is_not_a_result(short_bag: Path) -> None:
-    """At --rate 30 in hoist mode the crane model cannot keep up (measured: 19 % instead of
-    0.4 %, exit 0): the replay now says so and exits 1."""
+def test_a_hoist_mode_replay_by_the_wall_clock_is_right_or_says_it_is_not(short_bag: Path) -> None:
+    """By the wall clock the crane model still steps on from each state only with its answers:
+    at --rate 30 it trails the clock and is as right as --offline, or (a loaded machine: an answer
+    a second late, the clock skipped) says it is not; a bag played far faster than it can step
+    (300 s at --rate 1000, 1 ms steps) leaves its states short of the bag's end, and the replay
+    says so, in --json too, and exits 1."""
+    offline = replay_hoist(read_charge(short_bag), load_plant(), 0.32,
+                           load_twin_params(config_path("twin.yaml")).with_values("crane_model_node", time_step=0.005))
     ns = f"/late_{uuid.uuid4().hex[:8]}"
     proc = subprocess.run([*CLI, "replay", str(short_bag), "--rate", "30", "--mode", "hoist", "--time-step",
                            "0.005", "--namespace", ns, "--bag-namespace", "/", "--json"], capture_output=True,
                           text=True, timeout=300, check=False)
+    result = json.loads(proc.stdout)
+    if proc.returncode == 0:
+        assert result["valid"] and result["charges"][0]["error_percent"] == pytest.approx(
+            offline.error.error_percent, abs=1e-6)
+    else:
+        assert not result["valid"] and "did not keep up with the clock" in result["invalid_because"][0], proc.stdout
+    proc = subprocess.run([*CLI, "replay", str(bag_path("charge_1")), "--rate", "1000", "--mode", "hoist",
+                           "--namespace", ns, "--bag-namespace", "/", "--json"], capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "did not keep up with the clock" in proc.stderr and "this result is not valid" in proc.stderr
     assert "Traceback" not in proc.stderr

@@ -4,10 +4,9 @@ the machine. Fast DDS on UDP only (its shared memory would cross namespaces on o
 hide the network), discovery by multicast across the switch, or with multicast blocked by
 static peers (ROS_STATIC_PEERS). The crane model and the friction node run on host A; the flow
 and the comparator on host B; the player (the PLC's stand-in: a bag replayed with --attach) on
-host C. The flow and the comparison equal the single-host run's (angle mode: deterministic; in
-hoist mode the crane's feedback paths, friction terms and HM mass, are outside the lockstep and
-two single-host runs differ too, see docs/deployment.md), and the crane model on A answered
-every tick across the network."""
+host C. The flow and the comparison equal the single-host run's (angle mode; hoist mode is
+deterministic too, but its round trips across hosts would make this the slowest test), and the
+crane model on A answered every tick across the network."""
 
 from __future__ import annotations
 

@@ -267,3 +267,60 @@ def test_plc_sim_rate_6_carries_crane_time_charge_after_charge(tmp_path: Path) -
     assert abs(final["LastCharge.MeanWeightError"] - chain.offline.error.error_percent) < 1.0
     assert abs(final["LastCharge.OptimumC"] - C) < 0.1 and final["LastCharge.Incomplete"] is False
     assert final["ChargeState"] in ("ladle hooked", "weighed", "pouring", "returned")
+
+
+@pytest.mark.parametrize("order", ["twin first", "PLC first"])
+def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, tmp_path: Path) -> None:
+    """plc-sim --loop at rate 3, the first round already mid-pour when the twin first hears it:
+    the PLC comes up at 50 % of the pour with the twin waiting for it, or the PLC plays from 15 s
+    into the round and the twin starts after it. Through the bridge, the graph and the HMI the
+    first round's summary says the charge was joined mid-pour (LastCharge.JoinedMidCharge), its
+    error is what the twin saw (within the alarm limit), not a charge that looks whole; the next
+    round is weighed upright and summarized clean, as the offline replay."""
+    rate = 3.0
+    chain = _Chain(tmp_path, rate=rate, loop=True, spec=LOOP_SPEC)
+    half = float(np.interp(0.5, chain.offline.curve.poured_mass / chain.offline.initial_hm_mass,
+                           chain.offline.curve.time))
+    summaries: list[dict[str, Any]] = []
+    names = ("LastCharge.ChargeId", "LastCharge.JoinedMidCharge", "LastCharge.MeanWeightError",
+             "LastCharge.InitialMass", "ChargeCount")
+    graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if order == "twin first":
+        time.sleep(START_DELAY)  # the graph up, its bridge trying the PLC every second
+    joined_at = half if order == "twin first" else 15.0
+    sim = subprocess.Popen([*chain.sim_cmd, "--start-in", str(-joined_at / rate)], stdout=subprocess.PIPE,
+                           stderr=subprocess.DEVNULL, text=True)
+    assert sim.stdout is not None
+    line = sim.stdout.readline()
+    chain.epoch = float(line.split("bag start at Unix time ")[1].split()[0])
+
+    async def watch() -> None:
+        client = await connect_trusted(chain.hmi_endpoint, chain.certs, time.time() + 90.0)
+        try:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+
+            def node(name: str) -> Any:
+                return client.get_node(f"ns={idx};s=Crane1.{name}")
+            # round 1 is summarized at round 2's hook, round 2 at round 3's
+            deadline = chain.epoch + 3 * (LOOP_SPEC.knots_s[-1] + 1.0) / rate + 60.0
+            while len(summaries) < 2:
+                assert time.time() < deadline, f"the HMI summarized {summaries}"
+                count = await node("ChargeCount").read_value()
+                if count > len(summaries):
+                    summaries.append({n: await node(n).read_value() for n in names})
+                await asyncio.sleep(0.2)
+        finally:
+            await client.disconnect()
+    try:
+        asyncio.run(watch())
+    finally:
+        _stop(sim, graph)
+    first, second = summaries
+    print(f"{order}: joined at bag t = {joined_at:.1f} s (or later): {first}; next round {second}; "
+          f"offline {chain.offline.error.error_percent:.2f} %")
+    assert first["LastCharge.JoinedMidCharge"] is True
+    assert first["LastCharge.InitialMass"] < 0.99 * chain.offline.initial_hm_mass  # the HM left then
+    assert first["LastCharge.MeanWeightError"] < 5.0  # what it saw, within the alarm limit
+    assert second["LastCharge.JoinedMidCharge"] is False
+    assert second["LastCharge.InitialMass"] == pytest.approx(chain.offline.initial_hm_mass, rel=1e-6)
+    assert abs(second["LastCharge.MeanWeightError"] - chain.offline.error.error_percent) < 1.0

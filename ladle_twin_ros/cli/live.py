@@ -46,7 +46,7 @@ from ladle_twin_ros.offline.pipeline import (
     poured_marks,
     prediction_error_percent,
     replay_angle,
-    replay_hoist,
+    replay_hoist_charges,
 )
 from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.topics import (
@@ -109,9 +109,9 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
     rows = []
     shown = Progress("replay", len(charges), "charges", args.progress,
                      line="charge {done:.0f} of {total:.0f}")
-    for charge, part in charges:
-        res = (replay_angle(part, plant, c, params.flow_node) if args.mode == "angle"
-               else replay_hoist(part, plant, c, params))
+    hoisted = replay_hoist_charges(record, charges, plant, c, params) if args.mode == "hoist" else None
+    for k, (charge, part) in enumerate(charges):
+        res = replay_angle(part, plant, c, params.flow_node) if hoisted is None else hoisted[k]
         rows.append((charge, part, res))
         shown.update(len(rows))
     shown.close()
@@ -143,8 +143,9 @@ def _print_offline(args: argparse.Namespace, rows: list[tuple[Charge | None, Cha
     if len(rows) == 1:
         charge, _, res = rows[0]
         flag = f" [{INCOMPLETE}]" if charge is not None and charge.incomplete else ""
-        print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t (from the load "
-              f"cells){flag}")
+        weighed = f"joined mid-pour at t = {charge.weighed_at:.1f} s: the HM left then" \
+            if charge is not None and charge.joined else "from the load cells"
+        print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t ({weighed}){flag}")
         print(f"  error % over the pour: {res.error.error_percent:.2f}  "
               f"first 75 %: {res.error.error_percent_first75:.2f}  ({res.error.samples} load cell samples)")
     else:
@@ -152,6 +153,7 @@ def _print_offline(args: argparse.Namespace, rows: list[tuple[Charge | None, Cha
         for charge, part, res in rows:
             assert charge is not None
             flag = f", {INCOMPLETE}" if charge.incomplete else ""
+            flag += ", joined mid-pour" if charge.joined else ""
             span = f"t {part.cells_time[0]:.1f}-{part.cells_time[-1]:.1f} s{flag}"
             print(f"  charge {charge.charge_id} ({span}): "
                   f"initial HM {res.initial_hm_mass / 1e3:.1f} t, error % {res.error.error_percent:.2f}, "
@@ -170,7 +172,8 @@ def _replayed(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineRes
                           reason, bool(charge and charge.incomplete),
                           bool(charge and charge.inputs_missing(plant.charge_limits)),
                           charge.input_gap if charge else 0.0,
-                          _optimum_c(part, plant, params) if reason != "the stream ended" else math.nan)
+                          _optimum_c(part, plant, params) if reason != "the stream ended" else math.nan,
+                          bool(charge and charge.joined))
 
 
 def _optimum_c(part: ChargeRecord, plant: Plant, params: TwinParams) -> float:
@@ -187,19 +190,20 @@ def _charge_json(k: int, charge: Charge | None, part: ChargeRecord, res: Offline
                 float(res.curve.poured_mass[-1]), res.error.error_percent, res.error.error_percent_first75,
                 res.curve.c, _optimum_c(part, plant, params), bool(charge and charge.incomplete),
                 bool(charge and charge.inputs_missing(plant.charge_limits)),
-                charge.end_reason if charge else "the stream ended")
+                charge.end_reason if charge else "the stream ended", joined=bool(charge and charge.joined))
 
 
 def _row(charge_id: int, start: float, end: float, initial: float, poured: float, error: float,
          first75: float, c: float, optimum_c: float | None, incomplete: bool, inputs_missing: bool,
          end_reason: str, node_restarted: bool | None = None,
-         summary: str | None = None) -> dict[str, object]:
+         summary: str | None = None, *, joined: bool = False) -> dict[str, object]:
     """One charge of ``replay --json``, in the same keys whether offline or from the live graph
     (which adds whether a node restarted and where the row comes from)."""
     row: dict[str, object] = {
         "charge_id": charge_id, "start_s": start, "end_s": end, "initial_hm_kg": initial,
         "poured_hm_kg": poured, "error_percent": error, "error_percent_first75": first75, "c": c,
-        "optimum_c": optimum_c, "incomplete": incomplete, "inputs_missing": inputs_missing}
+        "optimum_c": optimum_c, "incomplete": incomplete, "inputs_missing": inputs_missing,
+        "joined_mid_charge": joined}
     if node_restarted is not None:
         row["node_restarted"] = node_restarted
     row["end_reason"] = end_reason
@@ -256,7 +260,7 @@ def _summary_json(s: ChargeSummary) -> dict[str, object]:
     return _row(s.charge_id, stamp_seconds(s.start), stamp_seconds(s.end), s.initial_mass, s.poured_mass,
                 s.mean_error_percent, s.mean_error_percent_first75, s.flow_resistance_coefficient,
                 finite_or_none(s.optimum_flow_resistance_coefficient), s.incomplete, s.inputs_missing,
-                s.end_reason, s.node_restarted, "twin/charges")
+                s.end_reason, s.node_restarted, "twin/charges", joined=s.joined_mid_charge)
 
 
 def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result: ReplayResult,
@@ -272,7 +276,8 @@ def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result:
                 cmp.mean_error_percent_first75, pour.flow_resistance_coefficient,
                 _optimum_c(part, plant, params),
                 bool(charge and charge.incomplete), False, "the stream ended", bool(pour.resumed),
-                "the bag ended with the ladle on the hooks: the graph's last outputs of it")
+                "the bag ended with the ladle on the hooks: the graph's last outputs of it",
+                joined=bool(pour.joined_mid_charge))
 
 
 def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,
@@ -411,7 +416,8 @@ def _print_live_rows(rows: list[dict[str, object]], result: ReplayResult, severa
     for row in rows:
         cmp = result.comparisons.get(int(row["charge_id"]))  # type: ignore[call-overload]
         samples = f" ({cmp.sample_count} load cell samples)" if cmp is not None else ""
-        flags = [f for f in ("incomplete", "inputs_missing", "node_restarted") if row.get(f)]
+        flags = [f for f in ("incomplete", "inputs_missing", "node_restarted", "joined_mid_charge")
+                 if row.get(f)]
         optimum = row["optimum_c"]
         name = f"charge {row['charge_id']}: " if several else ""
         print(f"  {name}error % over the pour: "
@@ -438,6 +444,8 @@ def _live_problems(args: argparse.Namespace, launcher: Launcher | None, result: 
         problems.append("the crane model restarted mid-replay and lost its state (in hoist mode it starts "
                         "over upright)")
     late = {k: v for k, v in result.lateness.items() if v}
+    if args.mode == "hoist" and result.short_of_end > 0.0:
+        late["crane states short of the bag's end (s)"] = math.ceil(result.short_of_end)
     if result.sync_timeouts or (args.mode == "hoist" and late):
         why = (f"did not answer within 30 s {result.sync_timeouts} times" if result.sync_timeouts else
                f"did not keep up with the clock ({', '.join(f'{k} {v}' for k, v in late.items())})")

@@ -10,11 +10,19 @@ tested as plain calls:
   the newest tilt only, until the caller gives up waiting (:meth:`ChargeFlow.drain` with
   ``wait_for_cells=False``);
 - a tilt stamped before the ladle on the hooks was hooked is the last ladle's (the tilts trailing
-  the load cells past a splice): never this charge's;
+  the load cells past a splice): never this charge's. After a splice (the next ladle hooked
+  while the last one was on the hooks) the last charge's flow takes them, to the new hook: how
+  far the tilts trailed the load cells does not change what either charge pours;
 - in hoist mode the crane's tilts from before the weighing are skipped (a restarted node gets the
   crane's kept history); resumed from a checkpoint, those up to it are integrated already;
-- every ``publish_every``-th state is an output; in angle mode each sample's last one as well
-  (the newest the twin knows, and what a lockstep player waits for).
+- a charge joined mid-pour (weighed tilted, :attr:`Charge.joined`) is followed from its weighing:
+  the flow starts there with the HM left then, at the tilt interpolated there, and its outputs say
+  so; the tilts before are the part of the pour the twin did not see. In hoist mode it is not
+  followed at all: the crane model starts upright, as built, and cannot know where the crane is;
+- every ``publish_every``-th state is an output, and each sample's last one: the newest the twin
+  knows, what a lockstep player waits for, and in hoist mode the answer to the crane state it
+  came from (the crane model steps on from that state with its HM,
+  :class:`~ladle_twin_ros.core.shadow_crane.ShadowCrane`).
 """
 
 from __future__ import annotations
@@ -39,7 +47,7 @@ class FlowSettings:
     mode: Literal["angle", "hoist"]
     c: float  # the charge's c until an estimate replaces it
     integration_step: float  # s
-    publish_every: int  # states between two outputs (hoist mode)
+    publish_every: int  # states between two outputs within a tilt sample
     initial_hm_mass: float = 0.0  # kg; > 0: given, not weighed
     weigh_window: float = 5.0  # s of load cells a charge is weighed over
 
@@ -53,6 +61,21 @@ class PourOutput:
     initial_hm_mass: float  # kg
     c: float
     resumed: bool  # the charge goes on from a restarted process's checkpoint
+    joined: bool = False  # followed from mid-pour: the initial mass is the HM left when it was weighed
+
+
+@dataclass
+class _Run:
+    """A charge's flow as it is integrated: what its outputs carry, and its state count."""
+
+    charge_id: int
+    initial: float
+    c: float
+    flow: AngleDrivenFlow
+    count: int
+    resumed: bool
+    joined: bool
+    until: float = math.inf  # the last charge's, after a splice: the next ladle's hook
 
 
 class ChargeFlow:
@@ -75,6 +98,7 @@ class ChargeFlow:
         self.count = 0  # states of this charge
         self.skipped_before_weighing = 0
         self.resumed_at: float | None = None
+        self.closing: _Run | None = None  # the last charge, spliced: its tilts before the hook
         self.integrated = False  # something was integrated since the caller last saved
         self.rejections: list[tuple[str, str]] = []
         self.notes: list[str] = []
@@ -96,6 +120,10 @@ class ChargeFlow:
 
     def add_tilt(self, time: float, tilt: float) -> list[PourOutput]:
         self.tracker.add_tilt(time, tilt)
+        closing = self.closing
+        if closing is not None and time < closing.until - STAMP_TOLERANCE:
+            return self._integrate(closing, time, tilt)  # the load cells are past it: the hook came
+        self.closing = None
         self.pending.append((time, tilt))
         if self.tracker.current is None:
             del self.pending[:-PENDING_WITHOUT_LADLE]  # between ladles: kept only for the next hook
@@ -150,7 +178,9 @@ class ChargeFlow:
         if charge is None:
             return []
         # a new ladle (a lift without a pour gives its number to the next ladle: by identity)
+        out: list[PourOutput] = []
         if charge is not self.charge:
+            out = self._splice(charge)
             self.charge, self.charge_id = charge, charge.charge_id
             self.initial, self.flow, self.count, self.resumed_at = None, None, 0, None
             self.c = self.settings.c
@@ -161,13 +191,33 @@ class ChargeFlow:
                                   f"{charge.hooked_at:.1f} s")
         if self.initial is None and self.settings.initial_hm_mass > 0:  # given: not weighed
             self.initial = self.settings.initial_hm_mass
-            return self.drain()
+            return out + self.drain()
         if self.initial is None and charge.initial_hm_mass is not None:
             self.initial = charge.initial_hm_mass
-            self.notes.append(f"charge {charge.charge_id} weighed from the load cells: "
-                              f"{charge.initial_hm_mass / 1e3:.1f} t")
-            return self.drain()
-        return []
+            if not charge.joined:
+                self.notes.append(f"charge {charge.charge_id} weighed from the load cells: "
+                                  f"{charge.initial_hm_mass / 1e3:.1f} t")
+            elif self.settings.mode == "hoist":
+                self.notes.append(f"charge {charge.charge_id} joined mid-pour at t = {charge.weighed_at:.1f} "
+                                  "s: not followed in hoist mode (the crane model starts upright, as built)")
+            else:
+                left = charge.initial_hm_mass / 1e3
+                self.notes.append(f"charge {charge.charge_id} joined mid-pour: {left:.1f} t left at t = "
+                                  f"{charge.weighed_at:.1f} s, followed from there")
+            return out + self.drain()
+        return out
+
+    def _splice(self, charge: Charge) -> list[PourOutput]:
+        """The next ladle hooked while the last one's flow was being integrated: that flow takes
+        the tilts stamped before the hook, those pending now and those still to come."""
+        last = self.charge
+        self.closing = None
+        if last is None or last.end_reason != "a new ladle came" or self.flow is None or self.initial is None:
+            return []
+        self.closing = _Run(self.charge_id, self.initial, self.c, self.flow, self.count,
+                            self.resumed_at is not None, self._joined(last), charge.hooked_at)
+        before = [p for p in self.pending if p[0] < charge.hooked_at - STAMP_TOLERANCE]
+        return [o for t, tilt in before for o in self._integrate(self.closing, t, tilt)]
 
     def drain(self, wait_for_cells: bool = True) -> list[PourOutput]:
         """Integrate the pending tilts the rules allow; ``wait_for_cells`` False: the newest too,
@@ -175,9 +225,15 @@ class ChargeFlow:
         charge = self.tracker.current
         if self.initial is None or charge is None or charge is not self.charge:
             return []  # not weighed yet, or the ladle is set down
+        joined = self._joined(charge)
+        if joined and self.settings.mode == "hoist":
+            self.pending.clear()
+            return []
         if self.flow is None:
             self.flow = self._new_flow(self.initial)
-        since = charge.weighed_at if self.settings.mode == "hoist" else None
+        since = charge.weighed_at if self.settings.mode == "hoist" or joined else None
+        if joined and self.count == 0 and not self._start_joined(charge):
+            return []
         wait = wait_for_cells and bool(self.pending) and self.pending[-1][0] > self.cells_until
         held = [self.pending.pop()] if wait else []
         self.waiting = held[0][0] if held else None
@@ -193,15 +249,44 @@ class ChargeFlow:
                 continue
             if self.resumed_at is not None and t <= self.resumed_at:
                 continue
-            states, reason = self.flow.add_sample(t, tilt)
-            if reason:
-                self.rejections.append((reason, f"tilt sample t={t:.3f} s, {tilt!r} rad"))
-                continue
-            for k, state in enumerate(states):
-                self.count += 1
-                last_of_sample = self.settings.mode == "angle" and k == len(states) - 1
-                if self.count % self.settings.publish_every == 0 or last_of_sample:
-                    out.append(PourOutput(state, self.charge_id, self.initial, self.c,
-                                          self.resumed_at is not None))
+            run = _Run(self.charge_id, self.initial, self.c, self.flow, self.count,
+                       self.resumed_at is not None, joined)
+            out += self._integrate(run, t, tilt)
+            self.count = run.count
         self.pending = held
         return out
+
+    def _integrate(self, run: _Run, t: float, tilt: float) -> list[PourOutput]:
+        """A tilt sample into ``run``'s flow: the outputs (every ``publish_every``-th state and the
+        sample's last)."""
+        states, reason = run.flow.add_sample(t, tilt)
+        if reason:
+            self.rejections.append((reason, f"tilt sample t={t:.3f} s, {tilt!r} rad"))
+            return []
+        out = []
+        for k, state in enumerate(states):
+            run.count += 1
+            if run.count % self.settings.publish_every == 0 or k == len(states) - 1:
+                out.append(PourOutput(state, run.charge_id, run.initial, run.c, run.resumed, run.joined))
+        return out
+
+    def _joined(self, charge: Charge) -> bool:
+        """Followed from mid-pour: weighed where it stood (a mass given is no weighing)."""
+        return charge.joined and self.settings.initial_hm_mass <= 0.0
+
+    def _start_joined(self, charge: Charge) -> bool:
+        """A joined charge's flow starts at its weighing, at the tilt interpolated there between
+        the tilts either side (from the first after, if none came before). False: the tilt after
+        it has not come yet (the one before is kept for it)."""
+        at = charge.weighed_at
+        assert at is not None
+        before = [p for p in self.pending if p[0] < at - STAMP_TOLERANCE]
+        after = [p for p in self.pending if p[0] >= at - STAMP_TOLERANCE]
+        if before and not after:
+            self.pending = before[-1:]
+            return False
+        if before and after[0][0] > at + STAMP_TOLERANCE:
+            (t0, a0), (t1, a1) = before[-1], after[0]
+            after = [(at, a0 + (a1 - a0) * (at - t0) / (t1 - t0)), *after]
+        self.pending = after
+        return True

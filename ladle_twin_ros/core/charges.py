@@ -10,7 +10,11 @@ that from the samples alone:
 - **weighed**: the median of the first ``weigh_window`` s upright (tilt below ``upright_tilt``,
   or not heard yet) and steady (spread below ``weigh_spread`` of the capacity) is the charge, if
   it can be one of this ladle (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`, the
-  flow's rule);
+  flow's rule). A ladle tilted before it was weighed so (the twin started, or its inputs came
+  back, mid-pour; or the crane tilted within the weighing window) is weighed where it stands:
+  the hooks carry the whole weight at any tilt, so the median of ``JOIN_WINDOW`` s of load cells
+  is the hot metal left at the window's middle stamp, and the charge is ``joined`` (the twin
+  follows the rest of the pour from there, flagged: its initial mass was not weighed upright);
 - **pouring**: the hot metal fell ``pour_drop`` of the charge below it;
 - **returned**: upright again, after the pour tilted it out of upright;
 - **setting down**: returned, and the hot metal fell ``pour_drop`` of the charge below the least
@@ -32,7 +36,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import statistics
 from bisect import bisect_right, insort
+from collections import deque
 from dataclasses import dataclass
 from enum import Enum
 
@@ -43,6 +49,8 @@ from ladle_twin_ros.core.validation import positive
 __all__ = ["Charge", "ChargeLimits", "ChargePhase", "ChargeSpan", "ChargeTracker", "charge_limits"]
 
 TILT_HISTORY = 256  # tilt samples kept to tell whether the ladle was upright at a load cell's stamp
+JOIN_WINDOW = 1.0  # s of load cells a ladle tilted before its weighing is weighed over, where it stands
+UNWEIGHED_KEPT = 1200  # load cell samples kept while a ladle is not weighed (2 min at 10 Hz)
 INCOMPLETE = "incomplete: the record ends mid-pour"  # how every output flags Charge.incomplete
 
 
@@ -66,12 +74,13 @@ class Charge:
 
     charge_id: int  # 1, 2, ... since the tracker started
     hooked_at: float  # s, the first sample with this ladle on the hooks
-    weighed_at: float | None = None  # s, the first sample of the weighing window
-    initial_hm_mass: float | None = None  # kg, weighed
+    weighed_at: float | None = None  # s, the first sample of the weighing window (joined: its middle)
+    initial_hm_mass: float | None = None  # kg, weighed (joined: the HM left at weighed_at)
     pour_started_at: float | None = None  # s
     setting_down_at: float | None = None  # s, the first sample of the set-down's fall
     ended_at: float | None = None  # s
     incomplete: bool = False  # the stream ended mid-pour
+    joined: bool = False  # weighed tilted, mid-pour: the twin follows it from weighed_at
     input_gap: float = 0.0  # s, the longest stretch without load cells during the charge
     end_reason: str = ""
 
@@ -112,6 +121,10 @@ class ChargeTracker:
         self._returned_hm = math.inf  # the least HM of the pour, when the ladle was upright again
         self._tilted = False  # tilted out of upright since the pour began
         self._tilts: list[tuple[float, float]] = []  # recent tilt samples, by stamp
+        # (stamp, HM) of the load cells since the hook, while it is not weighed: a tilt that comes
+        # after them (the streams reach a node in no set order) still tells which weigh it tilted
+        self._unweighed: deque[tuple[float, float]] = deque(maxlen=UNWEIGHED_KEPT)
+        self._join_from = -math.inf  # a weighing where it stands starts from a tilt after this
 
     @property
     def charge_id(self) -> int | None:
@@ -197,7 +210,8 @@ class ChargeTracker:
         hooked upright: a tilt from before its hook is the last ladle's (spliced at full tilt, or
         the crane model's old ladle until it has the new one)."""
         k = bisect_right(self._tilts, (time, math.inf))
-        if k == 0 or (self.current is not None and self._tilts[k - 1][0] <= self.current.hooked_at):
+        # (the crane model's last state of the old ladle is stamped at the hook, to rounding)
+        if k == 0 or (self.current is not None and self._tilts[k - 1][0] <= self.current.hooked_at + 1e-6):
             return True
         return abs(self._tilts[k - 1][1]) < self.limits.upright_tilt
 
@@ -214,19 +228,48 @@ class ChargeTracker:
         self.current = Charge(self._next_id, time)
         self.phase = ChargePhase.HOOKED
         self._weigher = self._new_weigher()
+        self._unweighed.clear()
+        self._join_from = -math.inf
         self._low_hm = self._returned_hm = math.inf
 
     def _weigh(self, time: float, hm_mass: float) -> None:
         """The median of the first ``weigh_window`` s upright, as the flow weighs a charge
         (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`), if it can be one."""
         assert self.current is not None
+        self._unweighed.append((time, hm_mass))
         if not self._upright_at(time):
             self._weigher = self._new_weigher()
+            self._join(time)
             return
         if self._weigher.add(time, hm_mass) is not None:
             self.current.weighed_at = self._weigher.start
             self.current.initial_hm_mass = self._weigher.result
             self.phase = ChargePhase.WEIGHED
+
+    def _join(self, time: float) -> None:
+        """Weigh a ladle tilted before its weighing where it stands: the median of the load cells
+        over ``JOIN_WINDOW`` s from the first tilt sample out of upright, the HM left at their
+        middle stamp (a falling pour's median is its middle's); it is pouring, or about to. By
+        stamps, so whether the tilt or the load cells came first does not matter."""
+        assert self.current is not None
+        since = max(self.current.hooked_at, self._join_from)
+        tilted = next((t for t, a in self._tilts if t > since + 1e-6 and abs(a) >= self.limits.upright_tilt),
+                      None)
+        if tilted is None or time <= tilted + JOIN_WINDOW:
+            return  # the window is not over yet
+        window = [(t, m) for t, m in self._unweighed if tilted - 1e-6 <= t <= tilted + JOIN_WINDOW]
+        if not window:
+            return
+        weighed = statistics.median(m for _, m in window)
+        if not 0.0 < weighed <= self.capacity:  # no hot metal (or more than a ladle): again from here
+            self._join_from = time
+            return
+        charge = self.current
+        charge.weighed_at = charge.pour_started_at = statistics.median(t for t, _ in window)
+        charge.initial_hm_mass, charge.joined = weighed, True
+        self.phase = ChargePhase.POURING
+        self._low_hm, self._tilted = min(m for _, m in window), True
+        self._unweighed.clear()
 
     def _end(self, time: float, reason: str, incomplete: bool = False) -> list[Charge]:
         charge, self.current = self.current, None

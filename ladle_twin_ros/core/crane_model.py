@@ -226,6 +226,12 @@ class CraneModel:
 
     def set_friction_terms(self, terms: Sequence[FrictionTerms]) -> None:
         """Latest load-dependent Coulomb/Stribeck terms of joints 1..4 (from the friction estimator)."""
+        self.check_friction_terms(terms)
+        self._terms = tuple(terms)
+
+    @staticmethod
+    def check_friction_terms(terms: Sequence[FrictionTerms]) -> None:
+        """Raises InputError unless ``terms`` are terms the model can take."""
         if len(terms) != 4:
             raise InputError(f"terms: need 4 joints' terms, got {len(terms)}")
         for t in terms:
@@ -235,13 +241,17 @@ class CraneModel:
                     raise InputError(f"terms.{name} must be finite and >= 0, got {value!r}")
             if t.velocity_tolerance == 0.0:
                 raise InputError("terms.velocity_tolerance must be > 0")
-        self._terms = tuple(terms)
 
-    def set_hm_mass(self, hm_mass: float) -> None:
-        """Hot metal now in the ladle (from the flow estimator), kg."""
+    def check_hm_mass(self, hm_mass: float) -> float:
+        """``hm_mass`` (kg) if the ladle can hold it; InputError else."""
         m = non_negative("hm_mass", hm_mass)
         if m / self.plant.hm_density > self.geometry.full_volume:
             raise InputError(f"hm_mass={m} kg does not fit in the ladle")
+        return m
+
+    def set_hm_mass(self, hm_mass: float) -> None:
+        """Hot metal now in the ladle (from the flow estimator), kg."""
+        m = self.check_hm_mass(hm_mass)
         self._hm_mass = m
         link = max(m, 1.0)
         inertia = pb.getDynamicsInfo(self.body, self._hm_link, physicsClientId=self._client)[2]

@@ -4,7 +4,9 @@ terms from the joint geometry and normal force (Eq. 2-4)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.loads import LoadModel
@@ -136,3 +138,67 @@ def check_time_step(time_step: float) -> float:
     if not (math.isfinite(time_step) and 0.0 < time_step <= MAX_STEP):
         raise InputError(f"time_step must be in (0, {MAX_STEP}] s, got {time_step!r}")
     return time_step
+
+
+STATES_KEPT = 256  # crane states (or pour states) a PourStateFriction holds while it waits for the other
+
+
+@dataclass(frozen=True)
+class StampedFriction:
+    """The friction estimate answering the crane's state stamped ``time`` (or why there is none)."""
+
+    time: float  # s
+    estimate: FrictionEstimate | None
+    velocities: tuple[float, ...]  # rad/s of joints 1..4 at that state
+    refused: str = ""  # the loads are outside the model (estimate None)
+
+
+class PourStateFriction:
+    """The friction estimator's hoist-mode rule: each pour state (the HM left at a crane state's
+    tilt: the flow's answer to that state) is answered with the terms for that tilt and HM
+    (Eq. 2-10), stamped as the state, with the joint velocities of the crane state of that
+    stamp (what the torque is reported at). The crane model steps on from a state with them
+    (:class:`~ladle_twin_ros.core.shadow_crane.ShadowCrane`). The two streams reach the node in
+    no set order: each waits for the other, ``STATES_KEPT`` at most."""
+
+    def __init__(self, estimator: FrictionEstimator) -> None:
+        self.estimator = estimator
+        self.velocities: dict[int, tuple[float, ...]] = {}  # by stamp in µs
+        self.pours: dict[int, tuple[float, float, float]] = {}  # µs -> (stamp, tilt, HM left)
+
+    def add_state(self, time: float, velocities: Sequence[float]) -> list[StampedFriction]:
+        key = _stamp_key(time)
+        self.velocities[key] = tuple(velocities)
+        _trim(self.velocities)
+        return self._answer(key)
+
+    def add_pour(self, time: float, tilt: float, hm_mass: float) -> list[StampedFriction]:
+        key = _stamp_key(time)
+        self.pours[key] = (time, tilt, hm_mass)
+        _trim(self.pours)
+        return self._answer(key)
+
+    def _answer(self, key: int) -> list[StampedFriction]:
+        if key not in self.pours or key not in self.velocities:
+            return []
+        time, tilt, hm_mass = self.pours.pop(key)
+        return [stamped_friction(self.estimator, time, tilt, hm_mass, self.velocities[key])]
+
+
+def stamped_friction(estimator: FrictionEstimator, time: float, tilt: float, hm_mass: float,
+                     velocities: Sequence[float]) -> StampedFriction:
+    """The estimate at ``tilt`` and ``hm_mass`` for the state stamped ``time``, or why none."""
+    try:
+        return StampedFriction(time, estimator.at(tilt, hm_mass), tuple(velocities))
+    except InputError as exc:  # e.g. a tilt and HM no crane holds (a main hook pushing, Eq. 9)
+        return StampedFriction(time, None, tuple(velocities), f"tilt {math.degrees(tilt):.1f} deg, HM "
+                               f"{hm_mass / 1e3:.1f} t: {exc}")
+
+
+def _stamp_key(time: float) -> int:
+    return round(time * 1e6)
+
+
+def _trim(held: dict[int, Any]) -> None:
+    while len(held) > STATES_KEPT:
+        del held[min(held)]

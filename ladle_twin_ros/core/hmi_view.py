@@ -60,14 +60,16 @@ class CraneView:
                 **self.alarm_values(wall)}
 
     def summary(self, charge_id: int, start: float, initial: float, poured: float, mean_percent: float,
-                mean_first75_percent: float, optimum_c: float, incomplete: bool) -> dict[str, Any]:
+                mean_first75_percent: float, optimum_c: float, incomplete: bool,
+                joined: bool = False) -> dict[str, Any]:
         """A finished charge's summary (twin/charges)."""
         self.finished.add((charge_id, start))
         return {"ChargeCount": len(self.finished), "LastCharge/ChargeId": charge_id,
                 "LastCharge/InitialMass": initial, "LastCharge/PouredMass": poured,
                 "LastCharge/MeanWeightError": mean_percent,
                 "LastCharge/MeanWeightErrorFirst75": mean_first75_percent,
-                "LastCharge/OptimumC": optimum_c, "LastCharge/Incomplete": incomplete}
+                "LastCharge/OptimumC": optimum_c, "LastCharge/Incomplete": incomplete,
+                "LastCharge/JoinedMidCharge": joined}
 
     def cells(self, t: float, main_hoist_kg: float, aux_hoist_kg: float) -> dict[str, Any]:
         """A load cell sample (one with a NaN/inf cell tells no ladle)."""

@@ -19,7 +19,17 @@ can be tested as plain calls:
 - a ladle on the hooks from the first load cell sample is the one the model started with (a run
   begun, or the node restarted, mid-charge): no new ladle;
 - a model restarted mid-run has lost the crane's state (rope lengths, angles, drive targets):
-  it says so until the next ladle's fresh crane makes that state irrelevant.
+  it says so until the next ladle's fresh crane makes that state irrelevant;
+- angle mode: the HM left (the flow's) and the friction terms are taken as they come;
+- hoist mode: the model drives the flow with its tilt, the flow answers each of its states with
+  the HM left then (:class:`~ladle_twin_ros.core.charge_flow.ChargeFlow`), the friction
+  estimator each such answer with the terms for that tilt and HM. Taken as they came, the answers
+  would act after a delay the machine sets, and no replay would repeat: so the model steps on
+  from a state only with its answers, once the state is of a weighed charge (stamped at or after
+  the load cell sample that completed the weighing: the load cells up to the state tell, and the
+  flow answers from then on). Before, and between charges, it holds what it has. An answer that
+  does not come within ``cells_wait`` of wall time (a node down) is gone without: said, and not
+  waited for again until it comes.
 """
 
 from __future__ import annotations
@@ -30,10 +40,12 @@ import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
-from ladle_twin_ros.core.charges import Charge, ChargeTracker
+from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
 from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.crane_model import CraneModel, CraneState, DriveCommand
+from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.friction import FrictionTerms
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import Plant
@@ -42,6 +54,7 @@ from ladle_twin_ros.core.validation import InputError
 MAX_CATCH_UP = 10.0  # s of model time stepped at once; beyond, the model skips ahead
 CELLS_PERIOD_SAMPLES = 10  # load cell stamps the period is taken from (the least step between them)
 NEXT_CELLS_MARGIN = 0.9  # of that period: how far past the newest load cells a command is applied
+FLOW, FRICTION = "flow", "friction estimator"  # the answers a hoist-mode model steps on with
 
 
 @dataclass(frozen=True)
@@ -61,12 +74,21 @@ class ShadowCrane:
     reports (a rejected input's reason and detail; a line for the info log)."""
 
     def __init__(self, plant: Plant, time_step: float, publish_period: float, cells_wait: float,
-                 lost_state_at: float | None = None) -> None:
+                 lost_state_at: float | None = None, *, hoist: bool = False,
+                 weigh_window: float = 5.0) -> None:
         self.plant, self.time_step = plant, time_step
         self.publish_period, self.cells_wait = publish_period, cells_wait
         self.model = CraneModel(plant, time_step=time_step)
-        self.ladles = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), plant.charge_limits)
+        # weighed as the flow weighs: in hoist mode that tells from when the flow answers
+        self.ladles = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant),
+                                    charge_limits(plant, weigh_window))
         self.ladle: Charge | None = None  # the ladle on the model's hooks
+        self.hoist = hoist
+        self.weighed_by: tuple[Charge, float] | None = None  # a ladle, the stamp its weighing completed at
+        self.unanswered: float | None = None  # hoist mode: the state the model is at, until answered
+        self.answers: dict[str, list[tuple[float, Any]]] = {FLOW: [], FRICTION: []}  # (stamp, value)
+        self.answers_lost: set[str] = set()  # not waited for, until they come again
+        self.waiting_since: float | None = None  # wall time
         self.next_hook: float | None = None  # a new ladle's hook, taken when the model steps to it
         self.hm_mass_heard: tuple[float, float] | None = None  # (stamp, kg) of the last pour state
         self.cells_stamps: deque[float] = deque(maxlen=CELLS_PERIOD_SAMPLES)  # the newest ones
@@ -121,10 +143,13 @@ class ShadowCrane:
             self.cells_cover = t + NEXT_CELLS_MARGIN * period
         self.ladles.add_cells(t, hm_mass)
         ladle = self.ladles.current
+        if ladle is not None and ladle.initial_hm_mass is not None and \
+                (self.weighed_by is None or self.weighed_by[0] is not ladle):
+            self.weighed_by = (ladle, t)
         if ladle is not None and ladle is not self.ladle and heard_before:
             model_at = self.model_time
             if model_at is None or ladle.hooked_at <= model_at or ladle.hooked_at - model_at > MAX_CATCH_UP:
-                self._fresh_crane(ladle.hooked_at)
+                self._fresh_crane(ladle.hooked_at, wall)
             else:
                 self.next_hook = ladle.hooked_at
         self.ladle = ladle if ladle is not None else self.ladle
@@ -141,28 +166,50 @@ class ShadowCrane:
         self._run(wall)
         return self._take()
 
-    def cells_late(self, wall: float) -> list[ModelSample]:
-        """Load cells late or lost (a PLC outage): the queued commands go on without them."""
-        if self.queued and wall - self.cells_heard_wall > self.cells_wait:
+    def late(self, wall: float) -> list[ModelSample]:
+        """Called every so often: what waits for load cells or answers late or lost (a PLC outage,
+        a node down) goes on without them once they are ``cells_wait`` late."""
+        if self.queued or self.unanswered is not None:
             self._run(wall)
         return self._take()
 
-    def set_friction_terms(self, terms: Sequence[FrictionTerms]) -> None:
+    def set_friction_terms(self, t: float, terms: Sequence[FrictionTerms], wall: float) -> list[ModelSample]:
+        """The friction estimator's terms for the crane's state stamped ``t``."""
         try:
-            self.model.set_friction_terms(terms)
+            self.model.check_friction_terms(terms)
         except InputError as exc:
             self._reject("bad_friction_terms", str(exc))
+            return []
+        if not self.hoist:
+            self.model.set_friction_terms(terms)
+            return []
+        return self._answer(FRICTION, t, tuple(terms), wall)
 
-    def add_pour(self, t: float, remaining_mass: float) -> None:
+    def add_pour(self, t: float, remaining_mass: float, wall: float) -> list[ModelSample]:
         """The flow's HM left in the ladle, stamped ``t``: the model's ladle mass."""
         if self.origin is not None and t < self.origin:
-            return  # the last ladle's
+            return []  # the last ladle's
         try:
-            self.model.set_hm_mass(remaining_mass)
+            self.model.check_hm_mass(remaining_mass)
         except InputError as exc:
             self._reject("bad_pour_state", str(exc))
-            return
+            return []
         self.hm_mass_heard = (t, remaining_mass)
+        if not self.hoist:
+            self.model.set_hm_mass(remaining_mass)
+            return []
+        return self._answer(FLOW, t, remaining_mass, wall)
+
+    def _answer(self, source: str, t: float, value: Any, wall: float) -> list[ModelSample]:
+        heard = self.answers[source]
+        if heard and t <= heard[-1][0]:
+            return []  # stamps never go back on one topic but after a restart: the old ones count
+        heard.append((t, value))
+        if source in self.answers_lost:
+            self.answers_lost.discard(source)
+            self.notes.append(f"the {source} answers the crane model again (t = {t:.2f} s)")
+        self._run(wall)
+        return self._take()
 
     # --- the rules --------------------------------------------------------------------------
     def _run(self, wall: float) -> None:
@@ -172,42 +219,97 @@ class ShadowCrane:
         fresh = wall - self.cells_heard_wall <= self.cells_wait
         limit = max(self.cells_cover, self.wanted) if fresh else math.inf
         while self.queued and self.queued[0][0] <= limit:
-            t, command = self.queued.pop(0)
-            self._advance_to(t)
+            t, command = self.queued[0]
+            if not self._advance_to(t, wall):
+                return  # waiting for the answers to a state before it
+            self.queued.pop(0)
             result = self.model.set_command(command)
             if result.clamped:
                 self.clamped += 1
                 self._reject("clamped_command", f"beyond the drive limits: {', '.join(result.clamped)}")
         if math.isfinite(self.wanted):
-            self._advance_to(self.wanted)
+            self._advance_to(self.wanted, wall)
 
-    def _advance_to(self, t: float) -> None:
+    def _advance_to(self, t: float, wall: float) -> bool:
+        """Step the model to ``t`` (clock time); False: it stopped short, waiting for answers."""
         if self.next_hook is not None and t >= self.next_hook:
             hook, self.next_hook = self.next_hook, None
-            self._fresh_crane(hook)
+            if not self._fresh_crane(hook, wall):
+                self.next_hook = hook
+                return False
         if self.origin is None:
             self.origin = t
         target = t - self.origin
         behind = target - self.model.state_time
         if behind <= 0.0:
-            return
+            return True
         if behind > MAX_CATCH_UP:
             self._reject("clock_jump", f"clock ran {behind:.1f} s ahead of the model; skipping ahead")
             self.model.skip_to(target - MAX_CATCH_UP)
+            self.unanswered = None
         started = time.perf_counter()
         while self.model.state_time < target - 1e-9:
+            if self.hoist and not self._may_step(self.origin + min(target, self.next_publish), wall):
+                return False
             chunk = min(target, self.next_publish) - self.model.state_time
             self.model.run_for(max(chunk, self.model.dt))
             if self.model.state_time >= self.next_publish - 1e-9:
                 self._emit()
                 self.next_publish += self.publish_period
         self.lag = (time.perf_counter() - started) / behind
+        return True
 
     def _emit(self) -> None:
         assert self.origin is not None
         s = self.model.state()
         self.ladles.add_tilt(self.origin + s.time, s.tilt)
         self._out.append(ModelSample(self.origin + s.time, s, self.model.free_surface_level))
+        if self.hoist:
+            self.unanswered = self.origin + s.time
+
+    def _due(self, t: float) -> bool:
+        """The flow answers the crane state stamped ``t``: its charge was weighed by then (upright:
+        one joined mid-pour the flow does not follow in hoist mode)."""
+        ladle = self.ladles.current
+        weighed = self.weighed_by
+        return (ladle is not None and not ladle.joined and weighed is not None and weighed[0] is ladle
+                and t >= max(ladle.hooked_at, weighed[1]) - STAMP_TOLERANCE)
+
+    def _may_step(self, until: float, wall: float) -> bool:
+        """Hoist mode: the model may step on to ``until`` (clock time): the load cells have come
+        that far (a new ladle hooked before it, or a charge weighed by the state it is at, would
+        show), and the state it is at has its answers taken (the HM left, the friction terms), or
+        none are due. False: it waits for them."""
+        cells_lost = wall - self.cells_heard_wall > self.cells_wait
+        if until > self.cells_cover + STAMP_TOLERANCE and not cells_lost:
+            return False
+        t = self.unanswered
+        if t is None:
+            return True
+        if not self._due(t):
+            self.unanswered = None
+            return True
+        missing = [source for source, heard in self.answers.items()
+                   if source not in self.answers_lost and (not heard or heard[-1][0] < t - STAMP_TOLERANCE)]
+        if missing:
+            if self.waiting_since is None:
+                self.waiting_since = wall
+            if wall - self.waiting_since <= self.cells_wait:
+                return False
+            self.answers_lost.update(missing)
+            self._reject("answer_late", f"no answer of the {' or '.join(missing)} to the crane state at "
+                         f"t = {t:.2f} s within {self.cells_wait:g} s: going on with what the model holds")
+        self.waiting_since = None
+        self.unanswered = None
+        for source, heard in self.answers.items():
+            taken = [a for a in heard if a[0] <= t + STAMP_TOLERANCE]
+            if taken:
+                del heard[:len(taken) - 1]  # the newest taken one stays: a later state may need it again
+                if source == FLOW:
+                    self.model.set_hm_mass(taken[-1][1])
+                else:
+                    self.model.set_friction_terms(taken[-1][1])
+        return True
 
     def _reject(self, kind: str, detail: str) -> None:
         self.rejections.append((kind, detail))
@@ -216,17 +318,18 @@ class ShadowCrane:
         out, self._out = self._out, []
         return out
 
-    def _fresh_crane(self, hooked_at: float) -> None:
+    def _fresh_crane(self, hooked_at: float, wall: float) -> bool:
         """A new ladle on the hooks at ``hooked_at``: the crane as built, upright, holding the
-        drives' command, from then on (or from the model's time, if it is past that already)."""
+        drives' command, from then on (or from the model's time, if it is past that already).
+        False: the last ladle's crane waits for answers short of the hook."""
         model_at = self.model_time
         if model_at is None:  # the model has not stepped: it is the crane as built
             self.origin = hooked_at
-            return
+            return True
         if hooked_at - model_at > MAX_CATCH_UP:
             hooked_at = model_at  # a stamp far ahead of the model moves no clock: the crane starts now
-        else:
-            self._advance_to(hooked_at)  # the last ladle up to the new one's hook
+        elif not self._advance_to(hooked_at, wall):  # the last ladle up to the new one's hook
+            return False
         at = self.model_time
         assert at is not None
         start = max(hooked_at, at)
@@ -235,9 +338,11 @@ class ShadowCrane:
         self.model = CraneModel(self.plant, time_step=self.time_step)
         self.model.set_command(command)
         self.origin, self.next_publish = start, 0.0
+        self.unanswered = None
         if self.hm_mass_heard is not None and self.hm_mass_heard[0] >= start:
             self.model.set_hm_mass(self.hm_mass_heard[1])  # the new ladle's, heard before its hook
         if self.lost_state_at is not None:
             self.notes.append(f"a new ladle hooked at t = {hooked_at:.1f} s: a fresh crane, so the "
                               "state lost at the restart no longer matters")
             self.lost_state_at = None
+        return True

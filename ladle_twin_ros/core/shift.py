@@ -83,6 +83,7 @@ class ChargeSummary:
     incomplete: bool
     inputs_missing: bool
     restarted: bool
+    joined: bool = False  # the twin joined it mid-pour: compared from then, its initial mass the HM left then
     fit_failure: str = ""
     # the charge's tilts and load cells until :meth:`fitted` (then None: they can be large)
     samples: ChargeSamples | None = field(default=None, repr=False, compare=False)
@@ -122,6 +123,7 @@ class _Charge:
     end: float | None = None
     end_reason: str = ""
     incomplete: bool = False
+    joined: bool = False
 
     def belongs(self, charge_id: int, initial: float) -> bool:
         # the flow reuses a number after a lift without a pour: a new weighing is a new charge
@@ -189,7 +191,8 @@ class ShiftLog:
         return weighs_hm, self._due(time)
 
     def add_pour(self, time: float, charge_id: int, tilt: float, initial_hm_mass: float,
-                 poured_hm_mass: float, c: float, resumed: bool = False) -> tuple[bool, list[ChargeSummary]]:
+                 poured_hm_mass: float, c: float, resumed: bool = False,
+                 joined: bool = False) -> tuple[bool, list[ChargeSummary]]:
         """A twin/pour sample: whether it begins a new charge (the comparator's means restart),
         and the summaries due (a new charge flushes the ones before: the twin publishes in order)."""
         charge = next((k for k in (self.open, *reversed(self._closing)) if k is not None
@@ -213,6 +216,7 @@ class ShiftLog:
         charge.twin_heard = self._cells_to
         charge.poured = poured_hm_mass
         charge.restarted = charge.restarted or resumed
+        charge.joined = charge.joined or joined
         if len(charge.samples) < MAX_CHARGE_SAMPLES:
             charge.samples.tilt_time.append(time)
             charge.samples.tilt.append(tilt)
@@ -302,5 +306,6 @@ class ShiftLog:
         summary = ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, k.end_reason, k.initial, k.poured,
                                 last.mean_error_percent, last.mean_error_percent_first75, last.sample_count,
                                 k.c, math.nan, gap, k.incomplete, bool(gap > self.limits.max_gap),
-                                k.restarted, samples=k.samples.copy())  # a fit elsewhere sees no later sample
+                                k.restarted, k.joined,
+                                samples=k.samples.copy())  # a fit elsewhere sees no later sample
         return summary if self.fit is None else summary.fitted(self.fit)

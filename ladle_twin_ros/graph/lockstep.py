@@ -26,6 +26,7 @@ from ladle_twin_ros.topics import (
 )
 
 SLICE = 1.0  # s of bag time per clock step
+END_SLICES = 2  # clock steps played past the bag's last message, so the graph answers it too
 STAMP_EPS = 1e-6  # s: stamps equal within this are the same sample's
 
 

@@ -22,7 +22,7 @@ from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, PourState, WeightCo
 from ladle_twin_ros.core.charges import ChargeSpan
 from ladle_twin_ros.graph import GraphError
 from ladle_twin_ros.graph.guard import GraphGuard, Poll
-from ladle_twin_ros.graph.lockstep import SLICE, Lockstep, Timing
+from ladle_twin_ros.graph.lockstep import END_SLICES, SLICE, Lockstep, Timing
 from ladle_twin_ros.graph.player import BagPlayer, to_rclpy
 from ladle_twin_ros.io.bag import BagError, BagMessage, stamp_seconds
 from ladle_twin_ros.params import TwinParams
@@ -42,7 +42,6 @@ from ladle_twin_ros.topics import (
 Progress = Callable[[float], None]  # told the bag time played, every 1 s of it
 SYNC_TIMEOUT = 30.0  # s of wall time to wait for the graph per slice before going on (counted)
 MAX_SYNC_TIMEOUTS = 3  # then play on without waiting (a node lost its state), and say so
-END_SLICES = 2  # clock steps played past the bag's last message
 END_MARGIN = 1.0  # s: a charge set down this long before the bag's last stamp has its summary
 # /clock readers of the replayed graph: the nodes' sim-time sources and the crane's tick
 CLOCK_READERS = len(TWIN_NODES) + 1
@@ -78,6 +77,7 @@ class ReplayResult:
     wall_time: float = 0.0
     sim_time: float = 0.0
     behind: float = 0.0  # s of wall time the player fell behind ``rate`` at most (a slow machine)
+    short_of_end: float = 0.0  # s of bag the crane's states had not reached 10 s after its end
 
 
 def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bool, rate: float,
@@ -129,7 +129,9 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
             result.behind = _play_realtime(node, msgs, rate, guard, progress)
             # let the last outputs arrive
             node.publish_clock(t_last + END_SLICES * SLICE)
-            node.spin_until(lambda: node.latest.get(JOINT_STATES_TOPIC, -math.inf) >= t_last - 0.05, 10.0)
+            if not node.spin_until(lambda: node.latest.get(JOINT_STATES_TOPIC, -math.inf) >= t_last - 0.05,
+                                   10.0):
+                result.short_of_end = t_last - node.latest.get(JOINT_STATES_TOPIC, -math.inf)
             node.spin_until(lambda: False, 0.5)
         # the summaries of the charges that ended (set down) in the bag: those the twin's outputs
         # did not reach to the end of (a sparse tilt) once the comparator hears nothing more
@@ -168,7 +170,6 @@ def _play_fast(node: BagPlayer, msgs: list[_Input], lockstep: Lockstep, result: 
                guard: GraphGuard, progress: Progress | None) -> None:
     k = 0
     t_first = clock = msgs[0].log_time
-    # after the last message, END_SLICES more so the graph answers it too
     while k < len(msgs) or clock < msgs[-1].log_time + END_SLICES * SLICE - 1e-9:
         if guard.rejoin():
             lockstep.forget()

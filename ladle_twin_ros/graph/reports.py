@@ -22,7 +22,9 @@ from ladle_twin_ros.topics import (
 
 # the crane model's counts of commands it got after stepping past their stamp, and of clock
 # jumps it skipped: a graph that did not keep up with the clock
-LATENESS = (REJECTED_KEY + "late_command", REJECTED_KEY + "clock_jump")
+# what the crane model reports when it could not keep up: commands applied late, the clock
+# skipped, answers (hoist mode) it went on without
+LATENESS = (REJECTED_KEY + "late_command", REJECTED_KEY + "clock_jump", REJECTED_KEY + "answer_late")
 
 
 @dataclass

@@ -37,6 +37,8 @@ class ChargeRecord:
     hoist_time: FloatArray
     hoist: FloatArray  # columns: main_hoist_rpm, aux_hoist_rpm, main_trolley_speed, aux_trolley_speed
     rejected: dict[str, int] = field(default_factory=dict)
+    # kg, the HM left at the first sample of a charge the twin joined mid-pour (None: weigh it)
+    joined_hm_mass: float | None = None
 
     def measured_hm(self, plant: Plant) -> FloatArray:
         """The hot metal the load cells weigh at each of their samples, kg."""

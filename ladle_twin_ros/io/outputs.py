@@ -45,6 +45,7 @@ class ReplayedCharge:
     inputs_missing: bool = False
     longest_input_gap: float = 0.0
     optimum_c: float = math.nan
+    joined: bool = False  # joined mid-pour: the record begins there, its initial mass the HM left then
 
 
 def write_offline_outputs(path: Path, charges: list[ReplayedCharge], plant: Plant,
@@ -80,6 +81,7 @@ def _charge_events(charge: ReplayedCharge, plant: Plant, topics: dict[str, str])
                               curve.c, plant.ladle.lip_radius, plant.gravity)
         events.append((t, topics[POUR_TOPIC], msgtype("PourState"), pour_t(
             header=ros_header(t, "ladle"), charge_id=charge.charge_id, resumed=False,
+            joined_mid_charge=charge.joined,
             **pour_state_fields(state, m0, curve.c, rho))))
     comp = WeightComparator(m0, plant.ladle.empty_mass)
     meas = record.measured_hm(plant)
@@ -104,7 +106,7 @@ def _charge_events(charge: ReplayedCharge, plant: Plant, topics: dict[str, str])
             charge.charge_id, charge.start, charge.end, pour_start, charge.end_reason, m0,
             float(curve.poured_mass[-1]), sample.mean_error_percent, sample.mean_error_percent_first75,
             sample.sample_count, curve.c, charge.optimum_c, charge.longest_input_gap, charge.incomplete,
-            charge.inputs_missing, False))
+            charge.inputs_missing, False, charge.joined))
         events.append((charge.end, topics[CHARGES_TOPIC], msgtype("ChargeSummary"),
                        store.types[msgtype("ChargeSummary")](
             header=ros_header(charge.end, "crane"), **values,

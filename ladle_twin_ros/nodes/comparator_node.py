@@ -125,7 +125,8 @@ class ComparatorNode(TwinNode[ComparatorParams]):
                         f"{t:.2f} s: its ladle left the hooks before it, or its summary went out")
             return
         new, summaries = self.shift.add_pour(t, msg.charge_id, msg.tilt_angle, msg.initial_mass,
-                                             msg.poured_mass, msg.flow_resistance_coefficient, msg.resumed)
+                                             msg.poured_mass, msg.flow_resistance_coefficient, msg.resumed,
+                                             msg.joined_mid_charge)
         self._fit_summaries(summaries)
         if new and msg.charge_id == self.resumed_charge:
             self.resumed_charge = None

@@ -3,7 +3,8 @@
 Subscribes ``crane/hoist_cmd`` (held between updates), ``twin/friction`` (the
 Coulomb/Stribeck terms for Eq. 1), ``twin/pour`` (HM left -> ladle mass) and
 ``crane/load_cells`` (each new ladle gets a fresh crane from its hook on). The rules (commands
-applied at their stamps, held for the load cells, a fresh crane per ladle, clock jumps) are
+applied at their stamps, held for the load cells, a fresh crane per ladle, clock jumps, in hoist
+mode each state's answers from the flow and the friction estimator) are
 :class:`~ladle_twin_ros.core.shadow_crane.ShadowCrane`'s; this node wires them to the topics,
 publishes the states it returns with the crane's link poses, and reports its health. A timer
 (or, under ``use_sim_time``, ``/clock``) moves the model on to the clock less
@@ -70,8 +71,9 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         # restart: a crane model restarted mid-run starts upright and says so, as an ERROR
         saved = self.checkpoints.load()
         lost_state_at = float(saved["time"]) if saved and "time" in saved else None
-        self.crane = ShadowCrane(self.plant, self.params.time_step, self.params.publish_period,
-                                 CELLS_WAIT, lost_state_at)
+        hoist = self.params.mode == "hoist"
+        self.crane = ShadowCrane(self.plant, self.params.time_step, self.params.publish_period, CELLS_WAIT,
+                                 lost_state_at, hoist=hoist, weigh_window=self.params.weigh_window)
         if lost_state_at is not None:
             self.get_logger().error(f"restarted mid-run: the crane's state at t = {lost_state_at:.2f} s "
                                     "is lost; the model starts over upright (hoist-mode results from here "
@@ -90,14 +92,16 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         static = [_transform(t, Time()) for t in (root, *fixed_transforms(self.urdf_joints))]
         self.static_pub = self.writer(TF_STATIC_TOPIC, TFMessage)
         self.static_pub.publish(TFMessage(transforms=static))  # stamp 0: valid at any time
-        self.create_timer(CELLS_WAIT / 4, self._cells_late, clock=self.wall_clock)
+        self.create_timer(CELLS_WAIT / 4, self._late, clock=self.wall_clock)
         # before the commands': a load cell sample and the commands of the same moment are taken
         # cell first, so a new ladle's crane starts at its hook, not at a command after it
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         self.create_subscription(HoistCommand, HOIST_TOPIC, self.on_command, STREAM_QOS)
-        # only the newest friction terms and HM count: a backlog costs one callback, not one each
-        self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, LATEST_QOS)
-        self.create_subscription(PourState, POUR_TOPIC, self.on_pour, LATEST_QOS)
+        # angle mode: only the newest friction terms and HM count (a backlog costs one callback,
+        # not one each); hoist mode: each is the answer to one of the model's states
+        answers_qos = STREAM_QOS if hoist else LATEST_QOS
+        self.create_subscription(JointFriction, FRICTION_TOPIC, self.on_friction, answers_qos)
+        self.create_subscription(PourState, POUR_TOPIC, self.on_pour, answers_qos)
         self.expect_input(HOIST_TOPIC)
         if self.get_parameter("use_sim_time").value:
             # /clock as a subscription created after the command subscription: the executor
@@ -122,8 +126,8 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self._publish(self.crane.add_cells(stamp_seconds(msg.header.stamp), msg.main_hoist_kg,
                                            msg.aux_hoist_kg, time.monotonic()))
 
-    def _cells_late(self) -> None:
-        self._publish(self.crane.cells_late(time.monotonic()))
+    def _late(self) -> None:
+        self._publish(self.crane.late(time.monotonic()))
 
     def on_friction(self, msg: JointFriction) -> None:
         try:
@@ -133,12 +137,12 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         except (IndexError, ValueError) as exc:
             self.reject("bad_friction_terms", str(exc))
             return
-        self.crane.set_friction_terms(terms)
-        self.report(self.crane)
+        t = stamp_seconds(msg.header.stamp)
+        self._publish(self.crane.set_friction_terms(t, terms, time.monotonic()))
 
     def on_pour(self, msg: PourState) -> None:
-        self.crane.add_pour(stamp_seconds(msg.header.stamp), msg.remaining_mass)
-        self.report(self.crane)
+        t = stamp_seconds(msg.header.stamp)
+        self._publish(self.crane.add_pour(t, msg.remaining_mass, time.monotonic()))
 
     def on_timer(self) -> None:
         self._tick(self.get_clock().now().nanoseconds * 1e-9)
@@ -182,6 +186,10 @@ class CraneModelNode(TwinNode[CraneModelParams]):
             values["lost_state_at"] = f"{lost_at:.3f}"
             return ERROR, (f"restarted mid-run: state at t = {lost_at:.1f} s lost, "
                            "hoist-mode results not valid"), values
+        if self.crane.answers_lost:
+            values["answers_lost"] = ", ".join(sorted(self.crane.answers_lost))
+            return WARN, (f"no answers of the {' and '.join(sorted(self.crane.answers_lost))}: hoist-mode "
+                          "results not valid"), values
         if s.loop_error > 1e-3:
             return ERROR, f"loop closure error {s.loop_error * 1e3:.2f} mm", values
         if lag > 1.0:

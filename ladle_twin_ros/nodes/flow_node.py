@@ -123,6 +123,7 @@ class FlowNode(TwinNode[FlowParams]):
         msg.header.frame_id = "ladle"
         msg.charge_id = out.charge_id
         msg.resumed = out.resumed
+        msg.joined_mid_charge = out.joined
         for name, value in pour_state_fields(s, out.initial_hm_mass, out.c, self.plant.hm_density).items():
             setattr(msg, name, value)
         self.pub.publish(msg)

@@ -119,7 +119,8 @@ class CraneFeed:
         """A finished charge (kept by twin/charges: a restarted HMI hears the shift again)."""
         self._write(self.view.summary(msg.charge_id, stamp_seconds(msg.start), msg.initial_mass,
                                       msg.poured_mass, msg.mean_error_percent, msg.mean_error_percent_first75,
-                                      msg.optimum_flow_resistance_coefficient, bool(msg.incomplete)),
+                                      msg.optimum_flow_resistance_coefficient, bool(msg.incomplete),
+                                      bool(msg.joined_mid_charge)),
                     stamp_seconds(msg.header.stamp))
 
     def on_estimate(self, msg: FlowEstimate) -> None:

@@ -4,6 +4,7 @@ Steps, rates and the weighing window are the nodes' (:class:`~ladle_twin_ros.par
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,7 +24,6 @@ from ladle_twin_ros.core.comparison import (
     ChargeWeigher,
     compare_curves,
 )
-from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.flow_estimator import (
     EstimatorOutput,
     EstimatorSettings,
@@ -70,7 +70,8 @@ def check_charge(record: ChargeRecord, plant: Plant, flow: FlowParams) -> None:
     weighs as a full ladle, every load cell sample weighs more than nothing (a gross mass <= 0
     cannot be compared), and in angle mode 2 tilt samples remain after the cleaning (range,
     order). Raises ValueError."""
-    initial_hm_from_cells(record, plant, flow.weigh_window)
+    if record.joined_hm_mass is None:  # joined mid-pour: weighed where it stood
+        initial_hm_from_cells(record, plant, flow.weigh_window)
     gross = record.measured_hm(plant) + plant.ladle.empty_mass
     if np.any(gross <= 0.0):
         k = int(np.argmax(gross <= 0.0))
@@ -97,9 +98,12 @@ def _check_tilt_range(record: ChargeRecord, plant: Plant) -> None:
 
 
 def initial_hm(record: ChargeRecord, plant: Plant, flow: FlowParams, given: float | None = None) -> float:
-    """The charge's HM mass: ``given``, else the flow's ``initial_hm_mass`` when > 0, else weighed."""
+    """The charge's HM mass: ``given``, else the flow's ``initial_hm_mass`` when > 0, else the HM
+    left when a record joined mid-pour begins, else weighed."""
     if given is not None:
         return given
+    if record.joined_hm_mass is not None and flow.initial_hm_mass <= 0.0:
+        return record.joined_hm_mass
     if flow.initial_hm_mass > 0.0:
         return flow.initial_hm_mass
     return initial_hm_from_cells(record, plant, flow.weigh_window)
@@ -131,8 +135,23 @@ def split_charges(record: ChargeRecord, plant: Plant,
         stop = charge.ended_at if charge.end_reason != "the stream ended" else math.inf
         if charge.setting_down_at is not None:
             stop = charge.setting_down_at
-        out.append((charge, record.between(charge.hooked_at, stop)))
+        out.append((charge, _followed(charge, record.between(charge.hooked_at, stop))))
     return out
+
+
+def _followed(charge: Charge, part: ChargeRecord) -> ChargeRecord:
+    """What the twin follows of a charge: all of it, or one joined mid-pour from its weighing on,
+    the tilt interpolated there (as the flow starts it), with the HM left then."""
+    at = charge.weighed_at
+    if not charge.joined or at is None or charge.initial_hm_mass is None:
+        return part
+    later = part.between(at, math.inf)
+    before, after = part.angle_time < at, part.angle_time > at
+    if before.any() and after.any():
+        tilt = float(np.interp(at, part.angle_time, part.angle))
+        later = dataclasses.replace(later, angle_time=np.concatenate([[at], part.angle_time[after]]),
+                                    angle=np.concatenate([[tilt], part.angle[after]]))
+    return dataclasses.replace(later, joined_hm_mass=charge.initial_hm_mass)
 
 
 def charge_times(charge: Charge | None, part: ChargeRecord) -> tuple[float, float]:
@@ -155,63 +174,45 @@ def replay_angle(record: ChargeRecord, plant: Plant, c: float, flow: FlowParams 
 
 def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParams = DEFAULTS,
                  initial_hm_mass: float | None = None) -> OfflineResult:
-    """The whole twin in one process: the PyBullet crane driven by the record's hoist and
-    trolley commands, friction terms from its tilt and HM (Eq. 2-10), the flow driven by
-    its tilt (Eq. 11-15), compared with the load cells. Same objects and rates as the graph:
-    joint states every crane ``publish_period``, friction every friction ``publish_period``,
-    the HM back to the crane with every published pour state."""
-    from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand  # noqa: PLC0415 - pybullet
+    """The whole twin in one process, as the DDS graph runs it (:mod:`ladle_twin_ros.offline.hoist`):
+    the PyBullet crane driven by the record's hoist and trolley commands, the flow driven by its
+    tilt (Eq. 11-15), friction terms from its tilt and HM (Eq. 2-10), compared with the load
+    cells: the record's first charge."""
+    return replay_hoist_charges(record, [(None, record)], plant, c, params, initial_hm_mass)[0]
+
+
+def replay_hoist_charges(record: ChargeRecord, charges: list[tuple[Charge | None, ChargeRecord]],
+                         plant: Plant, c: float, params: TwinParams = DEFAULTS,
+                         initial_hm_mass: float | None = None) -> list[OfflineResult]:
+    """Hoist mode over the whole ``record`` (one crane through the day, as live), each of
+    ``charges`` (:func:`split_charges`; None: the first the flow followed) compared with its
+    part's load cells."""
+    from ladle_twin_ros.offline.hoist import run_hoist  # noqa: PLC0415 - pybullet
 
     if record.hoist_time.size < 2:
         raise InputError("the record has no hoist commands (crane/hoist_cmd) for hoist mode")
-    m0 = initial_hm(record, plant, params.flow_node, initial_hm_mass)
-    # as the live flow: the crane's tilts from the weighing on (not those of a lift before it)
-    since = weigh_cells(record, plant, params.flow_node.weigh_window)[1]
-    joint_state_period = params.crane_model_node.publish_period
-    friction_period = params.friction_node.publish_period
-    hm_feedback_every = params.flow_node.publish_every
-    tables = tables_for(plant)
-    crane = plant.crane
-    flow = AngleDrivenFlow(tables, c, m0 / plant.hm_density, plant.ladle.lip_radius, plant.gravity,
-                           crane.min_tilt, crane.max_tilt, params.flow_node.integration_step)
-    times: list[float] = []
-    masses: list[float] = []
-    tilts: list[float] = []
-    t0 = float(record.hoist_time[0])
-    t_end = float(record.hoist_time[-1])
-    with CraneModel(plant, time_step=params.crane_model_node.time_step, hm_mass=m0) as model:
-        k_cmd = 0
-        n_states = 0
-        next_friction = 0.0
-        t = 0.0
-        while t <= t_end - t0 + 1e-9:
-            while k_cmd < record.hoist_time.size and record.hoist_time[k_cmd] - t0 <= t + 1e-9:
-                model.set_command(DriveCommand(*(float(v) for v in record.hoist[k_cmd])))
-                k_cmd += 1
-            tilt = model.tilt()
-            states, reason = flow.add_sample(t0 + t, tilt) if t0 + t >= since else ([], None)
-            if reason:
-                raise InputError(f"crane model tilt {tilt:.4f} rad at t={t:.2f} s refused by the flow: "
-                                 f"{reason}")
-            for s in states:
-                n_states += 1
-                times.append(s.time)
-                masses.append(s.volume * plant.hm_density)
-                tilts.append(s.tilt)
-                if n_states % hm_feedback_every == 0:
-                    model.set_hm_mass(s.volume * plant.hm_density)
-            if t >= next_friction - 1e-9:
-                model.update_friction_from_loads()
-                next_friction += friction_period
-            model.run_for(joint_state_period)
-            t += joint_state_period
-    time_arr, hm = np.array(times), np.array(masses)
-    rate = np.zeros_like(hm)
-    rate[1:] = -np.diff(hm) / np.maximum(np.diff(time_arr), 1e-12)
-    curve = PourCurve(time_arr, np.array(tilts), hm, m0 - hm, rate, c, {})
-    error = compare_curves(record.cells_time, record.measured_hm(plant), curve.time, curve.hm_mass,
-                           m0, plant.ladle.empty_mass, c)
-    return OfflineResult(curve, error, m0)
+    run = run_hoist(record, plant, c, params, initial_hm_mass)
+    refused = [detail for reason, detail in run.rejections if reason == "tilt_out_of_range"]
+    if refused:
+        raise InputError(f"crane model tilts refused by the flow ({len(refused)}), the first: {refused[0]}")
+    results = []
+    for charge, part in charges:
+        followed = run.charges[0] if charge is None and run.charges else \
+            run.charge_hooked_at(charge.hooked_at) if charge is not None else None
+        outputs = run.outputs.get(followed.charge_id, []) if followed is not None else []
+        if not outputs:
+            where = "the record" if charge is None else f"the charge hooked at t = {charge.hooked_at:.1f} s"
+            raise InputError(f"the twin's flow never poured {where} in hoist mode (not weighed?)")
+        time_arr = np.array([o.state.time for o in outputs])
+        hm = np.array([o.state.volume * plant.hm_density for o in outputs])
+        m0 = outputs[0].initial_hm_mass
+        rate = np.zeros_like(hm)
+        rate[1:] = -np.diff(hm) / np.maximum(np.diff(time_arr), 1e-12)
+        curve = PourCurve(time_arr, np.array([o.state.tilt for o in outputs]), hm, m0 - hm, rate, c, {})
+        error = compare_curves(part.cells_time, part.measured_hm(plant), curve.time, curve.hm_mass,
+                               m0, plant.ladle.empty_mass, c)
+        results.append(OfflineResult(curve, error, m0))
+    return results
 
 
 def calibrate_record(record: ChargeRecord, plant: Plant,

@@ -9,7 +9,7 @@ EURange, alarm flags and node health:
             MeanWeightErrorFirst75, Pouring, MainHoistLoad, AuxHoistLoad
     <crane>/ChargeId, ChargeCount, ChargeState
     <crane>/LastCharge/ChargeId, InitialMass, PouredMass, MeanWeightError,
-            MeanWeightErrorFirst75, OptimumC, Incomplete
+            MeanWeightErrorFirst75, OptimumC, Incomplete, JoinedMidCharge
     <crane>/Estimate/C, CSigma, TiltOffset, PouredFraction, RemainingMassIn10s,
             RemainingMassIn30s, TimeToEmpty, FinalPouredMassIfStopped (with --estimate-c)
     <crane>/Friction/<joint>Torque
@@ -200,6 +200,9 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
         Variable("LastCharge/OptimumC", "analog", "1", 0.0, 1.0,
                  "the flow resistance coefficient c that fits it best (NaN: no fit)"),
         Variable("LastCharge/Incomplete", "bool", description="the stream ended mid-pour"),
+        Variable("LastCharge/JoinedMidCharge", "bool",
+                 description="the twin joined it mid-pour: InitialMass is the hot metal left then, "
+                             "not weighed"),
     ]
     estimate = [
         Variable("Estimate/C", "analog", "1", 0.0, 1.0, "flow resistance coefficient c estimated online"),

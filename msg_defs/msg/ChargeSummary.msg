@@ -6,7 +6,7 @@ builtin_interfaces/Time start               # the ladle hooked (the load cells t
 builtin_interfaces/Time end                 # the ladle set down, or the next one hooked
 builtin_interfaces/Time pour_start          # the measured hot metal began to fall (Table 3's start)
 string end_reason                           # "set down", "a new ladle came", "the stream ended", ...
-float64 initial_mass                        # kg, hot metal weighed at the start of the charge
+float64 initial_mass                        # kg, hot metal weighed at the start of the charge (joined: when joined)
 float64 poured_mass                         # kg, hot metal the twin poured
 float64 mean_error_percent                  # %, WeightComparison.mean_error_percent at the end
 float64 mean_error_percent_first75          # %, mean until 25 % of the charge remained
@@ -17,3 +17,4 @@ float64 longest_input_gap                   # s, the longest stretch without loa
 bool incomplete                             # the stream ended mid-pour, the ladle not poured out
 bool inputs_missing                         # longest_input_gap exceeded the limit (max_input_gap)
 bool node_restarted                         # the flow or the comparator restarted during the charge
+bool joined_mid_charge                      # joined mid-pour (a start or an outage): compared from then on, initial_mass the HM left then

@@ -13,3 +13,4 @@ float64 initial_mass                 # kg, hot metal at the start of the charge
 float64 flow_resistance_coefficient  # c, dimensionless, in (0, 1]
 bool pouring                         # true while liquid stands above the lip
 bool resumed                         # the flow node restarted during this charge (resumed its checkpoint)
+bool joined_mid_charge               # the twin joined this charge mid-pour: initial_mass is the HM left then, not weighed upright

@@ -105,8 +105,12 @@ def test_hoist_mode_skips_tilts_from_before_the_weighing(plant: Plant) -> None:
     assert min(o.state.time for o in out) >= charge.weighed_at
     assert flow.skipped_before_weighing > 0
     assert all(o.charge_id == 1 for o in out)
-    gaps = np.diff([o.state.time for o in out])
-    assert np.allclose(gaps[gaps < 1.0], 5 * STEP, atol=1e-6)
+    times = np.array([o.state.time for o in out])
+    assert np.all(np.diff(times)[np.diff(times) < 1.0] <= 5 * STEP + 1e-6)  # every 5th state at least
+    # and each crane state from the weighing on, answered with a state of its stamp (but the
+    # newest: held until load cells reach it)
+    answered = [t for t, _ in tilts[:-1] if t >= charge.weighed_at]
+    assert answered and all(np.min(np.abs(times - t)) < 1e-6 for t in answered)
 
 
 def test_a_restart_goes_on_from_the_checkpoint(plant: Plant) -> None:
@@ -172,7 +176,8 @@ def test_an_estimate_sets_c_only_for_its_own_pouring_charge(plant: Plant) -> Non
 
 def test_tilts_trailing_past_a_splice_are_not_the_new_ladles(plant: Plant) -> None:
     """The tilts trail the load cells (a loaded machine): the last ladle's tilts at full tilt come
-    after the new ladle was hooked and weighed. They are not integrated into the new charge."""
+    after the new ladle was hooked and weighed. They are not integrated into the new charge, but
+    into the last one, to its end."""
     tilts, cells = _charge(plant)
     tilts2, cells2 = _charge(plant, start=121.0)
     flow = ChargeFlow(plant, _settings())
@@ -182,4 +187,54 @@ def test_tilts_trailing_past_a_splice_are_not_the_new_ladles(plant: Plant) -> No
     out += _feed(flow, [x for x in tilts if x[0] > 80.0] + tilts2, [], cells_first=True)
     second = [o for o in out if o.charge_id == 2]
     assert second and min(o.state.time for o in second) >= 121.0
-    assert "tilt_of_the_last_ladle" in {r for r, _ in flow.rejections}
+    assert max(o.state.time for o in out if o.charge_id == 1) > 118.0
+
+
+@pytest.mark.parametrize("poured", [0.1, 0.5, 0.9])
+@pytest.mark.parametrize("cells_first", [True, False])
+def test_a_charge_joined_mid_pour_is_followed_from_where_it_was_weighed(plant: Plant, poured: float,
+                                                                       cells_first: bool) -> None:
+    """The flow joins at 10/50/90 % of the pour: it starts at the join weighing's stamp with the
+    HM left then, at the tilt interpolated there, flags every output, and follows the rest of
+    the pour as the twin that saw it all (the same model and tilts: within 0.2 % of the charge);
+    nothing of the part it did not see is integrated. In hoist mode it is not followed."""
+    tilts, cells = _charge(plant)
+    whole = _feed(ChargeFlow(plant, _settings()), tilts, cells, cells_first=True)
+    t_whole, v_whole = _curve(whole)
+    m0 = whole[0].initial_hm_mass
+    join = float(np.interp(poured, (m0 - v_whole * plant.hm_density) / m0, t_whole))
+    late = ([x for x in tilts if x[0] >= join], [x for x in cells if x[0] >= join])
+    flow = ChargeFlow(plant, _settings())
+    out = _feed(flow, *late, cells_first=cells_first)
+    charge = flow.tracker.current
+    assert charge is not None and charge.joined and charge.weighed_at is not None
+    assert out and all(o.joined for o in out) and out[0].state.time == pytest.approx(charge.weighed_at)
+    t, v = _curve(out)
+    apart = np.max(np.abs(v - np.interp(t, t_whole, v_whole))) * plant.hm_density / m0
+    assert apart < 0.002, apart
+    assert out[0].initial_hm_mass == pytest.approx(float(np.interp(t[0], t_whole, v_whole)) * plant.hm_density,
+                                                   rel=0.01)
+    hoist = ChargeFlow(plant, _settings("hoist"))
+    assert _feed(hoist, *late, cells_first=cells_first) == [] and any("not followed" in n for n in hoist.notes)
+
+
+@pytest.mark.parametrize("cells_first", [True, False])
+def test_a_splice_pours_the_same_whichever_stream_comes_first(plant: Plant, cells_first: bool) -> None:
+    """The next ladle hooked while the last one pours at full tilt (plc-sim --loop): the last
+    charge's tilts stamped before the hook belong to it, also those that come after the hook's
+    load cells (the crane model's states trail them): both orders pour the same."""
+    tilts, cells = _charge(plant)
+    second_t, second_c = _charge(plant, start=121.0)
+    both = tilts + second_t, cells + second_c
+    ahead = _feed(ChargeFlow(plant, _settings()), *both, cells_first=True)
+    # the load cells up to past the hook first, then the tilts: all the first charge's come late
+    flow = ChargeFlow(plant, _settings())
+    late = [o for t, m, a in both[1] if t <= 125.0 for o in flow.add_cells(t, m, a)]
+    late += [o for t, a in both[0] for o in flow.add_tilt(t, a)]
+    late += [o for t, m, a in both[1] if t > 125.0 for o in flow.add_cells(t, m, a)]
+    first = [o for o in ahead if o.charge_id == 1]
+    assert first and first[-1].state.time > 118.0  # to the last tilt before the hook
+    got = [o for o in late if o.charge_id == 1]
+    assert [o.state.time for o in got] == pytest.approx([o.state.time for o in first])
+    assert [o.state.volume for o in got] == pytest.approx([o.state.volume for o in first], abs=1e-12)
+    assert {o.charge_id for o in late} == {1, 2} and not any(r == "tilt_of_the_last_ladle" for r, _ in flow.rejections)

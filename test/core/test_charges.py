@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from helpers.days import CAPACITY, DT, EMPTY, hooks_only, pour
 
-from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
+from ladle_twin_ros.core.charges import JOIN_WINDOW, ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.validation import InputError
 
 
@@ -83,10 +83,11 @@ def test_weighing_needs_upright_and_plausible() -> None:
     assert tracker.phase == ChargePhase.WEIGHED and tracker.current is not None
     assert tracker.current.initial_hm_mass == pytest.approx(330000.0, abs=5000.0)
     tracker = ChargeTracker(EMPTY, CAPACITY)
-    for t in np.arange(0.0, 30.0, DT):  # steady but tilted
+    for t in np.arange(0.0, 30.0, DT):  # steady but tilted: no upright weighing, weighed where it stands
         tracker.add_tilt(t, math.radians(20.0))
         tracker.add_cells(t, 330000.0)
-    assert tracker.phase == ChargePhase.HOOKED
+    assert tracker.phase == ChargePhase.POURING and tracker.current is not None and tracker.current.joined
+    assert tracker.current.initial_hm_mass == pytest.approx(330000.0)
     tracker = ChargeTracker(EMPTY, CAPACITY)
     for t in np.arange(0.0, 30.0, DT):  # more than the ladle holds: another crane's cells
         tracker.add_tilt(t, 0.0)
@@ -169,3 +170,67 @@ def test_the_set_downs_fall_is_seen_before_the_hooks_are_empty() -> None:
     still = _run(hooks_only(0.0, 5.0) + poured + sway, finish=False)
     assert still.phase == ChargePhase.RETURNED and still.current is not None
     assert still.current.setting_down_at is None
+
+
+@pytest.mark.parametrize("poured", [0.1, 0.5, 0.9])
+def test_a_ladle_first_seen_pouring_is_weighed_where_it_stands(poured: float) -> None:
+    """The twin joins at 10/50/90 % of a pour (started, or its inputs back, mid-charge): the
+    ladle is tilted before any upright weighing, so its HM left is the median of JOIN_WINDOW s of
+    load cells, at the window's middle stamp (the hooks carry the whole weight at any tilt); the
+    charge is flagged joined and ends as usual."""
+    day = pour(0.0, 330000.0) + hooks_only(60.0, 5.0)
+    join = 10.0 + 40.0 * poured
+    tracker = _run([s for s in day if s[0] >= join - 1e-9])
+    (charge,) = tracker.charges
+    assert charge.joined and charge.weighed_at is not None and charge.initial_hm_mass is not None
+    assert charge.weighed_at == pytest.approx(join + JOIN_WINDOW / 2, abs=1.5 * DT)
+    left = 330000.0 * (1.0 - (charge.weighed_at - 10.0) / 40.0)
+    assert charge.initial_hm_mass == pytest.approx(left, abs=0.001 * 330000.0)
+    assert charge.pour_started_at == charge.weighed_at and charge.end_reason == "set down"
+
+
+def test_a_joined_charge_then_the_next_ladle_weighed_upright_as_usual() -> None:
+    """plc-sim --loop joined at 50 %: the joined charge ends at the jump to the next full ladle,
+    which is weighed upright, unflagged (nothing of the first carries over)."""
+    day = pour(0.0, 330000.0, back_to=math.radians(100.0))
+    tracker = _run([s for s in day if s[0] >= 30.0] + pour(60.0, 320000.0))
+    first, second = tracker.charges
+    assert first.joined and first.end_reason == "a new ladle came"
+    assert not second.joined and second.initial_hm_mass == pytest.approx(320000.0)
+    assert second.weighed_at == pytest.approx(60.0)
+
+
+def test_a_weighing_cut_short_by_the_tilt_is_weighed_where_it_stands() -> None:
+    """An outage in the weighing window: the load cells stop 2 s after the hook and come back
+    once the ladle tilts; the ladle is weighed where it stands then, flagged."""
+    day = pour(0.0, 330000.0)
+    tracker = _run([s for s in day if s[0] < 2.0 or s[0] >= 20.0])
+    (charge,) = tracker.charges
+    assert charge.joined and charge.weighed_at is not None and charge.weighed_at > 20.0
+    assert charge.initial_hm_mass == pytest.approx(330000.0 * (1 - (charge.weighed_at - 10.0) / 40.0), rel=1e-3)
+
+
+def test_a_join_weighs_the_same_whichever_stream_comes_first() -> None:
+    """Joined at 50 %: the tilt every 2 s (video), the load cells at 10 Hz, fed in stamp order or
+    each second's load cells before that second's tilt (a player's slice): the same weighing."""
+    day = [s for s in pour(0.0, 330000.0) + hooks_only(60.0, 5.0) if s[0] >= 30.0 - 1e-9]
+
+    def video(t: float) -> bool:
+        return round(t * 10) % 20 == 0
+
+    ordered, sliced = ChargeTracker(EMPTY, CAPACITY), ChargeTracker(EMPTY, CAPACITY)
+    for t, hm, tilt in day:
+        if video(t):
+            ordered.add_tilt(t, tilt)
+        ordered.add_cells(t, hm)
+    for second in range(30, 66):
+        part = [s for s in day if second <= s[0] < second + 1]
+        for t, hm, _ in part:
+            sliced.add_cells(t, hm)
+        for t, _, tilt in part:
+            if video(t):  # after the load cells
+                sliced.add_tilt(t, tilt)
+    (a,), (b,) = ordered.charges, sliced.charges
+    assert a.joined and b.joined
+    assert b.weighed_at == pytest.approx(a.weighed_at, abs=1e-9)
+    assert b.initial_hm_mass == pytest.approx(a.initial_hm_mass, rel=1e-9)

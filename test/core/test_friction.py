@@ -8,6 +8,7 @@ import pytest
 
 from ladle_twin_ros.core.friction import (
     FrictionEstimator,
+    PourStateFriction,
     brown_mcphee_torque,
     combined_modulus,
     contact_angle,
@@ -112,3 +113,20 @@ def test_tilt_is_trunnion_rotation_plus_main_hook_swing(plant: Plant) -> None:
     assert tilt_angle({swing: 0.05, rotation: 0.9, "other": 7.0}, plant) == pytest.approx(0.95)
     with pytest.raises(KeyError):
         tilt_angle({swing: 0.05}, plant)
+
+
+def test_hoist_mode_answers_each_pour_state_with_its_crane_states_velocities(plant: Plant) -> None:
+    """A pour state is answered with the terms at its tilt and HM, stamped as the crane state it
+    answers, whichever of the two comes first; a state the loads cannot be of is refused, said."""
+    estimator = FrictionEstimator(plant)
+    answers = PourStateFriction(estimator)
+    assert answers.add_state(10.0, [0.0, 0.01, 0.0, 0.0]) == []
+    (first,) = answers.add_pour(10.0, 0.3, 200e3)  # after its state
+    assert answers.add_pour(10.1, 0.31, 199e3) == []  # before its state
+    (second,) = answers.add_state(10.1, [0.0, 0.02, 0.0, 0.0])
+    assert (first.time, second.time) == (10.0, 10.1) and second.velocities == (0.0, 0.02, 0.0, 0.0)
+    assert first.estimate == estimator.at(0.3, 200e3) and second.estimate == estimator.at(0.31, 199e3)
+    assert answers.add_state(10.1, [0.0, 0.02, 0.0, 0.0]) == []  # answered once
+    answers.add_state(10.2, [0.0] * 4)
+    (refused,) = answers.add_pour(10.2, 0.3, -5.0)
+    assert refused.estimate is None and "HM" in refused.refused

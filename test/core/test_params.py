@@ -12,6 +12,7 @@ import yaml
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.params import (
     DEFAULTS,
+    FOLLOWS,
     FlowParams,
     NodeParams,
     TwinParams,
@@ -30,7 +31,9 @@ def _shipped() -> dict[str, Any]:
 def test_shipped_file_holds_every_parameter_at_its_default() -> None:
     assert load_twin_params(config_path("twin.yaml")) == TwinParams() == DEFAULTS
     common = {f.name for f in fields(NodeParams)} - {"plant_file", "stale_timeout"}
-    derived = {"estimator_node": {"weigh_window"}}  # flow_node's unless set
+    derived: dict[str, set[str]] = {}  # flow_node's unless set
+    for (node, name) in FOLLOWS:
+        derived.setdefault(node, set()).add(name)
     for f in fields(TwinParams):
         listed = set(_shipped()[f.name]["ros__parameters"])
         expected = {g.name for g in fields(getattr(DEFAULTS, f.name))} - common - derived.get(f.name, set())
@@ -73,14 +76,15 @@ def test_wrong_file_shapes() -> None:
 def test_changes_and_the_overrides_they_give_the_nodes() -> None:
     params = DEFAULTS.with_values("flow_node", mode="hoist", integration_step=0.005)
     assert params.flow_node.publish_period == pytest.approx(0.05)
-    assert params.overrides() == {"flow_node": {"mode": "hoist", "integration_step": "0.005"}}
+    assert params.overrides() == {"flow_node": {"mode": "hoist", "integration_step": "0.005"},
+                                  "crane_model_node": {"mode": "hoist"}, "friction_node": {"mode": "hoist"}}
     assert DEFAULTS.overrides() == {}
     with pytest.raises(ValueError, match="flow_node: integration_step must be in"):
         DEFAULTS.with_values("flow_node", integration_step=1.0)
     assert FlowParams().coefficient(0.32) == 0.32
     assert FlowParams(flow_resistance_coefficient=0.4).coefficient(0.32) == 0.4
-    with pytest.raises(ValueError, match="crane_model_node has no parameter 'mode'"):
-        node_params(type(DEFAULTS.crane_model_node), {"mode": "angle"}, "crane_model_node")
+    with pytest.raises(ValueError, match="crane_model_node has no parameter 'c'"):
+        node_params(type(DEFAULTS.crane_model_node), {"c": 0.3}, "crane_model_node")
 
 
 def test_the_estimator_weighs_with_the_flows_window_and_takes_a_bool() -> None:
@@ -91,8 +95,12 @@ def test_the_estimator_weighs_with_the_flows_window_and_takes_a_bool() -> None:
     assert params.overrides()["estimator_node"]["estimate_tilt_offset"] == "true"
     with pytest.raises(InputError, match="must be flow_node's"):
         twin_params_from_dict({"estimator_node": {"ros__parameters": {"weigh_window": 4.0}}})
-    flow_only = twin_params_from_dict({"flow_node": {"ros__parameters": {"weigh_window": 3.0}}})
-    assert flow_only.estimator_node.weigh_window == 3.0  # taken from the flow's
+    with pytest.raises(InputError, match="crane_model_node's mode .* must be flow_node's"):
+        twin_params_from_dict({"crane_model_node": {"ros__parameters": {"mode": "hoist"}}})
+    flow_only = twin_params_from_dict({"flow_node": {"ros__parameters": {"weigh_window": 3.0, "mode": "hoist"}}})
+    for node, name in FOLLOWS:  # taken from the flow's
+        assert getattr(getattr(flow_only, node), name) == getattr(flow_only.flow_node, name)
     assert flow_only.overrides()["estimator_node"]["weigh_window"] == "3.0"
+    assert flow_only.overrides()["crane_model_node"] == {"weigh_window": "3.0", "mode": "hoist"}
     with pytest.raises(InputError, match="true or false"):
         twin_params_from_dict({"estimator_node": {"ros__parameters": {"estimate_tilt_offset": "yes"}}})

@@ -9,6 +9,7 @@ from collections.abc import Iterator
 import pytest
 
 from ladle_twin_ros.core.crane_model import DriveCommand
+from ladle_twin_ros.core.friction import FrictionTerms
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.core.shadow_crane import MAX_CATCH_UP, ModelSample, ShadowCrane
 
@@ -145,8 +146,8 @@ def test_commands_go_on_without_load_cells_that_stopped(crane: ShadowCrane) -> N
         crane.add_cells(t, *FULL, wall=0.0)
     crane.add_command(11.0, RUN, wall=0.1)
     assert crane.queued
-    assert crane.cells_late(wall=0.5) == [] and crane.queued  # still within the wait
-    out = crane.cells_late(wall=1.5)
+    assert crane.late(wall=0.5) == [] and crane.queued  # still within the wait
+    out = crane.late(wall=1.5)
     assert not crane.queued and out and crane.model.command == RUN
     crane.add_command(12.0, STOP, wall=1.6)
     assert not crane.queued and crane.model_time == pytest.approx(12.0)
@@ -184,9 +185,125 @@ def test_a_ladle_on_the_hooks_from_the_first_sample_is_the_models_own() -> None:
 
 def test_the_last_ladles_pour_state_does_not_fill_the_new_one(crane: ShadowCrane) -> None:
     crane.tick(10.0, 0.0, wall=0.0)
-    crane.add_pour(10.0, 100e3)
+    crane.add_pour(10.0, 100e3, 0.0)
     assert crane.model.state().hm_mass == pytest.approx(100e3)
-    crane.add_pour(9.0, 250e3)  # stamped before the model's start: the last ladle's
+    crane.add_pour(9.0, 250e3, 0.0)  # stamped before the model's start: the last ladle's
     assert crane.model.state().hm_mass == pytest.approx(100e3)
-    crane.add_pour(10.5, -1.0)
+    crane.add_pour(10.5, -1.0, 0.0)
     assert _kinds(crane) == ["bad_pour_state"]
+
+
+# --- hoist mode: each state of a weighed charge answered before the model steps on ---------------
+def _hoist_crane() -> ShadowCrane:
+    return ShadowCrane(PLANT, time_step=0.005, publish_period=0.1, cells_wait=WAIT, hoist=True, weigh_window=2.0)
+
+
+def _weighed(crane: ShadowCrane, until: float) -> list[ModelSample]:
+    """A full ladle upright from t = 10 s, load cells every 0.1 s to ``until``, the clock with them."""
+    crane.tick(10.0, 0.0, wall=0.0)
+    out: list[ModelSample] = []
+    for k in range(round((until - 10.0) / 0.1) + 1):
+        t = 10.0 + 0.1 * k
+        out += crane.add_cells(t, *FULL, wall=0.0)
+        out += crane.tick(t, 0.0, wall=0.0)
+    return out
+
+
+def _terms(scale: float) -> tuple[FrictionTerms, ...]:
+    return tuple(FrictionTerms(1e5, scale * j.inner_radius * 1e4, scale * j.inner_radius * 1.2e4, 0.1, 0.1,
+                               j.velocity_tolerance) for j in PLANT.joints)
+
+
+def test_hoist_mode_steps_on_from_a_weighed_charges_state_only_with_its_answers() -> None:
+    """Before the weighing completes nothing is due and the model follows the clock; from the
+    load cell sample that completed it on, the model stops at each state until the flow's HM and
+    the friction estimator's terms for that state have come, takes them, and steps on."""
+    crane = _hoist_crane()
+    try:
+        out = _weighed(crane, 13.0)
+        assert crane.weighed_by is not None and crane.weighed_by[1] == pytest.approx(12.0, abs=0.11)
+        waiting = crane.unanswered
+        assert waiting is not None and waiting <= 13.0 + 1e-9 and out[-1].time == pytest.approx(waiting)
+        assert crane.tick(14.0, 0.0, wall=0.0) == [] and crane.model_time == pytest.approx(waiting)
+        crane.add_cells(14.0, *FULL, wall=0.0)
+        assert crane.add_pour(waiting, 250e3, wall=0.0) == []  # the flow's answer, the friction's to come
+        more = crane.set_friction_terms(waiting, _terms(2.0), wall=0.0)
+        assert more and more[0].time == pytest.approx(waiting + 0.1)  # one state on: the next waits
+        assert crane.model.state().hm_mass == pytest.approx(250e3)
+        assert crane.model.state().friction_terms == _terms(2.0)
+        assert not crane.rejections
+    finally:
+        crane.close()
+
+
+def test_hoist_mode_gives_the_same_states_whatever_order_the_answers_come_in() -> None:
+    """The flow and the friction estimator answer promptly in one run; in the other the clock and
+    the load cells run ahead and the answers come late, friction first: the model's states are
+    the same (and the answers matter: other terms give other states)."""
+    def run(prompt: bool, scale: float = 1.0) -> list[tuple[float, tuple[float, ...]]]:
+        crane = _hoist_crane()
+        states: list[ModelSample] = []
+        try:
+            states += _weighed(crane, 12.5)
+            assert crane.weighed_by is not None
+            states += crane.add_command(12.5, DriveCommand(aux_hoist_rpm=-40.0), wall=0.0)  # a tilt
+            answered: set[float] = set()
+            t = 12.5
+            while t < 15.0 - 1e-9:
+                t += 0.1
+                states += crane.add_cells(t, *FULL, wall=0.0)
+                states += crane.tick(t, 0.0, wall=0.0)
+                if not prompt and t < 14.0:
+                    continue  # the answers are late: the model waits at its state
+                while crane.unanswered is not None and crane.unanswered not in answered:
+                    s = crane.unanswered
+                    answered.add(s)
+                    hm, terms = 300e3 - 4e4 * (s - 12.0), _terms(scale * (1.0 + s / 10))
+                    if prompt:
+                        states += crane.add_pour(s, hm, wall=0.0)
+                        states += crane.set_friction_terms(s, terms, wall=0.0)
+                    else:
+                        states += crane.set_friction_terms(s, terms, wall=0.0)
+                        states += crane.add_pour(s, hm, wall=0.0)
+            # the last state's answers are taken when the model steps on from it
+            assert crane.model.state().hm_mass == pytest.approx(hm + 4e4 * 0.1)
+            return [(s.time, s.state.position) for s in states]
+        finally:
+            crane.close()
+
+    prompt, late = run(True), run(False)
+    assert [t for t, _ in prompt] == pytest.approx([t for t, _ in late])
+    assert prompt[-1][0] > 14.5
+    for (_, a), (_, b) in zip(prompt, late, strict=True):
+        assert a == pytest.approx(b, abs=1e-12)
+    other = run(True, scale=0.2)
+    assert max(abs(x - y) for (_, a), (_, b) in zip(prompt, other, strict=True)
+               for x, y in zip(a, b, strict=True)) > 1e-6
+
+
+def test_hoist_mode_waits_for_the_load_cells_and_gives_up_on_a_silent_node() -> None:
+    """The model steps no further than the load cells came (a new ladle or a weighing could show
+    there) until they are ``cells_wait`` late; an answer that does not come in that long is gone
+    without, said once, and not waited for again until it comes."""
+    crane = _hoist_crane()
+    try:
+        _weighed(crane, 13.0)
+        crane.tick(16.0, 0.0, wall=0.0)
+        waiting = crane.unanswered
+        assert waiting is not None
+        crane.add_pour(waiting, 250e3, wall=0.0)  # the friction estimator is down
+        assert crane.late(wall=0.5) == [] and crane.model_time == pytest.approx(waiting)
+        out = crane.late(wall=1.6)
+        assert _kinds(crane) == ["answer_late"] and "friction estimator" in crane.rejections[0][1]
+        assert crane.answers_lost == {"friction estimator"}
+        # then only the flow is waited for, at the next state (the load cells, stopped at 13.0 s,
+        # are late too)
+        assert _stamps(out) == pytest.approx([waiting + 0.1])
+        s = crane.unanswered
+        assert s is not None and s == pytest.approx(waiting + 0.1)
+        crane.add_pour(s, 249e3, wall=1.7)
+        assert crane.unanswered == pytest.approx(s + 0.1)
+        crane.set_friction_terms(s + 0.1, _terms(1.5), wall=1.8)  # it answers again
+        assert not crane.answers_lost and any("again" in n for n in crane.notes)
+    finally:
+        crane.close()

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -77,14 +78,17 @@ def _write(records: list[tuple[int, str, str, dict[str, Any]]], dst: Path,
 
 def write_foreign_copy(src: Path, dst: Path, namespace: str = "", receive_delay_s: float = 0.004,
                        seed: int = 0, drop_topics: tuple[str, ...] = (),
-                       extra: list[tuple[str, str, str, dict[str, Any]]] | None = None) -> Path:
+                       extra: list[tuple[str, str, str, dict[str, Any]]] | None = None,
+                       start_s: float = -math.inf) -> Path:
     """Copy the inputs of ``src`` (any of this project's bags) to the bare MCAP file ``dst``
     with the independent writer: topics as ``<namespace>/crane/...``, header stamps unchanged,
     log time = stamp + a random receive delay in [0, receive_delay_s) (so the log order is not
     the stamp order), zstd chunks with CRCs. ``extra``: (topic, type, definition, message dict)
-    written once at the start."""
+    written once at the start. ``start_s``: only the messages stamped from then on (a recording
+    begun mid-charge)."""
     rng = np.random.default_rng(seed)
-    return _write(_input_records(src, namespace.rstrip("/"), rng, receive_delay_s, drop_topics), dst, extra)
+    records = _input_records(src, namespace.rstrip("/"), rng, receive_delay_s, drop_topics)
+    return _write([r for r in records if r[0] >= start_s * 1e9], dst, extra)
 
 
 def write_foreign_shift(srcs: list[Path], dst: Path, gap_s: float = 1.0, seed: int = 0) -> tuple[Path, list[float]]:

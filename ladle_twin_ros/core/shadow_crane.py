@@ -203,7 +203,8 @@ class ShadowCrane:
     def _answer(self, source: str, t: float, value: Any, wall: float) -> list[ModelSample]:
         heard = self.answers[source]
         if heard and t <= heard[-1][0]:
-            return []  # stamps never go back on one topic but after a restart: the old ones count
+            return []  # not newer than the last: a restarted node's repeat
+
         heard.append((t, value))
         if source in self.answers_lost:
             self.answers_lost.discard(source)

@@ -239,6 +239,8 @@ class ChargeFlow:
         self.waiting = held[0][0] if held else None
         self.integrated |= bool(self.pending)
         out: list[PourOutput] = []
+        run = _Run(self.charge_id, self.initial, self.c, self.flow, self.count, self.resumed_at is not None,
+                   joined)
         for t, tilt in self.pending:
             if t < charge.hooked_at - STAMP_TOLERANCE:  # trailing the load cells past a new hook
                 why = f"tilt sample t={t:.3f} s: charge {charge.charge_id} hooked at {charge.hooked_at:.3f} s"
@@ -249,10 +251,8 @@ class ChargeFlow:
                 continue
             if self.resumed_at is not None and t <= self.resumed_at:
                 continue
-            run = _Run(self.charge_id, self.initial, self.c, self.flow, self.count,
-                       self.resumed_at is not None, joined)
             out += self._integrate(run, t, tilt)
-            self.count = run.count
+        self.count = run.count
         self.pending = held
         return out
 

@@ -4,9 +4,9 @@ terms from the joint geometry and normal force (Eq. 2-4)."""
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.loads import LoadModel
@@ -141,6 +141,8 @@ def check_time_step(time_step: float) -> float:
 
 
 STATES_KEPT = 256  # crane states (or pour states) a PourStateFriction holds while it waits for the other
+SAME_STAMP = 1e-6  # s: a pour state and a crane state this close answer each other (float stamps
+# of epoch time resolve 0.24 us, so the two conversions of one header stamp may differ by that)
 
 
 @dataclass(frozen=True)
@@ -163,26 +165,27 @@ class PourStateFriction:
 
     def __init__(self, estimator: FrictionEstimator) -> None:
         self.estimator = estimator
-        self.velocities: dict[int, tuple[float, ...]] = {}  # by stamp in µs
-        self.pours: dict[int, tuple[float, float, float]] = {}  # µs -> (stamp, tilt, HM left)
+        self.states: deque[tuple[float, tuple[float, ...]]] = deque(maxlen=STATES_KEPT)  # (stamp, velocities)
+        self.pours: deque[tuple[float, float, float]] = deque(maxlen=STATES_KEPT)  # (stamp, tilt, HM left)
 
     def add_state(self, time: float, velocities: Sequence[float]) -> list[StampedFriction]:
-        key = _stamp_key(time)
-        self.velocities[key] = tuple(velocities)
-        _trim(self.velocities)
-        return self._answer(key)
+        self.states.append((time, tuple(velocities)))
+        pour = next((p for p in self.pours if abs(p[0] - time) <= SAME_STAMP), None)
+        return [] if pour is None else [self._answer(pour, self.states[-1][1])]
 
     def add_pour(self, time: float, tilt: float, hm_mass: float) -> list[StampedFriction]:
-        key = _stamp_key(time)
-        self.pours[key] = (time, tilt, hm_mass)
-        _trim(self.pours)
-        return self._answer(key)
-
-    def _answer(self, key: int) -> list[StampedFriction]:
-        if key not in self.pours or key not in self.velocities:
+        pour = (time, tilt, hm_mass)
+        state = next((v for t, v in reversed(self.states) if abs(t - time) <= SAME_STAMP), None)
+        if state is None:
+            self.pours.append(pour)
             return []
-        time, tilt, hm_mass = self.pours.pop(key)
-        return [stamped_friction(self.estimator, time, tilt, hm_mass, self.velocities[key])]
+        return [self._answer(pour, state)]
+
+    def _answer(self, pour: tuple[float, float, float], velocities: tuple[float, ...]) -> StampedFriction:
+        if pour in self.pours:
+            self.pours.remove(pour)
+        time, tilt, hm_mass = pour
+        return stamped_friction(self.estimator, time, tilt, hm_mass, velocities)
 
 
 def stamped_friction(estimator: FrictionEstimator, time: float, tilt: float, hm_mass: float,
@@ -193,12 +196,3 @@ def stamped_friction(estimator: FrictionEstimator, time: float, tilt: float, hm_
     except InputError as exc:  # e.g. a tilt and HM no crane holds (a main hook pushing, Eq. 9)
         return StampedFriction(time, None, tuple(velocities), f"tilt {math.degrees(tilt):.1f} deg, HM "
                                f"{hm_mass / 1e3:.1f} t: {exc}")
-
-
-def _stamp_key(time: float) -> int:
-    return round(time * 1e6)
-
-
-def _trim(held: dict[int, Any]) -> None:
-    while len(held) > STATES_KEPT:
-        del held[min(held)]

@@ -204,7 +204,6 @@ class ShadowCrane:
         heard = self.answers[source]
         if heard and t <= heard[-1][0]:
             return []  # not newer than the last: a restarted node's repeat
-
         heard.append((t, value))
         if source in self.answers_lost:
             self.answers_lost.discard(source)
@@ -217,8 +216,7 @@ class ShadowCrane:
         """Step the model to the clock's time less its trail, and through each queued command
         (applied at its stamp) as far as the load cells have come. The clock's time is not held:
         what has not come by then is late anyway."""
-        fresh = wall - self.cells_heard_wall <= self.cells_wait
-        limit = max(self.cells_cover, self.wanted) if fresh else math.inf
+        limit = max(self.cells_cover, self.wanted) if self._cells_fresh(wall) else math.inf
         while self.queued and self.queued[0][0] <= limit:
             t, command = self.queued[0]
             if not self._advance_to(t, wall):
@@ -276,13 +274,16 @@ class ShadowCrane:
         return (ladle is not None and not ladle.joined and weighed is not None and weighed[0] is ladle
                 and t >= max(ladle.hooked_at, weighed[1]) - STAMP_TOLERANCE)
 
+    def _cells_fresh(self, wall: float) -> bool:
+        """Load cells heard within ``cells_wait`` of wall time: what waits for them still does."""
+        return wall - self.cells_heard_wall <= self.cells_wait
+
     def _may_step(self, until: float, wall: float) -> bool:
         """Hoist mode: the model may step on to ``until`` (clock time): the load cells have come
         that far (a new ladle hooked before it, or a charge weighed by the state it is at, would
         show), and the state it is at has its answers taken (the HM left, the friction terms), or
         none are due. False: it waits for them."""
-        cells_lost = wall - self.cells_heard_wall > self.cells_wait
-        if until > self.cells_cover + STAMP_TOLERANCE and not cells_lost:
+        if until > self.cells_cover + STAMP_TOLERANCE and self._cells_fresh(wall):
             return False
         t = self.unanswered
         if t is None:

@@ -130,3 +130,13 @@ def test_hoist_mode_answers_each_pour_state_with_its_crane_states_velocities(pla
     answers.add_state(10.2, [0.0] * 4)
     (refused,) = answers.add_pour(10.2, 0.3, -5.0)
     assert refused.estimate is None and "HM" in refused.refused
+
+
+def test_a_pour_state_answers_its_crane_state_at_epoch_stamps(plant: Plant) -> None:
+    """Live, stamps are Unix time: the float of one header stamp, converted twice on the way
+    (crane -> flow -> friction node), can differ by a few tenths of a microsecond."""
+    answers = PourStateFriction(FrictionEstimator(plant))
+    t = 1.8e9 + 0.123456
+    answers.add_state(t, [0.0] * 4)
+    (answer,) = answers.add_pour(t + 2.4e-7, 0.3, 200e3)
+    assert answer.estimate is not None and answer.time == pytest.approx(t, abs=1e-6)

@@ -65,12 +65,22 @@ def test_replay_offline_records_outputs(tmp_path: Path) -> None:
     comp = [m.message for m in msgs if m.topic == "/twin/weight_comparison"]
     assert len(pour) > 2000 and len(comp) > 2000
     assert all(abs(p.poured_mass + p.remaining_mass - p.initial_mass) < 1e-6 * p.initial_mass for p in pour)
-    assert pour[-1].remaining_mass < 1.0
+    # the last tonne still drains at 88 deg when the bag ends (as in the bag's truth)
+    assert pour[-1].remaining_mass < 0.005 * pour[-1].initial_mass
+    _no_flow_beyond_the_pours_own(pour)
     assert comp[-1].pouring_started and not math.isnan(comp[-1].mean_error_percent)
     # every field as the live flow node fills it: liquid above the lip, its head and chord
     pouring = [p for p in pour if p.pouring]
     assert pouring and all(p.volume_above_lip > 0 and p.head > 0 and p.lip_chord > 0 for p in pouring)
     assert all(math.isfinite(p.head) and math.isfinite(p.lip_chord) for p in pour)
+
+
+def _no_flow_beyond_the_pours_own(pour: list[Any]) -> None:
+    """No impossible PourRate: towards the empty angle (84.7 deg) the last tonnes drain no faster
+    than the pour ran while the head was a slab's (below 80 deg), and never beyond 5 t/s."""
+    during = max(p.mass_flow_rate for p in pour if p.tilt_angle < math.radians(80.0))
+    highest = max(p.mass_flow_rate for p in pour)
+    assert highest <= 1.01 * during and highest < 5000.0, (highest, during)
 
 
 def test_not_a_bag_exits_2(tmp_path: Path) -> None:
@@ -231,6 +241,7 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     assert "Traceback" not in proc.stderr
     pours = [m for m in read_messages(out / "charge_1_twin") if m.topic == "/twin/pour"]
     assert pours and pours[-1].message.remaining_mass < 0.01 * pours[-1].message.initial_mass
+    _no_flow_beyond_the_pours_own([m.message for m in pours])
     rows = [line for line in (out / "report.md").read_text().splitlines() if line.startswith("| charge_")]
     assert len(rows) == 3
     assert all((out / f"charge_{k}_fig14.png").stat().st_size > 10_000 for k in (1, 2, 3))

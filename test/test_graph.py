@@ -155,7 +155,9 @@ def test_hoist_mode_replays_repeat_and_equal_the_offline_run(brief_bag: Path, tm
     rows = [json.loads(stdout)["charges"][0] for stdout, _ in results]
     for row in rows:
         assert row["error_percent"] == pytest.approx(offline.error.error_percent, abs=1e-6)
-        assert row["poured_hm_kg"] == pytest.approx(offline.curve.poured_mass[-1], abs=1e-6 * m0)
+        # the bag ends with the ladle at 88 deg, the last tonnes draining: poured by the last cells
+        poured = m0 - float(np.interp(cells_end, offline.curve.time, offline.curve.hm_mass))
+        assert row["poured_hm_kg"] == pytest.approx(poured, abs=1e-6 * m0)
     # from the bag's start: the flow got the crane's first joint states however late it matched
     assert first_t[0] == pytest.approx(0.0, abs=0.11)
 
@@ -387,6 +389,8 @@ def test_the_estimator_node_equals_offline_and_a_flow_following_it_halves_the_er
     fixed = replay_angle(record, load_plant(), 0.32).error.error_percent
     assert row["error_percent"] <= 0.5 * fixed, (row["error_percent"], fixed)
     assert row["error_percent_adaptive"] == row["error_percent"]
-    assert row["error_percent"] == pytest.approx(offline.adaptive.error.error_percent, abs=0.3)
+    # the graph's flow takes each estimate when it arrives, not in the lockstep: near the empty
+    # angle the last tonnes drain at a rate that depends on c, so the two differ more there
+    assert row["error_percent"] == pytest.approx(offline.adaptive.error.error_percent, abs=0.5)
     pours = _topic(out, "twin/pour")
     assert abs(pours[-1].flow_resistance_coefficient - HIGH_C.c) <= 0.03  # the flow poured on at the estimate

@@ -290,7 +290,8 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
               f"{len(poured)} PouredMass samples, worst {worst / 1e3:.2f} t = {100 * worst / m0:.2f} % "
               f"of its charge; MeanWeightError {final[crane]['mean_error']:.2f} % (its offline "
               f"{mine.error.error_percent:.2f} %)")
-        assert max(v for _, v in poured) > 0.95 * m0 and worst <= 0.01 * m0
+        # to the charge's end (its last tonnes still draining at 88 deg when the bag ends)
+        assert max(v for _, v in poured) > 0.95 * float(mine.curve.poured_mass[-1]) and worst <= 0.01 * m0
         assert abs(final[crane]["mean_error"] - mine.error.error_percent) < 1.0
         assert {v for _, v in recorder.samples[crane, "ChargeId"]} <= {0, 1}
         # Foxglove: this crane's pour states (its weighed mass) and its own TF frames

@@ -42,7 +42,8 @@ def test_a_plan_tried_on_the_twin_meets_its_target(tmp_path: Path) -> None:
 def test_a_target_beyond_the_crane_is_listed_as_unmet(tmp_path: Path) -> None:
     proc = _plan("--target-rate", "30000", "--ramp", "2", "--out", str(tmp_path / "fast"))
     assert proc.returncode == 0, proc.stderr
-    assert "unmet: the planned rate falls" in proc.stdout and "tilt rate limit" in proc.stdout, proc.stdout
+    # 30 t/s: beyond what the lip gives even at the tilt limit (the head is bounded by the depth held)
+    assert "unmet: from" in proc.stdout and "a rate too high for the lip" in proc.stdout, proc.stdout
 
 
 def test_bad_arguments_are_one_line(tmp_path: Path) -> None:

@@ -105,7 +105,7 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
     print(f"flow restarted: resumed at t = {resumed[0]:.1f} s; worst poured mass off offline {worst / 1e3:.2f} t "
           f"= {100 * worst / m0:.2f} % of the charge")
     assert worst <= 0.01 * m0
-    assert poured[-1] > 0.99 * m0
+    assert poured[-1] > 0.99 * float(offline.curve.poured_mass[-1])  # to the end (still draining there)
     last = _topic(out, "twin/weight_comparison")[-1]
     assert last.mean_error_percent == pytest.approx(offline.error.error_percent, abs=0.3)
 

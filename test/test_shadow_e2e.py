@@ -133,7 +133,8 @@ class _Chain:
         t = np.array([s[0] - self.epoch for s in known])
         poured = np.array([s[1] for s in known])
         expected = np.interp(t, self.offline.curve.time, self.offline.curve.poured_mass)
-        assert poured.max() > 0.95 * self.offline.initial_hm_mass and len(t) > 100  # the whole charge, live
+        # the whole charge, live (to the bag's end, its last tonnes still draining at 88 deg)
+        assert poured.max() > 0.95 * float(self.offline.curve.poured_mass[-1]) and len(t) > 100
         return float(np.max(np.abs(poured - expected))), t
 
 

@@ -28,6 +28,7 @@ from ladle_twin_ros.cli.common import (
 from ladle_twin_ros.cli.progress import Progress
 from ladle_twin_ros.core.calibration import OfflineResult
 from ladle_twin_ros.core.charges import INCOMPLETE, Charge
+from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite_or_none
@@ -187,10 +188,21 @@ def _charge_json(k: int, charge: Charge | None, part: ChargeRecord, res: Offline
     the c that fits it best."""
     start, end = charge_times(charge, part)
     return _row(charge.charge_id if charge else k, start, end, res.initial_hm_mass,
-                float(res.curve.poured_mass[-1]), res.error.error_percent, res.error.error_percent_first75,
+                _poured_by_the_last_cells(part, res), res.error.error_percent,
+                res.error.error_percent_first75,
                 res.curve.c, _optimum_c(part, plant, params), bool(charge and charge.incomplete),
                 bool(charge and charge.inputs_missing(plant.charge_limits)),
                 charge.end_reason if charge else "the stream ended", joined=bool(charge and charge.joined))
+
+
+def _poured_by_the_last_cells(part: ChargeRecord, res: OfflineResult) -> float:
+    """kg poured by the charge's last load cell sample that the twin's pour reached, where its
+    comparison ends (the graph's last WeightComparison of it): a pour still draining when the bag
+    ends is taken there, not wherever a replay's last outputs happen to reach past it."""
+    curve = res.curve
+    reached = part.cells_time[part.cells_time <= curve.time[-1] + STAMP_TOLERANCE]
+    at = float(reached[-1]) if reached.size else float(curve.time[-1])
+    return res.initial_hm_mass - float(np.interp(at, curve.time, curve.hm_mass))
 
 
 def _row(charge_id: int, start: float, end: float, initial: float, poured: float, error: float,
@@ -272,7 +284,9 @@ def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result:
     if cmp is None or pour is None:
         return None
     start, end = charge_times(charge, part)
-    return _row(cid, start, end, pour.initial_mass, pour.poured_mass, cmp.mean_error_percent,
+    # poured by its last load cell sample compared, as the offline replay's row takes it
+    return _row(cid, start, end, pour.initial_mass, pour.initial_mass - cmp.simulated_hm_mass,
+                cmp.mean_error_percent,
                 cmp.mean_error_percent_first75, pour.flow_resistance_coefficient,
                 _optimum_c(part, plant, params),
                 bool(charge and charge.incomplete), False, "the stream ended", bool(pour.resumed),

@@ -1,7 +1,6 @@
 """Alarm flags for the plant HMI: limits from the site's config, raised only after a value has
-stayed beyond its limit for a hold time (of the values' own time stamps), so a single spike does
-not trip them (the flow's last ~0.4 t leaves within a few steps past 84 deg, with a brief peak
-in the rate) and a flag does not chatter around its limit."""
+stayed beyond its limit for a hold time (of the values' own time stamps), so a single stray value
+does not trip them and a flag does not chatter around its limit."""
 
 from __future__ import annotations
 

@@ -6,6 +6,17 @@ Integrating dV/dt = -q is Eq. 12 (dV_r = -q dt - dV_lad) with V_r = V - V_lad
 substituted, which gives the paper's "volume limit" for free: back-tilting
 raises V_lad, so V_r goes to zero and stays there (no negative V_r, no liquid
 created), and poured + held = initial holds exactly.
+
+The head of Eq. 11, h = V_r / A_surf, takes what stands above the lip as a slab
+on the lip plane's surface. Towards the empty angle (where the wall below the
+lip turns horizontal, 84.7 deg for the reference ladle) A_surf goes to zero and
+the slab's head to infinity: the last tonnes would leave within one step, at
+hundreds of t/s. No head can exceed the depth of the liquid held (its free
+surface above the interior's lowest point; from the empty angle on the lip is
+that point and the depth is the head itself), so the head is bounded by it
+(:func:`head`): the remainder drains at the lip's Bernoulli rate for the depth
+that is left. Below ~82 deg the bound is never reached and Eq. 11 holds as the
+paper writes it (docs/physics.md, "The empty angle").
 """
 
 from __future__ import annotations
@@ -13,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ladle_twin_ros.core.ladle_geometry import LadleTables
+from ladle_twin_ros.core.ladle_geometry import LadleTables, LipSection
 from ladle_twin_ros.core.validation import (
     InputError,
     finite,
@@ -35,15 +46,16 @@ def lip_chord(head: float, lip_radius: float) -> float:
 
 
 def flow_rate(
-    volume_above_lip: float, surface_area: float, c: float, lip_radius: float, gravity: float
+    volume_above_lip: float, surface_area: float, c: float, lip_radius: float, gravity: float,
+    head_limit: float = math.inf,
 ) -> tuple[float, float, float]:
     """Eq. 11, 14, 15: (q in m^3/s, head h in m, chord in m).
 
-    h = V_r / A_surf (Eq. 11) and q = (2/3) c L_chord sqrt(2 g) h^(3/2), which is
-    Eq. 15 written with h. ``c`` may be 0 here (no flow); the pour models require
-    c in (0, 1]. With no surface (the ladle tilted past its last liquid) and
-    liquid above the lip, the head is unbounded: q is returned as infinity and
-    the integrator pours what stands above the lip within the step.
+    h = V_r / A_surf (Eq. 11), at most ``head_limit``, and q = (2/3) c L_chord
+    sqrt(2 g) h^(3/2), which is Eq. 15 written with h. ``c`` may be 0 here (no
+    flow); the pour models require c in (0, 1]. With no surface (the ladle
+    tilted past its last liquid), liquid above the lip and no limit, the head is
+    unbounded: q is returned as infinity.
     """
     v_r = non_negative("volume_above_lip", volume_above_lip)
     area = non_negative("surface_area", surface_area)
@@ -52,10 +64,12 @@ def flow_rate(
     positive("lip_radius", lip_radius)
     if v_r == 0.0:
         return 0.0, 0.0, 0.0
-    if area <= _NO_SURFACE:
+    if not head_limit >= 0.0:
+        raise InputError(f"head_limit must be >= 0, got {head_limit!r}")
+    h = min(v_r / area if area > _NO_SURFACE else math.inf, head_limit)
+    if h == math.inf:
         return (math.inf if c > 0.0 else 0.0), math.inf, 2.0 * lip_radius
-    head = v_r / area
-    return _q(v_r, area, c, lip_radius, math.sqrt(2.0 * gravity)), head, lip_chord(head, lip_radius)
+    return _q(h, c, lip_radius, math.sqrt(2.0 * gravity)), h, lip_chord(h, lip_radius)
 
 
 _NO_SURFACE = 1e-12
@@ -65,13 +79,23 @@ _NO_SURFACE = 1e-12
 STAMP_TOLERANCE = 1e-6
 
 
-def _q(v_r: float, area: float, c: float, lip_radius: float, sqrt_2g: float) -> float:
-    """Unchecked Eq. 11, 14, 15 for the integrators' inner loops."""
+def head(tables: LadleTables, volume: float, section: LipSection) -> float:
+    """m: the head over the lip of ``volume`` held at ``section``'s tilt: Eq. 11's
+    V_r / A_surf, at most :meth:`LadleTables.head_bound` (see the module's docstring),
+    which is looked up only where the slab stands higher than the section's free head."""
+    capacity, area, free_head, theta = section
+    v_r = volume - capacity
     if v_r <= 0.0:
         return 0.0
-    if area <= _NO_SURFACE:
-        return math.inf
-    head = v_r / area
+    slab = v_r / area if area > _NO_SURFACE else math.inf
+    if slab <= free_head:
+        return slab
+    bound = tables.head_bound(theta, volume)
+    return slab if slab < bound else bound
+
+
+def _q(head: float, c: float, lip_radius: float, sqrt_2g: float) -> float:
+    """Unchecked Eq. 14, 15 for the integrators' inner loops (``head`` finite, >= 0)."""
     h = head if head < lip_radius else lip_radius
     return (4.0 / 3.0) * c * math.sqrt(h * (2.0 * lip_radius - h)) * sqrt_2g * head * math.sqrt(head)
 
@@ -91,11 +115,12 @@ class FlowState:
 def describe_flow(tables: LadleTables, time: float, tilt: float, volume: float, poured_volume: float,
                   mean_flow_rate: float, c: float, lip_radius: float, gravity: float) -> FlowState:
     """The state of the liquid held at ``tilt``: what stands above the lip (V_r = V - V_lad),
-    its head and the stream's chord (Eq. 11, 14)."""
-    cap, area = tables.lookup(tilt)
-    v_r = max(volume - cap, 0.0)
-    _, head, chord = flow_rate(v_r, area, c, lip_radius, gravity)
-    return FlowState(time, tilt, volume, poured_volume, v_r, head, chord, mean_flow_rate)
+    its head (bounded, :func:`head`) and the stream's chord (Eq. 11, 14)."""
+    section = tables.section(tilt)
+    v_r = max(volume - section[0], 0.0)
+    h = head(tables, volume, section)
+    return FlowState(time, tilt, volume, poured_volume, v_r, h, lip_chord(h, lip_radius) if v_r > 0 else 0.0,
+                     mean_flow_rate)
 
 
 class FlowModel:
@@ -144,10 +169,10 @@ class FlowModel:
         if dt == 0.0:
             self.state = self._describe(time, tilt, prev.flow_rate)
             return self.state
-        lookup = self.tables.lookup
+        section = self.tables.section
         poured = pour_step(
-            self._volume, dt, lookup(prev.tilt), lookup(0.5 * (prev.tilt + tilt)), lookup(tilt)[0],
-            self.c, self.lip_radius, math.sqrt(2.0 * self.gravity),
+            self.tables, self._volume, dt, section(prev.tilt), section(0.5 * (prev.tilt + tilt)),
+            section(tilt)[0], self.c, self.lip_radius, math.sqrt(2.0 * self.gravity),
         )
         self._volume -= poured
         self._poured += poured
@@ -156,10 +181,11 @@ class FlowModel:
 
 
 def pour_step(
+    tables: LadleTables,
     volume: float,
     dt: float,
-    start: tuple[float, float],
-    mid: tuple[float, float],
+    start: LipSection,
+    mid: LipSection,
     capacity_end: float,
     c: float,
     lip_radius: float,
@@ -167,18 +193,19 @@ def pour_step(
 ) -> float:
     """Volume poured in one midpoint step of dV/dt = -q (Eq. 12).
 
-    ``start`` and ``mid`` are (V_lad, A_surf) at the step's start and middle
-    tilt. The result never exceeds the liquid above the lip at the step's end,
-    so the integrator cannot pour liquid that sits below the lip.
+    ``start`` and ``mid`` are the ladle at the step's start and middle tilt, the
+    head over the lip bounded as :func:`head` says. The result never exceeds the
+    liquid above the lip at the step's end, so the integrator cannot pour liquid
+    that sits below the lip.
     """
     above_end = volume - capacity_end
     if above_end <= 0.0:
         return 0.0
     above_start = volume - start[0]
-    half = _q(above_start, start[1], c, lip_radius, sqrt_2g) * 0.5 * dt
-    if above_start > 0.0 and not half < above_start:  # q = inf too: no surface left, all goes
+    half = _q(head(tables, volume, start), c, lip_radius, sqrt_2g) * 0.5 * dt if above_start > 0.0 else 0.0
+    if above_start > 0.0 and not half < above_start:  # a stream that outruns the step: all above goes
         return above_end
-    q2 = _q(volume - half - mid[0], mid[1], c, lip_radius, sqrt_2g)
+    q2 = _q(head(tables, volume - half, mid), c, lip_radius, sqrt_2g)
     poured = q2 * dt
     return poured if poured < above_end else above_end
 

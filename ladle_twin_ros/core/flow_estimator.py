@@ -158,12 +158,14 @@ class FlowEstimator:
     def _propagate(self, v: float, c: float, offset: float, t0: float, t1: float) -> float:
         n = max(1, math.ceil((t1 - t0) / self.settings.step - 1e-9))
         dt = (t1 - t0) / n
-        lookup, clamp = self.tables.lookup, self._clamp
+        tables, clamp = self.tables, self._clamp
+        section = tables.section
         a = clamp(self._tilt_at(t0) + offset)
         for k in range(n):
             tb = t0 + (k + 1) * dt
             b = clamp(self._tilt_at(tb) + offset)
-            v -= pour_step(v, dt, lookup(a), lookup(0.5 * (a + b)), lookup(b)[0], c, self.lip, self.sqrt_2g)
+            v -= pour_step(tables, v, dt, section(a), section(0.5 * (a + b)), section(b)[0], c,
+                           self.lip, self.sqrt_2g)
             a = b
         return v
 
@@ -245,7 +247,8 @@ class FlowEstimator:
         t0 = est.time
         tilt0 = self._tilt_at(t0)
         v, c = float(self.x[0]), est.c
-        lookup, clamp = self.tables.lookup, self._clamp
+        tables, clamp = self.tables, self._clamp
+        lookup, section = tables.lookup, tables.section
         held: dict[float, float] = {}
         empty_at = math.inf
         left = 0.01 * self.initial / self.rho
@@ -255,7 +258,8 @@ class FlowEstimator:
             t = k * step
             tilt = min(max(tilt0 + rate * t, self.tilt_min), self.tilt_max)
             b = clamp(tilt + offset)
-            v -= pour_step(v, step, lookup(a), lookup(0.5 * (a + b)), lookup(b)[0], c, self.lip, self.sqrt_2g)
+            v -= pour_step(tables, v, step, section(a), section(0.5 * (a + b)), lookup(b)[0], c, self.lip,
+                           self.sqrt_2g)
             a = b
             for mark in (10.0, 30.0):
                 if mark not in held and t >= mark - 1e-9:

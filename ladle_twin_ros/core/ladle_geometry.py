@@ -16,9 +16,10 @@ Gauss-Legendre quadrature, so results are accurate to ~1e-7 relative.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache, cached_property
 
 import numpy as np
@@ -44,14 +45,31 @@ class LiquidRegion:
     surface_area: float  # free-surface area, m^2
 
 
+# The ladle at one tilt, as the flow over the lip needs it (a plain tuple: the integrators make
+# one per step): V_lad (m^3), A_surf (m^2), the free head (m: heads up to it are below
+# LadleTables.head_bound whatever is held), theta (rad).
+LipSection = tuple[float, float, float, float]
+
+# Depths at which a tilt's liquid volumes are tabulated for LadleTables.head_bound: quadratic
+# spacing, dense near the bottom where a little liquid lies in a thin wedge.
+_DEPTH_FRACTIONS = np.linspace(0.0, 1.0, 48) ** 2
+DepthRow = tuple[list[float], list[float]]  # volumes (m^3, increasing) held to each depth (m)
+
+
 @dataclass(frozen=True)
 class LadleTables:
-    """V_lad and A_surf sampled on a uniform tilt grid, linearly interpolated."""
+    """V_lad and A_surf sampled on a uniform tilt grid, linearly interpolated, and the bound on
+    the head over the lip (:meth:`head_bound`) from rows of volume by depth (a tilt's row is
+    computed the first time a pour needs it)."""
 
     theta_min: float  # rad
     step: float  # rad
     capacity: FloatArray  # V_lad, m^3
     surface_area: FloatArray  # A_surf, m^2
+    free_head: FloatArray  # m, see LipSection
+    geometry: LadleGeometry = field(compare=False, repr=False)
+    empty_row: DepthRow = field(compare=False, repr=False)  # at the empty angle
+    _depth_rows: dict[int, DepthRow] = field(default_factory=dict, init=False, compare=False, repr=False)
 
     @property
     def theta(self) -> FloatArray:
@@ -83,6 +101,55 @@ class LadleTables:
         grid = self.theta
         return np.interp(theta, grid, self.capacity), np.interp(theta, grid, self.surface_area)
 
+    def section(self, theta: float) -> LipSection:
+        """V_lad, A_surf and the free head at ``theta`` (rad, within the table)."""
+        cap, area = self.lookup(theta)
+        pos = (theta - self.theta_min) / self.step
+        i = min(int(pos), self.capacity.size - 2)
+        free = self.free_head
+        return cap, area, float(free[i] + (pos - i) * (free[i + 1] - free[i])), theta
+
+    def sections(self, theta: FloatArray) -> list[LipSection]:
+        """:meth:`section` at each of ``theta`` (no range check: callers validate theta first)."""
+        grid = self.theta
+        return list(zip(*(np.interp(theta, grid, values).tolist()
+                          for values in (self.capacity, self.surface_area, self.free_head)),
+                        np.asarray(theta, dtype=float).tolist(), strict=True))
+
+    def head_bound(self, theta: float, volume: float) -> float:
+        """m: the most the free surface of ``volume`` held at ``theta`` can stand above the lip.
+
+        The head over the lip grows with the tilt and never exceeds the depth of the liquid (its
+        free surface above the interior's lowest point; from the empty angle on the lip is that
+        point and the depth is the head). So the head is at most the depth at ``theta`` and, before
+        the empty angle, at most the depth the liquid would have there. Non-decreasing in the tilt,
+        as the head is (test_geometry checks both on the table)."""
+        pos = (theta - self.theta_min) / self.step
+        i = min(max(int(pos), 0), self.capacity.size - 2)
+        rows = self._depth_rows
+        below = _depth_of(rows.get(i) or self._depth_row(i), volume)
+        above = _depth_of(rows.get(i + 1) or self._depth_row(i + 1), volume)
+        depth = below + (pos - i) * (above - below)
+        if theta < self.geometry.empty_angle:
+            return min(depth, _depth_of(self.empty_row, volume))
+        return depth
+
+    def _depth_row(self, row: int) -> DepthRow:
+        self._depth_rows[row] = self.geometry.depth_row(self.theta_min + self.step * row)
+        return self._depth_rows[row]
+
+
+def _depth_of(row: DepthRow, volume: float) -> float:
+    """The depth to which ``volume`` fills, linear between the row's points (clamped at its ends)."""
+    volumes, depths = row
+    k = bisect.bisect_right(volumes, volume)
+    if k <= 0:
+        return depths[0]
+    if k >= len(volumes):
+        return depths[-1]
+    v0, v1 = volumes[k - 1], volumes[k]
+    return depths[k - 1] + (depths[k] - depths[k - 1]) * (volume - v0) / (v1 - v0)
+
 
 class LadleGeometry:
     """Frustum interior of the ladle with its pouring lip on the rim at +x."""
@@ -99,6 +166,20 @@ class LadleGeometry:
         """pi H / 3 (r_b^2 + r_b r_t + r_t^2)."""
         rb, rt = self.r_bottom, self.r_top
         return math.pi * self.depth / 3.0 * (rb * rb + rb * rt + rt * rt)
+
+    @cached_property
+    def empty_angle(self) -> float:
+        """rad: the tilt at which the wall below the lip turns horizontal and the ladle holds
+        nothing below the lip any more (the lip level with the bottom's rim)."""
+        return math.atan2(self.depth, self.r_top - self.r_bottom)
+
+    def depth_row(self, theta: float) -> DepthRow:
+        """The volumes held at ``theta`` to depths from 0 to the whole interior's (quadratically
+        spaced), the depth measured from the interior's lowest point."""
+        lo, hi = self.level_range(theta)
+        depth = _DEPTH_FRACTIONS * (hi - lo)
+        volumes = np.maximum.accumulate([self.region(theta, lo + d).volume for d in depth.tolist()])
+        return volumes.tolist(), depth.tolist()
 
     def lip_level(self, theta: float) -> float:
         """Level s of the plane through the lip point (r_top, 0, depth)."""
@@ -226,11 +307,18 @@ class LadleGeometry:
         grid = theta_min + step * np.arange(n)
         capacity = np.empty(n)
         area = np.empty(n)
-        for i, th in enumerate(grid):
-            reg = self.region(float(th), self.lip_level(float(th)))
+        lip_height = np.empty(n)  # above the interior's lowest point: 0 from the empty angle on
+        for i, th in enumerate(grid.tolist()):
+            reg = self.region(th, self.lip_level(th))
             capacity[i] = reg.volume
             area[i] = reg.surface_area
-        return LadleTables(theta_min, step, capacity, area)
+            lip_height[i] = self.lip_level(th) - self.level_range(th)[0]
+        # the head bound is the lesser of a depth at least the lip's height and, before the empty
+        # angle, the depth there of at least what the lip holds (the bound grows with the volume)
+        empty_row = self.depth_row(self.empty_angle)
+        at_empty = np.interp(capacity, empty_row[0], empty_row[1])
+        free_head = np.where(grid < self.empty_angle, np.minimum(lip_height, at_empty), lip_height)
+        return LadleTables(theta_min, step, capacity, area, np.maximum(free_head, 0.0), self, empty_row)
 
 
 TABLE_STEP = math.radians(0.1)

@@ -118,19 +118,16 @@ def simulate_angle_pour(
         raise InputError("tilts: samples outside the ladle tables' range")
 
     mid_tilt = 0.5 * (tilt[:-1] + tilt[1:])
-    cap, area = tables.lookup_many(tilt)
-    cap_mid, area_mid = tables.lookup_many(mid_tilt)
+    at, mid = tables.sections(tilt), tables.sections(mid_tilt)
     steps = np.diff(grid)
     sqrt_2g = math.sqrt(2.0 * gravity)
     volume = np.empty(n + 1)
     volume[0] = v = v0
-    cap_l, area_l = cap.tolist(), area.tolist()
-    cap_mid_l, area_mid_l, steps_l = cap_mid.tolist(), area_mid.tolist(), steps.tolist()
+    steps_l = steps.tolist()
     c_at = ([c] * n if c_schedule is None else
             np.interp(0.5 * (grid[:-1] + grid[1:]), c_schedule[0], c_schedule[1]).tolist())
     for k in range(n):
-        v -= pour_step(v, steps_l[k], (cap_l[k], area_l[k]), (cap_mid_l[k], area_mid_l[k]),
-                       cap_l[k + 1], c_at[k], lip_radius, sqrt_2g)
+        v -= pour_step(tables, v, steps_l[k], at[k], mid[k], at[k + 1][0], c_at[k], lip_radius, sqrt_2g)
         volume[k + 1] = v
     hm = volume * density
     poured = m0 - hm

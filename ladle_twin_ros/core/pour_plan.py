@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ladle_twin_ros.core.flow import FlowModel, _q
+from ladle_twin_ros.core.flow import FlowModel, _q, head
 from ladle_twin_ros.core.friction import FrictionEstimator
 from ladle_twin_ros.core.kinematics import CommandSeries, FloatArray, aux_pin_offset, commands_from_tilt
 from ladle_twin_ros.core.ladle_geometry import LadleTables, tables_for
@@ -140,8 +140,8 @@ class FlowInverse:
         self.theta_max = min(tip_out_limit(plant), tables.theta_max)
 
     def q(self, volume: float, theta: float) -> float:
-        cap, area = self.tables.lookup(theta)
-        return _q(volume - cap, area, self.c, self.lip_radius, self.sqrt_2g)
+        h = head(self.tables, volume, self.tables.section(theta))
+        return _q(h, self.c, self.lip_radius, self.sqrt_2g)
 
     def lip_angle(self, volume: float, lo: float) -> float:
         """The tilt at which the liquid reaches the lip (V_lad(theta) = V)."""

@@ -186,8 +186,8 @@ def plot_charge_panels(name: str, record: ChargeRecord, plant: Plant, calibratio
         gross = measured[inside] + plant.ladle.empty_mass
         err.plot(record.cells_time[inside], np.abs(measured[inside] - simulated) / gross * 100.0, "-",
                  color=colour, lw=0.8, label=label)
-    # the last tonnes leave within one flow step at the empty angle (a one-step spike): the
-    # scales follow the rest of the pour
+    # a stray load cell sample (a jolt, a dropout) makes a spike in the error: the scales follow
+    # the rest of the pour
     for ax in (flow_ax, err):
         top = max(float(np.percentile(np.asarray(line.get_ydata(), dtype=float), 99.0))
                   for line in ax.get_lines())

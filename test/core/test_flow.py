@@ -56,16 +56,23 @@ def test_conservation_and_back_tilt(tables: LadleTables, plant: Plant) -> None:
     v0 = model.initial_volume
     tilt_deg = np.concatenate([np.linspace(0, 45, 3000), np.linspace(45, 30, 1000),
                                np.linspace(30, 95, 4000)])
-    poured_prev = 0.0
+    poured_prev = peak = 0.0
     for k, deg in enumerate(tilt_deg):
         state = model.step(0.01 * (k + 1), math.radians(float(deg)))
+        peak = max(peak, state.flow_rate)
         assert abs(state.volume + state.poured_volume - v0) <= 1e-9 * v0
         assert state.poured_volume >= poured_prev  # never un-pours
         if 3000 < k < 4000:  # back-tilting from 45 to 30 deg: the flow stops, no liquid appears
             assert state.volume_above_lip == pytest.approx(0.0, abs=1e-6) or state.flow_rate >= 0
         poured_prev = state.poured_volume
-    assert state.volume == pytest.approx(0.0, abs=1e-12)  # emptied past ~85 deg
-    assert state.flow_rate == 0.0
+    # past the empty angle (84.7 deg) nothing is held below the lip: the rest drains at the
+    # lip's rate for the depth that is left (never more than the pour's own peak), held at
+    # 95 deg to the last gram within a minute
+    assert state.volume_above_lip == state.volume > 0.1
+    for _ in range(6000):
+        state = model.step(state.time + 0.01, math.radians(95.0))
+        assert 0.0 <= state.flow_rate <= peak
+    assert state.volume * plant.hm_density == pytest.approx(0.0, abs=1e-3)
 
 
 def test_back_tilt_stops_flow(tables: LadleTables, plant: Plant) -> None:

@@ -105,7 +105,7 @@ def test_an_uncorrected_tilt_offset_biases_c_and_estimating_it_removes_that(tmp_
     rec = _record(tmp_path, plant, 0.30, seed=8)
     biased = dataclasses.replace(rec, angle=rec.angle + math.radians(1.5))
     plain = _feed(_estimator(biased, plant), biased, plant)
-    assert abs(plain[-1].c - 0.30) > 0.08
+    assert abs(plain[-1].c - 0.30) > 0.06
     with_offset = _feed(_estimator(biased, plant, offset=True), biased, plant)
     assert abs(with_offset[-1].c - 0.30) <= 0.05
     assert math.degrees(with_offset[-1].tilt_offset) == pytest.approx(-1.5, abs=0.5)

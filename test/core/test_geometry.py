@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from ladle_twin_ros.core.flow import head
 from ladle_twin_ros.core.ladle_geometry import LadleGeometry, LadleTables
 from ladle_twin_ros.core.plant import Plant
 
@@ -123,3 +124,46 @@ def test_table_interpolation_error(tables: LadleTables, geometry: LadleGeometry)
     assert worst_area[84.0] < 1e-3
     with pytest.raises(ValueError, match="outside the ladle tables"):
         tables.lookup(math.radians(150))
+
+
+def _true_head(geometry: LadleGeometry, theta: float, volume: float) -> float:
+    return geometry.liquid(theta, volume).level - geometry.lip_level(theta)
+
+
+def test_the_head_bound_lies_between_the_true_head_and_the_depth_and_grows_with_the_tilt(
+        tables: LadleTables, geometry: LadleGeometry) -> None:
+    """LadleTables.head_bound: never below the head the free surface really has over the lip (so
+    it bounds only what is unphysical), never above the depth of the liquid held, non-decreasing
+    in the tilt (so the flow at a held volume is), and the true head itself from the empty angle
+    on, where the lip is the interior's lowest point."""
+    empty = geometry.empty_angle
+    assert math.degrees(empty) == pytest.approx(84.685, abs=1e-3)  # atan(depth / (r_top - r_bottom))
+    assert geometry.capacity_below_lip(empty + 1e-6) < 1e-9 < geometry.capacity_below_lip(empty - 0.01)
+    for volume in (0.05, 0.3, 1.0, 3.0, 8.0):
+        thetas = [th for th in np.arange(math.radians(70.0), math.radians(110.0), math.radians(0.05)).tolist()
+                  if tables.lookup(th)[0] < volume]
+        bounds = [tables.head_bound(th, volume) for th in thetas]
+        assert np.all(np.diff(bounds) >= -1e-9), volume
+        for th, bound in zip(thetas[::7], bounds[::7], strict=True):
+            true = _true_head(geometry, th, volume)
+            depth = geometry.liquid(th, volume).level - geometry.level_range(th)[0]
+            # the tables interpolate in the tilt (0.1 deg) and the volume (48 depths a row)
+            assert true - 2e-3 <= bound <= depth + 2e-3, (volume, math.degrees(th))
+            if th > empty + tables.step:
+                assert bound == pytest.approx(true, abs=2e-3), (volume, math.degrees(th))
+
+
+def test_eq_11_holds_unbounded_where_a_pour_runs(tables: LadleTables) -> None:
+    """Below 80 deg the bound is above any head a pour has there (< 0.4 m, up to 4 m^3 above the
+    lip): the paper's h = V_r / A_surf holds as written; it binds only towards the empty angle."""
+    bound_at = []
+    for deg in np.arange(5.0, 90.0, 0.5).tolist():
+        section = tables.section(math.radians(deg))
+        for v_r in (0.5, 2.0, 4.0):
+            slab = v_r / section[1] if section[1] > 0.0 else math.inf
+            h = head(tables, section[0] + v_r, section)
+            if h < slab * (1.0 - 1e-9):
+                bound_at.append(deg)
+            elif deg < 80.0:
+                assert h == pytest.approx(slab, rel=1e-12)
+    assert min(bound_at) >= 80.0 and max(bound_at) == 89.5

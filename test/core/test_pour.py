@@ -29,10 +29,11 @@ def test_pour_mass_curve(tables: LadleTables, plant: Plant) -> None:
     assert curve.hm_mass[0] == plant.hm_mass
     assert np.all(np.diff(curve.hm_mass) <= 0)
     np.testing.assert_allclose(curve.hm_mass + curve.poured_mass, plant.hm_mass, rtol=1e-12)
-    assert curve.hm_mass[-1] == pytest.approx(0.0, abs=1e-6)
-    # kg/s: a plausible charging rate while the model's small-head assumption holds; the
-    # last < 0.4 t leaves within a few steps once A_surf -> 0 near 85 deg (README).
-    assert curve.mass_flow_rate[curve.hm_mass > 1000.0].max() < 3000.0
+    # tilted on past the empty angle (84.7 deg) for 100 s: what is left drains, to a few grams
+    assert curve.hm_mass[-1] == pytest.approx(0.0, abs=1e-3)
+    # kg/s: a plausible charging rate throughout, the last tonnes too: where A_surf -> 0 the
+    # head is bounded by the depth of the liquid held (flow.head)
+    assert curve.mass_flow_rate.max() < 3000.0
     assert np.all(curve.mass_flow_rate >= 0)
 
 

@@ -62,16 +62,20 @@ def test_a_profile_table_is_followed(plant: Plant) -> None:
 
 def test_the_whole_charge_is_tipped_out_never_above_the_rate(plant: Plant) -> None:
     plan = plan_pour(plant, CHARGE, 0.32, FlowTarget(2500.0, 10.0))
-    assert not plan.unmet, plan.unmet
+    # near the empty angle the head is bounded by the depth held: the rate stays the same from
+    # ~81.5 to 84.7 deg, which the tilt must cross faster than the drives can (a dip, said)
+    assert len(plan.unmet) <= 1, plan.unmet
+    for unmet in plan.unmet:
+        assert "short of the target" in unmet and "tilt rate limit" in unmet, unmet
+        at = plan.flow_start + float(unmet.split(" at ")[1].split(" s ")[0])
+        assert float(np.interp(at, plan.time, plan.hm_mass)) < 0.1 * CHARGE
     assert plan.poured == pytest.approx(CHARGE, rel=1e-4)
     # tipped out as far as the crane's loads stay physical (the twin's friction model holds)
     assert float(plan.tilt.max()) == pytest.approx(tip_out_limit(plant)) and 95.0 < math.degrees(plan.tilt.max()) < 110
     _, rate, _ = _forward(plant, plan.time, plan.tilt, 0.32)
-    # the model's own tip-out: what stands above the lip when its surface vanishes (near 85 deg)
-    # goes within one step; apart from that step the flow never exceeds the target
-    above = rate > 2500.0 * 1.01
-    print(f"above the target: {np.count_nonzero(above)} steps of 10 ms, max {rate.max():.0f} kg/s")
-    assert np.count_nonzero(above) <= 3
+    # the last tonnes too drain at the lip's rate for the depth left: never above the target
+    print(f"max {rate.max():.0f} kg/s")
+    assert rate.max() <= 2500.0 * 1.01
 
 
 def test_the_tilt_rate_and_the_drives_stay_within_their_limits(plant: Plant) -> None:
@@ -85,14 +89,14 @@ def test_the_tilt_rate_and_the_drives_stay_within_their_limits(plant: Plant) -> 
 
 def test_what_cannot_be_met_is_said(plant: Plant) -> None:
     too_fast = plan_pour(plant, CHARGE, 0.32, FlowTarget(30000.0, 5.0))
-    assert any("short of the target" in u and "tilt rate limit" in u for u in too_fast.unmet), too_fast.unmet
+    assert any("even the tilt limit" in u and "too high for the lip" in u for u in too_fast.unmet), too_fast.unmet
     sudden = plan_pour(plant, CHARGE, 0.32, FlowTarget(2500.0, 0.0, 200000.0))
     assert any("short of the target" in u for u in sudden.unmet), sudden.unmet
     more = plan_pour(plant, CHARGE, 0.32, FlowTarget(2500.0, 10.0, 400000.0))
     assert any("more than the charge" in u for u in more.unmet) and more.poured == pytest.approx(CHARGE, rel=1e-4)
     # a crane that could tilt fast: then a small ladle's last tonnes cannot keep a high rate
     nimble = dataclasses.replace(plant, crane=dataclasses.replace(plant.crane, max_tilt_rate=math.radians(60.0)))
-    small = plan_pour(nimble, 30000.0, 0.32, FlowTarget(20000.0, 1.0, 29500.0))
+    small = plan_pour(nimble, 30000.0, 0.32, FlowTarget(3000.0, 1.0, 29500.0))
     assert any("even the tilt limit" in u and "the ladle nearly empty" in u for u in small.unmet), small.unmet
 
 

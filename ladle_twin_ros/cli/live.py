@@ -210,10 +210,12 @@ def _row(charge_id: int, start: float, end: float, initial: float, poured: float
          end_reason: str, node_restarted: bool | None = None,
          summary: str | None = None, *, joined: bool = False) -> dict[str, object]:
     """One charge of ``replay --json``, in the same keys whether offline or from the live graph
-    (which adds whether a node restarted and where the row comes from)."""
+    (which adds whether a node restarted and where the row comes from); a value not known (a
+    charge the twin did not follow: NaN) is null."""
     row: dict[str, object] = {
         "charge_id": charge_id, "start_s": start, "end_s": end, "initial_hm_kg": initial,
-        "poured_hm_kg": poured, "error_percent": error, "error_percent_first75": first75, "c": c,
+        "poured_hm_kg": finite_or_none(poured), "error_percent": finite_or_none(error),
+        "error_percent_first75": finite_or_none(first75), "c": finite_or_none(c),
         "optimum_c": optimum_c, "incomplete": incomplete, "inputs_missing": inputs_missing,
         "joined_mid_charge": joined}
     if node_restarted is not None:
@@ -434,8 +436,9 @@ def _print_live_rows(rows: list[dict[str, object]], result: ReplayResult, severa
                  if row.get(f)]
         optimum = row["optimum_c"]
         name = f"charge {row['charge_id']}: " if several else ""
-        print(f"  {name}error % over the pour: "
-              f"{row['error_percent']:.2f}  first 75 %: {row['error_percent_first75']:.2f}{samples}"
+        error, first75 = (row[k] if row[k] is not None else math.nan for k in ("error_percent",
+                                                                              "error_percent_first75"))
+        print(f"  {name}error % over the pour: {error:.2f}  first 75 %: {first75:.2f}{samples}"
               + (f", optimum c {optimum:.3f}" if isinstance(optimum, float) else "")
               + (f" [{', '.join(flags)}]" if flags else ""), file=out)
         marks = row.get("c_estimate_at")

@@ -201,12 +201,14 @@ def pour_step(
     above_end = volume - capacity_end
     if above_end <= 0.0:
         return 0.0
-    above_start = volume - start[0]
-    half = _q(head(tables, volume, start), c, lip_radius, sqrt_2g) * 0.5 * dt if above_start > 0.0 else 0.0
-    if above_start > 0.0 and not half < above_start:  # a stream that outruns the step: all above goes
-        return above_end
-    q2 = _q(head(tables, volume - half, mid), c, lip_radius, sqrt_2g)
-    poured = q2 * dt
+    half = 0.0
+    if volume > start[0]:
+        half = _q(head(tables, volume, start), c, lip_radius, sqrt_2g) * 0.5 * dt
+        if not half < volume - start[0]:  # a stream that outruns the step: all above goes
+            return above_end
+    if volume - half <= mid[0]:
+        return 0.0
+    poured = _q(head(tables, volume - half, mid), c, lip_radius, sqrt_2g) * dt
     return poured if poured < above_end else above_end
 
 

@@ -178,8 +178,27 @@ class LadleGeometry:
         spaced), the depth measured from the interior's lowest point."""
         lo, hi = self.level_range(theta)
         depth = _DEPTH_FRACTIONS * (hi - lo)
-        volumes = np.maximum.accumulate([self.region(theta, lo + d).volume for d in depth.tolist()])
-        return volumes.tolist(), depth.tolist()
+        return np.maximum.accumulate(self.volumes_below(theta, lo + depth)).tolist(), depth.tolist()
+
+    def volumes_below(self, theta: float, levels: FloatArray) -> FloatArray:
+        """:meth:`region`'s volume below each of ``levels`` at once (the same quadrature, the
+        segments between the kinks stacked: an empty one weighs nothing)."""
+        c, s = math.cos(theta), abs(math.sin(theta))
+        if s < _SIN_EPS:
+            return np.array([self._upright_region(c, level).volume for level in levels.tolist()])
+        rb, k, depth = self.r_bottom, self.taper, self.depth
+        cuts = [np.zeros_like(levels), np.full_like(levels, depth)]
+        for denom, num in ((c - k * s, levels + s * rb), (c + k * s, levels - s * rb)):
+            cuts.append(np.clip(num / denom, 0.0, depth) if abs(denom) > 1e-15 else np.zeros_like(levels))
+        bounds = np.sort(np.stack(cuts, axis=1), axis=1)
+        half = 0.5 * (bounds[:, 1:] - bounds[:, :-1])[:, :, None]
+        z = bounds[:, :-1, None] + half * (_GL_NODES + 1.0)
+        r = rb + k * z
+        a = (c * z - levels[:, None, None]) / s
+        ac = np.clip(a, -r, r)
+        cut = r * r * np.arccos(ac / r) - ac * np.sqrt(np.maximum(r * r - ac * ac, 0.0))
+        seg = np.where(a <= -r, math.pi * r * r, np.where(np.abs(a) < r, cut, 0.0))
+        return np.asarray((half * _GL_WEIGHTS * seg).sum(axis=(1, 2)), dtype=np.float64)
 
     def lip_level(self, theta: float) -> float:
         """Level s of the plane through the lip point (r_top, 0, depth)."""

@@ -16,7 +16,9 @@ summary holds the weighed and poured
 HM, the comparator's means (Table 3), the c poured with, the c that fits the charge best (an
 angle-driven fit over the charge's tilts and load cells: injected, or left to the caller,
 :meth:`ChargeSummary.fitted`) and flags. A charge whose measured HM never fell (a ladle
-lifted and set down) has no summary, as it is no charge.
+lifted and set down) has no summary, as it is no charge. A ladle weighed that poured while the
+twin gave nothing of it (the flow node down, hoist mode joining mid-pour) has one all the same:
+incomplete, "not followed" and why in its end reason, its twin values NaN, never made up.
 """
 
 from __future__ import annotations
@@ -124,6 +126,7 @@ class _Charge:
     end_reason: str = ""
     incomplete: bool = False
     joined: bool = False
+    followed: bool = True  # False: a ladle that poured while the twin gave nothing of it (so far)
 
     def belongs(self, charge_id: int, initial: float) -> bool:
         # the flow reuses a number after a lift without a pour: a new weighing is a new charge
@@ -180,6 +183,14 @@ class ShiftLog:
         self.tracker.add_cells(time, hm_mass)
         now = self.tracker.current
         if before is not None and now is not before:  # the ladle left the hooks, or the next came
+            weighed, poured_from = before.initial_hm_mass, before.pour_started_at
+            if self.open is None and weighed is not None and poured_from is not None:
+                # it poured, and nothing of it from the twin yet: its summary says so, unless the
+                # twin's outputs of it come after all (trailing) and it is compared as any other
+                self.open = _Charge(before.charge_id, before.hooked_at, weighed, math.nan, self._ladle,
+                                    self._restarted, pour_start=poured_from, joined=before.joined,
+                                    followed=False)
+                self._restarted = False
             self._end(time, "set down" if now is None else "a new ladle came")
             self._ladle, self._weighed_to = ChargeSamples(), -math.inf
         weighs_hm = now is not None and self.phase != ChargePhase.SETTING_DOWN
@@ -213,6 +224,8 @@ class ShiftLog:
             self._ladle.initial_hm_mass = initial_hm_mass
             self._restarted = False
         self.tracker.add_tilt(time, tilt)
+        if not charge.followed:  # the twin's outputs of it came after all
+            charge.followed, charge.c = True, c
         charge.twin_heard = self._cells_to
         charge.poured = poured_hm_mass
         charge.restarted = charge.restarted or resumed
@@ -299,6 +312,8 @@ class ShiftLog:
         assert k.end is not None
         self._over.append((k.charge_id, k.initial))
         last = k.last
+        if not k.followed:
+            return self._not_followed(k)
         if last is None or not last.pouring_started:
             return None  # lifted and set down without a pour: no charge
         gap = k.samples.longest_gap()
@@ -309,3 +324,16 @@ class ShiftLog:
                                 k.restarted, k.joined,
                                 samples=k.samples.copy())  # a fit elsewhere sees no later sample
         return summary if self.fit is None else summary.fitted(self.fit)
+
+    def _not_followed(self, k: _Charge) -> ChargeSummary:
+        """A ladle that poured while the twin gave nothing of it: incomplete, and why."""
+        assert k.end is not None
+        self.finished += 1
+        why = ("joined mid-pour, and hoist mode follows only a charge weighed upright (the crane model "
+               "starts upright)" if k.joined else "the twin gave no output of it")
+        gap = k.samples.longest_gap()
+        reason = f"{k.end_reason}; not followed: {why}"
+        return ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, reason, k.initial, math.nan,
+                             math.nan, math.nan, 0, math.nan, math.nan, gap, True,
+                             bool(gap > self.limits.max_gap), k.restarted, k.joined,
+                             fit_failure="not followed")

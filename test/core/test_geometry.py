@@ -167,3 +167,12 @@ def test_eq_11_holds_unbounded_where_a_pour_runs(tables: LadleTables) -> None:
             elif deg < 80.0:
                 assert h == pytest.approx(slab, rel=1e-12)
     assert min(bound_at) >= 80.0 and max(bound_at) == 89.5
+
+
+def test_the_volumes_of_a_depth_row_are_the_regions(geometry: LadleGeometry) -> None:
+    for deg in (-5.0, 0.0, 45.0, 84.6, 84.7, 88.0, 119.0):
+        theta = math.radians(deg)
+        lo, hi = geometry.level_range(theta)
+        levels = np.linspace(lo - 0.1, hi + 0.1, 29)
+        expected = [geometry.region(theta, level).volume for level in levels.tolist()]
+        np.testing.assert_allclose(geometry.volumes_below(theta, levels), expected, rtol=1e-12, atol=1e-12)

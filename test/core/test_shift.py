@@ -34,9 +34,11 @@ class _Fit:
 
 
 def _drive(day: Day, fit: _Fit | None = None, finish: bool = True, restart_at: float | None = None,
-           deferred: bool = False) -> tuple[ShiftLog, list[ChargeSummary], dict[int, float]]:
+           deferred: bool = False, silent: tuple[int, ...] = ()) -> tuple[ShiftLog, list[ChargeSummary],
+                                                                         dict[int, float]]:
     """Feed a day as the nodes do; returns the log, its summaries and each charge's last mean
-    error as the comparator published it. ``deferred``: the log does not fit (the node does)."""
+    error as the comparator published it. ``deferred``: the log does not fit (the node does);
+    ``silent``: charges the twin gives nothing of."""
     log = ShiftLog(EMPTY, CAPACITY, ChargeLimits(), None if deferred else fit or _Fit())
     flow = ChargeTracker(EMPTY, CAPACITY)  # the flow node's numbering of the charges
     comparator: WeightComparator | None = None
@@ -51,7 +53,7 @@ def _drive(day: Day, fit: _Fit | None = None, finish: bool = True, restart_at: f
         on_hooks, due = log.add_cells(t, hm)
         summaries += due
         charge = flow.current
-        if charge is None or charge.initial_hm_mass is None:
+        if charge is None or charge.initial_hm_mass is None or charge.charge_id in silent:
             continue
         simulated = max(hm, 0.0) * (1.0 + TWIN_BIAS)
         new, due = log.add_pour(t, charge.charge_id, tilt, charge.initial_hm_mass,
@@ -250,3 +252,19 @@ def test_the_twin_trailing_by_seconds_gives_each_charge_once_and_whole() -> None
     for got, want in zip(summaries, in_step, strict=True):
         assert got.poured_hm_mass == want.poured_hm_mass and got.sample_count == want.sample_count
         assert got.mean_error_percent == pytest.approx(want.mean_error_percent)
+
+
+@pytest.mark.parametrize("set_down", [True, False])
+def test_a_charge_the_twin_gave_nothing_of_ends_incomplete_and_the_next_is_clean(set_down: bool) -> None:
+    """The ladle poured while the twin was silent (hoist mode joining mid-pour, the flow node
+    down): a summary all the same, incomplete and why, nothing made up; the next charge's means
+    are its own, whether it is set down or the stream ends with it on the hooks."""
+    day = hooks_only(0.0, 5.0) + pour(5.0, 330000.0) + hooks_only(65.0, 20.0) + pour(85.0, 310000.0)
+    _, summaries, means = _drive(day + (hooks_only(145.0, 10.0) if set_down else []), silent=(1,))
+    first, second = summaries
+    assert first.charge_id == 1 and first.incomplete and "not followed: the twin gave no output" in first.end_reason
+    assert first.initial_hm_mass == pytest.approx(330000.0) and 15.0 < first.pour_start < 17.0
+    assert all(math.isnan(v) for v in (first.poured_hm_mass, first.mean_error_percent, first.c,
+                                       first.optimum_c)) and first.sample_count == 0
+    assert second.charge_id == 2 and not second.incomplete and second.mean_error_percent == means[2]
+    assert 0.0 < second.mean_error_percent < 1.0 and 1 not in means

@@ -270,14 +270,31 @@ def test_plc_sim_rate_6_carries_crane_time_charge_after_charge(tmp_path: Path) -
     assert final["ChargeState"] in ("ladle hooked", "weighed", "pouring", "returned")
 
 
-@pytest.mark.parametrize("order", ["twin first", "PLC first"])
+def _away_while_weighing(chain: _Chain, sim: subprocess.Popen[str], rate: float) -> subprocess.Popen[str]:
+    """plc-sim stopped 1 s into the round (the ladle upright, being weighed) and started again
+    on the same epoch at 7 s: 6 s of the bag without load cells, longer than the weighing window."""
+    def at(bag_time: float) -> None:
+        while time.time() < chain.epoch + bag_time / rate:
+            time.sleep(0.05)
+    assert time.time() < chain.epoch + 1.0 / rate, "plc-sim came up after the round began"
+    at(1.0)
+    sim.send_signal(signal.SIGTERM)
+    sim.wait(timeout=10)
+    at(7.0)
+    return subprocess.Popen([*chain.sim_cmd, "--epoch", f"{chain.epoch:.6f}"], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+
+
+@pytest.mark.parametrize("order", ["twin first", "PLC first", "PLC away while weighing"])
 def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, tmp_path: Path) -> None:
     """plc-sim --loop at rate 3, the first round already mid-pour when the twin first hears it:
     the PLC comes up at 50 % of the pour with the twin waiting for it, or the PLC plays from 15 s
-    into the round and the twin starts after it. Through the bridge, the graph and the HMI the
-    first round's summary says the charge was joined mid-pour (LastCharge.JoinedMidCharge), its
-    error is what the twin saw (within the alarm limit), not a charge that looks whole; the next
-    round is weighed upright and summarized clean, as the offline replay."""
+    into the round and the twin starts after it, or the PLC goes away 1 s into the round (the
+    ladle upright, being weighed) for longer than the weighing window. Through the bridge, the
+    graph and the HMI the first round's summary says the charge was joined mid-pour
+    (LastCharge.JoinedMidCharge), its error is what the twin saw (within the alarm limit), not a
+    charge that looks whole; the next round is weighed upright and summarized clean, as the
+    offline replay."""
     rate = 3.0
     chain = _Chain(tmp_path, rate=rate, loop=True, spec=LOOP_SPEC)
     half = float(np.interp(0.5, chain.offline.curve.poured_mass / chain.offline.initial_hm_mass,
@@ -288,12 +305,15 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, tmp_
     graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     if order == "twin first":
         time.sleep(START_DELAY)  # the graph up, its bridge trying the PLC every second
-    joined_at = half if order == "twin first" else 15.0
-    sim = subprocess.Popen([*chain.sim_cmd, "--start-in", str(-joined_at / rate)], stdout=subprocess.PIPE,
+    joined_at = {"twin first": half, "PLC first": 15.0}.get(order, 1.0)
+    start_in = START_DELAY if order == "PLC away while weighing" else -joined_at / rate
+    sim = subprocess.Popen([*chain.sim_cmd, "--start-in", str(start_in)], stdout=subprocess.PIPE,
                            stderr=subprocess.DEVNULL, text=True)
     assert sim.stdout is not None
     line = sim.stdout.readline()
     chain.epoch = float(line.split("bag start at Unix time ")[1].split()[0])
+    if order == "PLC away while weighing":
+        sim = _away_while_weighing(chain, sim, rate)
 
     async def watch() -> None:
         client = await connect_trusted(chain.hmi_endpoint, chain.certs, time.time() + 90.0)
@@ -320,7 +340,10 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, tmp_
     print(f"{order}: joined at bag t = {joined_at:.1f} s (or later): {first}; next round {second}; "
           f"offline {chain.offline.error.error_percent:.2f} %")
     assert first["LastCharge.JoinedMidCharge"] is True
-    assert first["LastCharge.InitialMass"] < 0.99 * chain.offline.initial_hm_mass  # the HM left then
+    if order == "PLC away while weighing":  # back before or as the pour began: about all of it
+        assert first["LastCharge.InitialMass"] < 1.005 * chain.offline.initial_hm_mass
+    else:
+        assert first["LastCharge.InitialMass"] < 0.99 * chain.offline.initial_hm_mass  # the HM left then
     assert first["LastCharge.MeanWeightError"] < 5.0  # what it saw, within the alarm limit
     assert second["LastCharge.JoinedMidCharge"] is False
     assert second["LastCharge.InitialMass"] == pytest.approx(chain.offline.initial_hm_mass, rel=1e-6)

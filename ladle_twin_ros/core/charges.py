@@ -125,6 +125,9 @@ class ChargeTracker:
         # after them (the streams reach a node in no set order) still tells which weigh it tilted
         self._unweighed: deque[tuple[float, float]] = deque(maxlen=UNWEIGHED_KEPT)
         self._join_from = -math.inf  # a weighing where it stands starts from a tilt after this
+        # the load cells resumed after an outage longer than the weighing window, unweighed: the
+        # ladle may have tilted meanwhile, so only a tilt stamped after the outage began tells
+        self._outage_from = -math.inf
 
     @property
     def charge_id(self) -> int | None:
@@ -166,7 +169,7 @@ class ChargeTracker:
             return []
         finished: list[Charge] = []
         if self.current is not None and self._last_cells is not None:
-            self.current.input_gap = max(self.current.input_gap, time - self._last_cells)
+            self._gap(self._last_cells, time)
         self._last_cells = time
         self._last_hm = hm_mass
         on_hooks = hm_mass + self.empty > self.limits.ladle_present * self.empty
@@ -204,6 +207,17 @@ class ChargeTracker:
         return self._end(time, "the stream ended", incomplete=True)
 
     # --- internals ------------------------------------------------------------------------
+    def _gap(self, last: float, time: float) -> None:
+        """The load cells silent from ``last`` to ``time``: the charge's longest gap; one longer
+        than the weighing window before the ladle was weighed, and what was weighed before says
+        nothing of the ladle now (it may have tilted, poured): weighed afresh from here, upright
+        by a tilt heard since the outage began, or where it stands."""
+        assert self.current is not None
+        self.current.input_gap = max(self.current.input_gap, time - last)
+        if self.phase == ChargePhase.HOOKED and time - last > self.limits.weigh_window:
+            self._weigher = self._new_weigher()
+            self._outage_from = self._join_from = last
+
     def _upright_at(self, time: float) -> bool:
         """Upright at ``time`` by the last tilt sample stamped at or before it: the streams reach a
         node in no set order (a backlog of tilts may run ahead of the load cells). A ladle is
@@ -229,7 +243,7 @@ class ChargeTracker:
         self.phase = ChargePhase.HOOKED
         self._weigher = self._new_weigher()
         self._unweighed.clear()
-        self._join_from = -math.inf
+        self._join_from = self._outage_from = -math.inf
         self._low_hm = self._returned_hm = math.inf
 
     def _weigh(self, time: float, hm_mass: float) -> None:
@@ -237,6 +251,10 @@ class ChargeTracker:
         (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`), if it can be one."""
         assert self.current is not None
         self._unweighed.append((time, hm_mass))
+        k = bisect_right(self._tilts, (time, math.inf))
+        if self._outage_from > -math.inf and (k == 0 or self._tilts[k - 1][0] <= self._outage_from):
+            self._join(time)  # no tilt heard since the outage: upright or not, that one will tell
+            return
         if not self._upright_at(time):
             self._weigher = self._new_weigher()
             self._join(time)
@@ -248,18 +266,20 @@ class ChargeTracker:
 
     def _join(self, time: float) -> None:
         """Weigh a ladle tilted before its weighing where it stands: the median of the load cells
-        over ``JOIN_WINDOW`` s from the first tilt sample out of upright, the HM left at their
-        middle stamp (a falling pour's median is its middle's); it is pouring, or about to. By
-        stamps, so whether the tilt or the load cells came first does not matter."""
+        over ``JOIN_WINDOW`` s from the first of them at or after the first tilt sample out of
+        upright (the tilt may come back from an outage before the load cells do), the HM left at
+        their middle stamp (a falling pour's median is its middle's); it is pouring, or about to.
+        By stamps, so whether the tilt or the load cells came first does not matter."""
         assert self.current is not None
         since = max(self.current.hooked_at, self._join_from)
         tilted = next((t for t, a in self._tilts if t > since + 1e-6 and abs(a) >= self.limits.upright_tilt),
                       None)
-        if tilted is None or time <= tilted + JOIN_WINDOW:
-            return  # the window is not over yet
-        window = [(t, m) for t, m in self._unweighed if tilted - 1e-6 <= t <= tilted + JOIN_WINDOW]
-        if not window:
+        if tilted is None:
             return
+        after = [(t, m) for t, m in self._unweighed if t >= tilted - 1e-6]
+        if not after or time <= after[0][0] + JOIN_WINDOW:
+            return  # the window is not over yet
+        window = [(t, m) for t, m in after if t <= after[0][0] + JOIN_WINDOW]
         weighed = statistics.median(m for _, m in window)
         if not 0.0 < weighed <= self.capacity:  # no hot metal (or more than a ladle): again from here
             self._join_from = time

@@ -193,6 +193,10 @@ class ShiftLog:
                 self._restarted = False
             self._end(time, "set down" if now is None else "a new ladle came")
             self._ladle, self._weighed_to = ChargeSamples(), -math.inf
+        elif self.open is not None and now is not None and now.charge_id == self.open.charge_id:
+            # the twin's first output of it came before the load cells of its hook (the streams
+            # reach the node in no set order): the charge began at the hook all the same
+            self.open.start = min(self.open.start, now.hooked_at)
         weighs_hm = now is not None and self.phase != ChargePhase.SETTING_DOWN
         if weighs_hm:
             self._weighed_to = time

@@ -210,6 +210,39 @@ def test_a_weighing_cut_short_by_the_tilt_is_weighed_where_it_stands() -> None:
     assert charge.initial_hm_mass == pytest.approx(330000.0 * (1 - (charge.weighed_at - 10.0) / 40.0), rel=1e-3)
 
 
+@pytest.mark.parametrize("tilt_first", [True, False])
+@pytest.mark.parametrize("tilt_ahead", [0.0, 3.0])
+@pytest.mark.parametrize("back_at, joined", [(7.0, False), (27.0, True)])
+def test_after_an_outage_longer_than_the_weighing_window_only_a_new_tilt_tells(
+        back_at: float, joined: bool, tilt_ahead: float, tilt_first: bool) -> None:
+    """Both streams away from 1 s (the ladle upright, being weighed) for longer than the 5 s
+    weighing window, the tilt read every 2 s: the load cells before the outage and the tilt heard
+    before it say nothing of the ladle after it. Back at 7 s the ladle is still upright (until
+    20 s): weighed afresh, not joined; back at 27 s it had tilted and begun to pour: weighed where
+    it stands, flagged, whichever stream comes first, also when the tilt came back ``tilt_ahead``
+    s before the load cells (the stale upright tilt weighed it whole)."""
+    upright = [(0.1 * k, 330000.0, 0.0) for k in range(100)]
+    day = [s for s in upright + pour(10.0, 330000.0) + hooks_only(70.0, 5.0)
+           if s[0] < 1.0 or s[0] >= back_at - tilt_ahead - 1e-9]
+    tracker = ChargeTracker(EMPTY, CAPACITY)
+    for t, hm, tilt in day:
+        video = round(t * 10) % 20 == 0
+        if video and tilt_first:
+            tracker.add_tilt(t, tilt)
+        if t < 1.0 or t >= back_at - 1e-9:
+            tracker.add_cells(t, hm)
+        if video and not tilt_first:
+            tracker.add_tilt(t, tilt)
+    (charge,) = tracker.charges
+    assert charge.joined is joined and charge.weighed_at is not None and charge.weighed_at >= back_at
+    assert not charge.incomplete
+    if joined:  # the median of 1 s of the falling load cells from the first tilt heard since
+        assert charge.initial_hm_mass == pytest.approx(330000.0 * (1 - (charge.weighed_at - 20.0) / 40.0),
+                                                       rel=1e-3)
+    else:
+        assert charge.initial_hm_mass == pytest.approx(330000.0)
+
+
 def test_a_join_weighs_the_same_whichever_stream_comes_first() -> None:
     """Joined at 50 %: the tilt every 2 s (video), the load cells at 10 Hz, fed in stamp order or
     each second's load cells before that second's tilt (a player's slice): the same weighing."""

@@ -268,3 +268,38 @@ def test_a_charge_the_twin_gave_nothing_of_ends_incomplete_and_the_next_is_clean
                                        first.optimum_c)) and first.sample_count == 0
     assert second.charge_id == 2 and not second.incomplete and second.mean_error_percent == means[2]
     assert 0.0 < second.mean_error_percent < 1.0 and 1 not in means
+
+
+@pytest.mark.parametrize("ahead", [0.0, 2.0])
+def test_a_charge_begins_at_its_hook_whichever_stream_comes_first(ahead: float) -> None:
+    """A charge joined mid-pour (the recording begins at 25 s), the twin's pour states reaching
+    the log ``ahead`` s of stamps before the load cells of the same time (the streams come in no
+    set order): the summary is the same, the charge beginning at its hook (the first load cells),
+    not at the twin's first output (its weighing, a second later)."""
+    day = [s for s in hooks_only(0.0, 5.0) + pour(5.0, 330000.0) + hooks_only(65.0, 10.0) if s[0] >= 25.0]
+    flow = ChargeTracker(EMPTY, CAPACITY)
+    pours = []
+    for t, hm, tilt in day:
+        flow.add_tilt(t, tilt)
+        flow.add_cells(t, hm)
+        charge = flow.current
+        if charge is not None and charge.initial_hm_mass is not None:
+            pours.append((t, charge.charge_id, tilt, charge.initial_hm_mass, max(hm, 0.0) * (1.0 + TWIN_BIAS),
+                          charge.joined))
+    log = ShiftLog(EMPTY, CAPACITY, ChargeLimits(), _Fit())
+    summaries: list[ChargeSummary] = []
+    comparator = None
+    for t, hm, _ in day:
+        while pours and pours[0][0] <= t + ahead:
+            stamp, cid, tilt, m0, simulated, joined = pours.pop(0)
+            new, due = log.add_pour(stamp, cid, tilt, m0, m0 - simulated, 0.3, joined=joined)
+            summaries += due
+            comparator = WeightComparator(m0, EMPTY) if new else comparator
+        on_hooks, due = log.add_cells(t, hm)
+        summaries += due
+        if on_hooks and log.comparing and comparator is not None:
+            summaries += log.add_comparison(t, comparator.update(hm, max(hm, 0.0) * (1.0 + TWIN_BIAS)))
+    summaries += log.finish(day[-1][0])
+    (summary,) = summaries
+    assert summary.start == pytest.approx(25.0) and summary.end == pytest.approx(65.0)
+    assert summary.joined and not summary.incomplete

@@ -1,7 +1,7 @@
 # Parameters of the twin's nodes (ladle-twin run / replay --params, launch/twin.launch.py).
 # Names, defaults and checks: ladle_twin_ros/params.py (this file holds its defaults, a test
 # keeps them equal). Every node also has stale_timeout (s of wall time without an expected input
-# -> STALE), diagnostics_period, reject_warn_hold and state_dir; plant_file "" = the shipped
+# -> STALE), diagnostics_period, reject_warn_hold, cells_wait and state_dir; plant_file "" = the shipped
 # config/reference_plant.yaml. A float parameter needs a float value (5.0, not 5), as in ROS.
 crane_model_node:
   ros__parameters:

@@ -35,9 +35,12 @@ class NodeParams:
     diagnostics_period: float = 1.0  # s
     reject_warn_hold: float = 30.0  # s of WARN after the last dropped sample
     state_dir: str = ""  # where a node keeps its state across a restart ("": nothing is kept)
+    # s of wall time without load cells after which a node that follows them (a new ladle there
+    # changes what a sample stamped past them means) takes them as lost and goes on without them
+    cells_wait: float = 1.0
 
     def check(self) -> None:
-        for name in ("stale_timeout", "diagnostics_period", "reject_warn_hold"):
+        for name in ("stale_timeout", "diagnostics_period", "reject_warn_hold", "cells_wait"):
             _positive(self, name)
 
 

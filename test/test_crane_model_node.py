@@ -19,13 +19,19 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import stamp_seconds
-from ladle_twin_ros.nodes.common import CELLS_WAIT, STREAM_QOS, TWIN_QOS, to_stamp
+from ladle_twin_ros.nodes.common import STREAM_QOS, TWIN_QOS, to_stamp
 from ladle_twin_ros.topics import CELLS_TOPIC, HOIST_TOPIC, JOINT_STATES_TOPIC
 
 PLANT = load_plant()
 HOOKS = PLANT.crane.main_hook_mass, PLANT.crane.aux_hook_mass
 LADLE = PLANT.ladle.empty_mass + 300e3
 FULL = HOOKS[0] + 0.6 * LADLE, HOOKS[1] + 0.4 * LADLE
+
+
+# s of wall time the node waits for late load cells (default 1): long here, so that the order
+# each test sends is what the node sees however slow the machine is, and a wait for cells (which
+# the tests say must not happen) stands out from the pace of the machine
+CELLS_WAIT = 5.0
 
 
 class CraneFeed:
@@ -36,6 +42,7 @@ class CraneFeed:
         ns = f"/crane_{uuid.uuid4().hex[:8]}"
         self.proc = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.crane_model_node", "--ros-args",
                                       "-p", "use_sim_time:=true", "-p", "diagnostics_period:=0.2",
+                                      "-p", f"cells_wait:={CELLS_WAIT}",
                                       "-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"])
         rclpy.init()
         self.node = rclpy.create_node("crane_feed_test", namespace=ns)

@@ -115,6 +115,7 @@ class ChargeTracker:
         self._next_id = 1
         self._tilt: float | None = None
         self._last_cells: float | None = None
+        self._newest_cells = -math.inf  # the newest load cell stamp (they may come out of order)
         self._weigher = self._new_weigher()
         self._last_hm = math.nan
         self._low_hm = math.inf  # the least HM since the pour began (a rise above it: a new ladle)
@@ -169,8 +170,9 @@ class ChargeTracker:
             return []
         finished: list[Charge] = []
         if self.current is not None and self._last_cells is not None:
-            self._gap(self._last_cells, time)
+            self._gap(time)
         self._last_cells = time
+        self._newest_cells = max(self._newest_cells, time)
         self._last_hm = hm_mass
         on_hooks = hm_mass + self.empty > self.limits.ladle_present * self.empty
         if self.phase == ChargePhase.NO_LADLE:
@@ -207,13 +209,14 @@ class ChargeTracker:
         return self._end(time, "the stream ended", incomplete=True)
 
     # --- internals ------------------------------------------------------------------------
-    def _gap(self, last: float, time: float) -> None:
-        """The load cells silent from ``last`` to ``time``: the charge's longest gap; one longer
-        than the weighing window before the ladle was weighed, and what was weighed before says
-        nothing of the ladle now (it may have tilted, poured): weighed afresh from here, upright
-        by a tilt heard since the outage began, or where it stands."""
-        assert self.current is not None
-        self.current.input_gap = max(self.current.input_gap, time - last)
+    def _gap(self, time: float) -> None:
+        """The charge's longest gap; and no load cells stamped from the newest before to ``time``
+        for longer than the weighing window, the ladle not weighed yet: what was weighed before
+        says nothing of the ladle now (it may have tilted, poured): weighed afresh from here,
+        upright by a tilt heard since the outage began, or where it stands."""
+        assert self.current is not None and self._last_cells is not None
+        self.current.input_gap = max(self.current.input_gap, time - self._last_cells)
+        last = self._newest_cells
         if self.phase == ChargePhase.HOOKED and time - last > self.limits.weigh_window:
             self._weigher = self._new_weigher()
             self._outage_from = self._join_from = last

@@ -46,15 +46,14 @@ def lip_chord(head: float, lip_radius: float) -> float:
 
 
 def flow_rate(
-    volume_above_lip: float, surface_area: float, c: float, lip_radius: float, gravity: float,
-    head_limit: float = math.inf,
+    volume_above_lip: float, surface_area: float, c: float, lip_radius: float, gravity: float
 ) -> tuple[float, float, float]:
-    """Eq. 11, 14, 15: (q in m^3/s, head h in m, chord in m).
+    """Eq. 11, 14, 15 as the paper writes them: (q in m^3/s, head h in m, chord in m).
 
-    h = V_r / A_surf (Eq. 11), at most ``head_limit``, and q = (2/3) c L_chord
-    sqrt(2 g) h^(3/2), which is Eq. 15 written with h. ``c`` may be 0 here (no
-    flow); the pour models require c in (0, 1]. With no surface (the ladle
-    tilted past its last liquid), liquid above the lip and no limit, the head is
+    h = V_r / A_surf (Eq. 11) and q = (2/3) c L_chord sqrt(2 g) h^(3/2), which is
+    Eq. 15 written with h. ``c`` may be 0 here (no flow); the pour models require
+    c in (0, 1] and bound the head (:func:`head`). With no surface (the ladle
+    tilted past its last liquid) and liquid above the lip, the slab's head is
     unbounded: q is returned as infinity.
     """
     v_r = non_negative("volume_above_lip", volume_above_lip)
@@ -64,11 +63,9 @@ def flow_rate(
     positive("lip_radius", lip_radius)
     if v_r == 0.0:
         return 0.0, 0.0, 0.0
-    if not head_limit >= 0.0:
-        raise InputError(f"head_limit must be >= 0, got {head_limit!r}")
-    h = min(v_r / area if area > _NO_SURFACE else math.inf, head_limit)
-    if h == math.inf:
+    if area <= _NO_SURFACE:
         return (math.inf if c > 0.0 else 0.0), math.inf, 2.0 * lip_radius
+    h = v_r / area
     return _q(h, c, lip_radius, math.sqrt(2.0 * gravity)), h, lip_chord(h, lip_radius)
 
 

@@ -96,11 +96,6 @@ class LadleTables:
             float(area[i] + f * (area[i + 1] - area[i])),
         )
 
-    def lookup_many(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Vectorised :meth:`lookup` (no range check: callers validate theta first)."""
-        grid = self.theta
-        return np.interp(theta, grid, self.capacity), np.interp(theta, grid, self.surface_area)
-
     def section(self, theta: float) -> LipSection:
         """V_lad, A_surf and the free head at ``theta`` (rad, within the table)."""
         cap, area = self.lookup(theta)

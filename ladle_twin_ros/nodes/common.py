@@ -115,10 +115,6 @@ MESSAGE_CLASSES: dict[str, type] = {
 # (what it did after it, before its death, is done again from there)
 CHECKPOINT_PERIOD = 0.2
 
-# s of wall time without load cells after which a node that follows them (a new ladle there
-# changes what a sample stamped past them means) takes them as lost and goes on without them
-CELLS_WAIT = 1.0
-
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}

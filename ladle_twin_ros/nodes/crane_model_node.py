@@ -38,7 +38,6 @@ from ladle_twin_ros.core.link_poses import (
 from ladle_twin_ros.core.shadow_crane import ModelSample, ShadowCrane
 from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
-    CELLS_WAIT,
     ERROR,
     LATEST_QOS,
     OK,
@@ -72,8 +71,9 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         saved = self.checkpoints.load()
         lost_state_at = float(saved["time"]) if saved and "time" in saved else None
         hoist = self.params.mode == "hoist"
-        self.crane = ShadowCrane(self.plant, self.params.time_step, self.params.publish_period, CELLS_WAIT,
-                                 lost_state_at, hoist=hoist, weigh_window=self.params.weigh_window)
+        p = self.params
+        self.crane = ShadowCrane(self.plant, p.time_step, p.publish_period, p.cells_wait, lost_state_at,
+                                 hoist=hoist, weigh_window=p.weigh_window)
         if lost_state_at is not None:
             self.get_logger().error(f"restarted mid-run: the crane's state at t = {lost_state_at:.2f} s "
                                     "is lost; the model starts over upright (hoist-mode results from here "
@@ -92,7 +92,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         static = [_transform(t, Time()) for t in (root, *fixed_transforms(self.urdf_joints))]
         self.static_pub = self.writer(TF_STATIC_TOPIC, TFMessage)
         self.static_pub.publish(TFMessage(transforms=static))  # stamp 0: valid at any time
-        self.create_timer(CELLS_WAIT / 4, self._late, clock=self.wall_clock)
+        self.create_timer(self.params.cells_wait / 4, self._late, clock=self.wall_clock)
         # before the commands': a load cell sample and the commands of the same moment are taken
         # cell first, so a new ladle's crane starts at its hook, not at a command after it
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)

@@ -21,7 +21,6 @@ from ladle_twin_ros.core.charge_flow import ChargeFlow, FlowSettings, PourOutput
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
-    CELLS_WAIT,
     CHECKPOINT_PERIOD,
     LATEST_QOS,
     OK,
@@ -53,7 +52,7 @@ class FlowNode(TwinNode[FlowParams]):
                                 self.params.initial_hm_mass, self.params.weigh_window)
         self.flow = ChargeFlow(self.plant, settings)  # the crane's day, charge by charge
         self.cells_heard_wall = -math.inf  # when the last load cell sample came (wall time)
-        self.create_timer(CELLS_WAIT / 4, self._cells_late, clock=self.wall_clock)
+        self.create_timer(self.params.cells_wait / 4, self._cells_late, clock=self.wall_clock)
         self.pub = self.writer(POUR_TOPIC)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         if self.mode == "angle":
@@ -98,10 +97,11 @@ class FlowNode(TwinNode[FlowParams]):
         self._out(self.flow.add_tilt(stamp_seconds(msg.header.stamp), tilt))
 
     def _cells_late(self) -> None:
-        """Load cells lost (a PLC outage, a restarted reader: none heard for CELLS_WAIT): integrate
+        """Load cells lost (a PLC outage, a restarted reader: none heard for cells_wait): integrate
         the waiting tilt. Load cells that come but trail the tilts (a loaded machine) are waited
         for: a tilt past a new ladle's hook is the next charge's, and only they tell."""
-        if self.flow.waiting is not None and time.monotonic() - self.cells_heard_wall > CELLS_WAIT:
+        lost = time.monotonic() - self.cells_heard_wall > self.params.cells_wait
+        if self.flow.waiting is not None and lost:
             self._out(self.flow.drain(wait_for_cells=False))
 
     def _out(self, outputs: list[PourOutput]) -> None:

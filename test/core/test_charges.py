@@ -267,3 +267,18 @@ def test_a_join_weighs_the_same_whichever_stream_comes_first() -> None:
     assert a.joined and b.joined
     assert b.weighed_at == pytest.approx(a.weighed_at, abs=1e-9)
     assert b.initial_hm_mass == pytest.approx(a.initial_hm_mass, rel=1e-9)
+
+
+def test_stamps_going_back_are_no_outage() -> None:
+    """Load cells whose stamps fall back into the first second between whole seconds (a PLC whose
+    seconds field is stuck at 0, as the fuzz bag `stamps_zero` has it): no gap of their newest
+    stamp is longer than the weighing window, so the ladle is weighed upright as it is."""
+    upright = [(0.1 * k, 330000.0, 0.0) for k in range(100)]
+    tracker = ChargeTracker(EMPTY, CAPACITY)
+    for t, hm, tilt in upright + pour(10.0, 330000.0) + hooks_only(70.0, 5.0):
+        whole = abs(t - round(t)) < 1e-9
+        if whole and round(t) % 2 == 0:
+            tracker.add_tilt(t, tilt)
+        tracker.add_cells(t if whole else t % 1.0, hm)
+    (charge,) = tracker.charges
+    assert not charge.joined and charge.initial_hm_mass == pytest.approx(330000.0)

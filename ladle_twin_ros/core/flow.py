@@ -15,8 +15,8 @@ hundreds of t/s. No head can exceed the depth of the liquid held (its free
 surface above the interior's lowest point; from the empty angle on the lip is
 that point and the depth is the head itself), so the head is bounded by it
 (:func:`head`): the remainder drains at the lip's Bernoulli rate for the depth
-that is left. Below ~82 deg the bound is never reached and Eq. 11 holds as the
-paper writes it (docs/physics.md, "The empty angle").
+that is left. Below 80 deg the bound is not reached by any head a pour has there,
+and Eq. 11 holds as the paper writes it (docs/physics.md, "The empty angle").
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ class FlowState:
 
 
 def describe_flow(tables: LadleTables, time: float, tilt: float, volume: float, poured_volume: float,
-                  mean_flow_rate: float, c: float, lip_radius: float, gravity: float) -> FlowState:
+                  mean_flow_rate: float, lip_radius: float) -> FlowState:
     """The state of the liquid held at ``tilt``: what stands above the lip (V_r = V - V_lad),
     its head (bounded, :func:`head`) and the stream's chord (Eq. 11, 14)."""
     section = tables.section(tilt)
@@ -152,8 +152,7 @@ class FlowModel:
         self.state = self._describe(finite("start_time", start_time), start_tilt, 0.0)
 
     def _describe(self, time: float, tilt: float, mean_q: float) -> FlowState:
-        return describe_flow(self.tables, time, tilt, self._volume, self._poured, mean_q, self.c,
-                             self.lip_radius, self.gravity)
+        return describe_flow(self.tables, time, tilt, self._volume, self._poured, mean_q, self.lip_radius)
 
     def step(self, time: float, tilt: float) -> FlowState:
         """Advance from the last state to ``time`` with the tilt going linearly to ``tilt``."""

@@ -78,7 +78,7 @@ def _charge_events(charge: ReplayedCharge, plant: Plant, topics: dict[str, str])
         t = float(curve.time[k])
         state = describe_flow(tables, t, float(curve.tilt[k]), float(curve.hm_mass[k]) / rho,
                               float(curve.poured_mass[k]) / rho, float(curve.mass_flow_rate[k]) / rho,
-                              curve.c, plant.ladle.lip_radius, plant.gravity)
+                              plant.ladle.lip_radius)
         events.append((t, topics[POUR_TOPIC], msgtype("PourState"), pour_t(
             header=ros_header(t, "ladle"), charge_id=charge.charge_id, resumed=False,
             joined_mid_charge=charge.joined,

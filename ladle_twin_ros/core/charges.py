@@ -226,11 +226,16 @@ class ChargeTracker:
         node in no set order (a backlog of tilts may run ahead of the load cells). A ladle is
         hooked upright: a tilt from before its hook is the last ladle's (spliced at full tilt, or
         the crane model's old ladle until it has the new one)."""
-        k = bisect_right(self._tilts, (time, math.inf))
+        last = self._tilt_at_or_before(time)
         # (the crane model's last state of the old ladle is stamped at the hook, to rounding)
-        if k == 0 or (self.current is not None and self._tilts[k - 1][0] <= self.current.hooked_at + 1e-6):
+        if last is None or (self.current is not None and last[0] <= self.current.hooked_at + 1e-6):
             return True
-        return abs(self._tilts[k - 1][1]) < self.limits.upright_tilt
+        return abs(last[1]) < self.limits.upright_tilt
+
+    def _tilt_at_or_before(self, time: float) -> tuple[float, float] | None:
+        """The last tilt sample (stamp, tilt) stamped at or before ``time``."""
+        k = bisect_right(self._tilts, (time, math.inf))
+        return self._tilts[k - 1] if k else None
 
     def _upright(self) -> bool:
         # no tilt heard yet counts as upright: a ladle is hooked upright, and the load cells of a
@@ -254,8 +259,8 @@ class ChargeTracker:
         (:class:`~ladle_twin_ros.core.comparison.ChargeWeigher`), if it can be one."""
         assert self.current is not None
         self._unweighed.append((time, hm_mass))
-        k = bisect_right(self._tilts, (time, math.inf))
-        if self._outage_from > -math.inf and (k == 0 or self._tilts[k - 1][0] <= self._outage_from):
+        last = self._tilt_at_or_before(time)
+        if self._outage_from > -math.inf and (last is None or last[0] <= self._outage_from):
             self._join(time)  # no tilt heard since the outage: upright or not, that one will tell
             return
         if not self._upright_at(time):

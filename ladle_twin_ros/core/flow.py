@@ -168,7 +168,7 @@ class FlowModel:
         section = self.tables.section
         poured = pour_step(
             self.tables, self._volume, dt, section(prev.tilt), section(0.5 * (prev.tilt + tilt)),
-            section(tilt)[0], self.c, self.lip_radius, math.sqrt(2.0 * self.gravity),
+            self.tables.lookup(tilt)[0], self.c, self.lip_radius, math.sqrt(2.0 * self.gravity),
         )
         self._volume -= poured
         self._poured += poured

@@ -159,12 +159,12 @@ class FlowEstimator:
         n = max(1, math.ceil((t1 - t0) / self.settings.step - 1e-9))
         dt = (t1 - t0) / n
         tables, clamp = self.tables, self._clamp
-        section = tables.section
+        lookup, section = tables.lookup, tables.section
         a = clamp(self._tilt_at(t0) + offset)
         for k in range(n):
             tb = t0 + (k + 1) * dt
             b = clamp(self._tilt_at(tb) + offset)
-            v -= pour_step(tables, v, dt, section(a), section(0.5 * (a + b)), section(b)[0], c,
+            v -= pour_step(tables, v, dt, section(a), section(0.5 * (a + b)), lookup(b)[0], c,
                            self.lip, self.sqrt_2g)
             a = b
         return v

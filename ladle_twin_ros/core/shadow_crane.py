@@ -7,8 +7,8 @@ can be tested as plain calls:
   at the times the PLC stamped them; a command older than the model is applied at once, and said;
 - the streams come independently, so a command stamped past where the next load cell sample is
   due waits for it (or for the clock's trail, :meth:`ShadowCrane.tick`), at most ``cells_wait``
-  of wall time: a new ladle shows first in the load cells, and a command after its hook belongs
-  to its fresh crane;
+  of wall time without them (:class:`~ladle_twin_ros.core.input_wait.InputWait`): a new ladle
+  shows first in the load cells, and a command after its hook belongs to its fresh crane;
 - a crane's day brings ladle after ladle and the model's ladle never leaves its hooks, so each new
   ladle (:class:`~ladle_twin_ros.core.charges.ChargeTracker`) gets a fresh crane, upright, holding
   the drives' command, from its hook on, as the offline pipeline replays each charge on a crane of
@@ -27,9 +27,11 @@ can be tested as plain calls:
   would act after a delay the machine sets, and no replay would repeat: so the model steps on
   from a state only with its answers, once the state is of a weighed charge (stamped at or after
   the load cell sample that completed the weighing: the load cells up to the state tell, and the
-  flow answers from then on). Before, and between charges, it holds what it has. An answer that
-  does not come within ``cells_wait`` of wall time (a node down) is gone without: said, and not
-  waited for again until it comes.
+  flow answers from then on). Before, and between charges, it holds what it has. A node whose
+  answers stop (none for ``cells_wait`` of wall time while the model waits: a node down) is gone
+  without: said, and not waited for again until it answers. One that answers a backlog (the
+  states of a weighing window, answered at once when the weighing completes) is waited for: it
+  is not down, and going on without it would make the replay depend on the machine's pace.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.crane_model import CraneModel, CraneState, DriveCommand
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.friction import FrictionTerms
+from ladle_twin_ros.core.input_wait import InputWait
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
@@ -88,14 +91,17 @@ class ShadowCrane:
         self.unanswered: float | None = None  # hoist mode: the state the model is at, until answered
         self.answers: dict[str, list[tuple[float, Any]]] = {FLOW: [], FRICTION: []}  # (stamp, value)
         self.answers_lost: set[str] = set()  # not waited for, until they come again
-        self.waiting_since: float | None = None  # wall time
+        # (the state's stamp, the wall time it began to wait): each state waits afresh (one left
+        # unanswered for a fresh crane must not make the next ladle's first state late at once)
+        self.waiting_since: tuple[float, float] | None = None
+        self.answered_wall: dict[str, float] = {}  # when each source last answered, wall time
         self.next_hook: float | None = None  # a new ladle's hook, taken when the model steps to it
         self.hm_mass_heard: tuple[float, float] | None = None  # (stamp, kg) of the last pour state
         self.cells_stamps: deque[float] = deque(maxlen=CELLS_PERIOD_SAMPLES)  # the newest ones
         # a new ladle shows first in the next load cell sample, one period on: what is stamped
         # before that is the old crane's (load cells sparser than the commands hold few of them)
         self.cells_cover = -math.inf
-        self.cells_heard_wall = -math.inf
+        self.cells_hold = InputWait(cells_wait)
         self.queued: list[tuple[float, DriveCommand]] = []  # commands ahead of the load cells
         self.wanted = -math.inf  # the clock's time less the trail: where the model is to be
         self.origin: float | None = None  # clock time of model time 0
@@ -135,8 +141,8 @@ class ShadowCrane:
         hm_mass = weighed_hm_mass(main_hoist_kg, aux_hoist_kg, self.plant)
         if hm_mass is None:
             return []
-        heard_before = math.isfinite(self.cells_heard_wall)
-        self.cells_heard_wall = wall
+        heard_before = self.cells_hold.heard_at is not None
+        self.cells_hold.heard(wall)
         if not self.cells_stamps or t > self.cells_stamps[-1]:
             self.cells_stamps.append(t)
             period = min((b - a for a, b in itertools.pairwise(self.cells_stamps)), default=0.0)
@@ -169,8 +175,7 @@ class ShadowCrane:
     def late(self, wall: float) -> list[ModelSample]:
         """Called every so often: what waits for load cells or answers late or lost (a PLC outage,
         a node down) goes on without them once they are ``cells_wait`` late."""
-        if self.queued or self.unanswered is not None:
-            self._run(wall)
+        self._run(wall)
         return self._take()
 
     def set_friction_terms(self, t: float, terms: Sequence[FrictionTerms], wall: float) -> list[ModelSample]:
@@ -205,6 +210,7 @@ class ShadowCrane:
         if heard and t <= heard[-1][0]:
             return []  # not newer than the last: a restarted node's repeat
         heard.append((t, value))
+        self.answered_wall[source] = wall
         if source in self.answers_lost:
             self.answers_lost.discard(source)
             self.notes.append(f"the {source} answers the crane model again (t = {t:.2f} s)")
@@ -216,9 +222,10 @@ class ShadowCrane:
         """Step the model to the clock's time less its trail, and through each queued command
         (applied at its stamp) as far as the load cells have come. The clock's time is not held:
         what has not come by then is late anyway."""
-        limit = max(self.cells_cover, self.wanted) if self._cells_fresh(wall) else math.inf
-        while self.queued and self.queued[0][0] <= limit:
+        while self.queued:
             t, command = self.queued[0]
+            if t > max(self.cells_cover, self.wanted) and not self.cells_hold.late(wall):
+                break  # a command past where the load cells have come waits for them
             if not self._advance_to(t, wall):
                 return  # waiting for the answers to a state before it
             self.queued.pop(0)
@@ -274,33 +281,40 @@ class ShadowCrane:
         return (ladle is not None and not ladle.joined and weighed is not None and weighed[0] is ladle
                 and t >= max(ladle.hooked_at, weighed[1]) - STAMP_TOLERANCE)
 
-    def _cells_fresh(self, wall: float) -> bool:
-        """Load cells heard within ``cells_wait`` of wall time: what waits for them still does."""
-        return wall - self.cells_heard_wall <= self.cells_wait
-
     def _may_step(self, until: float, wall: float) -> bool:
-        """Hoist mode: the model may step on to ``until`` (clock time): the load cells have come
-        that far (a new ladle hooked before it, or a charge weighed by the state it is at, would
-        show), and the state it is at has its answers taken (the HM left, the friction terms), or
-        none are due. False: it waits for them."""
-        if until > self.cells_cover + STAMP_TOLERANCE and self._cells_fresh(wall):
+        """Hoist mode: the model may step on to ``until`` (clock time): the state it is at has its
+        answers taken (the HM left, the friction terms), or none are due, and the load cells have
+        come that far (a new ladle hooked before it, or a charge weighed by the state it is at,
+        would show). False: it waits for them; for the load cells only once it has its answers (a
+        model busy waiting for those has not been waiting for the load cells)."""
+        if not self._answers_taken(wall):
             return False
+        return until <= self.cells_cover + STAMP_TOLERANCE or self.cells_hold.late(wall)
+
+    def _answers_taken(self, wall: float) -> bool:
         t = self.unanswered
         if t is None:
             return True
         if not self._due(t):
             self.unanswered = None
             return True
+        past_cells = bool(self.cells_stamps) and t > self.cells_stamps[-1] + STAMP_TOLERANCE
+        if past_cells and not self.cells_hold.late(wall):
+            return False  # the flow holds a tilt past the load cells for them: its answer waits too
         missing = [source for source, heard in self.answers.items()
                    if source not in self.answers_lost and (not heard or heard[-1][0] < t - STAMP_TOLERANCE)]
         if missing:
-            if self.waiting_since is None:
-                self.waiting_since = wall
-            if wall - self.waiting_since <= self.cells_wait:
+            if self.waiting_since is None or self.waiting_since[0] != t:
+                self.waiting_since = (t, wall)
+            since = self.waiting_since[1]
+            silent = [source for source in missing
+                      if wall - max(since, self.answered_wall.get(source, since)) > self.cells_wait]
+            if silent:
+                self.answers_lost.update(silent)
+                self._reject("answer_late", f"no answer of the {' or '.join(silent)} for {self.cells_wait:g} "
+                             f"s while the crane state at t = {t:.2f} s waited: going on with what it holds")
+            if len(silent) < len(missing):
                 return False
-            self.answers_lost.update(missing)
-            self._reject("answer_late", f"no answer of the {' or '.join(missing)} to the crane state at "
-                         f"t = {t:.2f} s within {self.cells_wait:g} s: going on with what the model holds")
         self.waiting_since = None
         self.unanswered = None
         for source, heard in self.answers.items():

@@ -11,13 +11,13 @@ pipeline's).
 
 from __future__ import annotations
 
-import math
 import time
 
 from ladle_twin_msgs.msg import FlowEstimate, LadleAngle, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.charge_flow import ChargeFlow, FlowSettings, PourOutput
+from ladle_twin_ros.core.input_wait import InputWait
 from ladle_twin_ros.core.kinematics import tilt_angle
 from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.nodes.common import (
@@ -51,8 +51,8 @@ class FlowNode(TwinNode[FlowParams]):
                                 self.params.integration_step, self.params.publish_every,
                                 self.params.initial_hm_mass, self.params.weigh_window)
         self.flow = ChargeFlow(self.plant, settings)  # the crane's day, charge by charge
-        self.cells_heard_wall = -math.inf  # when the last load cell sample came (wall time)
-        self.create_timer(self.params.cells_wait / 4, self._cells_late, clock=self.wall_clock)
+        self.cells_hold = InputWait(self.params.cells_wait)  # the newest tilt held for the load cells
+        self.create_timer(self.cells_hold.check_period, self._cells_late, clock=self.wall_clock)
         self.pub = self.writer(POUR_TOPIC)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         if self.mode == "angle":
@@ -77,7 +77,7 @@ class FlowNode(TwinNode[FlowParams]):
 
     def on_cells(self, msg: LoadCells) -> None:
         self.heard(CELLS_TOPIC)
-        self.cells_heard_wall = time.monotonic()
+        self.cells_hold.heard(time.monotonic())
         self._out(self.flow.add_cells(stamp_seconds(msg.header.stamp), msg.main_hoist_kg, msg.aux_hoist_kg))
 
     def on_estimate(self, msg: FlowEstimate) -> None:
@@ -97,11 +97,10 @@ class FlowNode(TwinNode[FlowParams]):
         self._out(self.flow.add_tilt(stamp_seconds(msg.header.stamp), tilt))
 
     def _cells_late(self) -> None:
-        """Load cells lost (a PLC outage, a restarted reader: none heard for cells_wait): integrate
-        the waiting tilt. Load cells that come but trail the tilts (a loaded machine) are waited
-        for: a tilt past a new ladle's hook is the next charge's, and only they tell."""
-        lost = time.monotonic() - self.cells_heard_wall > self.params.cells_wait
-        if self.flow.waiting is not None and lost:
+        """Load cells lost (a PLC outage, a restarted reader: none for cells_wait): integrate the
+        newest tilt held for them. Load cells that come but trail the tilts (a loaded machine)
+        are waited for: a tilt past a new ladle's hook is the next charge's, and only they tell."""
+        if self.flow.waiting is not None and self.cells_hold.late(time.monotonic()):
             self._out(self.flow.drain(wait_for_cells=False))
 
     def _out(self, outputs: list[PourOutput]) -> None:

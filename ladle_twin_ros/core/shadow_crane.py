@@ -282,14 +282,13 @@ class ShadowCrane:
                 and t >= max(ladle.hooked_at, weighed[1]) - STAMP_TOLERANCE)
 
     def _may_step(self, until: float, wall: float) -> bool:
-        """Hoist mode: the model may step on to ``until`` (clock time): the state it is at has its
-        answers taken (the HM left, the friction terms), or none are due, and the load cells have
-        come that far (a new ladle hooked before it, or a charge weighed by the state it is at,
-        would show). False: it waits for them; for the load cells only once it has its answers (a
-        model busy waiting for those has not been waiting for the load cells)."""
-        if not self._answers_taken(wall):
+        """Hoist mode: the model may step on to ``until`` (clock time): the load cells have come
+        that far (a new ladle hooked before it, or a charge weighed by the state it is at, would
+        show), and the state it is at has its answers taken (the HM left, the friction terms), or
+        none are due. False: it waits for them."""
+        if until > self.cells_cover + STAMP_TOLERANCE and not self.cells_hold.late(wall):
             return False
-        return until <= self.cells_cover + STAMP_TOLERANCE or self.cells_hold.late(wall)
+        return self._answers_taken(wall)
 
     def _answers_taken(self, wall: float) -> bool:
         t = self.unanswered
@@ -298,9 +297,6 @@ class ShadowCrane:
         if not self._due(t):
             self.unanswered = None
             return True
-        past_cells = bool(self.cells_stamps) and t > self.cells_stamps[-1] + STAMP_TOLERANCE
-        if past_cells and not self.cells_hold.late(wall):
-            return False  # the flow holds a tilt past the load cells for them: its answer waits too
         missing = [source for source, heard in self.answers.items()
                    if source not in self.answers_lost and (not heard or heard[-1][0] < t - STAMP_TOLERANCE)]
         if missing:

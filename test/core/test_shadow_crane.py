@@ -312,10 +312,10 @@ def test_hoist_mode_waits_for_a_node_answering_a_backlog() -> None:
 
 
 def test_a_model_busy_longer_than_cells_wait_still_waits_for_the_load_cells() -> None:
-    """The clock comes before the load cells it brings (one topic overtakes another), and the
-    answers to the model's state come more than ``cells_wait`` after the last load cells: the
-    model was busy, the load cells unread in its queue, so it does not step past them (the last
-    ladle past the next one's hook) before it has held a check period, in which it reads them."""
+    """The answers to the model's state come more than ``cells_wait`` after the last load cells
+    (a busy graph), then the next clock tick before the load cells it brings (one topic overtakes
+    another): the load cells are not late, they are on their way, so the model does not step
+    past them (the last ladle past the next one's hook) before it has held a check period."""
     crane = _hoist_crane()
     try:
         _weighed(crane, 13.0)  # the load cells last heard at wall 0
@@ -323,17 +323,17 @@ def test_a_model_busy_longer_than_cells_wait_still_waits_for_the_load_cells() ->
             crane.add_pour(waiting, 250e3, wall=0.0)
             crane.set_friction_terms(waiting, _terms(1.0), wall=0.0)
         assert waiting is not None and waiting == pytest.approx(13.0)
-        crane.tick(14.0, 0.0, wall=0.1)  # the next slice's clock, its load cells still on their way
         crane.add_pour(waiting, 250e3, wall=0.6)
-        crane.set_friction_terms(waiting, _terms(1.0), wall=1.05)  # it holds for the load cells from here
+        crane.set_friction_terms(waiting, _terms(1.0), wall=1.05)
+        crane.tick(14.0, 0.0, wall=1.1)  # the next slice's clock, its load cells still on their way
         assert crane.model_time == pytest.approx(waiting) and not crane.rejections
-        assert crane.late(wall=1.2) == [] and crane.model_time == pytest.approx(waiting)
-        out = crane.add_cells(13.1, *FULL, wall=1.2)
+        assert crane.late(wall=1.3) == [] and crane.model_time == pytest.approx(waiting)
+        out = crane.add_cells(13.1, *FULL, wall=1.3)
         assert _stamps(out) == pytest.approx([13.1])  # as far as they came, the next state due
-        crane.add_pour(13.1, 250e3, wall=1.3)
-        crane.set_friction_terms(13.1, _terms(1.0), wall=1.3)
-        assert crane.late(wall=2.1) == [] and crane.model_time == pytest.approx(13.1)
-        assert _stamps(crane.late(wall=2.3)) == pytest.approx([13.2])  # then the outage is one
+        crane.add_pour(13.1, 250e3, wall=1.4)
+        crane.set_friction_terms(13.1, _terms(1.0), wall=1.4)
+        assert crane.late(wall=2.2) == [] and crane.model_time == pytest.approx(13.1)
+        assert _stamps(crane.late(wall=2.4)) == pytest.approx([13.2])  # then the outage is one
         assert not crane.rejections
     finally:
         crane.close()
@@ -361,33 +361,6 @@ def test_each_state_waits_for_its_answers_afresh() -> None:
         crane.add_pour(first, 250e3, wall=1.2)
         out = crane.set_friction_terms(first, _terms(1.0), wall=1.2)
         assert out and not crane.rejections and not crane.answers_lost
-    finally:
-        crane.close()
-
-
-def test_a_state_past_the_last_load_cells_waits_for_them_before_its_answers() -> None:
-    """The load cells stop (the bag's end, an outage) just before a state: the flow holds that
-    state's tilt for them ``cells_wait``, and only then answers. So the model waits for the load
-    cells first and for the answers from then on: an answer that comes a little after the load
-    cells are late is not late itself."""
-    crane = _hoist_crane()
-    try:
-        crane.tick(10.0, 0.0, wall=0.0)
-        t = 10.05
-        while t < 12.96:  # weighed from 12.05 s, the state at 13.0 s past the last sample (12.95 s)
-            crane.add_cells(t, *FULL, wall=0.0)
-            crane.tick(t, 0.0, wall=0.0)
-            while (s := crane.unanswered) is not None and s < t:
-                crane.add_pour(s, 250e3, wall=0.0)
-                crane.set_friction_terms(s, _terms(1.0), wall=0.0)
-            t += 0.1
-        crane.tick(13.5, 0.0, wall=0.0)
-        assert crane.unanswered == pytest.approx(13.0)
-        assert crane.late(wall=0.9) == [] and not crane.rejections
-        crane.late(wall=1.1)  # the load cells are late: the answers are waited for from here
-        crane.add_pour(13.0, 250e3, wall=1.3)  # the flow's hold ended by its own timer
-        out = crane.set_friction_terms(13.0, _terms(1.0), wall=1.4)
-        assert _stamps(out)[:1] == pytest.approx([13.1]) and not crane.rejections
     finally:
         crane.close()
 

@@ -21,7 +21,13 @@ from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
-from ladle_twin_ros.offline.pipeline import initial_hm_from_cells, replay_angle, replay_hoist, split_charges
+from ladle_twin_ros.offline.pipeline import (
+    initial_hm_from_cells,
+    replay_angle,
+    replay_hoist,
+    replay_hoist_charges,
+    split_charges,
+)
 from ladle_twin_ros.offline.synthetic import SHIFT_1, ChargeSpec, ShiftSpec, write_charge, write_shift
 from ladle_twin_ros.params import DEFAULTS
 from ladle_twin_ros.resources import bag_path
@@ -333,22 +339,25 @@ def test_a_shift_in_hoist_mode_gives_each_ladle_a_crane_of_its_own(tmp_path: Pat
 JOIN_SPEC = ChargeSpec("join", 41, 0.32, 330000.0, (0, 5, 20, 80), (0, 0, 30, 88))
 
 
-@pytest.mark.parametrize("poured", [0.1, 0.9])
-def test_the_dds_graph_joins_a_charge_mid_pour(poured: float, tmp_path: Path) -> None:
-    """A recording begun at 10 or 90 % of a pour (50 %: through the OPC UA chain, test_shadow_e2e.py), the next ladle spliced in after it (as `ros2 bag
+@pytest.mark.parametrize(("poured", "mode"), [(0.1, "angle"), (0.9, "angle"), (0.5, "hoist")])
+def test_the_dds_graph_joins_a_charge_mid_pour(poured: float, mode: str, tmp_path: Path) -> None:
+    """A recording begun at 10, 50 or 90 % of a pour (50 % in angle mode: through the OPC UA chain,
+    test_shadow_e2e.py), the next ladle spliced in after it (as `ros2 bag
     record` started late writes a crane's day): the twin weighs the ladle where it stands, follows
     the rest of the pour and flags the charge in every output (`replay --json` live and offline,
     twin/charges), its errors those of what it saw, the graph's equal to the offline run's; the
-    next charge is weighed upright, clean."""
+    next charge is weighed upright, clean. In hoist mode the crane model takes the ladle over
+    where its hooks' loads tell, and the lockstep makes the graph's run the offline one."""
     full = write_charge(JOIN_SPEC, PLANT, tmp_path)
     whole = replay_angle(read_charge(full), PLANT, 0.32)
     join = float(np.interp(poured, whole.curve.poured_mass / whole.initial_hm_mass, whole.curve.time))
     two, _ = write_foreign_shift([full, full], tmp_path / "two.mcap")
     bag = write_foreign_copy(two, tmp_path / "joined.mcap", start_s=join)
-    offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", "--json", "--c", "0.32"],
+    args = ["--c", "0.32", "--mode", mode, "--time-step", "0.005"][:None if mode == "hoist" else 4]
+    offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", "--json", *args],
                                         capture_output=True, text=True, timeout=120, check=True).stdout)
     out = tmp_path / "rec"
-    live = subprocess.run([*CLI, "replay", str(bag), "--fast", "--time-step", "0.005", "--c", "0.32", "--json",
+    live = subprocess.run([*CLI, "replay", str(bag), "--fast", "--json", *args[:4], "--time-step", "0.005",
                            "--record", str(out), "--namespace", f"/j_{uuid.uuid4().hex[:8]}",
                            "--bag-namespace", "/"], capture_output=True, text=True, timeout=300, check=False)
     assert live.returncode == 0, live.stdout + live.stderr[-3000:]
@@ -356,14 +365,25 @@ def test_the_dds_graph_joins_a_charge_mid_pour(poured: float, tmp_path: Path) ->
     assert row["joined_mid_charge"] and off["joined_mid_charge"] and row["summary"] == "twin/charges"
     assert not (clean["joined_mid_charge"] or off_clean["joined_mid_charge"])
     assert clean["initial_hm_kg"] == pytest.approx(whole.initial_hm_mass, rel=1e-9)
-    assert clean["error_percent"] == pytest.approx(whole.error.error_percent, abs=0.05)
+    assert clean["error_percent"] == pytest.approx(off_clean["error_percent"] if mode == "hoist" else
+                                                   whole.error.error_percent, abs=1e-4 if mode == "hoist" else 0.05)
     assert not (row["incomplete"] or row["inputs_missing"] or row["node_restarted"])
     left = float(np.interp(row["start_s"], whole.curve.time, whole.curve.hm_mass))
     assert row["initial_hm_kg"] < left  # the HM left when it was weighed, after the recording began
     assert row["initial_hm_kg"] == pytest.approx(off["initial_hm_kg"], rel=1e-9)
     for key in ("error_percent", "error_percent_first75"):
-        assert row[key] == pytest.approx(off[key], abs=0.05), (key, row, off)
-    assert row["error_percent"] < 2.0, row  # what it saw, not a charge it joined late
+        assert row[key] == pytest.approx(off[key], abs=0.05 if mode == "angle" else 1e-3), (key, row, off)
+    if mode == "hoist":  # the lockstep: the graph's pour is the in-process run's, to 1e-6 of the charge
+        record = read_charge(bag)
+        params = DEFAULTS.with_values("crane_model_node", time_step=0.005)
+        curve = replay_hoist_charges(record, split_charges(record, PLANT), PLANT, 0.32, params)[0].curve
+        pours = [p for p in _recorded(out, "twin/pour") if p.charge_id == 1]
+        stamps = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in pours])
+        kept = stamps <= curve.time[-1] + 1e-6
+        assert np.max(np.abs(stamps[kept][:curve.time.size] - curve.time)) < 1e-6
+        remaining = np.array([p.remaining_mass for p in pours])[kept][:curve.time.size]
+        assert np.max(np.abs(remaining - curve.hm_mass)) < 1e-6 * row["initial_hm_kg"]
+    assert row["error_percent"] < (2.0 if mode == "angle" else 0.5), row  # what it saw, not a charge it joined late
     summary = _recorded(out, "twin/charges")[0]
     assert summary.joined_mid_charge and summary.initial_mass == pytest.approx(row["initial_hm_kg"])
     assert [p.joined_mid_charge for p in _recorded(out, "twin/pour") if p.charge_id == 1] == \

@@ -25,7 +25,7 @@ from ladle_twin_ros.topics import CELLS_TOPIC, HOIST_TOPIC, JOINT_STATES_TOPIC
 PLANT = load_plant()
 HOOKS = PLANT.crane.main_hook_mass, PLANT.crane.aux_hook_mass
 LADLE = PLANT.ladle.empty_mass + 300e3
-FULL = HOOKS[0] + 0.6 * LADLE, HOOKS[1] + 0.4 * LADLE
+FULL = HOOKS[0] + LADLE, HOOKS[1]  # upright: the aux hook carries none of it (Eq. 8 at 0 deg)
 
 
 # s of wall time the node waits for late load cells (default 1): long here, so that the order

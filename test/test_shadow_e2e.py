@@ -285,10 +285,12 @@ def _away_while_weighing(chain: _Chain, sim: subprocess.Popen[str], rate: float)
                             stderr=subprocess.DEVNULL, text=True)
 
 
-@pytest.mark.parametrize("order", ["twin first", "PLC first", "PLC away while weighing"])
-def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(("order", "poured"), [("twin first", 0.1), ("twin first", 0.5), ("twin first", 0.9),
+                                               ("PLC first", None), ("PLC away while weighing", None)])
+def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, poured: float | None,
+                                                               tmp_path: Path) -> None:
     """plc-sim --loop at rate 3, the first round already mid-pour when the twin first hears it:
-    the PLC comes up at 50 % of the pour with the twin waiting for it, or the PLC plays from 15 s
+    the PLC comes up at 10, 50 or 90 % of the pour with the twin waiting for it, or the PLC plays from 15 s
     into the round and the twin starts after it, or the PLC goes away 1 s into the round (the
     ladle upright, being weighed) for longer than the weighing window. Through the bridge, the
     graph and the HMI the first round's summary says the charge was joined mid-pour
@@ -297,15 +299,15 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, tmp_
     offline replay."""
     rate = 3.0
     chain = _Chain(tmp_path, rate=rate, loop=True, spec=LOOP_SPEC)
-    half = float(np.interp(0.5, chain.offline.curve.poured_mass / chain.offline.initial_hm_mass,
-                           chain.offline.curve.time))
+    poured_at = float(np.interp(poured or 0.0, chain.offline.curve.poured_mass / chain.offline.initial_hm_mass,
+                                chain.offline.curve.time))
     summaries: list[dict[str, Any]] = []
     names = ("LastCharge.ChargeId", "LastCharge.JoinedMidCharge", "LastCharge.MeanWeightError",
              "LastCharge.InitialMass", "ChargeCount")
     graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     if order == "twin first":
         time.sleep(START_DELAY)  # the graph up, its bridge trying the PLC every second
-    joined_at = {"twin first": half, "PLC first": 15.0}.get(order, 1.0)
+    joined_at = {"twin first": poured_at, "PLC first": 15.0}.get(order, 1.0)
     start_in = START_DELAY if order == "PLC away while weighing" else -joined_at / rate
     sim = subprocess.Popen([*chain.sim_cmd, "--start-in", str(start_in)], stdout=subprocess.PIPE,
                            stderr=subprocess.DEVNULL, text=True)

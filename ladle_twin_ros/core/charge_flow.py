@@ -17,8 +17,9 @@ tested as plain calls:
   crane's kept history); resumed from a checkpoint, those up to it are integrated already;
 - a charge joined mid-pour (weighed tilted, :attr:`Charge.joined`) is followed from its weighing:
   the flow starts there with the HM left then, at the tilt interpolated there, and its outputs say
-  so; the tilts before are the part of the pour the twin did not see. In hoist mode it is not
-  followed at all: the crane model starts upright, as built, and cannot know where the crane is;
+  so; the tilts before are the part of the pour the twin did not see. In hoist mode the crane
+  model takes the ladle over at the tilt its hooks' loads tell (:class:`~ladle_twin_ros.core.
+  shadow_crane.ShadowCrane`), so the flow meets it tilted and joins it the same way;
 - every ``publish_every``-th state is an output, and each sample's last one: the newest the twin
   knows, what a lockstep player waits for, and in hoist mode the answer to the crane state it
   came from (the crane model steps on from that state with its HM,
@@ -197,9 +198,6 @@ class ChargeFlow:
             if not charge.joined:
                 self.notes.append(f"charge {charge.charge_id} weighed from the load cells: "
                                   f"{charge.initial_hm_mass / 1e3:.1f} t")
-            elif self.settings.mode == "hoist":
-                self.notes.append(f"charge {charge.charge_id} joined mid-pour at t = {charge.weighed_at:.1f} "
-                                  "s: not followed in hoist mode (the crane model starts upright, as built)")
             else:
                 left = charge.initial_hm_mass / 1e3
                 self.notes.append(f"charge {charge.charge_id} joined mid-pour: {left:.1f} t left at t = "
@@ -226,9 +224,6 @@ class ChargeFlow:
         if self.initial is None or charge is None or charge is not self.charge:
             return []  # not weighed yet, or the ladle is set down
         joined = self._joined(charge)
-        if joined and self.settings.mode == "hoist":
-            self.pending.clear()
-            return []
         if self.flow is None:
             self.flow = self._new_flow(self.initial)
         since = charge.weighed_at if self.settings.mode == "hoist" or joined else None

@@ -76,6 +76,9 @@ class Charge:
     hooked_at: float  # s, the first sample with this ladle on the hooks
     weighed_at: float | None = None  # s, the first sample of the weighing window (joined: its middle)
     initial_hm_mass: float | None = None  # kg, weighed (joined: the HM left at weighed_at)
+    # s, the load cell sample whose stamp completed the weighing (upright: the window's last;
+    # joined: the first after the window), whichever stream came first
+    weighed_until: float | None = None
     pour_started_at: float | None = None  # s
     setting_down_at: float | None = None  # s, the first sample of the set-down's fall
     ended_at: float | None = None  # s
@@ -156,6 +159,8 @@ class ChargeTracker:
             # a tilt stamped before the pour began (a backlog trailing the load cells: the last
             # ladle's full tilt, this one's upright weighing) says nothing of its return
             pour_start = self.current.pour_started_at if self.current is not None else None
+            if self.phase == ChargePhase.HOOKED and not self._upright():
+                self._join(self._newest_cells)  # the load cells of the window may be in already
             if self.phase == ChargePhase.POURING and pour_start is not None and time >= pour_start:
                 if not self._upright():
                     self._tilted = True
@@ -268,7 +273,7 @@ class ChargeTracker:
             self._join(time)
             return
         if self._weigher.add(time, hm_mass) is not None:
-            self.current.weighed_at = self._weigher.start
+            self.current.weighed_at, self.current.weighed_until = self._weigher.start, time
             self.current.initial_hm_mass = self._weigher.result
             self.phase = ChargePhase.WEIGHED
 
@@ -288,13 +293,14 @@ class ChargeTracker:
         if not after or time <= after[0][0] + JOIN_WINDOW:
             return  # the window is not over yet
         window = [(t, m) for t, m in after if t <= after[0][0] + JOIN_WINDOW]
+        until = min((t for t, _ in after if t > after[0][0] + JOIN_WINDOW), default=time)
         weighed = statistics.median(m for _, m in window)
         if not 0.0 < weighed <= self.capacity:  # no hot metal (or more than a ladle): again from here
             self._join_from = time
             return
         charge = self.current
         charge.weighed_at = charge.pour_started_at = statistics.median(t for t, _ in window)
-        charge.initial_hm_mass, charge.joined = weighed, True
+        charge.initial_hm_mass, charge.joined, charge.weighed_until = weighed, True, until
         self.phase = ChargePhase.POURING
         self._low_hm, self._tilted = min(m for _, m in window), True
         self._unweighed.clear()

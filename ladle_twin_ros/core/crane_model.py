@@ -94,7 +94,8 @@ class CraneState:
 
 
 class CraneModel:
-    """The crane and ladle in PyBullet, stepped at a fixed ``time_step``."""
+    """The crane and ladle in PyBullet, stepped at a fixed ``time_step``, built holding ``hm_mass``
+    at ``tilt`` (rad; upright by default, a crane taking over a ladle mid-pour otherwise)."""
 
     def __init__(
         self,
@@ -103,6 +104,7 @@ class CraneModel:
         hm_mass: float | None = None,
         friction: bool = True,
         geometry: LadleGeometry | None = None,
+        tilt: float = 0.0,
     ) -> None:
         check_time_step(time_step)
         self.plant = plant
@@ -113,15 +115,17 @@ class CraneModel:
         self._hm_mass = plant.hm_mass if hm_mass is None else non_negative("hm_mass", hm_mass)
         if self._hm_mass / plant.hm_density > self.geometry.full_volume:
             raise InputError(f"hm_mass={self._hm_mass} kg does not fit in the ladle")
+        if not plant.crane.min_tilt <= tilt <= plant.crane.max_tilt:
+            raise InputError(f"tilt={math.degrees(tilt):.2f} deg is outside the model's range")
         upright = self.geometry.liquid(0.0, self._hm_mass / plant.hm_density)
         self._hm_link_com_z = upright.com_z if self._hm_mass > 0 else plant.ladle.empty_com_height
         self._client = pb.connect(pb.DIRECT)
         self._time = 0.0
         self._step_count = 0
-        self._build()
+        self._build(tilt)
 
     # --- construction -------------------------------------------------------------------------
-    def _build(self) -> None:
+    def _build(self, tilt: float) -> None:
         c = self._client
         plant, crane = self.plant, self.plant.crane
         pb.setGravity(0.0, 0.0, -plant.gravity, physicsClientId=c)
@@ -156,14 +160,18 @@ class CraneModel:
         self._pin_link = self.joint_index[plant.joints[2].name]
         for jid in self._friction_ids:
             pb.setJointMotorControl2(self.body, jid, pb.VELOCITY_CONTROL, force=0.0, physicsClientId=c)
-        # Start upright, hooks vertical, aux pin under the aux trolley.
+        # Start at ``tilt`` (upright as built), hooks vertical, aux pin under the aux trolley: the
+        # ladle turned on its trunnion (joint 2) and the aux pin on its hook (joint 3) by the tilt.
         pin_x, _, pin_z = aux_pin_in_ladle(plant)
+        tilted_x, tilted_z = (float(v) for v in aux_pin_offset(tilt, plant))
         z_trunnion = crane.boom_height - crane.main_rope_length - crane.main_hook_length
-        aux_rope = crane.boom_height - (z_trunnion + pin_z + crane.aux_hook_length)
+        aux_rope = crane.boom_height - (z_trunnion + tilted_z + crane.aux_hook_length)
         self._target = {MAIN_TROLLEY: 0.0, MAIN_HOIST: crane.main_rope_length,
-                        AUX_TROLLEY: pin_x, AUX_HOIST: aux_rope}
+                        AUX_TROLLEY: tilted_x, AUX_HOIST: aux_rope}
         for name, value in self._target.items():
             pb.resetJointState(self.body, self.joint_index[name], value, physicsClientId=c)
+        for joint in plant.joints[1:3]:
+            pb.resetJointState(self.body, self.joint_index[joint.name], tilt, physicsClientId=c)
         shell = ladle_shell_mass(plant)
         constraint = pb.createConstraint(
             self.body, self._ladle_link, self.body, self._pin_link, pb.JOINT_FIXED, [0.0, 0.0, 0.0],
@@ -171,11 +179,11 @@ class CraneModel:
         pb.changeConstraint(constraint, maxForce=LOOP_FORCE, physicsClientId=c)
         self._command = DriveCommand()
         self._speeds = {name: 0.0 for name in self.drive_joints}
-        self._terms: tuple[FrictionTerms, ...] = self._friction.at(0.0, self._hm_mass).terms
+        self._terms: tuple[FrictionTerms, ...] = self._friction.at(tilt, self._hm_mass).terms
         self._torques = [0.0] * 4
         self._com_shift = (0.0, 0.0)  # true HM centre of mass in the ladle frame (x, z from trunnion)
         self._level: float | None = None  # last free-surface level, warm-starts the next search
-        self._update_hm_com(0.0)
+        self._update_hm_com(tilt)
         self._drive()
 
     def close(self) -> None:

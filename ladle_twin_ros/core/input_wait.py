@@ -32,6 +32,12 @@ class InputWait:
         self.heard_at = wall
         self.holding_since = None
 
+    def expect(self, wall: float) -> None:
+        """What comes with the input came at ``wall`` (the PLC's commands come with its load
+        cells): an input never heard is waited for from now, as if heard then."""
+        if self.heard_at is None:
+            self.heard(wall)
+
     def late(self, wall: float) -> bool:
         """Held back at ``wall`` (s): True if the input has not come for ``limit`` and the hold
         has lasted a check period, or if it was never heard (nothing waits for an input that has

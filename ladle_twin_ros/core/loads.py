@@ -16,6 +16,8 @@ from ladle_twin_ros.core.ladle_geometry import LadleGeometry
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite, non_negative
 
+TILT_GRID = 45  # intervals of the tilt range the aux hook's load is bracketed on (2 deg each)
+
 
 @dataclass(frozen=True)
 class JointLoads:
@@ -100,3 +102,30 @@ class LoadModel:
             boom_force=boom,
             aux_block_force=aux + g * p.crane.aux_hook_mass,
         )
+
+    def tilt_for_aux_load(self, hm_volume: float, aux_ladle_kg: float) -> float | None:
+        """Eq. 8 inverted: the tilt (rad) at which the ladle, holding ``hm_volume``, hangs
+        ``aux_ladle_kg`` on the aux hook (its load cell less the hook's own mass). The aux hook
+        carries the ladle's moment about the trunnion, which rises with the tilt (about 2.7 t a
+        degree near upright at full charge): so the hooks' split tells the tilt of a ladle the
+        twin did not see tilted. 0 for no pull (upright, or the rope slack); None beyond what
+        any tilt of the model's range gives."""
+        hm_volume = non_negative("hm_volume", hm_volume)
+        pull = finite("aux_ladle_kg", aux_ladle_kg) * self.plant.gravity
+        if pull <= 0.0:
+            return 0.0
+        lo, hi = 0.0, self.plant.crane.max_tilt
+        grid = [lo + (hi - lo) * k / TILT_GRID for k in range(TILT_GRID + 1)]
+        forces = [self.loads(t, hm_volume).aux_hook_force for t in grid]
+        for k in range(TILT_GRID):  # the first crossing, then bisection within it
+            if forces[k] <= pull <= forces[k + 1]:
+                a, b, fa = grid[k], grid[k + 1], forces[k]
+                for _ in range(30):  # 2 deg / 2^30: far below the load cells' resolution
+                    mid = 0.5 * (a + b)
+                    f = self.loads(mid, hm_volume).aux_hook_force
+                    if (f < pull) == (fa < pull):
+                        a, fa = mid, f
+                    else:
+                        b = mid
+                return 0.5 * (a + b)
+        return None

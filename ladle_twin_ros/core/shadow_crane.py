@@ -7,8 +7,9 @@ can be tested as plain calls:
   at the times the PLC stamped them; a command older than the model is applied at once, and said;
 - the streams come independently, so a command stamped past where the next load cell sample is
   due waits for it (or for the clock's trail, :meth:`ShadowCrane.tick`), at most ``cells_wait``
-  of wall time without them (:class:`~ladle_twin_ros.core.input_wait.InputWait`): a new ladle
-  shows first in the load cells, and a command after its hook belongs to its fresh crane;
+  of wall time without them (:class:`~ladle_twin_ros.core.input_wait.InputWait`; the first
+  commands wait so for the first load cells): a new ladle shows first in the load cells, and a
+  command after its hook belongs to its fresh crane;
 - a crane's day brings ladle after ladle and the model's ladle never leaves its hooks, so each new
   ladle (:class:`~ladle_twin_ros.core.charges.ChargeTracker`) gets a fresh crane, upright, holding
   the drives' command, from its hook on, as the offline pipeline replays each charge on a crane of
@@ -38,19 +39,22 @@ from __future__ import annotations
 
 import itertools
 import math
+import statistics
 import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
+from ladle_twin_ros.core.charges import JOIN_WINDOW, UNWEIGHED_KEPT, Charge, ChargeTracker, charge_limits
 from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.crane_model import CraneModel, CraneState, DriveCommand
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.friction import FrictionTerms
 from ladle_twin_ros.core.input_wait import InputWait
+from ladle_twin_ros.core.kinematics import aux_pin_offset, tilt_from_aux_height
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 
@@ -58,6 +62,7 @@ MAX_CATCH_UP = 10.0  # s of model time stepped at once; beyond, the model skips 
 CELLS_PERIOD_SAMPLES = 10  # load cell stamps the period is taken from (the least step between them)
 NEXT_CELLS_MARGIN = 0.9  # of that period: how far past the newest load cells a command is applied
 FLOW, FRICTION = "flow", "friction estimator"  # the answers a hoist-mode model steps on with
+COMMANDS_KEPT = 256  # commands kept, to carry a tilt told by the hooks' loads to the window's end
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,14 @@ class ShadowCrane:
         # before that is the old crane's (load cells sparser than the commands hold few of them)
         self.cells_cover = -math.inf
         self.cells_hold = InputWait(cells_wait)
+        # hoist mode: (stamp, HM kg, the ladle's pull on the aux hook kg) of the newest load cells,
+        # and the stamp at which the hooks' split is to tell the new ladle's tilt
+        self.recent_cells: deque[tuple[float, float, float]] = deque(maxlen=UNWEIGHED_KEPT)
+        self.pose_due: float | None = None
+        # (stamp, how fast the main rope pays out against the aux rope, m/s) of the commands
+        # applied: what the hoists did, by the PLC's stamps (not by where the model's steps fell)
+        self.rope_rates: deque[tuple[float, float]] = deque(maxlen=COMMANDS_KEPT)
+        self.loads = LoadModel(plant, self.model.geometry)
         self.queued: list[tuple[float, DriveCommand]] = []  # commands ahead of the load cells
         self.wanted = -math.inf  # the clock's time less the trail: where the model is to be
         self.origin: float | None = None  # clock time of model time 0
@@ -131,6 +144,7 @@ class ShadowCrane:
             late = self.model.state_time - (t - self.origin)
             self._reject("late_command", f"command {late:.3f} s older than the model; applied now")
         self.queued.append((t, command))
+        self.cells_hold.expect(wall)  # the PLC's first commands: its load cells come with them
         self._run(wall)
         return self._take()
 
@@ -141,23 +155,30 @@ class ShadowCrane:
         hm_mass = weighed_hm_mass(main_hoist_kg, aux_hoist_kg, self.plant)
         if hm_mass is None:
             return []
-        heard_before = self.cells_hold.heard_at is not None
+        heard_before = bool(self.cells_stamps)
         self.cells_hold.heard(wall)
         if not self.cells_stamps or t > self.cells_stamps[-1]:
+            if self.hoist:  # kept from a little before the model: the load cells may run far ahead
+                self.recent_cells.append((t, hm_mass, aux_hoist_kg - self.plant.crane.aux_hook_mass))
+                model_at = self.model_time
+                while model_at is not None and self.recent_cells and \
+                        self.recent_cells[0][0] < model_at - 2.0 * JOIN_WINDOW:
+                    self.recent_cells.popleft()
             self.cells_stamps.append(t)
             period = min((b - a for a, b in itertools.pairwise(self.cells_stamps)), default=0.0)
             self.cells_cover = t + NEXT_CELLS_MARGIN * period
         self.ladles.add_cells(t, hm_mass)
+        self._note_weighing()
         ladle = self.ladles.current
-        if ladle is not None and ladle.initial_hm_mass is not None and \
-                (self.weighed_by is None or self.weighed_by[0] is not ladle):
-            self.weighed_by = (ladle, t)
-        if ladle is not None and ladle is not self.ladle and heard_before:
-            model_at = self.model_time
-            if model_at is None or ladle.hooked_at <= model_at or ladle.hooked_at - model_at > MAX_CATCH_UP:
-                self._fresh_crane(ladle.hooked_at, wall)
-            else:
-                self.next_hook = ladle.hooked_at
+        model_at = self.model_time
+        if ladle is None or ladle is self.ladle:
+            pass
+        elif not heard_before:  # on the hooks from the first sample: the crane as built holds it
+            self.pose_due = ladle.hooked_at + JOIN_WINDOW if self.hoist else None
+        elif model_at is None or ladle.hooked_at <= model_at or ladle.hooked_at - model_at > MAX_CATCH_UP:
+            self._fresh_crane(ladle.hooked_at, wall)
+        else:
+            self.next_hook = ladle.hooked_at
         self.ladle = ladle if ladle is not None else self.ladle
         self._run(wall)
         return self._take()
@@ -230,6 +251,9 @@ class ShadowCrane:
                 return  # waiting for the answers to a state before it
             self.queued.pop(0)
             result = self.model.set_command(command)
+            held, crane = self.model.command, self.plant.crane
+            rate = crane.rope_speed(held.aux_hoist_rpm) - crane.rope_speed(held.main_hoist_rpm)
+            self.rope_rates.append((t, rate))
             if result.clamped:
                 self.clamped += 1
                 self._reject("clamped_command", f"beyond the drive limits: {', '.join(result.clamped)}")
@@ -255,10 +279,15 @@ class ShadowCrane:
             self.unanswered = None
         started = time.perf_counter()
         while self.model.state_time < target - 1e-9:
-            if self.hoist and not self._may_step(self.origin + min(target, self.next_publish), wall):
+            if self.pose_due is not None and self.model_time is not None and \
+                    self.model_time >= self.pose_due - 1e-9 and not self._posed(wall):
                 return False
-            chunk = min(target, self.next_publish) - self.model.state_time
-            self.model.run_for(max(chunk, self.model.dt))
+            stop = min(target, self.next_publish)
+            if self.pose_due is not None and self.pose_due - self.origin > self.model.state_time + 1e-9:
+                stop = min(stop, self.pose_due - self.origin)
+            if self.hoist and not self._may_step(self.origin + stop, wall):
+                return False
+            self.model.run_for(max(stop - self.model.state_time, self.model.dt))
             if self.model.state_time >= self.next_publish - 1e-9:
                 self._emit()
                 self.next_publish += self.publish_period
@@ -269,17 +298,79 @@ class ShadowCrane:
         assert self.origin is not None
         s = self.model.state()
         self.ladles.add_tilt(self.origin + s.time, s.tilt)
+        self._note_weighing()
         self._out.append(ModelSample(self.origin + s.time, s, self.model.free_surface_level))
         if self.hoist:
             self.unanswered = self.origin + s.time
 
+
+    def _note_weighing(self) -> None:
+        """The ladle's weighing completed (a load cell sample, or a tilt of a ladle met tilted,
+        completes it): its answers are due from the stamp that completed it, whichever came first."""
+        ladle = self.ladles.current
+        if ladle is not None and ladle.weighed_until is not None and \
+                (self.weighed_by is None or self.weighed_by[0] is not ladle):
+            self.weighed_by = (ladle, ladle.weighed_until)
+
     def _due(self, t: float) -> bool:
-        """The flow answers the crane state stamped ``t``: its charge was weighed by then (upright:
-        one joined mid-pour the flow does not follow in hoist mode)."""
+        """The flow answers the crane state stamped ``t``: its charge was weighed by then."""
         ladle = self.ladles.current
         weighed = self.weighed_by
-        return (ladle is not None and not ladle.joined and weighed is not None and weighed[0] is ladle
+        return (ladle is not None and weighed is not None and weighed[0] is ladle
                 and t >= max(ladle.hooked_at, weighed[1]) - STAMP_TOLERANCE)
+
+    def _posed(self, wall: float) -> bool:
+        """Hoist mode, ``JOIN_WINDOW`` s after a ladle's hook: the hooks' split (Eq. 8 inverted,
+        :meth:`LoadModel.tilt_for_aux_load`, the medians of that window) tells its tilt at the
+        window's middle. A ladle hooked upright is the model's; one the twin met tilted (it
+        started, or the model's crane was fresh, mid-pour) puts the crane at that tilt, carried
+        to now by what the hoists did since (the ropes' difference moves the aux pin against the
+        trunnion), with the HM weighed, from here on. False: the window's last load cells have
+        not come (nor are they late)."""
+        assert self.pose_due is not None
+        due = self.pose_due
+        if (not self.recent_cells or self.recent_cells[-1][0] < due - STAMP_TOLERANCE) and \
+                not self.cells_hold.late(wall):
+            return False
+        self.pose_due = None
+        window = [c for c in self.recent_cells if due - JOIN_WINDOW < c[0] <= due + STAMP_TOLERANCE]
+        if not window:
+            return True
+        middle = statistics.median(t for t, _, _ in window)
+        hm_mass = max(statistics.median(hm for _, hm, _ in window), 0.0)
+        if hm_mass / self.plant.hm_density > self.model.geometry.full_volume:
+            return True  # no ladle's weight: the comparator and the flow say what the cells are
+        told = self.loads.tilt_for_aux_load(hm_mass / self.plant.hm_density,
+                                            statistics.median(aux for _, _, aux in window))
+        if told is None:
+            return True
+        tilt = self._carried(told, middle, due)
+        if abs(tilt - self.model.tilt()) <= self.ladles.limits.upright_tilt or \
+                not self.plant.crane.min_tilt <= tilt <= self.plant.crane.max_tilt:
+            return True
+        self.notes.append(f"the ladle hooked at t = {due - JOIN_WINDOW:.1f} s hangs at "
+                          f"{math.degrees(told):.1f} deg by its hooks' loads (the model at "
+                          f"{math.degrees(self.model.tilt()):.1f}): the crane taken over at "
+                          f"{math.degrees(tilt):.1f} deg at t = {due:.1f} s with {hm_mass / 1e3:.1f} t")
+        # at the window's end, not at the model's step past it: the model's steps fall where the
+        # clock first came, the window's end where the load cells say
+        self._new_crane(due, tilt, hm_mass)
+        return True
+
+    def _carried(self, tilt: float, since: float, until: float) -> float:
+        """``tilt`` at stamp ``since``, carried to ``until`` by the hoists' commands (held from
+        their stamps; vertical ropes: the aux pin rises against the trunnion as the main rope pays
+        out or the aux rope is hauled in)."""
+        moved, rate, at = 0.0, 0.0, since
+        for stamp, r in self.rope_rates:
+            if stamp > since:
+                moved += rate * (min(stamp, until) - at)
+                at = min(stamp, until)
+            rate = r
+            if stamp >= until:
+                break
+        moved += rate * (until - at)
+        return float(tilt_from_aux_height(float(aux_pin_offset(tilt, self.plant)[1]) + moved, self.plant))
 
     def _may_step(self, until: float, wall: float) -> bool:
         """Hoist mode: the model may step on to ``until`` (clock time): the load cells have come
@@ -333,10 +424,12 @@ class ShadowCrane:
     def _fresh_crane(self, hooked_at: float, wall: float) -> bool:
         """A new ladle on the hooks at ``hooked_at``: the crane as built, upright, holding the
         drives' command, from then on (or from the model's time, if it is past that already).
-        False: the last ladle's crane waits for answers short of the hook."""
+        False: the last ladle's crane waits for answers short of the hook. In hoist mode the
+        hooks' split tells, ``JOIN_WINDOW`` s on, whether the ladle came tilted (:meth:`_posed`)."""
         model_at = self.model_time
         if model_at is None:  # the model has not stepped: it is the crane as built
             self.origin = hooked_at
+            self.pose_due = hooked_at + JOIN_WINDOW if self.hoist else None
             return True
         if hooked_at - model_at > MAX_CATCH_UP:
             hooked_at = model_at  # a stamp far ahead of the model moves no clock: the crane starts now
@@ -345,16 +438,22 @@ class ShadowCrane:
         at = self.model_time
         assert at is not None
         start = max(hooked_at, at)
-        command = self.model.command
-        self.model.close()
-        self.model = CraneModel(self.plant, time_step=self.time_step)
-        self.model.set_command(command)
-        self.origin, self.next_publish = start, 0.0
-        self.unanswered = None
+        self._new_crane(start)
         if self.hm_mass_heard is not None and self.hm_mass_heard[0] >= start:
             self.model.set_hm_mass(self.hm_mass_heard[1])  # the new ladle's, heard before its hook
+        self.pose_due = hooked_at + JOIN_WINDOW if self.hoist else None
         if self.lost_state_at is not None:
             self.notes.append(f"a new ladle hooked at t = {hooked_at:.1f} s: a fresh crane, so the "
                               "state lost at the restart no longer matters")
             self.lost_state_at = None
         return True
+
+    def _new_crane(self, start: float, tilt: float = 0.0, hm_mass: float | None = None) -> None:
+        """A crane as built (at ``tilt``, holding ``hm_mass``) from clock time ``start`` on,
+        holding the drives' command."""
+        command = self.model.command
+        self.model.close()
+        self.model = CraneModel(self.plant, time_step=self.time_step, hm_mass=hm_mass, tilt=tilt)
+        self.model.set_command(command)
+        self.origin, self.next_publish = start, 0.0
+        self.unanswered = None

@@ -17,7 +17,7 @@ HM, the comparator's means (Table 3), the c poured with, the c that fits the cha
 angle-driven fit over the charge's tilts and load cells: injected, or left to the caller,
 :meth:`ChargeSummary.fitted`) and flags. A charge whose measured HM never fell (a ladle
 lifted and set down) has no summary, as it is no charge. A ladle weighed that poured while the
-twin gave nothing of it (the flow node down, hoist mode joining mid-pour) has one all the same:
+twin gave nothing of it (the flow node down) has one all the same:
 incomplete, "not followed" and why in its end reason, its twin values NaN, never made up.
 """
 
@@ -333,8 +333,7 @@ class ShiftLog:
         """A ladle that poured while the twin gave nothing of it: incomplete, and why."""
         assert k.end is not None
         self.finished += 1
-        why = ("joined mid-pour, and hoist mode follows only a charge weighed upright (the crane model "
-               "starts upright)" if k.joined else "the twin gave no output of it")
+        why = ("joined mid-pour, and " if k.joined else "") + "the twin gave no output of it"
         gap = k.samples.longest_gap()
         reason = f"{k.end_reason}; not followed: {why}"
         return ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, reason, k.initial, math.nan,

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,7 +181,7 @@ def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParam
     return replay_hoist_charges(record, [(None, record)], plant, c, params, initial_hm_mass)[0]
 
 
-def replay_hoist_charges(record: ChargeRecord, charges: list[tuple[Charge | None, ChargeRecord]],
+def replay_hoist_charges(record: ChargeRecord, charges: Sequence[tuple[Charge | None, ChargeRecord]],
                          plant: Plant, c: float, params: TwinParams = DEFAULTS,
                          initial_hm_mass: float | None = None) -> list[OfflineResult]:
     """Hoist mode over the whole ``record`` (one crane through the day, as live), each of

@@ -197,7 +197,7 @@ def test_a_charge_joined_mid_pour_is_followed_from_where_it_was_weighed(plant: P
     """The flow joins at 10/50/90 % of the pour: it starts at the join weighing's stamp with the
     HM left then, at the tilt interpolated there, flags every output, and follows the rest of
     the pour as the twin that saw it all (the same model and tilts: within 0.2 % of the charge);
-    nothing of the part it did not see is integrated. In hoist mode it is not followed."""
+    nothing of the part it did not see is integrated. The same in hoist mode."""
     tilts, cells = _charge(plant)
     whole = _feed(ChargeFlow(plant, _settings()), tilts, cells, cells_first=True)
     t_whole, v_whole = _curve(whole)
@@ -214,8 +214,12 @@ def test_a_charge_joined_mid_pour_is_followed_from_where_it_was_weighed(plant: P
     assert apart < 0.002, apart
     assert out[0].initial_hm_mass == pytest.approx(float(np.interp(t[0], t_whole, v_whole)) * plant.hm_density,
                                                    rel=0.01)
-    hoist = ChargeFlow(plant, _settings("hoist"))
-    assert _feed(hoist, *late, cells_first=cells_first) == [] and any("not followed" in n for n in hoist.notes)
+    # hoist mode: the crane model takes the ladle over at its tilt (test_shadow_crane.py), so the
+    # flow meets the charge tilted as here, and joins it the same way
+    hoist = _feed(ChargeFlow(plant, _settings("hoist")), *late, cells_first=cells_first)
+    t_h, v_h = _curve(hoist)
+    assert all(o.joined for o in hoist) and t_h[0] == pytest.approx(t[0])
+    assert np.max(np.abs(v_h - np.interp(t_h, t, v))) * plant.hm_density / m0 < 1e-9
 
 
 @pytest.mark.parametrize("cells_first", [True, False])

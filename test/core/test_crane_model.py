@@ -11,6 +11,7 @@ from ladle_twin_ros.core.crane_model import CraneModel, DriveCommand
 from ladle_twin_ros.core.crane_urdf import AUX_HOIST, AUX_TROLLEY, MAIN_HOIST, crane_urdf
 from ladle_twin_ros.core.kinematics import commands_from_tilt
 from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.resources import share_dir
 
 
@@ -168,3 +169,23 @@ def test_the_stepped_friction_torques_are_eq_1(plant: Plant, time_step: float) -
                 assert torque == pytest.approx(expected, rel=1e-12, abs=1e-9)
                 checked += 1
         assert checked > 20
+
+
+@pytest.mark.parametrize("deg", [30.0, 62.0, 86.0])
+def test_a_crane_built_tilted_holds_there_and_pours_on(plant: Plant, deg: float) -> None:
+    """A crane taking a ladle over mid-pour (built at its tilt, holding the HM left): its loop is
+    closed as built, it holds the tilt when the drives stand, and follows the pour's commands on
+    from there as a crane that tilted there from upright does."""
+    hm = plant.hm_mass * (1.0 - deg / 100.0)
+    with CraneModel(plant, time_step=5e-3, hm_mass=hm, tilt=math.radians(deg)) as model:
+        assert model.state().loop_error < 1e-6 and math.degrees(model.tilt()) == pytest.approx(deg, abs=1e-6)
+        model.update_friction_from_loads()
+        model.run_for(2.0)
+        assert math.degrees(model.tilt()) == pytest.approx(deg, abs=0.2)
+        assert model.state().loop_error < 1e-3
+        t = np.arange(0.0, 10.5, 0.5)
+        on = np.radians(np.minimum(deg + 0.5 * t, 95.0))
+        got, errors = _drive(model, plant, t, on)
+        assert math.degrees(float(np.max(np.abs(np.array(got) - on[1:])))) < 1.0 and max(errors) < 1e-3
+    with pytest.raises(InputError, match="outside the model's range"):
+        CraneModel(plant, tilt=math.radians(130.0))

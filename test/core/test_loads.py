@@ -66,3 +66,17 @@ def test_bad_input(plant: Plant, geometry: LadleGeometry) -> None:
         model.loads(math.nan, 1.0)
     with pytest.raises(ValueError, match="outside the model's range"):
         model.loads(math.radians(170.0), 1.0)
+
+
+@pytest.mark.parametrize("hm_mass", [330e3, 150e3, 20e3, 0.0])
+def test_the_aux_hooks_load_tells_the_tilt(plant: Plant, geometry: LadleGeometry, hm_mass: float) -> None:
+    """Eq. 8 inverted: the tilt at which the ladle hangs a given load on the aux hook is the tilt
+    that load came from, over the pouring range and at any HM; no pull is upright, a pull no
+    tilt gives is None."""
+    model = LoadModel(plant, geometry)
+    volume = hm_mass / plant.hm_density
+    for deg in (1.0, 5.0, 17.0, 45.0, 70.0, 88.0):
+        pull = model.loads(math.radians(deg), volume).aux_hook_force / plant.gravity
+        assert math.degrees(model.tilt_for_aux_load(volume, pull) or math.nan) == pytest.approx(deg, abs=1e-6)
+    assert model.tilt_for_aux_load(volume, 0.0) == 0.0 and model.tilt_for_aux_load(volume, -500.0) == 0.0
+    assert model.tilt_for_aux_load(volume, 1e7) is None

@@ -4,19 +4,22 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
+import numpy as np
 import pytest
 
 from ladle_twin_ros.core.crane_model import DriveCommand
 from ladle_twin_ros.core.friction import FrictionTerms
+from ladle_twin_ros.core.kinematics import commands_from_tilt
+from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.core.shadow_crane import MAX_CATCH_UP, ModelSample, ShadowCrane
 
 PLANT = load_plant()
 HOOKS = PLANT.crane.main_hook_mass, PLANT.crane.aux_hook_mass
 LADLE = PLANT.ladle.empty_mass + 300e3
-FULL = HOOKS[0] + 0.6 * LADLE, HOOKS[1] + 0.4 * LADLE
+FULL = HOOKS[0] + LADLE, HOOKS[1]  # upright: the aux hook carries none of it (Eq. 8 at 0 deg)
 WAIT = 1.0  # s of wall time a command waits for load cells
 HOIST = 1  # main hoist rope, m: 100 rpm moves it about 0.8 m/s
 RUN = DriveCommand(main_hoist_rpm=100.0)
@@ -391,3 +394,58 @@ def test_hoist_mode_waits_for_the_load_cells_and_gives_up_on_a_silent_node() -> 
         assert not crane.answers_lost and any("again" in n for n in crane.notes)
     finally:
         crane.close()
+
+
+def _tilted_cells(deg: Callable[[float], float], hm_mass: float) -> Callable[[float], tuple[float, float]]:
+    """The load cells of a ladle holding ``hm_mass`` at ``deg(t)`` degrees (Eq. 8-9)."""
+    loads = LoadModel(PLANT)
+
+    def cells(t: float) -> tuple[float, float]:
+        f = loads.loads(math.radians(deg(t)), hm_mass / PLANT.hm_density)
+        return HOOKS[0] + 2.0 * f.main_hook_force / PLANT.gravity, HOOKS[1] + f.aux_hook_force / PLANT.gravity
+    return cells
+
+
+@pytest.mark.parametrize("rate", [0.0, 2.0])
+def test_hoist_mode_takes_a_ladle_met_tilted_over_where_its_hooks_tell(rate: float) -> None:
+    """The twin starts with a ladle at 50 deg on the hooks, tilting on at ``rate`` deg/s: one
+    ``JOIN_WINDOW`` after the first load cells, the crane is taken over at the tilt the hooks'
+    split tells, carried to then by the hoists' commands (without: ``rate`` / 2 deg behind), with
+    the HM they weigh; its tracker meets the ladle tilted, so the charge is joined, and its states
+    wait for their answers from the join's weighing on. An upright ladle is the model's as built."""
+    def deg(t: float) -> float:
+        return 50.0 + rate * (t - 10.0)
+
+    cells = _tilted_cells(deg, 150e3)
+    plan = commands_from_tilt(np.arange(10.0, 14.0, 0.1), np.radians([deg(t) for t in np.arange(10.0, 14.0, 0.1)]),
+                              PLANT)
+    crane = _hoist_crane()
+    try:
+        crane.tick(10.0, 0.0, wall=0.0)
+        for k, t in enumerate(plan.time[:-1]):
+            crane.add_cells(float(t), *cells(float(t)), wall=0.0)
+            crane.add_command(float(t), DriveCommand(float(plan.main_hoist_rpm[k]), float(plan.aux_hoist_rpm[k])),
+                              wall=0.0)
+            crane.tick(float(t), 0.0, wall=0.0)
+            if crane.unanswered is not None:  # the flow and the friction estimator answer at once
+                crane.add_pour(crane.unanswered, 150e3, wall=0.0)
+                crane.set_friction_terms(crane.unanswered, _terms(1.0), wall=0.0)
+            if t == pytest.approx(11.2):  # taken over at 11.0
+                assert math.degrees(crane.model.tilt()) == pytest.approx(deg(11.2), abs=0.15)
+                assert crane.model.state().hm_mass == pytest.approx(150e3, rel=1e-6)
+        ladle = crane.ladles.current
+        assert ladle is not None and ladle.joined and crane.weighed_by is not None
+        assert any("taken over" in note for note in crane.notes)
+        assert crane.model_time is not None and crane.model_time > 13.5
+        assert math.degrees(crane.model.tilt()) == pytest.approx(deg(crane.model_time), abs=0.3)
+    finally:
+        crane.close()
+    upright = _hoist_crane()
+    try:
+        upright.tick(10.0, 0.0, wall=0.0)
+        for t in np.arange(10.0, 12.0, 0.1):
+            upright.add_cells(float(t), *FULL, wall=0.0)
+            upright.tick(float(t), 0.0, wall=0.0)
+        assert abs(upright.model.tilt()) < math.radians(0.5) and not upright.notes
+    finally:
+        upright.close()

@@ -158,6 +158,10 @@ class ShadowCrane:
         heard_before = bool(self.cells_stamps)
         self.cells_hold.heard(wall)
         if not self.cells_stamps or t > self.cells_stamps[-1]:
+            gap = t - self.cells_stamps[-1] if self.cells_stamps else 0.0
+            if self.hoist and gap > self.ladles.limits.weigh_window:
+                # back from an outage longer than a weighing: the crane may have moved unheard
+                self.pose_due = t + JOIN_WINDOW
             if self.hoist:  # kept from a little before the model: the load cells may run far ahead
                 self.recent_cells.append((t, hm_mass, aux_hoist_kg - self.plant.crane.aux_hook_mass))
                 model_at = self.model_time
@@ -303,7 +307,6 @@ class ShadowCrane:
         if self.hoist:
             self.unanswered = self.origin + s.time
 
-
     def _note_weighing(self) -> None:
         """The ladle's weighing completed (a load cell sample, or a tilt of a ladle met tilted,
         completes it): its answers are due from the stamp that completed it, whichever came first."""
@@ -324,9 +327,10 @@ class ShadowCrane:
         :meth:`LoadModel.tilt_for_aux_load`, the medians of that window) tells its tilt at the
         window's middle. A ladle hooked upright is the model's; one the twin met tilted (it
         started, or the model's crane was fresh, mid-pour) puts the crane at that tilt, carried
-        to now by what the hoists did since (the ropes' difference moves the aux pin against the
-        trunnion), with the HM weighed, from here on. False: the window's last load cells have
-        not come (nor are they late)."""
+        to the window's end by what the hoists were commanded since (:meth:`_carried`), with the
+        HM weighed, from the window's end on. The same after an outage of the load cells longer than
+        a weighing (the crane may have moved meanwhile, its commands unheard). False: the
+        window's last load cells have not come (nor are they late)."""
         assert self.pose_due is not None
         due = self.pose_due
         if (not self.recent_cells or self.recent_cells[-1][0] < due - STAMP_TOLERANCE) and \
@@ -348,13 +352,17 @@ class ShadowCrane:
         if abs(tilt - self.model.tilt()) <= self.ladles.limits.upright_tilt or \
                 not self.plant.crane.min_tilt <= tilt <= self.plant.crane.max_tilt:
             return True
-        self.notes.append(f"the ladle hooked at t = {due - JOIN_WINDOW:.1f} s hangs at "
-                          f"{math.degrees(told):.1f} deg by its hooks' loads (the model at "
-                          f"{math.degrees(self.model.tilt()):.1f}): the crane taken over at "
-                          f"{math.degrees(tilt):.1f} deg at t = {due:.1f} s with {hm_mass / 1e3:.1f} t")
         # at the window's end, not at the model's step past it: the model's steps fall where the
-        # clock first came, the window's end where the load cells say
-        self._new_crane(due, tilt, hm_mass)
+        # clock first came, the window's end where the load cells say (a model that ran on
+        # without load cells, by the wall clock, is taken over where it is)
+        at = self.model_time
+        assert at is not None
+        start = due if at - due < self.model.dt else at
+        self.notes.append(f"the ladle hangs at {math.degrees(told):.1f} deg by its hooks' loads from t = "
+                          f"{due - JOIN_WINDOW:.1f} s (the model at {math.degrees(self.model.tilt()):.1f}): "
+                          f"the crane taken over at {math.degrees(tilt):.1f} deg at t = {start:.1f} s with "
+                          f"{hm_mass / 1e3:.1f} t")
+        self._new_crane(start, tilt, hm_mass)
         return True
 
     def _carried(self, tilt: float, since: float, until: float) -> float:

@@ -449,3 +449,33 @@ def test_hoist_mode_takes_a_ladle_met_tilted_over_where_its_hooks_tell(rate: flo
         assert abs(upright.model.tilt()) < math.radians(0.5) and not upright.notes
     finally:
         upright.close()
+
+
+@pytest.mark.parametrize("moved", [0.0, 15.0])
+def test_hoist_mode_asks_the_hooks_again_after_an_outage(moved: float) -> None:
+    """A ladle taken over at 30 deg, then the PLC away for 6 s (longer than a weighing) while the
+    crane tilted ``moved`` deg unheard: one ``JOIN_WINDOW`` after the load cells are back, the
+    crane is taken over again where the hooks tell; a crane that did not move is left as it is."""
+    def deg(t: float) -> float:
+        return 30.0 if t < 17.0 else 30.0 + moved
+
+    cells = _tilted_cells(deg, 150e3)
+    crane = _hoist_crane()
+    try:
+        crane.tick(10.0, 0.0, wall=0.0)
+        stamps = [t for t in np.arange(10.0, 22.0, 0.1) if not 14.0 < t < 20.0]
+        for t in stamps:
+            crane.add_cells(float(t), *cells(float(t)), wall=0.0)
+            crane.tick(float(t), 0.0, wall=0.0)
+            while crane.unanswered is not None and crane.model_time is not None:  # the answers, at once
+                waiting = crane.unanswered
+                crane.add_pour(waiting, 150e3, wall=0.0)
+                crane.set_friction_terms(waiting, _terms(1.0), wall=0.0)
+                if crane.unanswered == waiting:
+                    break
+        taken = [n for n in crane.notes if "taken over" in n]
+        assert len(taken) == (2 if moved else 1), crane.notes
+        assert crane.model_time is not None and crane.model_time > 21.5
+        assert math.degrees(crane.model.tilt()) == pytest.approx(30.0 + moved, abs=0.3)
+    finally:
+        crane.close()

@@ -383,6 +383,8 @@ def test_the_dds_graph_joins_a_charge_mid_pour(poured: float, mode: str, tmp_pat
         assert np.max(np.abs(stamps[kept][:curve.time.size] - curve.time)) < 1e-6
         remaining = np.array([p.remaining_mass for p in pours])[kept][:curve.time.size]
         assert np.max(np.abs(remaining - curve.hm_mass)) < 1e-6 * row["initial_hm_kg"]
+        # poured by the last load cells compared, though the crane drains on to the next hook
+        assert row["poured_hm_kg"] == pytest.approx(off["poured_hm_kg"], abs=1e-6 * row["initial_hm_kg"])
     assert row["error_percent"] < (2.0 if mode == "angle" else 0.5), row  # what it saw, not a charge it joined late
     summary = _recorded(out, "twin/charges")[0]
     assert summary.joined_mid_charge and summary.initial_mass == pytest.approx(row["initial_hm_kg"])

@@ -285,12 +285,14 @@ def _away_while_weighing(chain: _Chain, sim: subprocess.Popen[str], rate: float)
                             stderr=subprocess.DEVNULL, text=True)
 
 
-@pytest.mark.parametrize(("order", "poured"), [("twin first", 0.1), ("twin first", 0.5), ("twin first", 0.9),
-                                               ("PLC first", None), ("PLC away while weighing", None)])
+# (90 % through the DDS graph, test_charge_tracking.py: here the bridge's reconnect, up to 2 s of
+# wall time, 6 s of the bag at rate 3, is longer than the pour has left)
+@pytest.mark.parametrize(("order", "poured"), [("twin first", 0.1), ("twin first", 0.5), ("PLC first", None),
+                                               ("PLC away while weighing", None)])
 def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, poured: float | None,
                                                                tmp_path: Path) -> None:
     """plc-sim --loop at rate 3, the first round already mid-pour when the twin first hears it:
-    the PLC comes up at 10, 50 or 90 % of the pour with the twin waiting for it, or the PLC plays from 15 s
+    the PLC comes up at 10 or 50 % of the pour with the twin waiting for it, or the PLC plays from 15 s
     into the round and the twin starts after it, or the PLC goes away 1 s into the round (the
     ladle upright, being weighed) for longer than the weighing window. Through the bridge, the
     graph and the HMI the first round's summary says the charge was joined mid-pour
@@ -299,8 +301,8 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, pour
     offline replay."""
     rate = 3.0
     chain = _Chain(tmp_path, rate=rate, loop=True, spec=LOOP_SPEC)
-    poured_at = float(np.interp(poured or 0.0, chain.offline.curve.poured_mass / chain.offline.initial_hm_mass,
-                                chain.offline.curve.time))
+    curve = chain.offline.curve  # the round ends before the ladle is poured out: % of what it pours
+    poured_at = float(np.interp(poured or 0.0, curve.poured_mass / curve.poured_mass[-1], curve.time))
     summaries: list[dict[str, Any]] = []
     names = ("LastCharge.ChargeId", "LastCharge.JoinedMidCharge", "LastCharge.MeanWeightError",
              "LastCharge.InitialMass", "ChargeCount")

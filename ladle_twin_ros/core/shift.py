@@ -115,7 +115,8 @@ class _Charge:
     c: float
     samples: ChargeSamples
     restarted: bool
-    poured: float = 0.0
+    poured: float = 0.0  # the twin's newest
+    poured_compared: float = math.nan  # the twin's at the newest load cell sample compared
     pour_start: float = math.nan
     last: ComparisonSample | None = None
     compared_to: float = -math.inf  # stamp of the newest load cell sample compared
@@ -262,6 +263,8 @@ class ShiftLog:
         if charge is None:
             return []
         charge.last = sample
+        if time >= charge.compared_to:
+            charge.poured_compared = charge.initial - sample.simulated_hm
         charge.compared_to = max(charge.compared_to, time)
         if sample.pouring_started and math.isnan(charge.pour_start):
             charge.pour_start = time
@@ -322,7 +325,10 @@ class ShiftLog:
             return None  # lifted and set down without a pour: no charge
         gap = k.samples.longest_gap()
         self.finished += 1
-        summary = ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, k.end_reason, k.initial, k.poured,
+        # poured by the last load cell sample compared, as offline: the twin's outputs past the
+        # ladle's last load cells (it drains on until the next hook) are compared with nothing
+        poured = k.poured_compared if math.isfinite(k.poured_compared) else k.poured
+        summary = ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, k.end_reason, k.initial, poured,
                                 last.mean_error_percent, last.mean_error_percent_first75, last.sample_count,
                                 k.c, math.nan, gap, k.incomplete, bool(gap > self.limits.max_gap),
                                 k.restarted, k.joined,

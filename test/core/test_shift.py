@@ -303,3 +303,18 @@ def test_a_charge_begins_at_its_hook_whichever_stream_comes_first(ahead: float) 
     (summary,) = summaries
     assert summary.start == pytest.approx(25.0) and summary.end == pytest.approx(65.0)
     assert summary.joined and not summary.incomplete
+
+
+def test_the_poured_mass_is_the_twins_at_the_last_load_cells_compared() -> None:
+    """The twin drains on past the ladle's last load cell sample (its states run to the next hook,
+    a stream's end): its poured mass there is compared with nothing, so the summary gives the
+    poured mass at the last sample compared, as the offline replay does."""
+    day = hooks_only(0.0, 5.0) + pour(5.0, 330000.0)
+    log, _, _ = _drive(day, finish=False)
+    charge = log.open
+    assert charge is not None and charge.last is not None
+    at_last = charge.initial - charge.last.simulated_hm
+    t, _, tilt = day[-1]
+    log.add_pour(t + 0.5, charge.charge_id, tilt, charge.initial, at_last + 5000.0, 0.3)
+    (summary,) = log.finish(t)
+    assert summary.poured_hm_mass == pytest.approx(at_last, rel=1e-12)

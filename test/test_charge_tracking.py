@@ -307,11 +307,6 @@ def test_a_shift_at_rate_20_follows_each_charge_on_the_wall_clock(tmp_path: Path
     assert reasons == [off["end_reason"] for off in offline] == ["a new ladle came", "set down"]
 
 
-# A known residual flake (issue 24): about 1 run in 4 on a loaded machine, charge 1 comes out
-# 2.1410 % against 2.1469 % offline, as when the crane model steps the old ladle past the next
-# hook before it reads that hook's load cells (session 17's hold narrowed it, did not close it).
-# One rerun, not a looser tolerance: two failures in a row still fail.
-@pytest.mark.flaky(reruns=1)
 def test_a_shift_in_hoist_mode_gives_each_ladle_a_crane_of_its_own(tmp_path: Path) -> None:
     """Hoist mode through the DDS graph: the crane model starts a fresh crane at each new ladle
     (here one spliced in at 88 deg): each charge's errors equal the offline ones within 1e-6

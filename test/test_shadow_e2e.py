@@ -271,16 +271,17 @@ def test_plc_sim_rate_6_carries_crane_time_charge_after_charge(tmp_path: Path) -
 
 
 def _away_while_weighing(chain: _Chain, sim: subprocess.Popen[str], rate: float) -> subprocess.Popen[str]:
-    """plc-sim stopped 1 s into the round (the ladle upright, being weighed) and started again
-    on the same epoch at 7 s: 6 s of the bag without load cells, longer than the weighing window."""
+    """plc-sim lost 1 s into the round (the ladle upright, being weighed: killed, as a PLC cut off
+    goes, with no shutdown that serves on meanwhile) and started again on the same epoch 6 s of the
+    bag after it was gone: longer than the weighing window, whatever the machine's load."""
     def at(bag_time: float) -> None:
         while time.time() < chain.epoch + bag_time / rate:
             time.sleep(0.05)
     assert time.time() < chain.epoch + 1.0 / rate, "plc-sim came up after the round began"
     at(1.0)
-    sim.send_signal(signal.SIGTERM)
+    sim.kill()
     sim.wait(timeout=10)
-    at(7.0)
+    at(max(7.0, (time.time() - chain.epoch) * rate + 6.0))
     return subprocess.Popen([*chain.sim_cmd, "--epoch", f"{chain.epoch:.6f}"], stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True)
 

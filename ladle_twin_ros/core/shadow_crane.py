@@ -15,6 +15,10 @@ can be tested as plain calls:
   the drives' command, from its hook on, as the offline pipeline replays each charge on a crane of
   its own. The fresh crane is built when the model steps to the hook: building it at once would
   make commands stamped just before the hook, still on their way, late;
+- the model starts at the clock's first time (:meth:`ShadowCrane.tick`): what comes before it
+  waits for it. Taken from whatever came first, the model's steps and states would fall where the
+  streams' arrival order put them (under a replay's ``/clock``, a tick overtaken by the first
+  inputs), and no replay would repeat;
 - a clock that runs more than ``MAX_CATCH_UP`` ahead of the model (a PLC clock glitch, a paused
   replay) is skipped, not stepped;
 - a ladle on the hooks from the first load cell sample is the one the model started with (a run
@@ -179,9 +183,9 @@ class ShadowCrane:
             pass
         elif not heard_before:  # on the hooks from the first sample: the crane as built holds it
             self.pose_due = ladle.hooked_at + JOIN_WINDOW if self.hoist else None
-        elif model_at is None or ladle.hooked_at <= model_at or ladle.hooked_at - model_at > MAX_CATCH_UP:
+        elif model_at is not None and not 0.0 < ladle.hooked_at - model_at <= MAX_CATCH_UP:
             self._fresh_crane(ladle.hooked_at, wall)
-        else:
+        else:  # when the model steps to it (the clock may not have started yet)
             self.next_hook = ladle.hooked_at
         self.ladle = ladle if ladle is not None else self.ladle
         self._run(wall)
@@ -266,13 +270,13 @@ class ShadowCrane:
 
     def _advance_to(self, t: float, wall: float) -> bool:
         """Step the model to ``t`` (clock time); False: it stopped short, waiting for answers."""
+        if self.origin is None:
+            return False  # the clock has not started: the model starts at its first time (tick)
         if self.next_hook is not None and t >= self.next_hook:
             hook, self.next_hook = self.next_hook, None
             if not self._fresh_crane(hook, wall):
                 self.next_hook = hook
                 return False
-        if self.origin is None:
-            self.origin = t
         target = t - self.origin
         behind = target - self.model.state_time
         if behind <= 0.0:
@@ -435,10 +439,7 @@ class ShadowCrane:
         False: the last ladle's crane waits for answers short of the hook. In hoist mode the
         hooks' split tells, ``JOIN_WINDOW`` s on, whether the ladle came tilted (:meth:`_posed`)."""
         model_at = self.model_time
-        if model_at is None:  # the model has not stepped: it is the crane as built
-            self.origin = hooked_at
-            self.pose_due = hooked_at + JOIN_WINDOW if self.hoist else None
-            return True
+        assert model_at is not None  # the model has started: a hook before that waits for it
         if hooked_at - model_at > MAX_CATCH_UP:
             hooked_at = model_at  # a stamp far ahead of the model moves no clock: the crane starts now
         elif not self._advance_to(hooked_at, wall):  # the last ladle up to the new one's hook

@@ -165,6 +165,43 @@ def test_a_clock_far_ahead_of_the_model_is_skipped_not_stepped(crane: ShadowCran
     assert out[0].time >= 10.5 + 2 * MAX_CATCH_UP - 0.2  # only the last MAX_CATCH_UP was stepped
 
 
+@pytest.mark.parametrize("hoist", [False, True], ids=["angle", "hoist"])
+def test_the_model_starts_at_the_clocks_first_tick_whatever_came_before_it(hoist: bool) -> None:
+    """A replay's first ``/clock`` tick and its first inputs travel on topics of their own: the
+    tick may come after a second of load cells (a ladle hooked in it) and commands. The model's
+    steps and states are those it gives when the tick comes first; taken from the first command
+    (as it was), they fell 2.5 ms elsewhere, and charge 1 of a shift came out 0.006 points off."""
+    inputs: list[tuple[str, float]] = [("cells", 9.001 + 0.1 * k) for k in range(10)]
+    inputs += [("command", 9.0025 + 0.1 * k) for k in range(10)]
+    inputs.sort(key=lambda item: item[1])
+
+    def run(tick_first: bool) -> list[tuple[float, tuple[float, ...]]]:
+        crane = ShadowCrane(PLANT, time_step=0.005, publish_period=0.1, cells_wait=WAIT, hoist=hoist)
+        out: list[ModelSample] = []
+        try:
+            if tick_first:
+                out += crane.tick(9.0, 0.0, wall=0.0)
+            for kind, t in inputs:  # hooks only, then a ladle hooked at 9.3 s; the hoist runs from 9.2 s
+                if kind == "cells":
+                    out += crane.add_cells(t, *(HOOKS if t < 9.3 else FULL), wall=0.0)
+                else:
+                    out += crane.add_command(t, RUN if t > 9.2 else STOP, wall=0.0)
+            if not tick_first:
+                assert out == [] and crane.model_time is None  # nothing stepped before the clock
+                out += crane.tick(9.0, 0.0, wall=0.0)
+            out += crane.tick(10.5, 0.0, wall=0.0)
+            assert crane.origin is not None and crane.ladles.current is not None
+            assert 0.0 <= crane.origin - crane.ladles.current.hooked_at <= 0.005  # its crane from its hook
+            return [(s.time, s.state.position) for s in out]
+        finally:
+            crane.close()
+
+    first, after = run(True), run(False)
+    assert [t for t, _ in after] == pytest.approx([t for t, _ in first], abs=1e-9)
+    for (_, a), (_, b) in zip(first, after, strict=True):
+        assert a == pytest.approx(b, abs=1e-12)
+
+
 def test_a_ladle_on_the_hooks_from_the_first_sample_is_the_models_own() -> None:
     """Started, or restarted, mid-charge: the ladle heard first is the one the model holds; a
     restarted model says its state was lost until the next ladle's fresh crane."""

@@ -286,21 +286,21 @@ def _away_while_weighing(chain: _Chain, sim: subprocess.Popen[str], rate: float)
                             stderr=subprocess.DEVNULL, text=True)
 
 
-# (90 % through the DDS graph, test_charge_tracking.py: here the bridge's reconnect, up to 2 s of
-# wall time, 6 s of the bag at rate 3, is longer than the pour has left)
-@pytest.mark.parametrize(("order", "poured"), [("twin first", 0.1), ("twin first", 0.5), ("PLC first", None),
-                                               ("PLC away while weighing", None)])
-def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, poured: float | None,
+# 90 % at rate 1.5: the bridge's reconnect (up to about 2 s of wall time) is 3 s of the bag, less
+# than the pour has left then (at rate 3 it would outlast it); its next round is not waited for
+@pytest.mark.parametrize(("order", "poured", "rate"), [
+    ("twin first", 0.1, 3.0), ("twin first", 0.5, 3.0), ("twin first", 0.9, 1.5), ("PLC first", None, 3.0),
+    ("PLC away while weighing", None, 3.0)])
+def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, poured: float | None, rate: float,
                                                                tmp_path: Path) -> None:
-    """plc-sim --loop at rate 3, the first round already mid-pour when the twin first hears it:
-    the PLC comes up at 10 or 50 % of the pour with the twin waiting for it, or the PLC plays from 15 s
+    """plc-sim --loop, the first round already mid-pour when the twin first hears it: the PLC
+    comes up at 10, 50 or 90 % of the pour with the twin waiting for it, or the PLC plays from 15 s
     into the round and the twin starts after it, or the PLC goes away 1 s into the round (the
     ladle upright, being weighed) for longer than the weighing window. Through the bridge, the
     graph and the HMI the first round's summary says the charge was joined mid-pour
-    (LastCharge.JoinedMidCharge), its error is what the twin saw (within the alarm limit), not a
-    charge that looks whole; the next round is weighed upright and summarized clean, as the
-    offline replay."""
-    rate = 3.0
+    (LastCharge.JoinedMidCharge) with the HM left then, its error is what the twin saw (within the
+    alarm limit), not a charge that looks whole; the next round is weighed upright and summarized
+    clean, as the offline replay."""
     chain = _Chain(tmp_path, rate=rate, loop=True, spec=LOOP_SPEC)
     curve = chain.offline.curve  # the round ends before the ladle is poured out: % of what it pours
     poured_at = float(np.interp(poured or 0.0, curve.poured_mass / curve.poured_mass[-1], curve.time))
@@ -329,7 +329,7 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, pour
                 return client.get_node(f"ns={idx};s=Crane1.{name}")
             # round 1 is summarized at round 2's hook, round 2 at round 3's
             deadline = chain.epoch + 3 * (LOOP_SPEC.knots_s[-1] + 1.0) / rate + 60.0
-            while len(summaries) < 2:
+            while len(summaries) < (1 if poured == 0.9 else 2):
                 assert time.time() < deadline, f"the HMI summarized {summaries}"
                 count = await node("ChargeCount").read_value()
                 if count > len(summaries):
@@ -341,15 +341,26 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, pour
         asyncio.run(watch())
     finally:
         _stop(sim, graph)
-    first, second = summaries
-    print(f"{order}: joined at bag t = {joined_at:.1f} s (or later): {first}; next round {second}; "
+    print(f"{order}: joined at bag t = {joined_at:.1f} s (or later): {summaries}; "
           f"offline {chain.offline.error.error_percent:.2f} %")
+    _check_joined(chain, order, poured, summaries)
+
+
+def _check_joined(chain: _Chain, order: str, poured: float | None, summaries: list[dict[str, Any]]) -> None:
+    """The first round's summary flags the join and holds what the twin saw; the next is clean."""
+    first = summaries[0]
     assert first["LastCharge.JoinedMidCharge"] is True
+    initial, poured_in_round = chain.offline.initial_hm_mass, float(chain.offline.curve.poured_mass[-1])
     if order == "PLC away while weighing":  # back before or as the pour began: about all of it
-        assert first["LastCharge.InitialMass"] < 1.005 * chain.offline.initial_hm_mass
-    else:
-        assert first["LastCharge.InitialMass"] < 0.99 * chain.offline.initial_hm_mass  # the HM left then
+        assert first["LastCharge.InitialMass"] < 1.005 * initial
+    else:  # the HM left then: at or after the join point (the bridge's reconnect), before the round ends
+        hm_then = initial - (poured or 0.0) * poured_in_round
+        assert initial - poured_in_round < first["LastCharge.InitialMass"] < min(hm_then + 0.01 * initial,
+                                                                                 0.99 * initial)
     assert first["LastCharge.MeanWeightError"] < 5.0  # what it saw, within the alarm limit
+    if poured == 0.9:
+        return
+    second = summaries[1]
     assert second["LastCharge.JoinedMidCharge"] is False
     assert second["LastCharge.InitialMass"] == pytest.approx(chain.offline.initial_hm_mass, rel=1e-6)
     assert abs(second["LastCharge.MeanWeightError"] - chain.offline.error.error_percent) < 1.0

@@ -339,10 +339,12 @@ def test_a_shift_in_hoist_mode_gives_each_ladle_a_crane_of_its_own(tmp_path: Pat
 JOIN_SPEC = ChargeSpec("join", 41, 0.32, 330000.0, (0, 5, 20, 80), (0, 0, 30, 88))
 
 
-@pytest.mark.parametrize(("poured", "mode"), [(0.1, "angle"), (0.9, "angle"), (0.5, "hoist")])
-def test_the_dds_graph_joins_a_charge_mid_pour(poured: float, mode: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(("poured", "mode"), [(0.1, "angle"), (0.9, "angle"), (0.5, "hoist"), (None, "angle")],
+                         ids=["0.1-angle", "0.9-angle", "0.5-hoist", "outage while weighing"])
+def test_the_dds_graph_joins_a_charge_mid_pour(poured: float | None, mode: str, tmp_path: Path) -> None:
     """A recording begun at 10, 50 or 90 % of a pour (50 % in angle mode: through the OPC UA chain,
-    test_shadow_e2e.py), the next ladle spliced in after it (as `ros2 bag
+    test_shadow_e2e.py), or one whose inputs stop from 1 s to 8 s (the ladle upright, being
+    weighed, then tilting: longer than the weighing window), the next ladle spliced in after it (as `ros2 bag
     record` started late writes a crane's day): the twin weighs the ladle where it stands, follows
     the rest of the pour and flags the charge in every output (`replay --json` live and offline,
     twin/charges), its errors those of what it saw, the graph's equal to the offline run's; the
@@ -350,9 +352,12 @@ def test_the_dds_graph_joins_a_charge_mid_pour(poured: float, mode: str, tmp_pat
     where its hooks' loads tell, and the lockstep makes the graph's run the offline one."""
     full = write_charge(JOIN_SPEC, PLANT, tmp_path)
     whole = replay_angle(read_charge(full), PLANT, 0.32)
-    join = float(np.interp(poured, whole.curve.poured_mass / whole.initial_hm_mass, whole.curve.time))
     two, _ = write_foreign_shift([full, full], tmp_path / "two.mcap")
-    bag = write_foreign_copy(two, tmp_path / "joined.mcap", start_s=join)
+    if poured is None:
+        bag = write_foreign_copy(two, tmp_path / "joined.mcap", outage_s=(1.0, 8.0))
+    else:
+        join = float(np.interp(poured, whole.curve.poured_mass / whole.initial_hm_mass, whole.curve.time))
+        bag = write_foreign_copy(two, tmp_path / "joined.mcap", start_s=join)
     args = ["--c", "0.32", "--mode", mode, "--time-step", "0.005"][:None if mode == "hoist" else 4]
     offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", "--json", *args],
                                         capture_output=True, text=True, timeout=120, check=True).stdout)
@@ -367,9 +372,11 @@ def test_the_dds_graph_joins_a_charge_mid_pour(poured: float, mode: str, tmp_pat
     assert clean["initial_hm_kg"] == pytest.approx(whole.initial_hm_mass, rel=1e-9)
     assert clean["error_percent"] == pytest.approx(off_clean["error_percent"] if mode == "hoist" else
                                                    whole.error.error_percent, abs=1e-4 if mode == "hoist" else 0.05)
-    assert not (row["incomplete"] or row["inputs_missing"] or row["node_restarted"])
-    left = float(np.interp(row["start_s"], whole.curve.time, whole.curve.hm_mass))
-    assert row["initial_hm_kg"] < left  # the HM left when it was weighed, after the recording began
+    assert not (row["incomplete"] or row["inputs_missing"] or row["node_restarted"])  # 7 s < max_gap
+    if poured is None:  # weighed where it stood after the outage, tilted but not yet pouring
+        assert row["initial_hm_kg"] == pytest.approx(whole.initial_hm_mass, rel=0.01)
+    else:  # the HM left when it was weighed, after the recording began
+        assert row["initial_hm_kg"] < float(np.interp(row["start_s"], whole.curve.time, whole.curve.hm_mass))
     assert row["initial_hm_kg"] == pytest.approx(off["initial_hm_kg"], rel=1e-9)
     for key in ("error_percent", "error_percent_first75"):
         assert row[key] == pytest.approx(off[key], abs=0.05 if mode == "angle" else 1e-3), (key, row, off)

@@ -79,16 +79,18 @@ def _write(records: list[tuple[int, str, str, dict[str, Any]]], dst: Path,
 def write_foreign_copy(src: Path, dst: Path, namespace: str = "", receive_delay_s: float = 0.004,
                        seed: int = 0, drop_topics: tuple[str, ...] = (),
                        extra: list[tuple[str, str, str, dict[str, Any]]] | None = None,
-                       start_s: float = -math.inf) -> Path:
+                       start_s: float = -math.inf, outage_s: tuple[float, float] | None = None) -> Path:
     """Copy the inputs of ``src`` (any of this project's bags) to the bare MCAP file ``dst``
     with the independent writer: topics as ``<namespace>/crane/...``, header stamps unchanged,
     log time = stamp + a random receive delay in [0, receive_delay_s) (so the log order is not
     the stamp order), zstd chunks with CRCs. ``extra``: (topic, type, definition, message dict)
     written once at the start. ``start_s``: only the messages stamped from then on (a recording
-    begun mid-charge)."""
+    begun mid-charge); ``outage_s``: none stamped in that span (the PLC away)."""
     rng = np.random.default_rng(seed)
     records = _input_records(src, namespace.rstrip("/"), rng, receive_delay_s, drop_topics)
-    return _write([r for r in records if r[0] >= start_s * 1e9], dst, extra)
+    away = (math.inf, -math.inf) if outage_s is None else outage_s
+    return _write([r for r in records if r[0] >= start_s * 1e9 and not away[0] * 1e9 <= r[0] < away[1] * 1e9],
+                  dst, extra)
 
 
 def write_foreign_shift(srcs: list[Path], dst: Path, gap_s: float = 1.0, seed: int = 0) -> tuple[Path, list[float]]:

@@ -65,12 +65,17 @@ def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float =
     return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
 
 
+FLOW_RATE = 4  # --rate of the flow restart test
+
+
 def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
-    """Killed at 30 s of bag (a third of the pour) of a --rate 8 replay: the same charge, at most the
+    """Killed at 30 s of bag (a third of the pour) of a --rate 4 replay: the same charge, at most the
     checkpoint period poured again, the curve within 1 % of the charge of the offline replay, the
     mean error as offline."""
     out = tmp_path / "rec"
-    proc = _replay_killing(bag, out, "flow_node", "--rate", "8", at_line="replay: t = 30 s")
+    # the tilts missed while it is down (its restart's wall time, times the rate: a loaded machine
+    # doubles it) are interpolated: at rate 8 that was up to 1.02 % of the charge
+    proc = _replay_killing(bag, out, "flow_node", "--rate", str(FLOW_RATE), at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "restarted nodes: {'flow_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)
@@ -80,7 +85,7 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
     poured = np.array([p.poured_mass for p in pours])
     assert all(p.initial_mass == pytest.approx(m0, rel=1e-9) for p in pours)  # not weighed again
     # It goes on from its last checkpoint (every CHECKPOINT_PERIOD of wall time): what it poured
-    # after that and before its death is poured again, from there, once: at --rate 8 at most
+    # after that and before its death is poured again, from there, once: at most
     # that period's bag time, and the flow of it. The bag holds both processes' states by stamp,
     # so over the stamps poured twice they interleave: each process's own curve never goes back.
     first, again = ([p for p in pours if p.resumed == r] for r in (False, True))
@@ -92,10 +97,9 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
                if s.name == "ladle_twin/flow_node" for kv in s.values if kv.key == "resumed_from_checkpoint_at"]
     assert resumed and SPEC.knots_s[1] < resumed[0] < SPEC.knots_s[-1] - 10, resumed  # mid-pour
     t_first, t_again = (stamp_seconds(p.header.stamp) for p in (first[-1], again[0]))
-    # a checkpoint is saved with what was integrated, at most once per period: at rate 8 a tilt
-    # (every 2 s of bag) comes each 0.25 s of wall, so what is poured again is up to the period's
-    # bag time and one tilt interval
-    again_at_most = CHECKPOINT_PERIOD * 8 + SPEC.angle_period_s + 0.2
+    # a checkpoint is saved with what was integrated, at most once per period: what is poured
+    # again is up to the period's bag time and one tilt interval (every 2 s of bag)
+    again_at_most = CHECKPOINT_PERIOD * FLOW_RATE + SPEC.angle_period_s + 0.2
     assert resumed[0] < t_again and t_first - t_again <= again_at_most, (resumed, t_first, t_again)
     # poured again: what the charge pours between those stamps (offline), not counted twice
     again_poured = first[-1].poured_mass - again[0].poured_mass

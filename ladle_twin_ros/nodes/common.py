@@ -32,9 +32,10 @@ from rclpy.clock import Clock, JumpThreshold, TimeJump
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok as rclpy_ok
 from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
@@ -114,6 +115,7 @@ MESSAGE_CLASSES: dict[str, type] = {
 # s of wall time between a node's saved states: a node restarted mid-pour goes on from the last
 # (what it did after it, before its death, is done again from there)
 CHECKPOINT_PERIOD = 0.2
+STOP_POLL = 0.1  # s of wall time at most before a node takes a stop signal (SIGINT, SIGTERM)
 
 # diagnostic_msgs levels as ints (the message holds them as one-byte ``bytes``).
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -318,9 +320,16 @@ def _stop_with_launcher() -> None:
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Standard main(): init, spin until Ctrl-C / SIGTERM, shut down cleanly."""
+    """Standard main(): init, spin until Ctrl-C / SIGTERM, shut down cleanly. The stop signals
+    are taken between callbacks, within ``STOP_POLL``: rclpy's own handler shuts the context down
+    at once, under a callback that may still log or publish (rcl then prints "Failed to publish
+    log message to rosout: publisher's context is invalid" into a clean stop)."""
     _stop_with_launcher()
-    rclpy.init(args=list(args) if args is not None else sys.argv)
+    stopped: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stopped.append(signum))
+    rclpy.init(args=list(args) if args is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
     try:
         try:
@@ -330,7 +339,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             if CONFIG_ERROR_ENV in os.environ:
                 Path(os.environ[CONFIG_ERROR_ENV]).write_text(str(exc))
             return EXIT_CONFIG
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stopped and rclpy_ok():
+            executor.spin_once(timeout_sec=STOP_POLL)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

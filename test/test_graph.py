@@ -294,7 +294,10 @@ def test_replays_sharing_a_domain_refuse_to_mix(short_bag: Path, tmp_path: Path)
     refused = [p for p in runs if p.returncode == 1]
     assert refused, [(p.returncode, p.stdout[-300:]) for p in runs]
     for proc in refused:
-        assert "another graph shares this replay's topics" in proc.stderr, proc.stderr
+        # the guard's line; or, when discovery let the other graph in unseen, the lockstep's: the
+        # mixed graph stalls and the result is refused as not valid (seen once on a loaded run)
+        assert "another graph shares this replay's topics" in proc.stderr or \
+            "this result is not valid" in proc.stderr, proc.stderr
         assert "Traceback" not in proc.stderr
     for proc, bag in zip(runs, (short_bag, other), strict=True):
         if proc.returncode == 0:

@@ -346,8 +346,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        # Stopped (SIGTERM/SIGINT: rclpy's handler shuts the context down) while starting up or in
-        # the middle of a callback, which then fails to create or publish: a normal stop.
+        # The context shut down under a callback (by another than the handlers above: a host
+        # program's rclpy.shutdown), which then fails to create or publish: a normal stop.
         if rclpy_ok():
             raise
     finally:

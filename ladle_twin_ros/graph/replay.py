@@ -110,7 +110,8 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
             # a matched writer sent before is not lost.
             guard.poll()
             subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
-            ticks = node.clock_pub.get_subscription_count() >= CLOCK_READERS
+            # every node's /clock reader: the crane model steps only from the first tick on
+            ticks = node.clock_pub.get_subscription_count() >= CLOCK_READERS + estimator
             outs = all(sub.get_publisher_count() >= 1 for t, sub in node.readers.items()
                        if t != DIAGNOSTICS_TOPIC and (estimator or t != FLOW_ESTIMATE_TOPIC))
             return subs and ticks and outs

@@ -287,8 +287,8 @@ class ShadowCrane:
             self.unanswered = None
         started = time.perf_counter()
         while self.model.state_time < target - 1e-9:
-            if self.pose_due is not None and self.model_time is not None and \
-                    self.model_time >= self.pose_due - 1e-9 and not self._posed(wall):
+            if self.pose_due is not None and self.origin + self.model.state_time >= self.pose_due - 1e-9 and \
+                    not self._posed(wall):
                 return False
             stop = min(target, self.next_publish)
             if self.pose_due is not None and self.pose_due - self.origin > self.model.state_time + 1e-9:

@@ -244,15 +244,18 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                         for k, v in recorder.samples.items()}
                 raise AssertionError(f"{exc}; the HMI's (samples, largest value) then: {seen}") from exc
             for crane, spec in CHARGES.items():
-                node = client.get_node(f"ns={idx};s={crane}.MeanWeightError")
                 deadline = epoch + end / RATE + 30
-                while True:  # the crane's mean error once its pour's end is shown
-                    value = await node.read_data_value()
-                    if value.SourceTimestamp and \
-                            value.SourceTimestamp.timestamp() - epochs[crane] >= spec.knots_s[-1] - 1:
-                        break
-                    assert time.time() < deadline, f"{crane}: the HMI never showed the pour's end ({value})"
-                    await asyncio.sleep(0.2)
+                # the crane's mean error and poured mass once each shows the pour's end (the flow
+                # and the comparator publish apart: on a loaded machine one trails the other)
+                for name in ("PouredMass", "MeanWeightError"):
+                    node = client.get_node(f"ns={idx};s={crane}.{name}")
+                    while True:
+                        value = await node.read_data_value()
+                        if value.SourceTimestamp and \
+                                value.SourceTimestamp.timestamp() - epochs[crane] >= spec.knots_s[-1] - 1:
+                            break
+                        assert time.time() < deadline, f"{crane}: {name} never showed the pour's end ({value})"
+                        await asyncio.sleep(0.2)
                 # and the subscription has notified the poured mass shown then (a loaded machine
                 # delays notifications behind reads; a value written again unchanged is not notified)
                 shown = await client.get_node(f"ns={idx};s={crane}.PouredMass").read_value()

@@ -5,14 +5,12 @@ stamp (a new ladle shows there first), and go on without them when none has come
 s of wall time (a PLC outage, a reader restarted, a bag's end). A node busy for that long
 (answering the states of a weighing window at once, on a loaded machine) has the load cells it
 waits for unread in its own queue: it gives up only once it has held for a check period too, in
-which it reads them. The nodes check only with nothing left to read
-(:meth:`~ladle_twin_ros.nodes.common.TwinNode.on_idle`), so a node starved of CPU reads what
-came before it judges anything late.
+which it reads them. The nodes check that often.
 """
 
 from __future__ import annotations
 
-CHECKS_PER_WAIT = 4  # a hold lasts at least this part of ``limit`` before it is late
+CHECKS_PER_WAIT = 4  # a node checks whether what it holds is late this often per ``limit``
 
 
 class InputWait:
@@ -26,7 +24,7 @@ class InputWait:
 
     @property
     def check_period(self) -> float:
-        """s of wall time: the least a hold lasts before it is late."""
+        """s of wall time between a node's checks, and the least a hold lasts before it is late."""
         return self.limit / CHECKS_PER_WAIT
 
     def heard(self, wall: float) -> None:

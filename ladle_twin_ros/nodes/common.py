@@ -32,12 +32,7 @@ from rclpy.clock import Clock, JumpThreshold, TimeJump
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
-from rclpy.executors import (
-    ExternalShutdownException,
-    ShutdownException,
-    SingleThreadedExecutor,
-    TimeoutException,
-)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -180,13 +175,6 @@ class TwinNode(Node, Generic[P]):
         self._diag_pub = self.writer(DIAGNOSTICS_TOPIC)
         # on the wall clock: a node says how it is while a replay's /clock waits (after a restart)
         self.create_timer(self.params.diagnostics_period, self._publish_diagnostics, clock=self.wall_clock)
-
-    def on_idle(self) -> None:
-        """Called by :func:`run_node` whenever the node has read everything that came (nothing is
-        ready), and at least every ``STOP_POLL`` s while nothing comes. Rules that give up on an
-        input gone silent check here, not in a timer: the executor takes a node's ready timers
-        before its subscriptions, so a timer due while the node was starved of CPU would find the
-        input late with the input itself unread in the queue."""
 
     @functools.cached_property
     def wall_clock(self) -> Clock:
@@ -331,26 +319,6 @@ def _stop_with_launcher() -> None:
         raise SystemExit(f"{sys.argv[0]}: the launcher ({launcher}) is gone; not starting")
 
 
-def spin_until_stopped(executor: SingleThreadedExecutor, node: object, stopped: Sequence[object],
-                       ok: Callable[[], bool] = rclpy_ok) -> None:
-    """One callback at a time until ``stopped`` has an item or ``ok`` is false (the context shut
-    down); the node's ``on_idle`` (:meth:`TwinNode.on_idle`) each time nothing is ready."""
-    idle = getattr(node, "on_idle", None)
-    while not stopped and ok():
-        try:
-            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
-        except TimeoutException:
-            if idle is not None:
-                idle()
-            executor.spin_once(timeout_sec=STOP_POLL)  # until something comes, or a stop is looked for
-            continue
-        except ShutdownException:
-            return
-        handler()
-        if handler.exception() is not None:
-            raise handler.exception()
-
-
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Standard main(): init, spin until Ctrl-C / SIGTERM, shut down cleanly. The stop signals
     are taken between callbacks, within ``STOP_POLL``: rclpy's own handler shuts the context down
@@ -373,7 +341,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             return EXIT_CONFIG
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spin_until_stopped(executor, node, stopped)
+        while not stopped and rclpy_ok():
+            executor.spin_once(timeout_sec=STOP_POLL)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

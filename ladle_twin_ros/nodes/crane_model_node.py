@@ -92,6 +92,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         static = [_transform(t, Time()) for t in (root, *fixed_transforms(self.urdf_joints))]
         self.static_pub = self.writer(TF_STATIC_TOPIC, TFMessage)
         self.static_pub.publish(TFMessage(transforms=static))  # stamp 0: valid at any time
+        self.create_timer(self.crane.cells_hold.check_period, self._late, clock=self.wall_clock)
         # before the commands': a load cell sample and the commands of the same moment are taken
         # cell first, so a new ladle's crane starts at its hook, not at a command after it
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
@@ -125,7 +126,7 @@ class CraneModelNode(TwinNode[CraneModelParams]):
         self._publish(self.crane.add_cells(stamp_seconds(msg.header.stamp), msg.main_hoist_kg,
                                            msg.aux_hoist_kg, time.monotonic()))
 
-    def on_idle(self) -> None:
+    def _late(self) -> None:
         self._publish(self.crane.late(time.monotonic()))
 
     def on_friction(self, msg: JointFriction) -> None:

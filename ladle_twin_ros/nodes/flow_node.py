@@ -52,6 +52,7 @@ class FlowNode(TwinNode[FlowParams]):
                                 self.params.initial_hm_mass, self.params.weigh_window)
         self.flow = ChargeFlow(self.plant, settings)  # the crane's day, charge by charge
         self.cells_hold = InputWait(self.params.cells_wait)  # the newest tilt held for the load cells
+        self.create_timer(self.cells_hold.check_period, self._cells_late, clock=self.wall_clock)
         self.pub = self.writer(POUR_TOPIC)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
         if self.mode == "angle":
@@ -95,7 +96,7 @@ class FlowNode(TwinNode[FlowParams]):
             return
         self._out(self.flow.add_tilt(stamp_seconds(msg.header.stamp), tilt))
 
-    def on_idle(self) -> None:
+    def _cells_late(self) -> None:
         """Load cells lost (a PLC outage, a restarted reader: none for cells_wait): integrate the
         newest tilt held for them. Load cells that come but trail the tilts (a loaded machine)
         are waited for: a tilt past a new ladle's hook is the next charge's, and only they tell."""

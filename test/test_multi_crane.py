@@ -247,12 +247,14 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                 deadline = epoch + end / RATE + 30
                 # the crane's mean error and poured mass once each shows the pour's end (the flow
                 # and the comparator publish apart: on a loaded machine one trails the other)
+                at_end = {}
                 for name in ("PouredMass", "MeanWeightError"):
                     node = client.get_node(f"ns={idx};s={crane}.{name}")
                     while True:
                         value = await node.read_data_value()
                         if value.SourceTimestamp and \
                                 value.SourceTimestamp.timestamp() - epochs[crane] >= spec.knots_s[-1] - 1:
+                            at_end[name] = value
                             break
                         assert time.time() < deadline, f"{crane}: {name} never showed the pour's end ({value})"
                         await asyncio.sleep(0.2)
@@ -262,8 +264,9 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
                 while shown not in [v for _, v in recorder.samples.get((crane, "PouredMass"), [])]:
                     assert time.time() < deadline, f"{crane}: PouredMass {shown} never notified"
                     await asyncio.sleep(0.1)
-                assert value.Value is not None
-                final[crane] = {"mean_error": float(value.Value.Value)}
+                mean_error = at_end["MeanWeightError"].Value
+                assert mean_error is not None
+                final[crane] = {"mean_error": float(mean_error.Value)}
             return pours
         finally:
             await client.disconnect()

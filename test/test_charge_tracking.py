@@ -339,11 +339,6 @@ def test_a_shift_in_hoist_mode_gives_each_ladle_a_crane_of_its_own(tmp_path: Pat
 JOIN_SPEC = ChargeSpec("join", 41, 0.32, 330000.0, (0, 5, 20, 80), (0, 0, 30, 88))
 
 
-# A known residual flake (issue 25): beside two busy loops 2 of 6 hoist runs give a recorded pour
-# that drifts from the in-process run's, growing from 0 at the takeover to 0.433117 kg every time
-# (the check is 0.15 kg): one discrete other ordering at the takeover, not a timing-dependent cut.
-# One rerun; two failures in a row fail.
-@pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize(("poured", "mode"), [(0.1, "angle"), (0.9, "angle"), (0.5, "hoist"), (None, "angle")],
                          ids=["0.1-angle", "0.9-angle", "0.5-hoist", "outage while weighing"])
 def test_the_dds_graph_joins_a_charge_mid_pour(poured: float | None, mode: str, tmp_path: Path) -> None:

@@ -32,7 +32,7 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
-from ladle_twin_ros.core.charges import Charge, ChargeTracker, charge_limits
+from ladle_twin_ros.core.charges import NEW_LADLE, Charge, ChargeTracker, charge_limits
 from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheckpoint, FlowState
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
@@ -210,7 +210,7 @@ class ChargeFlow:
         the tilts stamped before the hook, those pending now and those still to come."""
         last = self.charge
         self.closing = None
-        if last is None or last.end_reason != "a new ladle came" or self.flow is None or self.initial is None:
+        if last is None or last.end_reason != NEW_LADLE or self.flow is None or self.initial is None:
             return []
         self.closing = _Run(self.charge_id, self.initial, self.c, self.flow, self.count,
                             self.resumed_at is not None, self._joined(last), charge.hooked_at)

@@ -52,6 +52,7 @@ TILT_HISTORY = 256  # tilt samples kept to tell whether the ladle was upright at
 JOIN_WINDOW = 1.0  # s of load cells a ladle tilted before its weighing is weighed over, where it stands
 UNWEIGHED_KEPT = 1200  # load cell samples kept while a ladle is not weighed (2 min at 10 Hz)
 INCOMPLETE = "incomplete: the record ends mid-pour"  # how every output flags Charge.incomplete
+NEW_LADLE = "a new ladle came"  # a charge's end_reason when the next ladle was hooked straight after it
 
 
 class ChargePhase(Enum):
@@ -187,7 +188,7 @@ class ChargeTracker:
             finished += self._end(time, "set down")
         elif self.phase in (ChargePhase.POURING, ChargePhase.RETURNED, ChargePhase.SETTING_DOWN) and \
                 hm_mass > self._low_hm + self.limits.new_ladle_rise * self.capacity:
-            finished += self._end(time, "a new ladle came")
+            finished += self._end(time, NEW_LADLE)
             self._hook(time)
         if self.current is None:
             return finished

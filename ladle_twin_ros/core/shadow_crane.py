@@ -50,7 +50,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ladle_twin_ros.core.charges import JOIN_WINDOW, UNWEIGHED_KEPT, Charge, ChargeTracker, charge_limits
+from ladle_twin_ros.core.charges import (
+    JOIN_WINDOW,
+    NEW_LADLE,
+    UNWEIGHED_KEPT,
+    Charge,
+    ChargeTracker,
+    charge_limits,
+)
 from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.crane_model import CraneModel, CraneState, DriveCommand
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE
@@ -286,10 +293,12 @@ class ShadowCrane:
             self.model.skip_to(target - MAX_CATCH_UP)
             self.unanswered = None
         started = time.perf_counter()
-        while self.model.state_time < target - 1e-9:
-            if self.pose_due is not None and self.origin + self.model.state_time >= self.pose_due - 1e-9 and \
-                    not self._posed(wall):
-                return False
+        # to ``t`` on the clock: a takeover on the way (:meth:`_posed`) starts a crane of its own time
+        while (target := t - self.origin) > self.model.state_time + 1e-9:
+            if self.pose_due is not None and self.origin + self.model.state_time >= self.pose_due - 1e-9:
+                if not self._posed(wall):
+                    return False
+                continue
             stop = min(target, self.next_publish)
             if self.pose_due is not None and self.pose_due - self.origin > self.model.state_time + 1e-9:
                 stop = min(stop, self.pose_due - self.origin)
@@ -320,8 +329,15 @@ class ShadowCrane:
             self.weighed_by = (ladle, ladle.weighed_until)
 
     def _due(self, t: float) -> bool:
-        """The flow answers the crane state stamped ``t``: its charge was weighed by then."""
+        """The flow answers the crane state stamped ``t``: its charge was weighed by then. A state
+        stamped before the current ladle's hook is the last ladle's, which the flow follows up to
+        that hook when the new ladle came straight after it (:class:`ChargeFlow`'s splice): judged
+        by the ladle the stamp belongs to, not by how far the load cells have come meanwhile."""
         ladle = self.ladles.current
+        if ladle is not None and t < ladle.hooked_at - STAMP_TOLERANCE:
+            last = self.ladles.charges[-1] if self.ladles.charges else None
+            return (last is not None and last.end_reason == NEW_LADLE and last.weighed_until is not None
+                    and last.hooked_at - STAMP_TOLERANCE <= t and t >= last.weighed_until - STAMP_TOLERANCE)
         weighed = self.weighed_by
         return (ladle is not None and weighed is not None and weighed[0] is ladle
                 and t >= max(ladle.hooked_at, weighed[1]) - STAMP_TOLERANCE)

@@ -29,7 +29,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
+from ladle_twin_ros.core.charges import NEW_LADLE, ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.comparison import ComparisonSample
 from ladle_twin_ros.core.validation import InputError, positive
 
@@ -192,7 +192,7 @@ class ShiftLog:
                                     self._restarted, pour_start=poured_from, joined=before.joined,
                                     followed=False)
                 self._restarted = False
-            self._end(time, "set down" if now is None else "a new ladle came")
+            self._end(time, "set down" if now is None else NEW_LADLE)
             self._ladle, self._weighed_to = ChargeSamples(), -math.inf
         elif self.open is not None and now is not None and now.charge_id == self.open.charge_id:
             # the twin's first output of it came before the load cells of its hook (the streams

@@ -9,6 +9,7 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import pytest
 
+from ladle_twin_ros.core.charges import NEW_LADLE
 from ladle_twin_ros.core.crane_model import DriveCommand
 from ladle_twin_ros.core.friction import FrictionTerms
 from ladle_twin_ros.core.kinematics import commands_from_tilt
@@ -401,6 +402,63 @@ def test_each_state_waits_for_its_answers_afresh() -> None:
         crane.add_pour(first, 250e3, wall=1.2)
         out = crane.set_friction_terms(first, _terms(1.0), wall=1.2)
         assert out and not crane.rejections and not crane.answers_lost
+    finally:
+        crane.close()
+
+
+def test_the_last_ladles_states_before_the_next_hook_take_their_answers_whenever_they_come() -> None:
+    """A ladle pours, and the next is hooked straight after it (a splice): the flow follows the
+    last ladle up to the hook, so the states stamped before it are the last charge's and wait for
+    its answers, also those answered only after the new ladle's load cells came (a DDS graph and
+    the in-process run hear the streams in other orders; the answers must not be judged by how far
+    the load cells have come meanwhile)."""
+    def cells(hm: float) -> tuple[float, float]:
+        return HOOKS[0] + PLANT.ladle.empty_mass + hm, HOOKS[1]
+
+    crane = _hoist_crane()
+    try:
+        _weighed(crane, 12.0)
+        t = 12.0
+        while t < 14.0 - 1e-9:  # pouring: the flow and the friction estimator answer at once
+            t += 0.1
+            crane.add_cells(t, *cells(300e3 - 8e4 * (t - 12.0)), wall=0.0)
+            crane.tick(t, 0.0, wall=0.0)
+            while (s := crane.unanswered) is not None and s < t - 1e-6:
+                crane.add_pour(s, 300e3 - 8e4 * (s - 12.0), wall=0.0)
+                crane.set_friction_terms(s, _terms(1.0), wall=0.0)
+        waiting = crane.unanswered
+        assert waiting is not None and waiting == pytest.approx(14.0)
+        crane.add_cells(14.1, *FULL, wall=0.0)  # the next ladle, before the answers to 14.0 s
+        current = crane.ladles.current
+        assert current is not None and current.charge_id == 2 and crane.ladles.charges[-1].end_reason == NEW_LADLE
+        crane.tick(14.1, 0.0, wall=0.0)
+        assert crane.model_time == pytest.approx(waiting)  # still waiting for the last ladle's answers
+        crane.add_pour(waiting, 123e3, wall=0.0)
+        out = crane.set_friction_terms(waiting, _terms(3.0), wall=0.0)
+        # the last ladle's crane stepped to the hook with them, then the new ladle's fresh crane
+        assert _stamps(out) == pytest.approx([14.1]) and out[0].state.hm_mass == pytest.approx(123e3)
+        assert out[0].state.friction_terms == _terms(3.0)
+        assert crane.model_time == pytest.approx(14.1) and not crane.rejections
+    finally:
+        crane.close()
+
+
+def test_a_takeover_on_the_way_steps_the_new_crane_to_the_clock_time_asked() -> None:
+    """The load cells of a ladle met tilted stop short of the takeover (one ``JOIN_WINDOW`` after
+    the first); once they are late the model steps on to the clock's time through the takeover:
+    the crane taken over starts a time of its own and is stepped to that clock time, not as far
+    past the takeover as the old crane had to go (that put a later command after where it acts)."""
+    cells = _tilted_cells(lambda t: 50.0, 150e3)
+    crane = _hoist_crane()
+    try:
+        crane.tick(10.0, 0.0, wall=0.0)
+        for t in np.arange(10.0, 10.95, 0.1):
+            crane.add_cells(float(t), *cells(float(t)), wall=0.0)
+        crane.tick(11.3, 0.0, wall=0.1)  # held short of the takeover for the load cells
+        assert crane.model_time is not None and crane.model_time < 11.0 and not crane.notes
+        out = crane.late(wall=WAIT + 1.0)  # late: through the takeover to the clock's time
+        assert any("taken over" in n for n in crane.notes)
+        assert crane.model_time == pytest.approx(11.3) and _stamps(out)[-1] == pytest.approx(11.3)
     finally:
         crane.close()
 

@@ -39,7 +39,7 @@ from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import make_trial_certificates
 from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, hmi_config_from_dict
 from ladle_twin_ros.resources import config_path
-from ladle_twin_ros.topics import CELLS_TOPIC
+from ladle_twin_ros.topics import CELLS_TOPIC, DIAGNOSTICS_TOPIC, MATCHED_KEY, TWIN_NODES, diagnostics_name
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 C = 0.32  # both twins' c; the charges were poured at other c, each its own
@@ -104,9 +104,10 @@ async def _foxglove_pours(url: str, namespaces: dict[str, str], deadline: float,
 class _CellsListener:
     """The load cells each crane's bridge published, as the twin's nodes get them (a reader of the
     same topic, reliable, in the test process): what the twin weighed, whatever the OPC UA hops
-    lost on a loaded machine."""
+    lost on a loaded machine. And each twin node's input readers, as its /diagnostics tells."""
 
     def __init__(self, namespaces: dict[str, str]) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
         from ladle_twin_msgs.msg import LoadCells
 
         self.context = Context()
@@ -115,6 +116,11 @@ class _CellsListener:
         self.cells: dict[str, list[tuple[float, float, float]]] = {crane: [] for crane in namespaces}
         self.subs = [self.node.create_subscription(LoadCells, f"{ns}/{CELLS_TOPIC}", self._keep(crane), STREAM_QOS)
                      for crane, ns in namespaces.items()]
+        # (crane, status name) -> the writers each of its input readers matches, by its last report
+        self.readers: dict[tuple[str, str], list[int]] = {}
+        self.diagnostics = [self.node.create_subscription(DiagnosticArray, f"{ns}/{DIAGNOSTICS_TOPIC}",
+                                                          self._report(crane), 10)
+                            for crane, ns in namespaces.items()]
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.stop = threading.Event()
@@ -124,6 +130,20 @@ class _CellsListener:
     def matched(self) -> bool:
         """Each crane's bridge is matched: nothing it publishes from now on is missed."""
         return all(sub.get_publisher_count() >= 1 for sub in self.subs)
+
+    def inputs_matched(self) -> bool:
+        """Every twin node of each crane has each of its input readers matched to a writer (its
+        bridge's): what the bridge publishes from now on reaches the twin whole. The bridge's
+        readers can see it before it sees them, so the test's own reader does not tell."""
+        return all(min(self.readers.get((crane, diagnostics_name(node)), [0]), default=1) >= 1
+                   for crane in self.cells for node in TWIN_NODES)
+
+    def _report(self, crane: str) -> Any:
+        def callback(msg: Any) -> None:
+            for status in msg.status:
+                self.readers[crane, status.name] = [int(v.value) for v in status.values
+                                                    if v.key.startswith(MATCHED_KEY)]
+        return callback
 
     def _keep(self, crane: str) -> Any:
         def callback(msg: Any) -> None:
@@ -208,8 +228,9 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
         try:
             idx = await client.get_namespace_index("urn:ladle-twin:hmi")
             # Two twins, a server and their nodes start on two cores: the PLCs play once every
-            # node has been heard from (a bag played into a graph still starting would be
-            # weighed from a later sample than offline)
+            # node has been heard from and every twin node's input readers matched their bridge
+            # (a bag played into a graph still starting would be weighed from a later sample
+            # than offline: a join mid-charge, flagged, but not what this test is about)
             messages = [client.get_node(f"ns={idx};s={crane}.Health.{n}Message") for crane in CHARGES
                         for n in HEALTH_NODES]
             deadline = time.time() + 90
@@ -219,7 +240,7 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
             fox = asyncio.create_task(_foxglove_pours(f"ws://127.0.0.1:{fox_port}", namespaces,
                                                       deadline + end / RATE + 30, subscribed))
             while "not heard from yet" in [await m.read_value() for m in messages] or not listener.matched() \
-                    or not subscribed.is_set():
+                    or not listener.inputs_matched() or not subscribed.is_set():
                 assert time.time() < deadline, "the twins' nodes did not all report"
                 assert not fox.done() or fox.exception() is None, fox.exception()
                 await asyncio.sleep(0.2)

@@ -18,7 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import STREAM_QOS, TWIN_QOS, to_stamp
 from ladle_twin_ros.topics import CELLS_TOPIC, HOIST_TOPIC, JOINT_STATES_TOPIC
 

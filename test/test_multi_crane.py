@@ -31,8 +31,8 @@ from rclpy.executors import SingleThreadedExecutor
 
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import STREAM_QOS
 from ladle_twin_ros.offline.pipeline import initial_hm_from_cells, replay_angle
 from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge

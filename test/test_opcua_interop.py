@@ -28,8 +28,8 @@ from helpers.ports import free_port
 from ladle_twin_msgs.msg import LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.bag import stamp_seconds
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import (
     CLIENT_URI,

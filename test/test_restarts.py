@@ -20,8 +20,9 @@ import numpy as np
 import pytest
 
 from ladle_twin_ros.core.plant import load_plant
-from ladle_twin_ros.io.bag import bag_topics, read_messages, stamp_seconds
+from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import CHECKPOINT_PERIOD
 from ladle_twin_ros.offline.pipeline import replay_angle
 from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge

@@ -20,7 +20,7 @@ from rclpy.qos import DurabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.graph.launcher import MAX_RESTARTS, NODES, Launcher
-from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import TWIN_QOS
 from ladle_twin_ros.resources import config_path
 

@@ -34,9 +34,10 @@ from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite_or_none
 from ladle_twin_ros.graph.domains import isolate
 from ladle_twin_ros.graph.launcher import NODES, Launcher
-from ladle_twin_ros.io.bag import BagMessage, stamp_seconds
+from ladle_twin_ros.io.bag import BagMessage
 from ladle_twin_ros.io.charge import ChargeRecord, charge_record, check_replayable, read_inputs
 from ladle_twin_ros.io.outputs import ReplayedCharge, write_offline_outputs
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.offline.pipeline import (
     POURED_MARKS,
     EstimationResult,

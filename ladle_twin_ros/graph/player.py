@@ -17,8 +17,9 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
 from ladle_twin_ros.graph.reports import NodeReports
-from ladle_twin_ros.io.bag import BagMessage, BagWriter, cdr_header_stamp, stamp_seconds
+from ladle_twin_ros.io.bag import BagMessage, BagWriter
 from ladle_twin_ros.io.charge import input_values, message_stamp
+from ladle_twin_ros.io.stamps import cdr_header_stamp, stamp_seconds
 from ladle_twin_ros.nodes.common import (
     LATEST_QOS,
     LEVEL_NAMES,

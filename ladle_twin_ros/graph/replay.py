@@ -24,7 +24,8 @@ from ladle_twin_ros.graph import GraphError
 from ladle_twin_ros.graph.guard import GraphGuard, Poll
 from ladle_twin_ros.graph.lockstep import END_SLICES, SLICE, Lockstep, Timing
 from ladle_twin_ros.graph.player import BagPlayer, to_rclpy
-from ladle_twin_ros.io.bag import BagError, BagMessage, stamp_seconds
+from ladle_twin_ros.io.bag import BagError, BagMessage
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,

@@ -12,7 +12,8 @@ from numpy.typing import NDArray
 
 from ladle_twin_ros.core.comparison import measured_hm_mass
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.io.bag import BagError, BagMessage, bag_topics, read_messages, stamp_seconds
+from ladle_twin_ros.io.bag import BagError, BagMessage, bag_topics, read_messages
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
     CELLS_TOPIC,

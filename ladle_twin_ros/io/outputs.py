@@ -16,8 +16,9 @@ from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve
 from ladle_twin_ros.core.shift import ChargeSummary
-from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, split_stamp, typestore
+from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
 from ladle_twin_ros.io.charge import ChargeRecord
+from ladle_twin_ros.io.stamps import split_stamp
 from ladle_twin_ros.topics import (
     CHARGES_TOPIC,
     COMPARISON_TOPIC,

@@ -42,8 +42,8 @@ from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.plant import Plant, load_plant
-from ladle_twin_ros.io.bag import split_stamp, stamp_seconds
 from ladle_twin_ros.io.checkpoint import Checkpoints
+from ladle_twin_ros.io.stamps import split_stamp, stamp_seconds
 from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, NodeConfigError
 from ladle_twin_ros.params import P, node_params
 from ladle_twin_ros.topics import (

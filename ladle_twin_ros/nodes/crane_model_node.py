@@ -36,7 +36,7 @@ from ladle_twin_ros.core.link_poses import (
     urdf_joints,
 )
 from ladle_twin_ros.core.shadow_crane import ModelSample, ShadowCrane
-from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import (
     ERROR,
     LATEST_QOS,

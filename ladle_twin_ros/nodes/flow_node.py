@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from ladle_twin_ros.core.charge_flow import ChargeFlow, FlowSettings, PourOutput
 from ladle_twin_ros.core.input_wait import InputWait
 from ladle_twin_ros.core.kinematics import tilt_angle
-from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import (
     CHECKPOINT_PERIOD,
     LATEST_QOS,

@@ -23,8 +23,8 @@ import foxglove
 from foxglove.websocket import ChannelView, Client, ServerListener
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ladle_twin_ros.io.bag import cdr_header_stamp
 from ladle_twin_ros.io.foxglove_view import message_definition
+from ladle_twin_ros.io.stamps import cdr_header_stamp
 from ladle_twin_ros.nodes import NodeConfigError
 from ladle_twin_ros.nodes.common import LATCHED_QOS, OK, SHIFT_QOS, TwinNode, run_node
 from ladle_twin_ros.params import FoxgloveParams

@@ -22,7 +22,7 @@ from ladle_twin_ros.core.friction import (
     stamped_friction,
 )
 from ladle_twin_ros.core.kinematics import tilt_angle
-from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import LATEST_QOS, STREAM_QOS, TWIN_QOS, WARN, TwinNode, run_node, to_stamp
 from ladle_twin_ros.params import FrictionParams
 from ladle_twin_ros.topics import FRICTION_NODE, FRICTION_TOPIC, JOINT_STATES_TOPIC, POUR_TOPIC

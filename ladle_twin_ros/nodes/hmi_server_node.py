@@ -30,7 +30,7 @@ from ladle_twin_msgs.msg import (
 )
 
 from ladle_twin_ros.core.hmi_view import CraneView
-from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes import NodeConfigError
 from ladle_twin_ros.nodes.common import (
     OK,

@@ -31,7 +31,7 @@ from ladle_twin_ros.core.pour_control import (
     twin_reading,
 )
 from ladle_twin_ros.core.pour_control import PourTarget as Target
-from ladle_twin_ros.io.bag import stamp_seconds
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import (
     ERROR,
     LATEST_QOS,

@@ -12,7 +12,7 @@ from ladle_twin_ros.core.flow import AngleDrivenFlow
 from ladle_twin_ros.core.ladle_geometry import LadleTables
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import clean_angle_samples, simulate_angle_pour
-from ladle_twin_ros.io.bag import split_stamp
+from ladle_twin_ros.io.stamps import split_stamp
 
 
 def _flow(tables: LadleTables, plant: Plant) -> AngleDrivenFlow:

@@ -175,6 +175,9 @@ def _play_fast(node: BagPlayer, msgs: list[_Input], lockstep: Lockstep, result: 
     while k < len(msgs) or clock < msgs[-1].log_time + END_SLICES * SLICE - 1e-9:
         if guard.rejoin():
             lockstep.forget()
+            # /clock is volatile: the restarted node missed the last tick, and a crane model
+            # steps on nothing before its first (it would wait for the next, the player for it)
+            node.publish_clock(clock)
         clock += SLICE
         while k < len(msgs) and msgs[k].log_time <= clock + 1e-9:
             node.publish_input(msgs[k].topic, msgs[k].msg)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import json
 import math
 import os
@@ -11,17 +13,21 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
+from asyncua.client.client import Client
 from helpers.corrupt import write_damaged, write_modified
+from helpers.ports import free_port
 from rosbags.rosbag2 import Reader
 
 from ladle_twin_ros.io.bag import read_messages
 from ladle_twin_ros.opcua.certs import make_trial_certificates
+from ladle_twin_ros.opcua.plc_tags import load_plc_config
 from ladle_twin_ros.resources import bag_path, config_path
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
@@ -230,6 +236,54 @@ def test_a_stop_during_a_recorded_fast_replay(tmp_path: Path, sig: int, code: in
         assert bag.message_count > 0
     pours = [m for m in read_messages(out) if m.topic.endswith("/twin/pour")]
     assert pours, "nothing recorded before the stop"
+
+
+@pytest.mark.parametrize(("sig", "code", "said"), [(signal.SIGINT, 130, "interrupted"),
+                                                   (signal.SIGTERM, 143, "stopped (SIGTERM)")])
+def test_plc_sim_stops_at_once_with_a_client_subscribed(tmp_path: Path, sig: int, code: int, said: str) -> None:
+    """plc-sim playing to a client subscribed to every tag gets Ctrl-C or SIGTERM: the stop is
+    taken at one of its awaits (never inside asyncua's dispatch of a write, where its shutdown
+    could then wait for ever), the server closed, exit 130 / 143 in one line within seconds."""
+    config = load_plc_config(config_path("plc_reference.yaml"))
+    endpoint = f"opc.tcp://127.0.0.1:{free_port()}/ladle_twin/plc"
+    (tmp_path / "plc.yaml").write_text(yaml.safe_dump({**yaml.safe_load(config_path("plc_reference.yaml").read_text()),
+                                                       "endpoint": endpoint}))
+    sim = subprocess.Popen([*CLI, "plc-sim", str(bag_path("charge_1")), "--plc-config", str(tmp_path / "plc.yaml"),
+                            "--rate", "5", "--start-in", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    assert sim.stdout is not None and "serving" in sim.stdout.readline()
+    notified: list[Any] = []
+
+    class Handler:
+        def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
+            notified.append(val)
+
+    async def subscribe_then_stop() -> float:
+        client = Client(endpoint)
+        await client.connect()
+        try:
+            sub = await client.create_subscription(20, Handler())
+            await sub.subscribe_data_change([client.get_node(tag.node_id) for tag in config.tags])
+            deadline = time.monotonic() + 60
+            while len(notified) < 50:
+                assert time.monotonic() < deadline, f"{len(notified)} notifications"
+                await asyncio.sleep(0.05)
+            sim.send_signal(sig)
+            sent = time.monotonic()
+            await asyncio.to_thread(sim.wait, 30)
+            return time.monotonic() - sent
+        finally:
+            with contextlib.suppress(Exception):
+                await client.disconnect()
+    try:
+        took = asyncio.run(subscribe_then_stop())
+        _, stderr = sim.communicate(timeout=10)
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+    assert sim.returncode == code, stderr
+    assert "Traceback" not in stderr and f"ladle-twin plc-sim: {said}" in stderr, stderr
+    assert took < 10.0
 
 
 def test_demo_end_to_end(tmp_path: Path) -> None:

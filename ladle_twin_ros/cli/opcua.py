@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import math
 import secrets
+import signal
+from collections.abc import Coroutine
 from pathlib import Path
+from typing import Any
 
 import yaml
 
+from ladle_twin_ros.cli.common import stop_signal
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.opcua.certs import (
@@ -26,10 +29,10 @@ from ladle_twin_ros.opcua.plc_tags import load_plc_config
 from ladle_twin_ros.opcua.security import load_server_security
 from ladle_twin_ros.resources import config_path
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
 
 def cmd_plc_sim(args: argparse.Namespace) -> int:
-
-
     config = load_plc_config(Path(args.plc_config) if args.plc_config
                              else config_path("plc_reference.yaml"))
     if args.rate <= 0 or not math.isfinite(args.rate):
@@ -51,17 +54,41 @@ def cmd_plc_sim(args: argparse.Namespace) -> int:
               f"({policies}; rate {args.rate:g}{', looping' if args.loop else ''}); bag start at Unix time "
               f"{epoch:.3f} (--epoch {epoch:.3f} resumes there after a restart)", flush=True)
 
-    with contextlib.suppress(KeyboardInterrupt):
-        asyncio.run(run_plc_sim(events, config, args.endpoint, args.rate, args.loop, epoch=args.epoch,
-                                security=security, start_in=args.start_in, announce=announce))
+    stopped_by = asyncio.run(_until_stopped(run_plc_sim(
+        events, config, args.endpoint, args.rate, args.loop, epoch=args.epoch, security=security,
+        start_in=args.start_in, announce=announce)))
+    if stopped_by is not None:
+        raise stop_signal(stopped_by)  # the server is closed: said as every command says a stop
     print("plc-sim: done", flush=True)
     return 0
 
 
+async def _until_stopped(server: Coroutine[Any, Any, None]) -> int | None:
+    """Run ``server`` until it ends or SIGINT/SIGTERM cancels it, at one of its awaits: a stop
+    raised wherever Python is could cut asyncua off inside a call (a client's write being
+    dispatched) and leave its shutdown waiting on that for ever. The signal, or None."""
+    loop = asyncio.get_running_loop()
+    task = asyncio.ensure_future(server)
+    stopped_by: list[int] = []
+
+    def stop(signum: int) -> None:
+        stopped_by.append(signum)
+        task.cancel()
+
+    for signum in STOP_SIGNALS:
+        loop.add_signal_handler(signum, stop, signum)
+    try:
+        await task
+    except asyncio.CancelledError:
+        if not stopped_by:
+            raise
+    finally:
+        for signum in STOP_SIGNALS:
+            loop.remove_signal_handler(signum)
+    return stopped_by[0] if stopped_by else None
+
+
 def cmd_plc_certs(args: argparse.Namespace) -> int:
-
-
-
     folder = Path(args.dir).resolve()
     certs = make_trial_certificates(folder, args.host, ("plc_sim", PLC_SIM_URI),
                                     ("plc_bridge", PLC_BRIDGE_URI))
@@ -94,8 +121,6 @@ def cmd_plc_certs(args: argparse.Namespace) -> int:
 
 
 def cmd_hmi_certs(args: argparse.Namespace) -> int:
-
-
     folder = Path(args.dir).resolve()
     certs = make_trial_certificates(folder, args.host)
     tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text(encoding="utf-8"))

@@ -19,6 +19,7 @@ from helpers.foreign_bag import write_foreign_copy, write_foreign_shift
 from ladle_twin_ros.core.charges import ChargeTracker
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.history.store import History
 from ladle_twin_ros.io.bag import bag_topics, read_messages
 from ladle_twin_ros.io.charge import ChargeRecord, read_charge
 from ladle_twin_ros.offline.pipeline import (
@@ -362,11 +363,17 @@ def test_the_dds_graph_joins_a_charge_mid_pour(poured: float | None, mode: str, 
     offline = json.loads(subprocess.run([*CLI, "replay", str(bag), "--offline", "--json", *args],
                                         capture_output=True, text=True, timeout=120, check=True).stdout)
     out = tmp_path / "rec"
+    history = tmp_path / "history.sqlite"
     live = subprocess.run([*CLI, "replay", str(bag), "--fast", "--json", *args[:4], "--time-step", "0.005",
                            "--record", str(out), "--namespace", f"/j_{uuid.uuid4().hex[:8]}",
-                           "--bag-namespace", "/"], capture_output=True, text=True, timeout=300, check=False)
+                           "--bag-namespace", "/", "--history", str(history)],
+                          capture_output=True, text=True, timeout=300, check=False)
     assert live.returncode == 0, live.stdout + live.stderr[-3000:]
     (row, clean), (off, off_clean) = json.loads(live.stdout)["charges"], offline["charges"]
+    with History(str(history)) as stored:  # the graph's charges, flagged as they are
+        kept = stored.charges()
+    assert [(k["source"], k["charge_index"], k["joined_mid_charge"]) for k in kept] == [("dds", 1, True), ("dds", 2, False)]
+    assert [k["mean_error_percent"] for k in kept] == [row["error_percent"], clean["error_percent"]]
     assert row["joined_mid_charge"] and off["joined_mid_charge"] and row["summary"] == "twin/charges"
     assert not (clean["joined_mid_charge"] or off_clean["joined_mid_charge"])
     assert clean["initial_hm_kg"] == pytest.approx(whole.initial_hm_mass, rel=1e-9)

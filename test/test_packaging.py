@@ -20,6 +20,7 @@ DECLARED_AS = {
     "yaml": "python3-yaml", "matplotlib": "python3-matplotlib", "pybullet": "python3-pybullet-pip",
     "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "asyncua": "python3-asyncua-pip",
     "foxglove": "python3-foxglove-sdk-pip", "cryptography": "python3-asyncua-pip",
+    "sqlalchemy": "python3-sqlalchemy",
 }
 PIP_NAMES = {"python3-pybullet-pip": "pybullet", "python3-rosbags-pip": "rosbags", "python3-mcap-pip": "mcap",
              "python3-asyncua-pip": "asyncua", "python3-foxglove-sdk-pip": "foxglove-sdk"}

@@ -31,6 +31,7 @@ from ladle_twin_ros.cli.progress import MODES
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.graph import GraphError
 from ladle_twin_ros.graph.domains import MAX_DOMAIN_ID
+from ladle_twin_ros.history import HistoryError
 from ladle_twin_ros.io.bag import BagError
 from ladle_twin_ros.topics import ESTIMATOR_NODE, TWIN_NODES, normalize_namespace
 
@@ -56,8 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plc_certs(sub)
     _add_plc_sim(sub)
     _add_pour_plan(sub)
-    _offline_command(sub, "calibrate", "fit c per charge and over the set (Tables 3-4)").add_argument(
-        "--json", action="store_true")
+    calibrate = _offline_command(sub, "calibrate", "fit c per charge and over the set (Tables 3-4)")
+    calibrate.add_argument("--json", action="store_true")
+    _history_arg(calibrate)
+    _add_history(sub)
     _offline_command(sub, "report", "Fig. 14 style PNGs and a markdown table").add_argument(
         "--out", default="out")
     return parser
@@ -111,6 +114,7 @@ def _add_replay(sub: Any) -> None:
     pace.add_argument("--rate", type=float, default=1.0, help="times real time (default 1)")
     _graph_args(replay)
     _progress_arg(replay)
+    _history_arg(replay)
     replay.set_defaults(func=_command("live", "cmd_replay"))
 
 
@@ -209,6 +213,23 @@ def _add_pour_plan(sub: Any) -> None:
     plan.set_defaults(func=_command("control", "cmd_pour_plan"))
 
 
+def _add_history(sub: Any) -> None:
+    history = sub.add_parser("history", help="the charges stored in a charge history database")
+    history.add_argument("--history", required=True, metavar="URL",
+                         help="an SQLite file's path, or postgresql://user@host/db")
+    history.add_argument("--ladle", help="only this ladle's charges")
+    history.add_argument("--since", help="stored at or after this ISO 8601 time")
+    history.add_argument("--until", help="stored before this ISO 8601 time")
+    history.add_argument("--json", action="store_true", help='print {"charges": [...], "ladles": {...}}')
+    history.add_argument("--csv", metavar="FILE", help="also write the charges to this CSV file")
+    history.set_defaults(func=_command("history", "cmd_history"))
+
+
+def _history_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--history", metavar="URL", help="store every charge in this charge history: an "
+                                                        "SQLite file's path, or postgresql://user@host/db")
+
+
 def _offline_command(sub: Any, name: str, text: str) -> argparse.ArgumentParser:
     """An offline command over a set of bags (its own options added by the caller)."""
     cmd: argparse.ArgumentParser = sub.add_parser(name, help=text)
@@ -287,7 +308,6 @@ def _c_value(text: str) -> float:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-
     logging.basicConfig(format="warning: %(message)s", level=logging.WARNING)
     args = build_parser().parse_args(argv)
 
@@ -306,7 +326,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: ladle-twin {args.command}: internal error (a bug; please report it with the "
               "traceback above)", file=sys.stderr)
         return EXIT_FAILED
-    except GraphError as exc:
+    except (GraphError, HistoryError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except OSError as exc:  # the machine's part: a port in use (configuration), a disk full, ...

@@ -124,12 +124,14 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
     estimates = [estimate_charge(part, plant, params.flow_node, _estimator_settings(params, plant),
                                  params.estimator_node.publish_every)
                  if args.estimate_c else None for _, part, _ in rows]
-    if args.json:
+    if args.json or args.history:
         table = [{**_charge_json(k, charge, part, res, plant, params),
                   **(_estimate_json(est) if est is not None else {})}
                  for k, ((charge, part, res), est) in enumerate(zip(rows, estimates, strict=True), 1)]
-        print(_result_json([], table))
-        return 0
+        _store(args, table, "offline")
+        if args.json:
+            print(_result_json([], table))
+            return 0
     _print_offline(args, rows, c)
     for k, est in enumerate(estimates, 1):
         if est is not None:
@@ -356,7 +358,20 @@ def _verdict(args: argparse.Namespace, problems: list[str], rows: list[dict[str,
         show()
     for why in problems:
         print(f"error: {why}: this result is not valid", file=sys.stderr)
-    return EXIT_FAILED if problems else 0
+    if problems:
+        if args.history:
+            print(f"history: nothing stored in {args.history}: the result is not valid", file=sys.stderr)
+        return EXIT_FAILED
+    _store(args, rows, "dds")
+    return 0
+
+
+def _store(args: argparse.Namespace, rows: list[dict[str, object]], source: str) -> None:
+    """``--history``: the charges of a valid result, stored."""
+    if args.history:
+        from ladle_twin_ros.cli.history import replay_rows, store  # noqa: PLC0415 (SQLAlchemy on demand)
+
+        store(args.history, replay_rows(rows, Path(args.bag), args.namespace, source))
 
 
 def _play(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,

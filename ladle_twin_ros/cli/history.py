@@ -1,0 +1,118 @@
+"""``--history URL`` of ``replay`` and ``calibrate``, and ``ladle-twin history``: the charges a
+command computed, stored; the stored ones, listed."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from ladle_twin_ros import __version__
+from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.history.store import ChargeRow, History, bag_content_hash
+
+LISTED = ("source", "crane", "bag", "charge_index", "ladle_id", "heat_id", "start_s", "end_s",
+          "initial_hm_kg", "poured_hm_kg", "c", "optimum_c", "mean_error_percent",
+          "mean_error_percent_first75", "incomplete", "joined_mid_charge", "node_restarted",
+          "inputs_missing", "end_reason", "twin_version", "stored_at")
+
+
+def _float(row: Mapping[str, object], key: str) -> float | None:
+    value = row.get(key)
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
+def replay_rows(rows: list[dict[str, object]], bag: Path, crane: str, source: str) -> list[ChargeRow]:
+    """``replay --json``'s charge rows as the history keeps them."""
+    digest = bag_content_hash(bag)
+    return [ChargeRow(source=source, bag=str(bag), bag_hash=digest, charge_index=int(str(r["charge_id"])),
+                      start_s=float(str(r["start_s"])), end_s=float(str(r["end_s"])), crane=crane,
+                      initial_hm_kg=_float(r, "initial_hm_kg"), poured_hm_kg=_float(r, "poured_hm_kg"),
+                      mean_error_percent=_float(r, "error_percent"),
+                      mean_error_percent_first75=_float(r, "error_percent_first75"), c=_float(r, "c"),
+                      optimum_c=_float(r, "optimum_c"), incomplete=bool(r.get("incomplete")),
+                      joined_mid_charge=bool(r.get("joined_mid_charge")),
+                      node_restarted=bool(r.get("node_restarted")),
+                      inputs_missing=bool(r.get("inputs_missing")),
+                      end_reason=str(r.get("end_reason", "")), twin_version=__version__)
+            for r in rows]
+
+
+def calibration_rows(result: Mapping[str, Any], crane: str) -> list[ChargeRow]:
+    """``calibrate --json``'s charges: the weighing and the optimum c (its errors are at other c
+    than the plant's: a replay's stored errors stay)."""
+    out = []
+    for bag, entry in result["bags"].items():
+        digest = bag_content_hash(Path(bag))
+        out += [ChargeRow(source="offline", bag=bag, bag_hash=digest, charge_index=int(r["charge_id"]),
+                          start_s=float(r["start_s"]), end_s=float(r["end_s"]), crane=crane,
+                          initial_hm_kg=_float(r, "initial_hm_kg"), optimum_c=_float(r, "optimum_c"),
+                          incomplete=bool(r["incomplete"]), twin_version=__version__)
+                for r in entry["charges"]]
+    return out
+
+
+def store(url: str | None, rows: list[ChargeRow]) -> None:
+    """Store the rows in the history at ``url`` (None: no history), said on stderr in one line."""
+    if url is None:
+        return
+    with History(url) as history:
+        stored = history.store(rows)
+    print(f"history: {stored} charge{'s' if stored != 1 else ''} stored in {history.shown_url}",
+          file=sys.stderr)
+
+
+def _instant(text: str | None, option: str) -> datetime.datetime | None:
+    if text is None:
+        return None
+    try:
+        when = datetime.datetime.fromisoformat(text)
+    except ValueError as exc:
+        raise InputError(f"{option} must be an ISO 8601 time (e.g. 2026-12-01 or 2026-12-01T06:00+01:00), "
+                         f"got {text!r}") from exc
+    return when if when.tzinfo is not None else when.replace(tzinfo=datetime.UTC)
+
+
+def cmd_history(args: argparse.Namespace) -> int:
+    since, until = _instant(args.since, "--since"), _instant(args.until, "--until")
+    with History(args.history) as history:
+        rows = history.charges(args.ladle, since, until)
+    listed = [{k: (v.isoformat() if isinstance(v, datetime.datetime) else v)
+               for k, v in row.items() if k in LISTED} for row in rows]
+    if args.csv:
+        with Path(args.csv).open("w", newline="", encoding="utf-8") as f:
+            writer = csv.DictWriter(f, fieldnames=list(LISTED))
+            writer.writeheader()
+            writer.writerows(listed)
+    if args.json:
+        print(json.dumps({"charges": listed, "ladles": _ladles(listed)}, indent=2))
+        return 0
+    print(f"{len(listed)} charges stored in {args.history}")
+    for row in listed:
+        error = row["mean_error_percent"]
+        print(f"  {row['source']:7} {row['bag']} charge {row['charge_index']}"
+              f"{' ladle ' + str(row['ladle_id']) if row['ladle_id'] else ''}: "
+              f"{float(row['initial_hm_kg'] or 0.0) / 1e3:.1f} t, c {row['c']}, "
+              f"optimum c {row['optimum_c']}, "
+              f"error {'n/a' if error is None else f'{error:.2f} %'}"
+              + (" [incomplete]" if row["incomplete"] else "")
+              + (" [joined mid-charge]" if row["joined_mid_charge"] else ""))
+    return 0
+
+
+def _ladles(rows: list[dict[str, Any]]) -> dict[str, dict[str, object]]:
+    """Per known ladle: its charges and its latest optimum c."""
+    out: dict[str, dict[str, object]] = {}
+    for row in rows:
+        if not row["ladle_id"]:
+            continue
+        entry = out.setdefault(str(row["ladle_id"]), {"charges": 0, "c_latest": None})
+        entry["charges"] = int(str(entry["charges"])) + 1
+        if row["optimum_c"] is not None and not row["incomplete"]:
+            entry["c_latest"] = row["optimum_c"]
+    return out

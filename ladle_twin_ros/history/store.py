@@ -1,0 +1,237 @@
+"""The charge history: every finished charge the twin replayed, calibrated or followed, in a
+database. SQLite (a file: embedded, nothing to install) by default; PostgreSQL for a plant
+(``postgresql://user@host/db``), the same schema through SQLAlchemy Core on both.
+
+A charge is one row, keyed by where it came from (``source``: ``offline`` for ``replay
+--offline`` and ``calibrate``, which compute the same charge; ``dds`` for a replay through the
+graph; ``live`` for a crane's own feed), the crane (namespace), the bag's content hash and the
+charge's index in it. Storing it again updates that row: a value the new result does not
+know (None: ``calibrate`` has no error at the plant's c) keeps the one stored. The upsert is one
+statement (``INSERT ... ON CONFLICT DO UPDATE``), so writers at once (batch workers, two cranes'
+twins) never lose or duplicate a row.
+
+The schema is versioned (:data:`SCHEMA_VERSION`, in ``history_schema``): a database of an older
+version is upgraded in place by the steps in :data:`UPGRADES`, one of a newer twin is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import hashlib
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError
+
+from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.history import HistoryError
+
+SCHEMA_VERSION = 1
+SOURCES = ("offline", "dds", "live")
+_KEY = ("source", "crane", "bag_hash", "charge_index")
+
+
+@dataclass(frozen=True)
+class ChargeRow:
+    """One finished charge as the history keeps it (SI units; None: not known)."""
+
+    source: str
+    bag: str  # the bag's path as given ("" for a live charge)
+    bag_hash: str  # sha256 of the bag's data files (a live charge: its crane and start)
+    charge_index: int  # 1, 2, ... in the bag
+    start_s: float  # s, the charge's hook (bag time)
+    end_s: float  # s
+    crane: str = ""  # the crane's namespace
+    # None: not known to the result stored (a row stored again keeps the value it has)
+    ladle_id: str | None = None
+    heat_id: str | None = None
+    initial_hm_kg: float | None = None
+    poured_hm_kg: float | None = None
+    mean_error_percent: float | None = None
+    mean_error_percent_first75: float | None = None
+    c: float | None = None  # the c the twin poured with
+    optimum_c: float | None = None
+    incomplete: bool | None = None
+    joined_mid_charge: bool | None = None
+    node_restarted: bool | None = None
+    inputs_missing: bool | None = None
+    end_reason: str | None = None
+    twin_version: str = ""
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise InputError(f"history source must be one of {', '.join(SOURCES)}, got {self.source!r}")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                object.__setattr__(self, f.name, None)  # NaN/inf: not known
+
+
+_metadata = sa.MetaData()
+charges = sa.Table(
+    "charges", _metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("source", sa.String(16), nullable=False),
+    sa.Column("crane", sa.String(200), nullable=False),
+    sa.Column("bag", sa.Text, nullable=False),
+    sa.Column("bag_hash", sa.String(200), nullable=False),
+    sa.Column("charge_index", sa.Integer, nullable=False),
+    sa.Column("start_s", sa.Float, nullable=False),
+    sa.Column("end_s", sa.Float, nullable=False),
+    sa.Column("ladle_id", sa.String(200)),
+    sa.Column("heat_id", sa.String(200)),
+    sa.Column("initial_hm_kg", sa.Float),
+    sa.Column("poured_hm_kg", sa.Float),
+    sa.Column("mean_error_percent", sa.Float),
+    sa.Column("mean_error_percent_first75", sa.Float),
+    sa.Column("c", sa.Float),
+    sa.Column("optimum_c", sa.Float),
+    sa.Column("incomplete", sa.Boolean),
+    sa.Column("joined_mid_charge", sa.Boolean),
+    sa.Column("node_restarted", sa.Boolean),
+    sa.Column("inputs_missing", sa.Boolean),
+    sa.Column("end_reason", sa.Text),
+    sa.Column("twin_version", sa.String(64), nullable=False),
+    sa.Column("stored_at", sa.DateTime(timezone=True), nullable=False),
+    sa.UniqueConstraint(*_KEY, name="one_row_per_charge"),
+)
+# one row (id 1): two twins opening a new database at once cannot both write it
+schema = sa.Table("history_schema", _metadata,
+                  sa.Column("id", sa.Integer, primary_key=True, autoincrement=False),
+                  sa.Column("version", sa.Integer, nullable=False))
+SQLITE_BUSY_WAIT = 60.0  # s a writer waits for another's lock on an SQLite file
+# version -> the statements that take a database of the version before to it (none yet: 1 is the first)
+UPGRADES: dict[int, Sequence[str]] = {}
+_FIELDS = [f.name for f in dataclasses.fields(ChargeRow)]
+
+
+def history_url(text: str) -> str:
+    """The SQLAlchemy URL of ``--history``: a URL as given (``postgresql://`` through psycopg 3),
+    anything else a path of an SQLite file."""
+    if text.startswith(("postgresql://", "postgres://")):
+        return "postgresql+psycopg://" + text.split("://", 1)[1]
+    if "://" in text:
+        return text
+    return f"sqlite:///{Path(text).expanduser().resolve()}"
+
+
+def bag_content_hash(bag: Path) -> str:
+    """sha256 of a bag's data (its MCAP or sqlite3 files, by name; not metadata.yaml, which a
+    reindex rewrites): the same recording under another path is the same bag."""
+    files = sorted(p for p in bag.iterdir() if p.suffix in (".mcap", ".db3")) if bag.is_dir() else [bag]
+    digest = hashlib.sha256()
+    for path in files:
+        with path.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+    return digest.hexdigest()
+
+
+class History:
+    """A charge history database (:func:`history_url`); created, or upgraded, on first use."""
+
+    def __init__(self, url: str) -> None:
+        self.url = history_url(url)
+        try:
+            wait = {"timeout": SQLITE_BUSY_WAIT} if self.url.startswith("sqlite") else {}
+            self.engine = sa.create_engine(self.url, connect_args=wait)
+            self._prepare()
+        except (OperationalError, DBAPIError) as exc:
+            raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
+        except ModuleNotFoundError as exc:
+            raise HistoryError(f"history database {self.shown_url}: its driver is not installed "
+                               f"({exc.name})") from exc
+
+    @property
+    def shown_url(self) -> str:
+        """The URL without a password (it goes to logs and terminals)."""
+        try:
+            return sa.make_url(self.url).render_as_string(hide_password=True)
+        except sa.exc.ArgumentError:
+            return repr(self.url)
+
+    def _prepare(self) -> None:
+        for attempt in range(3):  # writers creating the tables at once: all but one lose the race
+            try:
+                _metadata.create_all(self.engine)
+                with self.engine.begin() as conn:
+                    version = conn.execute(sa.select(schema.c.version)).scalar()
+                    if version is None:
+                        conn.execute(schema.insert().values(id=1, version=SCHEMA_VERSION))
+                        return
+                    self._upgrade(conn, version)
+                return
+            except (IntegrityError, OperationalError, sa.exc.ProgrammingError):
+                if attempt == 2:
+                    raise
+
+    def _upgrade(self, conn: sa.Connection, version: int) -> None:
+        """A database of an older schema to this twin's, in place; one of a newer one refused."""
+        if version > SCHEMA_VERSION:
+            raise HistoryError(f"history database {self.shown_url} has schema version {version}, "
+                               f"newer than this twin's {SCHEMA_VERSION}: use the twin that wrote it, "
+                               "or a newer one")
+        for step in range(version + 1, SCHEMA_VERSION + 1):
+            for statement in UPGRADES[step]:
+                conn.execute(sa.text(statement))
+            conn.execute(schema.update().values(version=step))
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    def __enter__(self) -> History:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    @property
+    def schema_version(self) -> int:
+        with self.engine.connect() as conn:
+            return int(conn.execute(sa.select(schema.c.version)).scalar_one())
+
+    def store(self, rows: Iterable[ChargeRow]) -> int:
+        """Store each charge (one row per key, updated when it is there); the number stored."""
+        values = [{**dataclasses.asdict(r), "stored_at": datetime.datetime.now(datetime.UTC)} for r in rows]
+        if not values:
+            return 0
+        insert: Any = (postgresql.insert(charges) if self.engine.dialect.name == "postgresql"
+                       else sqlite.insert(charges))
+        # a value the new result does not know (None) keeps the stored one
+        keep = {name: sa.func.coalesce(insert.excluded[name], charges.c[name]) for name in _FIELDS
+                if name not in _KEY}
+        statement = insert.on_conflict_do_update(index_elements=list(_KEY),
+                                                 set_={**keep, "stored_at": insert.excluded.stored_at})
+        try:
+            with self.engine.begin() as conn:
+                conn.execute(statement, values)
+        except (OperationalError, DBAPIError) as exc:
+            raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
+        return len(values)
+
+    def charges(self, ladle_id: str | None = None, since: datetime.datetime | None = None,
+                until: datetime.datetime | None = None) -> list[dict[str, Any]]:
+        """The stored charges (``stored_at`` in ``[since, until)``), in the order stored."""
+        query = sa.select(charges).order_by(charges.c.stored_at, charges.c.id)
+        if ladle_id is not None:
+            query = query.where(charges.c.ladle_id == ladle_id)
+        if since is not None:
+            query = query.where(charges.c.stored_at >= since)
+        if until is not None:
+            query = query.where(charges.c.stored_at < until)
+        try:
+            with self.engine.connect() as conn:
+                return [dict(row._mapping) for row in conn.execute(query)]
+        except (OperationalError, DBAPIError) as exc:
+            raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
+
+
+def _first_line(exc: BaseException) -> str:
+    inner = getattr(exc, "orig", None) or exc
+    return str(inner).strip().splitlines()[0] if str(inner).strip() else type(inner).__name__

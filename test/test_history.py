@@ -1,0 +1,160 @@
+"""The charge history (history.store) on SQLite and on a real PostgreSQL server started on
+loopback, and `replay --history`, `calibrate --history` and `history` end to end."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import sqlalchemy as sa
+from helpers.foreign_bag import write_foreign_shift
+from helpers.ports import free_port
+from helpers.postgres import PostgresServer, pg_bin, postgres_server
+
+from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.history import HistoryError
+from ladle_twin_ros.history.store import SCHEMA_VERSION, ChargeRow, History, history_url
+from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
+
+CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
+
+
+@pytest.fixture(scope="module")
+def postgres() -> Iterator[PostgresServer]:
+    if pg_bin() is None:
+        pytest.skip("no PostgreSQL server installed (Debian package postgresql; .ci/run installs it)")
+    with postgres_server() as server:
+        yield server
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """A new, empty history: an SQLite file, or a database of its own on the real server."""
+    if request.param == "sqlite":
+        return str(tmp_path / "history.sqlite")
+    server: PostgresServer = request.getfixturevalue("postgres")
+    return server.create_database(f"h_{uuid.uuid4().hex[:8]}")
+
+
+def _row(index: int, **values: object) -> ChargeRow:
+    fields: dict[str, object] = {"source": "offline", "bag": "bags/x", "bag_hash": "ab12", "charge_index": index,
+                                 "start_s": 10.0 * index, "end_s": 10.0 * index + 5.0, "initial_hm_kg": 330e3}
+    return ChargeRow(**{**fields, **values})  # type: ignore[arg-type]
+
+
+def test_a_charge_stored_again_is_one_row_updated(url: str) -> None:
+    """The same charge of the same bag stored twice is one row; what the second result does not
+    know (calibrate: no error at the plant's c) keeps the first's; another source is another row."""
+    with History(url) as history:
+        assert history.store([_row(1, c=0.32, mean_error_percent=0.42), _row(2, c=0.32)]) == 2
+        history.store([_row(1, optimum_c=0.331, mean_error_percent=float("nan"))])
+        rows = {r["charge_index"]: r for r in history.charges()}
+        assert sorted(rows) == [1, 2]
+        assert (rows[1]["c"], rows[1]["mean_error_percent"], rows[1]["optimum_c"]) == \
+            pytest.approx((0.32, 0.42, 0.331))
+        history.store([_row(1, source="dds", c=0.32)])
+        assert sorted((r["source"], r["charge_index"]) for r in history.charges()) == \
+            [("dds", 1), ("offline", 1), ("offline", 2)]
+        assert history.schema_version == SCHEMA_VERSION
+
+
+WRITER = """
+import sys
+from ladle_twin_ros.history.store import ChargeRow, History
+url, me = sys.argv[1], int(sys.argv[2])
+shared = [ChargeRow("offline", "bags/x", "ab12", k, 1.0 * k, 1.0 * k + 1, c=0.3 + 0.01 * me) for k in range(1, 21)]
+own = [ChargeRow("offline", f"bags/w{me}", f"w{me}", k, 0.0, 1.0) for k in range(1, 6)]
+with History(url) as history:
+    for k in range(5):  # interleaved with the others: the shared rows over and over
+        history.store(shared[4 * k:4 * k + 4] + own[k:k + 1])
+"""
+
+
+def test_writers_at_once_never_lose_or_duplicate_a_row(url: str) -> None:
+    """Four processes store the same 20 charges and 5 of their own each, all at once (batch
+    workers, two cranes' twins): every charge once."""
+    procs = [subprocess.Popen([sys.executable, "-c", WRITER, url, str(k)], stderr=subprocess.PIPE, text=True)
+             for k in range(4)]
+    for proc in procs:
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+    with History(url) as history:
+        rows = history.charges()
+    keys = [(r["bag_hash"], r["charge_index"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 20 + 4 * 5
+
+
+def test_a_newer_schema_is_refused(url: str) -> None:
+    with History(url) as history:
+        history.store([_row(1)])
+    engine = sa.create_engine(history_url(url))
+    with engine.begin() as conn:
+        conn.execute(sa.text("UPDATE history_schema SET version = 99"))
+    engine.dispose()
+    with pytest.raises(HistoryError, match=f"schema version 99, newer than this twin's {SCHEMA_VERSION}"):
+        History(url)
+
+
+def test_an_unreachable_database_is_one_line(tmp_path: Path) -> None:
+    """No server at the URL: the command says so in one line, exit 1 (the result is not lost to a
+    traceback), and hides the password it was given."""
+    url = f"postgresql://twin:secret@127.0.0.1:{free_port()}/history"
+    with pytest.raises(HistoryError, match="history database postgresql\\+psycopg://twin:\\*\\*\\*@127.0.0.1"):
+        History(url)
+    proc = subprocess.run([*CLI, "history", "--history", url], capture_output=True, text=True, timeout=60,
+                          check=False)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr and "secret" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A short charge, and two of it back to back as an independent MCAP writer writes a shift."""
+    folder = tmp_path_factory.mktemp("bags")
+    single = write_charge(ChargeSpec("short", 31, 0.30, 328000.0, (0, 5, 15, 40), (0, 0, 30, 88)), load_plant(),
+                          folder)
+    shift, _ = write_foreign_shift([single, single], folder / "two.mcap")
+    return single, shift
+
+
+def test_replay_and_calibrate_store_each_charge_once(url: str, bags: tuple[Path, Path], tmp_path: Path) -> None:
+    """`replay --offline --history` of a shift stores its charges, with the c used and its errors;
+    `calibrate --history` of a bag twice stores its charge once, the optimum c of calibrate's own
+    result, keeping the replay's errors; `history --json` and `--csv` list them."""
+    single, shift = bags
+    replayed: dict[str, list[dict[str, object]]] = {}
+    for bag in (shift, single):
+        proc = subprocess.run([*CLI, "replay", str(bag), "--offline", "--json", "--history", url],
+                              capture_output=True, text=True, timeout=300, check=False)
+        assert proc.returncode == 0, proc.stderr
+        assert "history: " in proc.stderr and "stored in" in proc.stderr
+        replayed[str(bag)] = json.loads(proc.stdout)["charges"]
+    assert len(replayed[str(shift)]) == 2
+    for _ in range(2):
+        cal = subprocess.run([*CLI, "calibrate", str(single), "--json", "--history", url], capture_output=True,
+                             text=True, timeout=300, check=False)
+        assert cal.returncode == 0, cal.stderr
+    optimum = json.loads(cal.stdout)["bags"][str(single)]["optimum_c"]
+    listed = subprocess.run([*CLI, "history", "--history", url, "--json", "--csv", str(tmp_path / "h.csv")],
+                            capture_output=True, text=True, timeout=60, check=False)
+    assert listed.returncode == 0, listed.stderr
+    rows = json.loads(listed.stdout)["charges"]
+    assert len(rows) == 3 and {r["source"] for r in rows} == {"offline"}
+    for name, charges in replayed.items():
+        mine = sorted((r for r in rows if r["bag"] == name), key=lambda r: r["charge_index"])
+        assert [r["charge_index"] for r in mine] == [c["charge_id"] for c in charges]
+        for row, charge in zip(mine, charges, strict=True):
+            assert row["mean_error_percent"] == pytest.approx(charge["error_percent"], rel=1e-12)
+            assert row["initial_hm_kg"] == pytest.approx(charge["initial_hm_kg"], rel=1e-12)
+            assert row["c"] == charge["c"] and row["end_reason"] == charge["end_reason"]
+            assert row["incomplete"] is charge["incomplete"] and row["twin_version"]
+    (calibrated,) = [r for r in rows if r["bag"] == str(single)]
+    assert calibrated["optimum_c"] == pytest.approx(optimum, rel=1e-12)
+    with (tmp_path / "h.csv").open(encoding="utf-8") as f:
+        assert len(list(csv.DictReader(f))) == 3

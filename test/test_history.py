@@ -11,6 +11,7 @@ import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 import sqlalchemy as sa
 from helpers.foreign_bag import write_foreign_shift
@@ -158,3 +159,30 @@ def test_replay_and_calibrate_store_each_charge_once(url: str, bags: tuple[Path,
     assert calibrated["optimum_c"] == pytest.approx(optimum, rel=1e-12)
     with (tmp_path / "h.csv").open(encoding="utf-8") as f:
         assert len(list(csv.DictReader(f))) == 3
+
+
+def test_history_judges_each_ladle_for_drift(tmp_path: Path) -> None:
+    """A campaign stored with its ladles (as a plant's ladle tracking will give them): L04's c
+    falls 0.015 a charge, L01's only scatters; `history --json` flags L04 by its fifth charge, not
+    L01, and gives each ladle's c for its next charge."""
+    url = str(tmp_path / "campaign.sqlite")
+    rng = np.random.default_rng(4)
+    rows = []
+    for k in range(8):
+        for ladle, fall in (("L01", 0.0), ("L04", 0.015)):
+            c = 0.34 - fall * k + float(rng.uniform(-0.005, 0.005))
+            rows.append(_row(k + 1, bag=f"bags/{ladle}_{k}", bag_hash=f"{ladle}{k}", ladle_id=ladle, optimum_c=c,
+                             incomplete=False))
+    with History(url) as history:
+        history.store(rows)
+    listed = subprocess.run([*CLI, "history", "--history", url, "--json", "--ladle", "L04"], capture_output=True,
+                            text=True, timeout=60, check=False)
+    assert listed.returncode == 0, listed.stderr
+    out = json.loads(listed.stdout)
+    assert len(out["charges"]) == 8 and set(out["ladles"]) == {"L04"}
+    l04 = out["ladles"]["L04"]
+    assert l04["drift"] and l04["drift_detected_at_charge"] <= 5
+    assert l04["c_trend_per_charge"] == pytest.approx(-0.015, abs=0.002) and l04["c_next"] < l04["c_latest"]
+    everyone = json.loads(subprocess.run([*CLI, "history", "--history", url, "--json"], capture_output=True,
+                                         text=True, timeout=60, check=True).stdout)["ladles"]
+    assert not everyone["L01"]["drift"] and everyone["L01"]["c_next"] == pytest.approx(0.34, abs=0.005)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import datetime
 import json
 import sys
@@ -13,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ladle_twin_ros import __version__
+from ladle_twin_ros.core.drift import judge
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.history.store import ChargeRow, History, bag_content_hash
 
@@ -106,13 +108,11 @@ def cmd_history(args: argparse.Namespace) -> int:
 
 
 def _ladles(rows: list[dict[str, Any]]) -> dict[str, dict[str, object]]:
-    """Per known ladle: its charges and its latest optimum c."""
-    out: dict[str, dict[str, object]] = {}
+    """Per known ladle, in the order its charges were stored: its optimum c judged for drift
+    (core.drift; complete charges only, each charge once: the first row stored of it)."""
+    by_ladle: dict[str, dict[tuple[object, object, object], float]] = {}
     for row in rows:
-        if not row["ladle_id"]:
-            continue
-        entry = out.setdefault(str(row["ladle_id"]), {"charges": 0, "c_latest": None})
-        entry["charges"] = int(str(entry["charges"])) + 1
-        if row["optimum_c"] is not None and not row["incomplete"]:
-            entry["c_latest"] = row["optimum_c"]
-    return out
+        if row["ladle_id"] and row["optimum_c"] is not None and not row["incomplete"]:
+            seen = by_ladle.setdefault(str(row["ladle_id"]), {})
+            seen.setdefault((row["crane"], row["bag"], row["charge_index"]), float(row["optimum_c"]))
+    return {ladle: dataclasses.asdict(judge(list(c.values()))) for ladle, c in by_ladle.items()}

@@ -45,6 +45,7 @@ setup(
             "plc_bridge_node = ladle_twin_ros.nodes.plc_bridge_node:main",
             "hmi_server_node = ladle_twin_ros.nodes.hmi_server_node:main",
             "foxglove_node = ladle_twin_ros.nodes.foxglove_node:main",
+            "history_node = ladle_twin_ros.nodes.history_node:main",
             "estimator_node = ladle_twin_ros.nodes.estimator_node:main",
             "pour_controller_node = ladle_twin_ros.nodes.pour_controller_node:main",
         ],

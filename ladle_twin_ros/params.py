@@ -180,6 +180,18 @@ class HmiServerParams(NodeParams):
 
 
 @dataclass(frozen=True)
+class HistoryParams(NodeParams):
+    history: str = ""  # the charge history: an SQLite file's path or postgresql://... (docs/history.md)
+    # charges not stored yet while the database is away ("": <state_dir>/history_pending.jsonl)
+    pending_file: str = ""
+    retry_period: float = 2.0  # s of wall time between tries while charges are pending
+
+    def check(self) -> None:
+        super().check()
+        _positive(self, "retry_period")
+
+
+@dataclass(frozen=True)
 class FoxgloveParams(NodeParams):
     host: str = "127.0.0.1"  # the WebSocket server's address (loopback unless set)
     port: int = 8765

@@ -70,6 +70,7 @@ LATCHED_TOPICS = (TF_STATIC_TOPIC, ROBOT_DESCRIPTION_TOPIC)
 CRANE_MODEL_NODE, FRICTION_NODE, FLOW_NODE, COMPARATOR_NODE = (
     "crane_model_node", "friction_node", "flow_node", "comparator_node")
 PLC_BRIDGE_NODE, HMI_SERVER_NODE, FOXGLOVE_NODE = "plc_bridge_node", "hmi_server_node", "foxglove_node"
+HISTORY_NODE = "history_node"  # started with --history: twin/charges -> the charge history
 TWIN_NODES = (CRANE_MODEL_NODE, FRICTION_NODE, FLOW_NODE, COMPARATOR_NODE)
 PLANT_NODES = (PLC_BRIDGE_NODE, HMI_SERVER_NODE, FOXGLOVE_NODE)
 ESTIMATOR_NODE = "estimator_node"  # started with --estimate-c

@@ -186,3 +186,16 @@ def test_history_judges_each_ladle_for_drift(tmp_path: Path) -> None:
     everyone = json.loads(subprocess.run([*CLI, "history", "--history", url, "--json"], capture_output=True,
                                          text=True, timeout=60, check=True).stdout)["ladles"]
     assert not everyone["L01"]["drift"] and everyone["L01"]["c_next"] == pytest.approx(0.34, abs=0.005)
+
+
+def test_run_history_keeps_its_pending_charges_where_they_outlive_the_run(tmp_path: Path,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    from ladle_twin_ros.cli.live import _history_overrides
+
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    monkeypatch.chdir(tmp_path)
+    local = _history_overrides("h.sqlite", "/crane2")
+    assert local == {"history": str(tmp_path / "h.sqlite"),
+                     "pending_file": str(tmp_path / "state" / "ladle_twin" / "history_pending_crane2.jsonl")}
+    plant = _history_overrides("postgresql://twin@db.plant/history", "")
+    assert plant["history"] == "postgresql://twin@db.plant/history" and plant["pending_file"].endswith("_crane.jsonl")

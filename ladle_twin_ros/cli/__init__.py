@@ -120,6 +120,7 @@ def _add_replay(sub: Any) -> None:
 
 def _add_run(sub: Any) -> None:
     run = sub.add_parser("run", help="start the twin's nodes for live shadowing (+ PLC, HMI, Foxglove)")
+    _history_arg(run)
     run.add_argument("--mode", choices=("hoist", "angle"), default="angle")
     run.add_argument("--c", type=_c_value, default=None, help="flow resistance coefficient")
     run.add_argument("--time-step", type=float, default=None,

@@ -56,6 +56,7 @@ from ladle_twin_ros.topics import (
     CRANE_MODEL_NODE,
     ESTIMATOR_NODE,
     FOXGLOVE_NODE,
+    HISTORY_NODE,
     HMI_SERVER_NODE,
     PLC_BRIDGE_NODE,
     POUR_CONTROLLER_NODE,
@@ -504,6 +505,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides[PLC_BRIDGE_NODE] = {"plc_config": str(Path(args.plc_config).resolve())}
     if args.pour_control:
         nodes = (*nodes, POUR_CONTROLLER_NODE)
+    if args.history:
+        nodes = (*nodes, HISTORY_NODE)
+        overrides[HISTORY_NODE] = _history_overrides(args.history, args.namespace)
     nodes = (*nodes, *_plant_servers(args, overrides))
     if not nodes:
         raise InputError("run: --nodes '' starts none of the twin's nodes; give --plc-config, --hmi-config "
@@ -512,6 +516,18 @@ def cmd_run(args: argparse.Namespace) -> int:
                         overrides=overrides, nodes=nodes,
                         log_dir=Path(args.log_dir) if args.log_dir else None)
     return _run_until_stopped(launcher, "run")
+
+
+def _history_overrides(url: str, namespace: str) -> dict[str, str]:
+    """history_node's parameters for ``run --history``: the URL (an SQLite file's path made
+    absolute), and its pending charges in the user's state folder, where they outlive the run."""
+    from ladle_twin_ros.history.store import history_url  # noqa: PLC0415 (SQLAlchemy on demand)
+
+    resolved = history_url(url)
+    state = Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state") / "ladle_twin"
+    crane = namespace.strip("/").replace("/", "_") or "crane"
+    return {"history": resolved.removeprefix("sqlite:///") if resolved.startswith("sqlite:///") else url,
+            "pending_file": str(state / f"history_pending_{crane}.jsonl")}
 
 
 def cmd_serve(args: argparse.Namespace) -> int:

@@ -16,7 +16,7 @@ from typing import Any
 from ladle_twin_ros import __version__
 from ladle_twin_ros.core.drift import judge
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.history.store import ChargeRow, History, bag_content_hash
+from ladle_twin_ros.history.store import ChargeRow, History, bag_content_hash, shown_url
 
 LISTED = ("source", "crane", "bag", "charge_index", "ladle_id", "heat_id", "start_s", "end_s",
           "initial_hm_kg", "poured_hm_kg", "c", "optimum_c", "mean_error_percent",
@@ -94,7 +94,7 @@ def cmd_history(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"charges": listed, "ladles": _ladles(listed)}, indent=2))
         return 0
-    print(f"{len(listed)} charges stored in {args.history}")
+    print(f"{len(listed)} charges stored in {shown_url(args.history)}")
     for row in listed:
         error = row["mean_error_percent"]
         print(f"  {row['source']:7} {row['bag']} charge {row['charge_index']}"

@@ -361,7 +361,7 @@ def _verdict(args: argparse.Namespace, problems: list[str], rows: list[dict[str,
         print(f"error: {why}: this result is not valid", file=sys.stderr)
     if problems:
         if args.history:
-            print(f"history: nothing stored in {args.history}: the result is not valid", file=sys.stderr)
+            print("history: nothing stored: the result is not valid", file=sys.stderr)
         return EXIT_FAILED
     _store(args, rows, "dds")
     return 0

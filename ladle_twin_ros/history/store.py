@@ -121,6 +121,14 @@ def history_url(text: str) -> str:
     return f"sqlite:///{Path(text).expanduser().resolve()}"
 
 
+def shown_url(url: str) -> str:
+    """``url`` as logs and terminals may show it: without its password."""
+    try:
+        return sa.make_url(history_url(url)).render_as_string(hide_password=True)
+    except sa.exc.ArgumentError:
+        return repr(url)
+
+
 def bag_content_hash(bag: Path) -> str:
     """sha256 of a bag's data (its MCAP or sqlite3 files, by name; not metadata.yaml, which a
     reindex rewrites): the same recording under another path is the same bag."""
@@ -150,11 +158,7 @@ class History:
 
     @property
     def shown_url(self) -> str:
-        """The URL without a password (it goes to logs and terminals)."""
-        try:
-            return sa.make_url(self.url).render_as_string(hide_password=True)
-        except sa.exc.ArgumentError:
-            return repr(self.url)
+        return shown_url(self.url)
 
     def _prepare(self) -> None:
         for attempt in range(3):  # writers creating the tables at once: all but one lose the race

@@ -53,3 +53,10 @@ pour_controller_node:         # started with --pour-control (run): crane/pour_ta
     tick_period: 0.1          # s between hoist commands
     flow_resistance_coefficient: -1.0   # c without an online estimate; <= 0: the plant's
     stale_timeout: 5.0
+history_node:                 # started with --history (run), or when history is set here: each finished
+  ros__parameters:            # charge into the charge history (docs/history.md); replay and calibrate
+    plant_file: ""            # store their charges there too unless --history says otherwise
+    history: ""               # an SQLite file's path or postgresql://user@host/db; "": none
+    pending_file: ""          # charges waiting while the database is away ("": the state folder)
+    retry_period: 2.0         # s between tries while charges wait
+    stale_timeout: 5.0

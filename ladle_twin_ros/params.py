@@ -218,6 +218,7 @@ class TwinParams:
     comparator_node: ComparatorParams = ComparatorParams()
     estimator_node: EstimatorParams = EstimatorParams()
     pour_controller_node: PourControllerParams = PourControllerParams()
+    history_node: HistoryParams = HistoryParams()  # the charge history of run/replay/calibrate
 
     def with_values(self, node: str, **values: Any) -> TwinParams:
         """A copy with ``values`` set on ``node`` (checked), and on the nodes that follow it in them."""

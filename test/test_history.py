@@ -199,3 +199,21 @@ def test_run_history_keeps_its_pending_charges_where_they_outlive_the_run(tmp_pa
                      "pending_file": str(tmp_path / "state" / "ladle_twin" / "history_pending_crane2.jsonl")}
     plant = _history_overrides("postgresql://twin@db.plant/history", "")
     assert plant["history"] == "postgresql://twin@db.plant/history" and plant["pending_file"].endswith("_crane.jsonl")
+
+
+def test_the_params_files_history_is_the_default(bags: tuple[Path, Path], tmp_path: Path) -> None:
+    """`history:` under history_node in a --params file: calibrate stores there without --history."""
+    import yaml
+
+    from ladle_twin_ros.resources import config_path
+
+    tree = yaml.safe_load(config_path("twin.yaml").read_text())
+    url = str(tmp_path / "from_params.sqlite")
+    tree["history_node"]["ros__parameters"]["history"] = url
+    (tmp_path / "twin.yaml").write_text(yaml.safe_dump(tree))
+    single, _ = bags
+    cal = subprocess.run([*CLI, "calibrate", str(single), "--params", str(tmp_path / "twin.yaml")],
+                         capture_output=True, text=True, timeout=300, check=False)
+    assert cal.returncode == 0, cal.stderr
+    with History(url) as history:
+        assert [r["bag"] for r in history.charges()] == [str(single)]

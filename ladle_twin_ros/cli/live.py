@@ -76,6 +76,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     args.estimate_c = args.estimate_c or args.adapt_c  # the flow follows the estimator's c
     _check_replay_args(args)
     params = check_graph_config(args)
+    args.history = args.history or params.history_node.history or None  # the params file's, unless given
     bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
     # the whole bag is read and checked before anything runs (before any node starts, live)
     inputs = read_inputs(bag, bag_ns)
@@ -505,9 +506,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides[PLC_BRIDGE_NODE] = {"plc_config": str(Path(args.plc_config).resolve())}
     if args.pour_control:
         nodes = (*nodes, POUR_CONTROLLER_NODE)
-    if args.history:
+    url = args.history or params.history_node.history  # --history, else the params file's
+    if url:
         nodes = (*nodes, HISTORY_NODE)
-        overrides[HISTORY_NODE] = _history_overrides(args.history, args.namespace)
+        given = _history_overrides(url, args.namespace)
+        overrides[HISTORY_NODE] = {**given, **overrides.get(HISTORY_NODE, {}),
+                                   **({"history": given["history"]} if args.history else {})}
     nodes = (*nodes, *_plant_servers(args, overrides))
     if not nodes:
         raise InputError("run: --nodes '' starts none of the twin's nodes; give --plc-config, --hmi-config "

@@ -80,10 +80,11 @@ def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams,
 def cmd_calibrate(args: argparse.Namespace) -> int:
     result = calibrate([Path(b) for b in args.bags], plant_of(args), args.namespace, angle_flow(args),
                        args.progress)
-    if args.history:
+    url = args.history or twin_params(args).history_node.history  # the params file's, unless given
+    if url:
         from ladle_twin_ros.cli.history import calibration_rows, store  # noqa: PLC0415 (SQLAlchemy on demand)
 
-        store(args.history, calibration_rows(result, args.namespace))
+        store(url, calibration_rows(result, args.namespace))
     if args.json:
         print(json.dumps(result, indent=2))
         return 0

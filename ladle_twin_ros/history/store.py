@@ -106,6 +106,7 @@ schema = sa.Table("history_schema", _metadata,
                   sa.Column("id", sa.Integer, primary_key=True, autoincrement=False),
                   sa.Column("version", sa.Integer, nullable=False))
 SQLITE_BUSY_WAIT = 60.0  # s a writer waits for another's lock on an SQLite file
+CONNECT_TIMEOUT = 10  # s to reach a PostgreSQL server (libpq waits for ever by default)
 # version -> the statements that take a database of the version before to it (none yet: 1 is the first)
 UPGRADES: dict[int, Sequence[str]] = {}
 _FIELDS = [f.name for f in dataclasses.fields(ChargeRow)]
@@ -147,7 +148,8 @@ class History:
     def __init__(self, url: str) -> None:
         self.url = history_url(url)
         try:
-            wait = {"timeout": SQLITE_BUSY_WAIT} if self.url.startswith("sqlite") else {}
+            wait = ({"timeout": SQLITE_BUSY_WAIT} if self.url.startswith("sqlite")
+                    else {"connect_timeout": CONNECT_TIMEOUT} if self.url.startswith("postgresql") else {})
             self.engine = sa.create_engine(self.url, connect_args=wait)
             self._prepare()
         except (OperationalError, DBAPIError) as exc:

@@ -16,12 +16,10 @@ from typing import Any
 from ladle_twin_ros import __version__
 from ladle_twin_ros.core.drift import judge
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.history.store import ChargeRow, History, bag_content_hash, shown_url
+from ladle_twin_ros.history.store import ChargeRow, History, bag_content_hash, charges, shown_url
 
-LISTED = ("source", "crane", "bag", "charge_index", "ladle_id", "heat_id", "start_s", "end_s",
-          "initial_hm_kg", "poured_hm_kg", "c", "optimum_c", "mean_error_percent",
-          "mean_error_percent_first75", "incomplete", "joined_mid_charge", "node_restarted",
-          "inputs_missing", "end_reason", "twin_version", "stored_at")
+# the table's columns but its row id and the bag's hash (the key, not for reading)
+LISTED = tuple(column.name for column in charges.columns if column.name not in ("id", "bag_hash"))
 
 
 def _float(row: Mapping[str, object], key: str) -> float | None:

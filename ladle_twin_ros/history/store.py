@@ -152,7 +152,7 @@ class History:
                     else {"connect_timeout": CONNECT_TIMEOUT} if self.url.startswith("postgresql") else {})
             self.engine = sa.create_engine(self.url, connect_args=wait)
             self._prepare()
-        except (OperationalError, DBAPIError) as exc:
+        except DBAPIError as exc:
             raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
         except ModuleNotFoundError as exc:
             raise HistoryError(f"history database {self.shown_url}: its driver is not installed "
@@ -163,6 +163,8 @@ class History:
         return shown_url(self.url)
 
     def _prepare(self) -> None:
+        with self.engine.connect():  # a server that is not there fails here, once, not per attempt below
+            pass
         for attempt in range(3):  # writers creating the tables at once: all but one lose the race
             try:
                 _metadata.create_all(self.engine)
@@ -217,7 +219,7 @@ class History:
         try:
             with self.engine.begin() as conn:
                 conn.execute(statement, values)
-        except (OperationalError, DBAPIError) as exc:
+        except DBAPIError as exc:
             raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
         return len(values)
 
@@ -234,7 +236,7 @@ class History:
         try:
             with self.engine.connect() as conn:
                 return [dict(row._mapping) for row in conn.execute(query)]
-        except (OperationalError, DBAPIError) as exc:
+        except DBAPIError as exc:
             raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
 
 

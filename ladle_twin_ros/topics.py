@@ -21,6 +21,8 @@ HOIST_TOPIC = "crane/hoist_cmd"
 CELLS_TOPIC = "crane/load_cells"
 ANGLE_TOPIC = "crane/ladle_angle"
 INPUT_TOPICS = (HOIST_TOPIC, CELLS_TOPIC, ANGLE_TOPIC)
+# optional: the plant's ladle tracking names the ladle hooked (core/ladles.py), transient-local
+LADLE_ID_TOPIC = "crane/ladle_id"
 # a pouring target for pour_controller_node (optional), which then sends crane/hoist_cmd
 POUR_TARGET_TOPIC = "crane/pour_target"
 # the twin's outputs
@@ -45,6 +47,7 @@ MESSAGE_TYPES: dict[str, str] = {
     HOIST_TOPIC: "ladle_twin_msgs/msg/HoistCommand",
     CELLS_TOPIC: "ladle_twin_msgs/msg/LoadCells",
     ANGLE_TOPIC: "ladle_twin_msgs/msg/LadleAngle",
+    LADLE_ID_TOPIC: "ladle_twin_msgs/msg/LadleIdentity",
     JOINT_STATES_TOPIC: "sensor_msgs/msg/JointState",
     FRICTION_TOPIC: "ladle_twin_msgs/msg/JointFriction",
     POUR_TOPIC: "ladle_twin_msgs/msg/PourState",
@@ -83,6 +86,7 @@ INPUT_FIELDS: dict[str, tuple[str, ...]] = {
 }
 # their numbers (the angle's ``source`` is a string)
 NUMERIC_FIELDS = {topic: tuple(f for f in fields if f != "source") for topic, fields in INPUT_FIELDS.items()}
+LADLE_ID_FIELDS = ("ladle_id", "heat_id")  # strings; the heat may be empty
 
 # rcl's rules for a name token: a letter or '_' first, then letters, digits, '_'
 _TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -152,6 +156,8 @@ def charge_summary_fields(summary: ChargeSummary) -> tuple[SummaryValues, dict[s
         "inputs_missing": s.inputs_missing,
         "node_restarted": s.restarted,
         "joined_mid_charge": s.joined,
+        "ladle_id": s.ladle_id,
+        "heat_id": s.heat_id,
     }
     return values, {"start": s.start, "end": s.end, "pour_start": s.pour_start}
 

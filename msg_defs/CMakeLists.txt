@@ -14,6 +14,7 @@ set(msg_files
   "msg/PourState.msg"
   "msg/WeightComparison.msg"
   "msg/ChargeSummary.msg"
+  "msg/LadleIdentity.msg"
   "msg/FlowEstimate.msg"
   "msg/PourTarget.msg"
 )

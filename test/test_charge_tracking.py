@@ -218,6 +218,9 @@ def test_the_dds_graph_follows_a_shift_charge_by_charge(tmp_path: Path) -> None:
         assert row["initial_hm_kg"] == pytest.approx(charge["initial_hm_kg"], rel=1e-9)
         assert row["poured_hm_kg"] == pytest.approx(charge["poured_hm_kg"], rel=1e-3)
         assert not row["node_restarted"]
+        assert (row["ladle_id"], row["heat_id"]) == (charge["ladle_id"], charge["heat_id"])
+    # the ladle tracking's, through crane/ladle_id: the last before a spliced ladle is not the next one's
+    assert [(r["ladle_id"], r["heat_id"]) for r in rows] == [(s.ladle_id, s.heat_id) for s in SHIFT_1.charges]
     # each ended before the bag did: summarized by the graph on twin/charges
     summaries = topic("twin/charges")
     assert [s.charge_id for s in summaries] == [1, 2, 3, 4]

@@ -153,3 +153,27 @@ def test_a_bag_that_is_no_charge_gets_one_line(bad_bags: dict[str, Path], tmp_pa
     assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
     assert re.search(EXPECTED[kind], lines[0]), lines[0]
     assert not (tmp_path / "out").exists()  # nothing left behind by a command that failed
+
+
+def test_a_ladle_tracking_of_another_type_and_unstamped_names_the_charge(bags: dict[str, Path],
+                                                                         tmp_path: Path) -> None:
+    """A plant's own ladle-tracking message (another package, a field more, header stamp 0) in a
+    bag of the independent writer: the charge takes its ladle (stamped by its log time, the bag's
+    start); ids that cannot be one (a control character) are dropped and counted."""
+    tracking = "\n".join(["std_msgs/Header header", "string ladle_id", "string heat_id", "uint32 car_number",
+                          "=" * 80, "MSG: std_msgs/Header", "builtin_interfaces/Time stamp", "string frame_id",
+                          "=" * 80, "MSG: builtin_interfaces/Time", "int32 sec", "uint32 nanosec"])
+
+    def said(ladle: str) -> tuple[str, str, str, dict[str, object]]:
+        return ("/crane/ladle_id", "plant_msgs/msg/LadleTracking", tracking,
+                {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}, "ladle_id": ladle,
+                 "heat_id": "H26-0099", "car_number": 3})
+
+    bag = write_foreign_copy(bags["own"], tmp_path / "tracked.mcap", extra=[said("L\x0121"), said(" L21 ")])
+    record = read_charge(bag)
+    assert [i.ladle_id for _, i in record.identities] == ["L21"]
+    assert record.rejected == {"crane/ladle_id:bad_ladle_id": 1}
+    proc = _run("replay", str(bag), "--offline", "--json")
+    assert proc.returncode == 0, proc.stderr
+    (row,) = json.loads(proc.stdout)["charges"]
+    assert (row["ladle_id"], row["heat_id"]) == ("L21", "H26-0099")

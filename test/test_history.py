@@ -116,11 +116,14 @@ def test_an_unreachable_database_is_one_line(tmp_path: Path) -> None:
 
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """A short charge, and two of it back to back as an independent MCAP writer writes a shift."""
+    """A short charge of ladle L11 (named every 30 s), and it and one of ladle L12 (named once,
+    no heat) back to back as an independent MCAP writer writes a shift."""
     folder = tmp_path_factory.mktemp("bags")
-    single = write_charge(ChargeSpec("short", 31, 0.30, 328000.0, (0, 5, 15, 40), (0, 0, 30, 88)), load_plant(),
-                          folder)
-    shift, _ = write_foreign_shift([single, single], folder / "two.mcap")
+    single = write_charge(ChargeSpec("short", 31, 0.30, 328000.0, (0, 5, 15, 40), (0, 0, 30, 88), ladle_id="L11",
+                                     heat_id="H1"), load_plant(), folder)
+    other = write_charge(ChargeSpec("other", 32, 0.32, 326000.0, (0, 5, 15, 40), (0, 0, 30, 88), ladle_id="L12",
+                                    ladle_id_every_s=0.0), load_plant(), folder)
+    shift, _ = write_foreign_shift([single, other], folder / "two.mcap")
     return single, shift
 
 
@@ -155,6 +158,8 @@ def test_replay_and_calibrate_store_each_charge_once(url: str, bags: tuple[Path,
             assert row["initial_hm_kg"] == pytest.approx(charge["initial_hm_kg"], rel=1e-12)
             assert row["c"] == charge["c"] and row["end_reason"] == charge["end_reason"]
             assert row["incomplete"] is charge["incomplete"] and row["twin_version"]
+            assert (row["ladle_id"], row["heat_id"] or "") == (charge["ladle_id"], charge["heat_id"])
+    assert [(r["ladle_id"], r["heat_id"]) for r in rows if r["bag"] == str(shift)] == [("L11", "H1"), ("L12", None)]
     (calibrated,) = [r for r in rows if r["bag"] == str(single)]
     assert calibrated["optimum_c"] == pytest.approx(optimum, rel=1e-12)
     with (tmp_path / "h.csv").open(encoding="utf-8") as f:

@@ -62,8 +62,15 @@ def test_each_topic_has_its_message_class() -> None:
     """The contract's type names (ladle_twin_ros.topics, used for bags and Foxglove) and the rclpy
     classes the nodes publish (nodes.common) name the same message for every topic."""
     from ladle_twin_ros.nodes.common import MESSAGE_CLASSES
-    from ladle_twin_ros.topics import INPUT_TOPICS, MESSAGE_TYPES, OUTPUT_TOPICS, POUR_TARGET_TOPIC
+    from ladle_twin_ros.topics import (
+        INPUT_TOPICS,
+        LADLE_ID_TOPIC,
+        MESSAGE_TYPES,
+        OUTPUT_TOPICS,
+        POUR_TARGET_TOPIC,
+    )
 
-    assert set(MESSAGE_CLASSES) == set(MESSAGE_TYPES) == {*INPUT_TOPICS, *OUTPUT_TOPICS, POUR_TARGET_TOPIC}
+    assert set(MESSAGE_CLASSES) == set(MESSAGE_TYPES) == {*INPUT_TOPICS, *OUTPUT_TOPICS, POUR_TARGET_TOPIC,
+                                                          LADLE_ID_TOPIC}
     for topic, cls in MESSAGE_CLASSES.items():
         assert f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}" == MESSAGE_TYPES[topic], topic

@@ -93,10 +93,10 @@ def test_shift_bag_regenerates(tmp_path: Path) -> None:
 
 
 def test_sample_bags_hold_resolved_names() -> None:
-    """As ros2 bag record stores them."""
+    """As ros2 bag record stores them; each names its ladles (the plant's ladle tracking)."""
     for spec in (*SAMPLE_CHARGES, SHIFT_1):
         assert set(bag_topics(bag_path(spec.name))) == {"/crane/hoist_cmd", "/crane/load_cells",
-                                                        "/crane/ladle_angle"}
+                                                        "/crane/ladle_angle", "/crane/ladle_id"}
 
 
 def test_the_comparison_sees_a_last_bit_change(tmp_path: Path) -> None:
@@ -104,11 +104,11 @@ def test_the_comparison_sees_a_last_bit_change(tmp_path: Path) -> None:
     shipped = bag_path(SAMPLE_CHARGES[0].name)
     changed = tmp_path / "changed"
     with BagWriter(changed) as writer:
-        for k, item in enumerate(read_messages(shipped)):
-            if k == 1000 and item.topic == "/crane/load_cells":
+        cells = (item for item in read_messages(shipped) if item.topic == "/crane/load_cells")
+        changing = [next(cells) for _ in range(500)][-1].stamp_ns  # the 500th load cell sample
+        for item in read_messages(shipped):
+            if item.topic == "/crane/load_cells" and item.stamp_ns == changing:
                 item.message.main_hoist_kg *= 1 + 1e-6
-            elif k == 1000:
-                pytest.fail(f"message 1000 is on {item.topic}")
             writer.write(item.topic, item.msgtype, item.stamp_ns, item.message)
     with pytest.raises(AssertionError):
         assert_same_bag(changed, shipped)

@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 300000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 6153
+  message_count: 6154
   topics_with_message_count:
   - message_count: 3001
     topic_metadata:
@@ -21,6 +21,13 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_531c4cbf6e97c2c0c9d52579fe0b8fdadb8a45d051a008f05c7d294befeb88e0
+  - message_count: 1
+    topic_metadata:
+      name: /crane/ladle_id
+      type: ladle_twin_msgs/msg/LadleIdentity
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_0874051ce16df19dad82d01ebedfdb4a3cafb2696549d9613e38b684eb2c01a4
   - message_count: 3001
     topic_metadata:
       name: /crane/load_cells
@@ -38,6 +45,6 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 300000000000
-    message_count: 6153
+    message_count: 6154
   custom_data: null
   ros_distro: jazzy

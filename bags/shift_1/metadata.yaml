@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 889300000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 18184
+  message_count: 18206
   topics_with_message_count:
   - message_count: 8894
     topic_metadata:
@@ -14,6 +14,13 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_a7776fc493ca1ad20b65e92aa78ad89a1d6f75efe292c8df8c80ab1387b872ce
+  - message_count: 22
+    topic_metadata:
+      name: /crane/ladle_id
+      type: ladle_twin_msgs/msg/LadleIdentity
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_0874051ce16df19dad82d01ebedfdb4a3cafb2696549d9613e38b684eb2c01a4
   - message_count: 8894
     topic_metadata:
       name: /crane/load_cells
@@ -38,6 +45,6 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 889300000000
-    message_count: 18184
+    message_count: 18206
   custom_data: null
   ros_distro: jazzy

@@ -30,6 +30,7 @@ from ladle_twin_ros.core.calibration import OfflineResult
 from ladle_twin_ros.core.charges import INCOMPLETE, Charge
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
+from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, LadleIdentity
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite_or_none
 from ladle_twin_ros.graph.domains import isolate
@@ -197,7 +198,8 @@ def _charge_json(k: int, charge: Charge | None, part: ChargeRecord, res: Offline
                 res.error.error_percent_first75,
                 res.curve.c, _optimum_c(part, plant, params), bool(charge and charge.incomplete),
                 bool(charge and charge.inputs_missing(plant.charge_limits)),
-                charge.end_reason if charge else "the stream ended", joined=bool(charge and charge.joined))
+                charge.end_reason if charge else "the stream ended", joined=bool(charge and charge.joined),
+                ladle=part.ladle)
 
 
 def _poured_by_the_last_cells(part: ChargeRecord, res: OfflineResult) -> float:
@@ -213,12 +215,14 @@ def _poured_by_the_last_cells(part: ChargeRecord, res: OfflineResult) -> float:
 def _row(charge_id: int, start: float, end: float, initial: float, poured: float, error: float,
          first75: float, c: float, optimum_c: float | None, incomplete: bool, inputs_missing: bool,
          end_reason: str, node_restarted: bool | None = None,
-         summary: str | None = None, *, joined: bool = False) -> dict[str, object]:
+         summary: str | None = None, *, joined: bool = False,
+         ladle: LadleIdentity = UNKNOWN_LADLE) -> dict[str, object]:
     """One charge of ``replay --json``, in the same keys whether offline or from the live graph
     (which adds whether a node restarted and where the row comes from); a value not known (a
     charge the twin did not follow: NaN) is null."""
     row: dict[str, object] = {
-        "charge_id": charge_id, "start_s": start, "end_s": end, "initial_hm_kg": initial,
+        "charge_id": charge_id, "ladle_id": ladle.ladle_id, "heat_id": ladle.heat_id,
+        "start_s": start, "end_s": end, "initial_hm_kg": initial,
         "poured_hm_kg": finite_or_none(poured), "error_percent": finite_or_none(error),
         "error_percent_first75": finite_or_none(first75), "c": finite_or_none(c),
         "optimum_c": optimum_c, "incomplete": incomplete, "inputs_missing": inputs_missing,
@@ -279,7 +283,8 @@ def _summary_json(s: ChargeSummary) -> dict[str, object]:
     return _row(s.charge_id, stamp_seconds(s.start), stamp_seconds(s.end), s.initial_mass, s.poured_mass,
                 s.mean_error_percent, s.mean_error_percent_first75, s.flow_resistance_coefficient,
                 finite_or_none(s.optimum_flow_resistance_coefficient), s.incomplete, s.inputs_missing,
-                s.end_reason, s.node_restarted, "twin/charges", joined=s.joined_mid_charge)
+                s.end_reason, s.node_restarted, "twin/charges", joined=s.joined_mid_charge,
+                ladle=LadleIdentity(s.ladle_id, s.heat_id))
 
 
 def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result: ReplayResult,
@@ -298,7 +303,7 @@ def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result:
                 _optimum_c(part, plant, params),
                 bool(charge and charge.incomplete), False, "the stream ended", bool(pour.resumed),
                 "the bag ended with the ladle on the hooks: the graph's last outputs of it",
-                joined=bool(pour.joined_mid_charge))
+                joined=bool(pour.joined_mid_charge), ladle=part.ladle)
 
 
 def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,

@@ -55,6 +55,7 @@ def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams,
         cal, at_mean = result.charges[key], result.at_mean_c[key]
         row: dict[str, object] = {
             "charge_id": charge.charge_id if charge is not None else 1,
+            "ladle_id": part.ladle.ladle_id, "heat_id": part.ladle.heat_id,
             "start_s": float(part.cells_time[0]), "end_s": float(part.cells_time[-1]),
             "initial_hm_kg": initial_hm(part, plant, flow),
             "best_c": cal.best_sweep.c,
@@ -73,7 +74,8 @@ def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams,
         charges = entry["charges"]
         assert isinstance(charges, list)
         if len(charges) == 1:
-            entry.update({k: v for k, v in charges[0].items() if k not in ("charge_id", "start_s", "end_s")})
+            entry.update({k: v for k, v in charges[0].items()
+                          if k not in ("charge_id", "ladle_id", "heat_id", "start_s", "end_s")})
     return {"bags": per_bag, "mean_c": result.mean_c}
 
 

@@ -87,6 +87,8 @@ class Charge:
     joined: bool = False  # weighed tilted, mid-pour: the twin follows it from weighed_at
     input_gap: float = 0.0  # s, the longest stretch without load cells during the charge
     end_reason: str = ""
+    # s, the previous ladle left the hooks (set down, or this one came straight after it)
+    previous_left_at: float = -math.inf
 
     @property
     def poured(self) -> bool:
@@ -133,6 +135,7 @@ class ChargeTracker:
         # the load cells resumed after an outage longer than the weighing window, unweighed: the
         # ladle may have tilted meanwhile, so only a tilt stamped after the outage began tells
         self._outage_from = -math.inf
+        self._left_at = -math.inf  # the last ladle left the hooks
 
     @property
     def charge_id(self) -> int | None:
@@ -253,7 +256,7 @@ class ChargeTracker:
         return ChargeWeigher(limits.weigh_window, self.capacity, limits.weigh_spread * self.capacity)
 
     def _hook(self, time: float) -> None:
-        self.current = Charge(self._next_id, time)
+        self.current = Charge(self._next_id, time, previous_left_at=self._left_at)
         self.phase = ChargePhase.HOOKED
         self._weigher = self._new_weigher()
         self._unweighed.clear()
@@ -310,6 +313,8 @@ class ChargeTracker:
         charge, self.current = self.current, None
         was_pouring = self.phase == ChargePhase.POURING
         self.phase = ChargePhase.NO_LADLE
+        if charge is not None:
+            self._left_at = time
         if charge is None or not charge.poured:
             if charge is not None:  # lifted and set down without a pour: no charge
                 self._next_id = charge.charge_id

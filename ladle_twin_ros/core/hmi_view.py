@@ -61,10 +61,11 @@ class CraneView:
 
     def summary(self, charge_id: int, start: float, initial: float, poured: float, mean_percent: float,
                 mean_first75_percent: float, optimum_c: float, incomplete: bool,
-                joined: bool = False) -> dict[str, Any]:
+                joined: bool = False, ladle_id: str = "", heat_id: str = "") -> dict[str, Any]:
         """A finished charge's summary (twin/charges)."""
         self.finished.add((charge_id, start))
         return {"ChargeCount": len(self.finished), "LastCharge/ChargeId": charge_id,
+                "LastCharge/LadleId": ladle_id, "LastCharge/HeatId": heat_id,
                 "LastCharge/InitialMass": initial, "LastCharge/PouredMass": poured,
                 "LastCharge/MeanWeightError": mean_percent,
                 "LastCharge/MeanWeightErrorFirst75": mean_first75_percent,

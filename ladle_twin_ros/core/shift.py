@@ -29,8 +29,9 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-from ladle_twin_ros.core.charges import NEW_LADLE, ChargeLimits, ChargePhase, ChargeTracker
+from ladle_twin_ros.core.charges import NEW_LADLE, Charge, ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.comparison import ComparisonSample
+from ladle_twin_ros.core.ladles import IdentityLog, LadleIdentity
 from ladle_twin_ros.core.validation import InputError, positive
 
 TWIN_IDLE = 5.0  # s of load cell stamps without a twin output of an ended charge: it sends no more
@@ -86,6 +87,8 @@ class ChargeSummary:
     inputs_missing: bool
     restarted: bool
     joined: bool = False  # the twin joined it mid-pour: compared from then, its initial mass the HM left then
+    ladle_id: str = ""  # the plant's ladle tracking (core.ladles; "": not known)
+    heat_id: str = ""
     fit_failure: str = ""
     # the charge's tilts and load cells until :meth:`fitted` (then None: they can be large)
     samples: ChargeSamples | None = field(default=None, repr=False, compare=False)
@@ -128,6 +131,7 @@ class _Charge:
     incomplete: bool = False
     joined: bool = False
     followed: bool = True  # False: a ladle that poured while the twin gave nothing of it (so far)
+    ladle: Charge | None = None  # the log's own tracker's charge of it (its stamps pick its identity)
 
     def belongs(self, charge_id: int, initial: float) -> bool:
         # the flow reuses a number after a lift without a pour: a new weighing is a new charge
@@ -155,6 +159,7 @@ class ShiftLog:
         # twin for one of those is no new charge
         self._over: deque[tuple[int, float]] = deque(maxlen=OVER_KEPT)
         self._restarted = False
+        self.identities = IdentityLog()  # the plant's ladle tracking (crane/ladle_id)
         self.finished = 0  # summaries given
 
     @property
@@ -176,6 +181,10 @@ class ShiftLog:
         else:
             self._restarted = True
 
+    def add_identity(self, time: float, identity: LadleIdentity) -> None:
+        """The plant's ladle tracking named the ladle on the hooks (stamp ``time``, s)."""
+        self.identities.add(time, identity)
+
     def add_cells(self, time: float, hm_mass: float) -> tuple[bool, list[ChargeSummary]]:
         """A finite load cell sample (the HM it weighs, kg): whether it weighs the ladle's hot metal
         (a ladle on the hooks, not being set down: only then is it compared), and the summaries due."""
@@ -190,7 +199,7 @@ class ShiftLog:
                 # twin's outputs of it come after all (trailing) and it is compared as any other
                 self.open = _Charge(before.charge_id, before.hooked_at, weighed, math.nan, self._ladle,
                                     self._restarted, pour_start=poured_from, joined=before.joined,
-                                    followed=False)
+                                    followed=False, ladle=before)
                 self._restarted = False
             self._end(time, "set down" if now is None else NEW_LADLE)
             self._ladle, self._weighed_to = ChargeSamples(), -math.inf
@@ -198,6 +207,7 @@ class ShiftLog:
             # the twin's first output of it came before the load cells of its hook (the streams
             # reach the node in no set order): the charge began at the hook all the same
             self.open.start = min(self.open.start, now.hooked_at)
+            self.open.ladle = now
         weighs_hm = now is not None and self.phase != ChargePhase.SETTING_DOWN
         if weighs_hm:
             self._weighed_to = time
@@ -223,9 +233,10 @@ class ShiftLog:
             due = [s for k in self._closing if (s := self._summary(k)) is not None]
             self._closing.clear()
             current = self.tracker.current
-            start = current.hooked_at if current is not None and current.hooked_at <= time else time
+            ladle = current if current is not None and current.hooked_at <= time else None
+            start = ladle.hooked_at if ladle is not None else time
             charge = self.open = _Charge(charge_id, start, initial_hm_mass, c, self._ladle,
-                                         self._restarted or resumed)
+                                         self._restarted or resumed, ladle=ladle)
             self._ladle.initial_hm_mass = initial_hm_mass
             self._restarted = False
         self.tracker.add_tilt(time, tilt)
@@ -328,10 +339,11 @@ class ShiftLog:
         # poured by the last load cell sample compared, as offline: the twin's outputs past the
         # ladle's last load cells (it drains on until the next hook) are compared with nothing
         poured = k.poured_compared if math.isfinite(k.poured_compared) else k.poured
+        ladle = self._identity(k)
         summary = ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, k.end_reason, k.initial, poured,
                                 last.mean_error_percent, last.mean_error_percent_first75, last.sample_count,
                                 k.c, math.nan, gap, k.incomplete, bool(gap > self.limits.max_gap),
-                                k.restarted, k.joined,
+                                k.restarted, k.joined, ladle.ladle_id, ladle.heat_id,
                                 samples=k.samples.copy())  # a fit elsewhere sees no later sample
         return summary if self.fit is None else summary.fitted(self.fit)
 
@@ -342,7 +354,16 @@ class ShiftLog:
         why = ("joined mid-pour, and " if k.joined else "") + "the twin gave no output of it"
         gap = k.samples.longest_gap()
         reason = f"{k.end_reason}; not followed: {why}"
+        ladle = self._identity(k)
         return ChargeSummary(k.charge_id, k.start, k.end, k.pour_start, reason, k.initial, math.nan,
                              math.nan, math.nan, 0, math.nan, math.nan, gap, True,
-                             bool(gap > self.limits.max_gap), k.restarted, k.joined,
-                             fit_failure="not followed")
+                             bool(gap > self.limits.max_gap), k.restarted, k.joined, ladle.ladle_id,
+                             ladle.heat_id, fit_failure="not followed")
+
+    def _identity(self, k: _Charge) -> LadleIdentity:
+        """The identity of the charge's ladle (core.ladles): by its hook's stamps when the log saw
+        the hook, else by the twin's (no identity from before it then: it may be the last ladle's)."""
+        if k.ladle is not None:
+            return self.identities.of_charge(k.ladle)
+        assert k.end is not None
+        return self.identities.pick(k.start, k.start, k.end)

@@ -16,9 +16,11 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
+from ladle_twin_ros.core.ladles import UNKNOWN_LADLE
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.graph.reports import NodeReports
 from ladle_twin_ros.io.bag import BagMessage, BagWriter
-from ladle_twin_ros.io.charge import input_values, message_stamp
+from ladle_twin_ros.io.charge import input_values, ladle_identity, message_stamp
 from ladle_twin_ros.io.stamps import cdr_header_stamp, stamp_seconds
 from ladle_twin_ros.nodes.common import (
     LATEST_QOS,
@@ -40,6 +42,7 @@ from ladle_twin_ros.topics import (
     INPUT_FIELDS,
     INPUT_TOPICS,
     JOINT_STATES_TOPIC,
+    LADLE_ID_TOPIC,
     MESSAGE_TYPES,
     NUMERIC_FIELDS,
     OUTPUT_TOPICS,
@@ -56,9 +59,16 @@ def to_rclpy(topic: str, item: BagMessage) -> Any:
     fields) into the rclpy type."""
     msg = MESSAGE_CLASSES[topic]()
     src = item.message
-    for name, value in zip(NUMERIC_FIELDS[topic], input_values(topic, item), strict=True):
-        setattr(msg, name, value)
-    if "source" in INPUT_FIELDS[topic]:
+    if topic == LADLE_ID_TOPIC:
+        try:
+            identity = ladle_identity(item)
+        except InputError:  # ids that cannot be one (counted by the bag's reading): it says nothing
+            identity = UNKNOWN_LADLE
+        msg.ladle_id, msg.heat_id = identity.ladle_id, identity.heat_id
+    else:
+        for name, value in zip(NUMERIC_FIELDS[topic], input_values(topic, item), strict=True):
+            setattr(msg, name, value)
+    if "source" in INPUT_FIELDS.get(topic, ()):
         msg.source = str(src.source)
     to_stamp(message_stamp(item), msg.header.stamp)
     header = getattr(src, "header", None)
@@ -72,7 +82,7 @@ class BagPlayer(Node):
         self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, WRITER_QOS[CLOCK_TOPIC])
         self.clock_now = -math.inf  # the last tick sent
         self.pubs = {topic: self.create_publisher(MESSAGE_CLASSES[topic], topic, WRITER_QOS[topic])
-                     for topic in INPUT_TOPICS}
+                     for topic in (*INPUT_TOPICS, LADLE_ID_TOPIC)}
         self.writer = BagWriter(record) if record is not None else None
         self.latest: dict[str, float] = {}  # the newest stamp heard on each output
         self.counts: dict[str, int] = {}

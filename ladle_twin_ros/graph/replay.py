@@ -35,6 +35,7 @@ from ladle_twin_ros.topics import (
     FLOW_ESTIMATE_TOPIC,
     HOIST_TOPIC,
     JOINT_STATES_TOPIC,
+    LADLE_ID_TOPIC,
     NUMERIC_FIELDS,
     TWIN_NODES,
     diagnostics_name,
@@ -60,7 +61,7 @@ class _Input:
     def of(cls, topic: str, item: BagMessage) -> _Input:
         msg = to_rclpy(topic, item)  # the contract's numeric fields, copied from the bag's message
         return cls(item.stamp_ns * 1e-9, topic, msg, stamp_seconds(msg.header.stamp),
-                   all(math.isfinite(getattr(msg, name)) for name in NUMERIC_FIELDS[topic]))
+                   all(math.isfinite(getattr(msg, name)) for name in NUMERIC_FIELDS.get(topic, ())))
 
 
 @dataclass
@@ -99,7 +100,8 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
     node = BagPlayer(record, namespace)
     # readers of each input in the graph: the crane; the crane, the flow and the comparator; the flow
     needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 3 + estimator,
-              ANGLE_TOPIC: (1 if timing.mode == "angle" else 0) + estimator}
+              ANGLE_TOPIC: (1 if timing.mode == "angle" else 0) + estimator,
+              LADLE_ID_TOPIC: 1}  # the comparator
     guard = GraphGuard(node, poll, graph_ready_timeout, needed)
     result = ReplayResult()
     t_first, t_last = msgs[0].log_time, msgs[-1].log_time

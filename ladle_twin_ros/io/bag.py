@@ -31,18 +31,11 @@ from rosbags.typesys.store import Typestore
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.stamps import split_stamp
 from ladle_twin_ros.resources import MSG_PACKAGE, msg_dir
+from ladle_twin_ros.topics import MESSAGE_TYPES
 
-MESSAGE_NAMES = (
-    "HoistCommand",
-    "LoadCells",
-    "LadleAngle",
-    "JointFriction",
-    "PourState",
-    "WeightComparison",
-    "ChargeSummary",
-    "FlowEstimate",
-    "PourTarget",
-)
+# the contract's own messages (ladle_twin_msgs), by name
+MESSAGE_NAMES = tuple(sorted({t.rpartition("/")[2] for t in MESSAGE_TYPES.values()
+                              if t.startswith(MSG_PACKAGE + "/")}))
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"

@@ -11,7 +11,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ladle_twin_ros.core.comparison import measured_hm_mass
+from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, LadleIdentity
 from ladle_twin_ros.core.plant import Plant
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import BagError, BagMessage, bag_topics, read_messages
 from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.topics import (
@@ -20,6 +22,8 @@ from ladle_twin_ros.topics import (
     HOIST_TOPIC,
     INPUT_FIELDS,
     INPUT_TOPICS,
+    LADLE_ID_FIELDS,
+    LADLE_ID_TOPIC,
     NUMERIC_FIELDS,
     normalize_namespace,
     resolve_topic,
@@ -40,6 +44,10 @@ class ChargeRecord:
     rejected: dict[str, int] = field(default_factory=dict)
     # kg, the HM left at the first sample of a charge the twin joined mid-pour (None: weigh it)
     joined_hm_mass: float | None = None
+    # (stamp, identity) of the plant's ladle tracking (crane/ladle_id), by stamp: a charge's is
+    # picked from them (core.ladles), so a charge's part keeps all of them
+    identities: tuple[tuple[float, LadleIdentity], ...] = ()
+    ladle: LadleIdentity = UNKNOWN_LADLE  # a charge's part: the identity it took
 
     def measured_hm(self, plant: Plant) -> FloatArray:
         """The hot metal the load cells weigh at each of their samples, kg."""
@@ -53,7 +61,8 @@ class ChargeRecord:
         hoist = (self.hoist_time >= start) & (self.hoist_time < end)
         return ChargeRecord(self.angle_time[angle], self.angle[angle], self.cells_time[cells],
                             self.main_hoist_kg[cells], self.aux_hoist_kg[cells], self.hoist_time[hoist],
-                            self.hoist[hoist], dict(self.rejected))
+                            self.hoist[hoist], dict(self.rejected), identities=self.identities,
+                            ladle=self.ladle)
 
 
 def match_input_topics(topics: dict[str, str], namespace: str = "") -> dict[str, str]:
@@ -65,7 +74,7 @@ def match_input_topics(topics: dict[str, str], namespace: str = "") -> dict[str,
     """
     ns = normalize_namespace(namespace)
     matched: dict[str, str] = {}
-    for topic in INPUT_TOPICS:
+    for topic in (*INPUT_TOPICS, LADLE_ID_TOPIC):
         for candidate in (resolve_topic(topic, ns), *((topic,) if ns == "/" else ())):
             if candidate in topics:
                 matched[candidate] = topic
@@ -99,9 +108,19 @@ def read_inputs(path: Path, namespace: str = "") -> list[tuple[str, BagMessage]]
     """
     topics = bag_topics(path)
     matched = match_input_topics(topics, namespace)
-    if not matched:
+    if not set(matched.values()) - {LADLE_ID_TOPIC}:
         raise BagError(_no_inputs(path, topics, normalize_namespace(namespace)))
     return [(matched[item.topic], item) for item in read_messages(path, set(matched))]
+
+
+def ladle_identity(item: BagMessage) -> LadleIdentity:
+    """A crane/ladle_id message's identity (any definition with the contract's string fields);
+    raises BagError for one without them, InputError for ids that cannot be one."""
+    missing = [name for name in LADLE_ID_FIELDS if not hasattr(item.message, name)]
+    if missing:
+        raise BagError(f"{item.topic}: the bag's {item.msgtype} has no field {', '.join(map(repr, missing))} "
+                       f"of {LADLE_ID_TOPIC} {LADLE_ID_FIELDS}")
+    return LadleIdentity(*(str(getattr(item.message, name)) for name in LADLE_ID_FIELDS))
 
 
 def input_values(topic: str, item: BagMessage) -> tuple[float, ...]:
@@ -138,8 +157,15 @@ def charge_record(inputs: list[tuple[str, BagMessage]], path: Path, namespace: s
     cells: list[tuple[float, float, float]] = []
     hoist: list[tuple[float, float, float, float, float]] = []
     last: dict[str, float] = {}
+    identities: list[tuple[float, LadleIdentity]] = []
     for topic, item in inputs:
         t = message_stamp(item)
+        if topic == LADLE_ID_TOPIC:  # by stamp, any order
+            try:
+                identities.append((t, ladle_identity(item)))
+            except InputError:
+                rejected[f"{topic}:bad_ladle_id"] += 1
+            continue
         if topic in last and t < last[topic]:
             rejected[f"{topic}:time_backwards"] += 1
             continue
@@ -161,7 +187,9 @@ def charge_record(inputs: list[tuple[str, BagMessage]], path: Path, namespace: s
     a = np.array(angles, dtype=float).reshape(-1, 2)
     c = np.array(cells, dtype=float).reshape(-1, 3)
     h = np.array(hoist, dtype=float).reshape(-1, 5)
-    return ChargeRecord(a[:, 0], a[:, 1], c[:, 0], c[:, 1], c[:, 2], h[:, 0], h[:, 1:], dict(rejected))
+    known = sorted(((t, i) for t, i in identities if i.known), key=lambda ti: ti[0])
+    return ChargeRecord(a[:, 0], a[:, 1], c[:, 0], c[:, 1], c[:, 2], h[:, 0], h[:, 1:], dict(rejected),
+                        identities=tuple(known))
 
 
 def check_replayable(record: ChargeRecord, mode: str, path: Path, namespace: str = "") -> None:

@@ -107,7 +107,8 @@ def _charge_events(charge: ReplayedCharge, plant: Plant, topics: dict[str, str])
             charge.charge_id, charge.start, charge.end, pour_start, charge.end_reason, m0,
             float(curve.poured_mass[-1]), sample.mean_error_percent, sample.mean_error_percent_first75,
             sample.sample_count, curve.c, charge.optimum_c, charge.longest_input_gap, charge.incomplete,
-            charge.inputs_missing, False, charge.joined))
+            charge.inputs_missing, False, charge.joined, charge.record.ladle.ladle_id,
+            charge.record.ladle.heat_id))
         events.append((charge.end, topics[CHARGES_TOPIC], msgtype("ChargeSummary"),
                        store.types[msgtype("ChargeSummary")](
             header=ros_header(charge.end, "crane"), **values,

@@ -23,6 +23,7 @@ from ladle_twin_msgs.msg import (
     HoistCommand,
     JointFriction,
     LadleAngle,
+    LadleIdentity,
     LoadCells,
     PourState,
     PourTarget,
@@ -59,6 +60,7 @@ from ladle_twin_ros.topics import (
     HOIST_TOPIC,
     INPUT_TOPICS,
     JOINT_STATES_TOPIC,
+    LADLE_ID_TOPIC,
     MATCHED_KEY,
     POUR_TARGET_TOPIC,
     POUR_TOPIC,
@@ -92,6 +94,12 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, histor
 LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+# crane/ladle_id: the last few identities kept for a reader that joins late (the twin started or
+# restarted mid-charge learns the ladle on the hooks); its readers are transient-local too, as
+# /tf_static's are (a volatile writer does not match them: docs/topics.md)
+IDENTITY_QOS = QoSProfile(depth=16, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 # /diagnostics, /tf and a player's /clock, as ROS 2 tools write them: reliable, volatile, a short history
 STATUS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 # The QoS each topic is written with, written once: the nodes' writers take it (TwinNode.writer),
@@ -100,13 +108,14 @@ WRITER_QOS: dict[str, QoSProfile] = {
     **{topic: STREAM_QOS for topic in (*INPUT_TOPICS, POUR_TARGET_TOPIC)},
     **{topic: TWIN_QOS for topic in (JOINT_STATES_TOPIC, FRICTION_TOPIC, POUR_TOPIC, COMPARISON_TOPIC,
                                      FLOW_ESTIMATE_TOPIC)},
-    CHARGES_TOPIC: SHIFT_QOS, DIAGNOSTICS_TOPIC: STATUS_QOS, TF_TOPIC: STATUS_QOS, CLOCK_TOPIC: STATUS_QOS,
+    LADLE_ID_TOPIC: IDENTITY_QOS, CHARGES_TOPIC: SHIFT_QOS,
+    DIAGNOSTICS_TOPIC: STATUS_QOS, TF_TOPIC: STATUS_QOS, CLOCK_TOPIC: STATUS_QOS,
     TF_STATIC_TOPIC: LATCHED_QOS, ROBOT_DESCRIPTION_TOPIC: LATCHED_QOS,
 }
 
 # the rclpy message class of each topic of the contract (ladle_twin_ros.topics.MESSAGE_TYPES)
 MESSAGE_CLASSES: dict[str, type] = {
-    HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle,
+    HOIST_TOPIC: HoistCommand, CELLS_TOPIC: LoadCells, ANGLE_TOPIC: LadleAngle, LADLE_ID_TOPIC: LadleIdentity,
     JOINT_STATES_TOPIC: JointState, FRICTION_TOPIC: JointFriction, POUR_TOPIC: PourState,
     COMPARISON_TOPIC: WeightComparison, CHARGES_TOPIC: ChargeSummary, FLOW_ESTIMATE_TOPIC: FlowEstimate,
     POUR_TARGET_TOPIC: PourTarget, DIAGNOSTICS_TOPIC: DiagnosticArray,

@@ -1,7 +1,8 @@
 """comparator_node: load cells vs the twin's HM -> twin/weight_comparison (paper Table 3),
 and one summary per finished charge -> twin/charges.
 
-Subscribes ``twin/pour`` and ``crane/load_cells``. A load cell sample is compared
+Subscribes ``twin/pour``, ``crane/load_cells`` and (optional) ``crane/ladle_id``, the plant's
+ladle tracking: a summary names its ladle (:mod:`~ladle_twin_ros.core.ladles`). A load cell sample is compared
 once the twin's output covers its stamp (the flow may trail the measurements),
 with the twin interpolated at that stamp; only while a ladle is on the hooks. Each
 charge (``PourState.charge_id``) has its own running means; when its ladle has left
@@ -21,13 +22,16 @@ from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-from ladle_twin_msgs.msg import ChargeSummary, LoadCells, PourState, WeightComparison
+from ladle_twin_msgs.msg import ChargeSummary, LadleIdentity, LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.calibration import fit_charge
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
+from ladle_twin_ros.core.ladles import LadleIdentity as Identity
 from ladle_twin_ros.core.shift import ChargeSamples, ShiftLog
 from ladle_twin_ros.core.shift import ChargeSummary as Summary
+from ladle_twin_ros.core.validation import InputError
+from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes import RESTARTED_ENV
 from ladle_twin_ros.nodes.common import (
     CHECKPOINT_PERIOD,
@@ -35,6 +39,7 @@ from ladle_twin_ros.nodes.common import (
     STREAM_QOS,
     TWIN_QOS,
     WARN,
+    WRITER_QOS,
     TwinNode,
     run_node,
     to_stamp,
@@ -45,6 +50,7 @@ from ladle_twin_ros.topics import (
     CHARGES_TOPIC,
     COMPARATOR_NODE,
     COMPARISON_TOPIC,
+    LADLE_ID_TOPIC,
     POUR_TOPIC,
     charge_summary_fields,
 )
@@ -71,6 +77,8 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self._input_wall = time.monotonic()
         self.create_subscription(PourState, POUR_TOPIC, self.on_pour, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
+        # transient-local, as written: a comparator started or restarted mid-charge gets its ladle
+        self.create_subscription(LadleIdentity, LADLE_ID_TOPIC, self.on_ladle_id, WRITER_QOS[LADLE_ID_TOPIC])
         self.expect_input(CELLS_TOPIC)
         self.expect_input(POUR_TOPIC)
         self.latest: WeightComparison | None = None
@@ -109,6 +117,17 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self._fit_summaries(summaries)
         if on_hooks:  # hooks only (a ladle set down): nothing to compare, and nothing wrong
             self._publish(self.trailing.add_cell(t, measured, next_charge=not self.shift.comparing))
+
+    def on_ladle_id(self, msg: LadleIdentity) -> None:
+        # any order (picked by stamp); a tracking that does not stamp: when it was heard, as a
+        # bag's log time stands in offline
+        self.heard(LADLE_ID_TOPIC)
+        stamp = msg.header.stamp
+        t = stamp_seconds(stamp) if stamp.sec or stamp.nanosec else self.get_clock().now().nanoseconds * 1e-9
+        try:
+            self.shift.add_identity(t, Identity(msg.ladle_id, msg.heat_id))
+        except InputError as exc:
+            self.reject("bad_ladle_id", str(exc))
 
     def on_pour(self, msg: PourState) -> None:
         self._input_wall = time.monotonic()

@@ -40,7 +40,8 @@ class HistoryNode(TwinNode[HistoryParams]):
         start = stamp_seconds(msg.start)
         self.pending.add(ChargeRow(
             source="live", bag="", bag_hash=f"live:{crane}:{start:.3f}", charge_index=msg.charge_id,
-            start_s=start, end_s=stamp_seconds(msg.end), crane=crane, initial_hm_kg=msg.initial_mass,
+            start_s=start, end_s=stamp_seconds(msg.end), crane=crane,
+            ladle_id=msg.ladle_id or None, heat_id=msg.heat_id or None, initial_hm_kg=msg.initial_mass,
             poured_hm_kg=msg.poured_mass, mean_error_percent=msg.mean_error_percent,
             mean_error_percent_first75=msg.mean_error_percent_first75, c=msg.flow_resistance_coefficient,
             optimum_c=msg.optimum_flow_resistance_coefficient, incomplete=msg.incomplete,

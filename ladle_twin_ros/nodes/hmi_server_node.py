@@ -120,7 +120,7 @@ class CraneFeed:
         self._write(self.view.summary(msg.charge_id, stamp_seconds(msg.start), msg.initial_mass,
                                       msg.poured_mass, msg.mean_error_percent, msg.mean_error_percent_first75,
                                       msg.optimum_flow_resistance_coefficient, bool(msg.incomplete),
-                                      bool(msg.joined_mid_charge)),
+                                      bool(msg.joined_mid_charge), msg.ladle_id, msg.heat_id),
                     stamp_seconds(msg.header.stamp))
 
     def on_estimate(self, msg: FlowEstimate) -> None:

@@ -31,6 +31,7 @@ from ladle_twin_ros.core.flow_estimator import (
     ShiftEstimator,
 )
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
+from ladle_twin_ros.core.ladles import IdentityLog
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
 from ladle_twin_ros.core.validation import InputError
@@ -115,7 +116,7 @@ def split_charges(record: ChargeRecord, plant: Plant,
     hooked to the set-down's fall, the ladle set down or the next one hooked (what the twin
     compares; :class:`~ladle_twin_ros.core.charges.
     ChargeTracker` over the load cells and the tilt, in stamp order, with the plant's thresholds
-    and the flow's ``weigh_window``)."""
+    and the flow's ``weigh_window``), and the identity of its ladle (core.ladles)."""
     limits = charge_limits(plant, weigh_window)
     tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), limits)
     hm = record.measured_hm(plant)
@@ -128,6 +129,7 @@ def split_charges(record: ChargeRecord, plant: Plant,
             tracker.add_cells(t, value)
     end = events[-1][0] if events else 0.0
     tracker.finish(end)
+    identities = identity_log(record)
     out = []
     for charge in tracker.charges:
         assert charge.ended_at is not None
@@ -135,8 +137,17 @@ def split_charges(record: ChargeRecord, plant: Plant,
         stop = charge.ended_at if charge.end_reason != "the stream ended" else math.inf
         if charge.setting_down_at is not None:
             stop = charge.setting_down_at
-        out.append((charge, _followed(charge, record.between(charge.hooked_at, stop))))
+        part = dataclasses.replace(record.between(charge.hooked_at, stop), ladle=identities.of_charge(charge))
+        out.append((charge, _followed(charge, part)))
     return out
+
+
+def identity_log(record: ChargeRecord) -> IdentityLog:
+    """The record's ladle identities, for :meth:`~ladle_twin_ros.core.ladles.IdentityLog.of_charge`."""
+    log = IdentityLog(max(len(record.identities), 1))
+    for t, identity in record.identities:
+        log.add(t, identity)
+    return log
 
 
 def _followed(charge: Charge, part: ChargeRecord) -> ChargeRecord:

@@ -25,7 +25,7 @@ from ladle_twin_ros.core.loads import LoadModel
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import AngleSamples, PourCurve, simulate_angle_pour
 from ladle_twin_ros.io.bag import BagWriter, msgtype, ros_header, typestore
-from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, resolve_topic
+from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, HOIST_TOPIC, LADLE_ID_TOPIC, resolve_topic
 
 
 @dataclass(frozen=True)
@@ -46,12 +46,20 @@ class ChargeSpec:
     set_down_s: float = 0.0  # s the ladle's weight leaves the load cells after the last knot (0: kept)
     # c at the last knot, linear in time from ``c`` at t = 0 (skull or slag on the lip); None: c throughout
     c_end: float | None = None
+    # the plant's ladle tracking (crane/ladle_id): the ladle and heat, said at the hook and then
+    # every ``ladle_id_every_s`` s (0: once); "": none
+    ladle_id: str = ""
+    heat_id: str = ""
+    ladle_id_every_s: float = 30.0
 
 
 SAMPLE_CHARGES = (
-    ChargeSpec("charge_1", 1, 0.30, 331500.0, (0, 10, 40, 300), (0, 0, 19, 88)),
-    ChargeSpec("charge_2", 2, 0.40, 326000.0, (0, 10, 35, 180, 280), (0, 0, 20, 50, 88)),
-    ChargeSpec("charge_3", 3, 0.25, 334000.0, (0, 10, 45, 300), (0, 0, 18, 89)),
+    ChargeSpec("charge_1", 1, 0.30, 331500.0, (0, 10, 40, 300), (0, 0, 19, 88), ladle_id="L04",
+               heat_id="H26-4711", ladle_id_every_s=0.0),
+    ChargeSpec("charge_2", 2, 0.40, 326000.0, (0, 10, 35, 180, 280), (0, 0, 20, 50, 88), ladle_id="L07",
+               heat_id="H26-4712"),
+    ChargeSpec("charge_3", 3, 0.25, 334000.0, (0, 10, 45, 300), (0, 0, 18, 89), ladle_id="L04",
+               heat_id="H26-4715"),
 )
 
 
@@ -122,6 +130,13 @@ def _charge_events(spec: ChargeSpec, plant: Plant) -> tuple[list[Event], PourCur
     for t, a in zip(angle_t.tolist(), angle_meas.tolist(), strict=True):
         events.append((t, ANGLE_TOPIC, msgtype("LadleAngle"), _type("LadleAngle")(
             header=ros_header(t, "ladle"), angle=a, source="video")))
+    if spec.ladle_id:  # at the hook (the first sample), then again and again
+        every = spec.ladle_id_every_s or math.inf
+        t = -spec.lift_s
+        while t <= duration + spec.set_down_s:
+            events.append((t, LADLE_ID_TOPIC, msgtype("LadleIdentity"), _type("LadleIdentity")(
+                header=ros_header(t, "crane"), ladle_id=spec.ladle_id, heat_id=spec.heat_id)))
+            t += every
     return events, truth
 
 
@@ -177,12 +192,13 @@ class ShiftSpec:
 
 SHIFT_1 = ShiftSpec("shift_1", 100, (
     ChargeSpec("shift_1_charge_1", 11, 0.30, 331000.0, (0, 10, 40, 170, 190, 200), (0, 0, 19, 88, 0, 0),
-               lift_s=4.0, set_down_s=4.0),
+               lift_s=4.0, set_down_s=4.0, ladle_id="L02", heat_id="H26-4801"),
     ChargeSpec("shift_1_charge_2", 12, 0.40, 318000.0, (0, 10, 35, 120, 160, 180, 195),
-               (0, 0, 20, 50, 88, 0, 0), lift_s=4.0, set_down_s=4.0),
-    ChargeSpec("shift_1_charge_3", 13, 0.25, 334000.0, (0, 10, 45, 190), (0, 0, 18, 89), lift_s=4.0),
+               (0, 0, 20, 50, 88, 0, 0), lift_s=4.0, set_down_s=4.0, ladle_id="L05", heat_id="H26-4802"),
+    ChargeSpec("shift_1_charge_3", 13, 0.25, 334000.0, (0, 10, 45, 190), (0, 0, 18, 89), lift_s=4.0,
+               ladle_id="L04", heat_id="H26-4803"),
     ChargeSpec("shift_1_charge_4", 14, 0.35, 325000.0, (0, 10, 40, 170, 190, 200), (0, 0, 19, 88, 0, 0),
-               set_down_s=4.0),
+               set_down_s=4.0, ladle_id="L07", heat_id="H26-4804", ladle_id_every_s=0.0),
 ), hooks_only_s=(40.0, 30.0, 0.0, 10.0))
 
 

@@ -8,7 +8,7 @@ EURange, alarm flags and node health:
             MeasuredHmMass, SimulatedHmMass, WeightError, MeanWeightError,
             MeanWeightErrorFirst75, Pouring, MainHoistLoad, AuxHoistLoad
     <crane>/ChargeId, ChargeCount, ChargeState
-    <crane>/LastCharge/ChargeId, InitialMass, PouredMass, MeanWeightError,
+    <crane>/LastCharge/ChargeId, LadleId, HeatId, InitialMass, PouredMass, MeanWeightError,
             MeanWeightErrorFirst75, OptimumC, Incomplete, JoinedMidCharge
     <crane>/Estimate/C, CSigma, TiltOffset, PouredFraction, RemainingMassIn10s,
             RemainingMassIn30s, TimeToEmpty, FinalPouredMassIfStopped (with --estimate-c)
@@ -192,6 +192,9 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
         Variable("ChargeState", "text",
                  description="no ladle, ladle hooked, weighed, pouring, returned, setting down"),
         Variable("LastCharge/ChargeId", "count", description="the last finished charge"),
+        Variable("LastCharge/LadleId", "text",
+                 description="its ladle, as the plant's ladle tracking named it (empty: not known)"),
+        Variable("LastCharge/HeatId", "text", description="the heat it carried (empty: not known)"),
         Variable("LastCharge/InitialMass", "analog", "kg", 0.0, mass_high, "its hot metal, weighed"),
         Variable("LastCharge/PouredMass", "analog", "kg", 0.0, mass_high, "hot metal the twin poured"),
         Variable("LastCharge/MeanWeightError", "analog", "%", 0.0, 100.0, "its mean error over the pour"),

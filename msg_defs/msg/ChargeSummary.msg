@@ -18,3 +18,5 @@ bool incomplete                             # the stream ended mid-pour, the lad
 bool inputs_missing                         # longest_input_gap exceeded the limit (max_input_gap)
 bool node_restarted                         # the flow or the comparator restarted during the charge
 bool joined_mid_charge                      # joined mid-pour (a start or an outage): compared from then on, initial_mass the HM left then
+string ladle_id                             # the ladle, by the plant's tracking (crane/ladle_id); empty: not known
+string heat_id                              # the heat it carried; empty: not known

@@ -13,6 +13,7 @@ from helpers.days import CAPACITY, EMPTY, Day, hooks_only, pour
 
 from ladle_twin_ros.core.charges import ChargeLimits, ChargePhase, ChargeTracker
 from ladle_twin_ros.core.comparison import WeightComparator
+from ladle_twin_ros.core.ladles import LadleIdentity
 from ladle_twin_ros.core.shift import TWIN_IDLE, ChargeSamples, ChargeSummary, ShiftLog
 from ladle_twin_ros.core.validation import InputError
 
@@ -34,17 +35,22 @@ class _Fit:
 
 
 def _drive(day: Day, fit: _Fit | None = None, finish: bool = True, restart_at: float | None = None,
-           deferred: bool = False, silent: tuple[int, ...] = ()) -> tuple[ShiftLog, list[ChargeSummary],
-                                                                         dict[int, float]]:
+           deferred: bool = False, silent: tuple[int, ...] = (),
+           identities: tuple[tuple[float, LadleIdentity], ...] = ()) -> tuple[ShiftLog, list[ChargeSummary],
+                                                                               dict[int, float]]:
     """Feed a day as the nodes do; returns the log, its summaries and each charge's last mean
     error as the comparator published it. ``deferred``: the log does not fit (the node does);
-    ``silent``: charges the twin gives nothing of."""
+    ``silent``: charges the twin gives nothing of; ``identities``: the ladle tracking's, each
+    given with the first load cell sample at or after its stamp."""
     log = ShiftLog(EMPTY, CAPACITY, ChargeLimits(), None if deferred else fit or _Fit())
     flow = ChargeTracker(EMPTY, CAPACITY)  # the flow node's numbering of the charges
     comparator: WeightComparator | None = None
     summaries: list[ChargeSummary] = []
     means: dict[int, float] = {}
+    said = sorted(identities, key=lambda ti: ti[0])
     for t, hm, tilt in day:
+        while said and said[0][0] <= t:
+            log.add_identity(*said.pop(0))
         if restart_at is not None and t >= restart_at:
             log.mark_restarted()
             restart_at = None
@@ -318,3 +324,16 @@ def test_the_poured_mass_is_the_twins_at_the_last_load_cells_compared() -> None:
     log.add_pour(t + 0.5, charge.charge_id, tilt, charge.initial, at_last + 5000.0, 0.3)
     (summary,) = log.finish(t)
     assert summary.poured_hm_mass == pytest.approx(at_last, rel=1e-12)
+
+
+@pytest.mark.parametrize("silent", [(), (2,)])
+def test_each_summary_names_its_own_ladle(silent: tuple[int, ...]) -> None:
+    """The tracking names the first ladle every 30 s and the second once, late (10 s after its
+    hook); the third ladle is named by nobody. A charge the twin gave nothing of is named too."""
+    day = hooks_only(0.0, 5.0) + pour(5.0, 330000.0) + hooks_only(65.0, 20.0) + pour(85.0, 310000.0)
+    day += hooks_only(145.0, 10.0) + pour(155.0, 300000.0) + hooks_only(215.0, 5.0)
+    said = ((5.0, LadleIdentity("L04", "H1")), (35.0, LadleIdentity("L04", "H1")),
+            (95.0, LadleIdentity("L07", "H2")))
+    _, summaries, _ = _drive(day, silent=silent, identities=said)
+    assert [(s.ladle_id, s.heat_id) for s in summaries] == [("L04", "H1"), ("L07", "H2"), ("", "")]
+    assert summaries[1].incomplete == bool(silent)

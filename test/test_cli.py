@@ -303,6 +303,12 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     table = (out / "report.md").read_text()
     assert "## shift_1: 4 charges" in table and table.count("| shift_1_charge_") == 8 and "shift mean" in table
     assert "shift_1 charge 4: at c = 0.32" in proc.stdout and "true c of this synthetic charge 0.35" in proc.stdout
+    # the sample charges in an SQLite history, a line per ladle: L04 poured charge_1, charge_3 and the
+    # shift's third
+    assert (out / "history.sqlite").is_file() and "history: 7 charges stored in" in proc.stderr
+    ladles = [line.strip() for line in proc.stdout.splitlines() if line.strip().startswith("ladle L")]
+    assert [line.split(":")[0] for line in ladles] == ["ladle L02", "ladle L04", "ladle L05", "ladle L07"]
+    assert ladles[1].startswith("ladle L04: 3 charges, latest c 0.25")
 
 
 def test_a_bug_is_not_reported_as_bad_input(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:

@@ -14,14 +14,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sqlalchemy as sa
-from helpers.foreign_bag import write_foreign_shift
+from helpers.foreign_bag import write_foreign_copy, write_foreign_shift
 from helpers.ports import free_port
 from helpers.postgres import PostgresServer, pg_bin, postgres_server
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.history import HistoryError
 from ladle_twin_ros.history.store import SCHEMA_VERSION, ChargeRow, History, history_url
-from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
+from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.offline.pipeline import replay_angle, split_charges
+from ladle_twin_ros.offline.synthetic import ChargeSpec, ladle_campaign, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 
@@ -191,6 +193,35 @@ def test_history_judges_each_ladle_for_drift(tmp_path: Path) -> None:
     everyone = json.loads(subprocess.run([*CLI, "history", "--history", url, "--json"], capture_output=True,
                                          text=True, timeout=60, check=True).stdout)["ladles"]
     assert not everyone["L01"]["drift"] and everyone["L01"]["c_next"] == pytest.approx(0.34, abs=0.005)
+
+
+def test_a_drifting_ladles_own_c_keeps_its_later_charges_under_one_percent(tmp_path: Path) -> None:
+    """An independent campaign (the mcap writer, stamps of the plant's clock 4 h apart): ladle
+    L04's c falls from 0.34 to 0.24 over 9 charges. Its first 6 are calibrated into the history;
+    each later one is replayed with the history (its ladle's own c from the charges that ended
+    before it, then stored) and without (the plant's c, 0.32)."""
+    url = str(tmp_path / "campaign.sqlite")
+    bags = [write_foreign_copy(write_charge(spec, load_plant(), tmp_path / "own"), tmp_path / f"{spec.name}.mcap",
+                               seed=spec.seed) for spec in ladle_campaign("L04", 0.34, 0.24, 9, seed=4)]
+    cal = subprocess.run([*CLI, "calibrate", *map(str, bags[:6]), "--history", url], capture_output=True,
+                         text=True, timeout=300, check=False)
+    assert cal.returncode == 0, cal.stderr
+    own = []
+    for bag in bags[6:]:
+        proc = subprocess.run([*CLI, "replay", str(bag), "--offline", "--json", "--history", url],
+                              capture_output=True, text=True, timeout=300, check=False)
+        assert proc.returncode == 0, proc.stderr
+        own += json.loads(proc.stdout)["charges"]
+    # the same charges at the plant's c, in this process (as the replay splits them)
+    plant = [replay_angle(split_charges(read_charge(bag), load_plant())[0][1], load_plant(), 0.32).error.error_percent
+             for bag in bags[6:]]
+    assert [r["c_source"] for r in own] == ["ladle"] * 3 and all(r["ladle_id"] == "L04" for r in own)
+    assert [r["c"] for r in own] == pytest.approx([0.265, 0.2525, 0.24], abs=0.006)  # the trend, not its lag
+    assert all(error > 1.0 for error in plant), plant
+    assert all(r["error_percent"] < 1.0 for r in own), [(r["c"], r["error_percent"]) for r in own]
+    stored = json.loads(subprocess.run([*CLI, "history", "--history", url, "--json"], capture_output=True, text=True,
+                                       timeout=60, check=True).stdout)
+    assert len(stored["charges"]) == 9 and stored["ladles"]["L04"]["drift"]
 
 
 def test_run_history_keeps_its_pending_charges_where_they_outlive_the_run(tmp_path: Path,

@@ -98,7 +98,7 @@ def cmd_history(args: argparse.Namespace) -> int:
             writer.writeheader()
             writer.writerows(listed)
     if args.json:
-        print(json.dumps({"charges": listed, "ladles": _ladles(listed)}, indent=2))
+        print(json.dumps({"charges": listed, "ladles": _ladles(rows)}, indent=2))
         return 0
     print(f"{len(listed)} charges stored in {shown_url(args.history)}")
     for row in listed:
@@ -113,12 +113,43 @@ def cmd_history(args: argparse.Namespace) -> int:
     return 0
 
 
-def _ladles(rows: list[dict[str, Any]]) -> dict[str, dict[str, object]]:
-    """Per known ladle, in the order its charges were stored: its optimum c judged for drift
-    (core.drift; complete charges only, each charge once: the first row stored of it)."""
-    by_ladle: dict[str, dict[tuple[object, object, object], float]] = {}
+def ladle_charges(url: str, ladles: set[str]) -> dict[str, list[tuple[float, float]]]:
+    """Per ladle of ``ladles``, its charges in the history at ``url`` that tell its c
+    (:func:`_ladle_charges`)."""
+    with History(url) as history:
+        return _ladle_charges([row for ladle in sorted(ladles) for row in history.charges(ladle)])
+
+
+def _ladle_charges(rows: list[dict[str, Any]]) -> dict[str, list[tuple[float, float]]]:
+    """Per known ladle, its complete charges as (end stamp s, optimum c) in the order they ended,
+    each charge once whatever computed it (offline, DDS, live: the first row stored of it); a
+    charge joined mid-pour, or incomplete, fits the c of part of a pour and is left out."""
+    out: dict[str, dict[tuple[object, object, object], tuple[float, float]]] = {}
     for row in rows:
-        if row["ladle_id"] and row["optimum_c"] is not None and not row["incomplete"]:
-            seen = by_ladle.setdefault(str(row["ladle_id"]), {})
-            seen.setdefault((row["crane"], row["bag"], row["charge_index"]), float(row["optimum_c"]))
-    return {ladle: dataclasses.asdict(judge(list(c.values()))) for ladle, c in by_ladle.items()}
+        if row["ladle_id"] and row["optimum_c"] is not None and not row["incomplete"] \
+                and not row["joined_mid_charge"]:
+            key = (row["crane"], row["bag_hash"], row["charge_index"])
+            charge = (float(row["end_s"]), float(row["optimum_c"]))
+            out.setdefault(str(row["ladle_id"]), {}).setdefault(key, charge)
+    return {ladle: sorted(charges.values()) for ladle, charges in out.items()}
+
+
+def ladle_lines(url: str) -> list[str]:
+    """One line per known ladle in the history at ``url``: its charges, c, trend and drift."""
+    with History(url) as history:
+        judged = _ladles(history.charges())
+    lines = []
+    for ladle, j in sorted(judged.items()):
+        trend = j["c_trend_per_charge"]
+        said = f"trend {trend:+.4f} a charge" if isinstance(trend, float) else "no trend yet"
+        drift = f"DRIFT since its charge {j['drift_detected_at_charge']}" if j["drift"] else "no drift"
+        lines.append(f"ladle {ladle}: {j['charges']} charges, latest c {j['c_latest']:.3f}, {said}, {drift}; "
+                     f"its next charge's c {j['c_next']:.3f}")
+    return lines
+
+
+def _ladles(rows: list[dict[str, Any]]) -> dict[str, dict[str, object]]:
+    """Per known ladle, its optimum c over its charges in the order they ended, judged for drift
+    (core.drift)."""
+    return {ladle: dataclasses.asdict(judge([c for _, c in charges]))
+            for ladle, charges in _ladle_charges(rows).items()}

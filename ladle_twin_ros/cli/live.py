@@ -28,6 +28,7 @@ from ladle_twin_ros.cli.common import (
 from ladle_twin_ros.cli.progress import Progress
 from ladle_twin_ros.core.calibration import OfflineResult
 from ladle_twin_ros.core.charges import INCOMPLETE, Charge
+from ladle_twin_ros.core.drift import ladle_c
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
 from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, LadleIdentity
@@ -109,14 +110,16 @@ def _check_replay_args(args: argparse.Namespace) -> None:
 
 def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: TwinParams,
                     charges: list[tuple[Charge | None, ChargeRecord]], plant: Plant) -> int:
-    """``replay --offline``: each charge through the in-process pipeline."""
+    """``replay --offline``: each charge through the in-process pipeline, at its ladle's own c
+    when the history knows the ladle (angle mode)."""
     c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
     rows = []
     shown = Progress("replay", len(charges), "charges", args.progress,
                      line="charge {done:.0f} of {total:.0f}")
     hoisted = replay_hoist_charges(record, charges, plant, c, params) if args.mode == "hoist" else None
+    sources = _c_sources(args, charges, c)
     for k, (charge, part) in enumerate(charges):
-        res = replay_angle(part, plant, c, params.flow_node) if hoisted is None else hoisted[k]
+        res = replay_angle(part, plant, sources[k][0], params.flow_node) if hoisted is None else hoisted[k]
         rows.append((charge, part, res))
         shown.update(len(rows))
     shown.close()
@@ -128,14 +131,15 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
                                  params.estimator_node.publish_every)
                  if args.estimate_c else None for _, part, _ in rows]
     if args.json or args.history:
-        table = [{**_charge_json(k, charge, part, res, plant, params),
+        table = [{**_charge_json(k, charge, part, res, plant, params), "c_source": source,
                   **(_estimate_json(est) if est is not None else {})}
-                 for k, ((charge, part, res), est) in enumerate(zip(rows, estimates, strict=True), 1)]
+                 for k, ((charge, part, res), est, (_, source)) in enumerate(zip(rows, estimates, sources,
+                                                                                 strict=True), 1)]
         _store(args, table, "offline")
         if args.json:
             print(_result_json([], table))
             return 0
-    _print_offline(args, rows, c)
+    _print_offline(args, rows, c, sources)
     for k, est in enumerate(estimates, 1):
         if est is not None:
             print(f"  {f'charge {k}: ' if len(rows) > 1 else ''}{_estimate_line(est)}")
@@ -145,24 +149,51 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
     return 0
 
 
+def _c_sources(args: argparse.Namespace, charges: list[tuple[Charge | None, ChargeRecord]],
+               c: float) -> list[tuple[float, str]]:
+    """Each charge's c and where it came from: ``given`` (--c), ``ladle`` (its ladle's own c from
+    the history: core.drift.ladle_c over the charges that ended before it began; angle mode),
+    else ``plant`` (the params file's or the plant's)."""
+    plant_c = [(c, "given" if args.c is not None else "plant")] * len(charges)
+    ladles = {part.ladle.ladle_id for _, part in charges if part.ladle.known}
+    if args.c is not None or not args.history or args.mode != "angle" or not ladles:
+        return plant_c
+    from ladle_twin_ros.cli.history import ladle_charges  # noqa: PLC0415 (SQLAlchemy on demand)
+
+    known = ladle_charges(args.history, ladles)
+    out = []
+    for (charge, part), default in zip(charges, plant_c, strict=True):
+        own = ladle_c(known.get(part.ladle.ladle_id, []), charge_times(charge, part)[0])
+        out.append((own, "ladle") if own is not None else default)
+    return out
+
+
+def _c_said(part: ChargeRecord, res: OfflineResult, source: str) -> str:
+    ladle = f"ladle {part.ladle.ladle_id}" if part.ladle.known else ""
+    own = f" ({ladle}'s own, from the history)" if source == "ladle" else f" ({ladle})" if ladle else ""
+    return f"c = {res.curve.c:.3f}{own}"
+
+
 def _print_offline(args: argparse.Namespace, rows: list[tuple[Charge | None, ChargeRecord, OfflineResult]],
-                   c: float) -> None:
+                   c: float, sources: list[tuple[float, str]]) -> None:
     if len(rows) == 1:
-        charge, _, res = rows[0]
+        charge, part, res = rows[0]
         flag = f" [{INCOMPLETE}]" if charge is not None and charge.incomplete else ""
         weighed = f"joined mid-pour at t = {charge.weighed_at:.1f} s: the HM left then" \
             if charge is not None and charge.joined else "from the load cells"
-        print(f"{args.bag}: c = {c:.3f}, initial HM {res.initial_hm_mass / 1e3:.1f} t ({weighed}){flag}")
+        print(f"{args.bag}: {_c_said(part, res, sources[0][1])}, initial HM "
+              f"{res.initial_hm_mass / 1e3:.1f} t ({weighed}){flag}")
         print(f"  error % over the pour: {res.error.error_percent:.2f}  "
               f"first 75 %: {res.error.error_percent_first75:.2f}  ({res.error.samples} load cell samples)")
     else:
         print(f"{args.bag}: {len(rows)} charges, c = {c:.3f}")
-        for charge, part, res in rows:
+        for (charge, part, res), (_, source) in zip(rows, sources, strict=True):
             assert charge is not None
             flag = f", {INCOMPLETE}" if charge.incomplete else ""
             flag += ", joined mid-pour" if charge.joined else ""
             span = f"t {part.cells_time[0]:.1f}-{part.cells_time[-1]:.1f} s{flag}"
-            print(f"  charge {charge.charge_id} ({span}): "
+            said = f"{_c_said(part, res, source)}, "
+            print(f"  charge {charge.charge_id} ({span}): {said}"
                   f"initial HM {res.initial_hm_mass / 1e3:.1f} t, error % {res.error.error_percent:.2f}, "
                   f"first 75 % {res.error.error_percent_first75:.2f}")
         means = [float(np.mean([r.error.error_percent for _, _, r in rows])),

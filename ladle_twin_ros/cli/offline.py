@@ -166,4 +166,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for path in report_bags(bags, plant, out, flow, progress=args.progress):
         print(f"  wrote {path}")
     print((out / "report.md").read_text())
+    _demo_history(bags, plant, flow, out / "history.sqlite", args.progress)
     return 0
+
+
+def _demo_history(bags: list[Path], plant: Plant, flow: FlowParams, url: Path, progress: Mode) -> None:
+    """The sample charges calibrated into an SQLite history (each once, however often the demo
+    runs), and each ladle's line from it."""
+    from ladle_twin_ros.cli.history import calibration_rows, ladle_lines, store  # noqa: PLC0415 (SQLAlchemy)
+
+    print(f"ladle-twin demo: the sample charges' optimum c into the charge history {url}", flush=True)
+    store(str(url), calibration_rows(calibrate(bags, plant, "", flow, progress), ""))
+    for line in ladle_lines(str(url)):
+        print(f"  {line}")

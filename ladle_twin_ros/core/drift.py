@@ -13,8 +13,11 @@ falling 0.015 a charge is flagged by its fifth charge (S = 0.03 after four chang
 already past H, after three), and changes of +-0.01 (scatter +-0.005) never reach H.
 
 The trend is the least-squares slope of c over the ladle's charges; the ladle's c for its next
-charge follows that trend once drift is flagged (a drifting ladle's c must not lag it), and is
-its recent mean otherwise.
+charge (:func:`ladle_c`: from the charges that ended before the next began) follows the trend of
+its last ``RECENT`` charges one charge on once drift is flagged, or once they fall clearly
+(the slope ``TREND_T`` standard errors below 0: a fall slower than the drift the CUSUM is tuned
+for), so that a drifting ladle's c does not lag it; it is their mean otherwise. Only a fall is
+followed: a cleaned ladle's c jumps back up at once, it does not climb.
 """
 
 from __future__ import annotations
@@ -29,6 +32,10 @@ SCATTER = 0.005  # charge-to-charge scatter of a ladle's optimum c (no drift)
 DRIFT = 0.015  # fall of c per charge to detect
 DECISION_SCATTERS = 4.0  # H in scatters
 RECENT = 5  # charges the ladle's own c is taken from
+# a fall over the recent charges this many standard errors of its slope is a trend to follow,
+# flagged or not (a fall slower than the drift the CUSUM is tuned for still makes the mean lag)
+TREND_T = 5.0
+TREND_CHARGES = 4  # at least, for that (the slope's error from 2 residual degrees of freedom)
 
 
 @dataclass(frozen=True)
@@ -74,14 +81,34 @@ def judge(optimum_c: Sequence[float], rule: DriftRule = DriftRule()) -> LadleDri
             detected = k + 1
     slope = _slope(c)
     recent = c[-RECENT:]
-    if detected is not None and len(recent) >= 2:
-        fit = _slope(recent)
-        assert fit is not None
-        mean_k = (len(recent) - 1) / 2.0
-        c_next = sum(recent) / len(recent) + fit * (len(recent) - mean_k)  # the fit, one charge on
+    fit = _slope(recent)
+    mean = sum(recent) / len(recent)
+    if fit is not None and fit < 0.0 and (detected is not None or _falls_clearly(recent, fit)):
+        c_next = mean + fit * (len(recent) - (len(recent) - 1) / 2.0)  # the fit, one charge on
     else:
-        c_next = sum(recent) / len(recent)
+        c_next = mean
     return LadleDrift(len(c), c[-1], slope, detected is not None, detected, c_next)
+
+
+def _falls_clearly(values: Sequence[float], slope: float) -> bool:
+    """The least-squares ``slope`` of ``values`` (>= TREND_CHARGES) is at least TREND_T of its
+    standard errors."""
+    n = len(values)
+    if n < TREND_CHARGES:
+        return False
+    mean_k, mean_v = (n - 1) / 2.0, sum(values) / n
+    residual = sum((v - mean_v - slope * (k - mean_k)) ** 2 for k, v in enumerate(values)) / (n - 2)
+    spread = sum((k - mean_k) ** 2 for k in range(n))
+    return -slope >= TREND_T * math.sqrt(residual / spread)
+
+
+def ladle_c(charges: Sequence[tuple[float, float]], start: float,
+            rule: DriftRule = DriftRule()) -> float | None:
+    """The ladle's own c for its charge that starts at ``start`` (s): :func:`judge`'s ``c_next``
+    over its complete charges, as (end stamp s, optimum c), that ended at or before it, in the
+    order they ended (its recent mean, or its trend once drift is flagged). None: it has none."""
+    earlier = [c for end, c in sorted(charges) if end <= start]
+    return judge(earlier, rule).c_next
 
 
 def _slope(values: Sequence[float]) -> float | None:

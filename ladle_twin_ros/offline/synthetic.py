@@ -51,6 +51,7 @@ class ChargeSpec:
     ladle_id: str = ""
     heat_id: str = ""
     ladle_id_every_s: float = 30.0
+    start_s: float = 0.0  # s of the plant's clock at the bag's first sample (a campaign's charges apart)
 
 
 SAMPLE_CHARGES = (
@@ -156,9 +157,9 @@ def write_charge(spec: ChargeSpec, plant: Plant, folder: Path, namespace: str = 
     """Make ``folder/<name>`` (an MCAP bag, topics resolved in ``namespace`` as a ROS 2 recorder
     stores them: ``/crane/load_cells``) and ``folder/<name>.truth.json``."""
     events, truth = _charge_events(spec, plant)
-    if spec.lift_s:  # the bag begins with the lift, at 0 (a log time is never negative)
-        events = [(t + spec.lift_s, topic, typ, _restamped(msg, t + spec.lift_s))
-                  for t, topic, typ, msg in events]
+    offset = spec.lift_s + spec.start_s  # the bag begins with the lift (a log time is never negative)
+    if offset:
+        events = [(t + offset, topic, typ, _restamped(msg, t + offset)) for t, topic, typ, msg in events]
     path = _write(folder, spec.name, events, namespace)
     duration = spec.knots_s[-1]
     every_s = 1.0
@@ -169,7 +170,7 @@ def write_charge(spec: ChargeSpec, plant: Plant, folder: Path, namespace: str = 
         "note": "ground truth of a synthetic charge (ladle_twin_ros.offline.synthetic)",
         "true_c": spec.c,
         "hm_mass_kg": spec.hm_mass,
-        **({"offset_s": spec.lift_s} if spec.lift_s else {}),  # where the knots' t = 0 lies in the bag
+        **({"offset_s": offset} if offset else {}),  # where the knots' t = 0 lies in the bag
         "time_s": truth.time[idx].round(3).tolist(),
         "hm_mass_curve_kg": truth.hm_mass[idx].round(1).tolist(),
         "tilt_deg": np.degrees(truth.tilt[idx]).round(4).tolist(),
@@ -235,3 +236,24 @@ def write_shift(spec: ShiftSpec, plant: Plant, folder: Path, namespace: str = ""
 def _restamped(msg: Any, t: float) -> Any:
     msg.header = ros_header(t, msg.header.frame_id)
     return msg
+
+
+def ladle_campaign(ladle_id: str, c_first: float, c_last: float, charges: int, seed: int = 0,
+                   start_s: float = 1.8e9, every_s: float = 4.0 * 3600.0) -> list[ChargeSpec]:
+    """A ladle's campaign: ``charges`` charges ``every_s`` apart from ``start_s`` (s of the
+    plant's clock), its c falling linearly from ``c_first`` to ``c_last`` (skull building up on
+    the lip), each charge of its own mass, tilt profile and noise (seeded)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(charges):
+        c = c_first + (c_last - c_first) * k / max(charges - 1, 1)
+        hold, fast, slow = rng.uniform(8.0, 14.0), rng.uniform(25.0, 45.0), rng.uniform(100.0, 180.0)
+        knots_s = (0.0, hold, hold + fast, hold + fast + slow)
+        knots_deg = (0.0, 0.0, float(rng.uniform(17.0, 22.0)), float(rng.uniform(86.0, 90.0)))
+        out.append(ChargeSpec(f"{ladle_id}_{k + 1:02d}", seed * 1000 + k, round(c, 6),
+                              float(rng.uniform(322e3, 336e3)), knots_s, knots_deg,
+                              angle_noise_deg=float(rng.uniform(0.2, 0.4)),
+                              cell_noise_kg=float(rng.uniform(200, 400)), lift_s=4.0, set_down_s=4.0,
+                              ladle_id=ladle_id, heat_id=f"H{seed:02d}{k + 1:03d}",
+                              start_s=start_s + k * every_s))
+    return out

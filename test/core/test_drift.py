@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ladle_twin_ros.core.drift import DriftRule, judge
+from ladle_twin_ros.core.drift import DriftRule, judge, ladle_c
 
 
 def _campaign(seed: int, fall: float, charges: int = 30, c0: float = 0.34) -> list[float]:
@@ -21,9 +21,28 @@ def test_a_ladle_falling_0015_a_charge_is_flagged_within_five_charges() -> None:
 
 def test_a_ladle_that_only_scatters_is_never_flagged() -> None:
     for seed in range(300):
-        result = judge(_campaign(seed, 0.0, charges=60))
+        campaign = _campaign(seed, 0.0, charges=60)
+        result = judge(campaign)
         assert not result.drift and result.drift_detected_at_charge is None
-        assert result.c_next == pytest.approx(0.34, abs=0.005)
+        # the ladle's c at every charge: its recent mean, or a trend that scatter alone now and
+        # then seems to show (0.7 % of the charges), never far off (measured at most 0.0082)
+        for k in range(1, 60):
+            assert judge(campaign[:k]).c_next == pytest.approx(0.34, abs=0.01)
+
+
+def test_the_ladles_c_follows_a_fall_slower_than_the_drift_rule_flags() -> None:
+    """0.01 a charge (the CUSUM tuned for 0.015): from its 6th charge on (5 before it), the
+    ladle's c follows the fall, within 0.005 on average (the recent mean would lag it by 0.02)."""
+    for seed in range(100):
+        campaign = _campaign(seed, 0.01, charges=9)
+        for k in range(5, 9):
+            assert judge(campaign[:k]).c_next == pytest.approx(0.34 - 0.01 * k, abs=0.012)
+    errors = []
+    for seed in range(100):
+        own = ladle_c([(float(k), c) for k, c in enumerate(_campaign(seed, 0.01, charges=9)[:6])], 5.5)
+        assert own is not None
+        errors.append(abs(own - (0.34 - 0.01 * 6)))
+    assert sum(errors) / len(errors) < 0.005
 
 
 def test_the_trend_the_latest_and_the_next_charges_c() -> None:
@@ -41,3 +60,10 @@ def test_the_rule_follows_the_plants_scatter() -> None:
     assert not judge([0.34 - 0.015 * k for k in range(5)], rule).drift  # slower than this plant tells apart
     with pytest.raises(ValueError, match="scatter"):
         DriftRule(scatter=0.0)
+
+
+def test_the_ladles_c_takes_only_charges_that_ended_before_it_began() -> None:
+    ended = [(100.0, 0.30), (300.0, 0.32), (200.0, 0.31)]  # (end, optimum c), in any order
+    assert ladle_c(ended, 50.0) is None
+    assert ladle_c(ended, 250.0) == pytest.approx(0.305)
+    assert ladle_c(ended, 300.0) == pytest.approx(0.31)

@@ -30,3 +30,6 @@ tags:
   - {node_id: "ns=2;s=Crane.MainHoist.Load_t", message: load_cells, field: main_hoist_kg, scale: 1000.0, min: 0, max: 1000000}
   - {node_id: "ns=2;s=Crane.AuxHoist.Load_t", message: load_cells, field: aux_hoist_kg, scale: 1000.0, min: 0, max: 1000000}
   - {node_id: "ns=2;s=Ladle.Tilt_deg", message: ladle_angle, field: angle, scale: 0.017453292519943295, min: -0.5, max: 2.5}
+  # the plant's ladle tracking (optional): text tags holding the ladle on the hooks and its heat
+  - {node_id: "ns=2;s=Ladle.Id", message: ladle_id, field: ladle_id}
+  - {node_id: "ns=2;s=Ladle.HeatId", message: ladle_id, field: heat_id}

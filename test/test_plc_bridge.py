@@ -17,16 +17,19 @@ import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from helpers.ports import free_port
-from ladle_twin_msgs.msg import HoistCommand, LoadCells
+from ladle_twin_msgs.msg import HoistCommand, LadleIdentity, LoadCells
 
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import read_charge
+from ladle_twin_ros.io.stamps import stamp_seconds
+from ladle_twin_ros.nodes.common import WRITER_QOS
 from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import PLC_BRIDGE_URI, write_certificate_pair
 from ladle_twin_ros.opcua.plc_client import Backoff
 from ladle_twin_ros.opcua.plc_tags import MessageAssembler, PlcSample, load_plc_config, plc_config_from_dict
 from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.topics import LADLE_ID_TOPIC
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 
@@ -54,6 +57,26 @@ def test_assembler_waits_for_every_field_and_drops_bad_values() -> None:
     assert asm.update("ns=2;s=Crane.MainHoist.Load_t", 401.0, 2.0) == []
     assert asm.update("ns=2;s=Crane.MainTrolley.Speed_mm_s", 100.0, 2.0) == []
     assert asm.flush() == []
+
+
+def test_the_ladle_trackings_text_tags_make_one_identity_per_change() -> None:
+    """Ladle and heat written together (one stamp): one identity; the ladle alone (the heat
+    unchanged, or not mapped): the identity with the heat kept, or empty; text that cannot be an
+    id, or a number, is dropped and counted."""
+    config = load_plc_config(config_path("plc_reference.yaml"))
+    ladle, heat = "ns=2;s=Ladle.Id", "ns=2;s=Ladle.HeatId"
+    asm = MessageAssembler(config.tags, window=0.005)
+    assert asm.update(ladle, " L04 ", 10.0) == []
+    assert asm.update(heat, "H26-1", 10.0) == [PlcSample("ladle_id", {"ladle_id": "L04", "heat_id": "H26-1"}, 10.0)]
+    assert asm.update(ladle, "L07", 500.0) == [] and asm.end_batch() == []
+    assert asm.flush() == [PlcSample("ladle_id", {"ladle_id": "L07", "heat_id": "H26-1"}, 500.0)]
+    for raw, kind in ((7.0, "wrong_type"), ("L0\x07", "bad_ladle_id"), ("x" * 201, "bad_ladle_id")):
+        with pytest.raises(ValueError, match=kind):
+            asm.update(ladle, raw, 600.0)
+    with pytest.raises(ValueError, match="wrong_type"):
+        asm.update("ns=2;s=Crane.AuxHoist.Load_t", "12.5", 600.0)
+    only_ladle = MessageAssembler(tuple(t for t in config.tags if t.node_id != heat))
+    assert only_ladle.update(ladle, "L09", 1.0) == [PlcSample("ladle_id", {"ladle_id": "L09", "heat_id": ""}, 1.0)]
 
 
 def test_assembler_sends_one_message_per_plc_sample() -> None:
@@ -101,7 +124,7 @@ def test_a_plc_stamping_each_tag_when_it_reads_it_still_gives_one_message_per_sa
     config = load_plc_config(config_path("plc_reference.yaml"))
     assert config.sample_window_ms == 5.0
 
-    def assembled(window: float, updates: list[tuple[str, float, float]]) -> list[tuple[float, float, float]]:
+    def assembled(window: float, updates: list[tuple[str, float, float]]) -> list[tuple[object, object, float]]:
         asm = MessageAssembler(config.tags, window=window)
         sent = [s for node, value, stamp in updates for s in asm.update(node, value, stamp)] + asm.flush()
         return [(s.fields["main_hoist_kg"], s.fields["aux_hoist_kg"], round(s.source_time or math.nan, 6))
@@ -179,8 +202,16 @@ def test_a_password_never_travels_in_plain_text_unless_configured(tmp_path: Path
 
 
 
+def _heard(node: Any, typ: type, topic: str, qos: Any) -> list[Any]:
+    """(wall time, message) of each message ``node`` hears on ``topic``."""
+    heard: list[Any] = []
+    node.create_subscription(typ, topic, lambda m: heard.append((time.monotonic(), m)), qos)
+    return heard
+
+
 def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> None:
-    bag = write_charge(ChargeSpec("plc_charge", 11, 0.3, 331500.0, (0, 5, 60), (0, 0, 25)), load_plant(), tmp_path)
+    bag = write_charge(ChargeSpec("plc_charge", 11, 0.3, 331500.0, (0, 5, 60), (0, 0, 25), ladle_id="L31",
+                                  heat_id="H26-0007", ladle_id_every_s=0.0), load_plant(), tmp_path)
     record = read_charge(bag)
     port = free_port()
     endpoint = f"opc.tcp://127.0.0.1:{port}/ladle_twin/plc"
@@ -197,17 +228,14 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()
     node = rclpy.create_node("plc_test_listener")
-    cells: list[tuple[float, LoadCells]] = []
-    hoist: list[tuple[float, HoistCommand]] = []
-    levels: list[tuple[float, int]] = []
-    node.create_subscription(LoadCells, f"{ns}/crane/load_cells", lambda m: cells.append((time.monotonic(), m)), 100)
-    node.create_subscription(HoistCommand, f"{ns}/crane/hoist_cmd", lambda m: hoist.append((time.monotonic(), m)),
-                             100)
+    cells: list[tuple[float, LoadCells]] = _heard(node, LoadCells, f"{ns}/crane/load_cells", 100)
+    hoist: list[tuple[float, HoistCommand]] = _heard(node, HoistCommand, f"{ns}/crane/hoist_cmd", 100)
+    ladles: list[tuple[float, LadleIdentity]] = _heard(node, LadleIdentity, f"{ns}/crane/ladle_id",
+                                                       WRITER_QOS[LADLE_ID_TOPIC])
+    diagnostics: list[tuple[float, DiagnosticArray]] = _heard(node, DiagnosticArray, f"{ns}/diagnostics", 10)
 
-    def on_diagnostics(msg: DiagnosticArray) -> None:
-        levels.append((time.monotonic(), msg.status[0].level[0]))
-
-    node.create_subscription(DiagnosticArray, f"{ns}/diagnostics", on_diagnostics, 10)
+    def levels() -> list[tuple[float, int]]:
+        return [(t, msg.status[0].level[0]) for t, msg in diagnostics]
 
     def spin_until(done: Callable[[], object], timeout: float) -> bool:
         end = time.monotonic() + timeout
@@ -224,11 +252,16 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
                               & (np.abs(record.aux_hoist_kg - m.aux_hoist_kg) < 1e-6))) for _, m in cells]
         assert all(paired), f"{len(paired) - sum(paired)} of {len(paired)} messages not a sample of the bag"
         assert all(abs(m.aux_trolley_speed) < 1.0 for _, m in hoist)
+        # the ladle tracking's text tags: the ladle on the hooks, stamped when the PLC wrote it
+        assert spin_until(lambda: ladles, 10), "no crane/ladle_id from the bridge"
+        assert [(m.ladle_id, m.heat_id) for _, m in ladles] == [("L31", "H26-0007")]
+        first_cells = min(stamp_seconds(m.header.stamp) for _, m in cells)
+        assert stamp_seconds(ladles[0][1].header.stamp) <= first_cells + 0.2
         # the PLC goes away for a while
         sim.terminate()
         sim.wait(timeout=10)
         stopped = time.monotonic()
-        assert spin_until(lambda: any(t > stopped and lvl == 3 for t, lvl in levels), 20), "no STALE"
+        assert spin_until(lambda: any(t > stopped and lvl == 3 for t, lvl in levels()), 20), "no STALE"
         spin_until(lambda: False, 3.0)
         gap_end = time.monotonic()
         # nothing is invented while it is away (allow what was in flight at the stop)
@@ -237,7 +270,8 @@ def test_bridge_shadows_plc_sim_and_survives_a_plc_outage(tmp_path: Path) -> Non
         assert spin_until(lambda: any(t > gap_end for t, _ in cells), 30), "no data after the PLC came back"
         # hoist commands too, though their trolley tags never change (sent once, on subscribing)
         assert spin_until(lambda: any(t > gap_end for t, _ in hoist), 10), "no hoist_cmd after the PLC came back"
-        assert spin_until(lambda: levels[-1][0] > gap_end and levels[-1][1] == 0, 10), levels[-3:]
+        assert spin_until(lambda: any(t > gap_end for t, _ in ladles), 10), "no ladle_id after the PLC came back"
+        assert spin_until(lambda: levels()[-1][0] > gap_end and levels()[-1][1] == 0, 10), levels()[-3:]
     finally:
         node.destroy_node()
         rclpy.shutdown()

@@ -53,7 +53,8 @@ class _Recorder:
 
 E2E_SPEC = ChargeSpec("e2e_charge", 21, C, 331500.0, (0, 5, 20, 80), (0, 0, 30, 88))
 # the looped charge: a shorter pour, so two rounds end soon
-LOOP_SPEC = ChargeSpec("loop_charge", 22, C, 328000.0, (0, 5, 15, 50), (0, 0, 30, 88))
+LOOP_SPEC = ChargeSpec("loop_charge", 22, C, 328000.0, (0, 5, 15, 50), (0, 0, 30, 88), ladle_id="L12",
+                       heat_id="H26-0012", ladle_id_every_s=0.0)
 
 
 class _Chain:
@@ -306,7 +307,7 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, pour
     poured_at = float(np.interp(poured or 0.0, curve.poured_mass / curve.poured_mass[-1], curve.time))
     summaries: list[dict[str, Any]] = []
     names = ("LastCharge.ChargeId", "LastCharge.JoinedMidCharge", "LastCharge.MeanWeightError",
-             "LastCharge.InitialMass", "ChargeCount")
+             "LastCharge.InitialMass", "LastCharge.LadleId", "LastCharge.HeatId", "ChargeCount")
     graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     if order == "twin first":
         time.sleep(START_DELAY)  # the graph up, its bridge trying the PLC every second
@@ -350,6 +351,8 @@ def _check_joined(chain: _Chain, order: str, poured: float | None, summaries: li
     """The first round's summary flags the join and holds what the twin saw; the next is clean."""
     first = summaries[0]
     assert first["LastCharge.JoinedMidCharge"] is True
+    # the ladle tracking's tag holds the ladle on the hooks: joined at any moment, the charge knows it
+    assert (first["LastCharge.LadleId"], first["LastCharge.HeatId"]) == ("L12", "H26-0012")
     initial, poured_in_round = chain.offline.initial_hm_mass, float(chain.offline.curve.poured_mass[-1])
     if order == "PLC away while weighing":  # back before or as the pour began: about all of it
         assert first["LastCharge.InitialMass"] < 1.005 * initial

@@ -27,31 +27,35 @@ from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.opcua.certs import application_uri
 from ladle_twin_ros.opcua.deadband import use_conformant_deadbands
 from ladle_twin_ros.opcua.hmi_server import utc_datetime
-from ladle_twin_ros.opcua.plc_tags import MESSAGE_FIELDS, PlcConfig
+from ladle_twin_ros.opcua.plc_tags import LADLE_ID, MESSAGE_FIELDS, PlcConfig, TagValue
 from ladle_twin_ros.opcua.security import ServerSecurity, secure_server, start_server
 
 NAMESPACE_URI = "urn:ladle-twin:plc-sim"
 _STRING_NODE = re.compile(r"^ns=(\d+);s=(.+)$")
 
 
-def tag_events(record: ChargeRecord, config: PlcConfig,
-               tag_skew: float = 0.0) -> list[tuple[float, str, float]]:
+TagEvent = tuple[float, str, TagValue]  # (time from the first sample s, node id, raw value)
+
+
+def tag_events(record: ChargeRecord, config: PlcConfig, tag_skew: float = 0.0) -> list[TagEvent]:
     """(time from the first sample in s, node id, raw value), in time order. ``tag_skew`` (s): the
     k-th field of a message is sampled (and stamped) k * ``tag_skew`` after the first, as a PLC
-    that stamps each tag when it reads it."""
+    that stamps each tag when it reads it. The ladle tracking's identities set the text tags."""
     by_field = {(t.message, t.field): t for t in config.tags}
     columns: dict[str, tuple[Any, tuple[Any, ...]]] = {
         "hoist_cmd": (record.hoist_time, tuple(record.hoist.T)),
         "load_cells": (record.cells_time, (record.main_hoist_kg, record.aux_hoist_kg)),
         "ladle_angle": (record.angle_time, (record.angle,)),
+        LADLE_ID: ([t for t, _ in record.identities], ([i.ladle_id for _, i in record.identities],
+                                                       [i.heat_id for _, i in record.identities])),
     }
-    events: list[tuple[float, str, float]] = []
+    events: list[TagEvent] = []
     for message, (times, values) in columns.items():
         for k, (name, series) in enumerate(zip(MESSAGE_FIELDS[message], values, strict=True)):
             tag = by_field.get((message, name))
             if tag is None:
                 continue
-            events += [(float(t) + k * tag_skew, tag.node_id, tag.raw_for(float(v)))
+            events += [(float(t) + k * tag_skew, tag.node_id, tag.raw_for(v if tag.text else float(v)))
                        for t, v in zip(times, series, strict=True)]
     if not events:
         raise InputError("none of the bag's inputs has a tag in the PLC config")
@@ -59,7 +63,7 @@ def tag_events(record: ChargeRecord, config: PlcConfig,
     return sorted(((t - start, n, v) for t, n, v in events), key=lambda e: e[0])
 
 
-async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig, endpoint: str | None = None,
+async def run_plc_sim(events: list[TagEvent], config: PlcConfig, endpoint: str | None = None,
                       rate: float = 1.0, loop: bool = False, started: asyncio.Event | None = None,
                       epoch: float | None = None, hold: float = 5.0,
                       security: ServerSecurity | None = None, start_in: float = 0.0,
@@ -89,7 +93,8 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
         if match is None or int(match.group(1)) != idx:
             raise InputError(f"plc-sim serves string NodeIds in ns={idx} only, got {tag.node_id}")
         ua_node = ua.NodeId(ua.String(match.group(2)), ua.Int16(idx))
-        variable = await crane.add_variable(ua_node, match.group(2), 0.0)
+        variable = await crane.add_variable(ua_node, match.group(2), ua.Variant("", ua.VariantType.String)
+                                            if tag.text else 0.0)
         # no value before the bag's first sample (a bridge must not take a made-up zero)
         waiting = ua.StatusCode(ua.UInt32(StatusCodes.BadWaitingForInitialData))
         await variable.write_value(ua.DataValue(StatusCode=waiting))
@@ -104,6 +109,14 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
         if announce is not None:
             announce(start)
         crane_start = start
+        # a text tag (the ladle tracking's) is a state a PLC holds: the last value written before
+        # this one started is there from the start, with its stamp
+        text = {tag.node_id for tag in config.tags if tag.text}
+        held = {node_id: (t, raw) for t, node_id, raw in events
+                if node_id in text and start + t / rate < serving_since - 0.5}
+        for node_id, (t, raw) in held.items():
+            await variables[node_id].write_value(ua.DataValue(ua.Variant(raw, ua.VariantType.String),
+                                                              SourceTimestamp=utc_datetime(crane_start + t)))
         while True:
             for t, node_id, raw in events:
                 due = start + t / rate
@@ -115,7 +128,8 @@ async def run_plc_sim(events: list[tuple[float, str, float]], config: PlcConfig,
                 if delay > 0:
                     await asyncio.sleep(delay)
                 await variables[node_id].write_value(ua.DataValue(
-                    ua.Variant(raw, ua.VariantType.Double), SourceTimestamp=utc_datetime(crane_start + t)))
+                    ua.Variant(raw, ua.VariantType.String if isinstance(raw, str) else ua.VariantType.Double),
+                    SourceTimestamp=utc_datetime(crane_start + t)))
             if not loop:
                 break
             start += (duration + 1.0) / rate

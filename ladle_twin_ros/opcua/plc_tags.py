@@ -1,6 +1,9 @@
 """PLC tag map (OPC UA NodeId -> input message field) and the assembly of input messages
 from tag updates, ROS-free. Used by plc_bridge_node and `ladle-twin plc-sim`.
 
+The inputs' numbers are numeric tags; the plant's ladle tracking (``ladle_id``: ``ladle_id`` and,
+optional, ``heat_id``) are text tags (OPC UA String) holding the ladle on the hooks now.
+
 A message is only emitted once every one of its fields has been received since the
 (re)connection: the bridge never publishes a value it did not receive (no zero-filling).
 """
@@ -14,15 +17,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, cast, get_args
 
+from ladle_twin_ros.core.ladles import LadleIdentity
 from ladle_twin_ros.core.validation import InputError, non_negative, yaml_mapping
 from ladle_twin_ros.opcua.security import check_security_paths, config_file_path
-from ladle_twin_ros.topics import INPUT_TOPICS, NUMERIC_FIELDS
+from ladle_twin_ros.topics import INPUT_TOPICS, LADLE_ID_FIELDS, LADLE_ID_TOPIC, NUMERIC_FIELDS
 
 # the PLC config's message names (the input topics' last part) -> the fields tags may fill (an
 # angle's source is the config's angle_source, not a tag)
-MESSAGE_TOPICS: dict[str, str] = {topic.rpartition("/")[2]: topic for topic in INPUT_TOPICS}
+MESSAGE_TOPICS: dict[str, str] = {topic.rpartition("/")[2]: topic
+                                  for topic in (*INPUT_TOPICS, LADLE_ID_TOPIC)}
+LADLE_ID = LADLE_ID_TOPIC.rpartition("/")[2]  # its text tags' message
 MESSAGE_FIELDS: dict[str, tuple[str, ...]] = {
-    name: NUMERIC_FIELDS[topic] for name, topic in MESSAGE_TOPICS.items()}
+    **{name: NUMERIC_FIELDS[topic] for name, topic in MESSAGE_TOPICS.items() if topic in INPUT_TOPICS},
+    LADLE_ID: LADLE_ID_FIELDS}
+OPTIONAL_FIELDS = {LADLE_ID: ("heat_id",)}  # a message's fields that need no tag (then "")
+TagValue = float | str
 
 
 class BadTagValueError(ValueError):
@@ -44,8 +53,21 @@ class TagSpec:
     minimum: float = -math.inf  # after conversion; outside -> dropped and counted
     maximum: float = math.inf
 
-    def convert(self, raw: Any) -> float:
+    @property
+    def text(self) -> bool:
+        """A text tag (OPC UA String): the ladle tracking's."""
+        return self.message == LADLE_ID
+
+    def convert(self, raw: Any) -> TagValue:
         """The message value for a raw tag value; :class:`BadTagValueError` says what is wrong."""
+        if self.text:
+            if not isinstance(raw, str):
+                raise BadTagValueError("wrong_type",
+                                       f"{self.node_id} gave {type(raw).__name__} {raw!r}, not text")
+            try:
+                return getattr(LadleIdentity(**{self.field: raw}), self.field)  # type: ignore[no-any-return]
+            except InputError as exc:
+                raise BadTagValueError("bad_ladle_id", f"{self.node_id}: {exc}") from None
         if isinstance(raw, bool) or not isinstance(raw, int | float):
             raise BadTagValueError("wrong_type", f"{self.node_id} gave {type(raw).__name__} {raw!r}")
         value = float(raw) * self.scale + self.offset
@@ -56,9 +78,9 @@ class TagSpec:
                               f"{self.node_id} = {value:g} outside [{self.minimum:g}, {self.maximum:g}]")
         return value
 
-    def raw_for(self, value: float) -> float:
+    def raw_for(self, value: TagValue) -> TagValue:
         """Inverse of :meth:`convert` (what a simulated PLC writes for ``value``)."""
-        return (value - self.offset) / self.scale
+        return value if isinstance(value, str) else (value - self.offset) / self.scale
 
 
 SecurityPolicy = Literal["None", "Basic256Sha256"]
@@ -198,7 +220,8 @@ def _check_tags(tags: tuple[TagSpec, ...]) -> None:
             raise InputError(f"PLC config: {tag.message}.{tag.field} mapped twice")
         seen[(tag.message, tag.field)] = tag.node_id
     for message in {t.message for t in tags}:
-        missing = set(MESSAGE_FIELDS[message]) - {f for (m, f) in seen if m == message}
+        missing = set(MESSAGE_FIELDS[message]) - {f for (m, f) in seen if m == message} \
+            - set(OPTIONAL_FIELDS.get(message, ()))
         if missing:
             raise InputError(f"PLC config: {message} lacks tags for {sorted(missing)}")
 
@@ -212,13 +235,13 @@ class PlcSample:
     """One complete input message: its fields and the PLC's SourceTimestamp (s), if any."""
 
     message: str
-    fields: dict[str, float]
+    fields: dict[str, TagValue]
     source_time: float | None
 
 
 @dataclass
 class _OpenSample:
-    fields: dict[str, float]  # those that came
+    fields: dict[str, TagValue]  # those that came
     since: float  # the clock when the first came
     batches: int = 0  # publish responses it stayed open over
     superseded: bool = False  # a tag of its message stamped later came
@@ -248,9 +271,10 @@ class MessageAssembler:
     def __init__(self, tags: tuple[TagSpec, ...], clock: Callable[[], float] = time.monotonic,
                  window: float = 0.0) -> None:
         self.by_node = {t.node_id: t for t in tags}
+        self.mapped = {m: tuple(t.field for t in tags if t.message == m) for m in {t.message for t in tags}}
         self.clock = clock
         self.window = non_negative("window", window)
-        self._values: dict[str, dict[str, float]] = {}  # message -> the fields as last sent
+        self._values: dict[str, dict[str, TagValue]] = {}  # message -> the fields as last sent
         self._pending: dict[str, dict[float | None, _OpenSample]] = {}  # message -> its open samples by stamp
 
     def reset(self) -> None:
@@ -280,7 +304,7 @@ class MessageAssembler:
             for stamp, sample in pending.items():
                 if stamp is not None and source_time > stamp + self.window:
                     sample.superseded = True
-        if len(fields) == len(MESSAGE_FIELDS[tag.message]):  # every field of it came: complete
+        if len(fields) == len(self.mapped[tag.message]):  # every field of it came: complete
             closed += self._close(tag.message, source_time)
         return closed
 
@@ -331,6 +355,7 @@ class MessageAssembler:
         for stamp in (*older, source_time):
             fields = self._values.setdefault(message, {})
             fields.update(pending.pop(stamp).fields)
-            if len(fields) == len(MESSAGE_FIELDS[message]):  # not every field known yet: just connected
-                out.append(PlcSample(message, dict(fields), stamp))
+            if len(fields) == len(self.mapped[message]):  # not every field known yet: just connected
+                unmapped = {f: "" for f in MESSAGE_FIELDS[message] if f not in fields}  # an optional one
+                out.append(PlcSample(message, {**fields, **unmapped}, stamp))
         return out

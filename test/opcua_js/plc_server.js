@@ -1,5 +1,5 @@
 // A crane PLC of another OPC UA stack (node-opcua) for test/test_opcua_interop.py: serves the
-// tags of a JSON file of events [[t_s, "Tag.Name", raw, lag_s], ...] as Double variables
+// tags of a JSON file of events [[t_s, "Tag.Name", raw, lag_s], ...] as Double (or, text, String) variables
 // ns=1;s=Tag.Name (node-opcua's own namespace), and writes each at epoch + t / rate + lag (Unix
 // time) with SourceTimestamp epoch + t (crane time), as the PLC samples it: a tag with a lag
 // reaches the server after the others of its sample. Security Basic256Sha256 SignAndEncrypt with
@@ -32,10 +32,14 @@ async function main() {
   const ns = addressSpace.getOwnNamespace();
   const plc = ns.addObject({ organizedBy: addressSpace.rootFolder.objects, browseName: "CranePLC" });
   const tags = {};
-  for (const name of new Set(events.map((e) => e[1]))) {
-    tags[name] = ns.addVariable({ componentOf: plc, nodeId: `s=${name}`, browseName: name, dataType: "Double" });
+  // a tag whose values are text (the ladle tracking's) is a String variable, the others Double
+  const typeOf = {};
+  for (const [, name, raw] of events) typeOf[name] = typeof raw === "string" ? "String" : "Double";
+  for (const name of Object.keys(typeOf)) {
+    tags[name] = ns.addVariable({ componentOf: plc, nodeId: `s=${name}`, browseName: name, dataType: typeOf[name] });
     // no value before the first sample: a bridge must not take a made-up zero
-    tags[name].setValueFromSource({ dataType: DataType.Double, value: 0 }, StatusCodes.BadWaitingForInitialData);
+    tags[name].setValueFromSource({ dataType: DataType[typeOf[name]], value: typeOf[name] === "String" ? "" : 0 },
+                                  StatusCodes.BadWaitingForInitialData);
   }
   await server.start();
   process.stdout.write("started\n");
@@ -43,7 +47,7 @@ async function main() {
   events.sort((a, b) => a[0] / Number(rate) + a[3] - (b[0] / Number(rate) + b[3]));
   for (const [t, name, raw, lag] of events) {
     await sleep(epoch + (1000 * t) / Number(rate) + 1000 * lag - Date.now());
-    tags[name].setValueFromSource({ dataType: DataType.Double, value: raw }, StatusCodes.Good,
+    tags[name].setValueFromSource({ dataType: DataType[typeOf[name]], value: raw }, StatusCodes.Good,
                                   new Date(epoch + 1000 * t));
   }
   process.stdout.write("done\n");

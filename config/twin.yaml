@@ -30,6 +30,8 @@ flow_node:
     integration_step: 0.01    # s
     publish_every: 10         # publish every 10th integration step (10 Hz) and each tilt sample's last
     adapt_c: false            # true: follow estimator_node's c during the pour (--adapt-c)
+    # history: history_node's, unless set here: a known ladle's charge pours at the ladle's own c
+    learn_ladle_c: true       # and from the twin's own charges as they finish (run; not a replay)
     stale_timeout: 5.0
 comparator_node:
   ros__parameters:

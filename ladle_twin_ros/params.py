@@ -93,6 +93,11 @@ class FlowParams(NodeParams):
     integration_step: float = 0.01  # s
     publish_every: int = 10  # publish every n-th integration step and each tilt sample's last
     adapt_c: bool = False  # follow estimator_node's c (twin/flow_estimate) during the pour
+    # history_node's (FOLLOWS): with a charge history, a known ladle's charge pours at the ladle's
+    # own c (core.ladles.charge_c), from the history at the start and, with learn_ladle_c, the
+    # twin's own charges as they finish (twin/charges; a replay does not: its result is the bag's)
+    history: str = ""
+    learn_ladle_c: bool = True
 
     def check(self) -> None:
         super().check()
@@ -248,7 +253,8 @@ DEFAULTS = TwinParams()  # the shipped config/twin.yaml holds these
 FOLLOWS = {("estimator_node", "weigh_window"): "flow_node",  # both weigh the charge
            ("crane_model_node", "weigh_window"): "flow_node",  # it knows when the flow answers it
            ("crane_model_node", "mode"): "flow_node",  # hoist: it waits for the flow's answers
-           ("friction_node", "mode"): "flow_node"}  # hoist: it answers the flow's pour states
+           ("friction_node", "mode"): "flow_node",  # hoist: it answers the flow's pour states
+           ("flow_node", "history"): "history_node"}  # the ladles' c from the charges it stores
 P = TypeVar("P", bound=NodeParams)
 
 

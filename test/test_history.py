@@ -224,6 +224,29 @@ def test_a_drifting_ladles_own_c_keeps_its_later_charges_under_one_percent(tmp_p
     assert len(stored["charges"]) == 9 and stored["ladles"]["L04"]["drift"]
 
 
+def test_the_dds_graph_pours_a_known_ladle_at_its_own_c_as_offline(tmp_path: Path) -> None:
+    """flow_node reads the ladles' charges from the history at its start and takes the ladle the
+    tracking named by the weighing: the DDS replay pours at the ladle's c, as offline, equal
+    result; the charge's row says where its c came from."""
+    url = str(tmp_path / "campaign.sqlite")
+    specs = ladle_campaign("L09", 0.30, 0.27, 4, seed=9)
+    bags = [write_foreign_copy(write_charge(spec, load_plant(), tmp_path / "own"), tmp_path / f"{spec.name}.mcap",
+                               seed=spec.seed) for spec in specs]
+    subprocess.run([*CLI, "calibrate", *map(str, bags[:3]), "--history", url], capture_output=True, text=True,
+                   timeout=300, check=True)
+    rows = {}
+    for how in ("--offline", "--fast"):
+        proc = subprocess.run([*CLI, "replay", str(bags[3]), how, "--json", "--history", url], capture_output=True,
+                              text=True, timeout=300, check=False)
+        assert proc.returncode == 0, proc.stderr
+        (rows[how],) = json.loads(proc.stdout)["charges"]
+    offline, dds = rows["--offline"], rows["--fast"]
+    assert offline["c_source"] == dds["c_source"] == "ladle" and dds["ladle_id"] == "L09"
+    # the mean of its 3 charges before (0.30, 0.29, 0.28: too few to follow a trend)
+    assert dds["c"] == pytest.approx(offline["c"], rel=1e-12) and abs(offline["c"] - 0.29) < 0.005
+    assert dds["error_percent"] == pytest.approx(offline["error_percent"], abs=0.05)
+
+
 def test_run_history_keeps_its_pending_charges_where_they_outlive_the_run(tmp_path: Path,
                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
     from ladle_twin_ros.cli.live import _history_overrides

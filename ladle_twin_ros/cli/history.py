@@ -16,7 +16,14 @@ from typing import Any
 from ladle_twin_ros import __version__
 from ladle_twin_ros.core.drift import judge
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.history.store import ChargeRow, History, bag_content_hash, charges, shown_url
+from ladle_twin_ros.history.store import (
+    ChargeRow,
+    History,
+    bag_content_hash,
+    charges,
+    ladle_charges,
+    shown_url,
+)
 
 # the table's columns but its row id and the bag's hash (the key, not for reading)
 LISTED = tuple(column.name for column in charges.columns if column.name not in ("id", "bag_hash"))
@@ -113,27 +120,6 @@ def cmd_history(args: argparse.Namespace) -> int:
     return 0
 
 
-def ladle_charges(url: str, ladles: set[str]) -> dict[str, list[tuple[float, float]]]:
-    """Per ladle of ``ladles``, its charges in the history at ``url`` that tell its c
-    (:func:`_ladle_charges`)."""
-    with History(url) as history:
-        return _ladle_charges([row for ladle in sorted(ladles) for row in history.charges(ladle)])
-
-
-def _ladle_charges(rows: list[dict[str, Any]]) -> dict[str, list[tuple[float, float]]]:
-    """Per known ladle, its complete charges as (end stamp s, optimum c) in the order they ended,
-    each charge once whatever computed it (offline, DDS, live: the first row stored of it); a
-    charge joined mid-pour, or incomplete, fits the c of part of a pour and is left out."""
-    out: dict[str, dict[tuple[object, object, object], tuple[float, float]]] = {}
-    for row in rows:
-        if row["ladle_id"] and row["optimum_c"] is not None and not row["incomplete"] \
-                and not row["joined_mid_charge"]:
-            key = (row["crane"], row["bag_hash"], row["charge_index"])
-            charge = (float(row["end_s"]), float(row["optimum_c"]))
-            out.setdefault(str(row["ladle_id"]), {}).setdefault(key, charge)
-    return {ladle: sorted(charges.values()) for ladle, charges in out.items()}
-
-
 def ladle_lines(url: str) -> list[str]:
     """One line per known ladle in the history at ``url``: its charges, c, trend and drift."""
     with History(url) as history:
@@ -152,4 +138,4 @@ def _ladles(rows: list[dict[str, Any]]) -> dict[str, dict[str, object]]:
     """Per known ladle, its optimum c over its charges in the order they ended, judged for drift
     (core.drift)."""
     return {ladle: dataclasses.asdict(judge([c for _, c in charges]))
-            for ladle, charges in _ladle_charges(rows).items()}
+            for ladle, charges in ladle_charges(rows).items()}

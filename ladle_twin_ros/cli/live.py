@@ -28,10 +28,9 @@ from ladle_twin_ros.cli.common import (
 from ladle_twin_ros.cli.progress import Progress
 from ladle_twin_ros.core.calibration import OfflineResult
 from ladle_twin_ros.core.charges import INCOMPLETE, Charge
-from ladle_twin_ros.core.drift import ladle_c
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
-from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, LadleIdentity
+from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, LadleIdentity, charge_c
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite_or_none
 from ladle_twin_ros.graph.domains import isolate
@@ -45,8 +44,9 @@ from ladle_twin_ros.offline.pipeline import (
     EstimationResult,
     calibrate_record,
     charge_times,
-    check_charge,
+    check_tilts,
     estimate_charge,
+    identity_log,
     poured_marks,
     prediction_error_percent,
     replay_angle,
@@ -57,6 +57,7 @@ from ladle_twin_ros.topics import (
     COMPARATOR_NODE,
     CRANE_MODEL_NODE,
     ESTIMATOR_NODE,
+    FLOW_NODE,
     FOXGLOVE_NODE,
     HISTORY_NODE,
     HMI_SERVER_NODE,
@@ -87,7 +88,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     plant = plant_of(args)
     charges = checked_charges(record, bag, plant, params.flow_node)
     if len(charges) == 1 and (not args.offline or args.record):
-        check_charge(record, plant, params.flow_node)  # they play the whole bag, not just its charge
+        check_tilts(record, plant, params.flow_node)  # they play the whole bag, not just its charge
     if not args.offline:
         return replay_live(args, inputs, params, charges, plant)
     return _replay_offline(args, record, params, charges, plant)
@@ -151,21 +152,20 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
 
 def _c_sources(args: argparse.Namespace, charges: list[tuple[Charge | None, ChargeRecord]],
                c: float) -> list[tuple[float, str]]:
-    """Each charge's c and where it came from: ``given`` (--c), ``ladle`` (its ladle's own c from
-    the history: core.drift.ladle_c over the charges that ended before it began; angle mode),
-    else ``plant`` (the params file's or the plant's)."""
-    plant_c = [(c, "given" if args.c is not None else "plant")] * len(charges)
-    ladles = {part.ladle.ladle_id for _, part in charges if part.ladle.known}
-    if args.c is not None or not args.history or args.mode != "angle" or not ladles:
-        return plant_c
-    from ladle_twin_ros.cli.history import ladle_charges  # noqa: PLC0415 (SQLAlchemy on demand)
+    """Each charge's c and where it came from: ``given`` (--c), ``ladle`` (with a history, angle
+    mode: its ladle's own, core.ladles.charge_c, as flow_node chooses it), else ``plant`` (the
+    params file's or the plant's); ``unknown`` into a running graph (--attach: its own choice)."""
+    if getattr(args, "attach", False):
+        return [(c, "unknown")] * len(charges)
+    if args.c is not None or not args.history or args.mode != "angle" \
+            or not any(part.identities for _, part in charges):
+        return [(c, "given" if args.c is not None else "plant")] * len(charges)
+    from ladle_twin_ros.history.store import History  # noqa: PLC0415 (SQLAlchemy on demand)
 
-    known = ladle_charges(args.history, ladles)
-    out = []
-    for (charge, part), default in zip(charges, plant_c, strict=True):
-        own = ladle_c(known.get(part.ladle.ladle_id, []), charge_times(charge, part)[0])
-        out.append((own, "ladle") if own is not None else default)
-    return out
+    with History(args.history) as history:
+        known = history.ladle_charges()
+    return [charge_c(charge, identity_log(part), known, c) if charge is not None else (c, "plant")
+            for charge, part in charges]
 
 
 def _c_said(part: ChargeRecord, res: OfflineResult, source: str) -> str:
@@ -345,6 +345,9 @@ def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], 
     bag = Path(args.bag)
     if args.rate <= 0 or not math.isfinite(args.rate):
         raise InputError(f"--rate must be > 0, got {args.rate}")
+    if args.history and args.mode == "angle" and args.c is None and not args.attach:
+        # the ladles' own c from the history as it is now, as offline: not the bag's own charges
+        params = params.with_values(FLOW_NODE, history=_node_history(args.history), learn_ladle_c=False)
     out = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only
     nodes = (*NODES, ESTIMATOR_NODE) if args.estimate_c else NODES
     # --attach: the graph runs already (`ladle-twin run --use-sim-time`, on this host or spread
@@ -467,13 +470,16 @@ def _live_rows(args: argparse.Namespace, result: ReplayResult, params: TwinParam
     """One row per charge from the graph's outputs, up to a charge the graph never compared (and
     then what is missing)."""
     rows: list[dict[str, object]] = []
-    for k, (charge, part) in enumerate(charges, 1):
+    # where each charge's c came from, by the flow node's rule (its c is in the graph's outputs)
+    sources = _c_sources(args, charges, params.flow_node.coefficient(plant.flow_resistance_coefficient))
+    for k, ((charge, part), (_, source)) in enumerate(zip(charges, sources, strict=True), 1):
         summary = result.summaries.get(charge.charge_id if charge else k)
         row = (_summary_json(summary) if summary is not None
                else _open_charge_json(k, charge, part, result, plant, params))
         if row is None:
             return rows, (f"the graph compared {len(result.comparisons)} of the bag's {len(charges)} "
                           f"charges (none of charge {charge.charge_id if charge else k})")
+        row["c_source"] = source
         if args.estimate_c:
             row.update(_live_estimate_json(int(row["charge_id"]), part, result, plant))  # type: ignore[call-overload]
         if args.adapt_c:  # the graph's twin followed the estimate: its error is the adaptive one
@@ -548,6 +554,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         given = _history_overrides(url, args.namespace)
         overrides[HISTORY_NODE] = {**given, **overrides.get(HISTORY_NODE, {}),
                                    **({"history": given["history"]} if args.history else {})}
+        # the ladles' own c from the history it stores into (and the twin's own charges)
+        overrides.setdefault(FLOW_NODE, {})["history"] = overrides[HISTORY_NODE]["history"]
     nodes = (*nodes, *_plant_servers(args, overrides))
     if not nodes:
         raise InputError("run: --nodes '' starts none of the twin's nodes; give --plc-config, --hmi-config "
@@ -559,15 +567,20 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _history_overrides(url: str, namespace: str) -> dict[str, str]:
-    """history_node's parameters for ``run --history``: the URL (an SQLite file's path made
-    absolute), and its pending charges in the user's state folder, where they outlive the run."""
+    """history_node's parameters for ``run --history``: the URL (:func:`_node_history`), and its
+    pending charges in the user's state folder, where they outlive the run."""
+    state = Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state") / "ladle_twin"
+    crane = namespace.strip("/").replace("/", "_") or "crane"
+    return {"history": _node_history(url), "pending_file": str(state / f"history_pending_{crane}.jsonl")}
+
+
+def _node_history(url: str) -> str:
+    """A history URL as a node takes it: an SQLite file's path made absolute (a node's working
+    folder is not the command's)."""
     from ladle_twin_ros.history.store import history_url  # noqa: PLC0415 (SQLAlchemy on demand)
 
     resolved = history_url(url)
-    state = Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state") / "ladle_twin"
-    crane = namespace.strip("/").replace("/", "_") or "crane"
-    return {"history": resolved.removeprefix("sqlite:///") if resolved.startswith("sqlite:///") else url,
-            "pending_file": str(state / f"history_pending_{crane}.jsonl")}
+    return resolved.removeprefix("sqlite:///") if resolved.startswith("sqlite:///") else url
 
 
 def cmd_serve(args: argparse.Namespace) -> int:

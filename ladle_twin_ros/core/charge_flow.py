@@ -4,7 +4,10 @@ The rules of the flow node, without rclpy, so that the orderings the streams rea
 tested as plain calls:
 
 - the charge lifecycle (:class:`~ladle_twin_ros.core.charges.ChargeTracker`) tells each new
-  ladle; its flow starts once it is weighed (or from a given mass), with the configured c;
+  ladle; its flow starts once it is weighed (or from a given mass), with the configured c, or its
+  ladle's own when the ladle tracking named it by then and its charges are known
+  (:func:`~ladle_twin_ros.core.ladles.charge_c`; the ladle's finished charges are learnt as they
+  come, :meth:`ChargeFlow.learn`);
 - a tilt is integrated once the load cells have reached its stamp: a new ladle there (a splice)
   ends this charge first, so its tilt is the next charge's. Load cells late or missing hold back
   the newest tilt only, until the caller gives up waiting (:meth:`ChargeFlow.drain` with
@@ -29,13 +32,14 @@ tested as plain calls:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
 from ladle_twin_ros.core.charges import NEW_LADLE, Charge, ChargeTracker, charge_limits
 from ladle_twin_ros.core.comparison import weighed_hm_mass
 from ladle_twin_ros.core.flow import STAMP_TOLERANCE, AngleDrivenFlow, FlowCheckpoint, FlowState
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
+from ladle_twin_ros.core.ladles import IdentityLog, LadleIdentity, charge_c
 from ladle_twin_ros.core.plant import Plant
 
 PENDING_WITHOUT_LADLE = 50  # tilt samples kept while no ladle is hooked (the next one's start)
@@ -51,6 +55,8 @@ class FlowSettings:
     publish_every: int  # states between two outputs within a tilt sample
     initial_hm_mass: float = 0.0  # kg; > 0: given, not weighed
     weigh_window: float = 5.0  # s of load cells a charge is weighed over
+    # ladle -> (end stamp s, optimum c) of its charges known (the charge history): its own c
+    ladle_charges: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -92,6 +98,9 @@ class ChargeFlow:
         self.charge_id = 0  # its number (0: none yet)
         self.initial: float | None = None  # its HM at its start, once weighed (kg)
         self.c = settings.c
+        self.c_source = "plant"  # the charge's c: the configured ("plant") or its ladle's own
+        self.identities = IdentityLog()  # the plant's ladle tracking
+        self.ladle_charges = {ladle: list(known) for ladle, known in settings.ladle_charges.items()}
         self.flow: AngleDrivenFlow | None = None
         self.pending: list[tuple[float, float]] = []  # (stamp, tilt) not integrated yet
         self.cells_until = -math.inf  # the newest load cell stamp heard
@@ -130,6 +139,16 @@ class ChargeFlow:
             del self.pending[:-PENDING_WITHOUT_LADLE]  # between ladles: kept only for the next hook
         out = self._follow_charge()
         return out + self.drain()
+
+    def add_identity(self, time: float, identity: LadleIdentity) -> None:
+        """The plant's ladle tracking named the ladle on the hooks (stamp ``time``, s)."""
+        self.identities.add(time, identity)
+
+    def learn(self, ladle_id: str, end: float, optimum_c: float) -> None:
+        """A finished charge of a ladle (its end stamp, its optimum c): its next charges' c."""
+        known = self.ladle_charges.setdefault(ladle_id, [])
+        if math.isfinite(optimum_c) and (end, optimum_c) not in known:
+            known.append((end, optimum_c))
 
     def set_estimate(self, charge_id: int, pouring: bool, c: float) -> None:
         """The newest estimate of this charge's c, while it pours (the estimator's)."""
@@ -184,7 +203,7 @@ class ChargeFlow:
             out = self._splice(charge)
             self.charge, self.charge_id = charge, charge.charge_id
             self.initial, self.flow, self.count, self.resumed_at = None, None, 0, None
-            self.c = self.settings.c
+            self.c, self.c_source = self.settings.c, "plant"
             # tilts of the ladle before belong to its charge, not to this one
             self.pending = [p for p in self.pending if p[0] >= charge.hooked_at - STAMP_TOLERANCE]
             if charge.charge_id > 1:
@@ -195,6 +214,10 @@ class ChargeFlow:
             return out + self.drain()
         if self.initial is None and charge.initial_hm_mass is not None:
             self.initial = charge.initial_hm_mass
+            self.c, self.c_source = charge_c(charge, self.identities, self.ladle_charges, self.settings.c)
+            if self.c_source == "ladle":
+                ladle = self.identities.at_weighing(charge).ladle_id
+                self.notes.append(f"charge {charge.charge_id}: ladle {ladle}'s own c, {self.c:.4f}")
             if not charge.joined:
                 self.notes.append(f"charge {charge.charge_id} weighed from the load cells: "
                                   f"{charge.initial_hm_mass / 1e3:.1f} t")

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite, non_negative, positive
 
@@ -130,9 +131,10 @@ def compare_curves(
     c: float,
 ) -> ChargeError:
     """Batch form of :class:`WeightComparator`: the simulated curve sampled at the measurements."""
-    # the ends with a float's tolerance: a curve ending on a sample's stamp covers it, whatever
-    # rounding its steps from a large stamp took
-    tol = 1e-9 * max(1.0, abs(float(sim_time[-1])))
+    # the ends with a stamp's tolerance (core.flow.STAMP_TOLERANCE, absolute: one relative to a
+    # wall-clock stamp of ~1.8e9 s would take in seconds of samples outside the curve, the lift
+    # onto the hooks among them)
+    tol = STAMP_TOLERANCE
     inside = (measured_time >= sim_time[0] - tol) & (measured_time <= sim_time[-1] + tol)
     if not np.any(inside):
         raise InputError("measured and simulated curves do not overlap in time")

@@ -12,15 +12,22 @@ takes the identity of its own ladle by stamps alone, whatever order the messages
 
 An identity stamped before the previous ladle left the hooks is that ladle's, never the next
 one's: a tracking that named only the first ladle of a shift does not name the others.
+
+The c a charge pours with (:func:`charge_c`) is chosen when it is weighed, before it pours: its
+ladle's own (core.drift.ladle_c) if the identity known by then (rule 1) names a ladle with
+charges that ended before its hook, else the plant's. An identity heard only later names the
+charge's summary but does not change the c of its pour, offline as live.
 """
 
 from __future__ import annotations
 
 import math
 from bisect import bisect_left, bisect_right
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from ladle_twin_ros.core.charges import Charge
+from ladle_twin_ros.core.drift import ladle_c
 from ladle_twin_ros.core.validation import InputError
 
 IDENTITIES_KEPT = 4096  # identities remembered (a day of one every 30 s is 2880)
@@ -74,6 +81,12 @@ class IdentityLog:
         end = charge.ended_at if charge.ended_at is not None else math.inf
         return self.pick(charge.previous_left_at, weighed, end)
 
+    def at_weighing(self, charge: Charge) -> LadleIdentity:
+        """The identity ``charge`` has by its weighing (rule 1 alone: what a twin knows then)."""
+        weighed = charge.weighed_until if charge.weighed_until is not None else \
+            charge.weighed_at if charge.weighed_at is not None else charge.hooked_at
+        return self.pick(charge.previous_left_at, weighed, weighed)
+
     def pick(self, after: float, weighed: float, end: float) -> LadleIdentity:
         """The last identity stamped in [``after``, ``weighed``], else the first in (``weighed``,
         ``end``), else none."""
@@ -84,3 +97,14 @@ class IdentityLog:
         if upto < len(self._stamps) and self._stamps[upto] < end:
             return self._identities[upto]
         return UNKNOWN_LADLE
+
+
+LadleCharges = Mapping[str, Sequence[tuple[float, float]]]  # ladle -> (end stamp s, optimum c) of its charges
+
+
+def charge_c(charge: Charge, identities: IdentityLog, known: LadleCharges,
+             plant_c: float) -> tuple[float, str]:
+    """The c ``charge`` pours with and where it comes from (``"ladle"`` or ``"plant"``)."""
+    ladle = identities.at_weighing(charge)
+    own = ladle_c(known.get(ladle.ladle_id, ()), charge.hooked_at) if ladle.known else None
+    return (own, "ladle") if own is not None else (plant_c, "plant")

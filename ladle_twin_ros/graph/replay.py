@@ -98,10 +98,10 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
     # does; header stamps are passed on untouched, so stamps out of order reach the nodes as such.
     msgs = [_Input.of(topic, item) for topic, item in inputs]
     node = BagPlayer(record, namespace)
-    # readers of each input in the graph: the crane; the crane, the flow and the comparator; the flow
+    # readers of each input in the graph: the crane; the crane, the flow and the comparator; the flow;
     needed = {HOIST_TOPIC: 1, CELLS_TOPIC: 3 + estimator,
               ANGLE_TOPIC: (1 if timing.mode == "angle" else 0) + estimator,
-              LADLE_ID_TOPIC: 1}  # the comparator
+              LADLE_ID_TOPIC: 2}  # the flow (its charge's c) and the comparator (its summary)
     guard = GraphGuard(node, poll, graph_ready_timeout, needed)
     result = ReplayResult()
     t_first, t_last = msgs[0].log_time, msgs[-1].log_time

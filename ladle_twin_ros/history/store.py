@@ -223,6 +223,10 @@ class History:
             raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
         return len(values)
 
+    def ladle_charges(self) -> dict[str, list[tuple[float, float]]]:
+        """Every known ladle's charges that tell its c (:func:`ladle_charges`)."""
+        return ladle_charges(self.charges())
+
     def charges(self, ladle_id: str | None = None, since: datetime.datetime | None = None,
                 until: datetime.datetime | None = None) -> list[dict[str, Any]]:
         """The stored charges (``stored_at`` in ``[since, until)``), in the order stored."""
@@ -238,6 +242,21 @@ class History:
                 return [dict(row._mapping) for row in conn.execute(query)]
         except DBAPIError as exc:
             raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
+
+
+def ladle_charges(rows: Iterable[dict[str, Any]]) -> dict[str, list[tuple[float, float]]]:
+    """Per known ladle among ``rows`` (:meth:`History.charges`), the charges that tell its c, in
+    the order they ended: complete (an incomplete charge, or one joined mid-pour, fits the c of
+    part of a pour), with an optimum c, each charge once whatever computed it (offline, DDS,
+    live: the first row stored of it)."""
+    out: dict[str, dict[tuple[object, object, object], tuple[float, float]]] = {}
+    for row in rows:
+        if row["ladle_id"] and row["optimum_c"] is not None and not row["incomplete"] \
+                and not row["joined_mid_charge"]:
+            key = (row["crane"], row["bag_hash"], row["charge_index"])
+            charge = (float(row["end_s"]), float(row["optimum_c"]))
+            out.setdefault(str(row["ladle_id"]), {}).setdefault(key, charge)
+    return {ladle: sorted(charges.values()) for ladle, charges in out.items()}
 
 
 def _first_line(exc: BaseException) -> str:

@@ -42,7 +42,9 @@ from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.comparison import weighed_hm_mass
+from ladle_twin_ros.core.ladles import LadleIdentity as Identity
 from ladle_twin_ros.core.plant import Plant, load_plant
+from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.checkpoint import Checkpoints
 from ladle_twin_ros.io.stamps import split_stamp, stamp_seconds
 from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, NodeConfigError
@@ -265,6 +267,19 @@ class TwinNode(Node, Generic[P]):
             return None
         self.accept(CELLS_TOPIC, t)
         return t, hm_mass
+
+    def receive_ladle_id(self, msg: LadleIdentity) -> tuple[float, Identity] | None:
+        """A crane/ladle_id message: its stamp (a tracking that does not stamp: when it was heard,
+        as a bag's log time stands in offline) and identity, or None (counted) for ids that cannot
+        be one. Any order: a charge picks its identity by stamp (core.ladles)."""
+        self.heard(LADLE_ID_TOPIC)
+        stamp = msg.header.stamp
+        t = stamp_seconds(stamp) if stamp.sec or stamp.nanosec else self.get_clock().now().nanoseconds * 1e-9
+        try:
+            return t, Identity(msg.ladle_id, msg.heat_id)
+        except InputError as exc:
+            self.reject("bad_ladle_id", str(exc))
+            return None
 
     def report(self, rules: CoreReports) -> None:
         """Count the rejections a core object collected and log its notes (then it forgets them)."""

@@ -27,11 +27,8 @@ from ladle_twin_msgs.msg import ChargeSummary, LadleIdentity, LoadCells, PourSta
 from ladle_twin_ros.core.calibration import fit_charge
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
-from ladle_twin_ros.core.ladles import LadleIdentity as Identity
 from ladle_twin_ros.core.shift import ChargeSamples, ShiftLog
 from ladle_twin_ros.core.shift import ChargeSummary as Summary
-from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes import RESTARTED_ENV
 from ladle_twin_ros.nodes.common import (
     CHECKPOINT_PERIOD,
@@ -119,15 +116,9 @@ class ComparatorNode(TwinNode[ComparatorParams]):
             self._publish(self.trailing.add_cell(t, measured, next_charge=not self.shift.comparing))
 
     def on_ladle_id(self, msg: LadleIdentity) -> None:
-        # any order (picked by stamp); a tracking that does not stamp: when it was heard, as a
-        # bag's log time stands in offline
-        self.heard(LADLE_ID_TOPIC)
-        stamp = msg.header.stamp
-        t = stamp_seconds(stamp) if stamp.sec or stamp.nanosec else self.get_clock().now().nanoseconds * 1e-9
-        try:
-            self.shift.add_identity(t, Identity(msg.ladle_id, msg.heat_id))
-        except InputError as exc:
-            self.reject("bad_ladle_id", str(exc))
+        said = self.receive_ladle_id(msg)
+        if said is not None:
+            self.shift.add_identity(*said)
 
     def on_pour(self, msg: PourState) -> None:
         self._input_wall = time.monotonic()

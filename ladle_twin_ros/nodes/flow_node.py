@@ -7,13 +7,17 @@ tilt (joint 1 + joint 2 of ``twin/joint_states``). The charge is weighed from
 In angle mode each sample closes the interval from the previous one, so the
 output trails the newest sample by one sampling period (and equals the offline
 pipeline's).
+
+With a charge history (``history``), a charge of a ladle the plant's ladle tracking named by its
+weighing (``crane/ladle_id``) pours at the ladle's own c (core.ladles.charge_c): from the history
+as it was at the start, and (``learn_ladle_c``) the twin's own finished charges (``twin/charges``).
 """
 
 from __future__ import annotations
 
 import time
 
-from ladle_twin_msgs.msg import FlowEstimate, LadleAngle, LoadCells, PourState
+from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, LadleAngle, LadleIdentity, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.charge_flow import ChargeFlow, FlowSettings, PourOutput
@@ -24,9 +28,11 @@ from ladle_twin_ros.nodes.common import (
     CHECKPOINT_PERIOD,
     LATEST_QOS,
     OK,
+    SHIFT_QOS,
     STREAM_QOS,
     TWIN_QOS,
     WARN,
+    WRITER_QOS,
     TwinNode,
     run_node,
     to_stamp,
@@ -35,9 +41,11 @@ from ladle_twin_ros.params import FlowParams
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
     CELLS_TOPIC,
+    CHARGES_TOPIC,
     FLOW_ESTIMATE_TOPIC,
     FLOW_NODE,
     JOINT_STATES_TOPIC,
+    LADLE_ID_TOPIC,
     POUR_TOPIC,
     pour_state_fields,
 )
@@ -47,10 +55,14 @@ class FlowNode(TwinNode[FlowParams]):
     def __init__(self) -> None:
         super().__init__(FLOW_NODE, FlowParams)
         self.mode = self.params.mode
+        self.history_error = ""
         settings = FlowSettings(self.mode, self.params.coefficient(self.plant.flow_resistance_coefficient),
                                 self.params.integration_step, self.params.publish_every,
-                                self.params.initial_hm_mass, self.params.weigh_window)
+                                self.params.initial_hm_mass, self.params.weigh_window, self._ladle_charges())
         self.flow = ChargeFlow(self.plant, settings)  # the crane's day, charge by charge
+        self.create_subscription(LadleIdentity, LADLE_ID_TOPIC, self.on_ladle_id, WRITER_QOS[LADLE_ID_TOPIC])
+        if self.params.history and self.params.learn_ladle_c:
+            self.create_subscription(ChargeSummary, CHARGES_TOPIC, self.on_charge, SHIFT_QOS)
         self.cells_hold = InputWait(self.params.cells_wait)  # the newest tilt held for the load cells
         self.create_timer(self.cells_hold.check_period, self._cells_late, clock=self.wall_clock)
         self.pub = self.writer(POUR_TOPIC)
@@ -74,6 +86,33 @@ class FlowNode(TwinNode[FlowParams]):
             except (KeyError, TypeError, ValueError) as exc:
                 self.get_logger().error(f"checkpoint {self.checkpoints.path} unusable ({exc}): "
                                         "starting clean")
+
+    def _ladle_charges(self) -> dict[str, list[tuple[float, float]]]:
+        """The ladles' charges in the history (none without one; a history away: none, said)."""
+        if not self.params.history:
+            return {}
+        from ladle_twin_ros.history import HistoryError  # noqa: PLC0415 (SQLAlchemy with a history only)
+        from ladle_twin_ros.history.store import History  # noqa: PLC0415
+
+        try:
+            with History(self.params.history) as history:
+                known = history.ladle_charges()
+        except HistoryError as exc:
+            self.history_error = str(exc)
+            self.get_logger().error(f"{exc}: every charge pours at the configured c")
+            return {}
+        self.get_logger().info(f"the ladles' own c from {len(known)} ladles' charges in {history.shown_url}")
+        return known
+
+    def on_ladle_id(self, msg: LadleIdentity) -> None:
+        said = self.receive_ladle_id(msg)
+        if said is not None:
+            self.flow.add_identity(*said)
+
+    def on_charge(self, msg: ChargeSummary) -> None:
+        """The twin's own finished charge: its ladle's next charges' c (complete ones, as stored)."""
+        if msg.ladle_id and not (msg.incomplete or msg.joined_mid_charge):
+            self.flow.learn(msg.ladle_id, stamp_seconds(msg.end), msg.optimum_flow_resistance_coefficient)
 
     def on_cells(self, msg: LoadCells) -> None:
         self.heard(CELLS_TOPIC)
@@ -134,11 +173,14 @@ class FlowNode(TwinNode[FlowParams]):
             values["charge_id"] = str(flow.charge_id)
             done = f"charge {flow.charge_id} done; no ladle on the hooks"
             return level, message if level != OK else done, values
+        if self.history_error:
+            return WARN, f"the ladles' own c not known: {self.history_error}", {}
         if flow.initial is None:
             return WARN, "waiting to weigh the charge from the load cells", {}
         level, message, values = super().health()
         values["initial_hm_mass_kg"] = f"{flow.initial:.0f}"
         values["charge_id"] = str(flow.charge_id)
+        values["c"], values["c_source"] = f"{flow.c:.4f}", flow.c_source
         values["mode"] = self.mode
         values["tilts_before_weighing"] = str(flow.skipped_before_weighing)
         if flow.resumed_at is not None:

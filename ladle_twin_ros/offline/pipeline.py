@@ -79,6 +79,12 @@ def check_charge(record: ChargeRecord, plant: Plant, flow: FlowParams) -> None:
         raise InputError(f"{int(np.sum(gross <= 0.0))} load cell samples weigh a gross mass <= 0 (first at "
                          f"t = {record.cells_time[k]:.1f} s: {gross[k]:.0f} kg): no ladle on these hooks, or "
                          "the cells are not this plant's (check the bag, and --plant)")
+    check_tilts(record, plant, flow)
+
+
+def check_tilts(record: ChargeRecord, plant: Plant, flow: FlowParams) -> None:
+    """In angle mode, 2 tilt samples remain after the cleaning (range, order): what a whole bag
+    played into the graph must pass (its hooks-only stretches are compared with nothing)."""
     if flow.mode == "angle":
         _check_tilt_range(record, plant)
         clean_angle_samples(record.angle_time, record.angle, plant.crane.min_tilt, plant.crane.max_tilt)

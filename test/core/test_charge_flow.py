@@ -5,20 +5,21 @@ weighing, a restart from a checkpoint, a new ladle spliced on."""
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pytest
 
 from ladle_twin_ros.core.calibration import angle_pour
 from ladle_twin_ros.core.charge_flow import ChargeFlow, FlowSettings, PourOutput
+from ladle_twin_ros.core.ladles import LadleIdentity
 from ladle_twin_ros.core.plant import Plant
 
 C = 0.3
 STEP = 0.01
 
 
-def _settings(mode: Literal["angle", "hoist"] = "angle", **kw: float) -> FlowSettings:
+def _settings(mode: Literal["angle", "hoist"] = "angle", **kw: Any) -> FlowSettings:
     return FlowSettings(mode, C, STEP, 5, **kw)
 
 
@@ -242,3 +243,26 @@ def test_a_splice_pours_the_same_whichever_stream_comes_first(plant: Plant, cell
     assert [o.state.time for o in got] == pytest.approx([o.state.time for o in first])
     assert [o.state.volume for o in got] == pytest.approx([o.state.volume for o in first], abs=1e-12)
     assert {o.charge_id for o in late} == {1, 2} and not any(r == "tilt_of_the_last_ladle" for r, _ in flow.rejections)
+
+
+@pytest.mark.parametrize(("said_at", "source"), [(0.0, "ladle"), (3.0, "ladle"), (30.0, "plant")])
+def test_a_ladle_named_by_its_weighing_pours_at_its_own_c(plant: Plant, said_at: float, source: str) -> None:
+    """The ladle tracking names L04 at its hook, during its weighing, or only 30 s on (too late:
+    the pour's c is chosen at the weighing, the plant's then); L04's charges known end before."""
+    tilts, cells = _charge(plant)
+    flow = ChargeFlow(plant, _settings(ladle_charges={"L04": [(-7200.0, 0.26), (-3600.0, 0.26)]}))
+    flow.add_identity(said_at, LadleIdentity("L04"))
+    out = _feed(flow, tilts, cells, cells_first=True)
+    assert {o.c for o in out} == {0.26 if source == "ladle" else C} and flow.c_source == source
+    assert any("ladle L04's own c" in n for n in flow.notes) == (source == "ladle")
+
+
+def test_a_ladles_charges_learnt_on_the_way_give_its_next_charges_c(plant: Plant) -> None:
+    tilts, cells = _charge(plant)
+    flow = ChargeFlow(plant, _settings())
+    flow.learn("L07", -600.0, 0.29)
+    flow.learn("L07", -600.0, 0.29)  # heard again (a restarted reader): once
+    flow.learn("L07", -300.0, math.nan)  # no fit: says nothing
+    flow.add_identity(0.0, LadleIdentity("L07"))
+    out = _feed(flow, tilts, cells, cells_first=False)
+    assert {o.c for o in out} == {0.29} and flow.ladle_charges == {"L07": [(-600.0, 0.29)]}

@@ -68,3 +68,19 @@ def test_calibration_finds_the_minimum() -> None:
     assert mean_c([cal, other]) == pytest.approx((0.37 + 0.25) / 2, abs=2e-3)
     with pytest.raises(ValueError, match="at least one"):
         mean_c([])
+
+
+def test_a_wall_clock_stamped_charge_is_compared_as_one_stamped_from_zero() -> None:
+    """Stamps of the plant's clock (~1.8e9 s) resolve 0.24 us: the curve's ends take the
+    measurements stamped within a stamp's tolerance, not seconds of them (the lift onto the hooks
+    before the curve would count as a pour)."""
+    m0, empty = 330e3, 138.6e3
+    sim_t = np.arange(0.0, 100.0 + 1e-9, 0.01)
+    sim = m0 * (1.0 - 0.5 * sim_t / 100.0)
+    meas_t = np.round(np.arange(-1.5, 101.5, 0.1), 6)
+    meas = np.where(meas_t < 0.0, 0.2 * m0, np.interp(meas_t, sim_t, sim) * 1.01)
+    at_zero = compare_curves(meas_t, meas, sim_t, sim, m0, empty, 0.3)
+    for offset in (1.8e9, 4.1e9):
+        shifted = compare_curves(meas_t + offset, meas, sim_t + offset, sim, m0, empty, 0.3)
+        assert shifted.samples == at_zero.samples
+        assert shifted.error_percent == pytest.approx(at_zero.error_percent, rel=1e-6)

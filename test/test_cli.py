@@ -309,6 +309,9 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     ladles = [line.strip() for line in proc.stdout.splitlines() if line.strip().startswith("ladle L")]
     assert [line.split(":")[0] for line in ladles] == ["ladle L02", "ladle L04", "ladle L05", "ladle L07"]
     assert ladles[1].startswith("ladle L04: 3 charges, latest c 0.25")
+    # and the report's campaign page from it
+    assert "## Campaign: c per ladle" in table and (out / "campaign.png").stat().st_size > 10_000
+    assert "| L04 | 3 |" in table
 
 
 def test_a_bug_is_not_reported_as_bad_input(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:

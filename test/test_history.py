@@ -182,9 +182,10 @@ def test_history_judges_each_ladle_for_drift(tmp_path: Path) -> None:
                              incomplete=False))
     with History(url) as history:
         history.store(rows)
-    listed = subprocess.run([*CLI, "history", "--history", url, "--json", "--ladle", "L04"], capture_output=True,
-                            text=True, timeout=60, check=False)
+    listed = subprocess.run([*CLI, "history", "--history", url, "--json", "--ladle", "L04", "--plot",
+                             str(tmp_path / "c.png")], capture_output=True, text=True, timeout=60, check=False)
     assert listed.returncode == 0, listed.stderr
+    assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (tmp_path / "c.png").stat().st_size > 10_000
     out = json.loads(listed.stdout)
     assert len(out["charges"]) == 8 and set(out["ladles"]) == {"L04"}
     l04 = out["ladles"]["L04"]

@@ -61,8 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--json", action="store_true")
     _history_arg(calibrate)
     _add_history(sub)
-    _offline_command(sub, "report", "Fig. 14 style PNGs and a markdown table").add_argument(
-        "--out", default="out")
+    report = _offline_command(sub, "report", "Fig. 14 style PNGs and a markdown table")
+    report.add_argument("--out", default="out")
+    report.add_argument("--history", metavar="URL",
+                        help="store every charge's optimum c in this charge history (as calibrate) and add "
+                             "the campaign page: each ladle's c over its charges there")
     return parser
 
 
@@ -223,6 +226,7 @@ def _add_history(sub: Any) -> None:
     history.add_argument("--until", help="stored before this ISO 8601 time")
     history.add_argument("--json", action="store_true", help='print {"charges": [...], "ladles": {...}}')
     history.add_argument("--csv", metavar="FILE", help="also write the charges to this CSV file")
+    history.add_argument("--plot", metavar="PNG", help="also draw each ladle's optimum c over its charges")
     history.set_defaults(func=_command("history", "cmd_history"))
 
 

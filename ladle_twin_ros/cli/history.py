@@ -82,6 +82,10 @@ def store(url: str | None, rows: list[ChargeRow]) -> None:
           file=sys.stderr)
 
 
+def _shown(c: object) -> str:
+    return f"{c:.4f}" if isinstance(c, float) else "n/a"
+
+
 def _instant(text: str | None, option: str) -> datetime.datetime | None:
     if text is None:
         return None
@@ -104,6 +108,11 @@ def cmd_history(args: argparse.Namespace) -> int:
             writer = csv.DictWriter(f, fieldnames=list(LISTED))
             writer.writeheader()
             writer.writerows(listed)
+    if args.plot:
+        from ladle_twin_ros.offline.report import campaign  # noqa: PLC0415 (matplotlib on demand)
+
+        campaign(ladle_charges(rows), Path(args.plot))
+        print(f"wrote {args.plot}", file=sys.stderr)
     if args.json:
         print(json.dumps({"charges": listed, "ladles": _ladles(rows)}, indent=2))
         return 0
@@ -112,8 +121,8 @@ def cmd_history(args: argparse.Namespace) -> int:
         error = row["mean_error_percent"]
         print(f"  {row['source']:7} {row['bag']} charge {row['charge_index']}"
               f"{' ladle ' + str(row['ladle_id']) if row['ladle_id'] else ''}: "
-              f"{float(row['initial_hm_kg'] or 0.0) / 1e3:.1f} t, c {row['c']}, "
-              f"optimum c {row['optimum_c']}, "
+              f"{float(row['initial_hm_kg'] or 0.0) / 1e3:.1f} t, c {_shown(row['c'])}, "
+              f"optimum c {_shown(row['optimum_c'])}, "
               f"error {'n/a' if error is None else f'{error:.2f} %'}"
               + (" [incomplete]" if row["incomplete"] else "")
               + (" [joined mid-charge]" if row["joined_mid_charge"] else ""))

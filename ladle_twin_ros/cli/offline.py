@@ -103,9 +103,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def report_bags(bags: list[Path], plant: Plant, out: Path, flow: FlowParams,
-                namespace: str = "", progress: Mode = "off") -> list[Path]:
+                namespace: str = "", progress: Mode = "off", history: str | None = None) -> list[Path]:
     """A Fig. 14 panel per charge (a bag of several: ``<bag>_charge_<n>``), Tables 3-4 over all
-    of them, and a table per shift bag."""
+    of them, and a table per shift bag; with a ``history``, each charge's optimum c stored there
+    (as ``calibrate --history``) and the campaign page from it."""
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file, not a folder")
     names = dict(zip(bags, charge_names(bags), strict=True))
@@ -117,16 +118,25 @@ def report_bags(bags: list[Path], plant: Plant, out: Path, flow: FlowParams,
         name = f"{shift}_charge_{charge.charge_id}" if shift and charge else names[bag]
         charges.append(ReportCharge(name, part, shift, *charge_times(charge, part),
                                     bool(charge and charge.incomplete)))
+    ladles = None
+    if history:
+        from ladle_twin_ros.cli.history import calibration_rows, store  # noqa: PLC0415 (SQLAlchemy on demand)
+        from ladle_twin_ros.history.store import History  # noqa: PLC0415
+
+        store(history, calibration_rows(calibrate(bags, plant, namespace, flow), namespace))
+        with History(history) as stored:
+            ladles = stored.ladle_charges()
     shown = Progress("report", 2 * len(charges), "steps", progress, line="step {done:.0f} of {total:.0f}")
     try:
-        return write_report(charges, plant, out, flow, shown.update)
+        return write_report(charges, plant, out, flow, shown.update, ladles)
     finally:
         shown.close()
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    url = args.history or twin_params(args).history_node.history or None  # the params file's, unless given
     for path in report_bags([Path(b) for b in args.bags], plant_of(args), Path(args.out), angle_flow(args),
-                            args.namespace, args.progress):
+                            args.namespace, args.progress, url):
         print(f"wrote {path}")
     return 0
 
@@ -163,19 +173,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"  {name}: at c = {c:.2f} error {res.error.error_percent:.2f} % "
               f"(first 75 %: {res.error.error_percent_first75:.2f} %); true c of this synthetic "
               f"charge {truth['true_c']:.2f}")
-    for path in report_bags(bags, plant, out, flow, progress=args.progress):
+    # the sample charges' optimum c into an SQLite history (each once, however often the demo runs)
+    history = str(out / "history.sqlite")
+    for path in report_bags(bags, plant, out, flow, progress=args.progress, history=history):
         print(f"  wrote {path}")
     print((out / "report.md").read_text())
-    _demo_history(bags, plant, flow, out / "history.sqlite", args.progress)
-    return 0
+    from ladle_twin_ros.cli.history import ladle_lines  # noqa: PLC0415 (SQLAlchemy on demand)
 
-
-def _demo_history(bags: list[Path], plant: Plant, flow: FlowParams, url: Path, progress: Mode) -> None:
-    """The sample charges calibrated into an SQLite history (each once, however often the demo
-    runs), and each ladle's line from it."""
-    from ladle_twin_ros.cli.history import calibration_rows, ladle_lines, store  # noqa: PLC0415 (SQLAlchemy)
-
-    print(f"ladle-twin demo: the sample charges' optimum c into the charge history {url}", flush=True)
-    store(str(url), calibration_rows(calibrate(bags, plant, "", flow, progress), ""))
-    for line in ladle_lines(str(url)):
+    print(f"the charge history {history}, each ladle:")
+    for line in ladle_lines(history):
         print(f"  {line}")
+    return 0

@@ -81,7 +81,7 @@ def judge(optimum_c: Sequence[float], rule: DriftRule = DriftRule()) -> LadleDri
             detected = k + 1
     slope = _slope(c)
     recent = c[-RECENT:]
-    fit = _slope(recent)
+    fit = _slope(recent) if len(recent) >= 3 else None  # a trend from 3 charges on: 2 say nothing of the next
     mean = sum(recent) / len(recent)
     if fit is not None and fit < 0.0 and (detected is not None or _falls_clearly(recent, fit)):
         c_next = mean + fit * (len(recent) - (len(recent) - 1) / 2.0)  # the fit, one charge on

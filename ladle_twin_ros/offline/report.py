@@ -1,21 +1,25 @@
 """Validation report like the paper's Fig. 14 and Tables 3-4: per charge a Fig. 14 panel and a
 figure of stacked panels on one time axis (tilt, flow, HM measured vs the twin at the c used and
 at the charge's optimum, the error) with its c sweep; the tables, a table per shift; as
-``report.md`` and as ``report.html`` (one self-contained page: the figures embedded)."""
+``report.md`` and as ``report.html`` (one self-contained page: the figures embedded). With a
+charge history, a campaign page: each ladle's optimum c over its charges, judged for drift."""
 
 from __future__ import annotations
 
 import base64
+import datetime
 import html
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ladle_twin_ros.core.calibration import ChargeCalibration
 from ladle_twin_ros.core.charges import INCOMPLETE
+from ladle_twin_ros.core.drift import judge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord
 from ladle_twin_ros.offline.pipeline import SetCalibration, calibrate_set, replay_angle
@@ -219,6 +223,46 @@ def plot_charge_panels(name: str, record: ChargeRecord, plant: Plant, calibratio
     return path
 
 
+EPOCH_FROM = 1e9  # s: stamps from here on are the plant's clock (2001 on), drawn as dates
+
+
+def campaign(ladles: dict[str, list[tuple[float, float]]], path: Path) -> tuple[Table, Path]:
+    """Each ladle's optimum c over its charges (end stamp s, c; in the order they ended): a table
+    of the drift rule's verdict (core.drift) and a figure of c over time, drift marked where it
+    was flagged; the figure written to ``path``."""
+    import matplotlib  # noqa: PLC0415 - heavy, only for reports
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    table = Table("Campaign: c per ladle", ("ladle", "charges", "latest c", "trend / charge", "drift",
+                                             "its next charge's c"))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    dates = all(end >= EPOCH_FROM for charges in ladles.values() for end, _ in charges)
+    for ladle, charges in sorted(ladles.items()):
+        j = judge([c for _, c in charges])
+        trend = f"{j.c_trend_per_charge:+.4f}" if j.c_trend_per_charge is not None else ""
+        drift = f"from its charge {j.drift_detected_at_charge}" if j.drift else "no"
+        table.rows.append((ladle, str(j.charges), f"{j.c_latest:.3f}", trend, drift, f"{j.c_next:.3f}"))
+        x: list[Any] = [datetime.datetime.fromtimestamp(end, datetime.UTC) if dates else end
+                        for end, _ in charges]
+        line, = ax.plot(x, [c for _, c in charges], "o-", label=ladle)
+        if j.drift_detected_at_charge is not None:
+            k = j.drift_detected_at_charge - 1
+            ax.plot([x[k]], [charges[k][1]], "x", color=line.get_color(), markersize=12, mew=2)
+    ax.set_xlabel("charge's end (UTC)" if dates else "charge's end (s of bag time)")
+    ax.set_ylabel("optimum c")
+    ax.set_title("optimum c per ladle (x: drift flagged)")
+    ax.grid(True, alpha=0.3)
+    if ladles:
+        ax.legend(loc="best", fontsize="small")
+    fig.autofmt_xdate()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return table, path
+
+
 def write_html(path: Path, title: str, tables: list[Table], figures: list[tuple[str, Path, str]]) -> Path:
     """One page, readable from the disk without a server: the tables, then a figure per charge
     (its PNG embedded, and a caption)."""
@@ -243,11 +287,13 @@ def write_html(path: Path, title: str, tables: list[Table], figures: list[tuple[
 
 
 def write_report(charges: list[ReportCharge], plant: Plant, out: Path, flow: FlowParams = DEFAULTS.flow_node,
-                 each: Callable[[int, str], None] | None = None) -> list[Path]:
+                 each: Callable[[int, str], None] | None = None,
+                 ladles: dict[str, list[tuple[float, float]]] | None = None) -> list[Path]:
     """Calibrate the set, draw each charge's Fig. 14 panel and its stacked panels, write
     ``out/report.md`` (Tables 3-4, and a table per shift bag) and ``out/report.html``; the files
     written. ``each`` is told the steps done (a calibration, then a drawing per charge: twice
-    the charges in all) and what it does."""
+    the charges in all) and what it does. ``ladles`` (a charge history's, ladle -> its charges'
+    end stamps and optimum c): the campaign page too."""
     out.mkdir(parents=True, exist_ok=True)
     records = {ch.name: ch.record for ch in charges}
     incomplete = {ch.name: ch.incomplete for ch in charges}
@@ -273,6 +319,12 @@ def write_report(charges: list[ReportCharge], plant: Plant, out: Path, flow: Flo
         written.append(figures[-1][1])
         told(len(records) + len(figures), "drawing")
     tables = [set_table(reports, result.mean_c), *shift_tables(charges, result, plant, flow)]
+    if ladles is not None:
+        table, png = campaign(ladles, out / "campaign.png")
+        tables.append(table)
+        figures.append(("campaign", png, "the campaign: each ladle's optimum c over its charges in the "
+                                         "history"))
+        written.append(png)
     title = "ladle_twin_ros validation report (angle-driven, offline)"
     report = out / "report.md"
     images = "".join(f"![{text}]({png.name})\n\n" for _, png, text in figures)

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import rclpy
 import yaml
 from asyncua import ua
 from asyncua.client.client import Client
@@ -21,8 +22,10 @@ from asyncua.ua.object_ids import ObjectIds
 from asyncua.ua.uaerrors import UaError, UaStatusCodeError
 from helpers.hmi_client import patient_client
 from helpers.ports import free_port
+from ladle_twin_msgs.msg import ChargeSummary
 
 from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.nodes.common import WRITER_QOS
 from ladle_twin_ros.opcua.certs import (
     CLIENT_URI,
     TrialCertificates,
@@ -35,10 +38,12 @@ from ladle_twin_ros.opcua.hmi_server import (
     estimate_values,
     hmi_config_from_dict,
     hmi_variables,
+    ladle_variables,
     load_hmi_config,
     unit_information,
 )
 from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.topics import CHARGES_TOPIC
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 ALARMS = {"max_pour_rate": 5000.0, "max_weight_error_percent": 5.0}
@@ -74,7 +79,7 @@ def _identifier(node_id: ua.NodeId | None) -> object:
 def _serve(tree: dict[str, Any], check: Any) -> None:
     async def main() -> None:
         config = hmi_config_from_dict(tree)
-        server = HmiServer(config, hmi_variables(load_plant(), config.limits))
+        server = HmiServer(config, hmi_variables(load_plant(), config.limits), ladle_variables())
         await server.start()
         try:
             await check(server, config.endpoint)
@@ -242,6 +247,54 @@ def test_node_raises_inputs_stale_when_the_twin_is_silent(tmp_path: Path) -> Non
         node.wait(timeout=10)
 
 
+def test_the_node_shows_each_ladle_its_summaries_name(tmp_path: Path) -> None:
+    """hmi_server_node hears the shift's summaries (twin/charges, transient-local): LastCharge
+    names the ladle and heat, Ladles/L04/ holds its c over its two charges."""
+    endpoint = f"opc.tcp://127.0.0.1:{free_port()}/hmi"
+    ns = f"/ladles_{free_port()}"
+    tree = {"endpoint": endpoint, "crane": "Crane1", "security": {"policies": ["None"], "allow_anonymous": True},
+            "alarms": ALARMS}
+    (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(tree))
+    rclpy.init()
+    pub_node = rclpy.create_node("summaries", namespace=ns)
+    pub = pub_node.create_publisher(ChargeSummary, CHARGES_TOPIC, WRITER_QOS[CHARGES_TOPIC])
+    for k, c in ((1, 0.31), (2, 0.29)):  # kept for the HMI node, which joins after they went out
+        msg = ChargeSummary(charge_id=k, ladle_id="L04", heat_id=f"H{k}", initial_mass=3e5, poured_mass=3e5,
+                            mean_error_percent=0.5, mean_error_percent_first75=0.5,
+                            optimum_flow_resistance_coefficient=c)
+        msg.start.sec, msg.end.sec, msg.header.stamp.sec = 1000 * k, 1000 * k + 300, 1000 * k + 300
+        pub.publish(msg)
+    node = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.hmi_server_node", "--ros-args",
+                             "-p", f"hmi_config:={tmp_path / 'hmi.yaml'}", "-r", f"__ns:={ns}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    async def check() -> dict[str, Any]:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            rclpy.spin_once(pub_node, timeout_sec=0.0)
+            try:
+                async with patient_client(endpoint) as client:
+                    idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+                    while time.monotonic() < deadline:
+                        if await client.get_node(f"ns={idx};s=Crane1.ChargeCount").read_value() == 2:
+                            return {name: await client.get_node(f"ns={idx};s=Crane1.{name}").read_value()
+                                    for name in ("LastCharge.LadleId", "LastCharge.HeatId", "Ladles.L04.Charges",
+                                                 "Ladles.L04.OptimumC", "Ladles.L04.CDrift")}
+                        await asyncio.sleep(0.2)
+            except (OSError, TimeoutError):
+                await asyncio.sleep(0.5)
+        return {}
+    try:
+        seen = asyncio.run(check())
+    finally:
+        node.terminate()
+        node.wait(timeout=10)
+        pub_node.destroy_node()
+        rclpy.shutdown()
+    assert seen == {"LastCharge.LadleId": "L04", "LastCharge.HeatId": "H2", "Ladles.L04.Charges": 2,
+                    "Ladles.L04.OptimumC": 0.29, "Ladles.L04.CDrift": False}
+
+
 def test_the_online_estimate_reads_with_its_units(certs: TrialCertificates) -> None:
     """twin/flow_estimate's values as the HMI node writes them (estimate_values): c, its sigma,
     the predictions in kg and s; a time to empty of inf ("never") stays inf."""
@@ -265,6 +318,31 @@ def test_the_online_estimate_reads_with_its_units(certs: TrialCertificates) -> N
     _serve(_config(certs), check)
 
 
+def test_a_ladle_gets_its_object_when_the_shift_first_names_it(certs: TrialCertificates) -> None:
+    """Ladles/<id>/ is made on the first summary of that ladle: its c, its next charge's c, the
+    drift alarm, its charges; written again, the same nodes."""
+    async def check(server: HmiServer, endpoint: str) -> None:
+        await server.write({"Ladles/L04/OptimumC": 0.27, "Ladles/L04/NextC": 0.25, "Ladles/L04/CDrift": True,
+                            "Ladles/L04/Charges": 4}, stamp=3000.0)
+        await server.write({"Ladles/L04/Charges": 5, "Ladles/L:07/CDrift": False})
+        with pytest.raises(KeyError):
+            await server.write({"Ladles/L04/Nonsense": 1.0})
+        client = await _secure_client(endpoint, certs.client_certificate, certs.client_private_key)
+        async with client:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            drift = client.get_node(f"ns={idx};s=Crane1.Ladles.L04.CDrift")
+            assert await drift.read_value() is True
+            assert (await drift.read_data_type()).Identifier == ObjectIds.Boolean
+            assert await client.get_node(f"ns={idx};s=Crane1.Ladles.L04.Charges").read_value() == 5
+            c = client.get_node(f"ns={idx};s=Crane1.Ladles.L04.OptimumC")
+            assert await c.read_value() == 0.27
+            assert _identifier(await c.read_type_definition()) == ObjectIds.AnalogItemType
+            ladles = client.get_node(f"ns={idx};s=Crane1.Ladles")
+            names = [(await n.read_browse_name()).Name for n in await ladles.get_children()]
+            assert sorted(names) == ["L04", "L:07"]
+    _serve(_config(certs), check)
+
+
 def test_every_value_a_crane_view_writes_is_a_variable_of_the_hmi() -> None:
     """core.hmi_view names the HMI's variables and levels as hmi_variables and the nodes do."""
     from ladle_twin_ros.core.alarms import AlarmLimits
@@ -277,8 +355,8 @@ def test_every_value_a_crane_view_writes_is_a_variable_of_the_hmi() -> None:
     view = CraneView(plant, limits)
     written = {**view.pour(1.0, 0.5, 100.0, 1e3, 299e3, 300e3, True, 1, 0.0),
                **view.comparison(1.0, 3e5, 3e5, 0.1, 0.1, 0.1, 0.0),
-               **view.summary(1, 0.0, 3e5, 3e5, 0.1, 0.1, 0.3, False),
+               **view.summary(1, 0.0, 3e5, 3e5, 0.1, 0.1, 0.3, False, ladle_id="L04"),
                **view.cells(1.0, 2e5, 2e5), **view.health([("flow_node", 0, "running")], 0.0),
                **view.check_stale(100.0)}
-    names = {v.path for v in hmi_variables(plant, limits)}
-    assert set(written) - names == set()
+    names = {v.path for v in hmi_variables(plant, limits)} | {f"Ladles/L04/{v.path}" for v in ladle_variables()}
+    assert set(written) - names == set() and {f"Ladles/L04/{v.path}" for v in ladle_variables()} <= set(written)

@@ -5,7 +5,10 @@ while, :class:`~ladle_twin_ros.core.alarms.HeldLimit`, on the messages' own time
 state (the lifecycle's own tracker, from the load cells and the twin's tilt), the count of
 finished charges (a summary heard again, as a restarted HMI hears the shift, counts once), each
 node's health and its staleness (no diagnostics for ``DIAGNOSTICS_SILENT`` s of wall time), and
-``Alarms/InputsStale`` (no twin output for the limits' ``stale_after``). Each call returns the
+``Alarms/InputsStale`` (no twin output for the limits' ``stale_after``), and each ladle the
+shift's summaries named (``Ladles/<id>/``: its latest optimum c, the c of its next charge and
+``CDrift``, the drift rule's alarm, core.drift, over its complete charges heard, in the order they
+began; a summary heard again counts once). Each call returns the
 variables to write (names of :func:`ladle_twin_ros.opcua.hmi_server.hmi_variables`, values in
 the HMI's units); ``wall`` arguments are a monotonic wall clock (s).
 """
@@ -19,9 +22,12 @@ from typing import Any
 from ladle_twin_ros.core.alarms import AlarmLimits, HeldLimit
 from ladle_twin_ros.core.charges import ChargeTracker
 from ladle_twin_ros.core.comparison import weighed_hm_mass
+from ladle_twin_ros.core.drift import judge
 from ladle_twin_ros.core.ladle_geometry import charge_capacity
 from ladle_twin_ros.core.plant import Plant
 
+LADLES = "Ladles"  # the folder of the HMI's per-ladle variables: Ladles/<id>/<LADLE_VALUES>
+LADLE_VALUES = ("OptimumC", "NextC", "CDrift", "Charges")
 DIAGNOSTICS_SILENT = 5.0  # s of wall time without a node's diagnostics -> its Health says STALE
 ERROR_LEVEL, STALE_LEVEL = 2, 3  # diagnostic_msgs' levels
 
@@ -39,6 +45,7 @@ class CraneView:
         self.tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), plant.charge_limits)
         self.charge_state = ""
         self.finished: set[tuple[int, float]] = set()  # (charge_id, start) of each summary heard
+        self.ladles: dict[str, dict[float, float]] = {}  # ladle -> start -> optimum c, complete charges
 
     def pour(self, t: float, tilt: float, rate: float, poured: float, remaining: float, initial: float,
              pouring: bool, charge_id: int, wall: float) -> dict[str, Any]:
@@ -64,7 +71,14 @@ class CraneView:
                 joined: bool = False, ladle_id: str = "", heat_id: str = "") -> dict[str, Any]:
         """A finished charge's summary (twin/charges)."""
         self.finished.add((charge_id, start))
-        return {"ChargeCount": len(self.finished), "LastCharge/ChargeId": charge_id,
+        ladle: dict[str, Any] = {}
+        if ladle_id and math.isfinite(optimum_c) and not (incomplete or joined):
+            charges = self.ladles.setdefault(ladle_id, {})
+            charges[start] = optimum_c
+            verdict = judge([charges[t] for t in sorted(charges)])
+            said = (verdict.c_latest, verdict.c_next, verdict.drift, verdict.charges)
+            ladle = {f"{LADLES}/{ladle_id}/{name}": v for name, v in zip(LADLE_VALUES, said, strict=True)}
+        return {**ladle, "ChargeCount": len(self.finished), "LastCharge/ChargeId": charge_id,
                 "LastCharge/LadleId": ladle_id, "LastCharge/HeatId": heat_id,
                 "LastCharge/InitialMass": initial, "LastCharge/PouredMass": poured,
                 "LastCharge/MeanWeightError": mean_percent,

@@ -47,6 +47,7 @@ from ladle_twin_ros.opcua.hmi_server import (
     HmiServer,
     estimate_values,
     hmi_variables,
+    ladle_variables,
     load_hmi_config,
 )
 from ladle_twin_ros.opcua.loop_thread import LoopThread
@@ -162,7 +163,7 @@ class HmiServerNode(TwinNode[HmiServerParams]):
         super().__init__(HMI_SERVER_NODE, HmiServerParams)
         path = self.params.hmi_config or str(config_path("hmi_reference.yaml"))
         self.config = load_hmi_config(Path(path))
-        self.server = HmiServer(self.config, hmi_variables(self.plant, self.config.limits))
+        self.server = HmiServer(self.config, hmi_variables(self.plant, self.config.limits), ladle_variables())
         self.writes = 0
         self._opcua = LoopThread("opcua-server")
         try:

@@ -13,6 +13,7 @@ EURange, alarm flags and node health:
     <crane>/Estimate/C, CSigma, TiltOffset, PouredFraction, RemainingMassIn10s,
             RemainingMassIn30s, TimeToEmpty, FinalPouredMassIfStopped (with --estimate-c)
     <crane>/Friction/<joint>Torque
+    <crane>/Ladles/<id>/OptimumC, NextC, CDrift, Charges (made as the shift names each ladle)
     <crane>/Alarms/PourRateHigh, WeightErrorHigh, InputsStale, TwinFault
     <crane>/Health/<node>Level (0 OK, 1 WARN, 2 ERROR, 3 STALE), <node>Message
 
@@ -25,6 +26,7 @@ anonymous sessions; the None policy and anonymous access only when the config li
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import math
 import time
@@ -39,6 +41,7 @@ from asyncua.server.server import Server
 from asyncua.ua.object_ids import ObjectIds
 
 from ladle_twin_ros.core.alarms import AlarmLimits
+from ladle_twin_ros.core.hmi_view import LADLES
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, yaml_mapping
 from ladle_twin_ros.opcua.deadband import use_conformant_deadbands
@@ -241,6 +244,17 @@ def hmi_variables(plant: Plant, limits: AlarmLimits) -> tuple[Variable, ...]:
     return tuple(analog + shift + estimate + friction + alarms + health)
 
 
+def ladle_variables() -> tuple[Variable, ...]:
+    """A ladle's variables under ``Ladles/<id>/`` (core.hmi_view.LADLE_VALUES), made when a
+    summary first names it."""
+    return (Variable("OptimumC", "analog", "1", 0.0, 1.0, "the optimum c of its latest complete charge"),
+            Variable("NextC", "analog", "1", 0.0, 1.0,
+                     "the c its next charge pours with (its recent mean, or its falling trend)"),
+            Variable("CDrift", "bool", description="its c falls from charge to charge: lip building up "
+                                                    "(CUSUM, docs/history.md)"),
+            Variable("Charges", "count", description="its complete charges heard this shift"))
+
+
 def estimate_values(c: float, c_sigma: float, tilt_offset: float, poured_fraction: float, in_10s: float,
                     in_30s: float, time_to_empty: float, final_if_stopped: float) -> dict[str, float]:
     """The Estimate/ variables of a twin/flow_estimate (SI in, the HMI's units out)."""
@@ -306,11 +320,15 @@ async def _add_variable(parent: Node, var: Variable, node_id: ua.NodeId, name: u
 class HmiServer:
     """asyncua server holding each crane's variables; :meth:`write` updates them."""
 
-    def __init__(self, config: HmiConfig, variables: tuple[Variable, ...]) -> None:
+    def __init__(self, config: HmiConfig, variables: tuple[Variable, ...],
+                 per_ladle: tuple[Variable, ...] = ()) -> None:
         self.config = config
         self.variables = {v.path: v for v in variables}
+        self.per_ladle = {v.path: v for v in per_ladle}  # made under Ladles/<id>/ as ladles come
         self.server = Server()
         self._nodes: dict[tuple[str, str], Any] = {}  # by (crane, path)
+        self._folders: dict[str, dict[str, Any]] = {}  # by crane: its folders by path
+        self._idx = 0
 
     async def start(self) -> None:
         cfg = self.config
@@ -321,18 +339,39 @@ class HmiServer:
         server.set_server_name(f"ladle_twin HMI ({', '.join(c.name for c in cfg.cranes)})")
         await server.set_application_uri(cfg.application_uri)
         await secure_server(server, cfg.security)
-        idx = await server.register_namespace(cfg.namespace_uri)
+        self._idx = idx = await server.register_namespace(cfg.namespace_uri)
         for crane in (c.name for c in cfg.cranes):
-            folders: dict[str, Any] = {"": await server.nodes.objects.add_object(_node_id(crane, idx), crane)}
+            self._folders[crane] = {"": await server.nodes.objects.add_object(_node_id(crane, idx), crane)}
             for var in self.variables.values():
-                parent_path, _, name = var.path.rpartition("/")
-                if parent_path not in folders:
-                    folders[parent_path] = await folders[""].add_object(
-                        _node_id(f"{crane}.{parent_path.replace('/', '.')}", idx), parent_path)
-                node_id = _node_id(f"{crane}.{var.path.replace('/', '.')}", idx)
-                self._nodes[crane, var.path] = await _add_variable(folders[parent_path], var, node_id,
-                                                                   ua.QualifiedName(name, idx))
+                await self._add(crane, var)
         await start_server(server)
+
+    async def _add(self, crane: str, var: Variable) -> None:
+        """``var`` under ``crane``'s object, in its folders (made as needed)."""
+        folders, idx = self._folders[crane], self._idx
+        parent_path, _, name = var.path.rpartition("/")
+        for depth in range(1, parent_path.count("/") + 2) if parent_path else ():
+            path = "/".join(parent_path.split("/")[:depth])
+            if path not in folders:
+                above, _, folder = path.rpartition("/")
+                folders[path] = await folders[above].add_object(
+                    _node_id(f"{crane}.{path.replace('/', '.')}", idx), ua.QualifiedName(folder, 0))
+        node_id = _node_id(f"{crane}.{var.path.replace('/', '.')}", idx)
+        self._nodes[crane, var.path] = await _add_variable(folders[parent_path], var, node_id,
+                                                           ua.QualifiedName(name, idx))
+
+    async def _variable(self, crane: str, path: str) -> Variable:
+        """The variable at ``path``: one of the address space's, or a ladle's (made on first use)."""
+        if path in self.variables:
+            return self.variables[path]
+        folder, _, value = path.rpartition("/")
+        template = self.per_ladle.get(value)
+        if not folder.startswith(LADLES + "/") or template is None:
+            raise KeyError(path)
+        var = dataclasses.replace(template, path=path)
+        if (crane, path) not in self._nodes:
+            await self._add(crane, var)
+        return var
 
     async def write(self, values: dict[str, Any], stamp: float | None = None,
                     crane: str | None = None) -> None:
@@ -342,7 +381,7 @@ class HmiServer:
         now = utc_datetime(time.time())
         source = utc_datetime(stamp) if stamp is not None else now
         for path, value in values.items():
-            kind = self.variables[path].kind
+            kind = (await self._variable(name, path)).kind
             variant = ua.Variant(float(value) if kind == "analog" else value, VARIANT_TYPES[kind])
             await self._nodes[name, path].write_value(ua.DataValue(variant, SourceTimestamp=source,
                                                                    ServerTimestamp=now))

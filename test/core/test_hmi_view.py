@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 
@@ -71,3 +72,24 @@ def test_a_summary_heard_again_counts_once() -> None:
     assert view.summary(1, 100.0, *args)["ChargeCount"] == 1
     assert view.summary(1, 100.0, *args)["ChargeCount"] == 1  # a restarted HMI hears the shift again
     assert view.summary(2, 400.0, *args)["ChargeCount"] == 2
+
+
+def test_each_ladle_named_gets_its_c_and_a_drift_alarm() -> None:
+    """L04's c falls 0.02 a charge: CDrift rises by its fourth charge and its next charge's c follows
+    the fall; L07 only scatters. Incomplete or joined charges, or one without a fit, say nothing of c."""
+    view = CraneView(PLANT, LIMITS)
+    seen: dict[str, Any] = {}
+    for k in range(5):
+        for ladle, c in (("L04", 0.34 - 0.02 * k), ("L07", 0.30 + (0.003 if k % 2 else -0.003))):
+            seen.update(view.summary(k + 1, 100.0 * k + (50.0 if ladle == "L07" else 0.0), 300e3, 298e3, 1.0, 1.0,
+                                     c, False, ladle_id=ladle))
+        if k == 3:
+            assert seen["Ladles/L04/CDrift"] is True
+    assert seen["Ladles/L04/Charges"] == 5 and seen["Ladles/L04/OptimumC"] == pytest.approx(0.26)
+    assert seen["Ladles/L04/NextC"] == pytest.approx(0.24, abs=0.005)
+    assert seen["Ladles/L07/CDrift"] is False and seen["Ladles/L07/NextC"] == pytest.approx(0.30, abs=0.003)
+    for skipped in ({"incomplete": True}, {"joined": True}, {"optimum_c": math.nan}):
+        args: dict[str, Any] = {"charge_id": 9, "start": 900.0, "initial": 3e5, "poured": 3e5, "mean_percent": 1.0,
+                                "mean_first75_percent": 1.0, "optimum_c": 0.2, "incomplete": False,
+                                "ladle_id": "L09", **skipped}
+        assert not [k for k in view.summary(**args) if k.startswith("Ladles/")]

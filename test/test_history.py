@@ -12,12 +12,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 import sqlalchemy as sa
 from helpers.foreign_bag import write_foreign_copy, write_foreign_shift
 from helpers.ports import free_port
 from helpers.postgres import PostgresServer, pg_bin, postgres_server
 
+from ladle_twin_ros.cli.history import LISTED
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.history import HistoryError
 from ladle_twin_ros.history.store import SCHEMA_VERSION, ChargeRow, History, history_url
@@ -147,8 +149,9 @@ def test_replay_and_calibrate_store_each_charge_once(url: str, bags: tuple[Path,
                              text=True, timeout=300, check=False)
         assert cal.returncode == 0, cal.stderr
     optimum = json.loads(cal.stdout)["bags"][str(single)]["optimum_c"]
-    listed = subprocess.run([*CLI, "history", "--history", url, "--json", "--csv", str(tmp_path / "h.csv")],
-                            capture_output=True, text=True, timeout=60, check=False)
+    listed = subprocess.run([*CLI, "history", "--history", url, "--json", "--csv", str(tmp_path / "h.csv"),
+                             "--parquet", str(tmp_path / "h.parquet")], capture_output=True, text=True, timeout=60,
+                            check=False)
     assert listed.returncode == 0, listed.stderr
     rows = json.loads(listed.stdout)["charges"]
     assert len(rows) == 3 and {r["source"] for r in rows} == {"offline"}
@@ -166,6 +169,12 @@ def test_replay_and_calibrate_store_each_charge_once(url: str, bags: tuple[Path,
     assert calibrated["optimum_c"] == pytest.approx(optimum, rel=1e-12)
     with (tmp_path / "h.csv").open(encoding="utf-8") as f:
         assert len(list(csv.DictReader(f))) == 3
+    # the same rows, typed, as a data team reads them (heat_id of a bag without one: null)
+    table = pq.read_table(tmp_path / "h.parquet")
+    assert table.num_rows == 3 and table.column_names == list(LISTED)
+    assert str(table.schema.field("stored_at").type) == "timestamp[us, tz=UTC]"
+    assert table.column("mean_error_percent").to_pylist() == pytest.approx([r["mean_error_percent"] for r in rows])
+    assert table.column("ladle_id").to_pylist() == [r["ladle_id"] for r in rows]
 
 
 def test_history_judges_each_ladle_for_drift(tmp_path: Path) -> None:

@@ -20,10 +20,11 @@ DECLARED_AS = {
     "yaml": "python3-yaml", "matplotlib": "python3-matplotlib", "pybullet": "python3-pybullet-pip",
     "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "asyncua": "python3-asyncua-pip",
     "foxglove": "python3-foxglove-sdk-pip", "cryptography": "python3-asyncua-pip",
-    "sqlalchemy": "python3-sqlalchemy",
+    "sqlalchemy": "python3-sqlalchemy", "pyarrow": "python3-pyarrow-pip",
 }
 PIP_NAMES = {"python3-pybullet-pip": "pybullet", "python3-rosbags-pip": "rosbags", "python3-mcap-pip": "mcap",
-             "python3-asyncua-pip": "asyncua", "python3-foxglove-sdk-pip": "foxglove-sdk"}
+             "python3-asyncua-pip": "asyncua", "python3-foxglove-sdk-pip": "foxglove-sdk",
+             "python3-pyarrow-pip": "pyarrow"}
 
 
 def _imports() -> set[str]:

@@ -226,6 +226,7 @@ def _add_history(sub: Any) -> None:
     history.add_argument("--until", help="stored before this ISO 8601 time")
     history.add_argument("--json", action="store_true", help='print {"charges": [...], "ladles": {...}}')
     history.add_argument("--csv", metavar="FILE", help="also write the charges to this CSV file")
+    history.add_argument("--parquet", metavar="FILE", help="also write the charges to this Parquet file")
     history.add_argument("--plot", metavar="PNG", help="also draw each ladle's optimum c over its charges")
     history.set_defaults(func=_command("history", "cmd_history"))
 

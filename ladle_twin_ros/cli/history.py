@@ -13,6 +13,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import sqlalchemy as sa
+
 from ladle_twin_ros import __version__
 from ladle_twin_ros.core.drift import judge
 from ladle_twin_ros.core.validation import InputError
@@ -82,6 +84,22 @@ def store(url: str | None, rows: list[ChargeRow]) -> None:
           file=sys.stderr)
 
 
+def write_parquet(rows: list[dict[str, Any]], path: Path) -> None:
+    """The rows (the listed columns) as a Parquet file, each column typed as the table's (a
+    column no row knows is still there, all null; ``stored_at`` a UTC timestamp)."""
+    import pyarrow as pa  # noqa: PLC0415 (on demand: a large import)
+    import pyarrow.parquet as pq  # noqa: PLC0415
+
+    def arrow(column: sa.Column[Any]) -> pa.DataType:
+        kind = column.type
+        return (pa.timestamp("us", tz="UTC") if isinstance(kind, sa.DateTime) else pa.bool_()
+                if isinstance(kind, sa.Boolean) else pa.int64() if isinstance(kind, sa.Integer)
+                else pa.float64() if isinstance(kind, sa.Float) else pa.string())
+
+    schema = pa.schema([(c.name, arrow(c)) for c in charges.columns if c.name in LISTED])
+    pq.write_table(pa.Table.from_pylist([{k: row[k] for k in LISTED} for row in rows], schema=schema), path)
+
+
 def _shown(c: object) -> str:
     return f"{c:.4f}" if isinstance(c, float) else "n/a"
 
@@ -108,6 +126,8 @@ def cmd_history(args: argparse.Namespace) -> int:
             writer = csv.DictWriter(f, fieldnames=list(LISTED))
             writer.writeheader()
             writer.writerows(listed)
+    if args.parquet:
+        write_parquet(rows, Path(args.parquet))
     if args.plot:
         from ladle_twin_ros.offline.report import campaign  # noqa: PLC0415 (matplotlib on demand)
 

@@ -302,7 +302,7 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
     assert all((out / f"shift_1_charge_{k}_fig14.png").stat().st_size > 10_000 for k in (1, 2, 3, 4))
     table = (out / "report.md").read_text()
     assert "## shift_1: 4 charges" in table and table.count("| shift_1_charge_") == 8 and "shift mean" in table
-    assert "shift_1 charge 4: at c = 0.32" in proc.stdout and "true c of this synthetic charge 0.35" in proc.stdout
+    assert "shift_1 charge 4 (ladle L07): at c = 0.32" in proc.stdout and "true c of this synthetic charge 0.35" in proc.stdout
     # the sample charges in an SQLite history, a line per ladle: L04 poured charge_1, charge_3 and the
     # shift's third
     assert (out / "history.sqlite").is_file() and "history: 7 charges stored in" in proc.stderr

@@ -4,6 +4,7 @@ loopback, and `replay --history`, `calibrate --history` and `history` end to end
 from __future__ import annotations
 
 import csv
+import datetime
 import json
 import subprocess
 import sys
@@ -79,6 +80,25 @@ with History(url) as history:
     for k in range(5):  # interleaved with the others: the shared rows over and over
         history.store(shared[4 * k:4 * k + 4] + own[k:k + 1])
 """
+
+
+def test_since_and_until_are_the_charges_own_time(url: str) -> None:
+    """Charges of a bag dated by the plant's clock are chosen by their hook (stored today, an
+    archive of last month is last month's); a bag's stamps from 0 say no date: by when stored."""
+    day = 86400.0
+    dated = [_row(k, bag_hash=f"d{k}", start_s=1.7e9 + k * day, end_s=1.7e9 + k * day + 300.0) for k in range(1, 5)]
+    with History(url) as history:
+        history.store([*dated, _row(9, bag_hash="undated")])
+        since = datetime.datetime.fromtimestamp(1.7e9 + 2 * day, datetime.UTC)
+        until = datetime.datetime.fromtimestamp(1.7e9 + 4 * day, datetime.UTC)
+        assert [r["charge_index"] for r in history.charges(since=since, until=until)] == [2, 3]
+        now = datetime.datetime.now(datetime.UTC)
+        assert [r["charge_index"] for r in history.charges(since=now - datetime.timedelta(hours=1))] == [9]
+    listed = json.loads(subprocess.run([*CLI, "history", "--history", url, "--json", "--since", since.isoformat()],
+                                       capture_output=True, text=True, timeout=60, check=True).stdout)["charges"]
+    assert [(r["charge_index"], r["start"]) for r in listed] == [
+        *((k, datetime.datetime.fromtimestamp(1.7e9 + k * day, datetime.UTC).isoformat()) for k in (2, 3, 4)),
+        (9, None)]  # stored after it: its bag says no date
 
 
 def test_writers_at_once_never_lose_or_duplicate_a_row(url: str) -> None:

@@ -222,8 +222,9 @@ def _add_history(sub: Any) -> None:
     history.add_argument("--history", required=True, metavar="URL",
                          help="an SQLite file's path, or postgresql://user@host/db")
     history.add_argument("--ladle", help="only this ladle's charges")
-    history.add_argument("--since", help="stored at or after this ISO 8601 time")
-    history.add_argument("--until", help="stored before this ISO 8601 time")
+    history.add_argument("--since", help="charges hooked at or after this ISO 8601 time (a bag not dated by "
+                                         "the plant's clock: stored at or after it)")
+    history.add_argument("--until", help="charges hooked before this ISO 8601 time (or stored before it)")
     history.add_argument("--json", action="store_true", help='print {"charges": [...], "ladles": {...}}')
     history.add_argument("--csv", metavar="FILE", help="also write the charges to this CSV file")
     history.add_argument("--parquet", metavar="FILE", help="also write the charges to this Parquet file")

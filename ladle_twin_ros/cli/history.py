@@ -26,6 +26,7 @@ from ladle_twin_ros.history.store import (
     ladle_charges,
     shown_url,
 )
+from ladle_twin_ros.io.stamps import stamp_date
 
 # the table's columns but its row id and the bag's hash (the key, not for reading)
 LISTED = tuple(column.name for column in charges.columns if column.name not in ("id", "bag_hash"))
@@ -121,9 +122,12 @@ def cmd_history(args: argparse.Namespace) -> int:
         rows = history.charges(args.ladle, since, until)
     listed = [{k: (v.isoformat() if isinstance(v, datetime.datetime) else v)
                for k, v in row.items() if k in LISTED} for row in rows]
+    for row in listed:  # the charge's hook as a date of the plant's clock (None: its bag is not dated)
+        start = stamp_date(float(row["start_s"]))
+        row["start"] = start.isoformat() if start is not None else None
     if args.csv:
         with Path(args.csv).open("w", newline="", encoding="utf-8") as f:
-            writer = csv.DictWriter(f, fieldnames=list(LISTED))
+            writer = csv.DictWriter(f, fieldnames=[*LISTED, "start"])
             writer.writeheader()
             writer.writerows(listed)
     if args.parquet:

@@ -170,6 +170,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if shift:
             truth = truth["charges"][charge.charge_id - 1 if charge else 0]
         name = f"{bag.name} charge {charge.charge_id}" if shift and charge else bag.name
+        name += f" (ladle {part.ladle.ladle_id})" if part.ladle.known else ""
         print(f"  {name}: at c = {c:.2f} error {res.error.error_percent:.2f} % "
               f"(first 75 %: {res.error.error_percent_first75:.2f} %); true c of this synthetic "
               f"charge {truth['true_c']:.2f}")

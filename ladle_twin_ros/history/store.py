@@ -31,6 +31,7 @@ from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError
 
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.history import HistoryError
+from ladle_twin_ros.io.stamps import WALL_CLOCK_FROM
 
 SCHEMA_VERSION = 1
 SOURCES = ("offline", "dds", "live")
@@ -229,14 +230,19 @@ class History:
 
     def charges(self, ladle_id: str | None = None, since: datetime.datetime | None = None,
                 until: datetime.datetime | None = None) -> list[dict[str, Any]]:
-        """The stored charges (``stored_at`` in ``[since, until)``), in the order stored."""
+        """The stored charges whose start lies in ``[since, until)``, in the order stored: the
+        charge's hook by the plant's clock, or for a charge of a bag stamped from 0 (no date,
+        io.stamps.WALL_CLOCK_FROM) when it was stored."""
         query = sa.select(charges).order_by(charges.c.stored_at, charges.c.id)
         if ladle_id is not None:
             query = query.where(charges.c.ladle_id == ladle_id)
+        dated = charges.c.start_s >= WALL_CLOCK_FROM
         if since is not None:
-            query = query.where(charges.c.stored_at >= since)
+            query = query.where(sa.or_(sa.and_(dated, charges.c.start_s >= since.timestamp()),
+                                       sa.and_(~dated, charges.c.stored_at >= since)))
         if until is not None:
-            query = query.where(charges.c.stored_at < until)
+            query = query.where(sa.or_(sa.and_(dated, charges.c.start_s < until.timestamp()),
+                                       sa.and_(~dated, charges.c.stored_at < until)))
         try:
             with self.engine.connect() as conn:
                 return [dict(row._mapping) for row in conn.execute(query)]

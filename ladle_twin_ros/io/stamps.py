@@ -6,11 +6,21 @@ them would cost each node process a few tenths of a second of start-up.
 
 from __future__ import annotations
 
+import datetime
 import math
 import struct
 from typing import Any
 
 from ladle_twin_ros.core.validation import InputError
+
+# s: a stamp from here on (2001-09-09) is a date of the plant's clock; before it, a bag's own
+# time from 0 (a synthetic or re-stamped bag), which says nothing of when the charge was
+WALL_CLOCK_FROM = 1e9
+
+
+def stamp_date(seconds: float) -> datetime.datetime | None:
+    """A stamp as a UTC date, or None for one that is no date (:data:`WALL_CLOCK_FROM`)."""
+    return datetime.datetime.fromtimestamp(seconds, datetime.UTC) if seconds >= WALL_CLOCK_FROM else None
 
 
 def stamp_seconds(stamp: Any) -> float:

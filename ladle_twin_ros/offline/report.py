@@ -7,7 +7,6 @@ charge history, a campaign page: each ladle's optimum c over its charges, judged
 from __future__ import annotations
 
 import base64
-import datetime
 import html
 import math
 from collections.abc import Callable
@@ -22,6 +21,7 @@ from ladle_twin_ros.core.charges import INCOMPLETE
 from ladle_twin_ros.core.drift import judge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.io.charge import ChargeRecord
+from ladle_twin_ros.io.stamps import stamp_date
 from ladle_twin_ros.offline.pipeline import SetCalibration, calibrate_set, replay_angle
 from ladle_twin_ros.params import DEFAULTS, FlowParams
 
@@ -48,6 +48,7 @@ class ChargeReport:
     error_at_mean_c: float
     error_first75_at_mean_c: float
     incomplete: bool = False  # the record ends mid-pour: its c fits part of a pour
+    ladle: str = ""  # its ladle, by the plant's tracking ("": not known)
 
 
 def plot_charge(name: str, record: ChargeRecord, plant: Plant, out: Path,
@@ -100,18 +101,18 @@ class Table:
 def set_table(reports: list[ChargeReport], mean_c: float) -> Table:
     """Tables 3-4 over the set: each charge's best c of the sweep and continuous optimum, and the
     errors at the set's mean c."""
-    table = Table(None, ("charge", "best c (sweep)", "error %", "continuous optimum c", "error %",
+    table = Table(None, ("charge", "ladle", "best c (sweep)", "error %", "continuous optimum c", "error %",
                          "first-75 % error %", f"error % at mean c = {mean_c:.2f}", "first-75 % at mean c"))
     for r in reports:
         cal = r.calibration
         name = r.name + (f" ({INCOMPLETE})" if r.incomplete else "")
-        table.rows.append((name, f"{cal.best_sweep.c:.1f}", f"{cal.best_sweep.error_percent:.2f}",
+        table.rows.append((name, r.ladle, f"{cal.best_sweep.c:.1f}", f"{cal.best_sweep.error_percent:.2f}",
                            f"{cal.optimum.c:.3f}", f"{cal.optimum.error_percent:.2f}",
                            f"{cal.best_sweep.error_percent_first75:.2f}", f"{r.error_at_mean_c:.2f}",
                            f"{r.error_first75_at_mean_c:.2f}"))
     best = np.mean([r.calibration.best_sweep.error_percent for r in reports])
     at_mean = np.mean([r.error_at_mean_c for r in reports])
-    table.rows.append(("average", f"{mean_c:.2f}", f"{best:.2f}", "", "", "", f"{at_mean:.2f}", ""))
+    table.rows.append(("average", "", f"{mean_c:.2f}", f"{best:.2f}", "", "", "", f"{at_mean:.2f}", ""))
     return table
 
 
@@ -138,18 +139,18 @@ def shift_tables(charges: list[ReportCharge], result: SetCalibration, plant: Pla
     for shift in dict.fromkeys(ch.shift for ch in charges if ch.shift is not None):
         own = [ch for ch in charges if ch.shift == shift]
         table = Table(f"{shift}: {len(own)} charges", (
-            "charge", "start s", "end s", "initial HM t", f"error % at c = {c:.2f}", "first-75 %",
+            "charge", "ladle", "start s", "end s", "initial HM t", f"error % at c = {c:.2f}", "first-75 %",
             "optimum c", "incomplete"))
         errors = []
         for ch in own:
             res = replay_angle(ch.record, plant, c, flow)
             errors.append((res.error.error_percent, res.error.error_percent_first75))
-            table.rows.append((ch.name, f"{ch.start:.1f}", f"{ch.end:.1f}",
+            table.rows.append((ch.name, ch.record.ladle.ladle_id, f"{ch.start:.1f}", f"{ch.end:.1f}",
                                f"{res.initial_hm_mass / 1e3:.1f}", f"{res.error.error_percent:.2f}",
                                f"{res.error.error_percent_first75:.2f}",
                                f"{result.charges[ch.name].optimum.c:.3f}", "yes" if ch.incomplete else ""))
         means = np.mean(errors, axis=0)
-        table.rows.append(("shift mean", "", "", "", f"{means[0]:.2f}", f"{means[1]:.2f}", "", ""))
+        table.rows.append(("shift mean", "", "", "", "", f"{means[0]:.2f}", f"{means[1]:.2f}", "", ""))
         out.append(table)
     return out
 
@@ -223,9 +224,6 @@ def plot_charge_panels(name: str, record: ChargeRecord, plant: Plant, calibratio
     return path
 
 
-EPOCH_FROM = 1e9  # s: stamps from here on are the plant's clock (2001 on), drawn as dates
-
-
 def campaign(ladles: dict[str, list[tuple[float, float]]], path: Path) -> tuple[Table, Path]:
     """Each ladle's optimum c over its charges (end stamp s, c; in the order they ended): a table
     of the drift rule's verdict (core.drift) and a figure of c over time, drift marked where it
@@ -238,14 +236,13 @@ def campaign(ladles: dict[str, list[tuple[float, float]]], path: Path) -> tuple[
     table = Table("Campaign: c per ladle", ("ladle", "charges", "latest c", "trend / charge", "drift",
                                              "its next charge's c"))
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    dates = all(end >= EPOCH_FROM for charges in ladles.values() for end, _ in charges)
+    dates = all(stamp_date(end) is not None for charges in ladles.values() for end, _ in charges)
     for ladle, charges in sorted(ladles.items()):
         j = judge([c for _, c in charges])
         trend = f"{j.c_trend_per_charge:+.4f}" if j.c_trend_per_charge is not None else ""
         drift = f"from its charge {j.drift_detected_at_charge}" if j.drift else "no"
         table.rows.append((ladle, str(j.charges), f"{j.c_latest:.3f}", trend, drift, f"{j.c_next:.3f}"))
-        x: list[Any] = [datetime.datetime.fromtimestamp(end, datetime.UTC) if dates else end
-                        for end, _ in charges]
+        x: list[Any] = [stamp_date(end) if dates else end for end, _ in charges]
         line, = ax.plot(x, [c for _, c in charges], "o-", label=ladle)
         if j.drift_detected_at_charge is not None:
             k = j.drift_detected_at_charge - 1
@@ -309,7 +306,7 @@ def write_report(charges: list[ReportCharge], plant: Plant, out: Path, flow: Flo
     for name, rec in records.items():
         at_mean = result.at_mean_c[name]
         reports.append(ChargeReport(name, result.charges[name], at_mean.error_percent,
-                                    at_mean.error_percent_first75, incomplete[name]))
+                                    at_mean.error_percent_first75, incomplete[name], rec.ladle.ladle_id))
         written.append(plot_charge(name, rec, plant, out, flow))
         optimum = result.charges[name].optimum
         caption = (f"{name}: mean error {at_mean.error_percent:.2f} % at the set's c = {result.mean_c:.2f}, "

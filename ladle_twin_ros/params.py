@@ -182,6 +182,7 @@ class PlcBridgeParams(NodeParams):
 @dataclass(frozen=True)
 class HmiServerParams(NodeParams):
     hmi_config: str = ""  # the HMI server YAML ("": config/hmi_reference.yaml)
+    history: str = ""  # a charge history: its known ladles' Ladles/<id>/ from the start (run --history)
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from helpers.ports import free_port
 from ladle_twin_msgs.msg import ChargeSummary
 
 from ladle_twin_ros.core.plant import load_plant
+from ladle_twin_ros.history.store import ChargeRow, History
 from ladle_twin_ros.nodes.common import WRITER_QOS
 from ladle_twin_ros.opcua.certs import (
     CLIENT_URI,
@@ -249,12 +250,17 @@ def test_node_raises_inputs_stale_when_the_twin_is_silent(tmp_path: Path) -> Non
 
 def test_the_node_shows_each_ladle_its_summaries_name(tmp_path: Path) -> None:
     """hmi_server_node hears the shift's summaries (twin/charges, transient-local): LastCharge
-    names the ladle and heat, Ladles/L04/ holds its c over its two charges."""
+    names the ladle and heat, Ladles/L04/ holds its c over its two charges; Ladles/L09/ is there
+    from the start, from the charge history it was given."""
     endpoint = f"opc.tcp://127.0.0.1:{free_port()}/hmi"
     ns = f"/ladles_{free_port()}"
     tree = {"endpoint": endpoint, "crane": "Crane1", "security": {"policies": ["None"], "allow_anonymous": True},
             "alarms": ALARMS}
     (tmp_path / "hmi.yaml").write_text(yaml.safe_dump(tree))
+    history = tmp_path / "history.sqlite"
+    with History(str(history)) as stored:
+        stored.store([ChargeRow("offline", "bags/l09", f"h{k}", 1, 100.0 * k, 100.0 * k + 50.0, ladle_id="L09",
+                                optimum_c=0.3, incomplete=False) for k in range(3)])
     rclpy.init()
     pub_node = rclpy.create_node("summaries", namespace=ns)
     pub = pub_node.create_publisher(ChargeSummary, CHARGES_TOPIC, WRITER_QOS[CHARGES_TOPIC])
@@ -265,8 +271,8 @@ def test_the_node_shows_each_ladle_its_summaries_name(tmp_path: Path) -> None:
         msg.start.sec, msg.end.sec, msg.header.stamp.sec = 1000 * k, 1000 * k + 300, 1000 * k + 300
         pub.publish(msg)
     node = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.nodes.hmi_server_node", "--ros-args",
-                             "-p", f"hmi_config:={tmp_path / 'hmi.yaml'}", "-r", f"__ns:={ns}"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             "-p", f"hmi_config:={tmp_path / 'hmi.yaml'}", "-p", f"history:={history}",
+                             "-r", f"__ns:={ns}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     async def check() -> dict[str, Any]:
         deadline = time.monotonic() + 60
@@ -279,7 +285,7 @@ def test_the_node_shows_each_ladle_its_summaries_name(tmp_path: Path) -> None:
                         if await client.get_node(f"ns={idx};s=Crane1.ChargeCount").read_value() == 2:
                             return {name: await client.get_node(f"ns={idx};s=Crane1.{name}").read_value()
                                     for name in ("LastCharge.LadleId", "LastCharge.HeatId", "Ladles.L04.Charges",
-                                                 "Ladles.L04.OptimumC", "Ladles.L04.CDrift")}
+                                                 "Ladles.L04.OptimumC", "Ladles.L04.CDrift", "Ladles.L09.Charges")}
                         await asyncio.sleep(0.2)
             except (OSError, TimeoutError):
                 await asyncio.sleep(0.5)
@@ -292,7 +298,7 @@ def test_the_node_shows_each_ladle_its_summaries_name(tmp_path: Path) -> None:
         pub_node.destroy_node()
         rclpy.shutdown()
     assert seen == {"LastCharge.LadleId": "L04", "LastCharge.HeatId": "H2", "Ladles.L04.Charges": 2,
-                    "Ladles.L04.OptimumC": 0.29, "Ladles.L04.CDrift": False}
+                    "Ladles.L04.OptimumC": 0.29, "Ladles.L04.CDrift": False, "Ladles.L09.Charges": 3}
 
 
 def test_the_online_estimate_reads_with_its_units(certs: TrialCertificates) -> None:

@@ -557,6 +557,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         # the ladles' own c from the history it stores into (and the twin's own charges)
         overrides.setdefault(FLOW_NODE, {})["history"] = overrides[HISTORY_NODE]["history"]
     nodes = (*nodes, *_plant_servers(args, overrides))
+    if url and HMI_SERVER_NODE in nodes:  # every known ladle on the HMI from the start
+        overrides.setdefault(HMI_SERVER_NODE, {})["history"] = overrides[HISTORY_NODE]["history"]
     if not nodes:
         raise InputError("run: --nodes '' starts none of the twin's nodes; give --plc-config, --hmi-config "
                          "or --foxglove for this host")

@@ -6,9 +6,9 @@ state (the lifecycle's own tracker, from the load cells and the twin's tilt), th
 finished charges (a summary heard again, as a restarted HMI hears the shift, counts once), each
 node's health and its staleness (no diagnostics for ``DIAGNOSTICS_SILENT`` s of wall time), and
 ``Alarms/InputsStale`` (no twin output for the limits' ``stale_after``), and each ladle the
-shift's summaries named (``Ladles/<id>/``: its latest optimum c, the c of its next charge and
-``CDrift``, the drift rule's alarm, core.drift, over its complete charges heard, in the order they
-began; a summary heard again counts once). Each call returns the
+shift's summaries name or a charge history holds (``Ladles/<id>/``: its latest optimum c, the c
+of its next charge and ``CDrift``, the drift rule's alarm, core.drift, over its complete charges,
+in the order they ended; a charge heard again counts once). Each call returns the
 variables to write (names of :func:`ladle_twin_ros.opcua.hmi_server.hmi_variables`, values in
 the HMI's units); ``wall`` arguments are a monotonic wall clock (s).
 """
@@ -16,7 +16,7 @@ the HMI's units); ``wall`` arguments are a monotonic wall clock (s).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 from ladle_twin_ros.core.alarms import AlarmLimits, HeldLimit
@@ -45,7 +45,7 @@ class CraneView:
         self.tracker = ChargeTracker(plant.ladle.empty_mass, charge_capacity(plant), plant.charge_limits)
         self.charge_state = ""
         self.finished: set[tuple[int, float]] = set()  # (charge_id, start) of each summary heard
-        self.ladles: dict[str, dict[float, float]] = {}  # ladle -> start -> optimum c, complete charges
+        self.ladles: dict[str, dict[float, float]] = {}  # ladle -> end stamp -> optimum c, complete charges
 
     def pour(self, t: float, tilt: float, rate: float, poured: float, remaining: float, initial: float,
              pouring: bool, charge_id: int, wall: float) -> dict[str, Any]:
@@ -68,16 +68,14 @@ class CraneView:
 
     def summary(self, charge_id: int, start: float, initial: float, poured: float, mean_percent: float,
                 mean_first75_percent: float, optimum_c: float, incomplete: bool,
-                joined: bool = False, ladle_id: str = "", heat_id: str = "") -> dict[str, Any]:
-        """A finished charge's summary (twin/charges)."""
+                joined: bool = False, ladle_id: str = "", heat_id: str = "",
+                end: float | None = None) -> dict[str, Any]:
+        """A finished charge's summary (twin/charges; ``end`` its end stamp, default its start)."""
         self.finished.add((charge_id, start))
         ladle: dict[str, Any] = {}
         if ladle_id and math.isfinite(optimum_c) and not (incomplete or joined):
-            charges = self.ladles.setdefault(ladle_id, {})
-            charges[start] = optimum_c
-            verdict = judge([charges[t] for t in sorted(charges)])
-            said = (verdict.c_latest, verdict.c_next, verdict.drift, verdict.charges)
-            ladle = {f"{LADLES}/{ladle_id}/{name}": v for name, v in zip(LADLE_VALUES, said, strict=True)}
+            self.ladles.setdefault(ladle_id, {})[start if end is None else end] = optimum_c
+            ladle = self._ladle(ladle_id)
         return {**ladle, "ChargeCount": len(self.finished), "LastCharge/ChargeId": charge_id,
                 "LastCharge/LadleId": ladle_id, "LastCharge/HeatId": heat_id,
                 "LastCharge/InitialMass": initial, "LastCharge/PouredMass": poured,
@@ -85,6 +83,21 @@ class CraneView:
                 "LastCharge/MeanWeightErrorFirst75": mean_first75_percent,
                 "LastCharge/OptimumC": optimum_c, "LastCharge/Incomplete": incomplete,
                 "LastCharge/JoinedMidCharge": joined}
+
+    def known_ladles(self, known: Mapping[str, Iterable[tuple[float, float]]]) -> dict[str, Any]:
+        """The ladles of a charge history (ladle -> its complete charges' end stamps and optimum
+        c): each one's variables. A charge heard again on twin/charges (the same end) is one."""
+        out: dict[str, Any] = {}
+        for ladle_id, charges in known.items():
+            self.ladles.setdefault(ladle_id, {}).update(charges)
+            out.update(self._ladle(ladle_id))
+        return out
+
+    def _ladle(self, ladle_id: str) -> dict[str, Any]:
+        charges = self.ladles[ladle_id]
+        verdict = judge([charges[t] for t in sorted(charges)])
+        said = (verdict.c_latest, verdict.c_next, verdict.drift, verdict.charges)
+        return {f"{LADLES}/{ladle_id}/{name}": v for name, v in zip(LADLE_VALUES, said, strict=True)}
 
     def cells(self, t: float, main_hoist_kg: float, aux_hoist_kg: float) -> dict[str, Any]:
         """A load cell sample (one with a NaN/inf cell tells no ladle)."""

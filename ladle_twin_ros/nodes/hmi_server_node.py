@@ -116,12 +116,17 @@ class CraneFeed:
                                              mean_first75_percent=msg.mean_error_percent_first75,
                                              wall=time.monotonic()), t)
 
+    def show_ladles(self, known: dict[str, list[tuple[float, float]]]) -> None:
+        """The charge history's ladles (their end stamps and optimum c)."""
+        self._write(self.view.known_ladles(known), None)
+
     def on_charge(self, msg: ChargeSummary) -> None:
         """A finished charge (kept by twin/charges: a restarted HMI hears the shift again)."""
         self._write(self.view.summary(msg.charge_id, stamp_seconds(msg.start), msg.initial_mass,
                                       msg.poured_mass, msg.mean_error_percent, msg.mean_error_percent_first75,
                                       msg.optimum_flow_resistance_coefficient, bool(msg.incomplete),
-                                      bool(msg.joined_mid_charge), msg.ladle_id, msg.heat_id),
+                                      bool(msg.joined_mid_charge), msg.ladle_id, msg.heat_id,
+                                      stamp_seconds(msg.end)),
                     stamp_seconds(msg.header.stamp))
 
     def on_estimate(self, msg: FlowEstimate) -> None:
@@ -180,7 +185,24 @@ class HmiServerNode(TwinNode[HmiServerParams]):
                                f"(policies {', '.join(self.config.security.policies)}, anonymous "
                                f"{'allowed' if self.config.security.allow_anonymous else 'refused'})")
         self.feeds = [CraneFeed(self, crane) for crane in self.config.cranes]
+        known = self._known_ladles()
+        for feed in self.feeds:  # ladles move between cranes: each crane's object shows every one
+            feed.show_ladles(known)
         self.create_timer(1.0, self.check_stale)
+
+    def _known_ladles(self) -> dict[str, list[tuple[float, float]]]:
+        """The ladles of the charge history (none without one; a history away: none, said)."""
+        if not self.params.history:
+            return {}
+        from ladle_twin_ros.history import HistoryError  # noqa: PLC0415 (SQLAlchemy with a history only)
+        from ladle_twin_ros.history.store import History  # noqa: PLC0415
+
+        try:
+            with History(self.params.history) as history:
+                return history.ladle_charges()
+        except HistoryError as exc:
+            self.get_logger().error(f"{exc}: the HMI shows the ladles of this shift's charges only")
+            return {}
 
     def write(self, crane: str, values: dict[str, Any], stamp: float | None) -> None:
         """Hand a crane's values to the server thread (never blocks the ROS thread)."""

@@ -93,3 +93,15 @@ def test_each_ladle_named_gets_its_c_and_a_drift_alarm() -> None:
                                 "mean_first75_percent": 1.0, "optimum_c": 0.2, "incomplete": False,
                                 "ladle_id": "L09", **skipped}
         assert not [k for k in view.summary(**args) if k.startswith("Ladles/")]
+
+
+def test_the_historys_ladles_show_from_the_start_and_a_charge_heard_again_is_one() -> None:
+    view = CraneView(PLANT, LIMITS)
+    shown = view.known_ladles({"L02": [(100.0, 0.31), (400.0, 0.30)], "L03": [(250.0, 0.33)]})
+    assert shown["Ladles/L02/Charges"] == 2 and shown["Ladles/L02/OptimumC"] == pytest.approx(0.30)
+    assert shown["Ladles/L03/NextC"] == pytest.approx(0.33)
+    # the history's last L02 charge heard again on twin/charges (its end: 400 s), then a new one
+    again = view.summary(7, 100.0, 3e5, 3e5, 1.0, 1.0, 0.30, False, ladle_id="L02", end=400.0)
+    assert again["Ladles/L02/Charges"] == 2
+    assert view.summary(8, 700.0, 3e5, 3e5, 1.0, 1.0, 0.29, False, ladle_id="L02", end=900.0)[
+        "Ladles/L02/Charges"] == 3

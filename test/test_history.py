@@ -24,6 +24,8 @@ from ladle_twin_ros.cli.history import LISTED
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.history import HistoryError
 from ladle_twin_ros.history.store import SCHEMA_VERSION, ChargeRow, History, history_url
+from ladle_twin_ros.history.store import charges as charges_table
+from ladle_twin_ros.history.store import schema as history_schema
 from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.offline.pipeline import replay_angle, split_charges
 from ladle_twin_ros.offline.synthetic import ChargeSpec, ladle_campaign, write_charge
@@ -124,6 +126,36 @@ def test_a_newer_schema_is_refused(url: str) -> None:
     engine.dispose()
     with pytest.raises(HistoryError, match=f"schema version 99, newer than this twin's {SCHEMA_VERSION}"):
         History(url)
+
+
+def test_a_database_of_schema_1_is_upgraded_in_place(url: str) -> None:
+    """A history a twin of schema 1 wrote (no c_source): opened, it is upgraded (ALTER TABLE),
+    its rows kept, and takes the new column; opened again, nothing more is done."""
+    def columns(table: sa.Table, leave: str = "") -> list[sa.Column[object]]:
+        return [sa.Column(c.name, c.type, primary_key=c.primary_key, nullable=c.nullable,
+                          autoincrement=c.autoincrement) for c in table.columns if c.name != leave]
+
+    v1 = sa.MetaData()
+    sa.Table("charges", v1, *columns(charges_table, "c_source"),
+             sa.UniqueConstraint("source", "crane", "bag_hash", "charge_index", name="one_row_per_charge"))
+    sa.Table("history_schema", v1, *columns(history_schema))
+    engine = sa.create_engine(history_url(url))
+    v1.create_all(engine)
+    with engine.begin() as conn:
+        conn.execute(sa.text("INSERT INTO history_schema (id, version) VALUES (1, 1)"))
+        conn.execute(v1.tables["charges"].insert().values(
+            source="offline", crane="", bag="bags/old", bag_hash="old", charge_index=1, start_s=0.0, end_s=5.0,
+            optimum_c=0.31, twin_version="0.1", stored_at=datetime.datetime.now(datetime.UTC)))
+    engine.dispose()
+    for _ in range(2):
+        with History(url) as history:
+            history.store([_row(2, c=0.32, c_source="ladle")])
+            rows = {r["charge_index"]: r for r in history.charges()}
+    assert (rows[1]["optimum_c"], rows[1]["c_source"]) == (0.31, None) and rows[2]["c_source"] == "ladle"
+    engine = sa.create_engine(history_url(url))
+    with engine.connect() as conn:
+        assert conn.execute(sa.text("SELECT version FROM history_schema")).scalar() == SCHEMA_VERSION == 2
+    engine.dispose()
 
 
 def test_an_unreachable_database_is_one_line(tmp_path: Path) -> None:

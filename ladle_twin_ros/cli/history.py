@@ -52,6 +52,7 @@ def replay_rows(rows: list[dict[str, object]], bag: Path, crane: str, source: st
                       initial_hm_kg=_float(r, "initial_hm_kg"), poured_hm_kg=_float(r, "poured_hm_kg"),
                       mean_error_percent=_float(r, "error_percent"),
                       mean_error_percent_first75=_float(r, "error_percent_first75"), c=_float(r, "c"),
+                      c_source=_text(r, "c_source"),
                       optimum_c=_float(r, "optimum_c"), incomplete=bool(r.get("incomplete")),
                       joined_mid_charge=bool(r.get("joined_mid_charge")),
                       node_restarted=bool(r.get("node_restarted")),

@@ -77,15 +77,12 @@ class IdentityLog:
 
     def of_charge(self, charge: Charge) -> LadleIdentity:
         """The identity ``charge`` takes (the module's rule)."""
-        weighed = charge.weighed_at if charge.weighed_at is not None else charge.hooked_at
         end = charge.ended_at if charge.ended_at is not None else math.inf
-        return self.pick(charge.previous_left_at, weighed, end)
+        return self.pick(charge.previous_left_at, _weighed(charge), end)
 
     def at_weighing(self, charge: Charge) -> LadleIdentity:
         """The identity ``charge`` has by its weighing (rule 1 alone: what a twin knows then)."""
-        weighed = charge.weighed_until if charge.weighed_until is not None else \
-            charge.weighed_at if charge.weighed_at is not None else charge.hooked_at
-        return self.pick(charge.previous_left_at, weighed, weighed)
+        return self.pick(charge.previous_left_at, _weighed(charge), _weighed(charge))
 
     def pick(self, after: float, weighed: float, end: float) -> LadleIdentity:
         """The last identity stamped in [``after``, ``weighed``], else the first in (``weighed``,
@@ -97,6 +94,14 @@ class IdentityLog:
         if upto < len(self._stamps) and self._stamps[upto] < end:
             return self._identities[upto]
         return UNKNOWN_LADLE
+
+
+def _weighed(charge: Charge) -> float:
+    """The stamp by which ``charge`` was weighed: the load cell sample that completed it."""
+    for stamp in (charge.weighed_until, charge.weighed_at):
+        if stamp is not None:
+            return stamp
+    return charge.hooked_at
 
 
 LadleCharges = Mapping[str, Sequence[tuple[float, float]]]  # ladle -> (end stamp s, optimum c) of its charges

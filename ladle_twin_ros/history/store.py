@@ -33,7 +33,7 @@ from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.history import HistoryError
 from ladle_twin_ros.io.stamps import WALL_CLOCK_FROM
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 SOURCES = ("offline", "dds", "live")
 _KEY = ("source", "crane", "bag_hash", "charge_index")
 
@@ -57,6 +57,7 @@ class ChargeRow:
     mean_error_percent: float | None = None
     mean_error_percent_first75: float | None = None
     c: float | None = None  # the c the twin poured with
+    c_source: str | None = None  # where that c came from: "ladle" (its own), "plant", "given" (schema 2)
     optimum_c: float | None = None
     incomplete: bool | None = None
     joined_mid_charge: bool | None = None
@@ -92,6 +93,7 @@ charges = sa.Table(
     sa.Column("mean_error_percent", sa.Float),
     sa.Column("mean_error_percent_first75", sa.Float),
     sa.Column("c", sa.Float),
+    sa.Column("c_source", sa.String(16)),
     sa.Column("optimum_c", sa.Float),
     sa.Column("incomplete", sa.Boolean),
     sa.Column("joined_mid_charge", sa.Boolean),
@@ -108,8 +110,10 @@ schema = sa.Table("history_schema", _metadata,
                   sa.Column("version", sa.Integer, nullable=False))
 SQLITE_BUSY_WAIT = 60.0  # s a writer waits for another's lock on an SQLite file
 CONNECT_TIMEOUT = 10  # s to reach a PostgreSQL server (libpq waits for ever by default)
-# version -> the statements that take a database of the version before to it (none yet: 1 is the first)
-UPGRADES: dict[int, Sequence[str]] = {}
+# version -> the statements that take a database of the version before to it (1 is the first)
+UPGRADES: dict[int, Sequence[str]] = {
+    2: ["ALTER TABLE charges ADD COLUMN c_source VARCHAR(16)"],  # where the c poured with came from
+}
 _FIELDS = [f.name for f in dataclasses.fields(ChargeRow)]
 
 

@@ -268,18 +268,25 @@ class TwinNode(Node, Generic[P]):
         self.accept(CELLS_TOPIC, t)
         return t, hm_mass
 
-    def receive_ladle_id(self, msg: LadleIdentity) -> tuple[float, Identity] | None:
-        """A crane/ladle_id message: its stamp (a tracking that does not stamp: when it was heard,
-        as a bag's log time stands in offline) and identity, or None (counted) for ids that cannot
-        be one. Any order: a charge picks its identity by stamp (core.ladles)."""
-        self.heard(LADLE_ID_TOPIC)
-        stamp = msg.header.stamp
-        t = stamp_seconds(stamp) if stamp.sec or stamp.nanosec else self.get_clock().now().nanoseconds * 1e-9
-        try:
-            return t, Identity(msg.ladle_id, msg.heat_id)
-        except InputError as exc:
-            self.reject("bad_ladle_id", str(exc))
-            return None
+    def follow_ladle_id(self, add: Callable[[float, Identity], None]) -> None:
+        """Hand ``add`` each identity of the plant's ladle tracking (crane/ladle_id, transient-local
+        as written: a node started or restarted mid-charge gets the ladle on the hooks) with its
+        stamp (a tracking that does not stamp: when it was heard, as a bag's log time stands in
+        offline), in any order (a charge picks its identity by stamp, core.ladles); ids that
+        cannot be one are dropped and counted."""
+        def heard(msg: LadleIdentity) -> None:
+            self.heard(LADLE_ID_TOPIC)
+            stamp = msg.header.stamp
+            t = stamp_seconds(stamp) if stamp.sec or stamp.nanosec else \
+                self.get_clock().now().nanoseconds * 1e-9
+            try:
+                identity = Identity(msg.ladle_id, msg.heat_id)
+            except InputError as exc:
+                self.reject("bad_ladle_id", str(exc))
+                return
+            add(t, identity)
+
+        self.create_subscription(LadleIdentity, LADLE_ID_TOPIC, heard, WRITER_QOS[LADLE_ID_TOPIC])
 
     def report(self, rules: CoreReports) -> None:
         """Count the rejections a core object collected and log its notes (then it forgets them)."""

@@ -22,7 +22,7 @@ from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-from ladle_twin_msgs.msg import ChargeSummary, LadleIdentity, LoadCells, PourState, WeightComparison
+from ladle_twin_msgs.msg import ChargeSummary, LoadCells, PourState, WeightComparison
 
 from ladle_twin_ros.core.calibration import fit_charge
 from ladle_twin_ros.core.comparison import ComparisonSample, TrailingComparator
@@ -36,7 +36,6 @@ from ladle_twin_ros.nodes.common import (
     STREAM_QOS,
     TWIN_QOS,
     WARN,
-    WRITER_QOS,
     TwinNode,
     run_node,
     to_stamp,
@@ -47,7 +46,6 @@ from ladle_twin_ros.topics import (
     CHARGES_TOPIC,
     COMPARATOR_NODE,
     COMPARISON_TOPIC,
-    LADLE_ID_TOPIC,
     POUR_TOPIC,
     charge_summary_fields,
 )
@@ -74,8 +72,7 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self._input_wall = time.monotonic()
         self.create_subscription(PourState, POUR_TOPIC, self.on_pour, TWIN_QOS)
         self.create_subscription(LoadCells, CELLS_TOPIC, self.on_cells, STREAM_QOS)
-        # transient-local, as written: a comparator started or restarted mid-charge gets its ladle
-        self.create_subscription(LadleIdentity, LADLE_ID_TOPIC, self.on_ladle_id, WRITER_QOS[LADLE_ID_TOPIC])
+        self.follow_ladle_id(self.shift.add_identity)
         self.expect_input(CELLS_TOPIC)
         self.expect_input(POUR_TOPIC)
         self.latest: WeightComparison | None = None
@@ -114,11 +111,6 @@ class ComparatorNode(TwinNode[ComparatorParams]):
         self._fit_summaries(summaries)
         if on_hooks:  # hooks only (a ladle set down): nothing to compare, and nothing wrong
             self._publish(self.trailing.add_cell(t, measured, next_charge=not self.shift.comparing))
-
-    def on_ladle_id(self, msg: LadleIdentity) -> None:
-        said = self.receive_ladle_id(msg)
-        if said is not None:
-            self.shift.add_identity(*said)
 
     def on_pour(self, msg: PourState) -> None:
         self._input_wall = time.monotonic()

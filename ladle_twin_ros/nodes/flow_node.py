@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 
-from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, LadleAngle, LadleIdentity, LoadCells, PourState
+from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, LadleAngle, LoadCells, PourState
 from sensor_msgs.msg import JointState
 
 from ladle_twin_ros.core.charge_flow import ChargeFlow, FlowSettings, PourOutput
@@ -32,7 +32,6 @@ from ladle_twin_ros.nodes.common import (
     STREAM_QOS,
     TWIN_QOS,
     WARN,
-    WRITER_QOS,
     TwinNode,
     run_node,
     to_stamp,
@@ -45,7 +44,6 @@ from ladle_twin_ros.topics import (
     FLOW_ESTIMATE_TOPIC,
     FLOW_NODE,
     JOINT_STATES_TOPIC,
-    LADLE_ID_TOPIC,
     POUR_TOPIC,
     pour_state_fields,
 )
@@ -60,7 +58,7 @@ class FlowNode(TwinNode[FlowParams]):
                                 self.params.integration_step, self.params.publish_every,
                                 self.params.initial_hm_mass, self.params.weigh_window, self._ladle_charges())
         self.flow = ChargeFlow(self.plant, settings)  # the crane's day, charge by charge
-        self.create_subscription(LadleIdentity, LADLE_ID_TOPIC, self.on_ladle_id, WRITER_QOS[LADLE_ID_TOPIC])
+        self.follow_ladle_id(self.flow.add_identity)
         if self.params.history and self.params.learn_ladle_c:
             self.create_subscription(ChargeSummary, CHARGES_TOPIC, self.on_charge, SHIFT_QOS)
         self.cells_hold = InputWait(self.params.cells_wait)  # the newest tilt held for the load cells
@@ -103,11 +101,6 @@ class FlowNode(TwinNode[FlowParams]):
             return {}
         self.get_logger().info(f"the ladles' own c from {len(known)} ladles' charges in {history.shown_url}")
         return known
-
-    def on_ladle_id(self, msg: LadleIdentity) -> None:
-        said = self.receive_ladle_id(msg)
-        if said is not None:
-            self.flow.add_identity(*said)
 
     def on_charge(self, msg: ChargeSummary) -> None:
         """The twin's own finished charge: its ladle's next charges' c (complete ones, as stored)."""

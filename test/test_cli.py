@@ -207,7 +207,9 @@ def test_report_names_bags_of_the_same_name_apart(tmp_path: Path) -> None:
     table = (out / "report.md").read_text()
     rows = [line for line in table.splitlines() if line.startswith("| site_")]
     assert [r.split("|")[1].strip() for r in rows] == ["site_a_charge", "site_b_charge"], table
-    assert rows[0].split("|")[2].strip() == "0.3" and rows[1].split("|")[2].strip() == "0.4"  # own rows
+    # own rows: each bag's ladle and best c
+    assert [r.split("|")[2].strip() for r in rows] == ["L04", "L07"]
+    assert rows[0].split("|")[3].strip() == "0.3" and rows[1].split("|")[3].strip() == "0.4"
     assert (out / "site_a_charge_fig14.png").is_file() and (out / "site_b_charge_fig14.png").is_file()
 
 

@@ -13,7 +13,7 @@ from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord
-from ladle_twin_ros.offline.pipeline import check_charge, identity_log, split_charges
+from ladle_twin_ros.offline.pipeline import check_charge, split_charges
 from ladle_twin_ros.params import FlowParams, TwinParams, load_twin_params
 from ladle_twin_ros.resources import config_path, share_dir
 from ladle_twin_ros.topics import (
@@ -94,7 +94,7 @@ def checked_charges(record: ChargeRecord, bag: Path, plant: Plant,
     charges: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant, flow.weigh_window)]
     if not charges:  # no pour found: the whole record, its ladle the one named by its first weighing
         t0 = float(record.cells_time[0]) if record.cells_time.size else 0.0
-        whole = dataclasses.replace(record, ladle=identity_log(record).pick(-math.inf, t0, math.inf))
+        whole = dataclasses.replace(record, ladle=record.identities.pick(-math.inf, t0, math.inf))
         charges = [(None, whole)]
     for charge, part in charges:
         try:

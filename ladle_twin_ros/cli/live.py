@@ -46,7 +46,6 @@ from ladle_twin_ros.offline.pipeline import (
     charge_times,
     check_tilts,
     estimate_charge,
-    identity_log,
     poured_marks,
     prediction_error_percent,
     replay_angle,
@@ -158,13 +157,13 @@ def _c_sources(args: argparse.Namespace, charges: list[tuple[Charge | None, Char
     if getattr(args, "attach", False):
         return [(c, "unknown")] * len(charges)
     if args.c is not None or not args.history or args.mode != "angle" \
-            or not any(part.identities for _, part in charges):
+            or not any(len(part.identities) for _, part in charges):
         return [(c, "given" if args.c is not None else "plant")] * len(charges)
     from ladle_twin_ros.history.store import History  # noqa: PLC0415 (SQLAlchemy on demand)
 
     with History(args.history) as history:
         known = history.ladle_charges()
-    return [charge_c(charge, identity_log(part), known, c) if charge is not None else (c, "plant")
+    return [charge_c(charge, part.identities, known, c) if charge is not None else (c, "plant")
             for charge, part in charges]
 
 

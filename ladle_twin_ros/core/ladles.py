@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_left, bisect_right
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 from ladle_twin_ros.core.charges import Charge
@@ -59,13 +59,17 @@ UNKNOWN_LADLE = LadleIdentity()
 class IdentityLog:
     """The identities heard, by stamp (any arrival order); :meth:`of_charge` picks a charge's."""
 
-    def __init__(self, kept: int = IDENTITIES_KEPT) -> None:
-        self.kept = kept
+    def __init__(self, kept: int | None = IDENTITIES_KEPT) -> None:
+        self.kept = kept  # the newest kept (a live node); None: all (a bag's)
         self._stamps: list[float] = []  # sorted; an identity of the same stamp after those before
         self._identities: list[LadleIdentity] = []
 
     def __len__(self) -> int:
         return len(self._stamps)
+
+    def __iter__(self) -> Iterator[tuple[float, LadleIdentity]]:
+        """(stamp, identity) by stamp."""
+        return zip(self._stamps, self._identities, strict=True)
 
     def add(self, time: float, identity: LadleIdentity) -> None:
         """An identity stamped ``time`` (s); one without a ladle id says nothing and is ignored."""
@@ -73,7 +77,8 @@ class IdentityLog:
             k = bisect_right(self._stamps, time)
             self._stamps.insert(k, time)
             self._identities.insert(k, identity)
-            del self._stamps[:-self.kept], self._identities[:-self.kept]
+            if self.kept is not None:
+                del self._stamps[:-self.kept], self._identities[:-self.kept]
 
     def of_charge(self, charge: Charge) -> LadleIdentity:
         """The identity ``charge`` takes (the module's rule)."""

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ladle_twin_ros.core.comparison import measured_hm_mass
-from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, LadleIdentity
+from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, IdentityLog, LadleIdentity
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.bag import BagError, BagMessage, bag_topics, read_messages
@@ -44,9 +44,9 @@ class ChargeRecord:
     rejected: dict[str, int] = field(default_factory=dict)
     # kg, the HM left at the first sample of a charge the twin joined mid-pour (None: weigh it)
     joined_hm_mass: float | None = None
-    # (stamp, identity) of the plant's ladle tracking (crane/ladle_id), by stamp: a charge's is
-    # picked from them (core.ladles), so a charge's part keeps all of them
-    identities: tuple[tuple[float, LadleIdentity], ...] = ()
+    # the plant's ladle tracking (crane/ladle_id), every identity of the bag: a charge's is picked
+    # from them by stamps (core.ladles), so a charge's part shares them all (read only)
+    identities: IdentityLog = field(default_factory=lambda: IdentityLog(kept=None))
     ladle: LadleIdentity = UNKNOWN_LADLE  # a charge's part: the identity it took
 
     def measured_hm(self, plant: Plant) -> FloatArray:
@@ -157,12 +157,12 @@ def charge_record(inputs: list[tuple[str, BagMessage]], path: Path, namespace: s
     cells: list[tuple[float, float, float]] = []
     hoist: list[tuple[float, float, float, float, float]] = []
     last: dict[str, float] = {}
-    identities: list[tuple[float, LadleIdentity]] = []
+    identities = IdentityLog(kept=None)
     for topic, item in inputs:
         t = message_stamp(item)
         if topic == LADLE_ID_TOPIC:  # by stamp, any order
             try:
-                identities.append((t, ladle_identity(item)))
+                identities.add(t, ladle_identity(item))
             except InputError:
                 rejected[f"{topic}:bad_ladle_id"] += 1
             continue
@@ -187,9 +187,8 @@ def charge_record(inputs: list[tuple[str, BagMessage]], path: Path, namespace: s
     a = np.array(angles, dtype=float).reshape(-1, 2)
     c = np.array(cells, dtype=float).reshape(-1, 3)
     h = np.array(hoist, dtype=float).reshape(-1, 5)
-    known = sorted(((t, i) for t, i in identities if i.known), key=lambda ti: ti[0])
     return ChargeRecord(a[:, 0], a[:, 1], c[:, 0], c[:, 1], c[:, 2], h[:, 0], h[:, 1:], dict(rejected),
-                        identities=tuple(known))
+                        identities=identities)
 
 
 def check_replayable(record: ChargeRecord, mode: str, path: Path, namespace: str = "") -> None:

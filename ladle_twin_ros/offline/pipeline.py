@@ -31,7 +31,6 @@ from ladle_twin_ros.core.flow_estimator import (
     ShiftEstimator,
 )
 from ladle_twin_ros.core.ladle_geometry import charge_capacity, tables_for
-from ladle_twin_ros.core.ladles import IdentityLog
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
 from ladle_twin_ros.core.validation import InputError
@@ -135,7 +134,6 @@ def split_charges(record: ChargeRecord, plant: Plant,
             tracker.add_cells(t, value)
     end = events[-1][0] if events else 0.0
     tracker.finish(end)
-    identities = identity_log(record)
     out = []
     for charge in tracker.charges:
         assert charge.ended_at is not None
@@ -143,17 +141,10 @@ def split_charges(record: ChargeRecord, plant: Plant,
         stop = charge.ended_at if charge.end_reason != "the stream ended" else math.inf
         if charge.setting_down_at is not None:
             stop = charge.setting_down_at
-        part = dataclasses.replace(record.between(charge.hooked_at, stop), ladle=identities.of_charge(charge))
+        part = record.between(charge.hooked_at, stop)
+        part = dataclasses.replace(part, ladle=record.identities.of_charge(charge))
         out.append((charge, _followed(charge, part)))
     return out
-
-
-def identity_log(record: ChargeRecord) -> IdentityLog:
-    """The record's ladle identities, for :meth:`~ladle_twin_ros.core.ladles.IdentityLog.of_charge`."""
-    log = IdentityLog(max(len(record.identities), 1))
-    for t, identity in record.identities:
-        log.add(t, identity)
-    return log
 
 
 def _followed(charge: Charge, part: ChargeRecord) -> ChargeRecord:

@@ -16,8 +16,14 @@ from ladle_twin_ros.core.charges import INCOMPLETE, Charge
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.charge import ChargeRecord, check_replayable, read_charge
-from ladle_twin_ros.offline.pipeline import calibrate_set, charge_times, initial_hm, replay_angle
-from ladle_twin_ros.offline.report import ReportCharge, charge_names, write_report
+from ladle_twin_ros.offline.pipeline import (
+    SetCalibration,
+    calibrate_set,
+    charge_times,
+    initial_hm,
+    replay_angle,
+)
+from ladle_twin_ros.offline.report import ReportCharge, calibrate_report, charge_names, write_report
 from ladle_twin_ros.params import FlowParams
 
 
@@ -50,6 +56,13 @@ def calibrate(bags: list[Path], plant: Plant, namespace: str, flow: FlowParams,
         result = calibrate_set(records, plant, flow, shown.update)
     finally:
         shown.close()
+    return calibration_json(found, keys, result, plant, flow)
+
+
+def calibration_json(found: list[tuple[Path, Charge | None, ChargeRecord]], keys: list[str],
+                     result: SetCalibration, plant: Plant, flow: FlowParams) -> dict[str, object]:
+    """``calibrate --json``: per bag of ``found`` its ``charges`` from ``result`` (each charge by
+    its key of ``keys``; a bag of one charge: that charge's keys at the bag's level too)."""
     per_bag: dict[str, dict[str, object]] = {}
     for key, (bag, charge, part) in zip(keys, found, strict=True):
         cal, at_mean = result.charges[key], result.at_mean_c[key]
@@ -118,17 +131,19 @@ def report_bags(bags: list[Path], plant: Plant, out: Path, flow: FlowParams,
         name = f"{shift}_charge_{charge.charge_id}" if shift and charge else names[bag]
         charges.append(ReportCharge(name, part, shift, *charge_times(charge, part),
                                     bool(charge and charge.incomplete)))
-    ladles = None
-    if history:
-        from ladle_twin_ros.cli.history import calibration_rows, store  # noqa: PLC0415 (SQLAlchemy on demand)
-        from ladle_twin_ros.history.store import History  # noqa: PLC0415
-
-        store(history, calibration_rows(calibrate(bags, plant, namespace, flow), namespace))
-        with History(history) as stored:
-            ladles = stored.ladle_charges()
     shown = Progress("report", 2 * len(charges), "steps", progress, line="step {done:.0f} of {total:.0f}")
     try:
-        return write_report(charges, plant, out, flow, shown.update, ladles)
+        result = calibrate_report(charges, plant, flow, shown.update)
+        ladles = None
+        if history:  # the calibration's charges stored (as calibrate's), then the campaign from all
+            from ladle_twin_ros.cli.history import calibration_rows, store  # noqa: PLC0415 (SQLAlchemy on demand)
+            from ladle_twin_ros.history.store import History  # noqa: PLC0415
+
+            table = calibration_json(found, [ch.name for ch in charges], result, plant, flow)
+            store(history, calibration_rows(table, namespace))
+            with History(history) as stored:
+                ladles = stored.ladle_charges()
+        return write_report(charges, result, plant, out, flow, shown.update, ladles)
     finally:
         shown.close()
 

@@ -283,14 +283,21 @@ def write_html(path: Path, title: str, tables: list[Table], figures: list[tuple[
     return path
 
 
-def write_report(charges: list[ReportCharge], plant: Plant, out: Path, flow: FlowParams = DEFAULTS.flow_node,
-                 each: Callable[[int, str], None] | None = None,
+def calibrate_report(charges: list[ReportCharge], plant: Plant, flow: FlowParams = DEFAULTS.flow_node,
+                     each: Callable[[int, str], None] | None = None) -> SetCalibration:
+    """The set's calibration (Tables 3-4) by the charges' names; ``each`` is told the charges done."""
+    return calibrate_set({ch.name: ch.record for ch in charges}, plant, flow,
+                         None if each is None else lambda k: each(k, "calibrating"))
+
+
+def write_report(charges: list[ReportCharge], result: SetCalibration, plant: Plant, out: Path,
+                 flow: FlowParams = DEFAULTS.flow_node, each: Callable[[int, str], None] | None = None,
                  ladles: dict[str, list[tuple[float, float]]] | None = None) -> list[Path]:
-    """Calibrate the set, draw each charge's Fig. 14 panel and its stacked panels, write
-    ``out/report.md`` (Tables 3-4, and a table per shift bag) and ``out/report.html``; the files
-    written. ``each`` is told the steps done (a calibration, then a drawing per charge: twice
-    the charges in all) and what it does. ``ladles`` (a charge history's, ladle -> its charges'
-    end stamps and optimum c): the campaign page too."""
+    """Draw each charge's Fig. 14 panel and its stacked panels and write ``out/report.md``
+    (Tables 3-4 of ``result``, :func:`calibrate_report`, and a table per shift bag) and
+    ``out/report.html``; the files written. ``each`` is told the steps done after the
+    calibration's (a drawing per charge: twice the charges in all) and what it does. ``ladles``
+    (a charge history's, ladle -> its charges' end stamps and optimum c): the campaign page too."""
     out.mkdir(parents=True, exist_ok=True)
     records = {ch.name: ch.record for ch in charges}
     incomplete = {ch.name: ch.incomplete for ch in charges}
@@ -298,8 +305,6 @@ def write_report(charges: list[ReportCharge], plant: Plant, out: Path, flow: Flo
     def told(done: int, doing: str) -> None:
         if each is not None:
             each(done, doing)
-
-    result = calibrate_set(records, plant, flow, lambda k: told(k, "calibrating"))
     reports = []
     written = []
     figures = []

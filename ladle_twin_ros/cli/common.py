@@ -76,6 +76,12 @@ def twin_params(args: argparse.Namespace) -> TwinParams:
     return params
 
 
+def history_of(args: argparse.Namespace, params: TwinParams | None = None) -> str | None:
+    """The charge history a command keeps its charges in: ``--history``, else the params file's
+    ``history_node: history`` (None: none)."""
+    return args.history or (params or twin_params(args)).history_node.history or None
+
+
 def check_graph_config(args: argparse.Namespace) -> TwinParams:
     """What the nodes will load, checked before any of them starts (a node that cannot start
     would only print a traceback into its log and be restarted in vain)."""

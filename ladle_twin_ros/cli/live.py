@@ -21,6 +21,7 @@ from ladle_twin_ros.cli.common import (
     EXIT_FAILED,
     check_graph_config,
     checked_charges,
+    history_of,
     params_file,
     plant_of,
     stop_signal,
@@ -78,7 +79,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     args.estimate_c = args.estimate_c or args.adapt_c  # the flow follows the estimator's c
     _check_replay_args(args)
     params = check_graph_config(args)
-    args.history = args.history or params.history_node.history or None  # the params file's, unless given
+    args.history = history_of(args, params)
     bag_ns = args.namespace if args.bag_namespace is None else args.bag_namespace
     # the whole bag is read and checked before anything runs (before any node starts, live)
     inputs = read_inputs(bag, bag_ns)
@@ -547,7 +548,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides[PLC_BRIDGE_NODE] = {"plc_config": str(Path(args.plc_config).resolve())}
     if args.pour_control:
         nodes = (*nodes, POUR_CONTROLLER_NODE)
-    url = args.history or params.history_node.history  # --history, else the params file's
+    url = history_of(args, params)
     if url:
         nodes = (*nodes, HISTORY_NODE)
         given = _history_overrides(url, args.namespace)

@@ -9,7 +9,7 @@ import shutil
 from pathlib import Path
 
 from ladle_twin_ros.cli import build_parser
-from ladle_twin_ros.cli.common import checked_charges, plant_of, sample_bags, twin_params
+from ladle_twin_ros.cli.common import checked_charges, history_of, plant_of, sample_bags, twin_params
 from ladle_twin_ros.cli.live import cmd_replay
 from ladle_twin_ros.cli.progress import Mode, Progress
 from ladle_twin_ros.core.charges import INCOMPLETE, Charge
@@ -95,7 +95,7 @@ def calibration_json(found: list[tuple[Path, Charge | None, ChargeRecord]], keys
 def cmd_calibrate(args: argparse.Namespace) -> int:
     result = calibrate([Path(b) for b in args.bags], plant_of(args), args.namespace, angle_flow(args),
                        args.progress)
-    url = args.history or twin_params(args).history_node.history  # the params file's, unless given
+    url = history_of(args)
     if url:
         from ladle_twin_ros.cli.history import calibration_rows, store  # noqa: PLC0415 (SQLAlchemy on demand)
 
@@ -149,7 +149,7 @@ def report_bags(bags: list[Path], plant: Plant, out: Path, flow: FlowParams,
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    url = args.history or twin_params(args).history_node.history or None  # the params file's, unless given
+    url = history_of(args)
     for path in report_bags([Path(b) for b in args.bags], plant_of(args), Path(args.out), angle_flow(args),
                             args.namespace, args.progress, url):
         print(f"wrote {path}")

@@ -268,6 +268,24 @@ class TwinNode(Node, Generic[P]):
         self.accept(CELLS_TOPIC, t)
         return t, hm_mass
 
+    def known_ladles(self, url: str, without: str) -> tuple[dict[str, list[tuple[float, float]]], str]:
+        """Each ladle's charges that tell its c in the charge history at ``url`` (none without
+        one), and why there are none when the history is away ("" else; logged as an error with
+        ``without``: what the node does instead)."""
+        if not url:
+            return {}, ""
+        from ladle_twin_ros.history import HistoryError  # noqa: PLC0415 (SQLAlchemy with a history only)
+        from ladle_twin_ros.history.store import History  # noqa: PLC0415
+
+        try:
+            with History(url) as history:
+                known = history.ladle_charges()
+        except HistoryError as exc:
+            self.get_logger().error(f"{exc}: {without}")
+            return {}, str(exc)
+        self.get_logger().info(f"{len(known)} ladles' charges from {history.shown_url}")
+        return known, ""
+
     def follow_ladle_id(self, add: Callable[[float, Identity], None]) -> None:
         """Hand ``add`` each identity of the plant's ladle tracking (crane/ladle_id, transient-local
         as written: a node started or restarted mid-charge gets the ladle on the hooks) with its

@@ -53,10 +53,11 @@ class FlowNode(TwinNode[FlowParams]):
     def __init__(self) -> None:
         super().__init__(FLOW_NODE, FlowParams)
         self.mode = self.params.mode
-        self.history_error = ""
+        without = "every charge pours at the configured c"
+        known, self.history_error = self.known_ladles(self.params.history, without)
         settings = FlowSettings(self.mode, self.params.coefficient(self.plant.flow_resistance_coefficient),
                                 self.params.integration_step, self.params.publish_every,
-                                self.params.initial_hm_mass, self.params.weigh_window, self._ladle_charges())
+                                self.params.initial_hm_mass, self.params.weigh_window, known)
         self.flow = ChargeFlow(self.plant, settings)  # the crane's day, charge by charge
         self.follow_ladle_id(self.flow.add_identity)
         if self.params.history and self.params.learn_ladle_c:
@@ -84,23 +85,6 @@ class FlowNode(TwinNode[FlowParams]):
             except (KeyError, TypeError, ValueError) as exc:
                 self.get_logger().error(f"checkpoint {self.checkpoints.path} unusable ({exc}): "
                                         "starting clean")
-
-    def _ladle_charges(self) -> dict[str, list[tuple[float, float]]]:
-        """The ladles' charges in the history (none without one; a history away: none, said)."""
-        if not self.params.history:
-            return {}
-        from ladle_twin_ros.history import HistoryError  # noqa: PLC0415 (SQLAlchemy with a history only)
-        from ladle_twin_ros.history.store import History  # noqa: PLC0415
-
-        try:
-            with History(self.params.history) as history:
-                known = history.ladle_charges()
-        except HistoryError as exc:
-            self.history_error = str(exc)
-            self.get_logger().error(f"{exc}: every charge pours at the configured c")
-            return {}
-        self.get_logger().info(f"the ladles' own c from {len(known)} ladles' charges in {history.shown_url}")
-        return known
 
     def on_charge(self, msg: ChargeSummary) -> None:
         """The twin's own finished charge: its ladle's next charges' c (complete ones, as stored)."""

@@ -185,24 +185,10 @@ class HmiServerNode(TwinNode[HmiServerParams]):
                                f"(policies {', '.join(self.config.security.policies)}, anonymous "
                                f"{'allowed' if self.config.security.allow_anonymous else 'refused'})")
         self.feeds = [CraneFeed(self, crane) for crane in self.config.cranes]
-        known = self._known_ladles()
+        known, _ = self.known_ladles(self.params.history, "the HMI shows this shift's ladles only")
         for feed in self.feeds:  # ladles move between cranes: each crane's object shows every one
             feed.show_ladles(known)
         self.create_timer(1.0, self.check_stale)
-
-    def _known_ladles(self) -> dict[str, list[tuple[float, float]]]:
-        """The ladles of the charge history (none without one; a history away: none, said)."""
-        if not self.params.history:
-            return {}
-        from ladle_twin_ros.history import HistoryError  # noqa: PLC0415 (SQLAlchemy with a history only)
-        from ladle_twin_ros.history.store import History  # noqa: PLC0415
-
-        try:
-            with History(self.params.history) as history:
-                return history.ladle_charges()
-        except HistoryError as exc:
-            self.get_logger().error(f"{exc}: the HMI shows the ladles of this shift's charges only")
-            return {}
 
     def write(self, crane: str, values: dict[str, Any], stamp: float | None) -> None:
         """Hand a crane's values to the server thread (never blocks the ROS thread)."""

@@ -27,6 +27,11 @@
   <exec_depend>python3-sqlalchemy</exec_depend>
   <!-- the charge history as Parquet files (PyPI: pyarrow) -->
   <exec_depend>python3-pyarrow-pip</exec_depend>
+  <!-- the offline pour's inner loop, compiled -->
+  <exec_depend>python3-numba</exec_depend>
+  <!-- `ladle-twin batch` on Dask distributed (PyPI: dask, distributed) -->
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
   <!-- From PyPI (rosdep pip keys; if your rosdep sources lack them:
        pip install pybullet==3.2.7 rosbags==0.11.9 mcap==1.6.0 asyncua==2.1.0 foxglove-sdk==0.30.3):
        the physics engine, bag reading, MCAP writing (with CRCs), the PLC bridge / HMI server

@@ -5,8 +5,10 @@ servers): ``pytest -m "not slow"`` runs the pure core in seconds."""
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 
 import pytest
+from helpers.postgres import PostgresServer, pg_bin, postgres_server
 
 from ladle_twin_ros.graph.domains import claim_domain
 
@@ -18,6 +20,15 @@ def _ros_domain() -> None:
     if "ROS_DOMAIN_ID" not in os.environ:
         os.environ["ROS_DOMAIN_ID"] = str(claim_domain(0))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+@pytest.fixture(scope="module")
+def postgres() -> Iterator[PostgresServer]:
+    """A real PostgreSQL server on loopback, started for the test module (skipped without one)."""
+    if pg_bin() is None:
+        pytest.skip("no PostgreSQL server installed (Debian package postgresql; .ci/run installs it)")
+    with postgres_server() as server:
+        yield server
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

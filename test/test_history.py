@@ -9,7 +9,6 @@ import json
 import subprocess
 import sys
 import uuid
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ import pytest
 import sqlalchemy as sa
 from helpers.foreign_bag import write_foreign_copy, write_foreign_shift
 from helpers.ports import free_port
-from helpers.postgres import PostgresServer, pg_bin, postgres_server
+from helpers.postgres import PostgresServer
 
 from ladle_twin_ros.cli.history import LISTED
 from ladle_twin_ros.core.plant import load_plant
@@ -31,14 +30,6 @@ from ladle_twin_ros.offline.pipeline import replay_angle, split_charges
 from ladle_twin_ros.offline.synthetic import ChargeSpec, ladle_campaign, write_charge
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
-
-
-@pytest.fixture(scope="module")
-def postgres() -> Iterator[PostgresServer]:
-    if pg_bin() is None:
-        pytest.skip("no PostgreSQL server installed (Debian package postgresql; .ci/run installs it)")
-    with postgres_server() as server:
-        yield server
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])

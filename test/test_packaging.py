@@ -20,11 +20,13 @@ DECLARED_AS = {
     "yaml": "python3-yaml", "matplotlib": "python3-matplotlib", "pybullet": "python3-pybullet-pip",
     "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "asyncua": "python3-asyncua-pip",
     "foxglove": "python3-foxglove-sdk-pip", "cryptography": "python3-asyncua-pip",
-    "sqlalchemy": "python3-sqlalchemy", "pyarrow": "python3-pyarrow-pip",
+    "sqlalchemy": "python3-sqlalchemy", "pyarrow": "python3-pyarrow-pip", "numba": "python3-numba",
+    "distributed": "python3-distributed-pip", "dask": "python3-dask-pip",
 }
 PIP_NAMES = {"python3-pybullet-pip": "pybullet", "python3-rosbags-pip": "rosbags", "python3-mcap-pip": "mcap",
              "python3-asyncua-pip": "asyncua", "python3-foxglove-sdk-pip": "foxglove-sdk",
-             "python3-pyarrow-pip": "pyarrow"}
+             "python3-pyarrow-pip": "pyarrow", "python3-dask-pip": "dask",
+             "python3-distributed-pip": "distributed"}
 
 
 def _imports() -> set[str]:

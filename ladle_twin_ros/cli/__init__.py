@@ -33,6 +33,7 @@ from ladle_twin_ros.graph import GraphError
 from ladle_twin_ros.graph.domains import MAX_DOMAIN_ID
 from ladle_twin_ros.history import HistoryError
 from ladle_twin_ros.io.bag import BagError
+from ladle_twin_ros.offline.batch import BatchError
 from ladle_twin_ros.topics import ESTIMATOR_NODE, TWIN_NODES, normalize_namespace
 
 
@@ -61,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--json", action="store_true")
     _history_arg(calibrate)
     _add_history(sub)
+    _add_batch(sub)
     report = _offline_command(sub, "report", "Fig. 14 style PNGs and a markdown table")
     report.add_argument("--out", default="out")
     report.add_argument("--history", metavar="URL",
@@ -232,6 +234,32 @@ def _add_history(sub: Any) -> None:
     history.set_defaults(func=_command("history", "cmd_history"))
 
 
+def _add_batch(sub: Any) -> None:
+    batch = sub.add_parser("batch", help="every charge of many bags replayed offline and calibrated on Dask, "
+                                         "into the charge history")
+    batch.add_argument("bags", nargs="+", metavar="BAG_OR_DIR",
+                       help="bags (rosbag2 folders, .mcap or .db3 files) and folders searched for them")
+    batch.add_argument("--history", metavar="URL", help="the charge history to store them in (default: the "
+                                                        "params file's history_node: history)")
+    cluster = batch.add_mutually_exclusive_group()
+    cluster.add_argument("--workers", type=int, default=None, metavar="N",
+                         help="worker processes of a Dask LocalCluster on this machine (default: one a core)")
+    cluster.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                         help="an existing Dask cluster's scheduler (`dask scheduler` + `dask worker` on the "
+                              "plant's machines; each worker reads the bags at the paths given here)")
+    batch.add_argument("--mode", choices=("angle", "hoist"), default="angle")
+    batch.add_argument("--force", action="store_true",
+                       help="replay the bags this twin version has already stored too (e.g. after a change "
+                            "of the plant config, which the history does not record)")
+    batch.add_argument("--json", action="store_true",
+                       help='print {"bags", "charges", "stored", "skipped", "failed": [{"bag", "error"}], '
+                            '"cpu_s"}')
+    _namespace_arg(batch)
+    _params_arg(batch)
+    _progress_arg(batch)
+    batch.set_defaults(func=_command("batch", "cmd_batch"))
+
+
 def _history_arg(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--history", metavar="URL", help="store every charge in this charge history: an "
                                                         "SQLite file's path, or postgresql://user@host/db")
@@ -333,7 +361,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: ladle-twin {args.command}: internal error (a bug; please report it with the "
               "traceback above)", file=sys.stderr)
         return EXIT_FAILED
-    except (GraphError, HistoryError) as exc:
+    except (GraphError, HistoryError, BatchError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except OSError as exc:  # the machine's part: a port in use (configuration), a disk full, ...

@@ -4,17 +4,12 @@ the sample bags, the exit codes."""
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
 import signal
 from pathlib import Path
 
-from ladle_twin_ros.core.charges import Charge
 from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
-from ladle_twin_ros.io.charge import ChargeRecord
-from ladle_twin_ros.offline.pipeline import check_charge, split_charges
-from ladle_twin_ros.params import FlowParams, TwinParams, load_twin_params
+from ladle_twin_ros.params import TwinParams, load_twin_params
 from ladle_twin_ros.resources import config_path, share_dir
 from ladle_twin_ros.topics import (
     CRANE_MODEL_NODE,
@@ -91,21 +86,3 @@ def check_graph_config(args: argparse.Namespace) -> TwinParams:
 
 def params_file(args: argparse.Namespace) -> Path:
     return Path(args.params) if args.params else config_path("twin.yaml")
-
-
-def checked_charges(record: ChargeRecord, bag: Path, plant: Plant,
-                    flow: FlowParams) -> list[tuple[Charge | None, ChargeRecord]]:
-    """The charges of a bag's record (one with no pour found: the whole record), each checked
-    for what a replay needs; the error names the bag, and the charge when there are several."""
-    charges: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant, flow.weigh_window)]
-    if not charges:  # no pour found: the whole record, its ladle the one named by its first weighing
-        t0 = float(record.cells_time[0]) if record.cells_time.size else 0.0
-        whole = dataclasses.replace(record, ladle=record.identities.pick(-math.inf, t0, math.inf))
-        charges = [(None, whole)]
-    for charge, part in charges:
-        try:
-            check_charge(part, plant, flow)
-        except InputError as exc:
-            where = f" charge {charge.charge_id}" if charge is not None and len(charges) > 1 else ""
-            raise InputError(f"{bag}{where}: {exc}") from None
-    return charges

@@ -22,8 +22,11 @@ from ladle_twin_ros.history.store import (
     ChargeRow,
     History,
     bag_content_hash,
+    charge_rows,
     charges,
     ladle_charges,
+    row_float,
+    row_text,
     shown_url,
 )
 from ladle_twin_ros.io.stamps import stamp_date
@@ -32,33 +35,9 @@ from ladle_twin_ros.io.stamps import stamp_date
 LISTED = tuple(column.name for column in charges.columns if column.name not in ("id", "bag_hash"))
 
 
-def _float(row: Mapping[str, object], key: str) -> float | None:
-    value = row.get(key)
-    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
-
-
-def _text(row: Mapping[str, object], key: str) -> str | None:
-    """A row's id, None when it has none (a row stored again keeps the one it has)."""
-    value = row.get(key)
-    return str(value) if value else None
-
-
 def replay_rows(rows: list[dict[str, object]], bag: Path, crane: str, source: str) -> list[ChargeRow]:
     """``replay --json``'s charge rows as the history keeps them."""
-    digest = bag_content_hash(bag)
-    return [ChargeRow(source=source, bag=str(bag), bag_hash=digest, charge_index=int(str(r["charge_id"])),
-                      start_s=float(str(r["start_s"])), end_s=float(str(r["end_s"])), crane=crane,
-                      ladle_id=_text(r, "ladle_id"), heat_id=_text(r, "heat_id"),
-                      initial_hm_kg=_float(r, "initial_hm_kg"), poured_hm_kg=_float(r, "poured_hm_kg"),
-                      mean_error_percent=_float(r, "error_percent"),
-                      mean_error_percent_first75=_float(r, "error_percent_first75"), c=_float(r, "c"),
-                      c_source=_text(r, "c_source"),
-                      optimum_c=_float(r, "optimum_c"), incomplete=bool(r.get("incomplete")),
-                      joined_mid_charge=bool(r.get("joined_mid_charge")),
-                      node_restarted=bool(r.get("node_restarted")),
-                      inputs_missing=bool(r.get("inputs_missing")),
-                      end_reason=str(r.get("end_reason", "")), twin_version=__version__)
-            for r in rows]
+    return charge_rows(rows, str(bag), bag_content_hash(bag), crane, source, __version__)
 
 
 def calibration_rows(result: Mapping[str, Any], crane: str) -> list[ChargeRow]:
@@ -69,8 +48,8 @@ def calibration_rows(result: Mapping[str, Any], crane: str) -> list[ChargeRow]:
         digest = bag_content_hash(Path(bag))
         out += [ChargeRow(source="offline", bag=bag, bag_hash=digest, charge_index=int(r["charge_id"]),
                           start_s=float(r["start_s"]), end_s=float(r["end_s"]), crane=crane,
-                          ladle_id=_text(r, "ladle_id"), heat_id=_text(r, "heat_id"),
-                          initial_hm_kg=_float(r, "initial_hm_kg"), optimum_c=_float(r, "optimum_c"),
+                          ladle_id=row_text(r, "ladle_id"), heat_id=row_text(r, "heat_id"),
+                          initial_hm_kg=row_float(r, "initial_hm_kg"), optimum_c=row_float(r, "optimum_c"),
                           incomplete=bool(r["incomplete"]), twin_version=__version__)
                 for r in entry["charges"]]
     return out

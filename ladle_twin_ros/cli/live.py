@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -20,7 +19,6 @@ from ladle_twin_ros.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
     check_graph_config,
-    checked_charges,
     history_of,
     params_file,
     plant_of,
@@ -29,9 +27,8 @@ from ladle_twin_ros.cli.common import (
 from ladle_twin_ros.cli.progress import Progress
 from ladle_twin_ros.core.calibration import OfflineResult
 from ladle_twin_ros.core.charges import INCOMPLETE, Charge
-from ladle_twin_ros.core.flow import STAMP_TOLERANCE
 from ladle_twin_ros.core.flow_estimator import EstimatorSettings
-from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, LadleIdentity, charge_c
+from ladle_twin_ros.core.ladles import LadleIdentity
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError, finite_or_none
 from ladle_twin_ros.graph.domains import isolate
@@ -43,15 +40,14 @@ from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.offline.pipeline import (
     POURED_MARKS,
     EstimationResult,
-    calibrate_record,
     charge_times,
     check_tilts,
+    checked_charges,
     estimate_charge,
     poured_marks,
     prediction_error_percent,
-    replay_angle,
-    replay_hoist_charges,
 )
+from ladle_twin_ros.offline.rows import charge_cs, charge_row, offline_row, optimum_c, replay_offline
 from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.topics import (
     COMPARATOR_NODE,
@@ -112,30 +108,30 @@ def _check_replay_args(args: argparse.Namespace) -> None:
 def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: TwinParams,
                     charges: list[tuple[Charge | None, ChargeRecord]], plant: Plant) -> int:
     """``replay --offline``: each charge through the in-process pipeline, at its ladle's own c
-    when the history knows the ladle (angle mode)."""
+    when the history knows the ladle (angle mode), and its optimum c."""
     c = params.flow_node.coefficient(plant.flow_resistance_coefficient)
-    rows = []
+    sources = _c_sources(args, charges, c)
     shown = Progress("replay", len(charges), "charges", args.progress,
                      line="charge {done:.0f} of {total:.0f}")
-    hoisted = replay_hoist_charges(record, charges, plant, c, params) if args.mode == "hoist" else None
-    sources = _c_sources(args, charges, c)
-    for k, (charge, part) in enumerate(charges):
-        res = replay_angle(part, plant, sources[k][0], params.flow_node) if hoisted is None else hoisted[k]
-        rows.append((charge, part, res))
-        shown.update(len(rows))
-    shown.close()
+    try:
+        replayed = replay_offline(record, charges, plant, params, sources, each=shown.update)
+    finally:
+        shown.close()
+    rows = [(charge, part, res) for (charge, part), (res, _) in zip(charges, replayed, strict=True)]
+    optima = [optimum for _, optimum in replayed]
     if args.record:
-        write_offline_outputs(Path(args.record), [_replayed(k, charge, part, res, plant, params)
-                                                  for k, (charge, part, res) in enumerate(rows, 1)],
+        write_offline_outputs(Path(args.record), [_replayed(k, charge, part, res, plant, optimum)
+                                                  for k, ((charge, part, res), optimum)
+                                                  in enumerate(zip(rows, optima, strict=True), 1)],
                               plant, args.namespace)
     estimates = [estimate_charge(part, plant, params.flow_node, _estimator_settings(params, plant),
                                  params.estimator_node.publish_every)
                  if args.estimate_c else None for _, part, _ in rows]
     if args.json or args.history:
-        table = [{**_charge_json(k, charge, part, res, plant, params), "c_source": source,
+        table = [{**offline_row(k, charge, part, res, plant, optimum), "c_source": source,
                   **(_estimate_json(est) if est is not None else {})}
-                 for k, ((charge, part, res), est, (_, source)) in enumerate(zip(rows, estimates, sources,
-                                                                                 strict=True), 1)]
+                 for k, ((charge, part, res), optimum, est, (_, source))
+                 in enumerate(zip(rows, optima, estimates, sources, strict=True), 1)]
         _store(args, table, "offline")
         if args.json:
             print(_result_json([], table))
@@ -153,19 +149,18 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
 def _c_sources(args: argparse.Namespace, charges: list[tuple[Charge | None, ChargeRecord]],
                c: float) -> list[tuple[float, str]]:
     """Each charge's c and where it came from: ``given`` (--c), ``ladle`` (with a history, angle
-    mode: its ladle's own, core.ladles.charge_c, as flow_node chooses it), else ``plant`` (the
-    params file's or the plant's); ``unknown`` into a running graph (--attach: its own choice)."""
+    mode: its ladle's own, offline.rows.charge_cs), else ``plant`` (the params file's or the
+    plant's); ``unknown`` into a running graph (--attach: its own choice)."""
     if getattr(args, "attach", False):
         return [(c, "unknown")] * len(charges)
-    if args.c is not None or not args.history or args.mode != "angle" \
-            or not any(len(part.identities) for _, part in charges):
-        return [(c, "given" if args.c is not None else "plant")] * len(charges)
+    if args.c is not None:
+        return [(c, "given")] * len(charges)
+    if not args.history or args.mode != "angle" or not any(len(part.identities) for _, part in charges):
+        return charge_cs(charges, c, None)
     from ladle_twin_ros.history.store import History  # noqa: PLC0415 (SQLAlchemy on demand)
 
     with History(args.history) as history:
-        known = history.ladle_charges()
-    return [charge_c(charge, part.identities, known, c) if charge is not None else (c, "plant")
-            for charge, part in charges]
+        return charge_cs(charges, c, history.ladle_charges())
 
 
 def _c_said(part: ChargeRecord, res: OfflineResult, source: str) -> str:
@@ -202,7 +197,7 @@ def _print_offline(args: argparse.Namespace, rows: list[tuple[Charge | None, Cha
 
 
 def _replayed(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineResult, plant: Plant,
-              params: TwinParams) -> ReplayedCharge:
+              optimum: float) -> ReplayedCharge:
     """A charge of an offline replay as --record writes it (with its summary when it ended)."""
     start, end = charge_times(charge, part)
     reason = charge.end_reason if charge is not None else "the stream ended"
@@ -210,60 +205,8 @@ def _replayed(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineRes
                           reason, bool(charge and charge.incomplete),
                           bool(charge and charge.inputs_missing(plant.charge_limits)),
                           charge.input_gap if charge else 0.0,
-                          _optimum_c(part, plant, params) if reason != "the stream ended" else math.nan,
+                          optimum if reason != "the stream ended" else math.nan,
                           bool(charge and charge.joined))
-
-
-def _optimum_c(part: ChargeRecord, plant: Plant, params: TwinParams) -> float:
-    """The c that fits a charge best (angle-driven calibration of it, as the comparator fits)."""
-    return calibrate_record(part, plant, dataclasses.replace(params.flow_node, mode="angle")).optimum.c
-
-
-def _charge_json(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineResult, plant: Plant,
-                 params: TwinParams) -> dict[str, object]:
-    """One charge of ``replay --offline --json``: where it is, what was poured, its errors, and
-    the c that fits it best."""
-    start, end = charge_times(charge, part)
-    return _row(charge.charge_id if charge else k, start, end, res.initial_hm_mass,
-                _poured_by_the_last_cells(part, res), res.error.error_percent,
-                res.error.error_percent_first75,
-                res.curve.c, _optimum_c(part, plant, params), bool(charge and charge.incomplete),
-                bool(charge and charge.inputs_missing(plant.charge_limits)),
-                charge.end_reason if charge else "the stream ended", joined=bool(charge and charge.joined),
-                ladle=part.ladle)
-
-
-def _poured_by_the_last_cells(part: ChargeRecord, res: OfflineResult) -> float:
-    """kg poured by the charge's last load cell sample that the twin's pour reached, where its
-    comparison ends (the graph's last WeightComparison of it): a pour still draining when the bag
-    ends is taken there, not wherever a replay's last outputs happen to reach past it."""
-    curve = res.curve
-    reached = part.cells_time[part.cells_time <= curve.time[-1] + STAMP_TOLERANCE]
-    at = float(reached[-1]) if reached.size else float(curve.time[-1])
-    return res.initial_hm_mass - float(np.interp(at, curve.time, curve.hm_mass))
-
-
-def _row(charge_id: int, start: float, end: float, initial: float, poured: float, error: float,
-         first75: float, c: float, optimum_c: float | None, incomplete: bool, inputs_missing: bool,
-         end_reason: str, node_restarted: bool | None = None,
-         summary: str | None = None, *, joined: bool = False,
-         ladle: LadleIdentity = UNKNOWN_LADLE) -> dict[str, object]:
-    """One charge of ``replay --json``, in the same keys whether offline or from the live graph
-    (which adds whether a node restarted and where the row comes from); a value not known (a
-    charge the twin did not follow: NaN) is null."""
-    row: dict[str, object] = {
-        "charge_id": charge_id, "ladle_id": ladle.ladle_id, "heat_id": ladle.heat_id,
-        "start_s": start, "end_s": end, "initial_hm_kg": initial,
-        "poured_hm_kg": finite_or_none(poured), "error_percent": finite_or_none(error),
-        "error_percent_first75": finite_or_none(first75), "c": finite_or_none(c),
-        "optimum_c": optimum_c, "incomplete": incomplete, "inputs_missing": inputs_missing,
-        "joined_mid_charge": joined}
-    if node_restarted is not None:
-        row["node_restarted"] = node_restarted
-    row["end_reason"] = end_reason
-    if summary is not None:
-        row["summary"] = summary
-    return row
 
 
 def _estimator_settings(params: TwinParams, plant: Plant) -> EstimatorSettings:
@@ -311,11 +254,11 @@ def _live_estimate_json(cid: int, part: ChargeRecord, result: ReplayResult,
 
 def _summary_json(s: ChargeSummary) -> dict[str, object]:
     """One charge of ``replay --json`` (live) from the graph's summary on twin/charges."""
-    return _row(s.charge_id, stamp_seconds(s.start), stamp_seconds(s.end), s.initial_mass, s.poured_mass,
-                s.mean_error_percent, s.mean_error_percent_first75, s.flow_resistance_coefficient,
-                finite_or_none(s.optimum_flow_resistance_coefficient), s.incomplete, s.inputs_missing,
-                s.end_reason, s.node_restarted, "twin/charges", joined=s.joined_mid_charge,
-                ladle=LadleIdentity(s.ladle_id, s.heat_id))
+    return charge_row(s.charge_id, stamp_seconds(s.start), stamp_seconds(s.end), s.initial_mass,
+                      s.poured_mass, s.mean_error_percent, s.mean_error_percent_first75,
+                      s.flow_resistance_coefficient, finite_or_none(s.optimum_flow_resistance_coefficient),
+                      s.incomplete, s.inputs_missing, s.end_reason, s.node_restarted, "twin/charges",
+                      joined=s.joined_mid_charge, ladle=LadleIdentity(s.ladle_id, s.heat_id))
 
 
 def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result: ReplayResult,
@@ -328,13 +271,12 @@ def _open_charge_json(k: int, charge: Charge | None, part: ChargeRecord, result:
         return None
     start, end = charge_times(charge, part)
     # poured by its last load cell sample compared, as the offline replay's row takes it
-    return _row(cid, start, end, pour.initial_mass, pour.initial_mass - cmp.simulated_hm_mass,
-                cmp.mean_error_percent,
-                cmp.mean_error_percent_first75, pour.flow_resistance_coefficient,
-                _optimum_c(part, plant, params),
-                bool(charge and charge.incomplete), False, "the stream ended", bool(pour.resumed),
-                "the bag ended with the ladle on the hooks: the graph's last outputs of it",
-                joined=bool(pour.joined_mid_charge), ladle=part.ladle)
+    return charge_row(cid, start, end, pour.initial_mass, pour.initial_mass - cmp.simulated_hm_mass,
+                      cmp.mean_error_percent, cmp.mean_error_percent_first75,
+                      pour.flow_resistance_coefficient, optimum_c(part, plant, params),
+                      bool(charge and charge.incomplete), False, "the stream ended", bool(pour.resumed),
+                      "the bag ended with the ladle on the hooks: the graph's last outputs of it",
+                      joined=bool(pour.joined_mid_charge), ladle=part.ladle)
 
 
 def replay_live(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params: TwinParams,

@@ -9,7 +9,7 @@ import shutil
 from pathlib import Path
 
 from ladle_twin_ros.cli import build_parser
-from ladle_twin_ros.cli.common import checked_charges, history_of, plant_of, sample_bags, twin_params
+from ladle_twin_ros.cli.common import history_of, plant_of, sample_bags, twin_params
 from ladle_twin_ros.cli.live import cmd_replay
 from ladle_twin_ros.cli.progress import Mode, Progress
 from ladle_twin_ros.core.charges import INCOMPLETE, Charge
@@ -20,6 +20,7 @@ from ladle_twin_ros.offline.pipeline import (
     SetCalibration,
     calibrate_set,
     charge_times,
+    checked_charges,
     initial_hm,
     replay_angle,
 )

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from ladle_twin_ros.core.comparison import ChargeError, compare_curves
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
-from ladle_twin_ros.core.pour import PourCurve, clean_angle_samples, simulate_angle_pour
+from ladle_twin_ros.core.pour import PourCurve, angle_grid, clean_angle_samples, pour_along
 from ladle_twin_ros.core.shift import ChargeSamples
 from ladle_twin_ros.core.validation import InputError
 
@@ -27,17 +27,40 @@ class OfflineResult:
     initial_hm_mass: float
 
 
+class AnglePour:
+    """One charge's angle-driven pour (the paper's Sect. 4.3 validation: the flow, Eq. 11-15,
+    driven by the tilt samples from ``initial_hm_mass`` kg, compared with the load cells' HM, kg)
+    at any c: the tilt cleaned and the ladle along the grid computed once for the some 25 c of a
+    calibration."""
+
+    def __init__(self, angle_time: NDArray[np.float64], angle: NDArray[np.float64],
+                 cells_time: NDArray[np.float64], cells_hm: NDArray[np.float64], initial_hm_mass: float,
+                 plant: Plant, integration_step: float) -> None:
+        self.plant = plant
+        self.tables = tables_for(plant)
+        samples = clean_angle_samples(angle_time, angle, plant.crane.min_tilt, plant.crane.max_tilt)
+        self.grid = angle_grid(self.tables, samples, integration_step)
+        self.cells_time, self.cells_hm = cells_time, cells_hm
+        self.initial_hm_mass = initial_hm_mass
+
+    def at(self, c: float) -> OfflineResult:
+        """The pour at ``c`` and its error."""
+        plant, m0 = self.plant, self.initial_hm_mass
+        curve = pour_along(self.tables, self.grid, c, m0, plant.hm_density, plant.ladle.lip_radius,
+                           plant.gravity)
+        error = compare_curves(self.cells_time, self.cells_hm, curve.time, curve.hm_mass, m0,
+                               plant.ladle.empty_mass, c)
+        return OfflineResult(curve, error, m0)
+
+    def error(self, c: float) -> ChargeError:
+        return self.at(c).error
+
+
 def angle_pour(angle_time: NDArray[np.float64], angle: NDArray[np.float64], cells_time: NDArray[np.float64],
                cells_hm: NDArray[np.float64], initial_hm_mass: float, plant: Plant, c: float,
                integration_step: float) -> OfflineResult:
-    """The flow (Eq. 11-15) driven by the tilt samples from ``initial_hm_mass`` kg, compared with
-    the load cells (the HM they weigh, kg): the paper's Sect. 4.3 angle-driven validation."""
-    samples = clean_angle_samples(angle_time, angle, plant.crane.min_tilt, plant.crane.max_tilt)
-    curve = simulate_angle_pour(tables_for(plant), samples, c, initial_hm_mass, plant.hm_density,
-                                plant.ladle.lip_radius, plant.gravity, dt=integration_step)
-    error = compare_curves(cells_time, cells_hm, curve.time, curve.hm_mass, initial_hm_mass,
-                           plant.ladle.empty_mass, c)
-    return OfflineResult(curve, error, initial_hm_mass)
+    """:class:`AnglePour` at one ``c``."""
+    return AnglePour(angle_time, angle, cells_time, cells_hm, initial_hm_mass, plant, integration_step).at(c)
 
 
 @dataclass(frozen=True)
@@ -81,7 +104,6 @@ def mean_c(calibrations: Sequence[ChargeCalibration]) -> float:
 def fit_charge(samples: ChargeSamples, plant: Plant, integration_step: float) -> ChargeCalibration:
     """:func:`calibrate_charge` of the angle-driven pour over a finished charge's samples (as the
     comparator keeps them), integrated at ``integration_step`` s."""
-    angle_time, angle = np.array(samples.tilt_time), np.array(samples.tilt)
-    cells_time, cells_hm = np.array(samples.cells_time), np.array(samples.cells_hm)
-    return calibrate_charge(lambda c: angle_pour(angle_time, angle, cells_time, cells_hm,
-                                                 samples.initial_hm_mass, plant, c, integration_step).error)
+    pour = AnglePour(np.array(samples.tilt_time), np.array(samples.tilt), np.array(samples.cells_time),
+                     np.array(samples.cells_hm), samples.initial_hm_mass, plant, integration_step)
+    return calibrate_charge(pour.error)

@@ -23,12 +23,16 @@ from ladle_twin_ros.core.validation import InputError, finite, non_negative, pos
 FloatArray = NDArray[np.float64]
 
 
+def load_cell_tare(plant: Plant) -> float:
+    """kg the load cells weigh besides the hot metal: the empty ladle and both hooks."""
+    return plant.ladle.empty_mass + plant.crane.main_hook_mass + plant.crane.aux_hook_mass
+
+
 def measured_hm_mass(main_hoist_kg: float, aux_hoist_kg: float, plant: Plant) -> float:
     """Hot metal in the ladle from the two hoists' load cells (gross kg each)."""
     finite("main_hoist_kg", main_hoist_kg)
     finite("aux_hoist_kg", aux_hoist_kg)
-    tare = plant.ladle.empty_mass + plant.crane.main_hook_mass + plant.crane.aux_hook_mass
-    return main_hoist_kg + aux_hoist_kg - tare
+    return main_hoist_kg + aux_hoist_kg - load_cell_tare(plant)
 
 
 def weighed_hm_mass(main_hoist_kg: float, aux_hoist_kg: float, plant: Plant) -> float | None:
@@ -130,7 +134,8 @@ def compare_curves(
     empty_ladle_mass: float,
     c: float,
 ) -> ChargeError:
-    """Batch form of :class:`WeightComparator`: the simulated curve sampled at the measurements."""
+    """Batch form of :class:`WeightComparator` (its rules on whole arrays, tested equal): the
+    simulated curve sampled at the measurements."""
     # the ends with a stamp's tolerance (core.flow.STAMP_TOLERANCE, absolute: one relative to a
     # wall-clock stamp of ~1.8e9 s would take in seconds of samples outside the curve, the lift
     # onto the hooks among them)
@@ -138,15 +143,26 @@ def compare_curves(
     inside = (measured_time >= sim_time[0] - tol) & (measured_time <= sim_time[-1] + tol)
     if not np.any(inside):
         raise InputError("measured and simulated curves do not overlap in time")
-    comp = WeightComparator(initial_hm_mass, empty_ladle_mass)
+    comp = WeightComparator(initial_hm_mass, empty_ladle_mass)  # its checks of the charge
+    measured = measured_hm[inside]
     simulated = np.interp(measured_time[inside], sim_time, sim_hm)
-    last = None
-    for meas, sim in zip(measured_hm[inside].tolist(), simulated.tolist(), strict=True):
-        last = comp.update(meas, sim)
-    assert last is not None
-    if not last.pouring_started:
+    if not (np.all(np.isfinite(measured)) and np.all(np.isfinite(simulated))):
+        raise InputError("measured_hm and simulated_hm must be finite")
+    if np.any(simulated < 0.0):
+        raise InputError(f"simulated_hm must be >= 0, got {float(simulated.min())}")
+    gross = measured + comp.empty
+    if np.any(gross <= 0.0):
+        raise InputError(f"measured gross mass must be > 0, got {float(gross.min())}")
+    falls = np.flatnonzero(measured < comp.initial * (1.0 - comp.start_drop))
+    if not falls.size:
         raise InputError("the measured HM mass never falls: no pour in this record")
-    return ChargeError(c, last.mean_error_percent, last.mean_error_percent_first75, last.sample_count)
+    start = int(falls[0])
+    errors = np.abs(measured[start:] - simulated[start:]) / gross[start:] * 100.0
+    # the first 75 %: up to the first sample from the pour's start with a quarter of the charge left
+    quarter = np.flatnonzero(measured[start:] <= 0.25 * comp.initial)
+    first75 = errors[:int(quarter[0])] if quarter.size else errors
+    return ChargeError(c, float(np.mean(errors)), float(np.mean(first75)) if first75.size else math.nan,
+                       int(errors.size))
 
 
 def implausible_charge(weighed: float, capacity: float) -> str | None:

@@ -70,6 +70,21 @@ class LadleTables:
     geometry: LadleGeometry = field(compare=False, repr=False)
     empty_row: DepthRow = field(compare=False, repr=False)  # at the empty angle
     _depth_rows: dict[int, DepthRow] = field(default_factory=dict, init=False, compare=False, repr=False)
+    # the same rows as arrays for the compiled integrator (core.pour_kernel): volumes, depths, and
+    # whether a tilt's row is computed yet
+    row_volumes: FloatArray = field(init=False, compare=False, repr=False)
+    row_depths: FloatArray = field(init=False, compare=False, repr=False)
+    row_known: NDArray[np.bool_] = field(init=False, compare=False, repr=False)
+    empty_volumes: FloatArray = field(init=False, compare=False, repr=False)  # empty_row's
+    empty_depths: FloatArray = field(init=False, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        shape = (self.capacity.size, _DEPTH_FRACTIONS.size)
+        object.__setattr__(self, "row_volumes", np.zeros(shape))
+        object.__setattr__(self, "row_depths", np.zeros(shape))
+        object.__setattr__(self, "row_known", np.zeros(self.capacity.size, dtype=np.bool_))
+        object.__setattr__(self, "empty_volumes", np.array(self.empty_row[0], dtype=np.float64))
+        object.__setattr__(self, "empty_depths", np.array(self.empty_row[1], dtype=np.float64))
 
     @property
     def theta(self) -> FloatArray:
@@ -106,10 +121,14 @@ class LadleTables:
 
     def sections(self, theta: FloatArray) -> list[LipSection]:
         """:meth:`section` at each of ``theta`` (no range check: callers validate theta first)."""
+        return [(cap, area, free, th) for cap, area, free, th in self.section_array(theta).tolist()]
+
+    def section_array(self, theta: FloatArray) -> FloatArray:
+        """:meth:`sections` as an array, a row per tilt: V_lad, A_surf, the free head, theta."""
         grid = self.theta
-        return list(zip(*(np.interp(theta, grid, values).tolist()
-                          for values in (self.capacity, self.surface_area, self.free_head)),
-                        np.asarray(theta, dtype=float).tolist(), strict=True))
+        theta = np.asarray(theta, dtype=np.float64)
+        return np.column_stack([np.interp(theta, grid, values)
+                                for values in (self.capacity, self.surface_area, self.free_head)] + [theta])
 
     def head_bound(self, theta: float, volume: float) -> float:
         """m: the most the free surface of ``volume`` held at ``theta`` can stand above the lip.
@@ -130,8 +149,15 @@ class LadleTables:
         return depth
 
     def _depth_row(self, row: int) -> DepthRow:
-        self._depth_rows[row] = self.geometry.depth_row(self.theta_min + self.step * row)
+        volumes, depths = self._depth_rows[row] = self.geometry.depth_row(self.theta_min + self.step * row)
+        self.row_volumes[row], self.row_depths[row], self.row_known[row] = volumes, depths, True
         return self._depth_rows[row]
+
+    def fill_row(self, row: int) -> None:
+        """Compute the tilt's row of :meth:`head_bound` (the compiled integrator asks for those it
+        meets that are not there yet)."""
+        if not self.row_known[row]:
+            self._depth_row(row)
 
 
 def _depth_of(row: DepthRow, volume: float) -> float:

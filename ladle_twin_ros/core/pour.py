@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ladle_twin_ros.core.flow import pour_step
 from ladle_twin_ros.core.ladle_geometry import LadleTables
 from ladle_twin_ros.core.validation import InputError, flow_coefficient, non_negative, positive
 
@@ -82,6 +81,32 @@ class PourCurve:
     rejected: dict[str, int]
 
 
+@dataclass(frozen=True)
+class AngleGrid:
+    """The integration grid of an angle-driven pour and the ladle along it: what does not depend
+    on c, computed once for the many c of a calibration."""
+
+    time: FloatArray  # s, from the first to the last sample at step dt
+    tilt: FloatArray  # rad, interpolated linearly between the samples
+    at: FloatArray  # the ladle at each grid point (LadleTables.section_array)
+    mid: FloatArray  # ... at each step's middle tilt
+    rejected: dict[str, int]  # the samples' (AngleSamples.rejected)
+
+
+def angle_grid(tables: LadleTables, samples: AngleSamples, dt: float = 0.01) -> AngleGrid:
+    """The grid from the first to the last sample at step ``dt``, the tilt between samples
+    linear, as the paper interpolated its 2 s video angles."""
+    positive("dt", dt)
+    t0, t1 = float(samples.time[0]), float(samples.time[-1])
+    n = max(1, math.ceil((t1 - t0) / dt - 1e-9))
+    grid = np.minimum(t0 + dt * np.arange(n + 1), t1)
+    tilt = np.interp(grid, samples.time, samples.tilt)
+    if tilt.min() < tables.theta_min or tilt.max() > tables.theta_max:
+        raise InputError("tilts: samples outside the ladle tables' range")
+    mid = tables.section_array(0.5 * (tilt[:-1] + tilt[1:]))
+    return AngleGrid(grid, tilt, tables.section_array(tilt), mid, dict(samples.rejected))
+
+
 def simulate_angle_pour(
     tables: LadleTables,
     samples: AngleSamples,
@@ -93,45 +118,45 @@ def simulate_angle_pour(
     dt: float = 0.01,
     c_schedule: tuple[FloatArray, FloatArray] | None = None,
 ) -> PourCurve:
-    """Integrate Eq. 12 along the interpolated tilt at step ``dt`` (midpoint rule).
+    """Integrate Eq. 12 along the interpolated tilt at step ``dt`` (midpoint rule): :func:`pour_along`
+    :func:`angle_grid`."""
+    return pour_along(tables, angle_grid(tables, samples, dt), c, initial_hm_mass, density, lip_radius,
+                      gravity, c_schedule)
 
-    The grid runs from the first to the last sample; tilt between samples is
-    linear, as the paper interpolated its 2 s video angles. ``c_schedule``: c
-    changing in time, (stamps, c), interpolated linearly (a pour whose lip fouls;
-    a twin following an online estimate); the curve's ``c`` stays ``c``.
-    """
+
+def pour_along(
+    tables: LadleTables,
+    grid: AngleGrid,
+    c: float,
+    initial_hm_mass: float,
+    density: float,
+    lip_radius: float,
+    gravity: float,
+    c_schedule: tuple[FloatArray, FloatArray] | None = None,
+) -> PourCurve:
+    """Integrate Eq. 12 along ``grid`` (midpoint rule, :func:`~ladle_twin_ros.core.flow.pour_step`'s
+    steps, compiled: core.pour_kernel). ``c_schedule``: c changing in time, (stamps, c),
+    interpolated linearly (a pour whose lip fouls; a twin following an online estimate); the
+    curve's ``c`` stays ``c``."""
+    from ladle_twin_ros.core.pour_kernel import integrate_volume  # noqa: PLC0415 (numba: not for the nodes)
+
     c = flow_coefficient("c", c)
     if c_schedule is not None:
         for value in np.asarray(c_schedule[1], dtype=float).tolist():
             flow_coefficient("c_schedule", value)
-    positive("dt", dt)
     positive("density", density)
     m0 = non_negative("initial_hm_mass", initial_hm_mass)
     v0 = m0 / density
     if v0 > float(tables.capacity.max()) * (1 + 1e-9):
         raise InputError(f"initial_hm_mass={m0:.0f} kg does not fit in the ladle")
-    t0, t1 = float(samples.time[0]), float(samples.time[-1])
-    n = max(1, math.ceil((t1 - t0) / dt - 1e-9))
-    grid = np.minimum(t0 + dt * np.arange(n + 1), t1)
-    tilt = np.interp(grid, samples.time, samples.tilt)
-    if tilt.min() < tables.theta_min or tilt.max() > tables.theta_max:
-        raise InputError("tilts: samples outside the ladle tables' range")
-
-    mid_tilt = 0.5 * (tilt[:-1] + tilt[1:])
-    at, mid = tables.sections(tilt), tables.sections(mid_tilt)
-    steps = np.diff(grid)
-    sqrt_2g = math.sqrt(2.0 * gravity)
-    volume = np.empty(n + 1)
-    volume[0] = v = v0
-    steps_l = steps.tolist()
-    c_at = ([c] * n if c_schedule is None else
-            np.interp(0.5 * (grid[:-1] + grid[1:]), c_schedule[0], c_schedule[1]).tolist())
-    for k in range(n):
-        v -= pour_step(tables, v, steps_l[k], at[k], mid[k], at[k + 1][0], c_at[k], lip_radius, sqrt_2g)
-        volume[k + 1] = v
+    time = grid.time
+    steps = np.diff(time)
+    c_at = (np.full(steps.size, c) if c_schedule is None else
+            np.interp(0.5 * (time[:-1] + time[1:]), c_schedule[0], c_schedule[1]))
+    volume = integrate_volume(tables, v0, steps, grid.at, grid.mid, c_at, lip_radius, gravity)
     hm = volume * density
     poured = m0 - hm
-    rate = np.zeros(n + 1)
+    rate = np.zeros(time.size)
     with np.errstate(divide="ignore", invalid="ignore"):
         rate[1:] = np.where(steps > 0, -np.diff(hm) / steps, 0.0)
-    return PourCurve(grid, tilt, hm, poured, rate, c, dict(samples.rejected))
+    return PourCurve(time, grid.tilt, hm, poured, rate, c, dict(grid.rejected))

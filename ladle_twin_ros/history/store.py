@@ -20,7 +20,7 @@ import dataclasses
 import datetime
 import hashlib
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -228,6 +228,22 @@ class History:
             raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
         return len(values)
 
+    def replayed_bags(self, crane: str, twin_version: str) -> dict[str, int]:
+        """The content hashes of the bags whose every stored charge this twin version replayed
+        offline and calibrated for ``crane`` (its error and optimum c both known), each with its
+        number of charges: what ``batch`` skips."""
+        col = charges.c
+        query = (sa.select(col.bag_hash, sa.func.count())
+                 .where(col.source == "offline", col.crane == crane, col.twin_version == twin_version)
+                 .group_by(col.bag_hash)
+                 .having(sa.func.count() == sa.func.count(col.optimum_c))
+                 .having(sa.func.count() == sa.func.count(col.mean_error_percent)))
+        try:
+            with self.engine.connect() as conn:
+                return {str(digest): int(count) for digest, count in conn.execute(query)}
+        except DBAPIError as exc:
+            raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
+
     def ladle_charges(self) -> dict[str, list[tuple[float, float]]]:
         """Every known ladle's charges that tell its c (:func:`ladle_charges`)."""
         return ladle_charges(self.charges())
@@ -252,6 +268,35 @@ class History:
                 return [dict(row._mapping) for row in conn.execute(query)]
         except DBAPIError as exc:
             raise HistoryError(f"history database {self.shown_url}: {_first_line(exc)}") from exc
+
+
+def row_float(row: Mapping[str, object], key: str) -> float | None:
+    value = row.get(key)
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
+def row_text(row: Mapping[str, object], key: str) -> str | None:
+    """A row's id, None when it has none (a row stored again keeps the one it has)."""
+    value = row.get(key)
+    return str(value) if value else None
+
+
+def charge_rows(rows: Iterable[Mapping[str, object]], bag: str, bag_hash: str, crane: str, source: str,
+                twin_version: str) -> list[ChargeRow]:
+    """``replay --json``'s charge rows (offline.rows.charge_row) as the history keeps them."""
+    return [ChargeRow(source=source, bag=bag, bag_hash=bag_hash, charge_index=int(str(r["charge_id"])),
+                      start_s=float(str(r["start_s"])), end_s=float(str(r["end_s"])), crane=crane,
+                      ladle_id=row_text(r, "ladle_id"), heat_id=row_text(r, "heat_id"),
+                      initial_hm_kg=row_float(r, "initial_hm_kg"), poured_hm_kg=row_float(r, "poured_hm_kg"),
+                      mean_error_percent=row_float(r, "error_percent"),
+                      mean_error_percent_first75=row_float(r, "error_percent_first75"), c=row_float(r, "c"),
+                      c_source=row_text(r, "c_source"),
+                      optimum_c=row_float(r, "optimum_c"), incomplete=bool(r.get("incomplete")),
+                      joined_mid_charge=bool(r.get("joined_mid_charge")),
+                      node_restarted=bool(r.get("node_restarted")),
+                      inputs_missing=bool(r.get("inputs_missing")),
+                      end_reason=str(r.get("end_reason", "")), twin_version=twin_version)
+            for r in rows]
 
 
 def ladle_charges(rows: Iterable[dict[str, Any]]) -> dict[str, list[tuple[float, float]]]:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ladle_twin_ros.core.comparison import measured_hm_mass
+from ladle_twin_ros.core.comparison import load_cell_tare, measured_hm_mass
 from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, IdentityLog, LadleIdentity
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import InputError
@@ -50,9 +50,13 @@ class ChargeRecord:
     ladle: LadleIdentity = UNKNOWN_LADLE  # a charge's part: the identity it took
 
     def measured_hm(self, plant: Plant) -> FloatArray:
-        """The hot metal the load cells weigh at each of their samples, kg."""
-        return np.array([measured_hm_mass(m, a, plant)
-                         for m, a in zip(self.main_hoist_kg, self.aux_hoist_kg, strict=True)])
+        """The hot metal the load cells weigh at each of their samples, kg (:func:`~ladle_twin_ros.
+        core.comparison.measured_hm_mass` of each)."""
+        bad = ~(np.isfinite(self.main_hoist_kg) & np.isfinite(self.aux_hoist_kg))
+        if bad.any():
+            k = int(np.argmax(bad))
+            measured_hm_mass(float(self.main_hoist_kg[k]), float(self.aux_hoist_kg[k]), plant)  # says which
+        return np.asarray(self.main_hoist_kg + self.aux_hoist_kg - load_cell_tare(plant), dtype=np.float64)
 
     def between(self, start: float, end: float) -> ChargeRecord:
         """The samples stamped in [start, end) (one charge of a shift), as a record of their own."""

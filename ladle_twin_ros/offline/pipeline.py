@@ -8,13 +8,14 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from ladle_twin_ros.core.calibration import (
+    AnglePour,
     ChargeCalibration,
     OfflineResult,
-    angle_pour,
     calibrate_charge,
     mean_c,
 )
@@ -147,6 +148,24 @@ def split_charges(record: ChargeRecord, plant: Plant,
     return out
 
 
+def checked_charges(record: ChargeRecord, bag: Path, plant: Plant,
+                    flow: FlowParams) -> list[tuple[Charge | None, ChargeRecord]]:
+    """The charges of a bag's record (one with no pour found: the whole record), each checked
+    for what a replay needs; the error names the bag, and the charge when there are several."""
+    charges: list[tuple[Charge | None, ChargeRecord]] = [*split_charges(record, plant, flow.weigh_window)]
+    if not charges:  # no pour found: the whole record, its ladle the one named by its first weighing
+        t0 = float(record.cells_time[0]) if record.cells_time.size else 0.0
+        whole = dataclasses.replace(record, ladle=record.identities.pick(-math.inf, t0, math.inf))
+        charges = [(None, whole)]
+    for charge, part in charges:
+        try:
+            check_charge(part, plant, flow)
+        except InputError as exc:
+            where = f" charge {charge.charge_id}" if charge is not None and len(charges) > 1 else ""
+            raise InputError(f"{bag}{where}: {exc}") from None
+    return charges
+
+
 def _followed(charge: Charge, part: ChargeRecord) -> ChargeRecord:
     """What the twin follows of a charge: all of it, or one joined mid-pour from its weighing on,
     the tilt interpolated there (as the flow starts it), with the HM left then."""
@@ -175,9 +194,14 @@ def charge_times(charge: Charge | None, part: ChargeRecord) -> tuple[float, floa
 def replay_angle(record: ChargeRecord, plant: Plant, c: float, flow: FlowParams = DEFAULTS.flow_node,
                  initial_hm_mass: float | None = None) -> OfflineResult:
     """Drive the flow model with the record's tilt samples; compare with its load cells."""
-    m0 = initial_hm(record, plant, flow, initial_hm_mass)
-    return angle_pour(record.angle_time, record.angle, record.cells_time, record.measured_hm(plant), m0,
-                      plant, c, flow.integration_step)
+    return angle_charge(record, plant, flow, initial_hm_mass).at(c)
+
+
+def angle_charge(record: ChargeRecord, plant: Plant, flow: FlowParams = DEFAULTS.flow_node,
+                 initial_hm_mass: float | None = None) -> AnglePour:
+    """The record's angle-driven pour (:class:`AnglePour`), from its HM (:func:`initial_hm`)."""
+    return AnglePour(record.angle_time, record.angle, record.cells_time, record.measured_hm(plant),
+                     initial_hm(record, plant, flow, initial_hm_mass), plant, flow.integration_step)
 
 
 def replay_hoist(record: ChargeRecord, plant: Plant, c: float, params: TwinParams = DEFAULTS,
@@ -225,8 +249,7 @@ def replay_hoist_charges(record: ChargeRecord, charges: Sequence[tuple[Charge | 
 
 def calibrate_record(record: ChargeRecord, plant: Plant,
                      flow: FlowParams = DEFAULTS.flow_node) -> ChargeCalibration:
-    m0 = initial_hm(record, plant, flow, None)
-    return calibrate_charge(lambda c: replay_angle(record, plant, c, flow, m0).error)
+    return calibrate_charge(angle_charge(record, plant, flow).error)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ladle_twin_ros.cli.batch import show_progress
 from ladle_twin_ros.cli.progress import Progress, eta_text
+from ladle_twin_ros.offline.batch import BagOutcome, BatchTotals
 from ladle_twin_ros.resources import bag_path
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
@@ -91,3 +93,20 @@ def test_report_under_a_terminal_shows_progress_and_in_a_pipe_none(tmp_path: Pat
     piped = subprocess.run([*args, str(tmp_path / "pipe")], capture_output=True, text=True, timeout=300,
                            check=False)
     assert piped.returncode == 0 and "report:" not in piped.stderr, piped.stderr[-500:]
+
+
+def test_a_batch_shows_its_charges_of_an_estimated_total_the_rate_and_the_time_left() -> None:
+    """Before every bag is read, the charges still to come are estimated from the bags done."""
+    term, clock = _Terminal(), _Clock()
+    shown = Progress("batch", 0, "charges", terminal=term, clock=clock)
+    totals = BatchTotals(bags=4)
+    for k in range(2):
+        clock.now += 3.0
+        totals.add(BagOutcome(f"bag_{k}", charges=3), 3, 0.0)
+        show_progress(shown, totals)
+    text = term.getvalue()
+    assert "\rbatch: 6 of 12 charges (50 %), bag 2 of 4, 1.0 charges/s, 6 s left" in text
+    clock.now += 1.0
+    totals.add(BagOutcome("bag_2", error="not a bag"), 0, 0.0)
+    show_progress(shown, totals)
+    assert "of 8 charges (75 %), bag 3 of 4, 0.9 charges/s, 1 failed" in term.getvalue()

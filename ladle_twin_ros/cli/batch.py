@@ -39,7 +39,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     def each(outcome: BagOutcome, totals: BatchTotals) -> None:
         if outcome.error:
             print(f"batch: {outcome.bag} failed: {outcome.error}", file=sys.stderr, flush=True)
-        _show(shown, totals)
+        show_progress(shown, totals)
 
     with History(url) as history, dask_client(args.workers, args.scheduler) as client:
         try:
@@ -60,7 +60,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     return EXIT_FAILED if totals.failed else 0
 
 
-def _show(shown: Progress, totals: BatchTotals) -> None:
+def show_progress(shown: Progress, totals: BatchTotals) -> None:
     """Charges done of the bags' charges (those of the bags still to do estimated from the bags
     done: the time left follows), the bags and the rate."""
     per_bag = totals.charges / totals.done if totals.done else 0.0

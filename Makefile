@@ -17,6 +17,11 @@ MSG_SRCS   := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/pa
 TF2_SRCS   := $(wildcard msg_defs/tf2_msgs/msg/*.msg) msg_defs/tf2_msgs/CMakeLists.txt \
               msg_defs/tf2_msgs/package.xml msg_defs/tf2_msgs/setup.py msg_defs/interface_wheel.py
 TF2_STAMP  := $(VENV)/.stamp-tf2-msgs
+# upstream's jazzy launch, launch_ros and composition_interfaces (the wheels have none), for the
+# tests that run the launch file with the real launch system; without them those tests skip.
+# lark (1.x) again over the `lark` module that the wheels' lark-parser 0.12 also writes
+VENDOR     ?= $(firstword $(wildcard $(CURDIR)/../shared/vendor $(CURDIR)/../../shared/vendor))
+LAUNCH_STAMP := $(VENV)/.stamp-launch
 JS_DIR     := $(VENV)/opcua_js
 JS_STAMP   := $(JS_DIR)/.stamp
 
@@ -56,6 +61,17 @@ $(PKG_STAMP): $(MSGS_STAMP) $(TF2_STAMP) setup.py setup.cfg package.xml
 	$(PIP) install -q --no-build-isolation --no-deps -e .
 	@touch $@
 
+$(LAUNCH_STAMP): $(PKG_STAMP) msg_defs/composition_interfaces/CMakeLists.txt msg_defs/composition_interfaces/setup.py
+	@if [ -n "$(VENDOR)" ] && [ -f "$(VENDOR)/ros2-launch-jazzy.tar.gz" ]; then \
+	  rm -rf $(VENV)/vendor && mkdir -p $(VENV)/vendor && \
+	  for a in launch launch_ros composition_interfaces; do tar xzf "$(VENDOR)/ros2-$$a-jazzy.tar.gz" -C $(VENV)/vendor; done && \
+	  $(PIP) install -q --no-deps --force-reinstall "$$(grep '^lark==' requirements.lock)" && \
+	  $(PIP) install -q --no-deps $(VENV)/vendor/launch/launch $(VENV)/vendor/launch_ros/launch_ros && \
+	  rm -rf msg_defs/composition_interfaces/srv msg_defs/composition_interfaces/build && \
+	  cp -r $(VENV)/vendor/rcl_interfaces/composition_interfaces/srv msg_defs/composition_interfaces/ && \
+	  $(PIP) install -q --no-build-isolation --no-deps --force-reinstall ./msg_defs/composition_interfaces && touch $@; \
+	else echo "no shared/vendor beside the checkout: the tests of the launch file will skip"; fi
+
 # node-opcua, the OPC UA stack of another vendor the interop tests talk to (pinned by its lock);
 # without npm those tests skip, saying why
 $(JS_STAMP): test/opcua_js/package.json test/opcua_js/package-lock.json | $(PY)
@@ -72,7 +88,7 @@ lint: $(PKG_STAMP)
 	$(VENV)/bin/mypy
 
 # two workers (the machine's cores), a test file to each at a time: its module fixtures run once
-test: lint $(JS_STAMP)
+test: $(LAUNCH_STAMP) lint $(JS_STAMP)
 	$(VENV)/bin/python -m pytest -n 2 --dist worksteal
 
 unit: $(PKG_STAMP)

@@ -60,10 +60,11 @@ def generate_launch_description() -> LaunchDescription:
                           condition=wanted))
     for name, (argument, parameter) in OPTIONAL.items():
         value = LaunchConfiguration(argument)
-        extra = ({"cranes": ParameterValue(LaunchConfiguration("foxglove_cranes"), value_type=str)}
-                 if name == "foxglove_node" else {})
+        given = {"use_sim_time": use_sim_time, parameter: value}
+        if name == "foxglove_node":
+            given["cranes"] = ParameterValue(LaunchConfiguration("foxglove_cranes"), value_type=str)
         nodes.append(Node(package="ladle_twin_ros", executable=name, name=name, namespace=namespace,
-                          parameters=[params, {"use_sim_time": use_sim_time, parameter: value, **extra}],
+                          parameters=[params, given],
                           respawn=True, respawn_delay=1.0, output="screen",
                           condition=IfCondition(PythonExpression(["'", value, "' != ''"]))))
     for name, argument in (("estimator_node", "estimate_c"), ("pour_controller_node", "pour_control")):

@@ -7,7 +7,9 @@ PyPI, so only real `.dist-info` distributions are pinned.
 
 from importlib.metadata import distributions
 
-SKIP = {"pip", "ladle-twin-ros", "ladle_twin_ros", "ladle-twin-msgs", "ladle_twin_msgs"}
+# this project's own, and what the Makefile builds from ../shared/vendor (not on PyPI)
+SKIP = {"pip", "ladle-twin-ros", "ladle_twin_ros", "ladle-twin-msgs", "ladle_twin_msgs", "tf2_msgs",
+        "tf2-msgs", "launch", "launch-ros", "launch_ros", "composition_interfaces", "composition-interfaces"}
 
 
 def main() -> None:

@@ -1,0 +1,27 @@
+"""``ros2 launch ladle_twin_ros twin.launch.py ARG:=VALUE ...`` without ros2cli: the real launch
+system (``launch.LaunchService``) on the launch file of the installed package (found through the
+ament index, as ``ros2 launch`` finds it). SIGINT and SIGTERM stop it as they stop ``ros2 launch``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription, LaunchService
+from launch.actions import IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+
+
+def main(argv: list[str]) -> int:
+    arguments = [tuple(a.split(":=", 1)) for a in argv]
+    path = Path(get_package_share_directory("ladle_twin_ros")) / "launch" / "twin.launch.py"
+    print(f"launching {path}", flush=True)
+    service = LaunchService(argv=argv)
+    service.include_launch_description(LaunchDescription([
+        IncludeLaunchDescription(PythonLaunchDescriptionSource(str(path)), launch_arguments=arguments)]))
+    return int(service.run())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

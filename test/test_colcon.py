@@ -3,6 +3,7 @@ venv's ROS 2 Jazzy wheels standing in for /opt/ros/jazzy."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import re
@@ -16,7 +17,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+import yaml
+from helpers.hmi_client import connect_trusted
+from helpers.ports import free_port
 from helpers.vendor import NO_VENDOR
+
+from ladle_twin_ros.opcua.certs import make_trial_certificates
+from ladle_twin_ros.resources import config_path
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("crane_model_node", "friction_node", "flow_node", "comparator_node")
@@ -232,6 +239,39 @@ def test_the_launch_files_arguments_reach_the_nodes(launch_env: dict[str, str], 
         assert graph.parameter(f"{ns}/friction_node", "mode") == "hoist"
         assert set(launched.started()) == {"crane_model_node", "friction_node", "estimator_node"}
         assert not {f"{ns}/flow_node", f"{ns}/comparator_node"} & graph.nodes()
+    finally:
+        graph.close()
+        launched.stop()
+    assert launched.proc.returncode == 0, "".join(launched.lines)
+
+
+def test_the_launch_files_hmi_config_starts_the_hmi_server(launch_env: dict[str, str], tmp_path: Path) -> None:
+    """hmi_config:=FILE starts hmi_server_node with it: a trusted OPC UA client reads the crane's
+    variables from the endpoint the file names."""
+    certs = make_trial_certificates(tmp_path / "certs")
+    endpoint = f"opc.tcp://127.0.0.1:{free_port()}/ladle_twin/hmi"
+    tree = yaml.safe_load(config_path("hmi_reference.yaml").read_text())
+    tree.update(endpoint=endpoint, crane="Crane1")
+    tree["security"].update(certificate=str(certs.server_certificate), private_key=str(certs.server_private_key),
+                            trusted_clients=str(certs.trusted_clients))
+    config = tmp_path / "hmi.yaml"
+    config.write_text(yaml.safe_dump(tree))
+    ns = f"/hmi_{uuid.uuid4().hex[:6]}"
+    launched = Launched(launch_env, [f"hmi_config:={config}", f"namespace:={ns}", "twin_nodes:=flow_node"],
+                        tmp_path / "launch.log")
+    graph = Graph()
+
+    async def crane_count() -> object:
+        client = await connect_trusted(endpoint, certs, time.time() + 60.0)
+        async with client:
+            idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+            return await client.get_node(f"ns={idx};s=Crane1.ChargeCount").read_value()
+
+    try:
+        launched.wait_for("hmi_server_node in the graph", lambda: f"{ns}/hmi_server_node" in graph.nodes())
+        assert graph.parameter(f"{ns}/hmi_server_node", "hmi_config") == str(config)
+        assert asyncio.run(crane_count()) == 0
+        assert set(launched.started()) == {"flow_node", "hmi_server_node"}
     finally:
         graph.close()
         launched.stop()

@@ -238,12 +238,15 @@ def test_bad_arguments_and_a_missing_scheduler_are_one_line(archive: Archive, tm
     url = str(tmp_path / "h.sqlite")
     empty = tmp_path / "empty"
     empty.mkdir()
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not a bag\n")
     for args, code, said in (
             ([str(archive.root), "--history", url, "--workers", "0"], 2, "--workers must be at least 1"),
             ([str(archive.root), "--history", url, "--workers", "2", "--scheduler", "tcp://x:1"], 2,
              "not allowed with argument"),
             ([str(tmp_path / "nowhere"), "--history", url], 2, "no such file or folder"),
             ([str(empty), "--history", url], 2, "no bags in"),
+            ([str(notes), "--history", url], 2, "not a bag"),
             ([str(archive.root)], 2, "give --history URL"),
             ([str(archive.root), "--history", url, "--scheduler", f"tcp://127.0.0.1:{free_port()}"], 1,
              "no Dask scheduler answers at")):

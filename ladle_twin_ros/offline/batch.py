@@ -123,8 +123,11 @@ def find_bags(paths: Sequence[Path]) -> list[Path]:
     for path in paths:
         if not path.exists():
             raise InputError(f"{path}: no such file or folder")
-        found += [path] if _is_bag(path) else _bags_under(path) if path.is_dir() else []
-        if not path.is_dir() and not _is_bag(path):
+        if _is_bag(path):
+            found.append(path)
+        elif path.is_dir():
+            found += _bags_under(path)
+        else:
             raise InputError(f"{path}: not a bag (a rosbag2 folder, a .mcap or a .db3 file)")
     unique = list(dict.fromkeys(p.resolve() for p in found))
     if not unique:

@@ -33,7 +33,7 @@ from ladle_twin_ros.graph import GraphError
 from ladle_twin_ros.graph.domains import MAX_DOMAIN_ID
 from ladle_twin_ros.history import HistoryError
 from ladle_twin_ros.io.bag import BagError
-from ladle_twin_ros.offline.batch import BatchError
+from ladle_twin_ros.offline import BatchError
 from ladle_twin_ros.topics import ESTIMATOR_NODE, TWIN_NODES, normalize_namespace
 
 

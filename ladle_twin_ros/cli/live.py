@@ -47,7 +47,7 @@ from ladle_twin_ros.offline.pipeline import (
     poured_marks,
     prediction_error_percent,
 )
-from ladle_twin_ros.offline.rows import charge_cs, charge_row, offline_row, optimum_c, replay_offline
+from ladle_twin_ros.offline.rows import charge_cs, charge_row, offline_rows, optimum_c, replay_offline
 from ladle_twin_ros.params import TwinParams
 from ladle_twin_ros.topics import (
     COMPARATOR_NODE,
@@ -128,10 +128,10 @@ def _replay_offline(args: argparse.Namespace, record: ChargeRecord, params: Twin
                                  params.estimator_node.publish_every)
                  if args.estimate_c else None for _, part, _ in rows]
     if args.json or args.history:
-        table = [{**offline_row(k, charge, part, res, plant, optimum), "c_source": source,
-                  **(_estimate_json(est) if est is not None else {})}
-                 for k, ((charge, part, res), optimum, est, (_, source))
-                 in enumerate(zip(rows, optima, estimates, sources, strict=True), 1)]
+        table = offline_rows(charges, replayed, sources, plant)
+        for row, est in zip(table, estimates, strict=True):
+            if est is not None:
+                row.update(_estimate_json(est))
         _store(args, table, "offline")
         if args.json:
             print(_result_json([], table))

@@ -30,8 +30,9 @@ from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.history.store import ChargeRow, History, bag_content_hash, charge_rows
 from ladle_twin_ros.io.bag import BagError
 from ladle_twin_ros.io.charge import charge_record, check_replayable, read_inputs
+from ladle_twin_ros.offline import BatchError
 from ladle_twin_ros.offline.pipeline import checked_charges
-from ladle_twin_ros.offline.rows import KnownLadles, charge_cs, offline_row, replay_offline
+from ladle_twin_ros.offline.rows import KnownLadles, charge_cs, offline_rows, replay_offline
 from ladle_twin_ros.params import TwinParams
 
 if TYPE_CHECKING:  # Dask is loaded by the client and the workers only
@@ -44,10 +45,6 @@ COSTS = ("read", "replay", "fit", "store")  # where a charge's CPU time goes
 # (every array over 64 KiB handed back to the system when freed, and faulted in again)
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
-
-
-class BatchError(Exception):
-    """The cluster: a scheduler that is not there, a cluster that cannot start."""
 
 
 @dataclass(frozen=True)
@@ -87,16 +84,13 @@ def replay_bag(bag: str, job: BatchJob, known: KnownLadles, done: Mapping[str, i
         check_replayable(record, params.flow_node.mode, path, ns)
         charges = checked_charges(record, path, job.plant, params.flow_node)
         cpu = {"read": process_time() - start}
-        c = params.flow_node.coefficient(job.plant.flow_resistance_coefficient)
-        angle = params.flow_node.mode == "angle"
-        cs = charge_cs(charges, c, known if angle and any(len(p.identities) for _, p in charges) else None)
+        # known is empty in hoist mode (run_batch): every charge then pours at the plant's c
+        cs = charge_cs(charges, params.flow_node.coefficient(job.plant.flow_resistance_coefficient), known)
         replayed = replay_offline(record, charges, job.plant, params, cs, cpu=cpu)
     except (BagError, InputError, OSError) as exc:
         return BagOutcome(bag, error=_one_line(exc), cpu_s={"read": process_time() - start})
-    table = [{**offline_row(k, charge, part, res, job.plant, optimum), "c_source": source}
-             for k, ((charge, part), (res, optimum), (_, source)) in enumerate(zip(charges, replayed, cs,
-                                                                                   strict=True), 1)]
-    rows = charge_rows(table, bag, digest, ns, "offline", job.twin_version)
+    rows = charge_rows(offline_rows(charges, replayed, cs, job.plant), bag, digest, ns, "offline",
+                       job.twin_version)
     return BagOutcome(bag, tuple(rows), charges=len(rows), cpu_s=cpu)
 
 

@@ -17,7 +17,7 @@ from ladle_twin_ros.core.ladles import UNKNOWN_LADLE, LadleIdentity, charge_c
 from ladle_twin_ros.core.plant import Plant
 from ladle_twin_ros.core.validation import finite_or_none
 from ladle_twin_ros.io.charge import ChargeRecord
-from ladle_twin_ros.offline.pipeline import angle_charge, charge_times, replay_hoist_charges
+from ladle_twin_ros.offline.pipeline import angle_charge, calibrate_record, charge_times, replay_hoist_charges
 from ladle_twin_ros.params import TwinParams
 
 Row = dict[str, object]
@@ -52,7 +52,7 @@ def charge_row(charge_id: int, start: float, end: float, initial: float, poured:
 def optimum_c(part: ChargeRecord, plant: Plant, params: TwinParams) -> float:
     """The c that fits a charge best (angle-driven calibration of it, as the comparator fits)."""
     flow = dataclasses.replace(params.flow_node, mode="angle")
-    return calibrate_charge(angle_charge(part, plant, flow).error).optimum.c
+    return calibrate_record(part, plant, flow).optimum.c
 
 
 def poured_by_the_last_cells(part: ChargeRecord, res: OfflineResult) -> float:
@@ -77,6 +77,15 @@ def offline_row(k: int, charge: Charge | None, part: ChargeRecord, res: OfflineR
                       bool(charge and charge.inputs_missing(plant.charge_limits)),
                       charge.end_reason if charge else "the stream ended",
                       joined=bool(charge and charge.joined), ladle=part.ladle)
+
+
+def offline_rows(charges: Sequence[tuple[Charge | None, ChargeRecord]],
+                 replayed: Sequence[tuple[OfflineResult, float]], cs: Sequence[tuple[float, str]],
+                 plant: Plant) -> list[Row]:
+    """:func:`offline_row` of each charge of :func:`replay_offline`, with where its c came from."""
+    return [{**offline_row(k, charge, part, res, plant, optimum), "c_source": source}
+            for k, ((charge, part), (res, optimum), (_, source)) in enumerate(zip(charges, replayed, cs,
+                                                                                  strict=True), 1)]
 
 
 def charge_cs(charges: Sequence[tuple[Charge | None, ChargeRecord]], c: float,

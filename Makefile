@@ -57,7 +57,8 @@ $(TF2_STAMP): $(DEPS_STAMP) $(TF2_SRCS)
 	$(PIP) install -q --no-build-isolation --no-deps --force-reinstall ./msg_defs/tf2_msgs
 	@touch $@
 
-$(PKG_STAMP): $(MSGS_STAMP) $(TF2_STAMP) setup.py setup.cfg package.xml
+# (the editable install also compiles core/pour_kernel.c in place)
+$(PKG_STAMP): $(MSGS_STAMP) $(TF2_STAMP) setup.py setup.cfg package.xml ladle_twin_ros/core/pour_kernel.c
 	$(PIP) install -q --no-build-isolation --no-deps -e .
 	@touch $@
 
@@ -105,7 +106,8 @@ lock:
 	rm -rf .venv-lock
 
 clean:
-	rm -rf msg_defs/build build *.egg-info $(OUT) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf msg_defs/build build *.egg-info $(OUT) .pytest_cache .mypy_cache .ruff_cache \
+	  ladle_twin_ros/core/_pour_kernel*.so $(PKG_STAMP)
 
 distclean: clean
 	rm -rf $(VENV)

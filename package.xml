@@ -19,16 +19,17 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ladle_twin_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- the offline pour's inner loop is C (core/pour_kernel.c), compiled as the package builds -->
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+  <build_depend>python3-dev</build_depend>
+
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- the charge history (SQLite built in; for PostgreSQL also psycopg 3: pip install psycopg[binary]) -->
   <exec_depend>python3-sqlalchemy</exec_depend>
   <!-- the charge history as Parquet files (PyPI: pyarrow) -->
   <exec_depend>python3-pyarrow-pip</exec_depend>
-  <!-- the offline pour's inner loop, compiled -->
-  <exec_depend>python3-numba</exec_depend>
   <!-- `ladle-twin batch` on Dask distributed (PyPI: dask, distributed) -->
   <exec_depend>python3-dask-pip</exec_depend>
   <exec_depend>python3-distributed-pip</exec_depend>
@@ -45,6 +46,8 @@
   <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- core.brent is tested against SciPy's bounded minimize_scalar -->
+  <test_depend>python3-scipy</test_depend>
   <!-- tests only, from PyPI: pip install pytest-timeout websockets mcap-ros2-support -->
   <test_depend>python3-pytest-timeout</test_depend>
   <test_depend>python3-websockets</test_depend>

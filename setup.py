@@ -3,7 +3,7 @@
 import os
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = "ladle_twin_ros"
 
@@ -21,6 +21,10 @@ setup(
     version="0.1.0",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     package_data={PACKAGE: ["py.typed"]},
+    # the offline pour's inner loop (core/pour_kernel.py); no fused multiply-add, so it rounds as
+    # the Python steps do
+    ext_modules=[Extension(f"{PACKAGE}.core._pour_kernel", [f"{PACKAGE}/core/pour_kernel.c"],
+                           extra_compile_args=["-O2", "-ffp-contract=off"])],
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml", "LICENSE"]),

@@ -20,7 +20,7 @@ DECLARED_AS = {
     "yaml": "python3-yaml", "matplotlib": "python3-matplotlib", "pybullet": "python3-pybullet-pip",
     "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "asyncua": "python3-asyncua-pip",
     "foxglove": "python3-foxglove-sdk-pip", "cryptography": "python3-asyncua-pip",
-    "sqlalchemy": "python3-sqlalchemy", "pyarrow": "python3-pyarrow-pip", "numba": "python3-numba",
+    "sqlalchemy": "python3-sqlalchemy", "pyarrow": "python3-pyarrow-pip",
     "distributed": "python3-distributed-pip", "dask": "python3-dask-pip",
 }
 PIP_NAMES = {"python3-pybullet-pip": "pybullet", "python3-rosbags-pip": "rosbags", "python3-mcap-pip": "mcap",

@@ -62,7 +62,7 @@ def test_every_key_resolves_with_the_projects_rosdep_file(tmp_path: Path) -> Non
            "python3-pyarrow-pip": "pyarrow", "python3-dask-pip": "dask", "python3-distributed-pip": "distributed"}
     for key, pip_name in own.items():
         assert by_key[key][0] == "#pip" and by_key[key][1].split() == [pip_name], by_key[key]
-    assert by_key["rclpy"][1].strip() == "ros-jazzy-rclpy" and by_key["python3-numba"][1].strip() == "python3-numba"
+    assert by_key["rclpy"][1].strip() == "ros-jazzy-rclpy" and by_key["python3-dev"][1].strip() == "python3-dev"
     # what a user types: install everything the two packages need, simulated (--reinstall: all of
     # it, whatever this machine, which is no Ubuntu noble, has installed)
     install = subprocess.run([str(ROSDEP), "install", "--simulate", "--reinstall", "-y", "--ignore-src", "--from-paths",

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ladle_twin_ros.core.brent import minimize_bounded
 from ladle_twin_ros.core.comparison import ChargeError, compare_curves
 from ladle_twin_ros.core.ladle_geometry import tables_for
 from ladle_twin_ros.core.plant import Plant
@@ -83,11 +84,8 @@ def calibrate_charge(
     """
     results = tuple(evaluate(c) for c in sweep)
     best = min(results, key=lambda r: r.error_percent)
-    from scipy.optimize import minimize_scalar  # noqa: PLC0415 - 0.4 s to import; only calibration needs it
-
-    res = minimize_scalar(lambda c: evaluate(float(c)).error_percent, bounds=bounds,
-                          method="bounded", options={"xatol": 1e-3})
-    opt = evaluate(float(res.x))
+    res = minimize_bounded(lambda c: evaluate(c).error_percent, *bounds, xatol=1e-3)
+    opt = evaluate(res.x)
     return ChargeCalibration(results, best, opt if opt.error_percent <= best.error_percent else best)
 
 

@@ -291,7 +291,7 @@ def test_a_shift_at_rate_20_follows_each_charge_on_the_wall_clock(tmp_path: Path
                                         text=True, timeout=120, check=True).stdout)["charges"]
     out = tmp_path / "rate"
     ns = f"/rate_{uuid.uuid4().hex[:8]}"
-    proc = subprocess.run([*CLI, "replay", str(bag), "--rate", "20", "--json", "--record", str(out),
+    proc = subprocess.run([*CLI, "replay", str(bag), "--rate", "20", "--time-step", "0.005", "--json", "--record", str(out),
                            "--namespace", ns, "--bag-namespace", "/"], capture_output=True, text=True,
                           timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]

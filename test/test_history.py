@@ -289,7 +289,8 @@ def test_the_dds_graph_pours_a_known_ladle_at_its_own_c_as_offline(tmp_path: Pat
                    timeout=300, check=True)
     rows = {}
     for how in ("--offline", "--fast"):
-        proc = subprocess.run([*CLI, "replay", str(bags[3]), how, "--json", "--history", url], capture_output=True,
+        step = ["--time-step", "0.005"] if how == "--fast" else []  # angle mode: the crane's step changes nothing here
+        proc = subprocess.run([*CLI, "replay", str(bags[3]), how, *step, "--json", "--history", url], capture_output=True,
                               text=True, timeout=300, check=False)
         assert proc.returncode == 0, proc.stderr
         (rows[how],) = json.loads(proc.stdout)["charges"]

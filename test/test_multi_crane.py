@@ -207,8 +207,10 @@ def test_two_cranes_one_hmi_one_foxglove_each_its_own_charge(tmp_path: Path) -> 
         plc_file = tmp_path / f"{name}_plc.yaml"
         plc_file.write_text(yaml.safe_dump(plc))
         plc_sims.append([*CLI, "plc-sim", str(bag), "--plc-config", str(plc_file), "--rate", str(RATE)])
+        # angle mode: the crane's 5 ms step changes none of the masses compared
         procs.append(subprocess.Popen([*CLI, "run", "--plc-config", str(plc_file), "--c", str(C), "--namespace",
-                                       namespaces[name], "--log-dir", str(tmp_path / f"{name}_logs")],
+                                       namespaces[name], "--log-dir", str(tmp_path / f"{name}_logs"),
+                                       "--time-step", "0.005"],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     serve_out = (tmp_path / "serve.out").open("wb")
     serve = subprocess.Popen([*CLI, "serve", "--hmi-config", str(tmp_path / "hmi.yaml"), "--foxglove", str(fox_port),

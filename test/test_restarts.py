@@ -67,6 +67,9 @@ def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float =
 
 
 FLOW_RATE = 4  # --rate of the flow restart test
+# angle mode: the crane model's step touches neither the flow nor the comparison, and by the wall
+# clock at 5 ms it costs a fifth of the CPU it takes at the default 1 ms
+ANGLE_STEP = ("--time-step", "0.005")
 
 
 def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
@@ -76,7 +79,7 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "rec"
     # the tilts missed while it is down (its restart's wall time, times the rate: a loaded machine
     # doubles it) are interpolated: at rate 8 that was up to 1.02 % of the charge
-    proc = _replay_killing(bag, out, "flow_node", "--rate", str(FLOW_RATE), at_line="replay: t = 30 s")
+    proc = _replay_killing(bag, out, "flow_node", "--rate", str(FLOW_RATE), *ANGLE_STEP, at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "restarted nodes: {'flow_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)
@@ -117,7 +120,7 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
 
 def test_comparator_keeps_its_running_means(bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "rec"
-    proc = _replay_killing(bag, out, "comparator_node", "--rate", "8", at_line="replay: t = 30 s")
+    proc = _replay_killing(bag, out, "comparator_node", "--rate", "8", *ANGLE_STEP, at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "restarted nodes: {'comparator_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)

@@ -60,7 +60,8 @@ LOOP_SPEC = ChargeSpec("loop_charge", 22, C, 328000.0, (0, 5, 15, 50), (0, 0, 30
 class _Chain:
     """Configs (loopback ports of their own, trial certificates) and the commands of the chain."""
 
-    def __init__(self, tmp_path: Path, rate: float = 1.0, loop: bool = False, spec: ChargeSpec = E2E_SPEC) -> None:
+    def __init__(self, tmp_path: Path, rate: float = 1.0, loop: bool = False, spec: ChargeSpec = E2E_SPEC,
+                 time_step: float | None = 0.005) -> None:
         plant = load_plant()
         self.spec = spec
         self.bag = write_charge(spec, plant, tmp_path)
@@ -83,7 +84,7 @@ class _Chain:
                         "--rate", str(rate), *(["--loop"] if loop else [])]
         self.graph_cmd = [*CLI, "run", "--plc-config", str(tmp_path / "plc.yaml"), "--hmi-config",
                           str(tmp_path / "hmi.yaml"), "--c", str(C), "--namespace", ns, "--log-dir",
-                          str(tmp_path / "logs")]
+                          str(tmp_path / "logs"), *(["--time-step", str(time_step)] if time_step else [])]
         self.offline = replay_angle(read_charge(self.bag), plant, C)
 
     def shadow(self, recorder: _Recorder, names: tuple[str, ...],
@@ -164,7 +165,10 @@ def _stop(*procs: subprocess.Popen[Any]) -> None:
 
 
 def test_plc_to_hmi_shadows_the_offline_replay_through_a_plc_outage(tmp_path: Path) -> None:
-    chain = _Chain(tmp_path, rate=OUTAGE_RATE)
+    # the crane model at its default 1 ms step here; the other chains at 5 ms, which changes
+    # nothing they compare (angle mode: the crane's step touches neither the flow nor the HMI's
+    # masses) and costs a fifth of the CPU at these rates
+    chain = _Chain(tmp_path, rate=OUTAGE_RATE, time_step=None)
 
     def wall(bag_time: float) -> float:
         return chain.epoch + bag_time / OUTAGE_RATE  # chain.epoch: known once the PLC is up

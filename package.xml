@@ -9,6 +9,10 @@
   <maintainer email="ladle-twin@example.com">ladle_twin_ros developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- the offline pour's inner loop is C (core/pour_kernel.c), compiled as the package builds -->
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+  <build_depend>python3-dev</build_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -19,10 +23,6 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ladle_twin_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <!-- the offline pour's inner loop is C (core/pour_kernel.c), compiled as the package builds -->
-  <buildtool_depend>python3-setuptools</buildtool_depend>
-  <build_depend>python3-dev</build_depend>
-
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ladle_twin_ros.core.ladle_geometry import LadleTables
+from ladle_twin_ros.core.pour_kernel import integrate_volume
 from ladle_twin_ros.core.validation import InputError, flow_coefficient, non_negative, positive
 
 FloatArray = NDArray[np.float64]
@@ -138,8 +139,6 @@ def pour_along(
     steps, compiled: core.pour_kernel). ``c_schedule``: c changing in time, (stamps, c),
     interpolated linearly (a pour whose lip fouls; a twin following an online estimate); the
     curve's ``c`` stays ``c``."""
-    from ladle_twin_ros.core.pour_kernel import integrate_volume  # noqa: PLC0415 (numba: not for the nodes)
-
     c = flow_coefficient("c", c)
     if c_schedule is not None:
         for value in np.asarray(c_schedule[1], dtype=float).tolist():

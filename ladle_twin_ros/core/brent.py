@@ -44,7 +44,6 @@ def minimize_bounded(  # noqa: PLR0912, PLR0915 (SciPy's iteration kept whole, t
     rat = e = 0.0
     fx = f(xf)
     evaluations = 1
-    fu = math.inf
     ffulc = fnfc = fx
     xm = 0.5 * (a + b)
     tol1 = _SQRT_EPS * abs(xf) + xatol / 3.0

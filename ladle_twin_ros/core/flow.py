@@ -63,13 +63,13 @@ def flow_rate(
     positive("lip_radius", lip_radius)
     if v_r == 0.0:
         return 0.0, 0.0, 0.0
-    if area <= _NO_SURFACE:
+    if area <= NO_SURFACE:
         return (math.inf if c > 0.0 else 0.0), math.inf, 2.0 * lip_radius
     h = v_r / area
     return _q(h, c, lip_radius, math.sqrt(2.0 * gravity)), h, lip_chord(h, lip_radius)
 
 
-_NO_SURFACE = 1e-12
+NO_SURFACE = 1e-12  # m^2: a free surface at most this is none (the lip's head is then unbounded)
 # Two sample times closer than this are one instant. Absolute, not relative: ROS stamps are whole
 # nanoseconds (a sample on the grid may arrive 0.5 ns off it), and a float64 wall-clock stamp
 # (~1.8e9 s) resolves 0.24 us; a tolerance relative to the stamp would be seconds there.
@@ -84,7 +84,7 @@ def head(tables: LadleTables, volume: float, section: LipSection) -> float:
     v_r = volume - capacity
     if v_r <= 0.0:
         return 0.0
-    slab = v_r / area if area > _NO_SURFACE else math.inf
+    slab = v_r / area if area > NO_SURFACE else math.inf
     if slab <= free_head:
         return slab
     bound = tables.head_bound(theta, volume)

@@ -10,8 +10,6 @@
 #include <math.h>
 #include <stdint.h>
 
-#define NO_SURFACE 1e-12 /* core.flow's: an area at most this is none */
-
 typedef struct {
     const double *row_volumes, *row_depths; /* n_rows x row_len, C order */
     const uint8_t *row_known;
@@ -19,6 +17,7 @@ typedef struct {
     const double *empty_volumes, *empty_depths;
     int64_t empty_len;
     double theta_min, theta_step, empty_angle;
+    double no_surface; /* core.flow.NO_SURFACE: an area at most this is none */
 } Rows;
 
 /* Eq. 11 (with Eq. 14-15's lip): the flow over the lip at ``head``, m^3/s */
@@ -52,7 +51,7 @@ static double head(double volume, double capacity, double area, double free_head
     double v_r = volume - capacity;
     if (v_r <= 0.0)
         return 0.0;
-    double slab = area > NO_SURFACE ? v_r / area : INFINITY;
+    double slab = area > r->no_surface ? v_r / area : INFINITY;
     if (slab <= free_head)
         return slab;
     double pos = (theta - r->theta_min) / r->theta_step;
@@ -88,9 +87,9 @@ int64_t integrate_volume(double *volume, int64_t first, int64_t n, const double 
                          const double *row_volumes, const double *row_depths, const uint8_t *row_known,
                          int64_t n_rows, int64_t row_len, const double *empty_volumes,
                          const double *empty_depths, int64_t empty_len, double theta_min, double theta_step,
-                         double empty_angle, int64_t *need) {
+                         double empty_angle, double no_surface, int64_t *need) {
     Rows r = {row_volumes, row_depths, row_known, n_rows, row_len, empty_volumes, empty_depths, empty_len,
-              theta_min, theta_step, empty_angle};
+              theta_min, theta_step, empty_angle, no_surface};
     *need = -1;
     for (int64_t k = first; k < n; k++) {
         const double *a = at + 4 * k, *a1 = at + 4 * (k + 1), *m = mid + 4 * k;

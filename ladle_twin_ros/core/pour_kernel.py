@@ -23,6 +23,7 @@ from importlib.util import find_spec
 import numpy as np
 from numpy.typing import NDArray
 
+from ladle_twin_ros.core.flow import NO_SURFACE
 from ladle_twin_ros.core.ladle_geometry import LadleTables
 
 FloatArray = NDArray[np.float64]
@@ -39,7 +40,7 @@ def _load() -> Callable[..., int]:
     ptr = ctypes.c_void_p
     kernel.restype = i64
     kernel.argtypes = [ptr, i64, i64, ptr, ptr, ptr, ptr, f64, f64, ptr, ptr, ptr, i64, i64, ptr, ptr, i64,
-                       f64, f64, f64, ctypes.POINTER(i64)]
+                       f64, f64, f64, f64, ctypes.POINTER(i64)]
     return kernel
 
 
@@ -62,16 +63,16 @@ def integrate_volume(tables: LadleTables, initial_volume: float, steps: FloatArr
     arrays = [np.ascontiguousarray(a, dtype=np.float64)
               for a in (steps, at, mid, c_at, tables.empty_volumes, tables.empty_depths)]
     data = [a.ctypes.data for a in arrays]
+    # the rows of depths are filled in place (fill_row) between calls, so their addresses hold
+    rows_v, rows_d, known = tables.row_volumes, tables.row_depths, tables.row_known.view(np.uint8)
+    assert rows_v.flags.c_contiguous and rows_d.flags.c_contiguous and known.flags.c_contiguous
     need = ctypes.c_int64(-1)
     first, sqrt_2g = 0, math.sqrt(2.0 * gravity)
     while True:
-        # the rows are filled in place between calls: take their addresses afresh each time
-        rows_v, rows_d, known = tables.row_volumes, tables.row_depths, tables.row_known.view(np.uint8)
-        assert rows_v.flags.c_contiguous and rows_d.flags.c_contiguous and known.flags.c_contiguous
         first = _KERNEL(volume.ctypes.data, first, n, *data[:4], lip_radius, sqrt_2g, rows_v.ctypes.data,
                         rows_d.ctypes.data, known.ctypes.data, *rows_v.shape, *data[4:],
                         tables.empty_volumes.size, tables.theta_min, tables.step, tables.geometry.empty_angle,
-                        ctypes.byref(need))
+                        NO_SURFACE, ctypes.byref(need))
         if need.value < 0:
             return volume
         tables.fill_row(need.value)

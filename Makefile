@@ -57,9 +57,12 @@ $(TF2_STAMP): $(DEPS_STAMP) $(TF2_SRCS)
 	$(PIP) install -q --no-build-isolation --no-deps --force-reinstall ./msg_defs/tf2_msgs
 	@touch $@
 
-# (the editable install also compiles core/pour_kernel.c in place)
+# (the editable install also compiles core/pour_kernel.c in place). The package's bytecode is
+# compiled here once: with PYTHONDONTWRITEBYTECODE set (as on CI) no process would write it, and
+# every node, CLI and test process compiled the package afresh (about 0.1 s of CPU each)
 $(PKG_STAMP): $(MSGS_STAMP) $(TF2_STAMP) setup.py setup.cfg package.xml ladle_twin_ros/core/pour_kernel.c
 	$(PIP) install -q --no-build-isolation --no-deps -e .
+	$(PY) -m compileall -q ladle_twin_ros
 	@touch $@
 
 $(LAUNCH_STAMP): $(PKG_STAMP) msg_defs/composition_interfaces/CMakeLists.txt msg_defs/composition_interfaces/setup.py
@@ -108,6 +111,7 @@ lock:
 clean:
 	rm -rf msg_defs/build build *.egg-info $(OUT) .pytest_cache .mypy_cache .ruff_cache \
 	  ladle_twin_ros/core/_pour_kernel*.so $(PKG_STAMP)
+	find ladle_twin_ros -name __pycache__ -prune -exec rm -rf {} +
 
 distclean: clean
 	rm -rf $(VENV)

@@ -36,9 +36,12 @@ def _send(sender: Node, receiver: Node, executor: Any, counts: dict[str, int]) -
     """Publish ``counts[topic]`` numbered messages on each topic, each acknowledged by the reader
     (so all are waiting in its history before the first spin)."""
     got: dict[str, list[Any]] = {topic: [] for topic in counts}
+
+    def with_info(msg: UInt32, info: Any) -> None:
+        got["b"].append((msg, info))
+    # rclpy's annotation knows only callbacks of the message alone; it calls either kind
     subs = [receiver.create_subscription(UInt32, "a", got["a"].append, STREAM_QOS),
-            # a callback that also takes the message info
-            receiver.create_subscription(UInt32, "b", lambda msg, info: got["b"].append((msg, info)), STREAM_QOS)]
+            receiver.create_subscription(UInt32, "b", with_info, STREAM_QOS)]  # type: ignore[arg-type]
     pubs = {topic: sender.create_publisher(UInt32, topic, STREAM_QOS) for topic in counts}
     executor.add_node(receiver)
     for topic, pub in pubs.items():

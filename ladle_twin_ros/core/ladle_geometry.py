@@ -221,6 +221,42 @@ class LadleGeometry:
         seg = np.where(a <= -r, math.pi * r * r, np.where(np.abs(a) < r, cut, 0.0))
         return np.asarray((half * _GL_WEIGHTS * seg).sum(axis=(1, 2)), dtype=np.float64)
 
+    def _lip_regions(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:meth:`region`'s volume and surface area at the lip's level, at each of ``theta`` at
+        once (the same quadrature, the tilts stacked; every process that builds the tables,
+        each node among them, paid ~0.2 s of CPU for 1301 calls of :meth:`region`)."""
+        volume, area = np.empty(theta.size), np.empty(theta.size)
+        c, signed = np.cos(theta), np.sin(theta)
+        s = np.abs(signed)
+        upright = s < _SIN_EPS
+        for i in np.flatnonzero(upright).tolist():
+            reg = self.region(float(theta[i]), self.lip_level(float(theta[i])))
+            volume[i], area[i] = reg.volume, reg.surface_area
+        tilted = ~upright
+        c, signed, s = c[tilted], signed[tilted], s[tilted]
+        level = c * self.depth - signed * self.r_top  # lip_level
+        rb, k, depth = self.r_bottom, self.taper, self.depth
+        cuts = [np.zeros_like(level), np.full_like(level, depth)]
+        for denom, num in ((c - k * s, level + s * rb), (c + k * s, level - s * rb)):
+            safe = np.where(np.abs(denom) > 1e-15, denom, 1.0)
+            z_cut = num / safe
+            # a chord that misses the wall inside the interior cuts nothing: a segment of no width
+            cuts.append(np.where((np.abs(denom) > 1e-15) & (z_cut > 0.0) & (z_cut < depth), z_cut, 0.0))
+        bounds = np.sort(np.stack(cuts, axis=1), axis=1)
+        width = bounds[:, 1:] - bounds[:, :-1]
+        half = np.where(width < 1e-15, 0.0, 0.5 * width)[:, :, None]  # region() skips those
+        z = bounds[:, :-1, None] + half * (_GL_NODES + 1.0)
+        r = rb + k * z
+        a = (c[:, None, None] * z - level[:, None, None]) / s[:, None, None]
+        inside = np.abs(a) < r
+        ac = np.clip(a, -r, r)
+        root = np.sqrt(np.maximum(r * r - ac * ac, 0.0))
+        seg = np.where(a <= -r, math.pi * r * r, np.where(inside, r * r * np.arccos(ac / r) - ac * root, 0.0))
+        w = half * _GL_WEIGHTS
+        volume[tilted] = (w * seg).sum(axis=(1, 2))
+        area[tilted] = (w * np.where(inside, 2.0 * root, 0.0)).sum(axis=(1, 2)) / s
+        return volume, area
+
     def lip_level(self, theta: float) -> float:
         """Level s of the plane through the lip point (r_top, 0, depth)."""
         return math.cos(theta) * self.depth - math.sin(theta) * self.r_top
@@ -344,15 +380,13 @@ class LadleGeometry:
         in_range("theta_min", theta_min, -math.pi / 2, math.pi)
         in_range("theta_max", theta_max, -math.pi / 2, math.pi)
         n = math.ceil((theta_max - theta_min) / step - 1e-9) + 1
-        grid = theta_min + step * np.arange(n)
-        capacity = np.empty(n)
-        area = np.empty(n)
-        lip_height = np.empty(n)  # above the interior's lowest point: 0 from the empty angle on
-        for i, th in enumerate(grid.tolist()):
-            reg = self.region(th, self.lip_level(th))
-            capacity[i] = reg.volume
-            area[i] = reg.surface_area
-            lip_height[i] = self.lip_level(th) - self.level_range(th)[0]
+        grid = theta_min + step * np.arange(n, dtype=np.float64)
+        capacity, area = self._lip_regions(grid)
+        # the lip above the interior's lowest point (level_range's least end): 0 from the empty angle on
+        c, s = np.cos(grid), np.abs(np.sin(grid))
+        lowest = np.minimum.reduce([-s * self.r_bottom, c * self.depth - s * self.r_top, s * self.r_bottom,
+                                    c * self.depth + s * self.r_top])
+        lip_height = c * self.depth - np.sin(grid) * self.r_top - lowest
         # the head bound is the lesser of a depth at least the lip's height and, before the empty
         # angle, the depth there of at least what the lip holds (the bound grows with the volume)
         empty_row = self.depth_row(self.empty_angle)

@@ -90,6 +90,23 @@ def test_liquid_for_volume_round_trip(geometry: LadleGeometry, plant: Plant) -> 
         geometry.liquid(math.inf, 1.0)
 
 
+def test_tables_are_the_region_at_the_lip(tables: LadleTables, geometry: LadleGeometry) -> None:
+    """The tables' stacked quadrature (every tilt at once) is region() at the lip, tilt by tilt,
+    the upright tilt and the ones past the empty angle among them; a cylinder (no taper: a wall
+    cut only at the bottom and the rim) too."""
+    from dataclasses import replace
+
+    assert 0.0 in tables.theta.tolist() and tables.theta_max > geometry.empty_angle
+    cylinder = LadleGeometry(replace(geometry.spec, bottom_radius=2.0, top_radius=2.0))
+    for geo, table in ((geometry, tables), (cylinder, cylinder.tables(-0.2, 1.6, math.radians(0.5)))):
+        regions = [geo.region(th, geo.lip_level(th)) for th in table.theta.tolist()]
+        scale = geo.full_volume
+        assert np.max(np.abs(table.capacity - [r.volume for r in regions])) < 1e-12 * scale
+        assert np.max(np.abs(table.surface_area - [r.surface_area for r in regions])) < 1e-12 * scale
+        lip_height = [geo.lip_level(th) - geo.level_range(th)[0] for th in table.theta.tolist()]
+        assert np.all(table.free_head <= np.maximum(lip_height, 0.0) + 1e-12)
+
+
 def test_capacity_monotone_and_empties(tables: LadleTables, geometry: LadleGeometry) -> None:
     pouring = tables.theta >= 0
     assert np.all(np.diff(tables.capacity[pouring]) <= 1e-9)

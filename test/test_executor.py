@@ -3,6 +3,7 @@ a ready subscription gives all it holds, in order, up to MAX_TAKE a wait."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -40,17 +41,18 @@ def _send(sender: Node, receiver: Node, executor: Any, counts: dict[str, int]) -
     def with_info(msg: UInt32, info: Any) -> None:
         got["b"].append((msg, info))
     # rclpy's annotation knows only callbacks of the message alone; it calls either kind
-    subs = [receiver.create_subscription(UInt32, "a", got["a"].append, STREAM_QOS),
-            receiver.create_subscription(UInt32, "b", with_info, STREAM_QOS)]  # type: ignore[arg-type]
+    receiver.create_subscription(UInt32, "a", got["a"].append, STREAM_QOS)
+    receiver.create_subscription(UInt32, "b", with_info, STREAM_QOS)  # type: ignore[arg-type]
     pubs = {topic: sender.create_publisher(UInt32, topic, STREAM_QOS) for topic in counts}
     executor.add_node(receiver)
     for topic, pub in pubs.items():
+        end = time.monotonic() + DEADLINE.nanoseconds * 1e-9
         while pub.get_subscription_count() < 1:
+            assert time.monotonic() < end, f"no reader of {topic} matched"
             executor.spin_once(timeout_sec=0.05)
         for k in range(counts[topic]):
             pub.publish(UInt32(data=k))
         assert pub.wait_for_all_acked(DEADLINE), topic
-    del subs
     return got
 
 

@@ -98,8 +98,10 @@ class Launched:
     def __init__(self, env: dict[str, str], args: list[str], log: Path) -> None:
         self.lines: list[str] = []
         self.log = log
+        # a session of its own: a launch that does not stop is killed with every process it started
         self.proc = subprocess.Popen([sys.executable, str(ROOT / "test" / "helpers" / "launch_twin.py"), *args],
-                                     env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                     env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                     start_new_session=True)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
@@ -131,6 +133,9 @@ class Launched:
             self.proc.send_signal(signal.SIGINT)
         try:
             self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)  # no node left to answer the next test
+            raise
         finally:
             self.log.write_text("".join(self.lines), encoding="utf-8")
 

@@ -4,6 +4,7 @@ ament index, as ``ros2 launch`` finds it). SIGINT and SIGTERM stop it as they st
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -14,6 +15,10 @@ from launch.launch_description_sources import PythonLaunchDescriptionSource
 
 
 def main(argv: list[str]) -> int:
+    # Ctrl-C as at a terminal: started from a shell without job control (a background job of a
+    # script), a process inherits SIGINT ignored, Python then installs no handler, and launch,
+    # which hears signals through that handler's wakeup fd, would never stop on SIGINT
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     arguments = [tuple(a.split(":=", 1)) for a in argv]
     path = Path(get_package_share_directory("ladle_twin_ros")) / "launch" / "twin.launch.py"
     print(f"launching {path}", flush=True)

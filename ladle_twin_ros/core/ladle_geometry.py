@@ -202,60 +202,49 @@ class LadleGeometry:
         return np.maximum.accumulate(self.volumes_below(theta, lo + depth)).tolist(), depth.tolist()
 
     def volumes_below(self, theta: float, levels: FloatArray) -> FloatArray:
-        """:meth:`region`'s volume below each of ``levels`` at once (the same quadrature, the
-        segments between the kinks stacked: an empty one weighs nothing)."""
+        """:meth:`region`'s volume below each of ``levels`` at once."""
         c, s = math.cos(theta), abs(math.sin(theta))
         if s < _SIN_EPS:
             return np.array([self._upright_region(c, level).volume for level in levels.tolist()])
+        w, seg, _, _ = self._stacked(np.array([c]), np.array([s]), levels)
+        return np.asarray((w * seg).sum(axis=(1, 2)), dtype=np.float64)
+
+    def regions(self, theta: FloatArray, levels: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:meth:`region`'s volume and surface area at each (tilt, level) pair at once."""
+        volume, area = np.empty(theta.size), np.empty(theta.size)
+        c, s = np.cos(theta), np.abs(np.sin(theta))
+        upright = s < _SIN_EPS
+        for i in np.flatnonzero(upright).tolist():
+            reg = self.region(float(theta[i]), float(levels[i]))
+            volume[i], area[i] = reg.volume, reg.surface_area
+        tilted = ~upright
+        s = s[tilted]
+        w, seg, inside, root = self._stacked(c[tilted], s, levels[tilted])
+        volume[tilted] = (w * seg).sum(axis=(1, 2))
+        area[tilted] = (w * np.where(inside, 2.0 * root, 0.0)).sum(axis=(1, 2)) / s
+        return volume, area
+
+    def _stacked(self, c: FloatArray, s: FloatArray,
+                 levels: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
+        """:meth:`region`'s quadrature below each of ``levels`` (cos and |sin| of the tilt, each
+        one value or one per level, s > 0): its weights, the segment areas at the nodes, whether
+        the chord lies inside the wall and its half length, a row per level and the segments
+        between the kinks stacked (an empty one weighs nothing)."""
         rb, k, depth = self.r_bottom, self.taper, self.depth
         cuts = [np.zeros_like(levels), np.full_like(levels, depth)]
         for denom, num in ((c - k * s, levels + s * rb), (c + k * s, levels - s * rb)):
-            cuts.append(np.clip(num / denom, 0.0, depth) if abs(denom) > 1e-15 else np.zeros_like(levels))
+            crosses = np.abs(denom) > 1e-15
+            cuts.append(np.where(crosses, np.clip(num / np.where(crosses, denom, 1.0), 0.0, depth), 0.0))
         bounds = np.sort(np.stack(cuts, axis=1), axis=1)
         half = 0.5 * (bounds[:, 1:] - bounds[:, :-1])[:, :, None]
         z = bounds[:, :-1, None] + half * (_GL_NODES + 1.0)
         r = rb + k * z
-        a = (c * z - levels[:, None, None]) / s
-        ac = np.clip(a, -r, r)
-        cut = r * r * np.arccos(ac / r) - ac * np.sqrt(np.maximum(r * r - ac * ac, 0.0))
-        seg = np.where(a <= -r, math.pi * r * r, np.where(np.abs(a) < r, cut, 0.0))
-        return np.asarray((half * _GL_WEIGHTS * seg).sum(axis=(1, 2)), dtype=np.float64)
-
-    def _lip_regions(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """:meth:`region`'s volume and surface area at the lip's level, at each of ``theta`` at
-        once (the same quadrature, the tilts stacked; every process that builds the tables,
-        each node among them, paid ~0.2 s of CPU for 1301 calls of :meth:`region`)."""
-        volume, area = np.empty(theta.size), np.empty(theta.size)
-        c, signed = np.cos(theta), np.sin(theta)
-        s = np.abs(signed)
-        upright = s < _SIN_EPS
-        for i in np.flatnonzero(upright).tolist():
-            reg = self.region(float(theta[i]), self.lip_level(float(theta[i])))
-            volume[i], area[i] = reg.volume, reg.surface_area
-        tilted = ~upright
-        c, signed, s = c[tilted], signed[tilted], s[tilted]
-        level = c * self.depth - signed * self.r_top  # lip_level
-        rb, k, depth = self.r_bottom, self.taper, self.depth
-        cuts = [np.zeros_like(level), np.full_like(level, depth)]
-        for denom, num in ((c - k * s, level + s * rb), (c + k * s, level - s * rb)):
-            safe = np.where(np.abs(denom) > 1e-15, denom, 1.0)
-            z_cut = num / safe
-            # a chord that misses the wall inside the interior cuts nothing: a segment of no width
-            cuts.append(np.where((np.abs(denom) > 1e-15) & (z_cut > 0.0) & (z_cut < depth), z_cut, 0.0))
-        bounds = np.sort(np.stack(cuts, axis=1), axis=1)
-        width = bounds[:, 1:] - bounds[:, :-1]
-        half = np.where(width < 1e-15, 0.0, 0.5 * width)[:, :, None]  # region() skips those
-        z = bounds[:, :-1, None] + half * (_GL_NODES + 1.0)
-        r = rb + k * z
-        a = (c[:, None, None] * z - level[:, None, None]) / s[:, None, None]
+        a = (c[:, None, None] * z - levels[:, None, None]) / s[:, None, None]
         inside = np.abs(a) < r
         ac = np.clip(a, -r, r)
         root = np.sqrt(np.maximum(r * r - ac * ac, 0.0))
         seg = np.where(a <= -r, math.pi * r * r, np.where(inside, r * r * np.arccos(ac / r) - ac * root, 0.0))
-        w = half * _GL_WEIGHTS
-        volume[tilted] = (w * seg).sum(axis=(1, 2))
-        area[tilted] = (w * np.where(inside, 2.0 * root, 0.0)).sum(axis=(1, 2)) / s
-        return volume, area
+        return half * _GL_WEIGHTS, np.asarray(seg, dtype=np.float64), inside, root
 
     def lip_level(self, theta: float) -> float:
         """Level s of the plane through the lip point (r_top, 0, depth)."""
@@ -381,12 +370,11 @@ class LadleGeometry:
         in_range("theta_max", theta_max, -math.pi / 2, math.pi)
         n = math.ceil((theta_max - theta_min) / step - 1e-9) + 1
         grid = theta_min + step * np.arange(n, dtype=np.float64)
-        capacity, area = self._lip_regions(grid)
-        # the lip above the interior's lowest point (level_range's least end): 0 from the empty angle on
-        c, s = np.cos(grid), np.abs(np.sin(grid))
-        lowest = np.minimum.reduce([-s * self.r_bottom, c * self.depth - s * self.r_top, s * self.r_bottom,
-                                    c * self.depth + s * self.r_top])
-        lip_height = c * self.depth - np.sin(grid) * self.r_top - lowest
+        lips = np.array([self.lip_level(th) for th in grid.tolist()])
+        # every tilt at once: 1301 calls of region() cost each process that builds the tables 0.2 s
+        capacity, area = self.regions(grid, lips)
+        # the lip above the interior's lowest point: 0 from the empty angle on
+        lip_height = lips - np.array([self.level_range(th)[0] for th in grid.tolist()])
         # the head bound is the lesser of a depth at least the lip's height and, before the empty
         # angle, the depth there of at least what the lip holds (the bound grows with the volume)
         empty_row = self.depth_row(self.empty_angle)

@@ -363,9 +363,9 @@ MAX_TAKE = 100  # messages taken from one subscription per wait at most (then th
 class DrainingExecutor(SingleThreadedExecutor):
     """rclpy's single-threaded executor, but a subscription found ready gives every message it
     holds (up to ``MAX_TAKE``), in order, to its callback before the next wait. rclpy's own takes
-    one message per wait and builds its wait set afresh for each (about 100 us of Python a
-    message, docs/performance.md): a node catching up on a burst of inputs, as in a lockstep
-    replay's slices or after an outage, paid that per message. Each topic's messages still come in
+    one message per wait and builds its wait set afresh in Python for each: a node catching up on
+    a burst of inputs, as in a lockstep replay's slices or after an outage, paid that per message
+    (docs/performance.md). Each topic's messages still come in
     their order; which topic's come first was never fixed (DDS orders per topic only)."""
 
     def _take_subscription(self, sub: Subscription) -> Callable[[], Any] | None:

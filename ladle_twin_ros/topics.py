@@ -37,7 +37,7 @@ DIAGNOSTICS_PREFIX = "ladle_twin/"  # a node's DiagnosticStatus is named ladle_t
 # keys of its values that a replay's player reads (graph/reports.py)
 REJECTED_KEY = "rejected."  # + a reason: bad samples dropped
 RECEIVED_KEY = "received."  # + an input topic: samples heard
-MATCHED_KEY = "matched."  # + a resolved input topic: writers its reader matches now
+MATCHED_KEY = "matched."  # + a resolved input topic or /clock: writers its reader matches now
 WRITERS_KEY = "writers."  # + an input topic: the most writers its reader matched at once
 CLOCK_BACK_KEY = "clock_back"  # times the node's clock went back
 CLOCK_TOPIC = "/clock"  # absolute: one clock per ROS domain, whatever a crane's namespace

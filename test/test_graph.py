@@ -104,6 +104,13 @@ def test_graph_agrees_with_offline(short_bag: Path, at_true_c: Path) -> None:
     # every output of the graph is in the recording
     for topic in ("twin/joint_states", "twin/friction", "twin/weight_comparison", "diagnostics"):
         assert _topic(at_true_c, topic), topic
+    # each node reports the writers its input and /clock readers matched (the player sends
+    # nothing before all have matched it): the crane model's and the flow's, the player's one
+    last = {s.name: {kv.key: kv.value for kv in s.values} for a in _topic(at_true_c, "diagnostics") for s in a.status}
+    matched = {name: {k.rpartition("/")[2]: v for k, v in values.items() if k.startswith("matched.")}
+               for name, values in last.items()}
+    assert matched["ladle_twin/crane_model_node"] == {"clock": "1", "load_cells": "1", "hoist_cmd": "1"}
+    assert matched["ladle_twin/flow_node"] == {"clock": "1", "load_cells": "1", "ladle_angle": "1"}
 
 
 def _pour_at_seconds(recorded: Path) -> tuple[np.ndarray, np.ndarray]:

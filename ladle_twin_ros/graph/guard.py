@@ -10,7 +10,6 @@ while a node the launcher restarted rejoins.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 
@@ -92,15 +91,15 @@ class GraphGuard:
 
     def _rejoined(self, known: set[tuple[str, str, bytes]], since: float) -> bool:
         """A restarted node (a new /clock reader) reads again every input its old process read,
-        and says so (its /diagnostics, sent after ``since``, has each input reader matched to
-        a writer): the inputs are volatile, so one sent before its reader matched would be lost,
+        and says so (its /diagnostics, sent after ``since``, has each input and /clock reader
+        matched to a writer): the inputs are volatile, so one sent before its reader matched would be lost,
         and this player's writers can see a new reader before that reader sees them."""
         new = self._readers_now() - known
         names = {name for topic, name, _ in new if topic == CLOCK_TOPIC}
         readers = bool(names) and all(any(t == topic and n == name for t, n, _ in new)
                                       for topic, name, _ in known if name in names)
-        reports = [self.node.reports.matched.get(diagnostics_name(name), (-math.inf, [])) for name in names]
-        return readers and all(heard > since and min(counts, default=1) >= 1 for heard, counts in reports)
+        reports = self.node.reports
+        return readers and all(reports.inputs_matched(diagnostics_name(name), since) for name in names)
 
     def poll(self) -> None:
         if self._poll is not None and self._poll():

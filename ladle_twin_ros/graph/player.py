@@ -79,10 +79,7 @@ def to_rclpy(topic: str, item: BagMessage) -> Any:
 class BagPlayer(Node):
     def __init__(self, record: Path | None, namespace: str = "") -> None:
         super().__init__(PLAYER_NODE, namespace=namespace or "/")
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, WRITER_QOS[CLOCK_TOPIC])
         self.clock_now = -math.inf  # the last tick sent
-        self.pubs = {topic: self.create_publisher(MESSAGE_CLASSES[topic], topic, WRITER_QOS[topic])
-                     for topic in (*INPUT_TOPICS, LADLE_ID_TOPIC)}
         self.writer = BagWriter(record) if record is not None else None
         self.latest: dict[str, float] = {}  # the newest stamp heard on each output
         self.counts: dict[str, int] = {}
@@ -108,6 +105,11 @@ class BagPlayer(Node):
                        else TWIN_QOS if self.writer is not None else LATEST_QOS)
                 recorder = self._recorder(topic, typ, typename)
                 self.readers[topic] = self.create_subscription(typ, topic, recorder, qos, raw=True)
+        # The writers after the readers: a node says on /diagnostics when its readers matched
+        # these writers, and the replay sends nothing before it has heard so from every node.
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, WRITER_QOS[CLOCK_TOPIC])
+        self.pubs = {topic: self.create_publisher(MESSAGE_CLASSES[topic], topic, WRITER_QOS[topic])
+                     for topic in (*INPUT_TOPICS, LADLE_ID_TOPIC)}
 
     def _recorder(self, topic: str, typ: type, typename: str) -> Any:
         # recorded under the resolved name, as ros2 bag record stores it (/crane2/twin/pour)

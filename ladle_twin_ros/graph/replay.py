@@ -103,21 +103,25 @@ def replay(inputs: list[tuple[str, BagMessage]], params: TwinParams, *, fast: bo
               ANGLE_TOPIC: (1 if timing.mode == "angle" else 0) + estimator,
               LADLE_ID_TOPIC: 2}  # the flow (its charge's c) and the comparator (its summary)
     guard = GraphGuard(node, poll, graph_ready_timeout, needed)
+    nodes = (*TWIN_NODES, *((ESTIMATOR_NODE,) if estimator else ()))
     result = ReplayResult()
     t_first, t_last = msgs[0].log_time, msgs[-1].log_time
     try:
         def ready() -> bool:
-            # The player's writers count the readers they have matched: a tick or an input sent
-            # before that is lost, and the lockstep would wait for its answer. Its readers of the
-            # twin's outputs count the writers they matched: those are transient-local, so what
-            # a matched writer sent before is not lost.
+            # The player's writers count the readers they have matched, and each node reports
+            # the writers its own input and /clock readers matched: a tick or an input sent
+            # before both is lost (its reader may match the writer later than the writer matched
+            # it), and the lockstep would wait for its answer, or a charge be weighed from its
+            # third load cell sample. The player's readers of the twin's outputs count the
+            # writers they matched: those are transient-local, so what was sent before is not lost.
             guard.poll()
             subs = all(node.pubs[t].get_subscription_count() >= n for t, n in needed.items())
             # every node's /clock reader: the crane model steps only from the first tick on
             ticks = node.clock_pub.get_subscription_count() >= CLOCK_READERS + estimator
             outs = all(sub.get_publisher_count() >= 1 for t, sub in node.readers.items()
                        if t != DIAGNOSTICS_TOPIC and (estimator or t != FLOW_ESTIMATE_TOPIC))
-            return subs and ticks and outs
+            matched = all(node.reports.inputs_matched(diagnostics_name(n)) for n in nodes)
+            return subs and ticks and outs and matched
 
         if not node.spin_until(ready, graph_ready_timeout):
             raise GraphError(f"the node graph did not come up within {graph_ready_timeout:.0f} s")

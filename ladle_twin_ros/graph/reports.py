@@ -1,8 +1,9 @@
 """What the twin's nodes say on /diagnostics, as a player keeps it: each node's state, the input
-samples it heard, the writers its input readers matched, its clock going back, its lateness.
+samples it heard, the writers its input and /clock readers matched, its clock going back, its
+lateness.
 
-Pure (the player passes each status's fields): the guard against other graphs and the lockstep's
-wait for a restarted node read it.
+Pure (the player passes each status's fields): the guard against other graphs, the player's wait
+for the graph to come up and the lockstep's wait for a restarted node read it.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ class NodeReports:
     heard_most: dict[str, dict[str, int]] = field(default_factory=dict)
     writers_most: dict[str, dict[str, int]] = field(default_factory=dict)
     clock_back: dict[str, int] = field(default_factory=dict)
-    # (wall time heard, writers each of its input readers matched) of the last report
+    # (wall time heard, writers each of its input and /clock readers matched) of the last report
     matched: dict[str, tuple[float, list[int]]] = field(default_factory=dict)
     lateness: dict[str, int] = field(default_factory=dict)  # "name:key" -> the most reported
 
@@ -57,6 +58,14 @@ class NodeReports:
         for key in LATENESS:
             if key in values:
                 self.lateness[f"{name}:{key}"] = max(self.lateness.get(f"{name}:{key}", 0), int(values[key]))
+
+    def inputs_matched(self, name: str, since: float = -math.inf) -> bool:
+        """The node's last report, heard after ``since`` (wall time), has each of its input and
+        /clock readers matched to a writer. A player's writers can match a reader before that
+        reader matches them, and a volatile reader loses what comes before (Fast DDS): only this
+        says the node will get the first sample sent."""
+        heard, counts = self.matched.get(name, (-math.inf, []))
+        return heard > since and min(counts, default=1) >= 1
 
     def reported_since(self, name: str, stamp: float) -> bool:
         """The node reported at ``stamp`` or after (its clock)."""

@@ -32,7 +32,12 @@ from ladle_twin_msgs.msg import (
 from rclpy.clock import Clock, JumpThreshold, TimeJump
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
-from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
+from rclpy.event_handler import (
+    PublisherEventCallbacks,
+    QoSPublisherMatchedInfo,
+    QoSSubscriptionMatchedInfo,
+    SubscriptionEventCallbacks,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -183,7 +188,11 @@ class TwinNode(Node, Generic[P]):
         self._last_reject = -math.inf
         self._inputs: dict[str, float | None] = {}
         self._last_stamp: dict[str, float] = {}
-        self._diag_pub = self.writer(DIAGNOSTICS_TOPIC)
+        # a new reader (a replay's player) hears at once how the node is, and which of its readers
+        # matched: the player waits for that before it sends anything
+        self._diag_pub = self.create_publisher(
+            MESSAGE_CLASSES[DIAGNOSTICS_TOPIC], DIAGNOSTICS_TOPIC, WRITER_QOS[DIAGNOSTICS_TOPIC],
+            event_callbacks=PublisherEventCallbacks(matched=self._diagnostics_reader_matched))
         # on the wall clock: a node says how it is while a replay's /clock waits (after a restart)
         self.create_timer(self.params.diagnostics_period, self._publish_diagnostics, clock=self.wall_clock)
 
@@ -212,8 +221,9 @@ class TwinNode(Node, Generic[P]):
 
     def create_subscription(self, msg_type: Any, topic: str, callback: Any, qos_profile: Any,
                             **kwargs: Any) -> Any:
-        """rclpy's, and on an input topic the writers its reader matches are counted."""
-        if topic in INPUT_TOPICS and "event_callbacks" not in kwargs:
+        """rclpy's, and on an input topic or /clock the writers its reader matches are counted
+        (also the sim-time source's /clock reader, which rclpy creates through this)."""
+        if (topic in INPUT_TOPICS or topic == CLOCK_TOPIC) and "event_callbacks" not in kwargs:
             kwargs["event_callbacks"] = SubscriptionEventCallbacks(
                 matched=functools.partial(self._writers_matched, topic))
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
@@ -223,7 +233,16 @@ class TwinNode(Node, Generic[P]):
         return self.create_publisher(msg_type or MESSAGE_CLASSES[topic], topic, WRITER_QOS[topic])
 
     def _writers_matched(self, topic: str, info: QoSSubscriptionMatchedInfo) -> None:
-        self.writers_most[topic] = max(self.writers_most[topic], info.current_count)
+        if topic in INPUT_TOPICS:
+            self.writers_most[topic] = max(self.writers_most[topic], info.current_count)
+        if info.current_count_change > 0:
+            # at once, not at the next period: a replay's player sends nothing before it hears
+            # that every reader of its inputs matched it
+            self._publish_diagnostics()
+
+    def _diagnostics_reader_matched(self, info: QoSPublisherMatchedInfo) -> None:
+        if info.current_count_change > 0:
+            self._publish_diagnostics()
 
     def expect_input(self, topic: str) -> None:
         """Watch ``topic`` for staleness (no sample within ``stale_timeout`` of wall time)."""
@@ -327,6 +346,17 @@ class TwinNode(Node, Generic[P]):
         """Subclasses add their own level, message and values."""
         return OK, "running", {}
 
+    def _readers_matched(self) -> dict[str, str]:
+        """The writers each input and /clock reader has matched (of two readers of a topic, the
+        crane model's /clock and its sim time's, the fewest): a replay's player waits for them at
+        the start and after a restart (its own writers can see a reader before it sees them)."""
+        counts: dict[str, int] = {}
+        for sub in self.subscriptions:
+            if sub.topic_name == CLOCK_TOPIC or any(sub.topic_name.endswith("/" + t) for t in INPUT_TOPICS):
+                key = MATCHED_KEY + sub.topic_name
+                counts[key] = min(counts.get(key, sys.maxsize), sub.get_publisher_count())
+        return {key: str(n) for key, n in counts.items()}
+
     def _publish_diagnostics(self) -> None:
         level, message, values = self.health()
         now = time.monotonic()
@@ -340,12 +370,9 @@ class TwinNode(Node, Generic[P]):
             message = f"dropped bad samples in the last {self.params.reject_warn_hold:.0f} s; {message}"
         status = DiagnosticStatus(level=bytes([level]), name=diagnostics_name(self.get_name()),
                                   message=message, hardware_id=self.get_namespace())
-        # writers each input reader has matched: a lockstep player waits for them after a restart
-        # (its own writers can see a new reader before that reader sees them)
-        matched = {MATCHED_KEY + sub.topic_name: str(sub.get_publisher_count()) for sub in self.subscriptions
-                   if any(sub.topic_name.endswith("/" + t) for t in INPUT_TOPICS)}
         pairs = {**{REJECTED_KEY + k: str(v) for k, v in sorted(self.rejected.items())},
-                 **{RECEIVED_KEY + k: str(v) for k, v in sorted(self.received.items())}, **matched,
+                 **{RECEIVED_KEY + k: str(v) for k, v in sorted(self.received.items())},
+                 **self._readers_matched(),
                  **{WRITERS_KEY + k: str(v) for k, v in sorted(self.writers_most.items())},
                  CLOCK_BACK_KEY: str(self.clock_back), **values}
         status.values = [KeyValue(key=k, value=v) for k, v in pairs.items()]

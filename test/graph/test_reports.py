@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ladle_twin_ros.graph.reports import NodeReports
-from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, POUR_TOPIC
+from ladle_twin_ros.topics import ANGLE_TOPIC, CELLS_TOPIC, CLOCK_TOPIC, HOIST_TOPIC, POUR_TOPIC
 
 FLOW = "ladle_twin/flow_node"
 CRANE = "ladle_twin/crane_model_node"
@@ -47,3 +47,19 @@ def test_a_second_writer_of_an_output_is_another_graphs_node_unless_one_restarte
     reports.add(COMPARATOR, "OK", "running", {f"writers.{POUR_TOPIC}": "2"}, stamp=5.0, wall=1.0)
     assert reports.foreign({}) == []  # a restarted flow's old endpoint lingers a while
     assert reports.foreign({}, outputs=True) == [f"comparator_node matched 2 writers on {POUR_TOPIC}"]
+
+
+def test_a_node_takes_the_first_input_only_once_its_last_report_has_every_reader_matched() -> None:
+    """The player's writers matching the node's readers is not enough: the node's own readers
+    must have matched the player's writers (a volatile reader loses what came before)."""
+    reports = NodeReports()
+    assert not reports.inputs_matched(CRANE)  # not heard at all
+    reports.add(CRANE, "OK", "running", {f"matched.{CELLS_TOPIC}": "1", f"matched.{HOIST_TOPIC}": "0",
+                                         f"matched.{CLOCK_TOPIC}": "1"}, stamp=0.0, wall=1.0)
+    assert not reports.inputs_matched(CRANE)
+    reports.add(CRANE, "OK", "running", {f"matched.{CELLS_TOPIC}": "1", f"matched.{HOIST_TOPIC}": "1",
+                                         f"matched.{CLOCK_TOPIC}": "1"}, stamp=0.0, wall=2.0)
+    assert reports.inputs_matched(CRANE)
+    assert not reports.inputs_matched(CRANE, since=2.5)  # a restarted node: a report from after it
+    reports.add(FLOW, "OK", "running", {}, stamp=0.0, wall=3.0)  # no input readers: nothing to match
+    assert reports.inputs_matched(FLOW)

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 from ladle_twin_msgs.msg import ChargeSummary, FlowEstimate, PourState, WeightComparison
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -30,6 +29,7 @@ from ladle_twin_ros.nodes.common import (
     STREAM_QOS,
     TWIN_QOS,
     WRITER_QOS,
+    DrainingExecutor,
     status_level,
     to_stamp,
 )
@@ -93,7 +93,7 @@ class BagPlayer(Node):
         self.readers: dict[str, Any] = {}  # this player's subscriptions to the twin's outputs
         # One executor for the whole replay: rclpy.spin_once(node) adds and removes the node
         # from the global executor on every call, which costs more than most callbacks here.
-        self.spinner = SingleThreadedExecutor()
+        self.spinner = DrainingExecutor()
         self.spinner.add_node(self)
         for topic in OUTPUT_TOPICS:
             typ, typename = MESSAGE_CLASSES[topic], MESSAGE_TYPES[topic]

@@ -38,10 +38,12 @@ from rclpy.event_handler import (
     QoSSubscriptionMatchedInfo,
     SubscriptionEventCallbacks,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, await_or_execute
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 from rclpy.utilities import ok as rclpy_ok
 from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
@@ -382,6 +384,38 @@ class TwinNode(Node, Generic[P]):
         self._diag_pub.publish(array)
 
 
+MAX_TAKE = 100  # messages taken from one subscription per wait at most (then the others' turn)
+
+
+class DrainingExecutor(SingleThreadedExecutor):
+    """rclpy's single-threaded executor, but a subscription found ready gives every message it
+    holds (up to ``MAX_TAKE``), in order, to its callback before the next wait. rclpy's own takes
+    one message per wait and builds its wait set afresh in Python for each: a node catching up on
+    a burst of inputs, as in a lockstep replay's slices or after an outage, paid that per message
+    (docs/performance.md). Each topic's messages still come in
+    their order; which topic's come first was never fixed (DDS orders per topic only)."""
+
+    def _take_subscription(self, sub: Subscription) -> Callable[[], Any] | None:
+        taken: list[tuple[Any, ...]] = []
+        message_only = sub._callback_type is Subscription.CallbackType.MessageOnly
+        try:
+            with sub.handle:
+                while len(taken) < MAX_TAKE:
+                    info = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if info is None:
+                        break
+                    taken.append((info[0],) if message_only else tuple(info))
+        except InvalidHandle:  # destroyed meanwhile: nothing to do, as rclpy's own
+            pass
+        if not taken:
+            return None
+
+        async def execute() -> None:
+            for args in taken:
+                await await_or_execute(sub.callback, *args)
+        return execute
+
+
 def _stop_with_launcher() -> None:
     """Started by the launcher: get SIGTERM when it dies, even by SIGKILL. An orphaned node
     would go on answering on the same topics, and the next replay in that domain would mix
@@ -415,7 +449,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             if CONFIG_ERROR_ENV in os.environ:
                 Path(os.environ[CONFIG_ERROR_ENV]).write_text(str(exc))
             return EXIT_CONFIG
-        executor = SingleThreadedExecutor()
+        executor = DrainingExecutor()
         executor.add_node(node)
         while not stopped and rclpy_ok():
             executor.spin_once(timeout_sec=STOP_POLL)

@@ -28,7 +28,9 @@ from ladle_twin_ros.io.charge import read_charge
 from ladle_twin_ros.offline.pipeline import replay_angle
 from ladle_twin_ros.offline.synthetic import ChargeSpec, write_charge
 from ladle_twin_ros.opcua.certs import make_trial_certificates
+from ladle_twin_ros.opcua.hmi_server import HEALTH_NODES, INITIAL
 from ladle_twin_ros.resources import config_path
+from ladle_twin_ros.topics import PLC_BRIDGE_NODE
 
 CLI = [sys.executable, "-m", "ladle_twin_ros.cli"]
 C = 0.30
@@ -313,8 +315,8 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, pour
     names = ("LastCharge.ChargeId", "LastCharge.JoinedMidCharge", "LastCharge.MeanWeightError",
              "LastCharge.InitialMass", "LastCharge.LadleId", "LastCharge.HeatId", "ChargeCount")
     graph = subprocess.Popen(chain.graph_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    if order == "twin first":
-        time.sleep(START_DELAY)  # the graph up, its bridge trying the PLC every second
+    if order == "twin first":  # the graph up, its bridge trying the PLC every second
+        asyncio.run(_graph_up_without_plc(chain, time.time() + 90.0))
     joined_at = {"twin first": poured_at, "PLC first": 15.0}.get(order, 1.0)
     start_in = START_DELAY if order == "PLC away while weighing" else -joined_at / rate
     sim = subprocess.Popen([*chain.sim_cmd, "--start-in", str(start_in)], stdout=subprocess.PIPE,
@@ -349,6 +351,22 @@ def test_the_twin_joins_a_charge_mid_pour_in_either_start_order(order: str, pour
     print(f"{order}: joined at bag t = {joined_at:.1f} s (or later): {summaries}; "
           f"offline {chain.offline.error.error_percent:.2f} %")
     _check_joined(chain, order, poured, summaries)
+
+
+async def _graph_up_without_plc(chain: _Chain, deadline: float) -> None:
+    """Every node the HMI shows has reported, the bridge that the PLC is away."""
+    client = await connect_trusted(chain.hmi_endpoint, chain.certs, deadline)
+    try:
+        idx = await client.get_namespace_index("urn:ladle-twin:hmi")
+        messages = {node: client.get_node(f"ns={idx};s=Crane1.Health.{node}Message") for node in HEALTH_NODES}
+        while True:
+            said = {node: await variable.read_value() for node, variable in messages.items()}
+            if all(m != INITIAL["text"] for m in said.values()) and said[PLC_BRIDGE_NODE].startswith("PLC away"):
+                return
+            assert time.time() < deadline, f"the graph did not come up: {said}"
+            await asyncio.sleep(0.2)
+    finally:
+        await client.disconnect()
 
 
 def _check_joined(chain: _Chain, order: str, poured: float | None, summaries: list[dict[str, Any]]) -> None:

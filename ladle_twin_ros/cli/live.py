@@ -37,6 +37,7 @@ from ladle_twin_ros.io.bag import BagMessage
 from ladle_twin_ros.io.charge import ChargeRecord, charge_record, check_replayable, read_inputs
 from ladle_twin_ros.io.outputs import ReplayedCharge, write_offline_outputs
 from ladle_twin_ros.io.stamps import stamp_seconds
+from ladle_twin_ros.nodes import freeze_heap
 from ladle_twin_ros.offline.pipeline import (
     POURED_MARKS,
     EstimationResult,
@@ -363,6 +364,7 @@ def _play(args: argparse.Namespace, inputs: list[tuple[str, BagMessage]], params
     """The bag through the graph (rclpy loaded here only), with the launcher's restarts and the
     progress shown."""
     spans = [c.span(params.flow_node.weigh_window) for c, _ in charges if c is not None] or None
+    freeze_heap()  # before rclpy's import, whose allocations would walk the bag's inputs
     import rclpy  # noqa: PLC0415 - the player only: `run` starts nodes without rclpy here
     from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
     from rclpy.utilities import try_shutdown  # noqa: PLC0415

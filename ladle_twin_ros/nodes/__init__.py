@@ -1,5 +1,7 @@
 """Thin rclpy nodes over the core: parameters, topics, timers and diagnostics only."""
 
+import gc
+
 # set by the launcher for the nodes it starts: a node that sees it stops when that process dies
 LAUNCHER_PID_ENV = "LADLE_TWIN_LAUNCHER_PID"
 # "1" for a node the launcher restarted: what it goes on with is flagged, checkpoint or not
@@ -13,3 +15,12 @@ CONFIG_ERROR_ENV = "LADLE_TWIN_CONFIG_ERROR_FILE"
 
 class NodeConfigError(Exception):
     """The node cannot run with its configuration: one line, and no restart would help."""
+
+
+def freeze_heap() -> None:
+    """Set up, a process's objects (rclpy's and rosbags' types, the plant and its tables,
+    PyBullet's crane, a bag's inputs) live as long as it: moved out of the collector's reach, so
+    that its full collections, a few tenths of a second each over that heap, walk only what came
+    since. A short replay's player spent 0.64 of its 1.6 s of CPU in the collector, 0.4 in one
+    full collection while importing rclpy; frozen first, 0.2."""
+    gc.freeze()

@@ -54,7 +54,7 @@ from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.checkpoint import Checkpoints
 from ladle_twin_ros.io.stamps import split_stamp, stamp_seconds
-from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, NodeConfigError
+from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, NodeConfigError, freeze_heap
 from ladle_twin_ros.params import P, node_params
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
@@ -449,6 +449,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             if CONFIG_ERROR_ENV in os.environ:
                 Path(os.environ[CONFIG_ERROR_ENV]).write_text(str(exc))
             return EXIT_CONFIG
+        freeze_heap()
         executor = DrainingExecutor()
         executor.add_node(node)
         while not stopped and rclpy_ok():

@@ -92,8 +92,9 @@ class GraphGuard:
     def _rejoined(self, known: set[tuple[str, str, bytes]], since: float) -> bool:
         """A restarted node (a new /clock reader) reads again every input its old process read,
         and says so (its /diagnostics, sent after ``since``, has each input and /clock reader
-        matched to a writer): the inputs are volatile, so one sent before its reader matched would be lost,
-        and this player's writers can see a new reader before that reader sees them."""
+        matched to a writer): the inputs are volatile, so one sent before its reader matched
+        would be lost, and this player's writers can see a new reader before that reader sees
+        them."""
         new = self._readers_now() - known
         names = {name for topic, name, _ in new if topic == CLOCK_TOPIC}
         readers = bool(names) and all(any(t == topic and n == name for t, n, _ in new)

@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 from ladle_twin_ros.core.plant import load_plant
 from ladle_twin_ros.io.stamps import stamp_seconds
 from ladle_twin_ros.nodes.common import STREAM_QOS, TWIN_QOS, to_stamp
-from ladle_twin_ros.topics import CELLS_TOPIC, HOIST_TOPIC, JOINT_STATES_TOPIC
+from ladle_twin_ros.topics import CELLS_TOPIC, HOIST_TOPIC, JOINT_STATES_TOPIC, MATCHED_KEY
 
 PLANT = load_plant()
 HOOKS = PLANT.crane.main_hook_mass, PLANT.crane.aux_hook_mass
@@ -54,8 +54,12 @@ class CraneFeed:
         self.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diag, 10)
         self.node.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joints, TWIN_QOS)
         self.cells_sent = self.commands_sent = 0
+        # the node's readers matched these writers too, by its own report: a writer can match a
+        # reader before the reader matches it, and a first tick sent then is lost (the model
+        # would start at the next one)
+        readers = [f"{MATCHED_KEY}{ns}/{topic}" for topic in ("clock", CELLS_TOPIC, HOIST_TOPIC)]
         self.spin_until(lambda: all(p.get_subscription_count() for p in (self.clock_pub, self.cells_pub, self.cmd_pub))
-                        and bool(self.report), 60, "the crane model node")
+                        and all(self.report.get(key, "0") != "0" for key in readers), 60, "the crane model node")
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         self.report = {kv.key: kv.value for kv in msg.status[0].values}

@@ -352,9 +352,11 @@ class TwinNode(Node, Generic[P]):
         """The writers each input and /clock reader has matched (of two readers of a topic, the
         crane model's /clock and its sim time's, the fewest): a replay's player waits for them at
         the start and after a restart (its own writers can see a reader before it sees them)."""
+        # by resolved name, as the readers have it (namespaced, remapped)
+        watched = {self.resolve_topic_name(t) for t in (*INPUT_TOPICS, CLOCK_TOPIC)}
         counts: dict[str, int] = {}
         for sub in self.subscriptions:
-            if sub.topic_name == CLOCK_TOPIC or any(sub.topic_name.endswith("/" + t) for t in INPUT_TOPICS):
+            if sub.topic_name in watched:
                 key = MATCHED_KEY + sub.topic_name
                 counts[key] = min(counts.get(key, sys.maxsize), sub.get_publisher_count())
         return {key: str(n) for key, n in counts.items()}

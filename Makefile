@@ -91,9 +91,10 @@ lint: $(PKG_STAMP)
 	$(VENV)/bin/ruff check ladle_twin_ros test bench tools launch setup.py msg_defs
 	$(VENV)/bin/mypy
 
-# two workers (the machine's cores), a test file to each at a time: its module fixtures run once
+# three workers on two cores: the third takes up the time the tests paced by the wall clock (PLC
+# simulator, HMI, replays by the clock) leave the CPU idle (docs/development.md)
 test: $(LAUNCH_STAMP) lint $(JS_STAMP)
-	$(VENV)/bin/python -m pytest -n 2 --dist worksteal
+	$(VENV)/bin/python -m pytest -n 3 --dist worksteal
 
 unit: $(PKG_STAMP)
 	$(VENV)/bin/python -m pytest -m "not slow"

@@ -26,6 +26,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- the launcher's forked nodes show their own command line to ps and pgrep -->
+  <exec_depend>python3-setproctitle</exec_depend>
   <!-- the charge history (SQLite built in; for PostgreSQL also psycopg 3: pip install psycopg[binary]) -->
   <exec_depend>python3-sqlalchemy</exec_depend>
   <!-- the charge history as Parquet files (PyPI: pyarrow) -->

@@ -1,5 +1,6 @@
-"""The nodes' executor (nodes/common.py DrainingExecutor) with real rclpy and DDS in this process:
-a ready subscription gives all it holds, in order, up to MAX_TAKE a wait."""
+"""The twin's executor (nodes/executor.py) with real rclpy and DDS in this process: a ready
+subscription gives all it holds, in order, up to MAX_TAKE a wait; timers (wall and sim time),
+guard conditions, services and QoS events run; the wait set follows entities made and destroyed."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import UInt32
 
-from ladle_twin_ros.nodes.common import MAX_TAKE, STREAM_QOS, DrainingExecutor
+from ladle_twin_ros.nodes.common import STREAM_QOS
+from ladle_twin_ros.nodes.executor import MAX_TAKE, DrainingExecutor
 
 DEADLINE = Duration(seconds=30)
 
@@ -91,4 +93,86 @@ def test_rclpys_own_executor_takes_one_a_wait(nodes: tuple[Node, Node]) -> None:
     for k in range(1, 6):
         executor.spin_once(timeout_sec=1.0)
         assert len(got["a"]) == k
+    executor.shutdown()
+
+
+def test_timers_guards_services_and_events_run(nodes: tuple[Node, Node]) -> None:
+    """What the twin's processes create besides subscriptions: a wall timer, a guard condition
+    triggered from elsewhere (the PLC bridge's hand-off), a parameter service, a matched event."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
+
+    sender, receiver = nodes
+    executor = DrainingExecutor(context=receiver.context)
+    ticks: list[int] = []
+    guarded: list[int] = []
+    matched: list[int] = []
+    receiver.declare_parameter("answer", 42)
+    receiver.create_timer(0.01, lambda: ticks.append(1))
+    guard = receiver.create_guard_condition(lambda: guarded.append(1))
+
+    def on_matched(info: QoSSubscriptionMatchedInfo) -> None:
+        matched.append(info.current_count)
+    receiver.create_subscription(UInt32, "m", lambda _m: None, STREAM_QOS,
+                                 event_callbacks=SubscriptionEventCallbacks(matched=on_matched))
+    executor.add_node(receiver)
+    pub = sender.create_publisher(UInt32, "m", STREAM_QOS)
+    client = sender.create_client(GetParameters, "/drain_receiver/get_parameters")
+    client_side = SingleThreadedExecutor(context=sender.context)
+    client_side.add_node(sender)
+    guard.trigger()
+    end = time.monotonic() + 30.0
+    future = None
+    while not (ticks and guarded and matched and future is not None and future.done()):
+        assert time.monotonic() < end, (ticks, guarded, matched, future)
+        if future is None and client.service_is_ready():
+            future = client.call_async(GetParameters.Request(names=["answer"]))
+        executor.spin_once(timeout_sec=0.01)
+        client_side.spin_once(timeout_sec=0.0)
+    assert future is not None and future.result() is not None
+    assert future.result().values[0].integer_value == 42
+    assert guarded == [1] and matched == [1] and pub.get_subscription_count() == 1
+    client_side.shutdown()
+    executor.shutdown()
+
+
+def test_the_wait_set_follows_entities_made_and_destroyed(nodes: tuple[Node, Node]) -> None:
+    sender, receiver = nodes
+    executor = DrainingExecutor(context=receiver.context)
+    got = _send(sender, receiver, executor, {"a": 3, "b": 0})
+    while len(got["a"]) < 3:
+        executor.spin_once(timeout_sec=1.0)
+    late: list[int] = []
+
+    def on_late(msg: UInt32) -> None:
+        late.append(msg.data)
+    sub = receiver.create_subscription(UInt32, "c", on_late, STREAM_QOS)
+    pub = sender.create_publisher(UInt32, "c", STREAM_QOS)
+    end = time.monotonic() + 30.0
+    while pub.get_subscription_count() < 1:
+        assert time.monotonic() < end
+        executor.spin_once(timeout_sec=0.05)
+    pub.publish(UInt32(data=7))
+    while not late:
+        assert time.monotonic() < end
+        executor.spin_once(timeout_sec=0.05)
+    assert late == [7]
+    receiver.destroy_subscription(sub)
+    pub.publish(UInt32(data=8))
+    executor.spin_once(timeout_sec=0.0)  # the wake-up the destroy sent
+    started = time.monotonic()
+    executor.spin_once(timeout_sec=0.2)  # the destroyed reader is out of the wait: a timeout
+    assert late == [7] and time.monotonic() - started >= 0.15
+    executor.shutdown()
+
+
+def test_a_node_with_a_client_is_refused(nodes: tuple[Node, Node]) -> None:
+    from rcl_interfaces.srv import GetParameters
+
+    _, receiver = nodes
+    receiver.create_client(GetParameters, "somewhere")
+    executor = DrainingExecutor(context=receiver.context)
+    executor.add_node(receiver)
+    with pytest.raises(NotImplementedError, match="no clients"):
+        executor.spin_once(timeout_sec=0.0)
     executor.shutdown()

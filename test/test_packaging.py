@@ -22,6 +22,7 @@ DECLARED_AS = {
     "foxglove": "python3-foxglove-sdk-pip", "cryptography": "python3-asyncua-pip",
     "sqlalchemy": "python3-sqlalchemy", "pyarrow": "python3-pyarrow-pip",
     "distributed": "python3-distributed-pip", "dask": "python3-dask-pip",
+    "setproctitle": "python3-setproctitle",
 }
 PIP_NAMES = {"python3-pybullet-pip": "pybullet", "python3-rosbags-pip": "rosbags", "python3-mcap-pip": "mcap",
              "python3-asyncua-pip": "asyncua", "python3-foxglove-sdk-pip": "foxglove-sdk",

@@ -84,7 +84,8 @@ def test_run_reports_health_and_stops_on_sigterm() -> None:
 
 def test_nodes_stop_when_the_launcher_is_killed() -> None:
     """SIGKILL leaves the launcher no chance to stop its nodes: they must stop on their own, or
-    they would answer the next replay in the same domain."""
+    they would answer the next replay in the same domain; so must the server they were forked
+    from (its title carries the namespace, as their command lines do)."""
     ns = f"/orphan_{uuid.uuid4().hex[:8]}"
     proc = subprocess.Popen([sys.executable, "-m", "ladle_twin_ros.cli", "run", "--namespace", ns],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -97,9 +98,9 @@ def test_nodes_stop_when_the_launcher_is_killed() -> None:
         assert proc.stdout is not None
         assert "started" in proc.stdout.readline()
         deadline = time.monotonic() + 60
-        while len(running()) < len(NODES) and time.monotonic() < deadline:
+        while len(running()) < len(NODES) + 1 and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert len(running()) == len(NODES)
+        assert len(running()) == len(NODES) + 1  # the nodes and their forkserver
         proc.kill()
         proc.wait(timeout=10)
         deadline = time.monotonic() + 30
@@ -151,3 +152,25 @@ def test_a_node_that_cannot_stay_up_is_given_up_with_back_off(tmp_path: Path) ->
     gaps = [b - a for a, b in itertools.pairwise(spawns)]
     # each wait at least the back-off (0.2, 0.4, 0.8, 1.6, 3.2 s), doubling
     assert all(gap >= 0.2 * 2 ** k for k, gap in enumerate(gaps)), gaps
+
+
+def test_a_killed_forkserver_is_replaced_and_its_node_restarted(tmp_path: Path) -> None:
+    """The server the nodes are forked from dies: its node dies with it (SIGTERM), the launcher
+    sees that as the node's exit, and restarts the node from a new server."""
+    ns = f"/fork_{uuid.uuid4().hex[:8]}"
+    launcher = Launcher(config_path("twin.yaml"), namespace=ns, nodes=("friction_node",), backoff_first=0.1,
+                        log_dir=tmp_path)
+    with launcher:
+        node = launcher.nodes["friction_node"]
+        assert launcher._server is not None and node.process is not None
+        first_server, first_node = launcher._server.pid, node.process.pid
+        os.kill(first_server, signal.SIGKILL)
+        events: list[str] = []
+        deadline = time.monotonic() + 60.0
+        while launcher.restarts == 0 and time.monotonic() < deadline:
+            events += launcher.poll()
+            time.sleep(0.02)
+        assert events[:1] == [f"friction_node exited with {-signal.SIGTERM}; restarting in 0.1 s (#1)"], events
+        assert launcher._server.pid != first_server and node.process.pid != first_node
+        assert node.process.poll() is None
+    assert node.process.returncode == 0  # stopped by the launcher, cleanly

@@ -1,5 +1,6 @@
 """Start the twin's nodes as separate OS processes (``--ros-args``), restart the ones that die,
-stop them all cleanly. The PyPI ROS wheels have no ``ros2 launch``; this is its stand-in."""
+stop them all cleanly. The PyPI ROS wheels have no ``ros2 launch``; this is its stand-in. The
+processes are forked from a server that imported the nodes once (:mod:`.forkserver`)."""
 
 from __future__ import annotations
 
@@ -7,12 +8,12 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ladle_twin_ros.graph.forkserver import ForkedNode, ForkServer
 from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, RESTARTED_ENV
 from ladle_twin_ros.topics import TWIN_NODES
 
@@ -25,8 +26,8 @@ BACKOFF_FIRST, BACKOFF_MAX = 0.5, 10.0  # s before a restart, doubling with each
 @dataclass
 class NodeProcess:
     name: str
-    argv: list[str]
-    process: subprocess.Popen[bytes] | None = None
+    argv: list[str]  # the module, then its arguments
+    process: ForkedNode | None = None
     restarts: int = 0  # in a row (see MAX_RESTARTS)
     exits: list[int] = field(default_factory=list)
     started: float = 0.0  # monotonic time of the last start
@@ -53,8 +54,10 @@ class Launcher:
         self.failed: dict[str, str] = {}  # nodes given up on -> why
         self.misconfigured = False  # one of them cannot run with its configuration
         self.nodes: dict[str, NodeProcess] = {}
+        self.namespace = namespace
+        self._server: ForkServer | None = None
         for name in nodes:
-            argv = [sys.executable, "-m", f"ladle_twin_ros.nodes.{name}", "--ros-args",
+            argv = [f"ladle_twin_ros.nodes.{name}", "--ros-args",
                     "--params-file", str(params_file), "-p", f"use_sim_time:={str(use_sim_time).lower()}",
                     "-p", f"state_dir:={self.state_dir}"]
             for key, value in (overrides or {}).get(name, {}).items():
@@ -64,17 +67,23 @@ class Launcher:
             self.nodes[name] = NodeProcess(name, argv)
 
     def _spawn(self, node: NodeProcess) -> None:
-        out = None
+        log = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            out = (self.log_dir / f"{node.name}.log").open("ab")
-        # own process group: a Ctrl-C in the terminal reaches the launcher, which stops the nodes
+            log = str(self.log_dir / f"{node.name}.log")
+        if self._server is not None and self._server.gone:  # killed: its nodes went with it
+            self._server.close()
+            self._server = None
+        if self._server is None:
+            title = f"ladle-twin forkserver of launcher {os.getpid()}"
+            if self.namespace:  # found by the same ``pgrep -f __ns:=...`` as its nodes
+                title += f" -r __ns:={self.namespace}"
+            self._server = ForkServer([n.argv[0] for n in self.nodes.values()], title)
         node.started, node.due = time.monotonic(), None
-        node.process = subprocess.Popen(node.argv, stdout=out, stderr=subprocess.STDOUT if out else None,
-                                        start_new_session=True,
-                                        env={**os.environ, LAUNCHER_PID_ENV: str(os.getpid()),
-                                             RESTARTED_ENV: "1" if node.exits else "0",
-                                             CONFIG_ERROR_ENV: str(self._config_error_file(node))})
+        # the launcher's PID for the node is the server's: the node's parent, which dies with it
+        node.process = self._server.spawn(node.argv, {
+            **os.environ, LAUNCHER_PID_ENV: str(self._server.pid), RESTARTED_ENV: "1" if node.exits else "0",
+            CONFIG_ERROR_ENV: str(self._config_error_file(node))}, log)
 
     def _config_error_file(self, node: NodeProcess) -> Path:
         return self.state_dir / f"{node.name}.config_error"
@@ -97,9 +106,8 @@ class Launcher:
                     self.restarts += 1
                     self._spawn(node)
                 continue
-            if node.process is None or node.process.poll() is None:
+            if node.process is None or (code := node.process.poll()) is None:
                 continue
-            code = node.process.returncode
             node.exits.append(code)
             if code == EXIT_CONFIG:  # no restart would help
                 why = self._config_error_file(node)
@@ -134,6 +142,9 @@ class Launcher:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout=5)
+        if self._server is not None:
+            self._server.close()
+            self._server = None
         shutil.rmtree(self.state_dir, ignore_errors=True)
 
     def __enter__(self) -> Launcher:

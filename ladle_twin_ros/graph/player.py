@@ -29,10 +29,10 @@ from ladle_twin_ros.nodes.common import (
     STREAM_QOS,
     TWIN_QOS,
     WRITER_QOS,
-    DrainingExecutor,
     status_level,
     to_stamp,
 )
+from ladle_twin_ros.nodes.executor import DrainingExecutor
 from ladle_twin_ros.topics import (
     CHARGES_TOPIC,
     CLOCK_TOPIC,

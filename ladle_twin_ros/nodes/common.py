@@ -38,12 +38,10 @@ from rclpy.event_handler import (
     QoSSubscriptionMatchedInfo,
     SubscriptionEventCallbacks,
 )
-from rclpy.exceptions import InvalidHandle
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, await_or_execute
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.subscription import Subscription
 from rclpy.utilities import ok as rclpy_ok
 from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
@@ -55,6 +53,7 @@ from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.checkpoint import Checkpoints
 from ladle_twin_ros.io.stamps import split_stamp, stamp_seconds
 from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, NodeConfigError, freeze_heap
+from ladle_twin_ros.nodes.executor import DrainingExecutor
 from ladle_twin_ros.params import P, node_params
 from ladle_twin_ros.topics import (
     ANGLE_TOPIC,
@@ -384,38 +383,6 @@ class TwinNode(Node, Generic[P]):
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [status]
         self._diag_pub.publish(array)
-
-
-MAX_TAKE = 100  # messages taken from one subscription per wait at most (then the others' turn)
-
-
-class DrainingExecutor(SingleThreadedExecutor):
-    """rclpy's single-threaded executor, but a subscription found ready gives every message it
-    holds (up to ``MAX_TAKE``), in order, to its callback before the next wait. rclpy's own takes
-    one message per wait and builds its wait set afresh in Python for each: a node catching up on
-    a burst of inputs, as in a lockstep replay's slices or after an outage, paid that per message
-    (docs/performance.md). Each topic's messages still come in
-    their order; which topic's come first was never fixed (DDS orders per topic only)."""
-
-    def _take_subscription(self, sub: Subscription) -> Callable[[], Any] | None:
-        taken: list[tuple[Any, ...]] = []
-        message_only = sub._callback_type is Subscription.CallbackType.MessageOnly
-        try:
-            with sub.handle:
-                while len(taken) < MAX_TAKE:
-                    info = sub.handle.take_message(sub.msg_type, sub.raw)
-                    if info is None:
-                        break
-                    taken.append((info[0],) if message_only else tuple(info))
-        except InvalidHandle:  # destroyed meanwhile: nothing to do, as rclpy's own
-            pass
-        if not taken:
-            return None
-
-        async def execute() -> None:
-            for args in taken:
-                await await_or_execute(sub.callback, *args)
-        return execute
 
 
 def _stop_with_launcher() -> None:

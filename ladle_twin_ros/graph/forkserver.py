@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import ctypes
 import gc
 import importlib
 import json
@@ -35,15 +34,9 @@ from typing import NoReturn
 
 import setproctitle
 
+from ladle_twin_ros.nodes import die_with
+
 SERVER_START = 30.0  # s the server may take to import the nodes and fork the first
-
-
-def _die_with(parent: int) -> None:
-    """SIGTERM when ``parent`` dies, even by SIGKILL."""
-    pr_set_pdeathsig = 1
-    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
-    if os.getppid() != parent:  # it died before that took effect
-        raise SystemExit(f"{sys.argv[0]}: its parent ({parent}) is gone")
 
 
 def _exit_code(exc: SystemExit) -> int:
@@ -60,7 +53,7 @@ def _run_child(server: int, argv: list[str], env: dict[str, str], log: str | Non
                fds: tuple[int, ...]) -> NoReturn:
     code = 1
     try:
-        _die_with(server)
+        die_with(server, sys.argv[0])
         os.setsid()  # own session: a Ctrl-C in the terminal reaches the launcher only
         signal.set_wakeup_fd(-1)
         signal.signal(signal.SIGCHLD, signal.SIG_DFL)
@@ -249,7 +242,7 @@ class ForkedNode:
 
 def main() -> None:
     launcher, replies, title, *modules = sys.argv[1:]
-    _die_with(int(launcher))
+    die_with(int(launcher), sys.argv[0])
     setproctitle.setproctitle(title)
     serve(modules, int(replies))
 

@@ -1,6 +1,9 @@
 """Thin rclpy nodes over the core: parameters, topics, timers and diagnostics only."""
 
+import ctypes
 import gc
+import os
+import signal
 
 # set by the launcher for the nodes it starts: a node that sees it stops when that process dies
 LAUNCHER_PID_ENV = "LADLE_TWIN_LAUNCHER_PID"
@@ -24,3 +27,12 @@ def freeze_heap() -> None:
     since. A short replay's player spent 0.64 of its 1.6 s of CPU in the collector, 0.4 in one
     full collection while importing rclpy; frozen first, 0.2."""
     gc.freeze()
+
+
+def die_with(parent: int, what: str) -> None:
+    """SIGTERM to this process when ``parent`` (its parent) dies, even by SIGKILL (Linux
+    ``PR_SET_PDEATHSIG``); SystemExit if it is gone already. ``what`` names it for that."""
+    pr_set_pdeathsig = 1
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+    if os.getppid() != parent:  # it died before that took effect
+        raise SystemExit(f"{what}: its parent ({parent}) is gone; not starting")

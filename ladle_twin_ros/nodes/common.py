@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ctypes
 import functools
 import math
 import os
@@ -52,7 +51,14 @@ from ladle_twin_ros.core.plant import Plant, load_plant
 from ladle_twin_ros.core.validation import InputError
 from ladle_twin_ros.io.checkpoint import Checkpoints
 from ladle_twin_ros.io.stamps import split_stamp, stamp_seconds
-from ladle_twin_ros.nodes import CONFIG_ERROR_ENV, EXIT_CONFIG, LAUNCHER_PID_ENV, NodeConfigError, freeze_heap
+from ladle_twin_ros.nodes import (
+    CONFIG_ERROR_ENV,
+    EXIT_CONFIG,
+    LAUNCHER_PID_ENV,
+    NodeConfigError,
+    die_with,
+    freeze_heap,
+)
 from ladle_twin_ros.nodes.executor import DrainingExecutor
 from ladle_twin_ros.params import P, node_params
 from ladle_twin_ros.topics import (
@@ -390,12 +396,8 @@ def _stop_with_launcher() -> None:
     would go on answering on the same topics, and the next replay in that domain would mix
     its old stamps into its results."""
     launcher = os.environ.get(LAUNCHER_PID_ENV)
-    if not launcher or not sys.platform.startswith("linux"):
-        return
-    pr_set_pdeathsig = 1
-    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
-    if os.getppid() != int(launcher):  # it died before that took effect
-        raise SystemExit(f"{sys.argv[0]}: the launcher ({launcher}) is gone; not starting")
+    if launcher and sys.platform.startswith("linux"):
+        die_with(int(launcher), sys.argv[0])
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:

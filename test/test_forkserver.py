@@ -90,7 +90,8 @@ def test_nodes_die_with_the_server_and_it_with_its_launcher(tmp_path: Path) -> N
     script = (f"import os, sys, time; sys.path.insert(0, {str(tmp_path)!r})\n"
               "from ladle_twin_ros.graph.forkserver import ForkServer\n"
               "s = ForkServer(['probe_mod'], 'forkserver of a doomed launcher')\n"
-              f"n = s.spawn(['probe_mod', {str(seen)!r}, 'wait'], dict(os.environ), None)\n"
+              # a log of its own: its "probe out" must not race the pids on this pipe
+              f"n = s.spawn(['probe_mod', {str(seen)!r}, 'wait'], dict(os.environ), {str(tmp_path / 'p.log')!r})\n"
               "print(s.pid, n.pid, flush=True); time.sleep(60)\n")
     env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     launcher = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, env=env)

@@ -142,7 +142,7 @@ class ForkServer:
         self._pending = b""
         self._forked: list[int] = []
         self.exits: dict[int, int] = {}  # pid -> returncode of each node reaped
-        self.running: set[int] = set()
+        self._spawned: set[int] = set()
         self.gone = False  # the server died: its nodes with it (PR_SET_PDEATHSIG)
 
     @property
@@ -163,7 +163,7 @@ class ForkServer:
                 raise OSError(f"the launcher's forkserver (pid {self._proc.pid}) forked no node")
             self.collect(max(0.0, deadline - time.monotonic()))
         pid = self._forked.pop(0)
-        self.running.add(pid)
+        self._spawned.add(pid)
         return ForkedNode(self, pid)
 
     def collect(self, timeout: float = 0.0) -> None:
@@ -181,7 +181,6 @@ class ForkServer:
             if what == "pid":
                 self._forked.append(int(pid))
             else:
-                self.running.discard(int(pid))
                 self.exits[int(pid)] = int(code[0])
 
     def _lost(self) -> None:
@@ -190,9 +189,10 @@ class ForkServer:
         self.gone = True
         os.close(self._replies)
         self._replies = os.open(os.devnull, os.O_RDONLY)  # reads as closed from here on
-        for pid in self.running:  # killed by their PR_SET_PDEATHSIG
+        # those not reaped yet were killed by their PR_SET_PDEATHSIG (an exit read in the same
+        # reply as its fork keeps its own code)
+        for pid in self._spawned - self.exits.keys():
             self.exits[pid] = -signal.SIGTERM
-        self.running.clear()
 
     def close(self, timeout: float = 5.0) -> None:
         """Stop the server (after the launcher stopped its nodes)."""

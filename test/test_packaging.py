@@ -4,10 +4,14 @@ resolves dependencies from it), and the docs' pip line names every PyPI-only dep
 from __future__ import annotations
 
 import ast
+import os
 import re
+import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # top-level module -> its package.xml key
@@ -78,3 +82,24 @@ def test_each_topic_has_its_message_class() -> None:
                                                           LADLE_ID_TOPIC}
     for topic, cls in MESSAGE_CLASSES.items():
         assert f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}" == MESSAGE_TYPES[topic], topic
+
+
+_THREADS = """
+import os, ladle_twin_ros, numpy
+numpy.ones((64, 64)) @ numpy.ones((64, 64))  # a product OpenBLAS would share out over its pool
+print(os.environ.get("OPENBLAS_NUM_THREADS"), len(os.listdir("/proc/self/task")))
+"""
+
+
+@pytest.mark.parametrize(("given", "want"), [(None, "1"), ("2", "2")])
+def test_a_process_runs_blas_on_one_thread_unless_told_otherwise(given: str | None, want: str) -> None:
+    """Importing the package before numpy: one BLAS thread (docs/performance.md), so no pool of a
+    thread per core spins in each of the twin's processes; a value the user set is kept."""
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    out = subprocess.run([sys.executable, "-c", _THREADS], env=env, capture_output=True, text=True, timeout=60,
+                         check=True).stdout.split()
+    assert out[0] == want
+    if want == "1":
+        assert out[1] == "1", "numpy started threads of its own"

@@ -3,10 +3,10 @@
 Each node process paid its own Python start-up (rclpy, the messages, numpy, its core: 0.4 s of
 CPU of a node's 0.55 s to come up), every graph and every restart. The launcher starts this
 server once, with its nodes' modules imported and nothing else started (no rclpy context, no DDS
-participant: only LTTng-UST's listener threads and OpenBLAS's pool run, and a fork leaves them
-behind harmlessly), and asks it for each node. A forked node is the process ``python -m module
-args`` would be: its own session, environment, argv and process title (``ps`` and ``pgrep -f``
-show which node it is), log, exit status; only its start is shared.
+participant: only LTTng-UST's listener threads run, and a fork leaves them behind harmlessly),
+and asks it for each node. A forked node is the process ``python -m module args`` would be: its
+own session, environment, argv and process title (``ps`` and ``pgrep -f`` show which node it
+is), log, exit status; only its start is shared.
 
 The server reads one JSON request per line on stdin (``argv``: the module and its arguments,
 ``env``, ``log``: a file for stdout and stderr, or null to inherit them) and writes on ``fd``

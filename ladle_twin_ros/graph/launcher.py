@@ -21,6 +21,37 @@ NODES = TWIN_NODES  # started by default
 MAX_RESTARTS = 5  # in a row: a node that ran HEALTHY_RUN s before dying starts a new count
 HEALTHY_RUN = 60.0  # s
 BACKOFF_FIRST, BACKOFF_MAX = 0.5, 10.0  # s before a restart, doubling with each one in a row
+STATE_PREFIX = "ladle_twin_state_"  # + the launcher's PID + "_": its nodes' checkpoints, in the temp dir
+STATE_ORPHAN_AGE = 3600.0  # s unchanged before a dead launcher's state dir is removed
+
+
+def remove_orphaned_state(temp_dir: Path, now: float) -> list[Path]:
+    """Remove the state dirs of launchers that died without stopping (SIGKILL, a power cut) and
+    that nothing has written to for STATE_ORPHAN_AGE s; returns them. The age spares a live
+    launcher whose PID this process cannot see (another PID namespace sharing the temp dir)."""
+    removed = []
+    for folder in temp_dir.glob(f"{STATE_PREFIX}*_*"):
+        pid = folder.name[len(STATE_PREFIX):].split("_", 1)[0]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        try:
+            if now - folder.stat().st_mtime < STATE_ORPHAN_AGE:
+                continue
+        except OSError:
+            continue  # removed meanwhile
+        shutil.rmtree(folder, ignore_errors=True)
+        removed.append(folder)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
 
 
 @dataclass
@@ -49,7 +80,8 @@ class Launcher:
         self.backoff_first = backoff_first
         # the nodes' checkpoints for this run only: a node restarted by this launcher resumes
         # from its previous process's state, never from another run's
-        self.state_dir = Path(tempfile.mkdtemp(prefix="ladle_twin_state_"))
+        remove_orphaned_state(Path(tempfile.gettempdir()), time.time())
+        self.state_dir = Path(tempfile.mkdtemp(prefix=f"{STATE_PREFIX}{os.getpid()}_"))
         self.restarts = 0  # restarts done, over all nodes and the whole run
         self.failed: dict[str, str] = {}  # nodes given up on -> why
         self.misconfigured = False  # one of them cannot run with its configuration

@@ -32,7 +32,7 @@ def test_only_a_dead_launchers_dir_left_alone_for_an_hour_is_removed(tmp_path: P
     orphan = _state_dir(tmp_path, dead, STATE_ORPHAN_AGE + 60.0, now)
     recent = _state_dir(tmp_path, dead, 60.0, now)  # a PID this process cannot see may be alive
     live = _state_dir(tmp_path, os.getpid(), STATE_ORPHAN_AGE + 60.0, now)
-    unnamed = tmp_path / f"{STATE_PREFIX}q1w2e3r4"  # mkdtemp's own suffix, no PID: not the launcher's
+    unnamed = tmp_path / f"{STATE_PREFIX}q1_w2e3"  # no PID before the "_": not a launcher's of this kind
     unnamed.mkdir()
     os.utime(unnamed, (now - 2 * STATE_ORPHAN_AGE, now - 2 * STATE_ORPHAN_AGE))
     assert remove_orphaned_state(tmp_path, now) == [orphan]

@@ -67,6 +67,10 @@ def _replay_killing(bag: Path, out: Path, node: str, *extra: str, after: float =
 
 
 FLOW_RATE = 4  # --rate of the flow restart test
+# --rate of the comparator's: killed at 30 s of a 100 s bag, its restart must come within the
+# rest of the bag's wall time (at 8 that was 9 s, and a machine with two busy processes beside the
+# suite once took longer: the replay ended on the dead comparator's means)
+COMPARATOR_RATE = 4
 # angle mode: the crane model's step touches neither the flow nor the comparison, and by the wall
 # clock at 5 ms it costs a fifth of the CPU it takes at the default 1 ms
 ANGLE_STEP = ("--time-step", "0.005")
@@ -120,7 +124,8 @@ def test_flow_node_resumes_the_pour(bag: Path, tmp_path: Path) -> None:
 
 def test_comparator_keeps_its_running_means(bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "rec"
-    proc = _replay_killing(bag, out, "comparator_node", "--rate", "8", *ANGLE_STEP, at_line="replay: t = 30 s")
+    proc = _replay_killing(bag, out, "comparator_node", "--rate", str(COMPARATOR_RATE), *ANGLE_STEP,
+                           at_line="replay: t = 30 s")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "restarted nodes: {'comparator_node': 1}" in proc.stdout
     offline = replay_angle(read_charge(bag), load_plant(), 0.32)
@@ -128,10 +133,10 @@ def test_comparator_keeps_its_running_means(bag: Path, tmp_path: Path) -> None:
     counts = [c.sample_count for c in comparisons]
     # It goes on from its last checkpoint (saved every CHECKPOINT_PERIOD of wall time): what it
     # compared after that and before its death is compared no more, at most that period's load
-    # cells (10 Hz at --rate 8); it never starts over.
+    # cells (10 Hz at the replay's rate); it never starts over.
     drops = [a - b for a, b in itertools.pairwise(counts) if b < a]
-    assert len(drops) <= 1 and sum(drops) <= CHECKPOINT_PERIOD * 8 * 10 + 2, ("the running mean started over",
-                                                                           drops)
+    assert len(drops) <= 1 and sum(drops) <= CHECKPOINT_PERIOD * COMPARATOR_RATE * 10 + 2, (
+        "the running mean started over", drops)
     last = comparisons[-1]
     print(f"comparator restarted: {last.sample_count} samples (offline {offline.error.samples}), mean "
           f"{last.mean_error_percent:.3f} % (offline {offline.error.error_percent:.3f} %)")
